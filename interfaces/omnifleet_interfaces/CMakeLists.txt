@@ -1,0 +1,22 @@
+cmake_minimum_required(VERSION 3.16)
+project(omnifleet_interfaces)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(unique_identifier_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Waypoint.msg"
+  "msg/GoalRejection.msg"
+  "msg/RobotProgress.msg"
+  "msg/RobotOutcome.msg"
+  "action/NavigateWaypoints.action"
+  "action/FleetMove.action"
+  "action/Dock.action"
+  "action/Undock.action"
+  DEPENDENCIES builtin_interfaces unique_identifier_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

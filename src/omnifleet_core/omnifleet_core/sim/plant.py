@@ -1,0 +1,168 @@
+"""The plant simulator: true robot motion from commanded wheel speeds, integrated at 1 kHz.
+
+Per wheel i, each step of dt (1 ms):
+  * duty d = clip(w_cmd / w_no_load, -1, 1); a PWM dead zone z gives a steady-state speed
+    w_ss = g_i * w_no_load * sign(d) * max(0, |d| - z) / (1 - z), with g_i the motor's fixed gain error;
+  * the motor follows w_ss as a first-order lag with time constant tau (exact discretisation);
+  * the wheel turns by w dt (what the encoder measures: cumulative counts, quantized to whole counts in
+    the realistic profile) and its rim moves the ground by r_i w dt (1 + n), r_i the wheel's true
+    radius, n ~ N(0, slip_sigma) the slip;
+  * the three ground displacements give the body displacement (forward kinematics) and the true pose
+    advances along the exact arc.
+The true pose is ground truth (map frame): only tests and evaluation may read it; a robot's software
+sees only the encoder counts. ``FleetPlant`` steps many robots at once with numpy.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+from omnifleet_core.sim.noise import NoiseProfile, load_noise_profile
+
+_S = math.sqrt(3.0) / 2.0
+
+
+class FleetPlant:
+    """N simulated robots of one noise profile, stepped together. Arrays are indexed by robot."""
+
+    def __init__(self, initial_poses: Sequence[Pose2D], profile: NoiseProfile | str = 'ideal',
+                 seed: int = 0, params: RobotParams = DEFAULT_ROBOT, dt_s: float = 0.001):
+        if isinstance(profile, str):
+            profile = load_noise_profile(profile)
+        if dt_s <= 0:
+            raise ValueError(f'dt_s must be > 0, got {dt_s}')
+        self.profile = profile
+        self.params = params
+        self.dt_s = dt_s
+        n = len(initial_poses)
+        self.n = n
+        self.time_s = 0.0
+        self.x = np.array([p.x for p in initial_poses], dtype=float)
+        self.y = np.array([p.y for p in initial_poses], dtype=float)
+        self.theta = np.array([p.theta for p in initial_poses], dtype=float)
+        self.rng = np.random.default_rng(seed)
+        # Fixed per-robot errors, drawn first and in a fixed order so a seed means one robot.
+        self.motor_gain = 1.0 + self.rng.uniform(-1, 1, (n, 3)) * profile.motor_gain_error
+        self.wheel_radius_m = params.wheel_radius_m * (
+            1.0 + self.rng.uniform(-1, 1, (n, 3)) * profile.wheel_radius_error)
+        self.commanded = np.zeros((n, 3))        # rad/s, what the motor driver was told
+        self.wheel_speed = np.zeros((n, 3))      # rad/s, actual
+        self.wheel_angle = np.zeros((n, 3))      # rad, cumulative
+        # Multiplies the actual motor speed: 0.5 makes a robot run at half speed (fleet tests).
+        self.speed_scale = np.ones(n)
+        self._count_scale = params.counts_per_rev / (2.0 * math.pi)
+
+    # Inputs -------------------------------------------------------------------------------------
+    def command(self, index: int, wheel_speeds_rad_s: Sequence[float]) -> None:
+        """Set robot ``index``'s commanded wheel speeds [rad/s] (held until the next command)."""
+        w = np.asarray(wheel_speeds_rad_s, dtype=float)
+        if w.shape != (3,) or not np.all(np.isfinite(w)):
+            raise ValueError(f'wheel speeds must be 3 finite numbers, got {wheel_speeds_rad_s!r}')
+        self.commanded[index] = w
+
+    def stop(self, index: int) -> None:
+        """Command zero speed on all three wheels of robot ``index``."""
+        self.commanded[index] = 0.0
+
+    # Dynamics -----------------------------------------------------------------------------------
+    def _steady_state(self) -> np.ndarray:
+        p = self.profile
+        w0 = self.params.no_load_speed_rad_s
+        duty = np.clip(self.commanded / w0, -1.0, 1.0)
+        mag = np.maximum(0.0, np.abs(duty) - p.pwm_dead_zone) / (1.0 - p.pwm_dead_zone)
+        return np.sign(duty) * mag * w0 * self.motor_gain * self.speed_scale[:, None]
+
+    def step(self, duration_s: float) -> None:
+        """Advance every robot by ``duration_s`` [s] in steps of dt (the last step may be shorter)."""
+        steps = int(math.floor(duration_s / self.dt_s + 1e-9))
+        rest = duration_s - steps * self.dt_s
+        for _ in range(steps):
+            self._step_once(self.dt_s)
+        if rest > 1e-12:
+            self._step_once(rest)
+
+    def _step_once(self, dt: float) -> None:
+        p = self.profile
+        target = self._steady_state()
+        if p.motor_time_constant_s > 0:
+            self.wheel_speed += (target - self.wheel_speed) * (1.0 - math.exp(-dt / p.motor_time_constant_s))
+        else:
+            self.wheel_speed = target
+        dphi = self.wheel_speed * dt
+        self.wheel_angle += dphi
+        ground = self.wheel_radius_m * dphi
+        if p.slip_sigma > 0:
+            ground = ground * (1.0 + self.rng.normal(0.0, p.slip_sigma, ground.shape))
+        u1, u2, u3 = ground[:, 0], ground[:, 1], ground[:, 2]
+        dx = (2.0 * u1 - u2 - u3) / 3.0
+        dy = (u2 - u3) / (2.0 * _S)
+        dth = (u1 + u2 + u3) / (3.0 * self.params.wheel_base_m)
+        small = np.abs(dth) < 1e-9
+        safe = np.where(small, 1.0, dth)
+        a = np.where(small, 1.0 - dth * dth / 6.0, np.sin(safe) / safe)
+        b = np.where(small, dth / 2.0, (1.0 - np.cos(safe)) / safe)
+        lx = a * dx - b * dy
+        ly = b * dx + a * dy
+        c, s = np.cos(self.theta), np.sin(self.theta)
+        self.x += c * lx - s * ly
+        self.y += s * lx + c * ly
+        self.theta = (self.theta + dth + math.pi) % (2.0 * math.pi) - math.pi
+        self.time_s += dt
+
+    # Outputs ------------------------------------------------------------------------------------
+    def encoder_counts(self, index: int) -> np.ndarray:
+        """Cumulative encoder counts of robot ``index`` (what the STM32 reports).
+
+        Whole counts (int64) when the profile quantizes, exact fractional counts otherwise.
+        """
+        counts = self.wheel_angle[index] * self._count_scale
+        if self.profile.encoder_quantization:
+            return np.floor(counts).astype(np.int64)
+        return counts.copy()
+
+    def true_pose(self, index: int) -> Pose2D:
+        """Ground-truth pose of robot ``index`` in the map frame. Tests and evaluation only."""
+        return Pose2D(float(self.x[index]), float(self.y[index]), float(self.theta[index]))
+
+
+class Plant:
+    """One simulated robot: a ``FleetPlant`` of one."""
+
+    def __init__(self, initial_pose: Pose2D = Pose2D(), profile: NoiseProfile | str = 'ideal',
+                 seed: int = 0, params: RobotParams = DEFAULT_ROBOT, dt_s: float = 0.001):
+        self.fleet = FleetPlant([initial_pose], profile, seed, params, dt_s)
+        self.params = params
+        self.profile = self.fleet.profile
+
+    @property
+    def time_s(self) -> float:
+        return self.fleet.time_s
+
+    @property
+    def wheel_speeds(self) -> np.ndarray:
+        """Actual wheel angular speeds [rad/s]."""
+        return self.fleet.wheel_speed[0].copy()
+
+    @property
+    def wheel_radii_m(self) -> np.ndarray:
+        """The wheels' true radii [m] (ground truth, for evaluation)."""
+        return self.fleet.wheel_radius_m[0].copy()
+
+    def command(self, wheel_speeds_rad_s: Sequence[float]) -> None:
+        self.fleet.command(0, wheel_speeds_rad_s)
+
+    def stop(self) -> None:
+        self.fleet.stop(0)
+
+    def step(self, duration_s: float) -> None:
+        self.fleet.step(duration_s)
+
+    def encoder_counts(self) -> np.ndarray:
+        return self.fleet.encoder_counts(0)
+
+    def true_pose(self) -> Pose2D:
+        return self.fleet.true_pose(0)

@@ -1,0 +1,27 @@
+from setuptools import find_packages, setup
+
+package_name = 'omnifleet_ros'
+
+# Executables for `ros2 run omnifleet_ros <exe>`: each is a module with a main().
+NODES = {
+    'mock_bridge': 'omnifleet_ros.mock_bridge:main',
+    'navigate_server': 'omnifleet_ros.navigate_server:main',
+    'omnifleet': 'omnifleet_ros.cli:main',
+}
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='omnifleet maintainers',
+    maintainer_email='maintainers@omnifleet.dev',
+    description='ROS 2 nodes and command line of omnifleet.',
+    license='Apache-2.0',
+    entry_points={'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]},
+)
