@@ -77,27 +77,38 @@ class FleetPlant:
         return np.sign(duty) * mag * w0 * self.motor_gain * self.speed_scale[:, None]
 
     def step(self, duration_s: float) -> None:
-        """Advance every robot by ``duration_s`` [s] in steps of dt (the last step may be shorter)."""
+        """Advance every robot by ``duration_s`` [s] in steps of dt (the last step may be shorter).
+
+        The commands are constant over the call, so the motor lag has a closed form and all the
+        1 kHz sub-steps are computed at once (vectorised over time); the result is the same as
+        stepping one dt at a time.
+        """
+        if duration_s <= 0:
+            return
         steps = int(math.floor(duration_s / self.dt_s + 1e-9))
         rest = duration_s - steps * self.dt_s
-        for _ in range(steps):
-            self._step_once(self.dt_s)
+        dts = np.full(steps + (1 if rest > 1e-12 else 0), self.dt_s)
         if rest > 1e-12:
-            self._step_once(rest)
-
-    def _step_once(self, dt: float) -> None:
+            dts[-1] = rest
+        if dts.size == 0:
+            return
         p = self.profile
-        target = self._steady_state()
+        target = self._steady_state()                           # (n, 3)
+        elapsed = np.cumsum(dts)                                # (k,)
         if p.motor_time_constant_s > 0:
-            self.wheel_speed += (target - self.wheel_speed) * (1.0 - math.exp(-dt / p.motor_time_constant_s))
+            # w(t) = target + (w0 - target) exp(-t / tau); each sub-step uses the speed at its end,
+            # as the one-step update w += (target - w)(1 - exp(-dt / tau)) does.
+            decay = np.exp(-elapsed / p.motor_time_constant_s)[:, None, None]
+            speeds = target[None] + (self.wheel_speed - target)[None] * decay
         else:
-            self.wheel_speed = target
-        dphi = self.wheel_speed * dt
-        self.wheel_angle += dphi
-        ground = self.wheel_radius_m * dphi
+            speeds = np.broadcast_to(target[None], (dts.size,) + target.shape)
+        dphi = speeds * dts[:, None, None]                      # (k, n, 3)
+        self.wheel_speed = speeds[-1].copy()
+        self.wheel_angle += dphi.sum(axis=0)
+        ground = dphi * self.wheel_radius_m[None]
         if p.slip_sigma > 0:
             ground = ground * (1.0 + self.rng.normal(0.0, p.slip_sigma, ground.shape))
-        u1, u2, u3 = ground[:, 0], ground[:, 1], ground[:, 2]
+        u1, u2, u3 = ground[..., 0], ground[..., 1], ground[..., 2]   # (k, n)
         dx = (2.0 * u1 - u2 - u3) / 3.0
         dy = (u2 - u3) / (2.0 * _S)
         dth = (u1 + u2 + u3) / (3.0 * self.params.wheel_base_m)
@@ -107,11 +118,12 @@ class FleetPlant:
         b = np.where(small, dth / 2.0, (1.0 - np.cos(safe)) / safe)
         lx = a * dx - b * dy
         ly = b * dx + a * dy
-        c, s = np.cos(self.theta), np.sin(self.theta)
-        self.x += c * lx - s * ly
-        self.y += s * lx + c * ly
-        self.theta = (self.theta + dth + math.pi) % (2.0 * math.pi) - math.pi
-        self.time_s += dt
+        heading = self.theta[None] + np.cumsum(dth, axis=0) - dth   # heading at each sub-step's start
+        c, s = np.cos(heading), np.sin(heading)
+        self.x += (c * lx - s * ly).sum(axis=0)
+        self.y += (s * lx + c * ly).sum(axis=0)
+        self.theta = (self.theta + dth.sum(axis=0) + math.pi) % (2.0 * math.pi) - math.pi
+        self.time_s += float(elapsed[-1])
 
     # Outputs ------------------------------------------------------------------------------------
     def encoder_counts(self, index: int) -> np.ndarray:
