@@ -1,0 +1,109 @@
+"""The one entry point of fleet planning: :func:`plan_paths` (see the package docstring)."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+from .distance import DistanceCache, connected_components
+from .errors import PlanningError, Problem, check_request
+from .grid import Cell, Grid
+from .prioritized import plan_paper_prioritized
+from .sipp import plan_prioritized_sipp
+
+
+class Algorithm(str, Enum):
+    """Multi-robot planners selectable in :func:`plan_paths`."""
+
+    PAPER = 'paper'   # the seed report: one priority order, space-time A* (Manhattan)
+    SIPP = 'sipp'     # prioritized planning with SIPP and priority restarts until the time limit
+
+
+DEFAULT_ALGORITHM = Algorithm.SIPP
+
+
+@dataclass
+class PlanResult:
+    """The outcome of :func:`plan_paths`.
+
+    Attributes:
+        solved: True if ``paths`` is a complete conflict-free plan.
+        algorithm: the algorithm's name (``Algorithm`` value).
+        paths: per robot (same order as the request) its cells (col, row), one per timestep from t=0,
+            waits included, ending with its arrival at the goal (it stays there afterwards). Empty
+            when not solved.
+        runtime_s: wall-clock planning time [s], distance tables included.
+        sum_of_costs: sum over robots of (len(path) - 1), i.e. each robot's final arrival time
+            [timesteps]; 0 when not solved.
+        makespan: the largest arrival time [timesteps]; 0 when not solved.
+        message: why it was not solved (empty when solved).
+        stats: algorithm details (e.g. ``restarts``, ``solved_by``).
+    """
+
+    solved: bool
+    algorithm: str
+    paths: list[list[Cell]] = field(default_factory=list)
+    runtime_s: float = 0.0
+    sum_of_costs: int = 0
+    makespan: int = 0
+    message: str = ''
+    stats: dict = field(default_factory=dict)
+
+    def to_json_dict(self) -> dict:
+        """The JSON document of ``omnifleet plan`` (paths as lists of [x, y])."""
+        return {
+            'solved': self.solved,
+            'algorithm': self.algorithm,
+            'runtime_s': self.runtime_s,
+            'sum_of_costs': self.sum_of_costs,
+            'makespan': self.makespan,
+            'paths': [[[int(c[0]), int(c[1])] for c in p] for p in self.paths],
+            'message': self.message,
+            'stats': self.stats,
+        }
+
+
+def trim_path(path: list[Cell], goal: Cell) -> list[Cell]:
+    """Drop the trailing waits at the goal: the path then ends at the robot's final arrival."""
+    end = len(path)
+    while end > 1 and path[end - 2] == goal and path[end - 1] == goal:
+        end -= 1
+    return list(path[:end])
+
+
+def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_ALGORITHM,
+               time_limit_s: float = 10.0, seed: int = 0) -> PlanResult:
+    """Plan conflict-free paths for robots from ``starts`` to ``goals`` (cells (col, row)) on ``grid``.
+
+    Raises :class:`PlanningError` (naming the robot) for a start or goal outside the map or blocked,
+    shared starts or goals, or a goal unreachable from its start. Running out of ``time_limit_s`` is not
+    an error: the result has ``solved=False`` and a message.
+    """
+    t0 = time.perf_counter()
+    try:
+        algo = Algorithm(algorithm)
+    except ValueError:
+        names = ', '.join(a.value for a in Algorithm)
+        raise PlanningError(Problem.BAD_REQUEST, None,
+                            f'algorithm {algorithm!r} unknown; choose one of {names}') from None
+    if not (time_limit_s > 0):
+        raise PlanningError(Problem.BAD_REQUEST, None, f'time_limit_s must be > 0 s, got {time_limit_s}')
+    starts, goals = check_request(grid, starts, goals, components=connected_components(grid))
+    deadline = t0 + float(time_limit_s)
+    stats: dict = {}
+    cache = DistanceCache(grid)
+    if algo is Algorithm.PAPER:
+        paths = plan_paper_prioritized(grid, starts, goals, deadline, stats=stats)
+    else:
+        paths = plan_prioritized_sipp(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
+    runtime = time.perf_counter() - t0
+    if paths is None:
+        timed_out = time.perf_counter() >= deadline
+        why = (f'no plan found within the time limit of {time_limit_s:g} s' if timed_out
+               else 'the planner found no plan (prioritized planning is incomplete)')
+        if 'failed_robot' in stats:
+            why += f'; robot {stats["failed_robot"]} could not be planned'
+        return PlanResult(False, algo.value, runtime_s=runtime, message=why, stats=stats)
+    paths = [trim_path(p, g) for p, g in zip(paths, goals)]
+    costs = [len(p) - 1 for p in paths]
+    return PlanResult(True, algo.value, paths, runtime, sum(costs), max(costs), '', stats)

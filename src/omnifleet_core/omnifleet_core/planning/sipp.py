@@ -1,0 +1,148 @@
+"""Safe-interval path planning (SIPP) and prioritized planning with priority restarts.
+
+Low level: SIPP (Phillips and Likhachev, "SIPP: Safe Interval Path Planning for Dynamic Environments",
+ICRA 2011) for unit-time 4-connected moves. A search state is a cell and one of its safe intervals
+(a maximal time range in which no planned robot is there); its g value is the earliest arrival time.
+Waiting is implicit inside an interval, so the search does not grow with time. The heuristic is the
+exact BFS distance to the goal. The goal is accepted only in its last safe interval (the one that never
+closes), so the robot can stay there for ever.
+
+High level: prioritized planning (robots planned one after the other around the reservations of the
+robots before them), first in the paper's order (Euclidean distance to the goal, closest first). When
+a robot cannot be planned, it is moved to the front of the order and planning restarts; every fourth
+restart the rest of the order is shuffled (seeded). This repeats until a plan is found or the time
+limit is hit (Bennewitz et al. 2002 search over priority orders; Ma et al. 2019 on priority choice).
+"""
+from __future__ import annotations
+
+import heapq
+import math
+import random
+import time
+
+from .distance import DistanceCache
+from .grid import Cell, Grid
+from .reservations import INFINITY, PlanningTimeout, ReservationTable
+
+
+def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, start: int, goal: int,
+                heuristic: list[int], deadline: float) -> list[int] | None:
+    """Earliest-arrival path (flat indices, one per timestep, waits included) from ``start`` at t=0 to
+    ``goal``, parked there for ever, avoiding ``reservations``; None if none exists.
+
+    Raises :class:`PlanningTimeout` once ``time.perf_counter()`` passes ``deadline``.
+    """
+    intervals_of = reservations.safe_intervals
+    edges = reservations.edges
+    start_k = reservations.interval_index(start, 0)
+    if start_k < 0:
+        return None
+    h0 = heuristic[start]
+    if h0 < 0:
+        return None
+    best: dict[tuple[int, int], int] = {(start, start_k): 0}
+    parent: dict[tuple[int, int], tuple[int, int] | None] = {(start, start_k): None}
+    closed: set[tuple[int, int]] = set()
+    heap = [(h0, 0, start, start_k)]
+    pop, push = heapq.heappop, heapq.heappush
+    counter = 0
+    while heap:
+        _f, t, u, k = pop(heap)
+        key = (u, k)
+        if key in closed:
+            continue
+        closed.add(key)
+        counter += 1
+        if counter & 511 == 0 and time.perf_counter() > deadline:
+            raise PlanningTimeout
+        u_end = intervals_of(u)[k][1]
+        if u == goal and u_end >= INFINITY:
+            return _unroll(parent, best, key)
+        for v in table[u]:
+            hv = heuristic[v]
+            earliest = t + 1
+            latest = u_end + 1 if u_end < INFINITY else INFINITY
+            for j, (a, b) in enumerate(intervals_of(v)):
+                if a > latest:
+                    break
+                if b < earliest:
+                    continue
+                arrive = a if a > earliest else earliest
+                stop = b if b < latest else latest
+                while arrive <= stop and (arrive - 1, v, u) in edges:
+                    arrive += 1
+                if arrive > stop:
+                    continue
+                nkey = (v, j)
+                if nkey in closed:
+                    continue
+                if arrive < best.get(nkey, INFINITY):
+                    best[nkey] = arrive
+                    parent[nkey] = key
+                    push(heap, (arrive + hv, arrive, v, j))
+    return None
+
+
+def _unroll(parent, best, key) -> list[int]:
+    """Timestep-by-timestep path from the parent chain of SIPP states (waits expanded)."""
+    chain = []
+    while key is not None:
+        chain.append((key[0], best[key]))
+        key = parent[key]
+    chain.reverse()
+    path = [chain[0][0]]
+    for (u, _tu), (v, tv) in zip(chain, chain[1:]):
+        while len(path) < tv:
+            path.append(u)
+        path.append(v)
+    return path
+
+
+def paper_priority_order(starts: list[Cell], goals: list[Cell]) -> list[int]:
+    """Robot indices by Euclidean start-goal distance, closest first (seed report, Algorithm 2)."""
+    return sorted(range(len(starts)), key=lambda i: (math.dist(starts[i], goals[i]), i))
+
+
+def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], deadline: float,
+                          cache: DistanceCache | None = None, seed: int = 0, restarts: bool = True,
+                          stats: dict | None = None) -> list[list[Cell]] | None:
+    """Prioritized planning with SIPP and priority restarts until ``deadline`` (perf_counter seconds).
+
+    Returns one path per robot (cells, one per timestep, ending at the goal) or None when no order
+    tried before the deadline worked (or, with ``restarts`` False, when the first order fails).
+    """
+    cache = cache or DistanceCache(grid)
+    table = grid.neighbour_table()
+    w = grid.width
+    n = len(starts)
+    s_idx = [grid.index(c) for c in starts]
+    g_idx = [grid.index(c) for c in goals]
+    rng = random.Random(seed)
+    order = paper_priority_order(starts, goals)
+    stats = stats if stats is not None else {}
+    stats['restarts'] = 0
+    attempt = 0
+    while True:
+        reservations = ReservationTable()
+        paths: list[list[int] | None] = [None] * n
+        failed = None
+        try:
+            for i in order:
+                path = sipp_search(table, reservations, s_idx[i], g_idx[i], cache.to(goals[i]), deadline)
+                if path is None:
+                    failed = i
+                    break
+                reservations.add_path(path)
+                paths[i] = path
+        except PlanningTimeout:
+            return None
+        if failed is None:
+            return [[(c % w, c // w) for c in p] for p in paths]
+        if not restarts or time.perf_counter() > deadline:
+            return None
+        attempt += 1
+        stats['restarts'] = attempt
+        rest = [i for i in order if i != failed]
+        if attempt % 4 == 0:
+            rng.shuffle(rest)
+        order = [failed] + rest

@@ -1,0 +1,135 @@
+"""Multi-robot planners: every plan checked by the independent validator; the incomplete case; errors."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from omnifleet_core.planning import (Grid, PlanningError, Problem, check_plan, parse_movingai_map,
+                                     plan_paths, plan_violations, sum_of_costs_lower_bound)
+
+ALGORITHMS = ['paper', 'sipp']
+
+
+@st.composite
+def instance(draw):
+    w = draw(st.integers(3, 10))
+    h = draw(st.integers(3, 10))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    blocked = rng.random((h, w)) < draw(st.floats(0.0, 0.3))
+    # keep only the largest connected part free so every goal is reachable
+    grid = Grid(blocked)
+    from omnifleet_core.planning import connected_components
+    labels = np.array(connected_components(grid)).reshape(h, w)
+    if (labels >= 0).sum() < 2:
+        blocked = np.zeros((h, w), dtype=bool)
+        labels = np.zeros((h, w), dtype=int)
+    biggest = np.bincount(labels[labels >= 0]).argmax()
+    blocked = labels != biggest
+    free = [(int(c), int(r)) for r, c in np.argwhere(~blocked)]
+    n = draw(st.integers(1, max(1, min(8, len(free) // 3))))
+    order = rng.permutation(len(free))
+    starts = [free[k] for k in order[:n]]
+    goals = [free[k] for k in rng.permutation(len(free))[:n]]
+    return Grid(blocked), starts, goals
+
+
+@settings(max_examples=60, deadline=None)
+@given(instance(), st.sampled_from(ALGORITHMS))
+def test_every_plan_is_valid(case, algorithm):
+    grid, starts, goals = case
+    result = plan_paths(grid, starts, goals, algorithm=algorithm, time_limit_s=2.0)
+    if not result.solved:
+        assert result.paths == [] and result.message
+        return
+    assert plan_violations(grid, starts, goals, result.paths) == []
+    lb = sum_of_costs_lower_bound(grid, starts, goals)
+    assert result.sum_of_costs >= lb
+    assert result.sum_of_costs == sum(len(p) - 1 for p in result.paths)
+    assert result.makespan == max(len(p) - 1 for p in result.paths)
+
+
+def test_single_robot_is_shortest():
+    grid = parse_movingai_map('type octile\nheight 3\nwidth 5\nmap\n.....\n.@@@.\n.....\n')
+    for algorithm in ALGORITHMS:
+        result = plan_paths(grid, [(0, 1)], [(4, 1)], algorithm=algorithm)
+        assert result.solved and result.sum_of_costs == 6
+
+
+def test_head_on_corridor_needs_a_passing_place():
+    # two robots swap ends of a corridor with one side pocket at (3, 0), near robot 1's start
+    grid = parse_movingai_map('type octile\nheight 2\nwidth 5\nmap\n@@@.@\n.....\n')
+    starts, goals = [(0, 1), (4, 1)], [(4, 1), (0, 1)]
+    for algorithm in ALGORITHMS:
+        result = plan_paths(grid, starts, goals, algorithm=algorithm, time_limit_s=5)
+        assert result.solved, algorithm
+        check_plan(grid, starts, goals, result.paths)
+        assert result.sum_of_costs >= 8 + 2   # someone steps into the pocket and back
+
+
+WALLED_IN = 'type octile\nheight 3\nwidth 6\nmap\n@@@...\n......\n@@@...\n'
+
+
+def test_paper_order_walls_in_a_robot_and_restarts_solve_it():
+    # robot 0 is one step from its goal (1, 1) in the dead-end corridor, so the paper plans it first;
+    # parked there, it walls in robot 1 at the corridor's end (0, 1).
+    grid = parse_movingai_map(WALLED_IN)
+    starts, goals = [(2, 1), (0, 1)], [(1, 1), (5, 0)]
+    paper = plan_paths(grid, starts, goals, algorithm='paper', time_limit_s=5)
+    assert not paper.solved and 'robot 1' in paper.message
+    ours = plan_paths(grid, starts, goals, algorithm='sipp', time_limit_s=5)
+    assert ours.solved and ours.stats['restarts'] >= 1
+    check_plan(grid, starts, goals, ours.paths)
+
+
+def test_robot_stays_at_goal_blocks_later_robots():
+    # robot 0 parks at (1, 0) at t=1; robot 1 must not pass through it afterwards: it goes around
+    grid = parse_movingai_map('type octile\nheight 2\nwidth 3\nmap\n...\n...\n')
+    starts, goals = [(0, 0), (2, 1)], [(1, 0), (0, 0)]
+    result = plan_paths(grid, starts, goals, algorithm='sipp')
+    assert result.solved
+    check_plan(grid, starts, goals, result.paths)
+
+
+OPEN = parse_movingai_map('type octile\nheight 3\nwidth 4\nmap\n....\n.@..\n..@.\n')
+ISLAND = parse_movingai_map('type octile\nheight 3\nwidth 4\nmap\n..@.\n.@..\n@...\n')
+
+
+@pytest.mark.parametrize('grid,starts,goals,problem,robot', [
+    (OPEN, [(0, 0), (9, 0)], [(3, 0), (0, 2)], Problem.START_OUTSIDE_MAP, 1),
+    (OPEN, [(0, 0)], [(0, -1)], Problem.GOAL_OUTSIDE_MAP, 0),
+    (OPEN, [(1, 1)], [(0, 0)], Problem.START_ON_OBSTACLE, 0),
+    (OPEN, [(0, 0), (3, 0)], [(3, 2), (2, 2)], Problem.GOAL_ON_OBSTACLE, 1),
+    (OPEN, [(0, 0), (0, 0)], [(3, 0), (3, 1)], Problem.DUPLICATE_START, 1),
+    (OPEN, [(0, 0), (3, 0), (0, 2)], [(3, 1), (0, 1), (3, 1)], Problem.DUPLICATE_GOAL, 2),
+    (ISLAND, [(3, 2), (0, 0)], [(3, 0), (3, 1)], Problem.GOAL_UNREACHABLE, 1),
+    (OPEN, [(0, 0)], [], Problem.BAD_REQUEST, None),
+    (OPEN, [(0.5, 0)], [(1, 0)], Problem.BAD_REQUEST, 0),
+])
+@pytest.mark.parametrize('algorithm', ALGORITHMS)
+def test_bad_input_names_robot_and_problem(grid, starts, goals, problem, robot, algorithm):
+    with pytest.raises(PlanningError) as err:
+        plan_paths(grid, starts, goals, algorithm=algorithm, time_limit_s=1)
+    assert err.value.problem is problem
+    assert err.value.robot == robot
+    if robot is not None:
+        assert str(err.value).startswith(f'robot {robot}: ')
+
+
+def test_unknown_algorithm_and_bad_time_limit():
+    with pytest.raises(PlanningError, match="algorithm 'magic' unknown"):
+        plan_paths(OPEN, [(0, 0)], [(3, 0)], algorithm='magic')
+    with pytest.raises(PlanningError, match='time_limit_s must be > 0'):
+        plan_paths(OPEN, [(0, 0)], [(3, 0)], time_limit_s=0)
+
+
+def test_time_limit_is_respected_on_a_hard_instance():
+    # a 40 x 40 open grid, 150 robots, a tiny limit: returns quickly, solved or not, never hangs
+    grid = Grid(np.zeros((40, 40), dtype=bool))
+    rng = np.random.default_rng(0)
+    cells = [(int(i % 40), int(i // 40)) for i in rng.permutation(1600)]
+    starts, goals = cells[:150], cells[150:300]
+    for algorithm in ALGORITHMS:
+        result = plan_paths(grid, starts, goals, algorithm=algorithm, time_limit_s=0.05)
+        assert result.runtime_s < 0.05 + 0.5
+        if result.solved:
+            check_plan(grid, starts, goals, result.paths)
