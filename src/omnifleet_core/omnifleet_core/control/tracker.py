@@ -1,0 +1,278 @@
+"""Path tracker: follows the segments between waypoints, not the next point (ours, not the report's).
+
+Each 50 ms tick, with the measured pose (x, y, theta) and dt:
+  1. Reference: a point moves along the polyline with a velocity profile (control/profile.py:
+     acceleration limit, slow corners, stop at the end, timed waypoints respected).
+  2. Errors in the reference segment's frame: along-track e_t and cross-track e_n of the reference
+     point relative to the robot, heading error e_theta.
+  3. Feedforward from the reference predicted ``motor_time_constant_s + dt/2`` ahead (the wheels follow
+     a command with a first-order lag and a command is held over the tick: commanding the twist that
+     is wanted one lag later cancels the lag on a ramp and puts the velocity jump of a corner in the
+     right place), plus proportional feedback:
+         v_world = v_ff + k_along e_t t + k_cross e_n n,   w = w_ff + k_heading e_theta.
+     The world velocity is turned into the body frame at the heading the robot will have when the
+     command acts (measured heading + the reference's turn over the prediction horizon).
+  4. Drive model (the noise profile's nominal values, controller options): each wheel's unknown gain
+     is estimated on line from the pose increments (inverse kinematics of the measured body displacement
+     against a first-order-lag model of the commanded speeds; recursive least squares with forgetting)
+     and divided out; the PWM dead zone z is inverted per wheel:
+         w_cmd = sign(w) (z w0 + (1 - z)|w|)   (w0 the no-load speed; linear through 0 for |w| < 0.05).
+  5. Saturation: the twist is split into the along-track part (feedforward + along-track feedback) and
+     the correction (cross-track + heading); the along-track part alone is scaled down until every
+     wheel is within its limit, and the reference slows by the same factor, so the robot slows down
+     on the path instead of leaving it.
+The target index advances when the robot passes the end of its segment (or is nearer the next segment
+once the reference is on it). Done: the reference rests on the last waypoint, the robot is within the
+position and heading tolerances and its wheels have (by the lag model) nearly stopped.
+"""
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+
+from omnifleet_core.control.base import (ControlCommand, ControlStatus, WaypointController, register,
+                                         signed_cross_track)
+from omnifleet_core.control.profile import PathProfile, ReferenceState
+from omnifleet_core.geometry import Pose2D, wrap_angle
+from omnifleet_core.kinematics import forward_kinematics, inverse_kinematics
+from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+
+_LINEAR_BAND_RAD_S = 0.05
+_PREDICTION_STEP_S = 0.01
+
+
+class TrackerController(WaypointController):
+    """Segment tracker with velocity profile, lag prediction, gain adaptation and dead-zone inverse."""
+
+    name = 'tracker'
+
+    def __init__(self, params: RobotParams = DEFAULT_ROBOT, accel_mps2: float = 0.5,
+                 corner_jump_mps: float = 0.02, k_along: float = 3.0, k_cross: float = 4.0,
+                 k_heading: float = 3.0, motor_time_constant_s: float = 0.0,
+                 pwm_dead_zone: float = 0.0, adapt_wheel_gains: bool = True,
+                 gain_forgetting: float = 0.995, wheel_budget: float = 0.8,
+                 max_lead_m: float = 0.02, stopped_wheel_speed_rad_s: float = 0.3):
+        super().__init__(params)
+        for name, value in (('accel_mps2', accel_mps2), ('corner_jump_mps', corner_jump_mps),
+                            ('max_lead_m', max_lead_m)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
+        for name, value in (('k_along', k_along), ('k_cross', k_cross), ('k_heading', k_heading),
+                            ('motor_time_constant_s', motor_time_constant_s)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
+        if not 0 <= pwm_dead_zone < 1:
+            raise ValueError(f'pwm_dead_zone must be in [0, 1), got {pwm_dead_zone!r}')
+        if not 0 < wheel_budget <= 1:
+            raise ValueError(f'wheel_budget must be in (0, 1], got {wheel_budget!r}')
+        if not 0 < gain_forgetting <= 1:
+            raise ValueError(f'gain_forgetting must be in (0, 1], got {gain_forgetting!r}')
+        self.accel_mps2 = accel_mps2
+        self.corner_jump_mps = corner_jump_mps
+        self.k_along, self.k_cross, self.k_heading = k_along, k_cross, k_heading
+        self.tau_s = motor_time_constant_s
+        self.dead_zone = pwm_dead_zone
+        self.adapt_wheel_gains = adapt_wheel_gains
+        self.gain_forgetting = gain_forgetting
+        self.wheel_budget = wheel_budget
+        self.max_lead_m = max_lead_m
+        self.stopped_wheel_speed_rad_s = stopped_wheel_speed_rad_s
+        w0 = params.no_load_speed_rad_s
+        # Largest linearised wheel speed whose dead-zone-inverted command is within the limit.
+        self.wheel_limit_rad_s = (params.max_wheel_speed_rad_s - pwm_dead_zone * w0) / (1 - pwm_dead_zone)
+        if self.wheel_limit_rad_s <= 0:
+            raise ValueError('pwm_dead_zone leaves no usable wheel speed below the limit')
+        self.profile: PathProfile | None = None
+        self._on_start()
+
+    # State --------------------------------------------------------------------------------------
+    def _on_start(self) -> None:
+        self.ref = ReferenceState()
+        self.gains = np.ones(3)
+        self._gain_num = np.full(3, 20.0)      # prior: gain 1 with the weight of ~20 ticks of 1 rad
+        self._gain_den = np.full(3, 20.0)
+        self._model_speed = np.zeros(3)         # lag model of the linearised wheel speeds [rad/s]
+        self._last_linear = np.zeros(3)         # linearised speeds commanded last tick (gain applied)
+        self._last_pose: Pose2D | None = None
+        self._speed_scale = 1.0
+        self.profile = None
+        if self.waypoints:
+            self.profile = PathProfile(
+                self.start_pose, self.waypoints, self.max_speed_mps, self.accel_mps2,
+                self.corner_jump_mps,
+                self.wheel_budget * self.wheel_limit_rad_s * self.params.wheel_radius_m,
+                self.params.wheel_base_m)
+
+    # Drive model --------------------------------------------------------------------------------
+    def _lag_step(self, command: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(wheel angle increments, end speeds) of a unit-gain first-order lag held at ``command``."""
+        m = self._model_speed
+        if self.tau_s <= 0:
+            return command * dt_s, command.copy()
+        decay = math.exp(-dt_s / self.tau_s)
+        return command * dt_s + (m - command) * self.tau_s * (1 - decay), command + (m - command) * decay
+
+    def _update_gains(self, pose: Pose2D, dt_s: float) -> None:
+        if self._last_pose is None or dt_s <= 0:
+            return
+        expected, self._model_speed = self._lag_step(self._last_linear, dt_s)
+        if not self.adapt_wheel_gains:
+            return
+        rel = pose.relative_to(self._last_pose)
+        dth = rel.theta
+        if abs(dth) > 1e-9:
+            a, b = math.sin(dth) / dth, (1 - math.cos(dth)) / dth
+        else:
+            a, b = 1.0, dth / 2
+        norm = a * a + b * b
+        dx, dy = (a * rel.x + b * rel.y) / norm, (-b * rel.x + a * rel.y) / norm
+        measured = inverse_kinematics(dx, dy, dth, self.params)     # wheel angle increments [rad]
+        for i in range(3):
+            e = expected[i]
+            # Only well-excited ticks, and never a jump (a re-localised pose) of more than 50 %.
+            if abs(e) < 0.03 or abs(measured[i] - self.gains[i] * e) > 0.5 * abs(e):
+                continue
+            self._gain_num[i] = self.gain_forgetting * self._gain_num[i] + measured[i] * e
+            self._gain_den[i] = self.gain_forgetting * self._gain_den[i] + e * e
+            self.gains[i] = min(1.5, max(0.67, self._gain_num[i] / self._gain_den[i]))
+
+    def _dead_zone_command(self, linear: np.ndarray) -> np.ndarray:
+        z, w0 = self.dead_zone, self.params.no_load_speed_rad_s
+        if z <= 0:
+            return linear.copy()
+        mag = np.abs(linear)
+        out = np.sign(linear) * (z * w0 + (1 - z) * mag)
+        band = mag < _LINEAR_BAND_RAD_S
+        out[band] = linear[band] * (z * w0 + (1 - z) * _LINEAR_BAND_RAD_S) / _LINEAR_BAND_RAD_S
+        return out
+
+    # Geometry -----------------------------------------------------------------------------------
+    def _advance_index(self, pose: Pose2D) -> None:
+        """Advance the target index past segments the robot has finished: it passed the segment's
+        end, or the reference has moved on and a later segment (up to the reference's) is nearer."""
+        last = len(self.waypoints) - 1
+        segments = self.profile.segments
+        while self.index < last:
+            seg = segments[self.index]
+            tangent = seg.tangent()
+            if tangent is None or (pose.x - seg.start.x) * tangent[0] \
+                    + (pose.y - seg.start.y) * tangent[1] < seg.length_m:
+                break
+            self.index += 1
+        if self.ref.segment > self.index:
+            best, best_d = self.index, math.inf
+            for j in range(self.index, min(self.ref.segment, last) + 1):
+                d = abs(signed_cross_track(pose, segments[j].start, segments[j].end))
+                if d <= best_d + 1e-9:
+                    best, best_d = j, d
+            self.index = best
+
+    def _timing_cap(self, t_s: float) -> float:
+        """Reference speed cap so that no waypoint is reached before its earliest arrival time."""
+        if not self.earliest_arrival_s:
+            return math.inf
+        cap = math.inf
+        d = 0.0
+        for j in range(self.ref.segment, len(self.profile.segments)):
+            seg = self.profile.segments[j]
+            d += seg.effective_m - (self.ref.u_m if j == self.ref.segment else 0.0)
+            left = self.earliest_arrival_s[j] - t_s
+            if left > 0:
+                cap = min(cap, d / left)
+        return cap
+
+    # Control ------------------------------------------------------------------------------------
+    def update(self, pose: Pose2D, t_s: float, dt_s: float) -> tuple[ControlCommand, ControlStatus]:
+        profile = self.profile
+        self._update_gains(pose, dt_s)
+        self._last_pose = pose
+        # 1. Reference at t_s, slowed by the lead limit and last tick's saturation.
+        ref_pose0 = profile.pose(self.ref)
+        seg0 = profile.segments[self.ref.segment]
+        lead = self._along(seg0, ref_pose0, pose)
+        lead_scale = max(0.0, min(1.0, 2.0 - lead / (0.5 * self.max_lead_m)))
+        cap = self._timing_cap(t_s)
+        if self._speed_scale < 1:
+            cap = min(cap, self._speed_scale * self.ref.speed_mps)
+        if lead_scale < 1:
+            cap = min(cap, lead_scale * (self.ref.speed_mps + self.accel_mps2 * dt_s))
+        profile.advance(self.ref, dt_s, cap)
+        self._advance_index(pose)
+        ref_pose = profile.pose(self.ref)
+        seg = profile.segments[self.ref.segment]
+        # 2. Errors in the reference segment's frame.
+        ex, ey = ref_pose.x - pose.x, ref_pose.y - pose.y
+        tangent = seg.tangent() or self._fallback_tangent()
+        e_t = ex * tangent[0] + ey * tangent[1]
+        e_n = -ex * tangent[1] + ey * tangent[0]
+        e_th = wrap_angle(ref_pose.theta - pose.theta)
+        # 3. Feedforward predicted one lag + half a tick ahead.
+        horizon = self.tau_s + 0.5 * (dt_s if dt_s > 0 else self.params.control_period_s)
+        ahead = copy.copy(self.ref)
+        steps = max(1, math.ceil(horizon / _PREDICTION_STEP_S))
+        for k in range(steps):
+            profile.advance(ahead, horizon / steps, self._timing_cap(t_s + (k + 1) * horizon / steps))
+        ffx, ffy, ffw = profile.twist(ahead)
+        turn_ahead = wrap_angle(profile.pose(ahead).theta - ref_pose.theta)
+        along_x = ffx + self.k_along * e_t * tangent[0]
+        along_y = ffy + self.k_along * e_t * tangent[1]
+        corr_x = -self.k_cross * e_n * tangent[1]
+        corr_y = self.k_cross * e_n * tangent[0]
+        wz_along = ffw
+        wz_corr = self.k_heading * e_th
+        heading = pose.theta + turn_ahead
+        c, s = math.cos(heading), math.sin(heading)
+        a_body = (c * along_x + s * along_y, -s * along_x + c * along_y, wz_along)
+        b_body = (c * corr_x + s * corr_y, -s * corr_x + c * corr_y, wz_corr)
+        # 4./5. Wheel space: divide out the gains, scale the along-track part to the limit.
+        wa = inverse_kinematics(*a_body, self.params) / self.gains
+        wb = inverse_kinematics(*b_body, self.params) / self.gains
+        scale, b_scale = self._saturation_scale(wa, wb)
+        self._speed_scale = scale
+        linear = scale * wa + b_scale * wb
+        done = (self.ref.finished and pose.distance_to(self.waypoints[-1]) < self.position_tolerance_m
+                and abs(wrap_angle(self.waypoints[-1].theta - pose.theta)) < self.heading_tolerance_rad
+                and float(np.max(np.abs(self._model_speed))) < self.stopped_wheel_speed_rad_s)
+        if done:
+            self.index = len(self.waypoints) - 1
+            self._last_linear = np.zeros(3)
+            return ControlCommand(), self.status(pose, True)
+        self._last_linear = linear
+        wheels = self._dead_zone_command(linear)
+        vx, vy, wz = forward_kinematics(wheels, self.params)
+        return ControlCommand(vx, vy, wz), self.status(pose, False)
+
+    def _saturation_scale(self, wa: np.ndarray, wb: np.ndarray) -> tuple[float, float]:
+        """Largest s in [0, 1] with |s wa + wb| <= limit on every wheel; if even wb alone exceeds the
+        limit, (0, factor that brings wb within it)."""
+        limit = self.wheel_limit_rad_s
+        peak_b = float(np.max(np.abs(wb)))
+        if peak_b >= limit:
+            return 0.0, limit / peak_b
+        s = 1.0
+        for a, b in zip(wa, wb):
+            if abs(s * a + b) > limit:
+                bound = (math.copysign(limit, a) - b) / a     # where s a + b hits the limit
+                s = min(s, max(0.0, bound))
+        return s, 1.0
+
+    def _fallback_tangent(self) -> tuple[float, float]:
+        """For a turn in place: the tangent of the nearest earlier translating segment, else +x."""
+        for j in range(self.ref.segment, -1, -1):
+            t = self.profile.segments[j].tangent()
+            if t is not None:
+                return t
+        return (1.0, 0.0)
+
+    @staticmethod
+    def _along(seg, ref_pose: Pose2D, pose: Pose2D) -> float:
+        """How far [m] the reference is ahead of the robot along the segment."""
+        t = seg.tangent()
+        if t is None:
+            return 0.0
+        return (ref_pose.x - pose.x) * t[0] + (ref_pose.y - pose.y) * t[1]
+
+
+register('tracker', TrackerController)

@@ -1,0 +1,115 @@
+"""The segment tracker (control/tracker.py) and its velocity profile (control/profile.py)."""
+import math
+
+import numpy as np
+import pytest
+
+from omnifleet_core.control import make_controller
+from omnifleet_core.control.profile import PathProfile, ReferenceState
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.kinematics import inverse_kinematics
+from omnifleet_core.paths import REPORT_PATHS, UNTUNED_PATHS, named_path
+from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.sim.plant import Plant
+from omnifleet_core.tracking import drive_compensation_options, run_tracking
+
+
+@pytest.mark.parametrize('path', list(REPORT_PATHS))
+def test_tracker_on_report_paths_ideal(path):
+    run = run_tracking(named_path(path), 'tracker', 'ideal', seed=0, path_name=path)
+    assert run.reached
+    assert run.metrics.odom_max_deviation_m < 1e-3
+    assert run.metrics.final_position_error_m < 2e-3
+    assert run.metrics.final_heading_error_rad < 0.02
+
+
+@pytest.mark.parametrize('path', list(UNTUNED_PATHS))
+def test_tracker_keeps_accuracy_on_untuned_paths_realistic(path):
+    run = run_tracking(named_path(path), 'tracker', 'realistic', seed=7, path_name=path)
+    assert run.reached
+    assert run.metrics.odom_max_deviation_m < 3e-3
+
+
+def test_tracker_beats_seed_on_square_realistic():
+    wps = named_path('square')
+    seed = run_tracking(wps, 'seed', 'realistic', seed=2)
+    ours = run_tracking(wps, 'tracker', 'realistic', seed=2)
+    assert ours.reached and seed.reached
+    assert ours.metrics.odom_max_deviation_m * 3 < seed.metrics.odom_max_deviation_m
+    assert ours.duration_s < 1.1 * seed.duration_s
+
+
+def test_wheel_gain_estimate_converges_to_plant_gains():
+    ctrl = make_controller('tracker', **drive_compensation_options('realistic'))
+    run_tracking(named_path('square'), ctrl, 'realistic', seed=5)
+    true_gain = Plant(Pose2D(), 'realistic', seed=5).fleet.motor_gain[0]
+    np.testing.assert_allclose(ctrl.gains, true_gain, atol=0.01)
+
+
+def test_dead_zone_inverse_matches_plant_map():
+    ctrl = make_controller('tracker', pwm_dead_zone=0.1)
+    w0 = DEFAULT_ROBOT.no_load_speed_rad_s
+    linear = np.array([3.0, -0.5, 0.02])
+    cmd = ctrl._dead_zone_command(linear)
+    duty = cmd / w0
+    effective = np.sign(duty) * np.maximum(0, np.abs(duty) - 0.1) / 0.9 * w0
+    np.testing.assert_allclose(effective[:2], linear[:2], rtol=1e-12)
+    assert abs(cmd[2]) < 0.1 * w0 and np.sign(cmd[2]) == 1     # linear band through zero
+
+
+def test_commands_stay_within_wheel_limit_when_saturated():
+    # Fast turning while translating: the profile and the saturation must keep every wheel in range.
+    wps = [Pose2D(0, 0, 0), Pose2D(0.5, 0.0, math.pi), Pose2D(0.5, 0.5, -math.pi / 2)]
+    run = run_tracking(wps, 'tracker', 'realistic', seed=1, max_speed_mps=0.28)
+    assert run.reached
+    peak = max(max(abs(w) for w in s.commanded_rad_s) for s in run.samples)
+    assert peak <= DEFAULT_ROBOT.max_wheel_speed_rad_s + 1e-9
+    assert run.metrics.odom_max_deviation_m < 3e-3
+
+
+def test_timed_waypoint_is_not_reached_early():
+    wps = [Pose2D(0, 0, 0), Pose2D(1.0, 0, 0), Pose2D(2.0, 0, 0)]
+    run = run_tracking(wps, 'tracker', 'ideal', earliest_arrival_s=[12.0, 0.0])
+    assert run.reached
+    first = next(s.t_s for s in run.samples if s.odom.x >= 1.0 - 1e-3)
+    assert first >= 12.0 - 0.2
+    assert run.duration_s > 17.0                 # 1 m more after 12 s at <= 0.2 m/s
+
+
+def test_profile_stops_at_sharp_corner_and_keeps_speed_on_gentle_one():
+    start = Pose2D()
+    square = PathProfile(start, [Pose2D(1, 0), Pose2D(1, 1)], 0.2, 0.5, 0.02, 0.25, 0.1)
+    assert square.end_speed_mps[0] == pytest.approx(0.02 / math.sqrt(2))
+    assert square.end_speed_mps[1] == 0.0
+    gentle = PathProfile(start, [Pose2D(1, 0), Pose2D(2, 0.05)], 0.2, 0.5, 0.02, 0.25, 0.1)
+    assert gentle.end_speed_mps[0] == pytest.approx(0.2)
+
+
+def test_profile_respects_acceleration_and_ends_at_rest():
+    prof = PathProfile(Pose2D(), [Pose2D(1, 0)], 0.2, 0.5, 0.02, 0.25, 0.1)
+    state = ReferenceState()
+    speeds = []
+    for _ in range(200):
+        prof.advance(state, 0.05)
+        speeds.append(state.speed_mps)
+        if state.finished:
+            break
+    assert state.finished and prof.pose(state).x == pytest.approx(1.0)
+    assert max(speeds) == pytest.approx(0.2)
+    assert max(np.diff([0.0] + speeds)) <= 0.5 * 0.05 + 1e-12
+
+
+@pytest.mark.parametrize('option,value', [('accel_mps2', 0.0), ('pwm_dead_zone', 1.0),
+                                          ('k_cross', -1.0), ('wheel_budget', 0.0)])
+def test_bad_options_are_rejected(option, value):
+    with pytest.raises(ValueError, match=option):
+        make_controller('tracker', **{option: value})
+
+
+def test_commanded_twist_is_finite_from_first_tick():
+    c = make_controller('tracker', motor_time_constant_s=0.07, pwm_dead_zone=0.1)
+    c.start([Pose2D(1, 0, 0)], Pose2D())
+    cmd, st = c.update(Pose2D(), 0.0, 0.05)
+    assert all(math.isfinite(v) for v in (cmd.vx, cmd.vy, cmd.wz)) and not st.done
+    w = inverse_kinematics(cmd.vx, cmd.vy, cmd.wz)
+    assert max(abs(w)) <= DEFAULT_ROBOT.max_wheel_speed_rad_s
