@@ -1,0 +1,58 @@
+# omnifleet STM32F103C8 motor-controller firmware.
+#   make            cross-build build/firmware.elf/.bin/.hex with arm-none-eabi-gcc and print its size
+#   make test       build and run the host unit tests of the logic (src/logic) with the machine's gcc
+#   make flash      write build/firmware.bin with st-flash (ST-Link); see README.md for stm32flash
+#   make clean
+CROSS ?= arm-none-eabi-
+CC_ARM = $(CROSS)gcc
+OBJCOPY = $(CROSS)objcopy
+SIZE = $(CROSS)size
+HOSTCC ?= gcc
+BUILD = build
+FLASH_BYTES = 65536
+RAM_BYTES = 20480
+
+LOGIC_SRC = $(wildcard src/logic/*.c)
+HW_SRC = $(wildcard src/hw/*.c)
+HEADERS = $(wildcard src/logic/*.h) $(wildcard src/hw/*.h)
+
+ARM_FLAGS = -mcpu=cortex-m3 -mthumb -Os -g -std=c11 -Wall -Wextra -Werror -ffunction-sections -fdata-sections \
+            -Isrc/logic -Isrc/hw
+ARM_LDFLAGS = -T stm32f103c8.ld -nostartfiles --specs=nano.specs --specs=nosys.specs -Wl,--gc-sections \
+              -Wl,-Map=$(BUILD)/firmware.map
+HOST_FLAGS = -std=c11 -O1 -g -Wall -Wextra -Werror -Isrc/logic $(HOST_SANITIZE)
+HOST_SANITIZE ?= -fsanitize=address,undefined -fno-sanitize-recover=all
+
+.PHONY: all test flash clean size
+
+all: $(BUILD)/firmware.bin $(BUILD)/firmware.hex size
+
+$(BUILD)/firmware.elf: $(LOGIC_SRC) $(HW_SRC) $(HEADERS) stm32f103c8.ld Makefile
+	@mkdir -p $(BUILD)
+	$(CC_ARM) $(ARM_FLAGS) $(LOGIC_SRC) $(HW_SRC) $(ARM_LDFLAGS) -o $@ -lm
+
+$(BUILD)/firmware.bin: $(BUILD)/firmware.elf
+	$(OBJCOPY) -O binary $< $@
+
+$(BUILD)/firmware.hex: $(BUILD)/firmware.elf
+	$(OBJCOPY) -O ihex $< $@
+
+size: $(BUILD)/firmware.elf
+	@$(SIZE) $<
+	@$(SIZE) $< | awk 'NR == 2 { flash = $$1 + $$2; ram = $$2 + $$3; \
+	  printf "flash %d / %d bytes (%.1f %%), RAM %d / %d bytes (%.1f %%) + 2 KB stack\n", \
+	  flash, $(FLASH_BYTES), 100 * flash / $(FLASH_BYTES), ram, $(RAM_BYTES), 100 * ram / $(RAM_BYTES); \
+	  if (flash > $(FLASH_BYTES) || ram + 2048 > $(RAM_BYTES)) { print "firmware does not fit"; exit 1 } }'
+
+$(BUILD)/host/tests: $(LOGIC_SRC) test/test_main.c $(wildcard src/logic/*.h) Makefile
+	@mkdir -p $(BUILD)/host
+	$(HOSTCC) $(HOST_FLAGS) $(LOGIC_SRC) test/test_main.c -lm -o $@
+
+test: $(BUILD)/host/tests
+	./$(BUILD)/host/tests test/vectors.txt
+
+flash: $(BUILD)/firmware.bin
+	st-flash --reset write $< 0x08000000
+
+clean:
+	rm -rf $(BUILD)
