@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from omnifleet_core.planning import (Grid, PlanningError, Problem, check_plan, parse_movingai_map,
                                      plan_paths, plan_violations, sum_of_costs_lower_bound)
 
-ALGORITHMS = ['paper', 'sipp']
+ALGORITHMS = ['paper', 'sipp', 'lacam', 'auto']
 
 
 @st.composite
@@ -79,15 +79,20 @@ def test_paper_order_walls_in_a_robot_and_restarts_solve_it():
     ours = plan_paths(grid, starts, goals, algorithm='sipp', time_limit_s=5)
     assert ours.solved and ours.stats['restarts'] >= 1
     check_plan(grid, starts, goals, ours.paths)
+    for algorithm in ('lacam', 'auto'):
+        other = plan_paths(grid, starts, goals, algorithm=algorithm, time_limit_s=5)
+        assert other.solved, algorithm
+        check_plan(grid, starts, goals, other.paths)
 
 
 def test_robot_stays_at_goal_blocks_later_robots():
     # robot 0 parks at (1, 0) at t=1; robot 1 must not pass through it afterwards: it goes around
     grid = parse_movingai_map('type octile\nheight 2\nwidth 3\nmap\n...\n...\n')
     starts, goals = [(0, 0), (2, 1)], [(1, 0), (0, 0)]
-    result = plan_paths(grid, starts, goals, algorithm='sipp')
-    assert result.solved
-    check_plan(grid, starts, goals, result.paths)
+    for algorithm in ALGORITHMS:
+        result = plan_paths(grid, starts, goals, algorithm=algorithm)
+        assert result.solved, algorithm
+        check_plan(grid, starts, goals, result.paths)
 
 
 OPEN = parse_movingai_map('type octile\nheight 3\nwidth 4\nmap\n....\n.@..\n..@.\n')
@@ -133,3 +138,15 @@ def test_time_limit_is_respected_on_a_hard_instance():
         assert result.runtime_s < 0.05 + 0.5
         if result.solved:
             check_plan(grid, starts, goals, result.paths)
+
+
+def test_lacam_solves_dense_instance_that_the_paper_cannot():
+    # a 4 x 4 open grid with 13 robots (3 free cells): robots must shuffle around each other
+    grid = Grid(np.zeros((4, 4), dtype=bool))
+    cells = [(x, y) for y in range(4) for x in range(4)]
+    starts = cells[:13]
+    goals = [cells[(k + 5) % 16] for k in range(13)]
+    assert not plan_paths(grid, starts, goals, algorithm='paper', time_limit_s=5).solved
+    result = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=5)
+    assert result.solved
+    check_plan(grid, starts, goals, result.paths)

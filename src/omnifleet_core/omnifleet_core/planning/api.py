@@ -8,6 +8,7 @@ from enum import Enum
 from .distance import DistanceCache, connected_components
 from .errors import PlanningError, Problem, check_request
 from .grid import Cell, Grid
+from .lacam import plan_lacam
 from .prioritized import plan_paper_prioritized
 from .sipp import plan_prioritized_sipp
 
@@ -17,9 +18,13 @@ class Algorithm(str, Enum):
 
     PAPER = 'paper'   # the seed report: one priority order, space-time A* (Manhattan)
     SIPP = 'sipp'     # prioritized planning with SIPP and priority restarts until the time limit
+    LACAM = 'lacam'   # LaCAM configuration search with PIBT (complete)
+    AUTO = 'auto'     # sipp for part of the time limit, then lacam for the rest
 
 
-DEFAULT_ALGORITHM = Algorithm.SIPP
+DEFAULT_ALGORITHM = Algorithm.AUTO
+AUTO_SIPP_SHARE = 0.5
+"""Fraction of the time limit that ``auto`` gives prioritized SIPP before switching to LaCAM."""
 
 
 @dataclass
@@ -94,8 +99,17 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
     cache = DistanceCache(grid)
     if algo is Algorithm.PAPER:
         paths = plan_paper_prioritized(grid, starts, goals, deadline, stats=stats)
-    else:
+    elif algo is Algorithm.SIPP:
         paths = plan_prioritized_sipp(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
+    elif algo is Algorithm.LACAM:
+        paths = plan_lacam(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
+    else:
+        first = t0 + AUTO_SIPP_SHARE * float(time_limit_s)
+        paths = plan_prioritized_sipp(grid, starts, goals, first, cache=cache, seed=seed, stats=stats)
+        stats['solved_by'] = 'sipp'
+        if paths is None:
+            paths = plan_lacam(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
+            stats['solved_by'] = 'lacam' if paths is not None else None
     runtime = time.perf_counter() - t0
     if paths is None:
         timed_out = time.perf_counter() >= deadline
