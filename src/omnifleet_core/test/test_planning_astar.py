@@ -5,7 +5,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omnifleet_core.planning import Grid, astar, bfs_distances
+from omnifleet_core.planning import DistanceCache, Grid, astar, bfs_distances
 
 
 def bfs_reference(blocked: np.ndarray, start, goal):
@@ -57,8 +57,12 @@ def test_astar_matches_bfs(case):
     for (x0, y0), (x1, y1) in zip(path, path[1:]):
         assert abs(x0 - x1) + abs(y0 - y1) == 1
         assert not blocked[y1, x1]
-    # the planners' BFS table agrees with the reference too
+    # the planners' BFS tables (pure Python and compiled, batched) agree with the reference too
     assert bfs_distances(grid, goal)[grid.index(start)] == expected
+    cache = DistanceCache(grid)
+    cache.prefetch([start, goal])
+    assert cache.to(goal)[grid.index(start)] == expected
+    assert cache.to(goal) == bfs_distances(grid, goal)
 
 
 def test_astar_detour_around_wall():

@@ -9,6 +9,7 @@ from .distance import DistanceCache, connected_components
 from .errors import PlanningError, Problem, check_request
 from .grid import Cell, Grid
 from .lacam import plan_lacam
+from .lns import improve_plan
 from .prioritized import plan_paper_prioritized
 from .sipp import plan_prioritized_sipp
 
@@ -77,12 +78,16 @@ def trim_path(path: list[Cell], goal: Cell) -> list[Cell]:
 
 
 def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_ALGORITHM,
-               time_limit_s: float = 10.0, seed: int = 0) -> PlanResult:
+               time_limit_s: float = 10.0, seed: int = 0, refine_time_s: float = 0.0) -> PlanResult:
     """Plan conflict-free paths for robots from ``starts`` to ``goals`` (cells (col, row)) on ``grid``.
 
     Raises :class:`PlanningError` (naming the robot) for a start or goal outside the map or blocked,
     shared starts or goals, or a goal unreachable from its start. Running out of ``time_limit_s`` is not
     an error: the result has ``solved=False`` and a message.
+
+    ``refine_time_s`` > 0: once a plan is found, spend up to that long (never past the time limit)
+    lowering its sum of costs by large neighbourhood search (:mod:`.lns`); the plan stays valid.
+    ``stats['first_solution_s']`` is the time to the first plan.
     """
     t0 = time.perf_counter()
     try:
@@ -91,6 +96,8 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
         names = ', '.join(a.value for a in Algorithm)
         raise PlanningError(Problem.BAD_REQUEST, None,
                             f'algorithm {algorithm!r} unknown; choose one of {names}') from None
+    if not (refine_time_s >= 0):
+        raise PlanningError(Problem.BAD_REQUEST, None, f'refine_time_s must be >= 0 s, got {refine_time_s}')
     if not (time_limit_s > 0):
         raise PlanningError(Problem.BAD_REQUEST, None, f'time_limit_s must be > 0 s, got {time_limit_s}')
     starts, goals = check_request(grid, starts, goals, components=connected_components(grid))
@@ -119,5 +126,12 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
             why += f'; robot {stats["failed_robot"]} could not be planned'
         return PlanResult(False, algo.value, runtime_s=runtime, message=why, stats=stats)
     paths = [trim_path(p, g) for p, g in zip(paths, goals)]
+    stats['first_solution_s'] = runtime
+    if refine_time_s > 0:
+        before = sum(len(p) - 1 for p in paths)
+        paths = improve_plan(grid, starts, goals, paths, min(deadline, time.perf_counter() + refine_time_s),
+                             cache=cache, seed=seed, stats=stats)
+        stats['first_sum_of_costs'] = before
+        runtime = time.perf_counter() - t0
     costs = [len(p) - 1 for p in paths]
     return PlanResult(True, algo.value, paths, runtime, sum(costs), max(costs), '', stats)

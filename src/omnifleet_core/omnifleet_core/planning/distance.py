@@ -29,21 +29,76 @@ def bfs_distances(grid: Grid, source: Cell) -> list[int]:
     return dist
 
 
+try:  # imported with the module so that the first plan does not pay for it
+    from scipy.sparse import csr_matrix as _csr_matrix
+    from scipy.sparse.csgraph import shortest_path as _shortest_path
+except ImportError:  # pragma: no cover - scipy is in requirements.txt; pure Python gives the same numbers
+    _csr_matrix = _shortest_path = None
+
+_BATCH_VALUES = 4_000_000
+"""At most this many distances (float64) are computed in one compiled call."""
+
+
+class _CsgraphBFS:
+    """The same distances from scipy's compiled breadth-first search (scipy.sparse.csgraph)."""
+
+    def __init__(self, grid: Grid):
+        import numpy as np
+
+        table = grid.neighbour_table()
+        rows = [u for u, nb in enumerate(table) for _ in nb]
+        cols = [v for nb in table for v in nb]
+        n = len(table)
+        self._np = np
+        self._matrix = _csr_matrix((np.ones(len(rows), dtype=np.float64), (rows, cols)), shape=(n, n))
+
+    def many(self, sources: list[int]) -> list[list[int]]:
+        np = self._np
+        out: list[list[int]] = []
+        n = self._matrix.shape[0]
+        step = max(1, _BATCH_VALUES // max(1, n))
+        for k in range(0, len(sources), step):
+            d = _shortest_path(self._matrix, method='D', unweighted=True, indices=sources[k:k + step])
+            d = np.atleast_2d(d)
+            d[np.isinf(d)] = UNREACHABLE
+            out.extend(d.astype(np.int64).tolist())
+        return out
+
+
+class _PythonBFS:
+    def __init__(self, grid: Grid):
+        self.grid = grid
+
+    def many(self, sources: list[int]) -> list[list[int]]:
+        return [bfs_distances(self.grid, self.grid.cell_of(s)) for s in sources]
+
+
 class DistanceCache:
-    """BFS distance tables to goal cells, computed on first use and kept for the grid's lifetime."""
+    """BFS distance tables to goal cells, computed on first use and kept for the cache's lifetime."""
 
     def __init__(self, grid: Grid):
         self.grid = grid
         self._tables: dict[int, list[int]] = {}
+        self._bfs = None
 
     def to(self, goal: Cell) -> list[int]:
         """Distances (moves) from every flat index to ``goal``."""
         key = self.grid.index(goal)
         table = self._tables.get(key)
         if table is None:
-            table = bfs_distances(self.grid, goal)
-            self._tables[key] = table
+            self.prefetch([goal])
+            table = self._tables[key]
         return table
+
+    def prefetch(self, goals: list[Cell]) -> None:
+        """Compute the tables of all ``goals`` not known yet in one batch (faster than one by one)."""
+        keys = list(dict.fromkeys(self.grid.index(g) for g in goals if self.grid.index(g) not in self._tables))
+        if not keys:
+            return
+        if self._bfs is None:
+            self._bfs = _CsgraphBFS(self.grid) if _shortest_path is not None else _PythonBFS(self.grid)
+        for key, table in zip(keys, self._bfs.many(keys)):
+            self._tables[key] = table
 
 
 def connected_components(grid: Grid) -> list[int]:
@@ -71,6 +126,7 @@ def sum_of_costs_lower_bound(grid: Grid, starts: list[Cell], goals: list[Cell],
                              cache: DistanceCache | None = None) -> int:
     """Sum over robots of the 4-connected BFS distance start -> goal (a lower bound on sum of costs)."""
     cache = cache or DistanceCache(grid)
+    cache.prefetch(goals)
     total = 0
     for start, goal in zip(starts, goals):
         d = cache.to(goal)[grid.index(start)]

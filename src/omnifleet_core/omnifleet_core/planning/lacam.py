@@ -200,6 +200,7 @@ def plan_lacam(grid: Grid, starts: list[Cell], goals: list[Cell], deadline: floa
     w = grid.width
     n = len(starts)
     rng = random.Random(seed)
+    cache.prefetch(goals)
     dists = [cache.to(g) for g in goals]
     if time.perf_counter() > deadline:
         return None

@@ -44,6 +44,23 @@ class ReservationTable:
         cache.pop(goal, None)
         self.last_time = max(self.last_time, last)
 
+    def remove_path(self, path: list[int]) -> None:
+        """Undo :meth:`add_path` for the same path (``last_time`` stays an upper bound)."""
+        vertex, edges, cache = self.vertex, self.edges, self._intervals
+        for t, cell in enumerate(path[:-1]):
+            occupied = vertex.get(cell)
+            if occupied is not None:
+                occupied.discard(t)
+                if not occupied:
+                    del vertex[cell]
+            cache.pop(cell, None)
+            nxt = path[t + 1]
+            if nxt != cell:
+                edges.discard((t, cell, nxt))
+        goal = path[-1]
+        self.park.pop(goal, None)
+        cache.pop(goal, None)
+
     def vertex_free(self, cell: int, t: int) -> bool:
         """True if no planned robot is in ``cell`` at time ``t`` (moving or parked)."""
         park = self.park.get(cell)

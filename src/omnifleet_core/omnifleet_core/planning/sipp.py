@@ -15,6 +15,7 @@ limit is hit (Bennewitz et al. 2002 search over priority orders; Ma et al. 2019 
 """
 from __future__ import annotations
 
+import bisect
 import heapq
 import math
 import random
@@ -33,6 +34,7 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
     Raises :class:`PlanningTimeout` once ``time.perf_counter()`` passes ``deadline``.
     """
     intervals_of = reservations.safe_intervals
+    cached = reservations._intervals
     edges = reservations.edges
     start_k = reservations.interval_index(start, 0)
     if start_k < 0:
@@ -40,54 +42,59 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
     h0 = heuristic[start]
     if h0 < 0:
         return None
-    best: dict[tuple[int, int], int] = {(start, start_k): 0}
-    parent: dict[tuple[int, int], tuple[int, int] | None] = {(start, start_k): None}
-    closed: set[tuple[int, int]] = set()
-    heap = [(h0, 0, start, start_k)]
+    stride = len(table)  # state key = interval index * cells + cell
+    skey = start_k * stride + start
+    best: dict[int, int] = {skey: 0}
+    parent: dict[int, int] = {skey: -1}
+    closed: set[int] = set()
+    heap = [(h0, 0, start, start_k)]   # (f, -arrival, cell, interval): ties go to the later arrival
     pop, push = heapq.heappop, heapq.heappush
     counter = 0
     while heap:
-        _f, t, u, k = pop(heap)
-        key = (u, k)
+        _f, neg_t, u, k = pop(heap)
+        key = k * stride + u
         if key in closed:
             continue
         closed.add(key)
         counter += 1
         if counter & 511 == 0 and time.perf_counter() > deadline:
             raise PlanningTimeout
-        u_end = intervals_of(u)[k][1]
+        t = -neg_t
+        iu = cached.get(u) or intervals_of(u)
+        u_end = iu[k][1]
         if u == goal and u_end >= INFINITY:
-            return _unroll(parent, best, key)
+            return _unroll(parent, best, key, stride)
+        earliest = t + 1
+        latest = u_end + 1 if u_end < INFINITY else INFINITY
         for v in table[u]:
+            iv = cached.get(v) or intervals_of(v)
+            j = bisect.bisect_right(iv, (earliest, INFINITY + 1)) - 1
+            if j < 0 or iv[j][1] < earliest:
+                j += 1
             hv = heuristic[v]
-            earliest = t + 1
-            latest = u_end + 1 if u_end < INFINITY else INFINITY
-            for j, (a, b) in enumerate(intervals_of(v)):
+            while j < len(iv):
+                a, b = iv[j]
                 if a > latest:
                     break
-                if b < earliest:
-                    continue
                 arrive = a if a > earliest else earliest
                 stop = b if b < latest else latest
                 while arrive <= stop and (arrive - 1, v, u) in edges:
                     arrive += 1
-                if arrive > stop:
-                    continue
-                nkey = (v, j)
-                if nkey in closed:
-                    continue
-                if arrive < best.get(nkey, INFINITY):
-                    best[nkey] = arrive
-                    parent[nkey] = key
-                    push(heap, (arrive + hv, arrive, v, j))
+                if arrive <= stop:
+                    nkey = j * stride + v
+                    if nkey not in closed and arrive < best.get(nkey, INFINITY):
+                        best[nkey] = arrive
+                        parent[nkey] = key
+                        push(heap, (arrive + hv, -arrive, v, j))
+                j += 1
     return None
 
 
-def _unroll(parent, best, key) -> list[int]:
+def _unroll(parent, best, key, stride) -> list[int]:
     """Timestep-by-timestep path from the parent chain of SIPP states (waits expanded)."""
     chain = []
-    while key is not None:
-        chain.append((key[0], best[key]))
+    while key >= 0:
+        chain.append((key % stride, best[key]))
         key = parent[key]
     chain.reverse()
     path = [chain[0][0]]
@@ -112,6 +119,7 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
     tried before the deadline worked (or, with ``restarts`` False, when the first order fails).
     """
     cache = cache or DistanceCache(grid)
+    cache.prefetch(goals)
     table = grid.neighbour_table()
     w = grid.width
     n = len(starts)
