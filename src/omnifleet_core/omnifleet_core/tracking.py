@@ -164,11 +164,14 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
                  heading_tolerance_rad: float = 0.02,
                  earliest_arrival_s: Sequence[float] | None = None,
                  controller_options: dict | None = None, pose_source: PoseSource | None = None,
-                 period_s: float | None = None, timeout_s: float | None = None) -> TrackingRun:
+                 period_s: float | None = None, period_jitter_s: float = 0.0,
+                 timeout_s: float | None = None) -> TrackingRun:
     """Run one robot from ``waypoints[0]`` through the rest; see the module docstring.
 
     ``controller`` is a name (built with ``make_controller``; the tracker gets the noise profile's
     nominal drive model unless ``controller_options`` says otherwise) or a ready controller.
+    ``period_jitter_s`` [s] draws each control period uniformly from period +- jitter (a timer on a
+    busy computer); the controller always gets the measured dt.
     """
     waypoints = list(waypoints)
     if len(waypoints) < 2:
@@ -182,6 +185,9 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
     else:
         ctrl = controller
     period = params.control_period_s if period_s is None else period_s
+    if not 0 <= period_jitter_s < period:
+        raise ValueError(f'period_jitter_s must be in [0, {period}), got {period_jitter_s}')
+    jitter = np.random.default_rng([seed, 1])
     limit = default_timeout_s(waypoints, max_speed_mps) if timeout_s is None else timeout_s
     start = waypoints[0]
     plant = Plant(start, profile, seed, params)
@@ -218,7 +224,8 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
         if t >= limit:
             break
         plant.command(wheels)
-        plant.step(period)
+        plant.step(period + (jitter.uniform(-period_jitter_s, period_jitter_s)
+                             if period_jitter_s > 0 else 0.0))
         dt = plant.time_s - t_prev
         t_prev = plant.time_s
     run = TrackingRun(path=path_name, controller=getattr(ctrl, 'name', str(controller)),

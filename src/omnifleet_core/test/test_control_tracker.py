@@ -113,3 +113,19 @@ def test_commanded_twist_is_finite_from_first_tick():
     assert all(math.isfinite(v) for v in (cmd.vx, cmd.vy, cmd.wz)) and not st.done
     w = inverse_kinematics(cmd.vx, cmd.vy, cmd.wz)
     assert max(abs(w)) <= DEFAULT_ROBOT.max_wheel_speed_rad_s
+
+
+def test_tracker_without_drive_model_still_finishes():
+    # Nobody told it about the lag and the dead zone: the integral terms must still get it home.
+    run = run_tracking(named_path('square'), 'tracker', 'realistic', seed=0,
+                       controller_options={'motor_time_constant_s': 0.0, 'pwm_dead_zone': 0.0})
+    assert run.reached
+    assert run.metrics.odom_max_deviation_m < 0.01
+
+
+def test_tracker_with_timer_jitter_uses_measured_dt():
+    run = run_tracking(named_path('uneven_legs'), 'tracker', 'realistic', seed=3,
+                       period_jitter_s=0.015)
+    dts = np.diff([s.t_s for s in run.samples])
+    assert dts.min() < 0.04 and dts.max() > 0.06
+    assert run.reached and run.metrics.odom_max_deviation_m < 3e-3

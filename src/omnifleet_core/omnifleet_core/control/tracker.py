@@ -5,11 +5,14 @@ Each 50 ms tick, with the measured pose (x, y, theta) and dt:
      acceleration limit, slow corners, stop at the end, timed waypoints respected).
   2. Errors in the reference segment's frame: along-track e_t and cross-track e_n of the reference
      point relative to the robot, heading error e_theta.
-  3. Feedforward from the reference predicted ``motor_time_constant_s + dt/2`` ahead (the wheels follow
-     a command with a first-order lag and a command is held over the tick: commanding the twist that
-     is wanted one lag later cancels the lag on a ramp and puts the velocity jump of a corner in the
-     right place), plus proportional feedback:
-         v_world = v_ff + k_along e_t t + k_cross e_n n,   w = w_ff + k_heading e_theta.
+  3. Feedforward that inverts the motor lag (time constant ``motor_time_constant_s``): the wheels follow
+     a command with a first-order lag, so the command held over the next tick is the average of
+     v + tau dv/dt of the reference over that tick (body frame); this is exact on ramps, at stops and
+     at corners, where a simple time shift would overshoot by a tau^2 / 2. Plus feedback:
+         v_world = v_ff + k_along e_t t + k_cross e_n n + k_i integral(e) dt,
+         w = w_ff + k_heading e_theta + k_i_heading integral(e_theta) dt,
+     the integrals (world frame, clamped, frozen while saturated) remove what the drive model misses:
+     an unknown dead zone, a wheel that sticks near zero speed.
      The world velocity is turned into the body frame at the heading the robot will have when the
      command acts (measured heading + the reference's turn over the prediction horizon).
   4. Drive model (the noise profile's nominal values, controller options): each wheel's unknown gain
@@ -23,7 +26,8 @@ Each 50 ms tick, with the measured pose (x, y, theta) and dt:
      on the path instead of leaving it.
 The target index advances when the robot passes the end of its segment (or is nearer the next segment
 once the reference is on it). Done: the reference rests on the last waypoint, the robot is within the
-position and heading tolerances and its wheels have (by the lag model) nearly stopped.
+position and heading tolerances and it has stopped (pose change below ``stopped_speed_mps``), and it is
+within ``settle_m`` of the goal or has had ``settle_time_s`` to get there.
 """
 from __future__ import annotations
 
@@ -40,7 +44,6 @@ from omnifleet_core.kinematics import forward_kinematics, inverse_kinematics
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 
 _LINEAR_BAND_RAD_S = 0.05
-_PREDICTION_STEP_S = 0.01
 
 
 class TrackerController(WaypointController):
@@ -50,16 +53,20 @@ class TrackerController(WaypointController):
 
     def __init__(self, params: RobotParams = DEFAULT_ROBOT, accel_mps2: float = 0.5,
                  corner_jump_mps: float = 0.02, k_along: float = 3.0, k_cross: float = 4.0,
-                 k_heading: float = 3.0, motor_time_constant_s: float = 0.0,
+                 k_heading: float = 3.0, k_integral: float = 1.5, k_integral_heading: float = 1.0,
+                 integral_limit_mps: float = 0.04, motor_time_constant_s: float = 0.0,
                  pwm_dead_zone: float = 0.0, adapt_wheel_gains: bool = True,
                  gain_forgetting: float = 0.995, wheel_budget: float = 0.8,
-                 max_lead_m: float = 0.02, stopped_wheel_speed_rad_s: float = 0.3):
+                 max_lead_m: float = 0.02, stopped_speed_mps: float = 0.005,
+                 settle_m: float = 0.001, settle_time_s: float = 1.0):
         super().__init__(params)
         for name, value in (('accel_mps2', accel_mps2), ('corner_jump_mps', corner_jump_mps),
                             ('max_lead_m', max_lead_m)):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
         for name, value in (('k_along', k_along), ('k_cross', k_cross), ('k_heading', k_heading),
+                            ('k_integral', k_integral), ('k_integral_heading', k_integral_heading),
+                            ('integral_limit_mps', integral_limit_mps),
                             ('motor_time_constant_s', motor_time_constant_s)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
@@ -72,13 +79,17 @@ class TrackerController(WaypointController):
         self.accel_mps2 = accel_mps2
         self.corner_jump_mps = corner_jump_mps
         self.k_along, self.k_cross, self.k_heading = k_along, k_cross, k_heading
+        self.k_integral, self.k_integral_heading = k_integral, k_integral_heading
+        self.integral_limit_mps = integral_limit_mps
         self.tau_s = motor_time_constant_s
         self.dead_zone = pwm_dead_zone
         self.adapt_wheel_gains = adapt_wheel_gains
         self.gain_forgetting = gain_forgetting
         self.wheel_budget = wheel_budget
         self.max_lead_m = max_lead_m
-        self.stopped_wheel_speed_rad_s = stopped_wheel_speed_rad_s
+        self.stopped_speed_mps = stopped_speed_mps
+        self.settle_m = settle_m
+        self.settle_time_s = settle_time_s
         w0 = params.no_load_speed_rad_s
         # Largest linearised wheel speed whose dead-zone-inverted command is within the limit.
         self.wheel_limit_rad_s = (params.max_wheel_speed_rad_s - pwm_dead_zone * w0) / (1 - pwm_dead_zone)
@@ -97,6 +108,8 @@ class TrackerController(WaypointController):
         self._last_linear = np.zeros(3)         # linearised speeds commanded last tick (gain applied)
         self._last_pose: Pose2D | None = None
         self._speed_scale = 1.0
+        self._integral = np.zeros(3)             # world-frame integral of (ex, ey, e_theta) [m s, rad s]
+        self._finished_at_s: float | None = None
         self.profile = None
         if self.waypoints:
             self.profile = PathProfile(
@@ -186,8 +199,15 @@ class TrackerController(WaypointController):
     # Control ------------------------------------------------------------------------------------
     def update(self, pose: Pose2D, t_s: float, dt_s: float) -> tuple[ControlCommand, ControlStatus]:
         profile = self.profile
+        first = self._last_pose is None
         self._update_gains(pose, dt_s)
+        moving = self._last_pose is None or dt_s <= 0 or (
+            pose.distance_to(self._last_pose) / dt_s > self.stopped_speed_mps
+            or abs(wrap_angle(pose.theta - self._last_pose.theta)) * self.params.wheel_base_m / dt_s
+            > self.stopped_speed_mps)
         self._last_pose = pose
+        if first:
+            dt_s = 0.0                # the first tick: the reference starts now
         # 1. Reference at t_s, slowed by the lead limit and last tick's saturation.
         ref_pose0 = profile.pose(self.ref)
         seg0 = profile.segments[self.ref.segment]
@@ -198,7 +218,12 @@ class TrackerController(WaypointController):
             cap = min(cap, self._speed_scale * self.ref.speed_mps)
         if lead_scale < 1:
             cap = min(cap, lead_scale * (self.ref.speed_mps + self.accel_mps2 * dt_s))
+        previous_segment = self.ref.segment
         profile.advance(self.ref, dt_s, cap)
+        if self.ref.segment != previous_segment:
+            self._on_corner(previous_segment, self.ref.segment)
+        if self.ref.finished and self._finished_at_s is None:
+            self._finished_at_s = t_s
         self._advance_index(pose)
         ref_pose = profile.pose(self.ref)
         seg = profile.segments[self.ref.segment]
@@ -208,23 +233,22 @@ class TrackerController(WaypointController):
         e_t = ex * tangent[0] + ey * tangent[1]
         e_n = -ex * tangent[1] + ey * tangent[0]
         e_th = wrap_angle(ref_pose.theta - pose.theta)
-        # 3. Feedforward predicted one lag + half a tick ahead.
-        horizon = self.tau_s + 0.5 * (dt_s if dt_s > 0 else self.params.control_period_s)
-        ahead = copy.copy(self.ref)
-        steps = max(1, math.ceil(horizon / _PREDICTION_STEP_S))
-        for k in range(steps):
-            profile.advance(ahead, horizon / steps, self._timing_cap(t_s + (k + 1) * horizon / steps))
-        ffx, ffy, ffw = profile.twist(ahead)
-        turn_ahead = wrap_angle(profile.pose(ahead).theta - ref_pose.theta)
-        along_x = ffx + self.k_along * e_t * tangent[0]
-        along_y = ffy + self.k_along * e_t * tangent[1]
-        corr_x = -self.k_cross * e_n * tangent[1]
-        corr_y = self.k_cross * e_n * tangent[0]
-        wz_along = ffw
-        wz_corr = self.k_heading * e_th
-        heading = pose.theta + turn_ahead
+        # 3. Feedforward: the lag-inverting command over the next hold, plus feedback.
+        hold = min(2.0, max(0.5, dt_s / self.params.control_period_s)) * self.params.control_period_s \
+            if dt_s > 0 else self.params.control_period_s
+        ff_body, turn_mid = self._feedforward(pose, ref_pose, t_s, hold)
+        along_x = self.k_along * e_t * tangent[0]
+        along_y = self.k_along * e_t * tangent[1]
+        if self._speed_scale >= 1 and dt_s > 0:
+            self._integral += np.array([ex, ey, e_th]) * dt_s
+            self._clamp_integral()
+        corr_x = -self.k_cross * e_n * tangent[1] + self.k_integral * self._integral[0]
+        corr_y = self.k_cross * e_n * tangent[0] + self.k_integral * self._integral[1]
+        wz_corr = self.k_heading * e_th + self.k_integral_heading * self._integral[2]
+        heading = pose.theta + turn_mid
         c, s = math.cos(heading), math.sin(heading)
-        a_body = (c * along_x + s * along_y, -s * along_x + c * along_y, wz_along)
+        a_body = (ff_body[0] + c * along_x + s * along_y, ff_body[1] - s * along_x + c * along_y,
+                  ff_body[2])
         b_body = (c * corr_x + s * corr_y, -s * corr_x + c * corr_y, wz_corr)
         # 4./5. Wheel space: divide out the gains, scale the along-track part to the limit.
         wa = inverse_kinematics(*a_body, self.params) / self.gains
@@ -232,9 +256,11 @@ class TrackerController(WaypointController):
         scale, b_scale = self._saturation_scale(wa, wb)
         self._speed_scale = scale
         linear = scale * wa + b_scale * wb
-        done = (self.ref.finished and pose.distance_to(self.waypoints[-1]) < self.position_tolerance_m
+        error_m = pose.distance_to(self.waypoints[-1])
+        settled = error_m < self.settle_m or t_s - (self._finished_at_s or t_s) >= self.settle_time_s
+        done = (self.ref.finished and error_m < self.position_tolerance_m and settled
                 and abs(wrap_angle(self.waypoints[-1].theta - pose.theta)) < self.heading_tolerance_rad
-                and float(np.max(np.abs(self._model_speed))) < self.stopped_wheel_speed_rad_s)
+                and not moving)
         if done:
             self.index = len(self.waypoints) - 1
             self._last_linear = np.zeros(3)
@@ -243,6 +269,37 @@ class TrackerController(WaypointController):
         wheels = self._dead_zone_command(linear)
         vx, vy, wz = forward_kinematics(wheels, self.params)
         return ControlCommand(vx, vy, wz), self.status(pose, False)
+
+    def _feedforward(self, pose: Pose2D, ref_pose: Pose2D, t_s: float,
+                     hold_s: float) -> tuple[tuple[float, float, float], float]:
+        """The body twist to hold over the next ``hold_s`` [s] so that the lagging wheels follow the
+        reference, and the reference's turn [rad] to the middle of the hold.
+
+        A first-order lag y' = (u - y) / tau is inverted by u = v + tau v'; averaged over the hold
+        (the command is constant over it): u = mean(v) + tau (v_end - v_start) / hold, in the body
+        frame (the wheels turn with the robot), at the measured heading advanced by the reference's
+        turn. The average holds corners and stops exactly (v' has steps and jumps there).
+        """
+        profile = self.profile
+        state = copy.copy(self.ref)
+        offset = pose.theta - ref_pose.theta
+
+        def body(twist: tuple[float, float, float], theta_ref: float) -> np.ndarray:
+            th = theta_ref + offset
+            c, s = math.cos(th), math.sin(th)
+            return np.array([c * twist[0] + s * twist[1], -s * twist[0] + c * twist[1], twist[2]])
+
+        v_start = body(profile.twist(state), ref_pose.theta)
+        # One step of the hold, exactly as the reference itself will be advanced next tick.
+        profile.advance(state, hold_s, self._timing_cap(t_s + hold_s))
+        after = profile.pose(state)
+        turn = wrap_angle(after.theta - ref_pose.theta)
+        turn_mid = 0.5 * turn
+        mean = body(((after.x - ref_pose.x) / hold_s, (after.y - ref_pose.y) / hold_s,
+                     turn / hold_s), ref_pose.theta + turn_mid)
+        v_end = body(profile.twist(state), after.theta)
+        u = mean + (self.tau_s / hold_s) * (v_end - v_start)
+        return (float(u[0]), float(u[1]), float(u[2])), turn_mid
 
     def _saturation_scale(self, wa: np.ndarray, wb: np.ndarray) -> tuple[float, float]:
         """Largest s in [0, 1] with |s wa + wb| <= limit on every wheel; if even wb alone exceeds the
@@ -257,6 +314,24 @@ class TrackerController(WaypointController):
                 bound = (math.copysign(limit, a) - b) / a     # where s a + b hits the limit
                 s = min(s, max(0.0, bound))
         return s, 1.0
+
+    def _on_corner(self, old: int, new: int) -> None:
+        """The reference turned a corner: the position integral learnt a bias of the old direction
+        of travel, which does not hold for the new one; keep it only across gentle corners."""
+        t0 = self.profile.segments[old].tangent()
+        t1 = self.profile.segments[new].tangent()
+        if t0 is None or t1 is None or t0[0] * t1[0] + t0[1] * t1[1] < math.cos(math.radians(20)):
+            self._integral[:2] = 0.0
+
+    def _clamp_integral(self) -> None:
+        """Keep the integral terms within integral_limit_mps (and its rim-speed equivalent)."""
+        if self.k_integral > 0:
+            norm = math.hypot(self._integral[0], self._integral[1]) * self.k_integral
+            if norm > self.integral_limit_mps:
+                self._integral[:2] *= self.integral_limit_mps / norm
+        if self.k_integral_heading > 0:
+            bound = self.integral_limit_mps / self.params.wheel_base_m / self.k_integral_heading
+            self._integral[2] = max(-bound, min(bound, self._integral[2]))
 
     def _fallback_tangent(self) -> tuple[float, float]:
         """For a turn in place: the tangent of the nearest earlier translating segment, else +x."""
