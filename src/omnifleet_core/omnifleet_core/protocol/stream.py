@@ -40,6 +40,12 @@ class StreamDecoder:
         self._buffer = bytearray()
         self._discarding = False
 
+    def discard_partial(self) -> None:
+        """Forget a partly received block (the port was reopened); counters are kept. A reopen that
+        starts mid-frame costs that one frame, counted as bad."""
+        self._buffer.clear()
+        self._discarding = False
+
     def _bad(self, reason: BadFrameReason) -> None:
         self.counters.frames_bad += 1
         self.counters.bad_by_reason[reason.value] += 1

@@ -1,0 +1,252 @@
+"""Fault tests of the serial link over a real pseudo-terminal: the host link (as serial_bridge runs it)
+against the simulated STM32, with corrupted and dropped frames, garbage, an outage, the port vanishing
+and an MCU reboot. Each scenario runs a few seconds of real time."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import pytest
+
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.kinematics import inverse_kinematics
+from omnifleet_core.protocol import CommandFrame, StateFrame, StatusFlags, StreamDecoder, decode_block
+from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkState
+from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
+from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu
+
+TWIST = (0.15, 0.05, 0.4)       # vx [m/s], vy [m/s], wz [rad/s]
+
+
+class Run:
+    """One simulated MCU and one host link driver, with a record of what the host saw."""
+
+    def __init__(self, tmp_path, faults: LinkFaults, seed: int):
+        self.mcu = SimulatedMcu(faults=faults, seed=seed, link_path=str(tmp_path / 'mcu.tty'))
+        self.updates: list[tuple[float, Pose2D]] = []
+        self.transitions: list[tuple[float, LinkState, LinkState]] = []
+        self.driver = LinkDriver(SerialTransport(self.mcu.port, reopen_period_s=0.2), HostLink(),
+                                 on_update=lambda u: self.updates.append((time.monotonic(), u.pose)),
+                                 on_state=lambda a, b: self.transitions.append((time.monotonic(), a, b)))
+
+    def __enter__(self):
+        self.mcu.start()
+        self.driver.start()
+        self.t0 = time.monotonic()
+        return self
+
+    def __exit__(self, *exc):
+        self.driver.stop()
+        self.mcu.stop()
+
+    def drive(self, seconds: float, actions: dict[float, callable] | None = None) -> None:
+        """Command TWIST at 20 Hz (like the navigate server) for ``seconds``; run actions at times."""
+        pending = sorted((actions or {}).items())
+        wheels = inverse_kinematics(*TWIST)
+        end = time.monotonic() + seconds
+        start = time.monotonic()
+        while time.monotonic() < end:
+            while pending and time.monotonic() - start >= pending[0][0]:
+                pending.pop(0)[1]()
+            self.driver.set_wheel_speeds(wheels)
+            time.sleep(0.05)
+
+    def settle(self) -> None:
+        self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
+        time.sleep(0.3)
+
+    def odometry_error_m(self) -> float:
+        return self.driver.link.pose.distance_to(self.mcu.plant.true_pose())
+
+    def heading_error_rad(self) -> float:
+        d = self.driver.link.pose.theta - self.mcu.plant.true_pose().theta
+        return abs((d + math.pi) % (2 * math.pi) - math.pi)
+
+    def max_step_m(self) -> float:
+        poses = [p for _, p in self.updates]
+        return max(a.distance_to(b) for a, b in zip(poses, poses[1:]))
+
+    def assert_no_forged_command(self) -> None:
+        forged = [c for c in self.mcu.applied if dataclasses.astuple(c) not in self.mcu.genuine]
+        assert self.mcu.applied and not forged, f'{len(forged)} corrupted commands were applied'
+
+    def time_of(self, state: LinkState, after: float = 0.0) -> float | None:
+        for t, _, b in self.transitions:
+            if b is state and t >= after:
+                return t
+        return None
+
+
+# Speed limit on one 10 ms state period, with margin: no update may jump further than this.
+MAX_STEP_M = 0.01
+
+
+def test_corruption_drops_garbage_each_way(tmp_path):
+    with Run(tmp_path, LinkFaults(corrupt=0.01, drop=0.01, garbage=2.0), seed=11) as run:
+        run.drive(4.0)
+        run.settle()
+        stats, mcu = run.driver.link.stats, run.mcu.stats
+    run.assert_no_forged_command()
+    assert mcu.garbage_bursts >= 2 and stats.frames_bad >= 2, (mcu, stats)
+    assert mcu.frames_out_dropped + mcu.frames_in_dropped >= 1
+    assert stats.state_frames_missed >= 1
+    # Odometry from cumulative counts: lost frames lose nothing.
+    assert run.odometry_error_m() < 0.003 and run.heading_error_rad() < 0.01
+    assert run.max_step_m() < MAX_STEP_M
+    assert run.driver.link.state is LinkState.OK and stats.mcu_reboots == 0
+
+
+def test_heavy_corruption_never_applies_a_bad_frame(tmp_path):
+    with Run(tmp_path, LinkFaults(corrupt=0.2, garbage=5.0), seed=5) as run:
+        run.drive(3.0)
+        run.settle()
+        stats, mcu = run.driver.link.stats, run.mcu.stats
+    assert mcu.frames_in_corrupted >= 20 and stats.frames_bad >= 30
+    run.assert_no_forged_command()
+    assert run.odometry_error_m() < 0.003
+
+
+def test_outage_brakes_within_100ms_and_recovers(tmp_path):
+    with Run(tmp_path, LinkFaults(), seed=2) as run:
+        marks = {}
+
+        def outage():
+            marks['start'] = time.monotonic()
+            run.mcu.outage(0.2)
+        run.drive(3.0, {1.5: outage})
+        run.settle()
+        link = run.driver.link
+    start = marks['start']
+    timeouts = [e for e in run.mcu.events_of('watchdog_timeout') if e.time_s >= start]
+    assert len(timeouts) == 1
+    # The link went quiet at `start`; the last command came up to 20 ms before, so the 100 ms watchdog
+    # stops the motors 80-100 ms after `start` (+ the simulation's 2 ms poll and thread scheduling).
+    assert timeouts[0].time_s - start <= 0.110, timeouts[0].time_s - start
+    assert 0.1 <= timeouts[0].detail <= 0.15
+    stale_at = run.time_of(LinkState.STALE, start)
+    assert stale_at is not None and stale_at - start <= 0.13, stale_at and stale_at - start
+    back_at = run.time_of(LinkState.OK, start)
+    assert back_at is not None and 0.2 <= back_at - start <= 0.3
+    assert link.stats.stale_events == 1 and link.state is LinkState.OK
+    # The MCU cleared its fault on the first newer command and drove again.
+    assert any(c.targets_counts_s != (0, 0, 0) and t > start + 0.2
+               for c, t in zip(run.mcu.applied, run.mcu.applied_s))
+    assert run.odometry_error_m() < 0.003 and run.max_step_m() < 0.03
+
+
+def test_port_vanishes_for_2s_and_comes_back(tmp_path):
+    with Run(tmp_path, LinkFaults(), seed=3) as run:
+        marks = {}
+
+        def vanish():
+            marks['start'] = time.monotonic()
+            run.mcu.vanish(2.0)
+        run.drive(4.0, {1.0: vanish})
+        run.settle()
+        link = run.driver.link
+    start = marks['start']
+    lost = run.time_of(LinkState.DISCONNECTED, start)
+    back = run.time_of(LinkState.OK, start + 1.0)
+    assert lost is not None and lost - start < 0.2
+    assert back is not None and 2.0 <= back - start <= 2.6, back - start
+    assert link.stats.port_losses == 1 and link.stats.port_opens == 2
+    assert run.mcu.events_of('watchdog_timeout'), 'the MCU must brake while the port is gone'
+    assert link.state is LinkState.OK
+    assert run.odometry_error_m() < 0.003 and run.max_step_m() < 0.03
+
+
+def test_mcu_reboot_rebaselines_without_a_jump(tmp_path):
+    with Run(tmp_path, LinkFaults(), seed=4) as run:
+        run.drive(3.0, {1.5: run.mcu.reboot})
+        run.settle()
+        link = run.driver.link
+    assert link.stats.mcu_reboots == 1 and link.stats.hellos_acked == 2
+    assert link.state is LinkState.OK
+    # Counts restarted at zero on the MCU; the host's pose continued. What moved between the last
+    # frame before the reboot and the first after it (at most a few ms of motion) is lost.
+    assert run.max_step_m() < MAX_STEP_M
+    assert run.odometry_error_m() < 0.005
+    reboot_s = run.mcu.events_of('boot')[-1].time_s
+    assert any(c.targets_counts_s != (0, 0, 0) and t > reboot_s
+               for c, t in zip(run.mcu.applied, run.mcu.applied_s)), 'no driving after the reboot'
+
+
+def test_everything_at_once(tmp_path):
+    """The issue's list in one run: 1 % corruption and drops, garbage, outage, vanish, reboot."""
+    faults = LinkFaults.parse('corrupt=0.01,drop=0.01,garbage=1,outage_at=1.0,outage_s=0.2,'
+                              'reboot_at=2.0,vanish_at=3.0,vanish_s=2.0')
+    with Run(tmp_path, faults, seed=9) as run:
+        run.drive(6.5)
+        run.settle()
+        link = run.driver.link
+    run.assert_no_forged_command()
+    assert link.stats.mcu_reboots == 1 and link.stats.port_losses == 1 and link.stats.stale_events >= 1
+    assert link.state is LinkState.OK
+    assert run.max_step_m() < 0.03
+    assert run.odometry_error_m() < 0.01
+
+
+# Pure HostLink checks (no pty) ------------------------------------------------------------------
+
+def _state(seq, t_us, counts, status=int(StatusFlags.CONFIGURED)):
+    from omnifleet_core.protocol import encode_frame
+    return encode_frame(StateFrame(seq, t_us, counts, status=status))
+
+
+def _ack_hello(link: HostLink, now: float) -> None:
+    from omnifleet_core.protocol import HelloAckFrame, encode_frame
+    hello = link.on_open(now)
+    frame = decode_block(hello[:-1])
+    link.on_bytes(encode_frame(HelloAckFrame(0, frame.seq, 0x100, 1)), now)
+    assert link.state is LinkState.OK
+
+
+def _commands(data: bytes) -> list[CommandFrame]:
+    return [f for f in StreamDecoder().feed(data) if isinstance(f, CommandFrame)]
+
+
+def test_stale_link_commands_zero_with_brake_and_holds_odometry():
+    link = HostLink()
+    _ack_hello(link, 0.0)
+    link.set_wheel_speeds((5.0, -2.5, -2.5), 0.0)
+    link.on_bytes(_state(0, 0, (0, 0, 0)), 0.0)
+    link.on_bytes(_state(1, 10_000, (30, -15, -15)), 0.01)
+    pose = link.pose
+    out = link.poll(0.03)
+    assert _commands(out)[0].targets_counts_s == tuple(round(w * 3960 / (2 * math.pi)) for w in (5.0, -2.5, -2.5))
+    out = link.poll(0.12)   # 110 ms after the last state frame
+    assert link.state is LinkState.STALE
+    cmd = _commands(out)[0]
+    assert cmd.targets_counts_s == (0, 0, 0) and cmd.brake
+    assert link.pose == pose
+    link.on_bytes(_state(2, 120_000, (60, -30, -30)), 0.13)
+    assert link.state is LinkState.OK and link.pose != pose
+
+
+def test_hello_retry_fast_then_slow():
+    link = HostLink(HostLinkConfig(hello_retry_s=0.1, hello_fast_tries=3, hello_slow_retry_s=1.0))
+    link.on_open(0.0)
+    sent = [t / 100 for t in range(0, 500) if link.poll(t / 100)]
+    assert sent[:2] == pytest.approx([0.1, 0.2])
+    assert sent[2:5] == pytest.approx([1.2, 2.2, 3.2])
+    assert link.stats.hellos_sent == 7 and link.state is LinkState.HANDSHAKE
+    assert not _commands(link.set_wheel_speeds((1, 1, 1), 4.0)), 'no command before the ack'
+
+
+def test_clock_going_back_is_a_reboot_and_large_count_gaps_integrate():
+    link = HostLink()
+    _ack_hello(link, 0.0)
+    link.on_bytes(_state(0, 5_000_000, (2**31 - 10, 0, 0)), 0.0)
+    # 1 m along wheel 1's rim in one frame, across the int32 wrap (an outage while the wheel turned).
+    counts = round(1.0 / 0.029 * 3960 / (2 * math.pi))
+    wrapped = (2**31 - 10 + counts + 2**31) % 2**32 - 2**31
+    link.on_bytes(_state(1, 6_000_000, (wrapped, 0, 0)), 1.0)
+    dx, dy, dth = 2 / 3 * 1.0, 0.0, 1.0 / (3 * 0.10)
+    assert link.pose.theta == pytest.approx(dth - 2 * math.pi if dth > math.pi else dth, abs=1e-3)
+    before = link.pose
+    link.on_bytes(_state(0, 20_000, (5, 5, 5)), 1.01)       # clock went back: reboot
+    assert link.stats.mcu_reboots == 1 and link.state is LinkState.HANDSHAKE
+    assert link.pose == before
+    link.on_bytes(_state(1, 30_000, (5 + 396, 5 + 396, 5 + 396)), 1.02)   # pure rotation, 0.1 rev
+    assert (link.pose.theta - before.theta) % (2 * math.pi) == pytest.approx(0.1 * 2 * math.pi * 0.029 / 0.10, abs=1e-3)

@@ -1,0 +1,82 @@
+"""The simulated STM32 on its own: handshake rules, command gating, fault spec parsing."""
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+import serial
+
+from omnifleet_core.protocol import (CommandFrame, FrameType, HelloAckFrame, HelloFrame, HelloResult,
+                                     StateFrame, StatusFlags, StreamDecoder, encode_frame)
+from omnifleet_core.sim.mcu import CommandWatchdog, LinkFaults, SimulatedMcu, WatchdogState
+
+
+def _exchange(port, frames, seconds):
+    dec = StreamDecoder(accept=[FrameType.STATE, FrameType.HELLO_ACK])
+    out = []
+    end = time.monotonic() + seconds
+    for f in frames:
+        port.write(encode_frame(f))
+    while time.monotonic() < end:
+        out += dec.feed(port.read(max(1, port.in_waiting)))
+    return out
+
+
+def test_handshake_gating_and_reboot(tmp_path):
+    with SimulatedMcu(link_path=str(tmp_path / 'tty'), seed=1) as mcu:
+        assert os.path.islink(mcu.port)
+        with serial.Serial(mcu.port, 115200, timeout=0.01) as port:
+            # Before any HELLO a command does nothing.
+            out = _exchange(port, [CommandFrame(1, (3000, 3000, 3000))], 0.2)
+            states = [f for f in out if isinstance(f, StateFrame)]
+            assert 15 <= len(states) <= 25, len(states)          # 100 Hz
+            assert not states[-1].status & StatusFlags.CONFIGURED and mcu.counts() == (0, 0, 0)
+            bad = HelloFrame(2, 1e-4, 1e-3, 0.0, 1 / 7260, 6000.0, command_timeout_ms=5)
+            out = _exchange(port, [bad], 0.05)
+            acks = [f for f in out if isinstance(f, HelloAckFrame)]
+            assert acks and acks[0].acked_seq == 2 and acks[0].result is HelloResult.REJECTED
+            good = HelloFrame(3, 1e-4, 1e-3, 0.0, 1 / 7260, 6000.0, command_timeout_ms=100)
+            cmds = [CommandFrame(4 + i, (2000, 2000, 2000)) for i in range(3)]
+            out = _exchange(port, [good, *cmds], 0.05)
+            acks = [f for f in out if isinstance(f, HelloAckFrame)]
+            assert acks[0].result is HelloResult.OK and acks[0].acked_seq == 3
+            out = _exchange(port, [CommandFrame(7, (2000, 2000, 2000))], 0.08)
+            last = [f for f in out if isinstance(f, StateFrame)][-1]
+            assert last.status & StatusFlags.ENABLED and last.last_command_seq == 7
+            assert all(c > 100 for c in last.counts)
+            # A replayed (old) command is ignored.
+            before = len(mcu.applied)
+            _exchange(port, [CommandFrame(5, (9, 9, 9))], 0.02)
+            assert len(mcu.applied) == before
+            # Without commands the watchdog brakes and latches.
+            out = _exchange(port, [], 0.2)
+            last = [f for f in out if isinstance(f, StateFrame)][-1]
+            assert last.status & StatusFlags.CMD_TIMEOUT and last.status & StatusFlags.BRAKING
+            mcu.reboot()
+            out = _exchange(port, [], 0.05)
+            last = [f for f in out if isinstance(f, StateFrame)][-1]
+            assert not last.status & StatusFlags.CONFIGURED and last.counts == (0, 0, 0)
+            assert last.seq < 10
+
+
+def test_watchdog_port_matches_the_firmware_rules():
+    wd = CommandWatchdog(0.1)
+    assert wd.poll(0.0) is WatchdogState.IDLE
+    assert wd.accept(65535, 0.0) and wd.accept(0, 0.05)       # sequence wrap is newer
+    assert wd.poll(0.149) is WatchdogState.ACTIVE
+    assert wd.poll(0.151) is WatchdogState.TIMEOUT
+    assert not wd.accept(0, 0.2) and wd.poll(0.2) is WatchdogState.TIMEOUT
+    assert wd.accept(1, 0.2) and wd.poll(0.2) is WatchdogState.ACTIVE
+
+
+def test_fault_spec_parsing():
+    f = LinkFaults.parse('corrupt=0.01, drop=0.02,garbage=1,outage_at=3,outage_s=0.2')
+    assert (f.corrupt, f.drop, f.garbage, f.outage_at, f.outage_s) == (0.01, 0.02, 1.0, 3.0, 0.2)
+    assert LinkFaults.parse('') == LinkFaults()
+    with pytest.raises(ValueError, match='corrupt'):
+        LinkFaults.parse('corrupt=2')
+    with pytest.raises(ValueError, match='key one of'):
+        LinkFaults.parse('noise=1')
+    with pytest.raises(ValueError, match='not a number'):
+        LinkFaults.parse('drop=lots')
