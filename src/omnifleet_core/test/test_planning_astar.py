@@ -62,7 +62,7 @@ def test_astar_matches_bfs(case):
     cache = DistanceCache(grid)
     cache.prefetch([start, goal])
     assert cache.to(goal)[grid.index(start)] == expected
-    assert cache.to(goal) == bfs_distances(grid, goal)
+    assert list(cache.to(goal)) == bfs_distances(grid, goal)
 
 
 def test_astar_detour_around_wall():

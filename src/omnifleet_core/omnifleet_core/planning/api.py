@@ -5,7 +5,7 @@ import time
 from dataclasses import dataclass, field
 from enum import Enum
 
-from .distance import DistanceCache, connected_components
+from .distance import DistanceCache, connected_components, exact_heuristic_affordable
 from .errors import PlanningError, Problem, check_request
 from .grid import Cell, Grid
 from .lacam import plan_lacam
@@ -20,12 +20,13 @@ class Algorithm(str, Enum):
     PAPER = 'paper'   # the seed report: one priority order, space-time A* (Manhattan)
     SIPP = 'sipp'     # prioritized planning with SIPP and priority restarts until the time limit
     LACAM = 'lacam'   # LaCAM configuration search with PIBT (complete)
-    AUTO = 'auto'     # sipp for part of the time limit, then lacam for the rest
+    AUTO = 'auto'     # sipp for 70 % of the time limit, then lacam for the rest
 
 
 DEFAULT_ALGORITHM = Algorithm.AUTO
-AUTO_SIPP_SHARE = 0.5
-"""Fraction of the time limit that ``auto`` gives prioritized SIPP before switching to LaCAM."""
+AUTO_SIPP_SHARE = 0.7
+"""Fraction of the time left after the distance tables that ``auto`` gives prioritized SIPP before
+switching to LaCAM for the rest."""
 
 
 @dataclass
@@ -111,7 +112,9 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
     elif algo is Algorithm.LACAM:
         paths = plan_lacam(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
     else:
-        first = t0 + AUTO_SIPP_SHARE * float(time_limit_s)
+        if exact_heuristic_affordable(grid, len(starts)):
+            cache.prefetch(goals)  # both stages use the distance tables: they do not count in the split
+        first = time.perf_counter() + AUTO_SIPP_SHARE * max(0.0, deadline - time.perf_counter())
         paths = plan_prioritized_sipp(grid, starts, goals, first, cache=cache, seed=seed, stats=stats)
         stats['solved_by'] = 'sipp'
         if paths is None:

@@ -1,6 +1,7 @@
 """Breadth-first distances on the 4-connected grid: heuristics, lower bounds and reachability."""
 from __future__ import annotations
 
+import array
 from collections import deque
 
 from .grid import Cell, Grid
@@ -61,7 +62,8 @@ class _CsgraphBFS:
             d = _shortest_path(self._matrix, method='D', unweighted=True, indices=sources[k:k + step])
             d = np.atleast_2d(d)
             d[np.isinf(d)] = UNREACHABLE
-            out.extend(d.astype(np.int64).tolist())
+            # compact int32 arrays: 4 bytes a cell instead of a list of Python ints
+            out.extend(array.array('i', row.tobytes()) for row in d.astype(np.int32))
         return out
 
 
@@ -79,15 +81,29 @@ class DistanceCache:
     def __init__(self, grid: Grid):
         self.grid = grid
         self._tables: dict[int, list[int]] = {}
+        self._manhattan: dict[int, array.array] = {}
         self._bfs = None
 
-    def to(self, goal: Cell) -> list[int]:
-        """Distances (moves) from every flat index to ``goal``."""
+    def to(self, goal: Cell):
+        """Distances (moves) from every flat index to ``goal`` (a sequence of ints, -1 unreachable)."""
         key = self.grid.index(goal)
         table = self._tables.get(key)
         if table is None:
             self.prefetch([goal])
             table = self._tables[key]
+        return table
+
+    def manhattan(self, goal: Cell):
+        """Manhattan distances |dx| + |dy| from every flat index to ``goal`` (cheap, admissible)."""
+        import numpy as np
+
+        key = self.grid.index(goal)
+        table = self._manhattan.get(key)
+        if table is None:
+            rows, cols = np.indices(self.grid.blocked.shape)
+            values = (np.abs(cols - goal[0]) + np.abs(rows - goal[1])).astype(np.int32).ravel()
+            table = array.array('i', values.tobytes())
+            self._manhattan[key] = table
         return table
 
     def prefetch(self, goals: list[Cell]) -> None:
@@ -99,6 +115,16 @@ class DistanceCache:
             self._bfs = _CsgraphBFS(self.grid) if _shortest_path is not None else _PythonBFS(self.grid)
         for key, table in zip(keys, self._bfs.many(keys)):
             self._tables[key] = table
+
+
+EXACT_HEURISTIC_BUDGET = 2_000_000
+"""Free cells x robots up to which planners precompute exact BFS heuristics (about 0.3 s here);
+above it prioritized SIPP uses Manhattan distances, whose tables cost almost nothing."""
+
+
+def exact_heuristic_affordable(grid: Grid, robots: int) -> bool:
+    """True if BFS tables for ``robots`` goals are cheap enough to compute up front."""
+    return grid.free_cell_count * robots <= EXACT_HEURISTIC_BUDGET
 
 
 def connected_components(grid: Grid) -> list[int]:

@@ -21,7 +21,7 @@ import math
 import random
 import time
 
-from .distance import DistanceCache
+from .distance import DistanceCache, exact_heuristic_affordable
 from .grid import Cell, Grid
 from .reservations import INFINITY, PlanningTimeout, ReservationTable
 
@@ -112,14 +112,24 @@ def paper_priority_order(starts: list[Cell], goals: list[Cell]) -> list[int]:
 
 def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], deadline: float,
                           cache: DistanceCache | None = None, seed: int = 0, restarts: bool = True,
-                          stats: dict | None = None) -> list[list[Cell]] | None:
+                          stats: dict | None = None, heuristic: str = 'auto') -> list[list[Cell]] | None:
     """Prioritized planning with SIPP and priority restarts until ``deadline`` (perf_counter seconds).
 
     Returns one path per robot (cells, one per timestep, ending at the goal) or None when no order
     tried before the deadline worked (or, with ``restarts`` False, when the first order fails).
+    ``heuristic``: 'bfs' (exact distances), 'manhattan', or 'auto' (bfs if
+    :func:`distance.exact_heuristic_affordable`, else manhattan).
     """
     cache = cache or DistanceCache(grid)
-    cache.prefetch(goals)
+    if heuristic == 'auto':
+        heuristic = 'bfs' if exact_heuristic_affordable(grid, len(starts)) else 'manhattan'
+    if heuristic == 'bfs':
+        cache.prefetch(goals)
+        h_of = cache.to
+    elif heuristic == 'manhattan':
+        h_of = cache.manhattan
+    else:
+        raise ValueError(f"heuristic: expected 'auto', 'bfs' or 'manhattan', got {heuristic!r}")
     table = grid.neighbour_table()
     w = grid.width
     n = len(starts)
@@ -129,6 +139,7 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
     order = paper_priority_order(starts, goals)
     stats = stats if stats is not None else {}
     stats['restarts'] = 0
+    stats['heuristic'] = heuristic
     attempt = 0
     while True:
         reservations = ReservationTable()
@@ -136,7 +147,7 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
         failed = None
         try:
             for i in order:
-                path = sipp_search(table, reservations, s_idx[i], g_idx[i], cache.to(goals[i]), deadline)
+                path = sipp_search(table, reservations, s_idx[i], g_idx[i], h_of(goals[i]), deadline)
                 if path is None:
                     failed = i
                     break

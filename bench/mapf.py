@@ -1,0 +1,185 @@
+"""MAPF benchmark: the paper's prioritized planner against ours on MovingAI maps, for growing N.
+
+Data: ``../shared/data/mapf/`` relative to the repository root (see its README). For every map,
+scenario and agent count N the first N agents of the scenario are planned by each planner with the same
+time limit; every returned plan is checked by the independent validator (the benchmark fails on an
+invalid plan). Reported per (map, N, planner): instances solved, runtime median and worst over all
+instances (an unsolved instance counts with its time spent), sum of costs over the 4-connected BFS lower
+bound (mean over solved instances) and makespan (mean over solved). Results go to bench/RESULTS.md,
+section ``mapf``.
+
+    python3 bench/mapf.py            # full run (about 15 min on the 2-core machine)
+    python3 bench/mapf.py --quick    # a few instances, no RESULTS.md update
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'bench'))
+sys.path.insert(0, str(ROOT / 'src' / 'omnifleet_core'))
+
+from omnifleet_core.planning import (check_plan, load_map, load_scenario, plan_paths,  # noqa: E402
+                                     sum_of_costs_lower_bound)
+
+DATA_REL = Path('..') / 'shared' / 'data' / 'mapf'
+
+# (map, scenarios, agent counts)
+SUITE = [
+    ('warehouse-10-20-10-2-1', [f'warehouse-10-20-10-2-1-generated-{k}' for k in (1, 2, 3)],
+     [50, 100, 200, 300, 400]),
+    ('random-32-32-10', ['random-32-32-10-random-1'], [25, 50, 100, 150, 200, 300]),
+    ('random-32-32-20', ['random-32-32-20-random-1'], [25, 50, 100, 150, 200]),
+    ('warehouse-20-40-10-2-2', [f'warehouse-20-40-10-2-2-10000agents-{k}' for k in (1, 2, 3)],
+     [100, 200, 400]),
+]
+QUICK = [
+    ('warehouse-10-20-10-2-1', ['warehouse-10-20-10-2-1-generated-1'], [100]),
+    ('random-32-32-20', ['random-32-32-20-random-1'], [100]),
+]
+
+
+@dataclass(frozen=True)
+class Planner:
+    label: str
+    algorithm: str
+    refine_time_s: float = 0.0
+
+
+PLANNERS = [
+    Planner('paper', 'paper'),
+    Planner('ours (auto)', 'auto'),
+    Planner('ours + LNS 2 s', 'auto', 2.0),
+]
+
+
+@dataclass
+class Run:
+    solved: bool
+    runtime_s: float
+    ratio: float
+    makespan: int
+
+
+def run_suite(suite, planners, time_limit_s: float, data: Path, log=print) -> dict:
+    results: dict = {}
+    for map_name, scens, counts in suite:
+        grid = load_map(data / f'{map_name}.map')
+        for scen in scens:
+            for n in counts:
+                agents = load_scenario(data / f'{scen}.scen', n)
+                starts = [a.start for a in agents]
+                goals = [a.goal for a in agents]
+                lb = sum_of_costs_lower_bound(grid, starts, goals)
+                for planner in planners:
+                    res = plan_paths(grid, starts, goals, algorithm=planner.algorithm,
+                                     time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s)
+                    if res.solved:
+                        check_plan(grid, starts, goals, res.paths)
+                    run = Run(res.solved, res.runtime_s, res.sum_of_costs / lb if res.solved else float('nan'),
+                              res.makespan)
+                    results.setdefault((map_name, n, planner.label), []).append(run)
+                    how = res.stats.get('solved_by', '')
+                    log(f'{map_name:24s} {scen[-12:]:>12s} N={n:4d} {planner.label:16s} '
+                        f'{"ok " if res.solved else "--"} {res.runtime_s:7.3f} s '
+                        f'soc/lb {run.ratio:6.4f} makespan {res.makespan:4d} {how}')
+    return results
+
+
+def table(results: dict, suite, planners, time_limit_s: float) -> str:
+    lines = ['| map | N | planner | solved | runtime median [s] | runtime worst [s] | '
+             'sum of costs / LB | makespan |',
+             '| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |']
+    for map_name, scens, counts in suite:
+        for n in counts:
+            for planner in planners:
+                runs = results[(map_name, n, planner.label)]
+                ok = [r for r in runs if r.solved]
+                times = [r.runtime_s for r in runs]
+                ratio = f'{statistics.mean(r.ratio for r in ok):.4f}' if ok else '-'
+                span = f'{statistics.mean(r.makespan for r in ok):.1f}' if ok else '-'
+                lines.append(f'| {map_name} | {n} | {planner.label} | {len(ok)}/{len(runs)} | '
+                             f'{statistics.median(times):.3f} | {max(times):.3f} | {ratio} | {span} |')
+    return '\n'.join(lines)
+
+
+def goal_check(results: dict) -> str:
+    """The issue's goals on warehouse-10-20-10-2-1, read from the measured runs."""
+    out = []
+    label = 'ours (auto)'
+    for n, limit_s, ratio_max in ((100, 1.0, 1.02), (300, 10.0, None)):
+        runs = results.get(('warehouse-10-20-10-2-1', n, label))
+        if not runs:
+            continue
+        ok = [r for r in runs if r.solved]
+        worst = max(r.runtime_s for r in runs)
+        worst_ratio = max((r.ratio for r in ok), default=float('nan'))
+        met = len(ok) == len(runs) and worst < limit_s and (ratio_max is None or worst_ratio <= ratio_max)
+        target = f'< {limit_s:g} s' + (f', <= {ratio_max}x LB' if ratio_max else '')
+        out.append(f'- warehouse-10-20-10-2-1, {n} agents, {label} (target {target}): '
+                   f'{len(ok)}/{len(runs)} solved, worst runtime {worst:.3f} s, worst sum of costs / LB '
+                   f'{worst_ratio:.4f}: **{"met" if met else "NOT met"}**')
+    paper_only = []
+    more = 0
+    for key, runs in results.items():
+        map_name, n, label_k = key
+        if label_k != 'paper':
+            continue
+        ours = results.get((map_name, n, label))
+        for p_run, o_run in zip(runs, ours or []):
+            if p_run.solved and not o_run.solved:
+                paper_only.append(f'{map_name} N={n}')
+            if o_run.solved and not p_run.solved:
+                more += 1
+    out.append(f'- instances the paper solves and ours (auto) does not: '
+               f'{", ".join(paper_only) if paper_only else "none"}; solved by ours and not by the paper: {more}')
+    return '\n'.join(out)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--quick', action='store_true', help='two instances, print only')
+    parser.add_argument('--time-limit', type=float, default=10.0, help='per instance and planner [s]')
+    parser.add_argument('--data', type=Path, default=ROOT / DATA_REL, help='MAPF data directory')
+    args = parser.parse_args(argv)
+    if not args.data.is_dir():
+        print(f'mapf benchmark: data directory {args.data} not found (expected {DATA_REL} from the repo root)',
+              file=sys.stderr)
+        return 2
+    suite = QUICK if args.quick else SUITE
+    t0 = time.perf_counter()
+    load_before = os.getloadavg()[0]
+    results = run_suite(suite, PLANNERS, args.time_limit, args.data)
+    elapsed = time.perf_counter() - t0
+    body = table(results, suite, PLANNERS, args.time_limit)
+    goals = goal_check(results)
+    print(body)
+    print(goals)
+    if args.quick:
+        return 0
+    from _results import write_section
+
+    cmd = 'python3 bench/mapf.py' + (f' --time-limit {args.time_limit:g}' if args.time_limit != 10.0 else '')
+    text = (f'## MAPF: the paper\'s prioritized planner vs ours\n\n'
+            f'Command: `. scripts/env.sh && {cmd}` (data `{DATA_REL}/` from the repository root). '
+            f'Time limit {args.time_limit:g} s per instance and planner; runtimes include the distance tables; '
+            f'every plan passed the independent validator. LB = sum of 4-connected BFS distances. '
+            f'"ours (auto)" = prioritized SIPP with priority restarts for half the limit, then LaCAM; '
+            f'"ours + LNS 2 s" = the same followed by up to 2 s of LNS refinement. '
+            f'Ran {elapsed:.0f} s on {platform.machine()} with {os.cpu_count()} cores '
+            f'(load average {load_before:.1f} at the start, machine shared).\n\n'
+            f'{body}\n\nGoals (issue 6):\n\n{goals}\n')
+    write_section('mapf', text)
+    print('wrote bench/RESULTS.md section mapf')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
