@@ -1,0 +1,256 @@
+"""serial_bridge: one robot's STM32 motor controller over a serial port (docs/protocol.md).
+
+The same topic contract as mock_bridge, so everything above it is unchanged (relative to the robot's
+namespace):
+  cmd_vel       in   geometry_msgs/Twist          body-frame twist [m/s, rad/s]; zero after cmd_timeout_s
+  odom          out  nav_msgs/Odometry            wheel odometry from the MCU's cumulative encoder counts
+                                                  (frame <ns>/odom, child <ns>/base_link)
+  wheel_states  out  sensor_msgs/JointState       wheel1..3 angle [rad] and speed [rad/s]
+  imu           out  sensor_msgs/Imu              gyro yaw rate [rad/s] (no orientation, no acceleration)
+  diagnostics   out  diagnostic_msgs/DiagnosticArray   link state and statistics, 1 Hz and on change
+
+Link behaviour (omnifleet_core.protocol.host_link): bad frames are dropped and counted, never acted on;
+no valid STATE frame for stale_after_s -> link STALE (diagnostics ERROR), zero commands with brake,
+odometry held; a vanished port is reopened every 0.5 s; an MCU reboot re-baselines the counts.
+
+Parameters: port (use the /dev/serial/by-id/ path), baud, initial_pose (x, y, theta in the odom
+frame), wheel_radius_m, wheel_base_m, cmd_timeout_s, stale_after_s, odom_rate_hz.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+
+import rclpy
+import rclpy.executors
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu, JointState
+
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.kinematics import inverse_kinematics
+from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkState, OdometryUpdate
+from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
+from omnifleet_core.robot import RobotParams
+
+WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
+_LEVEL = {LinkState.OK: DiagnosticStatus.OK, LinkState.HANDSHAKE: DiagnosticStatus.WARN,
+          LinkState.STALE: DiagnosticStatus.ERROR, LinkState.DISCONNECTED: DiagnosticStatus.ERROR}
+
+
+def _describe(text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text)
+
+
+def _prefix(namespace: str) -> str:
+    ns = namespace.strip('/')
+    return f'{ns}/' if ns else ''
+
+
+class SerialBridge(Node):
+    def __init__(self):
+        super().__init__('serial_bridge')
+        port = self.declare_parameter('port', '/dev/serial0',
+                                      _describe('serial device; prefer /dev/serial/by-id/...')).value
+        baud = self.declare_parameter('baud', 115200, _describe('UART baud rate')).value
+        pose = list(self.declare_parameter('initial_pose', [0.0, 0.0, 0.0],
+                                           _describe('x [m], y [m], theta [rad]: odom frame start')).value)
+        radius = self.declare_parameter('wheel_radius_m', RobotParams.wheel_radius_m,
+                                        _describe('omni wheel radius [m]')).value
+        base = self.declare_parameter('wheel_base_m', RobotParams.wheel_base_m,
+                                      _describe('centre-to-wheel distance L [m]')).value
+        self.cmd_timeout_s = self.declare_parameter(
+            'cmd_timeout_s', 0.5, _describe('command zero when cmd_vel is older [s]')).value
+        stale = self.declare_parameter('stale_after_s', 0.1,
+                                       _describe('link stale without a valid STATE frame [s]')).value
+        rate = self.declare_parameter('odom_rate_hz', 50.0,
+                                      _describe('odom/wheel_states/imu publish rate limit [Hz]')).value
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+            raise ValueError(f'initial_pose: need 3 finite numbers (x, y, theta), got {pose}')
+        if not rate > 0:
+            raise ValueError(f'odom_rate_hz: must be > 0, got {rate}')
+        self.params = RobotParams(wheel_radius_m=radius, wheel_base_m=base)
+        self.frame = _prefix(self.get_namespace())
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.wheel_pub = self.create_publisher(JointState, 'wheel_states', 10)
+        self.imu_pub = self.create_publisher(Imu, 'imu', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
+        self.bad_cmd_vel = 0
+        self._last_cmd_s = -math.inf
+        self._zeroed = True
+        self._publish_period_s = 1.0 / rate
+        self._last_publish_s = -math.inf
+        self._state_changed = threading.Event()
+        link = HostLink(HostLinkConfig(params=self.params, stale_after_s=stale), Pose2D(*pose))
+        self.driver = LinkDriver(SerialTransport(port, baud), link, on_update=self._on_update,
+                                 on_state=self._on_state)
+        self.port = port
+        self.create_timer(0.1, self._watch_cmd_vel)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(0.02, self._diagnostics_on_change)
+        self.driver.start()
+        self.get_logger().info(f'serial bridge on {port} at {baud} baud')
+
+    # cmd_vel -> wheel targets ---------------------------------------------------------------------
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        v = (msg.linear.x, msg.linear.y, msg.angular.z)
+        if not all(math.isfinite(c) for c in v):
+            self.bad_cmd_vel += 1
+            self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
+            self.get_logger().warning(f'dropped a non-finite cmd_vel {v} ({self.bad_cmd_vel} so far); '
+                                      f'wheels stopped', throttle_duration_sec=1.0)
+            return
+        self.driver.set_wheel_speeds(inverse_kinematics(*v, self.params))
+        self._last_cmd_s = time.monotonic()
+        self._zeroed = False
+
+    def _watch_cmd_vel(self) -> None:
+        if not self._zeroed and time.monotonic() - self._last_cmd_s > self.cmd_timeout_s:
+            self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
+            self._zeroed = True
+
+    # STATE frames -> odom, wheel_states, imu (called on the link thread) -------------------------
+    def _on_update(self, u: OdometryUpdate) -> None:
+        try:
+            self._publish_update(u)
+        except Exception as exc:  # the link thread must survive a publish failing at shutdown
+            if rclpy.ok(context=self.context):
+                self.get_logger().error(f'publishing odometry failed: {exc}', throttle_duration_sec=1.0)
+
+    def _publish_update(self, u: OdometryUpdate) -> None:
+        now = time.monotonic()
+        if now - self._last_publish_s < self._publish_period_s * 0.9:
+            return
+        self._last_publish_s = now
+        stamp = self.get_clock().now().to_msg()
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = f'{self.frame}odom'
+        odom.child_frame_id = f'{self.frame}base_link'
+        odom.pose.pose.position.x = float(u.pose.x)
+        odom.pose.pose.position.y = float(u.pose.y)
+        odom.pose.pose.orientation.z = math.sin(u.pose.theta / 2.0)
+        odom.pose.pose.orientation.w = math.cos(u.pose.theta / 2.0)
+        d = self.driver.link.odometry.distance_m
+        cov = [0.0] * 36
+        cov[0] = cov[7] = (1e-3 + 0.01 * d) ** 2          # about 1 % of distance
+        cov[14] = cov[21] = cov[28] = 1e6                 # z, roll, pitch: not estimated
+        cov[35] = (1e-3 + 0.05 * d) ** 2
+        odom.pose.covariance = cov
+        odom.twist.twist.linear.x = float(u.twist[0])
+        odom.twist.twist.linear.y = float(u.twist[1])
+        odom.twist.twist.angular.z = float(u.twist[2])
+        self.odom_pub.publish(odom)
+        js = JointState()
+        js.header.stamp = stamp
+        js.name = [f'{self.frame}{w}' for w in WHEEL_NAMES]
+        js.position = [float(a) for a in u.wheel_angles_rad]
+        js.velocity = [float(w) for w in u.wheel_speeds_rad_s]
+        self.wheel_pub.publish(js)
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = f'{self.frame}base_link'
+        imu.orientation_covariance[0] = -1.0              # no orientation estimate
+        imu.linear_acceleration_covariance[0] = -1.0      # not reported by the MCU
+        imu.angular_velocity.z = float(u.gyro_z_rad_s)
+        imu.angular_velocity_covariance[8] = 1e-4
+        self.imu_pub.publish(imu)
+
+    def _on_state(self, before: LinkState, after: LinkState) -> None:
+        log = self.get_logger()
+        text = f'link {before.value} -> {after.value} ({self.port})'
+        if after is LinkState.OK:
+            log.info(text)
+        else:
+            log.warning(text)
+        self._state_changed.set()
+
+    # Diagnostics ---------------------------------------------------------------------------------
+    def _diagnostics_on_change(self) -> None:
+        if self._state_changed.is_set():
+            self._state_changed.clear()
+            self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        with self.driver.lock:
+            link = self.driver.link
+            state = link.state
+            s = link.stats
+            values = {
+                'state': state.value, 'port': self.port,
+                'frames_ok': s.frames_ok, 'frames_bad': s.frames_bad,
+                'bad_by_reason': ','.join(f'{k}={v}' for k, v in sorted(s.bad_by_reason.items())),
+                'state_frames': s.state_frames, 'state_frames_missed': s.state_frames_missed,
+                'commands_sent': s.commands_sent, 'hellos_sent': s.hellos_sent,
+                'hellos_acked': s.hellos_acked, 'hellos_rejected': s.hellos_rejected,
+                'mcu_reboots': s.mcu_reboots, 'stale_events': s.stale_events,
+                'port_opens': s.port_opens, 'port_losses': s.port_losses,
+                'mcu_bad_frames': s.mcu_bad_frames, 'mcu_watchdog_faults': s.mcu_watchdog_faults,
+                'bytes_in': s.bytes_in, 'bytes_out': s.bytes_out, 'bad_cmd_vel': self.bad_cmd_vel,
+                'firmware_version': '' if link.firmware_version is None else
+                f'{link.firmware_version >> 8}.{link.firmware_version & 0xFF}',
+                'device_id': '' if link.device_id is None else f'0x{link.device_id:08x}',
+                'last_error': self.driver.transport.last_error,
+            }
+        status = DiagnosticStatus()
+        status.level = _LEVEL[state]
+        status.name = f'{self.get_namespace().rstrip("/")}/serial_bridge: link'
+        status.hardware_id = values['device_id'] or self.port
+        status.message = {LinkState.OK: 'link OK', LinkState.HANDSHAKE: 'waiting for HELLO_ACK',
+                          LinkState.STALE: 'link stale: no valid state frame, motors commanded zero',
+                          LinkState.DISCONNECTED: 'serial port not open'}[state]
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self.diag_pub.publish(msg)
+
+    def shutdown_hook(self) -> None:
+        """Stop the wheels, then the link (the MCU's watchdog would brake anyway)."""
+        try:
+            self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
+            time.sleep(0.03)
+        finally:
+            self.driver.stop()
+
+
+def main(argv=None) -> int:
+    # Own signal handling: Ctrl-C and SIGTERM end the spin, then the wheels are stopped and the link
+    # thread is joined before the context goes away.
+    rclpy.init(args=sys.argv if argv is None else argv, signal_handler_options=SignalHandlerOptions.NO)
+
+    def _terminate(signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
+    node = None
+    code = 0
+    try:
+        node = SerialBridge()
+        print(f'{node.get_name()}: ready', flush=True)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        print(f'serial_bridge: error: {exc}', file=sys.stderr, flush=True)
+        code = 1
+    finally:
+        if node is not None:
+            node.shutdown_hook()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

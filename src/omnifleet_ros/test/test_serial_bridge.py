@@ -1,0 +1,143 @@
+"""serial_bridge as a real process over DDS, talking to the simulated STM32 on a pty.
+
+The simulated MCU runs in this test process (it is pure Python); the bridge is started with
+``python -m omnifleet_ros.serial_bridge`` in its own ROS domain and ended by its pid.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import Twist  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from sensor_msgs.msg import Imu, JointState  # noqa: E402
+
+from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu  # noqa: E402
+
+
+def _domain_id() -> int:
+    return 1 + (os.getpid() * 13 + 101) % 200
+
+
+class Bridge:
+    def __init__(self, port: str, domain: int, namespace: str = 'robot1'):
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                   PYTHONUNBUFFERED='1')
+        self.proc = subprocess.Popen(
+            [sys.executable, '-m', 'omnifleet_ros.serial_bridge', '--ros-args', '-r', f'__ns:=/{namespace}',
+             '-p', f'port:={port}', '-p', 'initial_pose:=[1.0, 2.0, 0.5]'],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        self.lines: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip())
+
+    def wait_ready(self, timeout_s: float = 30.0) -> None:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if any('serial_bridge: ready' in line for line in self.lines):
+                return
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise RuntimeError('serial_bridge did not start:\n' + '\n'.join(self.lines))
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(timeout=5)
+
+
+@pytest.mark.timeout(120)
+def test_serial_bridge_drives_and_reports_the_link(tmp_path):
+    domain = _domain_id()
+    mcu = SimulatedMcu(faults=LinkFaults(corrupt=0.01, drop=0.01), seed=7,
+                       link_path=str(tmp_path / 'usb-omnifleet-mcu')).start()
+    bridge = Bridge(mcu.port, domain)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('serial_bridge_test', context=ctx)
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    odoms: list[Odometry] = []
+    wheels: list[JointState] = []
+    imus: list[Imu] = []
+    diags: list[tuple[float, DiagnosticStatus]] = []
+    node.create_subscription(Odometry, '/robot1/odom', odoms.append, 50)
+    node.create_subscription(JointState, '/robot1/wheel_states', wheels.append, 50)
+    node.create_subscription(Imu, '/robot1/imu', imus.append, 50)
+    node.create_subscription(DiagnosticArray, '/robot1/diagnostics',
+                             lambda m: diags.append((time.monotonic(), m.status[0])), 50)
+    cmd = node.create_publisher(Twist, '/robot1/cmd_vel', 10)
+
+    def spin_for(seconds: float, twist: Twist | None = None) -> None:
+        end = time.monotonic() + seconds
+        next_pub = 0.0
+        while time.monotonic() < end:
+            if twist is not None and time.monotonic() >= next_pub:
+                cmd.publish(twist)
+                next_pub = time.monotonic() + 0.05
+            executor.spin_once(timeout_sec=0.01)
+
+    try:
+        bridge.wait_ready()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (odoms and diags and diags[-1][1].level == DiagnosticStatus.OK):
+            executor.spin_once(timeout_sec=0.05)
+        assert odoms, 'no odom from serial_bridge:\n' + '\n'.join(bridge.lines)
+        first = odoms[-1]
+        assert first.header.frame_id == 'robot1/odom' and first.child_frame_id == 'robot1/base_link'
+        assert (first.pose.pose.position.x, first.pose.pose.position.y) == pytest.approx((1.0, 2.0))
+        start_true = mcu.plant.true_pose()
+
+        twist = Twist()
+        twist.linear.x, twist.angular.z = 0.12, 0.3
+        spin_for(2.0, twist)
+        spin_for(0.8)                     # no cmd_vel: zeroed after 0.5 s
+        o = odoms[-1]
+        true = mcu.plant.true_pose()
+        # Odometry (odom frame, started at 1, 2, 0.5) moved like the truth (map frame, started at 0).
+        moved_true = math.hypot(true.x - start_true.x, true.y - start_true.y)
+        moved_odom = math.hypot(o.pose.pose.position.x - 1.0, o.pose.pose.position.y - 2.0)
+        assert moved_true > 0.15
+        assert moved_odom == pytest.approx(moved_true, abs=0.005)
+        yaw = 2 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w) - 0.5
+        assert yaw == pytest.approx(true.theta - start_true.theta, abs=0.01)
+        assert mcu.applied[-1].targets_counts_s == (0, 0, 0) and not mcu.applied[-1].brake
+        assert all(abs(w) < 1e-9 for w in mcu.plant.wheel_speeds)
+        assert wheels and [n for n in wheels[-1].name] == ['robot1/wheel1', 'robot1/wheel2', 'robot1/wheel3']
+        assert imus and any(abs(m.angular_velocity.z - 0.3) < 0.02 for m in imus)
+
+        # An outage: the bridge reports the link stale, then OK again by itself.
+        t_out = time.monotonic()
+        mcu.outage(0.4)
+        spin_for(1.5, twist)
+        levels = [(t - t_out, s.level, s.message) for t, s in diags if t >= t_out]
+        stale = [t for t, lvl, _ in levels if lvl == DiagnosticStatus.ERROR]
+        assert stale and stale[0] < 0.3, levels
+        assert levels[-1][1] == DiagnosticStatus.OK, levels
+        values = {kv.key: kv.value for kv in diags[-1][1].values}
+        assert int(values['stale_events']) >= 1 and int(values['frames_ok']) > 100
+        assert values['state'] == 'ok' and values['firmware_version'] == '1.0'
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        bridge.stop()
+        mcu.stop()
+    assert bridge.proc.returncode is not None
