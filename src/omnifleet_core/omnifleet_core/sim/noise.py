@@ -22,6 +22,19 @@ class NoiseProfile:
     wheel_radius_error: float = 0.0
     slip_sigma: float = 0.0
     encoder_quantization: bool = False
+    # z-axis gyro (sim/sensors.py): sample rate, white noise, turn-on bias bound, bias random walk.
+    gyro_rate_hz: float = 200.0
+    gyro_noise_density_rad_s_sqrt_hz: float = 0.0
+    gyro_turn_on_bias_rad_s: float = 0.0
+    gyro_bias_random_walk_rad_s_sqrt_s: float = 0.0
+    # Floor fiducials at the grid cell centres, seen by a downward camera at the robot centre.
+    fiducial_grid_m: float = 0.5
+    fiducial_view_radius_m: float = 0.03
+    fiducial_camera_rate_hz: float = 30.0
+    fiducial_position_sigma_m: float = 0.0
+    fiducial_yaw_sigma_rad: float = 0.0
+    fiducial_latency_s: float = 0.0
+    fiducial_dropout: float = 0.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -32,6 +45,11 @@ class NoiseProfile:
                                      f'>= 0, got {value!r}')
         if self.pwm_dead_zone >= 1:
             raise ValueError(f'noise profile {self.name!r}: pwm_dead_zone must be < 1')
+        for name in ('gyro_rate_hz', 'fiducial_grid_m', 'fiducial_camera_rate_hz'):
+            if getattr(self, name) <= 0:
+                raise ValueError(f'noise profile {self.name!r}: {name} must be > 0')
+        if self.fiducial_dropout >= 1:
+            raise ValueError(f'noise profile {self.name!r}: fiducial_dropout must be < 1')
 
 
 def _read(path: Path) -> dict:

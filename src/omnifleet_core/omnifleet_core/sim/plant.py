@@ -15,7 +15,8 @@ sees only the encoder counts. ``FleetPlant`` steps many robots at once with nump
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -24,6 +25,23 @@ from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.sim.noise import NoiseProfile, load_noise_profile
 
 _S = math.sqrt(3.0) / 2.0
+
+
+@dataclass(frozen=True)
+class SubstepTrajectory:
+    """The true state at the end of every sub-step of one ``FleetPlant.step`` call (ground truth,
+    for the simulated sensors). ``k`` sub-steps, ``n`` robots; all arrays are fresh copies."""
+
+    t_start_s: float             # plant time before the call [s]
+    t_s: np.ndarray              # (k,) time at each sub-step's end [s]
+    x_m: np.ndarray              # (k, n) map frame [m]
+    y_m: np.ndarray              # (k, n)
+    yaw_unwrapped_rad: np.ndarray  # (k, n) heading, not wrapped (continuous through +-pi) [rad]
+    wheel_angle_rad: np.ndarray  # (k, n, 3) cumulative wheel angles (what the encoders measure)
+    start_x_m: np.ndarray        # (n,) state before the call
+    start_y_m: np.ndarray
+    start_yaw_unwrapped_rad: np.ndarray
+    start_wheel_angle_rad: np.ndarray  # (n, 3)
 
 
 class FleetPlant:
@@ -38,6 +56,7 @@ class FleetPlant:
         self.profile = profile
         self.params = params
         self.dt_s = dt_s
+        self.seed = seed
         n = len(initial_poses)
         self.n = n
         self.time_s = 0.0
@@ -55,6 +74,11 @@ class FleetPlant:
         # Multiplies the actual motor speed: 0.5 makes a robot run at half speed (fleet tests).
         self.speed_scale = np.ones(n)
         self._count_scale = params.counts_per_rev / (2.0 * math.pi)
+        # Heading integrated without wrapping [rad] (ground truth; the simulated gyro reads it).
+        self.yaw_unwrapped_rad = self.theta.copy()
+        # Called after every step() with its SubstepTrajectory (simulated sensors); the per-sub-step
+        # arrays are only built when someone listens.
+        self.substep_listeners: list[Callable[[SubstepTrajectory], None]] = []
 
     # Inputs -------------------------------------------------------------------------------------
     def command(self, index: int, wheel_speeds_rad_s: Sequence[float]) -> None:
@@ -104,6 +128,11 @@ class FleetPlant:
             speeds = np.broadcast_to(target[None], (dts.size,) + target.shape)
         dphi = speeds * dts[:, None, None]                      # (k, n, 3)
         self.wheel_speed = speeds[-1].copy()
+        listening = bool(self.substep_listeners)
+        if listening:
+            start = (self.time_s, self.x.copy(), self.y.copy(), self.yaw_unwrapped_rad.copy(),
+                     self.wheel_angle.copy())
+            wheel_angles = self.wheel_angle[None] + np.cumsum(dphi, axis=0)
         self.wheel_angle += dphi.sum(axis=0)
         ground = dphi * self.wheel_radius_m[None]
         if p.slip_sigma > 0:
@@ -120,10 +149,23 @@ class FleetPlant:
         ly = b * dx + a * dy
         heading = self.theta[None] + np.cumsum(dth, axis=0) - dth   # heading at each sub-step's start
         c, s = np.cos(heading), np.sin(heading)
-        self.x += (c * lx - s * ly).sum(axis=0)
-        self.y += (s * lx + c * ly).sum(axis=0)
-        self.theta = (self.theta + dth.sum(axis=0) + math.pi) % (2.0 * math.pi) - math.pi
+        gx, gy = c * lx - s * ly, s * lx + c * ly               # (k, n) map-frame displacements
+        if listening:
+            t0, x0, y0, yaw0, phi0 = start
+            trajectory = SubstepTrajectory(
+                t_start_s=t0, t_s=t0 + elapsed, x_m=x0[None] + np.cumsum(gx, axis=0),
+                y_m=y0[None] + np.cumsum(gy, axis=0),
+                yaw_unwrapped_rad=yaw0[None] + np.cumsum(dth, axis=0), wheel_angle_rad=wheel_angles,
+                start_x_m=x0, start_y_m=y0, start_yaw_unwrapped_rad=yaw0, start_wheel_angle_rad=phi0)
+        self.x += gx.sum(axis=0)
+        self.y += gy.sum(axis=0)
+        total_dth = dth.sum(axis=0)
+        self.yaw_unwrapped_rad = self.yaw_unwrapped_rad + total_dth
+        self.theta = (self.theta + total_dth + math.pi) % (2.0 * math.pi) - math.pi
         self.time_s += float(elapsed[-1])
+        if listening:
+            for listener in list(self.substep_listeners):
+                listener(trajectory)
 
     # Outputs ------------------------------------------------------------------------------------
     def encoder_counts(self, index: int) -> np.ndarray:

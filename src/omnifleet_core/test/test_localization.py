@@ -1,0 +1,137 @@
+"""The localization filter on simulated data with known truth (estimation/ekf.py)."""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from omnifleet_core.estimation import (FiducialSighting, LocalizationFilter, config_for_profile)
+from omnifleet_core.estimation.calibration import (SimulatedCalibrationRobot, calibration_pattern,
+                                                   run_calibration)
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.kinematics import inverse_kinematics
+from omnifleet_core.sim import Plant, load_noise_profile
+from omnifleet_core.sim.sensors import RobotSensors
+
+REALISTIC = load_noise_profile('realistic')
+
+
+def make(start=Pose2D(), seed=0, profile=REALISTIC):
+    plant = Plant(start, profile, seed)
+    sensors = RobotSensors(plant)
+    filt = LocalizationFilter(start, plant.time_s, config_for_profile(profile),
+                              counts=tuple(plant.encoder_counts()))
+    return plant, sensors, filt
+
+
+def drive(plant, sensors, filt, twist, duration_s, tick_s=0.05, skip_fiducials=False, each=None):
+    plant.command(inverse_kinematics(*twist))
+    for _ in range(int(round(duration_s / tick_s))):
+        plant.step(tick_s)
+        for m in sensors.take():
+            if skip_fiducials and isinstance(m, FiducialSighting):
+                continue
+            filt.add(m)
+        if each:
+            each()
+
+
+def test_gyro_bias_recovered_at_standstill():
+    for seed in range(3):
+        plant, sensors, filt = make(seed=seed)
+        drive(plant, sensors, filt, (0, 0, 0), 3.0)
+        sigma = filt.gyro_bias_sigma_rad_s
+        assert sigma < 1e-4
+        assert abs(filt.gyro_bias_rad_s - sensors.gyro_bias_rad_s) < 3 * sigma
+        assert filt.pose.distance_to(plant.true_pose()) < 1e-9
+
+
+def test_calibration_pattern_recovers_radii_within_0_1_percent_and_the_bias():
+    plant = Plant(Pose2D(0.25, 0.25, 0.0), REALISTIC, seed=4)
+    sensors = RobotSensors(plant)
+    result, filt = run_calibration(SimulatedCalibrationRobot(plant, sensors),
+                                   config_for_profile(REALISTIC), calibration_pattern(repeats=1),
+                                   start_pose=Pose2D(0.25, 0.25, 0.0))
+    true_scale = plant.wheel_radii_m / 0.029
+    assert np.max(np.abs(true_scale - 1)) > 0.002          # the robot's radii really are off
+    assert np.all(np.abs(np.array(result.radius_scale) / true_scale - 1) < 0.001)
+    assert abs(result.gyro_bias_rad_s - sensors.gyro_bias_rad_s) < 3 * result.gyro_bias_sigma_rad_s
+    assert filt.pose.distance_to(plant.true_pose()) < 0.002
+
+
+def test_no_fiducials_for_a_long_stretch_covariance_grows_without_jumps():
+    # 30 s of driving on encoders and gyro alone.
+    plant, sensors, filt = make(seed=2)
+    drive(plant, sensors, filt, (0, 0, 0), 2.0)
+    traces, errors = [], []
+
+    def record():
+        t = plant.true_pose()
+        e = filt.pose
+        traces.append(np.trace(filt.pose_covariance[:2, :2]))
+        errors.append(np.array([e.x - t.x, e.y - t.y]))
+    drive(plant, sensors, filt, (0.15, 0.0, 0.0), 15.0, each=record, skip_fiducials=True)
+    drive(plant, sensors, filt, (0.1, 0.1, 0.1), 15.0, each=record, skip_fiducials=True)
+    assert filt.stats.fiducials_accepted == 0
+    forward = traces[:300]
+    assert np.all(np.diff(forward) >= -1e-12)                     # grows while driving on
+    assert traces[-1] > 20 * traces[0]
+    steps = np.linalg.norm(np.diff(np.array(errors), axis=0), axis=1)
+    # No jump between ticks: an estimate moves by a small part of its own uncertainty (it moves most
+    # when the first turn reveals the mean wheel scale, which driving straight cannot).
+
+    assert np.all(steps < 0.5 * np.sqrt(np.array(traces[1:])))
+    assert np.median(steps) < 1e-4
+    sigma = math.sqrt(traces[-1])
+    assert np.linalg.norm(errors[-1]) < 3 * sigma                 # honest: error within 3 sigma
+
+
+def test_outlier_fiducial_rejected_good_one_accepted():
+    plant, sensors, filt = make(start=Pose2D(0.25, 0.25, 0.0), seed=1)
+    drive(plant, sensors, filt, (0, 0, 0), 1.0, skip_fiducials=True)
+    drive(plant, sensors, filt, (0.1, 0.0, 0.0), 3.0, skip_fiducials=True)
+    truth = plant.true_pose()
+    col, row = math.floor(truth.x / 0.5), math.floor(truth.y / 0.5)
+    code = Pose2D((col + 0.5) * 0.5, (row + 0.5) * 0.5, 0.0)
+    rel = truth.relative_to(code)
+    before = filt.pose
+    filt.add(FiducialSighting(filt.t_s, col, row, rel.x + 0.3, rel.y, rel.theta))
+    assert filt.stats.fiducials_rejected == 1 and filt.pose == before
+    filt.add(FiducialSighting(filt.t_s, col, row + 1, rel.x, rel.y, rel.theta))   # wrong code id
+    assert filt.stats.fiducials_rejected == 2
+    filt.add(FiducialSighting(filt.t_s, col, row, rel.x, rel.y, rel.theta))
+    assert filt.stats.fiducials_accepted == 1
+    assert filt.pose.distance_to(truth) < 0.5 * before.distance_to(truth) + 1e-4
+
+
+def test_a_late_sighting_counts_as_one_taken_on_time():
+    def run(latency_s):
+        profile = replace(REALISTIC, fiducial_latency_s=latency_s)
+        plant, sensors, filt = make(start=Pose2D(0.25, 0.2, 0.0), seed=5, profile=profile)
+        drive(plant, sensors, filt, (0, 0, 0), 1.0)
+        drive(plant, sensors, filt, (0.0, 0.1, 0.0), 1.0)
+        drive(plant, sensors, filt, (0, 0, 0), 0.5)
+        return filt
+    on_time, late = run(0.0), run(0.030)
+    assert late.stats.fiducials_accepted == on_time.stats.fiducials_accepted > 3
+    assert late.pose.distance_to(on_time.pose) < 1e-9
+    assert np.allclose(late.covariance, on_time.covariance, atol=1e-15)
+
+
+def test_same_seed_same_estimate():
+    def run(seed):
+        plant, sensors, filt = make(start=Pose2D(0.25, 0.25, 0.0), seed=seed)
+        drive(plant, sensors, filt, (0.1, 0.1, 0.5), 2.0)
+        return filt.pose, tuple(filt.radius_scale)
+    assert run(3) == run(3)
+    assert run(3) != run(4)
+
+
+def test_ideal_sensors_track_exactly_and_learn_radii():
+    profile = replace(load_noise_profile('ideal'), wheel_radius_error=0.01)
+    plant, sensors, filt = make(seed=6, profile=profile)
+    for twist in ((0.2, 0, 0), (0, 0.2, 0), (0, 0, 1.0)):
+        drive(plant, sensors, filt, twist, 2.0)
+    true_scale = plant.wheel_radii_m / 0.029
+    assert np.allclose(filt.radius_scale, true_scale, atol=2e-4)
+    assert filt.pose.distance_to(plant.true_pose()) < 1e-3
