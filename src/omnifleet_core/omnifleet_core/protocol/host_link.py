@@ -107,6 +107,20 @@ class OdometryUpdate:
     state: StateFrame
 
 
+def wheel_targets_counts_s(wheel_speeds_rad_s: Sequence[float],
+                           config: HostLinkConfig = HostLinkConfig()) -> tuple[int, int, int]:
+    """COMMAND targets [counts/s] for wheel speeds [rad/s], saturated at the wheel-speed limit by one
+    common factor (direction of motion kept)."""
+    w = [float(v) for v in wheel_speeds_rad_s]
+    if len(w) != 3 or not all(math.isfinite(v) for v in w):
+        raise ValueError(f'wheel speeds must be 3 finite numbers, got {wheel_speeds_rad_s!r}')
+    limit = config.params.max_wheel_speed_rad_s
+    peak = max(abs(v) for v in w)
+    scale = limit / peak if peak > limit else 1.0
+    cpr = config.counts_per_rad
+    return tuple(int(round(v * scale * cpr)) for v in w)
+
+
 def _int32_delta(current: int, previous: int) -> int:
     return (current - previous + 2**31) % 2**32 - 2**31
 
@@ -252,14 +266,7 @@ class HostLink:
                          latch: LatchCommand = LatchCommand.HOLD) -> bytes:
         """New wheel targets [rad/s]: returns a COMMAND frame to send right away (empty if not
         configured). The targets are saturated at the robot's wheel-speed limit by one common factor."""
-        w = [float(v) for v in wheel_speeds_rad_s]
-        if len(w) != 3 or not all(math.isfinite(v) for v in w):
-            raise ValueError(f'wheel speeds must be 3 finite numbers, got {wheel_speeds_rad_s!r}')
-        limit = self.config.params.max_wheel_speed_rad_s
-        peak = max(abs(v) for v in w)
-        scale = limit / peak if peak > limit else 1.0
-        cpr = self.config.counts_per_rad
-        self._targets = tuple(int(round(v * scale * cpr)) for v in w)
+        self._targets = wheel_targets_counts_s(wheel_speeds_rad_s, self.config)
         if latch is not LatchCommand.HOLD:
             self._latch = latch     # kept until the opposite command
         return self._send_command(now_s) if self.configured else b''

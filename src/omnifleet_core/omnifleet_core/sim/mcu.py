@@ -135,6 +135,8 @@ class McuStats:
     frames_out_corrupted: int = 0
     garbage_bursts: int = 0
     commands_applied: int = 0
+    bytes_in: int = 0               # read from the host (before fault injection)
+    bytes_out: int = 0              # written toward the host
 
 
 class SimulatedMcu:
@@ -325,6 +327,7 @@ class SimulatedMcu:
             return
         except OSError:
             return          # EIO: no one has the slave open right now
+        self.stats.bytes_in += len(data)
         if now < self._outage_until:
             return
         start = 0
@@ -456,7 +459,7 @@ class SimulatedMcu:
         if self._master is None or now < self._outage_until:
             return
         try:
-            os.write(self._master, data)
+            self.stats.bytes_out += os.write(self._master, data)
         except (BlockingIOError, InterruptedError, OSError):
             pass        # nobody reading (buffer full) or the port is gone: the bytes are lost
 
