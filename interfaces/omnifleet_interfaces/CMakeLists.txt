@@ -4,7 +4,6 @@ project(omnifleet_interfaces)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
-find_package(unique_identifier_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Waypoint.msg"
@@ -15,7 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "action/FleetMove.action"
   "action/Dock.action"
   "action/Undock.action"
-  DEPENDENCIES builtin_interfaces unique_identifier_msgs
+  DEPENDENCIES builtin_interfaces
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -1,0 +1,128 @@
+"""omnifleet send-goal: send an action goal and print feedback and the result, like
+``ros2 action send_goal ACTION TYPE 'YAML' [--feedback]``.
+
+Exit codes: 0 the goal succeeded (status SUCCEEDED and error_code 0), 1 it was rejected, aborted,
+canceled or failed, 2 bad arguments (unknown type, a goal field that does not fit), 3 no server.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import yaml
+
+COMMAND = 'send-goal'
+HELP = "send an action goal, e.g. send-goal /robot1/navigate_waypoints " \
+       "omnifleet_interfaces/action/NavigateWaypoints '{waypoints: [{x: 1.0, y: 0.0, theta: 0.0}]}'"
+
+STATUS_NAMES = {0: 'UNKNOWN', 1: 'ACCEPTED', 2: 'EXECUTING', 3: 'CANCELING', 4: 'SUCCEEDED',
+                5: 'CANCELED', 6: 'ABORTED'}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('action_name', help='action name, e.g. /robot1/navigate_waypoints')
+    parser.add_argument('action_type', help='e.g. omnifleet_interfaces/action/NavigateWaypoints')
+    parser.add_argument('goal', nargs='?', default='{}', help='the goal in YAML (flow) syntax')
+    parser.add_argument('-f', '--feedback', action='store_true', help='print feedback messages')
+    parser.add_argument('--server-timeout', type=float, default=10.0,
+                        help='seconds to wait for the action server (default 10)')
+    parser.add_argument('--timeout', type=float, default=0.0,
+                        help='cancel the goal after this many seconds (default: wait forever)')
+
+
+def _dump(data) -> str:
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=False).rstrip()
+
+
+def run(args) -> int:
+    from omnifleet_ros.msg_yaml import (FieldError, fill_message, goal_fingerprint,
+                                       import_interface, message_to_data)
+    try:
+        action_type = import_interface(args.action_type)
+        data = yaml.safe_load(args.goal)
+        goal = fill_message(action_type.Goal(), data if data is not None else {})
+    except yaml.YAMLError as exc:
+        print(f'The goal is not valid YAML: {exc}', file=sys.stderr)
+        return 2
+    except FieldError as exc:
+        print(f'Failed to populate message fields: {exc}', file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+
+    import rclpy
+    from rclpy.action import ActionClient
+    from omnifleet_interfaces.msg import GoalRejection
+
+    rclpy.init()
+    node = rclpy.create_node('omnifleet_send_goal')
+    client = ActionClient(node, action_type, args.action_name)
+    goal_handle = None
+    try:
+        digest = goal_fingerprint(goal)
+        rejections: list[str] = []
+        node.create_subscription(
+            GoalRejection, f'{args.action_name.rstrip("/")}/rejections',
+            lambda m: rejections.append(m.reason) if m.goal_sha256 == digest else None, 10)
+        if not client.wait_for_server(timeout_sec=args.server_timeout):
+            print(f'Action server {args.action_name} not available after {args.server_timeout} s '
+                  f'(is the robot launched? same ROS_DOMAIN_ID?)', file=sys.stderr)
+            return 3
+        # Give the rejection subscription a moment to match the server's publisher.
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline and node.count_publishers(
+                f'{args.action_name.rstrip("/")}/rejections') == 0:
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+        def on_feedback(msg):
+            if args.feedback:
+                print('Feedback:\n' + '\n'.join('  ' + line for line in
+                                                _dump(message_to_data(msg.feedback)).splitlines()),
+                      flush=True)
+
+        print(f'Sending goal:\n' + '\n'.join('  ' + l for l in _dump(message_to_data(goal)).splitlines()),
+              flush=True)
+        future = client.send_goal_async(goal, feedback_callback=on_feedback)
+        rclpy.spin_until_future_complete(node, future)
+        goal_handle = future.result()
+        if not goal_handle.accepted:
+            deadline = time.monotonic() + 1.5
+            while not rejections and time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            reason = rejections[0] if rejections else 'no reason published by the server'
+            print(f'Goal was rejected: {reason}', flush=True)
+            return 1
+        print(f'Goal accepted with ID: {bytes(goal_handle.goal_id.uuid).hex()}', flush=True)
+        result_future = goal_handle.get_result_async()
+        start = time.monotonic()
+        while not result_future.done():
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if args.timeout and time.monotonic() - start > args.timeout:
+                print(f'No result after {args.timeout} s: canceling the goal', flush=True)
+                cancel = goal_handle.cancel_goal_async()
+                rclpy.spin_until_future_complete(node, cancel, timeout_sec=5.0)
+                rclpy.spin_until_future_complete(node, result_future, timeout_sec=10.0)
+                break
+        if not result_future.done():
+            print('No result received', file=sys.stderr)
+            return 1
+        response = result_future.result()
+        result = message_to_data(response.result)
+        print('Result:\n' + '\n'.join('  ' + line for line in _dump(result).splitlines()))
+        status = STATUS_NAMES.get(response.status, str(response.status))
+        print(f'Goal finished with status: {status}', flush=True)
+        ok = status == 'SUCCEEDED' and int(result.get('error_code', 0) or 0) == 0
+        goal_handle = None
+        return 0 if ok else 1
+    except KeyboardInterrupt:
+        if goal_handle is not None and goal_handle.accepted:
+            print('Canceling the goal', flush=True)
+            cancel = goal_handle.cancel_goal_async()
+            rclpy.spin_until_future_complete(node, cancel, timeout_sec=3.0)
+        return 130
+    finally:
+        client.destroy()
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()

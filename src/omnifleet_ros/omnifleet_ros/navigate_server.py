@@ -1,0 +1,261 @@
+"""navigate_server: the per-robot ``navigate_waypoints`` action server.
+
+For each robot (relative to its namespace): serves ``navigate_waypoints``
+(omnifleet_interfaces/action/NavigateWaypoints), reads the pose on ``odom`` (parameter pose_topic,
+nav_msgs/Odometry), runs the chosen controller at 20 Hz with each tick's measured dt and publishes
+``cmd_vel`` (geometry_msgs/Twist, body frame). Feedback every tick. Goals are validated in the goal
+callback; a rejected goal's reason is published on ``navigate_waypoints/rejections``
+(omnifleet_interfaces/GoalRejection) because a ROS 2 goal response carries none. A new goal preempts
+the running one (which ends aborted with error_code PREEMPTED); cancel stops the robot; a pose older
+than pose_timeout_s stops the robot and aborts the goal (POSE_STALE). One process can host many
+robots (parameter ``robots``), all stepped by one timer.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+
+import rclpy
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from omnifleet_interfaces.action import NavigateWaypoints
+from omnifleet_interfaces.msg import GoalRejection
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+
+from omnifleet_core.control import controller_names, make_controller
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.conversions import odometry_to_pose, pose_to_waypoint, waypoint_to_pose
+from omnifleet_ros.node_runner import run_node
+
+Result = NavigateWaypoints.Result
+
+
+def validate_goal(goal, params: RobotParams, controllers: list[str]) -> str | None:
+    """The reason a NavigateWaypoints goal is invalid, naming the field, or None when it is valid."""
+    n = len(goal.waypoints)
+    if n == 0:
+        return 'waypoints: empty; give at least one waypoint'
+    if n > NavigateWaypoints.Goal.MAX_WAYPOINTS:
+        return (f'waypoints: {n} waypoints is more than the limit of '
+                f'{NavigateWaypoints.Goal.MAX_WAYPOINTS}; split the path into several goals')
+    for i, w in enumerate(goal.waypoints):
+        for name in ('x', 'y', 'theta'):
+            value = getattr(w, name)
+            if not math.isfinite(value):
+                return f'waypoints[{i}].{name}: not a finite number ({value})'
+    limit = params.max_linear_speed_m_s
+    if not math.isfinite(goal.max_speed_mps) or goal.max_speed_mps <= 0:
+        return f'max_speed_mps: must be > 0 and finite, got {goal.max_speed_mps}'
+    if goal.max_speed_mps > limit + 1e-9:
+        return (f'max_speed_mps: {goal.max_speed_mps:.3f} m/s is above what the wheels allow in '
+                f'every direction ({limit:.3f} m/s)')
+    for name in ('position_tolerance_m', 'heading_tolerance_rad'):
+        value = getattr(goal, name)
+        if not math.isfinite(value) or value <= 0:
+            return f'{name}: must be > 0 and finite, got {value}'
+    if goal.controller and goal.controller not in controllers:
+        return f'controller: unknown {goal.controller!r}; known: {", ".join(controllers)}'
+    times = list(goal.earliest_arrival_s)
+    if times:
+        if len(times) != n:
+            return f'earliest_arrival_s: need one per waypoint ({n}) or none, got {len(times)}'
+        for i, t in enumerate(times):
+            if not math.isfinite(t) or t < 0:
+                return f'earliest_arrival_s[{i}]: must be a finite time >= 0, got {t}'
+    return None
+
+
+@dataclass
+class _Run:
+    goal_handle: object
+    controller: object
+    future: Future
+    started: float
+    timeout_s: float
+    last_tick: float
+    samples: int = 0
+    max_dev: float = 0.0
+    sum_sq: float = 0.0
+    last_status: object = None
+    finished: bool = field(default=False)
+
+
+class _Robot:
+    def __init__(self, name: str):
+        self.name = name
+        self.pose: Pose2D | None = None
+        self.pose_time = -math.inf
+        self.run: _Run | None = None
+        self.cmd_pub = None
+        self.reject_pub = None
+        self.server = None
+        self.action_name = ''
+
+
+class NavigateServer(Node):
+    def __init__(self):
+        super().__init__('navigate_server')
+        robots = self.declare_parameter(
+            'robots', Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description='robots served by this process; empty = this namespace')
+        ).value or []
+        pose_topic = self.declare_parameter(
+            'pose_topic', 'odom',
+            ParameterDescriptor(description='nav_msgs/Odometry topic the controller follows')).value
+        self.controllers = controller_names()
+        default = 'tracker' if 'tracker' in self.controllers else 'seed'
+        self.default_controller = self.declare_parameter(
+            'default_controller', default,
+            ParameterDescriptor(description=f'controller when a goal names none ({self.controllers})')
+        ).value
+        if self.default_controller not in self.controllers:
+            raise ValueError(f'default_controller: unknown {self.default_controller!r}; '
+                             f'known: {self.controllers}')
+        rate = self.declare_parameter('control_rate_hz', 20.0).value
+        self.pose_timeout_s = self.declare_parameter(
+            'pose_timeout_s', 0.5,
+            ParameterDescriptor(description='stop and abort when the pose is older than this [s]')
+        ).value
+        self.params = DEFAULT_ROBOT
+        single = not robots
+        if single:
+            robots = [self.get_namespace().strip('/') or 'robot']
+        self.robots: list[_Robot] = []
+        for name in robots:
+            prefix = '' if single else f'{name}/'
+            robot = _Robot(name)
+            robot.action_name = f'{self.get_namespace().rstrip("/")}/{prefix}navigate_waypoints'
+            robot.cmd_pub = self.create_publisher(Twist, f'{prefix}cmd_vel', 10)
+            robot.reject_pub = self.create_publisher(
+                GoalRejection, f'{prefix}navigate_waypoints/rejections', 10)
+            self.create_subscription(Odometry, f'{prefix}{pose_topic}',
+                                     lambda msg, r=robot: self._on_pose(r, msg), 10)
+            robot.server = ActionServer(
+                self, NavigateWaypoints, f'{prefix}navigate_waypoints',
+                execute_callback=functools.partial(self._execute, robot),
+                goal_callback=lambda goal, r=robot: self._on_goal(r, goal),
+                handle_accepted_callback=lambda gh, r=robot: self._on_accepted(r, gh),
+                cancel_callback=lambda _gh: CancelResponse.ACCEPT)
+            self.robots.append(robot)
+        self.create_timer(1.0 / rate, self._tick)
+
+    # Callbacks -----------------------------------------------------------------------------------
+    def _on_pose(self, robot: _Robot, msg: Odometry) -> None:
+        robot.pose = odometry_to_pose(msg)
+        robot.pose_time = time.monotonic()
+
+    def _on_goal(self, robot: _Robot, goal) -> GoalResponse:
+        reason = validate_goal(goal, self.params, self.controllers)
+        if reason is None and time.monotonic() - robot.pose_time > self.pose_timeout_s:
+            reason = (f'no pose for {robot.name} in the last {self.pose_timeout_s} s: '
+                      f'is its bridge running?')
+        if reason is None:
+            return GoalResponse.ACCEPT
+        self.get_logger().warning(f'{robot.name}: rejected a goal: {reason}')
+        robot.reject_pub.publish(GoalRejection(goal_sha256=goal_fingerprint(goal),
+                                               action_name=robot.action_name, reason=reason))
+        return GoalResponse.REJECT
+
+    def _on_accepted(self, robot: _Robot, goal_handle) -> None:
+        if robot.run is not None and not robot.run.finished:
+            self._finish(robot, Result.PREEMPTED, 'preempted by a newer goal', 'abort')
+        goal_handle.execute()
+
+    async def _execute(self, robot: _Robot, goal_handle):
+        goal = goal_handle.request
+        controller = make_controller(goal.controller or self.default_controller, self.params)
+        pose = robot.pose
+        waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
+        controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
+                         goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
+        length = sum(a.distance_to(b) for a, b in zip([pose] + waypoints[:-1], waypoints))
+        expected = length / goal.max_speed_mps + max(list(goal.earliest_arrival_s) or [0.0])
+        now = time.monotonic()
+        run = _Run(goal_handle, controller, Future(), now, 2.0 * expected + 20.0, now)
+        robot.run = run
+        self.get_logger().info(f'{robot.name}: following {len(waypoints)} waypoints '
+                               f'({length:.2f} m) with {controller.name}')
+        return await run.future
+
+    # Control loop --------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        for robot in self.robots:
+            run = robot.run
+            if run is None or run.finished:
+                continue
+            gh = run.goal_handle
+            if gh.is_cancel_requested:
+                self._finish(robot, Result.CANCELED, 'canceled', 'canceled')
+                continue
+            if now - robot.pose_time > self.pose_timeout_s:
+                self._finish(robot, Result.POSE_STALE,
+                             f'no pose for {now - robot.pose_time:.2f} s (limit '
+                             f'{self.pose_timeout_s} s): robot stopped', 'abort')
+                continue
+            if now - run.started > run.timeout_s:
+                self._finish(robot, Result.TIMEOUT,
+                             f'not arrived after {run.timeout_s:.0f} s: robot stopped', 'abort')
+                continue
+            dt = now - run.last_tick
+            run.last_tick = now
+            command, status = run.controller.update(robot.pose, now - run.started, dt)
+            run.last_status = status
+            run.samples += 1
+            run.max_dev = max(run.max_dev, abs(status.cross_track_error_m))
+            run.sum_sq += status.cross_track_error_m ** 2
+            if status.done:
+                self._finish(robot, Result.NONE, '', 'succeed')
+                continue
+            twist = Twist()
+            twist.linear.x, twist.linear.y, twist.angular.z = command.vx, command.vy, command.wz
+            robot.cmd_pub.publish(twist)
+            fb = NavigateWaypoints.Feedback()
+            fb.current_pose = pose_to_waypoint(robot.pose)
+            fb.current_waypoint_index = status.target_index
+            fb.cross_track_error_m = status.cross_track_error_m
+            fb.distance_remaining_m = status.distance_remaining_m
+            gh.publish_feedback(fb)
+
+    def _finish(self, robot: _Robot, code: int, message: str, transition: str) -> None:
+        run = robot.run
+        run.finished = True
+        robot.cmd_pub.publish(Twist())
+        result = Result()
+        result.error_code = code
+        result.error_msg = message
+        if robot.pose is not None:
+            result.final_pose = pose_to_waypoint(robot.pose)
+        result.max_deviation_m = run.max_dev
+        result.rmse_m = math.sqrt(run.sum_sq / run.samples) if run.samples else 0.0
+        result.duration_s = time.monotonic() - run.started
+        gh = run.goal_handle
+        if gh.is_active:
+            getattr(gh, transition)()
+        level = self.get_logger().info if code == Result.NONE else self.get_logger().warning
+        level(f'{robot.name}: goal ended: {message or "arrived"} (max deviation '
+              f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s)')
+        if not run.future.done():
+            run.future.set_result(result)
+
+    def shutdown_hook(self) -> None:
+        for robot in self.robots:
+            robot.cmd_pub.publish(Twist())
+            if robot.run is not None and not robot.run.finished:
+                self._finish(robot, Result.SHUTDOWN, 'server shutting down: robot stopped', 'abort')
+
+
+def main(argv=None) -> int:
+    return run_node(NavigateServer, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

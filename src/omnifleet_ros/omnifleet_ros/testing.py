@@ -1,0 +1,128 @@
+"""Helpers for tests that run real ROS 2 processes: isolated DDS domains and processes ended by pid.
+
+Importable without rclpy. Every test gets its own ROS_DOMAIN_ID (from a per-run pool seeded by the
+pid, so parallel or leftover runs do not cross-talk) and discovery limited to this machine.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+_DOMAIN_COUNTER = itertools.count()
+
+
+def unique_domain_id() -> int:
+    """A ROS_DOMAIN_ID in 1..200 unlikely to be used by another test of this or another run."""
+    return 1 + (os.getpid() * 7 + next(_DOMAIN_COUNTER)) % 200
+
+
+def ros_env(domain_id: int, **extra: str) -> dict:
+    """The environment for a ROS process of a test: this one's, with an isolated DDS domain."""
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               RMW_IMPLEMENTATION=env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp'),
+               PYTHONUNBUFFERED='1')
+    env.pop('ROS_STATIC_PEERS', None)
+    env.update(extra)
+    return env
+
+
+class Process:
+    """A child process whose output is collected line by line; ended by its pid (process group)."""
+
+    def __init__(self, args: list[str], env: dict | None = None, name: str | None = None,
+                 cwd: str | Path | None = None):
+        self.name = name or Path(args[0]).name
+        self.lines: list[str] = []
+        self._cond = threading.Condition()
+        self.proc = subprocess.Popen(args, env=env, cwd=cwd, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, bufsize=1,
+                                     start_new_session=True)
+        self.pid = self.proc.pid
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            with self._cond:
+                self.lines.append(line.rstrip('\n'))
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    @property
+    def output(self) -> str:
+        with self._cond:
+            return '\n'.join(self.lines)
+
+    def wait_for_line(self, pattern: str, timeout_s: float, start: int = 0) -> re.Match:
+        """Wait until a line matches the regex ``pattern``; fail with the output so far."""
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            index = start
+            while True:
+                while index < len(self.lines):
+                    match = regex.search(self.lines[index])
+                    index += 1
+                    if match:
+                        return match
+                if self.proc.poll() is not None and not self._reader.is_alive():
+                    raise RuntimeError(f'{self.name} (pid {self.pid}) exited with code '
+                                       f'{self.proc.returncode} before printing /{pattern}/:\n'
+                                       f'{self.output_tail()}')
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise TimeoutError(f'{self.name} (pid {self.pid}) did not print /{pattern}/ '
+                                       f'within {timeout_s} s:\n{self.output_tail()}')
+                self._cond.wait(min(remaining, 0.2))
+
+    def output_tail(self, n: int = 60) -> str:
+        with self._cond:
+            return '\n'.join(self.lines[-n:])
+
+    def wait(self, timeout_s: float) -> int:
+        return self.proc.wait(timeout=timeout_s)
+
+    def stop(self, timeout_s: float = 5.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL to the process group, each after a grace period."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if self.proc.poll() is not None:
+                break
+            try:
+                os.killpg(self.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                continue
+        self._reader.join(timeout=2.0)
+        return self.proc.returncode
+
+    def __enter__(self) -> 'Process':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def omnifleet_command(*args: str) -> list[str]:
+    """argv running the omnifleet CLI with this interpreter (the workspace must be sourced)."""
+    return [sys.executable, '-m', 'omnifleet_ros.cli', *args]
+
+
+def node_command(module: str, *ros_args: str) -> list[str]:
+    """argv running ``omnifleet_ros.<module>`` as a node, with optional ``--ros-args`` arguments."""
+    argv = [sys.executable, '-m', f'omnifleet_ros.{module}']
+    if ros_args:
+        argv += ['--ros-args', *ros_args]
+    return argv
