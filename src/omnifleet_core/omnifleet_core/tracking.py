@@ -10,13 +10,16 @@ Loop (the same as the navigate_waypoints server over the mock bridge, minus the 
     and the wheel speeds measured from the encoder counts.
 
 The pose source is the seam for localization: any object with ``reset(plant, pose)`` and
-``update(plant, dt_s) -> Pose2D`` can replace odometry (e.g. a fused estimate); the wheel odometry is
-always recorded too, so ``odom_*`` figures stay the encoder-only figures.
+``update(plant, dt_s) -> Pose2D`` can replace odometry (e.g. ``estimation.sim_source.FusedPoseSource``);
+its ``reset`` may let time pass (a standstill), and sample times count from the end of it. The
+``odom`` samples and ``odom_*`` figures of the JSON record are those of the pose the controller
+followed (the encoder odometry by default, the fused estimate with ``--localization fused``); the
+encoder-only odometry is kept in every sample's ``odom`` field too.
 
 Metrics (``TrackingMetrics``): the cross-track error of a sample is the distance from the pose to the
 segment between the previous and the current target (the controller's target index at that sample);
 maximum and RMSE (root of the mean of the squares over all control samples) against ground truth and
-against odometry; the final position and heading errors are ground truth against the last waypoint.
+against the followed estimate; the final position and heading errors are ground truth against the last waypoint.
 """
 from __future__ import annotations
 
@@ -123,7 +126,7 @@ class TrackingRun:
             'final_heading_error_rad': m.final_heading_error_rad,
             'waypoints': [[p.x, p.y, p.theta] for p in self.waypoints],
             'truth': [[s.t_s, s.truth.x, s.truth.y, s.truth.theta] for s in self.samples],
-            'odom': [[s.t_s, s.odom.x, s.odom.y, s.odom.theta] for s in self.samples],
+            'odom': [[s.t_s, s.estimate.x, s.estimate.y, s.estimate.theta] for s in self.samples],
             'wheel_speeds': [[s.t_s, *s.wheel_speeds_rad_s] for s in self.samples],
         }
 
@@ -142,7 +145,7 @@ def cross_track_errors(poses: Sequence[Pose2D], target_indices: Sequence[int],
 def compute_metrics(samples: Sequence[TrackingSample], waypoints: Sequence[Pose2D]) -> TrackingMetrics:
     idx = [s.target_index for s in samples]
     truth = cross_track_errors([s.truth for s in samples], idx, waypoints)
-    odom = cross_track_errors([s.odom for s in samples], idx, waypoints)
+    odom = cross_track_errors([s.estimate for s in samples], idx, waypoints)
     end, goal = samples[-1].truth, waypoints[-1]
     return TrackingMetrics(
         max_deviation_m=float(truth.max()), rmse_m=float(np.sqrt(np.mean(truth ** 2))),
@@ -195,7 +198,8 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
     odom.reset(plant, start)
     source = pose_source
     if source is not None:
-        source.reset(plant, start)
+        source.reset(plant, start)          # may let time pass (e.g. a standstill to calibrate)
+    t_start = plant.time_s
     ctrl.start(waypoints[1:], start, max_speed_mps=max_speed_mps,
                position_tolerance_m=position_tolerance_m,
                heading_tolerance_rad=heading_tolerance_rad, earliest_arrival_s=earliest_arrival_s)
@@ -206,7 +210,7 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
     dt = period
     reached = False
     while True:
-        t = plant.time_s
+        t = plant.time_s - t_start
         odom_pose = odom.update(plant, dt)
         estimate = odom_pose if source is None else source.update(plant, dt)
         new_counts = plant.encoder_counts().astype(float)

@@ -38,7 +38,7 @@ def test_cross_track_uses_previous_and_current_target():
 
 def test_rmse_is_over_all_samples():
     wps = [Pose2D(0, 0), Pose2D(1, 0)]
-    samples = [TrackingSample(0.05 * k, Pose2D(0.1 * k, y), Pose2D(0.1 * k, 2 * y), Pose2D(), 0,
+    samples = [TrackingSample(0.05 * k, Pose2D(0.1 * k, y), Pose2D(), Pose2D(0.1 * k, 2 * y), 0,
                               (0, 0, 0), (0, 0, 0)) for k, y in enumerate([0.0, 0.01, 0.02, 0.0])]
     m = compute_metrics(samples, wps)
     assert m.max_deviation_m == pytest.approx(0.02)

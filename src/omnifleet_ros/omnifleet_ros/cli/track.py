@@ -30,6 +30,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--seed', type=int, default=0, help='random seed of the plant')
     parser.add_argument('--max-speed', type=float, default=0.2, metavar='M_S',
                         help='translation speed limit [m/s] (default 0.2)')
+    parser.add_argument('--localization', choices=('odom', 'fused'), default='fused',
+                        help='pose the controller follows: encoder odometry only, or encoders + gyro '
+                             '+ floor fiducials fused (default; the JSON odom samples are then the '
+                             'fused estimate)')
+    parser.add_argument('--calibration', metavar='FILE', type=Path,
+                        help='wheel calibration from `omnifleet calibrate` (fused only): the '
+                             'filter starts from these radius scales')
     parser.add_argument('--json', metavar='OUT', type=Path, help='write the run as JSON')
     parser.add_argument('--plots', metavar='DIR', type=Path, help='write the report\'s figures (PNG)')
 
@@ -39,7 +46,7 @@ def summary(record: dict) -> str:
     status = 'reached the goal' if record['reached'] else 'did NOT reach the goal'
     return (f"track {record['path']}: controller {record['controller']}, noise {record['noise']}, "
             f"seed {record['seed']}: {status} in {record['duration_s']:.2f} s\n"
-            f"  cross-track deviation  odometry: max {record['odom_max_deviation_m'] * 1000:.2f} mm, "
+            f"  cross-track deviation  estimate: max {record['odom_max_deviation_m'] * 1000:.2f} mm, "
             f"RMSE {record['odom_rmse_m'] * 1000:.2f} mm\n"
             f"                     ground truth: max {record['max_deviation_m'] * 1000:.2f} mm, "
             f"RMSE {record['rmse_m'] * 1000:.2f} mm\n"
@@ -67,8 +74,20 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f'track: {exc}', file=sys.stderr)
         return 2
+    source = None
+    if args.localization == 'fused':
+        from omnifleet_core.estimation.sim_source import FusedPoseSource, WheelCalibration
+        try:
+            calibration = WheelCalibration.load(args.calibration) if args.calibration else None
+        except (OSError, ValueError) as exc:
+            print(f'track: --calibration: {exc}', file=sys.stderr)
+            return 2
+        source = FusedPoseSource(calibration=calibration)
+    elif args.calibration:
+        print('track: --calibration needs --localization fused', file=sys.stderr)
+        return 2
     result = run_tracking(waypoints, args.controller, args.noise, args.seed, path_name=name,
-                          max_speed_mps=args.max_speed)
+                          max_speed_mps=args.max_speed, pose_source=source)
     record = result.to_json_dict()
     print(summary(record))
     if args.json:

@@ -1,0 +1,52 @@
+"""The fused pose source in the offline tracker, and `omnifleet track --localization`."""
+import json
+
+import pytest
+
+from omnifleet_core.estimation.sim_source import FusedPoseSource, WheelCalibration
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.tracking import run_tracking
+
+ROW_OF_CODES = [Pose2D(0.25, 0.25, 0.0), Pose2D(3.25, 0.25, 0.0)]
+
+
+def test_fused_source_keeps_ground_truth_on_the_path_where_odometry_drifts():
+    fused = run_tracking(ROW_OF_CODES, 'tracker', 'realistic', seed=2, pose_source=FusedPoseSource())
+    odom = run_tracking(ROW_OF_CODES, 'tracker', 'realistic', seed=2)
+    assert fused.reached and odom.reached
+    assert fused.metrics.max_deviation_m < 0.005
+    assert odom.metrics.max_deviation_m > 2 * fused.metrics.max_deviation_m
+    # Sample times count from the end of the standstill; the followed estimate is what `odom` holds.
+    assert fused.samples[0].t_s == 0.0
+    rec = fused.to_json_dict()
+    assert rec['odom'][-1][1:] == [fused.samples[-1].estimate.x, fused.samples[-1].estimate.y,
+                                   fused.samples[-1].estimate.theta]
+    assert fused.samples[-1].estimate != fused.samples[-1].odom
+    assert fused.samples[-1].estimate.distance_to(fused.samples[-1].truth) < 0.003
+
+
+def test_calibration_file_is_read_and_checked(tmp_path):
+    good = tmp_path / 'cal.yaml'
+    good.write_text('radius_scale: [1.001, 0.999, 1.0]\nradius_scale_sigma: [1e-4, 1e-4, 1e-4]\n')
+    cal = WheelCalibration.load(good)
+    assert cal.radius_scale == (1.001, 0.999, 1.0)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('radius_scale: [1.0, 1.0]\nradius_scale_sigma: [1e-4, 1e-4, 1e-4]\n')
+    with pytest.raises(ValueError, match='radius_scale'):
+        WheelCalibration.load(bad)
+
+
+def test_track_cli_localization_flag(tmp_path):
+    cli = pytest.importorskip('omnifleet_ros.cli')
+    wp = tmp_path / 'leg.yaml'
+    wp.write_text('waypoints:\n  - {x: 0.25, y: 0.25, theta: 0}\n  - {x: 1.25, y: 0.25, theta: 0}\n')
+    recs = {}
+    for mode in ('odom', 'fused'):
+        out = tmp_path / f'{mode}.json'
+        assert cli.main(['track', '--waypoints', str(wp), '--seed', '3', '--localization', mode,
+                         '--json', str(out)]) == 0
+        recs[mode] = json.loads(out.read_text())
+    assert set(recs['odom']) == set(recs['fused'])
+    assert recs['fused']['max_deviation_m'] < recs['odom']['max_deviation_m']
+    assert cli.main(['track', '--waypoints', str(wp), '--localization', 'odom',
+                     '--calibration', str(wp)]) == 2
