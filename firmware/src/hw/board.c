@@ -20,10 +20,22 @@ void SysTick_Handler(void)
     g_ms++;
 }
 
-void board_clock_init(void)
+void board_peripheral_clocks(void)
+{
+    RCC_AHBENR |= RCC_AHBENR_DMA1EN;
+    RCC_APB2ENR |= RCC_APB2ENR_AFIOEN | RCC_APB2ENR_IOPAEN | RCC_APB2ENR_IOPBEN | RCC_APB2ENR_IOPCEN
+                   | RCC_APB2ENR_TIM1EN | RCC_APB2ENR_USART1EN;
+    RCC_APB1ENR |= RCC_APB1ENR_TIM2EN | RCC_APB1ENR_TIM3EN | RCC_APB1ENR_TIM4EN | RCC_APB1ENR_I2C2EN;
+}
+
+bool board_clock_init(void)
 {
     RCC_CR |= RCC_CR_HSEON;
+    uint32_t spins = 0;
     while (!(RCC_CR & RCC_CR_HSERDY)) {
+        if (++spins > 500000u) {        /* tens of ms on the 8 MHz HSI: the crystal does not start */
+            return false;
+        }
     }
     FLASH_ACR = FLASH_ACR_PRFTBE | FLASH_ACR_LATENCY2;   /* 2 wait states above 48 MHz */
     RCC_CFGR = RCC_CFGR_PLLSRC_HSE | RCC_CFGR_PLLMUL9 | RCC_CFGR_PPRE1_DIV2;
@@ -33,10 +45,7 @@ void board_clock_init(void)
     RCC_CFGR |= RCC_CFGR_SW_PLL;
     while ((RCC_CFGR & RCC_CFGR_SWS_MASK) != RCC_CFGR_SWS_PLL) {
     }
-    RCC_AHBENR |= RCC_AHBENR_DMA1EN;
-    RCC_APB2ENR |= RCC_APB2ENR_AFIOEN | RCC_APB2ENR_IOPAEN | RCC_APB2ENR_IOPBEN | RCC_APB2ENR_IOPCEN
-                   | RCC_APB2ENR_TIM1EN | RCC_APB2ENR_USART1EN;
-    RCC_APB1ENR |= RCC_APB1ENR_TIM2EN | RCC_APB1ENR_TIM3EN | RCC_APB1ENR_TIM4EN | RCC_APB1ENR_I2C2EN;
+    return true;
 }
 
 void board_systick_init(void)
@@ -102,7 +111,8 @@ void board_gpio_init(void)
         gpio_mode(ENCODER_PINS[i].base, ENCODER_PINS[i].pin, GPIO_MODE_IN_PULL);
     }
     for (unsigned pin = 13; pin <= 15; pin++) {
-        gpio_mode(GPIOB_BASE, pin, GPIO_MODE_AF_PP_50MHZ);              /* TIM1_CH1N..CH3N */
+        gpio_set(GPIOB_BASE, pin, false);                               /* PWM pins low until */
+        gpio_mode(GPIOB_BASE, pin, GPIO_MODE_OUT_PP_2MHZ);              /* TIM1 runs */
     }
     gpio_mode(GPIOA_BASE, 9, GPIO_MODE_AF_PP_50MHZ);                    /* USART1_TX */
     gpio_set(GPIOA_BASE, 10, true);
@@ -155,6 +165,9 @@ void board_pwm_init(void)
     TIM_CR1(t) = TIM_CR1_ARPE;
     TIM_EGR(t) = TIM_EGR_UG;
     TIM_CR1(t) |= TIM_CR1_CEN;
+    for (unsigned pin = 13; pin <= 15; pin++) {
+        gpio_mode(GPIOB_BASE, pin, GPIO_MODE_AF_PP_50MHZ);              /* TIM1_CH1N..CH3N */
+    }
 }
 
 static void set_compare(int wheel, uint32_t value)

@@ -9,7 +9,9 @@
 
 #include "controller.h"
 
-void board_clock_init(void);        /* HSE 8 MHz x 9 = 72 MHz; APB1 36 MHz, APB2 72 MHz */
+void board_peripheral_clocks(void); /* clocks of the GPIO ports and peripherals used */
+/* HSE 8 MHz x 9 = 72 MHz; APB1 36 MHz, APB2 72 MHz. false if the crystal does not start. */
+bool board_clock_init(void);
 void board_systick_init(void);      /* 1 kHz tick */
 uint32_t board_time_us(void);       /* microseconds since boot, wraps at 2^32 */
 uint32_t board_time_ms(void);

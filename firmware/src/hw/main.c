@@ -18,11 +18,25 @@ static void send_frame(const of_frame_t *f)
     }
 }
 
+/* No crystal: the timings would be wrong, so never drive. Motors off, LED flickers; no IWDG. */
+static void clock_failure(void)
+{
+    of_outputs_t off = {OF_DRIVE_COAST, {0.0f, 0.0f, 0.0f}, false};
+    board_apply_outputs(&off);
+    for (uint32_t i = 0;; i++) {
+        board_led((i >> 15) & 1u);
+    }
+}
+
 int main(void)
 {
-    board_clock_init();
-    board_systick_init();
+    /* Pins to a safe state first (direction inputs low, PWM off), still on the 8 MHz HSI. */
+    board_peripheral_clocks();
     board_gpio_init();
+    if (!board_clock_init()) {
+        clock_failure();
+    }
+    board_systick_init();
     board_pwm_init();
     board_encoders_init();
     board_uart_init();
@@ -76,7 +90,7 @@ int main(void)
             /* LED: slow blink when fine, fast blink on a latched command-watchdog fault. */
             uint32_t period = ctrl.wd.state == OF_WD_TIMEOUT ? 100u : 500u;
             board_led((ms / period) % 2u == 0u);
+            board_iwdg_kick();      /* only while the 1 kHz tick runs */
         }
-        board_iwdg_kick();
     }
 }
