@@ -160,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         inproc, rates = in_process_latency(n, Path(tmp))
         ros = ros_latency(n, Path(tmp))
     enc_us, dec_us = codec_cost_us()
+    load = os.getloadavg()[0]
     ms = lambda s: f'{s * 1e3:.2f}'  # noqa: E731
     cmd_bytes = len(encode_frame(CommandFrame(0, (0, 0, 0))))
     state_bytes = len(encode_frame(StateFrame(0, 0, (0, 0, 0))))
@@ -184,7 +185,9 @@ def main(argv: list[str] | None = None) -> int:
         '## serial_link: host-side command latency and link load',
         '',
         f'Command: `python3 bench/serial_link.py --commands {n}` (simulated MCU on a pty, 2-core machine, '
-        'other work running). Latency from a new command to its COMMAND frame at the MCU end of the pty; '
+        f'1-min load average {load:.1f} during the run). Latency from a new command to its COMMAND frame at '
+        'the MCU end of the pty, including the simulated MCU\'s wake-up (in the in-process row it shares '
+        'the interpreter lock with the link thread); '
         f'commands at 20 Hz with distinct targets. A real UART adds {cmd_bytes * 10 / BAUD * 1e3:.2f} ms of '
         'serialisation per COMMAND.',
         '',
