@@ -6,6 +6,7 @@ package_name = 'omnifleet_ros'
 NODES = {
     'mock_bridge': 'omnifleet_ros.mock_bridge:main',
     'navigate_server': 'omnifleet_ros.navigate_server:main',
+    'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',
     'omnifleet': 'omnifleet_ros.cli:main',
 }

@@ -240,9 +240,13 @@ class NavigateServer(Node):
         gh = run.goal_handle
         if gh.is_active:
             getattr(gh, transition)()
-        level = self.get_logger().info if code == Result.NONE else self.get_logger().warning
-        level(f'{robot.name}: goal ended: {message or "arrived"} (max deviation '
-              f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s)')
+        summary = (f'{robot.name}: goal ended: {message or "arrived"} (max deviation '
+                   f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s)')
+        # rclpy forbids one logging call site with two severities: two call sites.
+        if code == Result.NONE:
+            self.get_logger().info(summary)
+        else:
+            self.get_logger().warning(summary)
         if not run.future.done():
             run.future.set_result(result)
 

@@ -1,0 +1,150 @@
+"""omnifleet launch: start simulated robots (and, with a scenario, the fleet) and keep them running.
+
+    scripts/omnifleet launch --sim --robots 3 [--noise realistic] [--seed 0] [--record runs/bag]
+
+Starts, for each group of robots, one ``mock_bridge`` and one ``navigate_server`` process (robots in
+their own namespaces /robot1, /robot2, ...), prints a line containing ``ready`` once every node is up
+and every robot's action server and odometry are visible over DDS, and ends every child process on
+Ctrl-C or SIGTERM. ``--group-size K`` hosts K robots per process (default: 1 up to 6 robots, then 25:
+one process per robot part does not scale past ~16 robots on two cores).
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+
+COMMAND = 'launch'
+HELP = 'start simulated robots (mock bridge + navigate server per robot); prints "ready"'
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('--sim', action='store_true', required=True,
+                        help='simulated robots (the plant simulator stands in for the hardware)')
+    parser.add_argument('--robots', type=int, default=1, help='number of robots (default 1)')
+    parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
+    parser.add_argument('--seed', type=int, default=0, help='simulator seed (default 0)')
+    parser.add_argument('--spacing', type=float, default=0.5,
+                        help='robots start in a row along +x this far apart [m] (default 0.5)')
+    parser.add_argument('--group-size', type=int, default=0,
+                        help='robots per process (default: 1 up to 6 robots, else 25)')
+    parser.add_argument('--controller', default='', help='default controller of the navigate servers')
+    parser.add_argument('--record', metavar='BAG_DIR', default='',
+                        help='record every robot topic to this rosbag2 (MCAP) directory')
+    parser.add_argument('--ready-timeout', type=float, default=60.0,
+                        help='seconds to wait for every node (default 60)')
+
+
+def robot_names(n: int) -> list[str]:
+    return [f'robot{i + 1}' for i in range(n)]
+
+
+def groups(names: list[str], size: int) -> list[list[str]]:
+    return [names[i:i + size] for i in range(0, len(names), size)]
+
+
+def _ros_list(values) -> str:
+    return '[' + ', '.join(str(v) for v in values) + ']'
+
+
+def build_children(names, poses, args):
+    """ChildSpecs for the robots: (bridge, navigate server) per group."""
+    from omnifleet_ros.supervisor import ChildSpec
+    size = args.group_size or (1 if len(names) <= 6 else 25)
+    specs = []
+    for g, members in enumerate(groups(names, size)):
+        flat = [c for name in members for c in poses[name]]
+        tag = members[0] if len(members) == 1 else f'{members[0]}-{members[-1]}'
+        specs.append(ChildSpec(
+            f'mock_bridge[{tag}]',
+            [sys.executable, '-m', 'omnifleet_ros.mock_bridge', '--ros-args',
+             '-r', f'__node:=mock_bridge_{g}', '-p', f'robots:={_ros_list(members)}',
+             '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
+             '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}'],
+            f'simulated robots {", ".join(members)}'))
+        nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
+               '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
+        if args.controller:
+            nav += ['-p', f'default_controller:={args.controller}']
+        specs.append(ChildSpec(f'navigate_server[{tag}]', nav,
+                               f'navigate_waypoints for {", ".join(members)}'))
+    return specs
+
+
+def wait_for_robots_over_dds(names: list[str], timeout_s: float) -> list[str]:
+    """Wait until every robot's action server and odometry are visible; returns the missing ones."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from omnifleet_interfaces.action import NavigateWaypoints
+    from rclpy.action import ActionClient
+    from rclpy.signals import SignalHandlerOptions
+
+    # The launcher handles SIGINT/SIGTERM itself: rclpy must not replace its handlers.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('omnifleet_launch_probe')
+    try:
+        seen = set()
+        for name in names:
+            node.create_subscription(Odometry, f'/{name}/odom', lambda _m, n=name: seen.add(n), 1)
+        clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            missing = [n for n in names if n not in seen or not clients[n].server_is_ready()]
+            if not missing:
+                return []
+        return missing
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def run(args) -> int:
+    from omnifleet_ros.supervisor import ChildSpec, Supervisor
+    if args.robots < 1:
+        print('--robots: need at least 1', file=sys.stderr)
+        return 2
+    if not math.isfinite(args.spacing) or args.spacing <= 0:
+        print('--spacing: must be > 0', file=sys.stderr)
+        return 2
+    names = robot_names(args.robots)
+    poses = {n: (0.25 + i * args.spacing, 0.25, 0.0) for i, n in enumerate(names)}
+    sup = Supervisor()
+    stop = threading.Event()
+
+    def on_signal(_signum, _frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        for spec in build_children(names, poses, args):
+            sup.start(spec)
+        if args.record:
+            topics = [f'/{n}/{t}' for n in names for t in ('odom', 'cmd_vel', 'wheel_states',
+                                                             'ground_truth')]
+            sup.start(ChildSpec('recorder', [sys.executable, '-m', 'omnifleet_ros.recorder',
+                                             '--ros-args', '-p', f'output:={args.record}',
+                                             '-p', f'topics:={_ros_list(topics)}'],
+                                f'rosbag2 MCAP to {args.record}'))
+        sup.wait_ready(args.ready_timeout)
+        missing = wait_for_robots_over_dds(names, args.ready_timeout)
+        if missing:
+            sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
+                    f'{", ".join(missing)}')
+            return 1
+        sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)} '
+                f'(ROS_DOMAIN_ID={__import__("os").environ.get("ROS_DOMAIN_ID", "0")})')
+        while not stop.wait(0.2):
+            if all(c.proc.poll() is not None for c in sup.children):
+                sup.say('[launch] every child process has exited')
+                return 1
+        sup.say('[launch] stopping')
+        return 0
+    except (RuntimeError, TimeoutError) as exc:
+        sup.say(f'[launch] error: {exc}')
+        return 1
+    finally:
+        sup.stop_all()
