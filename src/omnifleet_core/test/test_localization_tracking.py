@@ -50,3 +50,20 @@ def test_track_cli_localization_flag(tmp_path):
     assert recs['fused']['max_deviation_m'] < recs['odom']['max_deviation_m']
     assert cli.main(['track', '--waypoints', str(wp), '--localization', 'odom',
                      '--calibration', str(wp)]) == 2
+
+
+def test_calibrate_cli_saves_radii_and_bias_for_track(tmp_path, capsys):
+    cli = pytest.importorskip('omnifleet_ros.cli')
+    out = tmp_path / 'cal.yaml'
+    assert cli.main(['calibrate', '--seed', '7', '--repeats', '1', '--out', str(out)]) == 0
+    assert 'gyro bias' in capsys.readouterr().out
+    import yaml
+    rec = yaml.safe_load(out.read_text())
+    truth = rec['simulator_truth']
+    for est, true in zip(rec['wheel_radius_m'], truth['wheel_radius_m']):
+        assert est == pytest.approx(true, rel=1e-3)
+    assert abs(rec['gyro_bias_rad_s'] - truth['gyro_bias_rad_s']) < 4 * rec['gyro_bias_sigma_rad_s']
+    cal = WheelCalibration.load(out)
+    assert cal.radius_scale == tuple(rec['radius_scale'])
+    out_json = tmp_path / 'cal.json'
+    assert cli.main(['calibrate', '--seed', '7', '--repeats', '0', '--out', str(out_json)]) == 2

@@ -81,6 +81,7 @@ class CalibrationResult:
     wheel_radius_m: tuple[float, float, float]
     wheel_radius_sigma_m: tuple[float, float, float]
     radius_scale: tuple[float, float, float]
+    radius_scale_sigma: tuple[float, float, float]
     gyro_bias_rad_s: float
     gyro_bias_sigma_rad_s: float
     duration_s: float
@@ -90,6 +91,7 @@ class CalibrationResult:
         return {'wheel_radius_m': list(self.wheel_radius_m),
                 'wheel_radius_sigma_m': list(self.wheel_radius_sigma_m),
                 'radius_scale': list(self.radius_scale),
+                'radius_scale_sigma': list(self.radius_scale_sigma),
                 'gyro_bias_rad_s': self.gyro_bias_rad_s,
                 'gyro_bias_sigma_rad_s': self.gyro_bias_sigma_rad_s,
                 'duration_s': self.duration_s, 'fiducials_used': self.fiducials_used}
@@ -122,6 +124,7 @@ def run_calibration(robot: CalibrationRobot, config: LocalizationConfig = Locali
         wheel_radius_m=tuple(float(r * v) for v in k),
         wheel_radius_sigma_m=tuple(float(r * v) for v in k_sigma),
         radius_scale=tuple(float(v) for v in k),
+        radius_scale_sigma=tuple(float(v) for v in k_sigma),
         gyro_bias_rad_s=filt.gyro_bias_rad_s, gyro_bias_sigma_rad_s=filt.gyro_bias_sigma_rad_s,
         duration_s=elapsed, fiducials_used=filt.stats.fiducials_accepted)
     return result, filt
