@@ -150,3 +150,34 @@ def test_lacam_solves_dense_instance_that_the_paper_cannot():
     result = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=5)
     assert result.solved
     check_plan(grid, starts, goals, result.paths)
+
+
+def test_lns_refinement_keeps_plan_valid_and_never_worse():
+    rng = np.random.default_rng(7)
+    blocked = rng.random((14, 14)) < 0.15
+    grid = Grid(blocked)
+    from omnifleet_core.planning import connected_components
+    labels = np.array(connected_components(grid)).reshape(blocked.shape)
+    biggest = np.bincount(labels[labels >= 0]).argmax()
+    free = [(int(c), int(r)) for r, c in np.argwhere(labels == biggest)]
+    order = rng.permutation(len(free))
+    starts = [free[k] for k in order[:40]]
+    goals = [free[k] for k in order[40:80]]
+    first = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=5)
+    refined = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=5, refine_time_s=0.5)
+    assert first.solved and refined.solved
+    check_plan(grid, starts, goals, refined.paths)
+    assert refined.stats['first_sum_of_costs'] == first.sum_of_costs   # same seed, same first plan
+    assert refined.sum_of_costs < first.sum_of_costs                    # LaCAM's first plan is loose
+    assert refined.sum_of_costs >= sum_of_costs_lower_bound(grid, starts, goals)
+    assert refined.stats['lns_accepted'] >= 1
+
+
+def test_distance_prefetch_stops_at_deadline():
+    from omnifleet_core.planning import DistanceCache
+    grid = Grid(np.zeros((30, 30), dtype=bool))
+    cache = DistanceCache(grid)
+    goals = [(x, y) for x in range(30) for y in range(3)]
+    assert cache.prefetch(goals, deadline=0.0) is False   # deadline long passed: nothing computed
+    assert cache.prefetch(goals[:5]) is True
+    assert cache.to((0, 0))[grid.index((3, 4))] == 7

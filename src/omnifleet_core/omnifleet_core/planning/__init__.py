@@ -1,25 +1,51 @@
 """Fleet path planning on 4-connected grids (pure Python, no ROS).
 
-Entry point for the fleet planner node::
+The fleet planner node calls one function::
 
-    from omnifleet_core.planning import load_map, plan_paths, PlanningError
+    from omnifleet_core.planning import Grid, PlanningError, load_map, plan_paths
 
-    grid = load_map('warehouse.yaml').inflated(robot_radius_m=0.15)   # or Grid.from_occupancy(...)
-    starts = [grid.world_to_cell(x, y) for (x, y) in robot_positions_m]
-    result = plan_paths(grid, starts, goals, algorithm='auto', time_limit_s=2.0)
+    grid = load_map('warehouse.yaml')                      # Nav2 yaml+pgm or MovingAI .map
+    # or, from a nav_msgs/OccupancyGrid msg whose origin is (0, 0):
+    # grid = Grid.from_occupancy(msg.info.width, msg.info.height, msg.data, msg.info.resolution)
+    grid = grid.inflated(robot_radius_m=0.15, clearance_m=0.02)  # cells where the robot disc fits
+    starts = [grid.world_to_cell(x, y) for (x, y) in robot_xy_m]   # map frame [m] -> (col, row)
+    goals = [grid.world_to_cell(x, y) for (x, y) in goal_xy_m]
+    try:
+        result = plan_paths(grid, starts, goals, algorithm='auto', time_limit_s=2.0)
+    except PlanningError as err:      # err.robot (index or None), err.problem (Problem), str(err)
+        ...reject the goal with str(err)...
     if result.solved:
-        waypoints_m = [grid.path_to_world(p) for p in result.paths]   # cell centres, one per timestep
+        timed_xy_m = [grid.path_to_world(p) for p in result.paths]  # cell centres, one per timestep
 
-Conventions:
-- A cell is ``(col, row)`` = ``(x, y)``; row 0 is the first row of the map file. The centre of a cell
-  is at ``((col + 0.5) * s, (row + 0.5) * s)`` metres in the map frame (``Grid.cell_to_world``).
-- ``plan_paths(grid, starts, goals, algorithm=..., time_limit_s=..., seed=0) -> PlanResult``. A path
-  is one cell per timestep from t=0 (all robots start together), waits included, ending at the robot's
-  final arrival at its goal; the robot stays at its goal afterwards. Consecutive cells are equal (wait)
-  or 4-neighbours. No two robots share a cell at a timestep or swap cells in one step.
-- Bad requests raise :class:`PlanningError` with ``.robot`` (index) and ``.problem`` (:class:`Problem`).
-  Running out of time returns ``PlanResult(solved=False, message=...)``; nothing hangs.
-- :func:`check_plan` / :func:`plan_violations` independently validate any plan.
+``plan_paths(grid, starts, goals, algorithm='auto', time_limit_s=10.0, seed=0, refine_time_s=0.0)
+-> PlanResult``
+
+- ``grid``: :class:`Grid`; ``starts``, ``goals``: one cell ``(col, row)`` = ``(x, y)`` per robot (ints).
+- ``algorithm`` (:class:`Algorithm` or its value): ``'paper'`` the seed report's prioritized planner
+  (closest robot first, space-time A*); ``'sipp'`` prioritized planning with safe-interval path planning
+  and priority restarts until the time limit; ``'lacam'`` LaCAM/PIBT configuration search (complete);
+  ``'auto'`` (default) sipp for 70 % of the time, then lacam.
+- ``time_limit_s`` [s]: wall-clock bound on the whole call (nothing runs past it by more than one search
+  step). ``refine_time_s`` [s]: after the first plan, up to this long (within the limit) of LNS
+  improvement of its sum of costs. ``seed``: for the randomized parts (results are reproducible).
+- Result (:class:`PlanResult`): ``solved``; ``paths[i]`` = robot i's cells, one per timestep from t = 0
+  (all robots start together), waits included (a repeated cell), ending at the robot's final arrival at
+  its goal, after which it stays there; consecutive cells are equal or 4-neighbours; no two robots share
+  a cell at a timestep or swap cells in one step. ``sum_of_costs`` = sum of (len(path) - 1),
+  ``makespan`` = max of them [timesteps]; ``runtime_s``; ``message`` when not solved; ``stats``.
+- Bad requests raise :class:`PlanningError` naming the robot (``.robot``) and the problem
+  (``.problem``: start/goal outside the map or on an obstacle, shared start or goal, goal unreachable,
+  bad request). Running out of time is not an error: ``solved=False`` with a message.
+
+Grid conventions (:mod:`.grid`): row 0 is the first row of the map file; the centre of cell (col, row)
+is at ((col + 0.5) * s, (row + 0.5) * s) m in the map frame, s = ``grid.cell_size_m`` (0.5 m default for
+MovingAI maps, the yaml resolution for Nav2 maps); ``cell_to_world``, ``world_to_cell``,
+``path_to_world`` convert. One timestep is one cell of travel: the node chooses its duration
+(e.g. s / v_max) when it turns paths into timed waypoints.
+
+Checking: :func:`check_plan` / :func:`plan_violations` (:mod:`.validate`) validate any plan
+independently of the planners. Pictures: :func:`omnifleet_core.planning.figure.plot_plan`.
+Benchmark: ``bench/mapf.py`` (results in bench/RESULTS.md, section mapf).
 """
 from .api import DEFAULT_ALGORITHM, Algorithm, PlanResult, plan_paths, trim_path
 from .astar import astar, manhattan

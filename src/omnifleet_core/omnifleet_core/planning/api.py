@@ -113,7 +113,7 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
         paths = plan_lacam(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
     else:
         if exact_heuristic_affordable(grid, len(starts)):
-            cache.prefetch(goals)  # both stages use the distance tables: they do not count in the split
+            cache.prefetch(goals, deadline)  # both stages use the distance tables: they do not count in the split
         first = time.perf_counter() + AUTO_SIPP_SHARE * max(0.0, deadline - time.perf_counter())
         paths = plan_prioritized_sipp(grid, starts, goals, first, cache=cache, seed=seed, stats=stats)
         stats['solved_by'] = 'sipp'

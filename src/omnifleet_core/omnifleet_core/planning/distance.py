@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import array
+import time
 from collections import deque
 
 from .grid import Cell, Grid
@@ -106,15 +107,25 @@ class DistanceCache:
             self._manhattan[key] = table
         return table
 
-    def prefetch(self, goals: list[Cell]) -> None:
-        """Compute the tables of all ``goals`` not known yet in one batch (faster than one by one)."""
+    def prefetch(self, goals: list[Cell], deadline: float | None = None) -> bool:
+        """Compute the tables of all ``goals`` not known yet, in batches (faster than one by one).
+
+        With ``deadline`` (time.perf_counter() seconds) it stops between batches once the deadline has
+        passed and returns False; True when every table is there.
+        """
         keys = list(dict.fromkeys(self.grid.index(g) for g in goals if self.grid.index(g) not in self._tables))
         if not keys:
-            return
+            return True
         if self._bfs is None:
             self._bfs = _CsgraphBFS(self.grid) if _shortest_path is not None else _PythonBFS(self.grid)
-        for key, table in zip(keys, self._bfs.many(keys)):
-            self._tables[key] = table
+        batch = max(1, min(64, _BATCH_VALUES // max(1, self.grid.width * self.grid.height)))
+        for k in range(0, len(keys), batch):
+            if deadline is not None and time.perf_counter() > deadline:
+                return False
+            chunk = keys[k:k + batch]
+            for key, table in zip(chunk, self._bfs.many(chunk)):
+                self._tables[key] = table
+        return True
 
 
 EXACT_HEURISTIC_BUDGET = 2_000_000

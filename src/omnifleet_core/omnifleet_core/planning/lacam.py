@@ -200,10 +200,9 @@ def plan_lacam(grid: Grid, starts: list[Cell], goals: list[Cell], deadline: floa
     w = grid.width
     n = len(starts)
     rng = random.Random(seed)
-    cache.prefetch(goals)
-    dists = [cache.to(g) for g in goals]
-    if time.perf_counter() > deadline:
+    if not cache.prefetch(goals, deadline):
         return None
+    dists = [cache.to(g) for g in goals]
     goal_cfg = tuple(grid.index(g) for g in goals)
     start_cfg = tuple(grid.index(s) for s in starts)
     span = max(1, max(dists[i][start_cfg[i]] for i in range(n)))

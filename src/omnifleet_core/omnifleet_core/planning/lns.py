@@ -31,7 +31,8 @@ def improve_plan(grid: Grid, starts: list[Cell], goals: list[Cell], paths: list[
     s_idx = [grid.index(c) for c in starts]
     g_idx = [grid.index(c) for c in goals]
     cur = [[grid.index(c) for c in p] for p in paths]
-    cache.prefetch(goals)
+    if not cache.prefetch(goals, deadline):
+        return paths
     dists = [cache.to(g) for g in goals]
     lower = [dists[i][s_idx[i]] for i in range(n)]
     reservations = ReservationTable()

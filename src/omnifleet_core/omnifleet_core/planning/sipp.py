@@ -8,8 +8,9 @@ exact BFS distance to the goal. The goal is accepted only in its last safe inter
 closes), so the robot can stay there for ever.
 
 High level: prioritized planning (robots planned one after the other around the reservations of the
-robots before them), first in the paper's order (Euclidean distance to the goal, closest first). When
-a robot cannot be planned, it is moved to the front of the order and planning restarts; every fourth
+robots before them), first in the paper's order (Euclidean distance to the goal, closest first). The
+robots that cannot be planned (no path, or a search that exceeds its expansion budget) are collected
+over the whole pass; they then move to the front of the order and planning restarts; every fourth
 restart the rest of the order is shuffled (seeded). This repeats until a plan is found or the time
 limit is hit (Bennewitz et al. 2002 search over priority orders; Ma et al. 2019 on priority choice).
 """
@@ -27,12 +28,15 @@ from .reservations import INFINITY, PlanningTimeout, ReservationTable
 
 
 def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, start: int, goal: int,
-                heuristic: list[int], deadline: float) -> list[int] | None:
+                heuristic, deadline: float, max_expansions: int | None = None) -> list[int] | None:
     """Earliest-arrival path (flat indices, one per timestep, waits included) from ``start`` at t=0 to
-    ``goal``, parked there for ever, avoiding ``reservations``; None if none exists.
+    ``goal``, parked there for ever, avoiding ``reservations``; None if none exists, or if
+    ``max_expansions`` states were expanded without reaching the goal (a failing search is the
+    expensive case: it explores everything reachable).
 
     Raises :class:`PlanningTimeout` once ``time.perf_counter()`` passes ``deadline``.
     """
+    limit = max_expansions if max_expansions is not None else INFINITY
     intervals_of = reservations.safe_intervals
     cached = reservations._intervals
     edges = reservations.edges
@@ -57,8 +61,11 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
             continue
         closed.add(key)
         counter += 1
-        if counter & 511 == 0 and time.perf_counter() > deadline:
-            raise PlanningTimeout
+        if counter & 511 == 0:
+            if time.perf_counter() > deadline:
+                raise PlanningTimeout
+            if counter > limit:
+                return None
         t = -neg_t
         iu = cached.get(u) or intervals_of(u)
         u_end = iu[k][1]
@@ -68,9 +75,12 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
         latest = u_end + 1 if u_end < INFINITY else INFINITY
         for v in table[u]:
             iv = cached.get(v) or intervals_of(v)
-            j = bisect.bisect_right(iv, (earliest, INFINITY + 1)) - 1
-            if j < 0 or iv[j][1] < earliest:
-                j += 1
+            if len(iv) == 1:
+                j = 0
+            else:
+                j = bisect.bisect_right(iv, (earliest, INFINITY + 1)) - 1
+                if j < 0 or iv[j][1] < earliest:
+                    j += 1
             hv = heuristic[v]
             while j < len(iv):
                 a, b = iv[j]
@@ -105,6 +115,12 @@ def _unroll(parent, best, key, stride) -> list[int]:
     return path
 
 
+SEARCH_BUDGET_PER_CELL = 3
+"""With restarts, a robot's SIPP search gives up after this many expansions per free cell of the map
+(about three safe intervals per cell): beyond that it is almost surely walled in, and a restart with the
+robot moved up is cheaper than exhausting its search space."""
+
+
 def paper_priority_order(starts: list[Cell], goals: list[Cell]) -> list[int]:
     """Robot indices by Euclidean start-goal distance, closest first (seed report, Algorithm 2)."""
     return sorted(range(len(starts)), key=lambda i: (math.dist(starts[i], goals[i]), i))
@@ -124,7 +140,8 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
     if heuristic == 'auto':
         heuristic = 'bfs' if exact_heuristic_affordable(grid, len(starts)) else 'manhattan'
     if heuristic == 'bfs':
-        cache.prefetch(goals)
+        if not cache.prefetch(goals, deadline):
+            return None
         h_of = cache.to
     elif heuristic == 'manhattan':
         h_of = cache.manhattan
@@ -140,28 +157,33 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
     stats = stats if stats is not None else {}
     stats['restarts'] = 0
     stats['heuristic'] = heuristic
+    budget = SEARCH_BUDGET_PER_CELL * grid.free_cell_count if restarts else None
     attempt = 0
     while True:
         reservations = ReservationTable()
         paths: list[list[int] | None] = [None] * n
-        failed = None
+        failed: list[int] = []
         try:
             for i in order:
-                path = sipp_search(table, reservations, s_idx[i], g_idx[i], h_of(goals[i]), deadline)
+                path = sipp_search(table, reservations, s_idx[i], g_idx[i], h_of(goals[i]), deadline, budget)
                 if path is None:
-                    failed = i
-                    break
+                    failed.append(i)
+                    if not restarts:
+                        break
+                    continue  # plan the others anyway: all failed robots move up together
                 reservations.add_path(path)
                 paths[i] = path
         except PlanningTimeout:
             return None
-        if failed is None:
+        if not failed:
             return [[(c % w, c // w) for c in p] for p in paths]
+        stats['failed_robots'] = len(failed)
         if not restarts or time.perf_counter() > deadline:
             return None
         attempt += 1
         stats['restarts'] = attempt
-        rest = [i for i in order if i != failed]
+        up = set(failed)
+        rest = [i for i in order if i not in up]
         if attempt % 4 == 0:
             rng.shuffle(rest)
-        order = [failed] + rest
+        order = failed + rest

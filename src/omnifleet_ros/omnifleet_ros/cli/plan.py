@@ -24,6 +24,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--algorithm', default=DEFAULT_ALGORITHM.value,
                         choices=[a.value for a in Algorithm],
                         help=f'planner (default {DEFAULT_ALGORITHM.value})')
+    parser.add_argument('--refine', type=float, default=0.0, metavar='S',
+                        help='after the first plan, spend up to S seconds (within the limit) lowering its '
+                             'sum of costs by LNS (default 0)')
     parser.add_argument('--seed', type=int, default=0, help='seed of the randomized restarts (default 0)')
     parser.add_argument('--json', required=True, type=Path, metavar='OUT', help='write the plan here')
     parser.add_argument('--figure', type=Path, metavar='OUT.png', help='also draw the plan into a PNG')
@@ -41,7 +44,7 @@ def run(args) -> int:
         starts = [a.start for a in agents]
         goals = [a.goal for a in agents]
         result = plan_paths(grid, starts, goals, algorithm=args.algorithm,
-                            time_limit_s=args.time_limit, seed=args.seed)
+                            time_limit_s=args.time_limit, seed=args.seed, refine_time_s=args.refine)
     except (MapFormatError, PlanningError, ValueError) as exc:
         print(f'omnifleet plan: error: {exc}', file=sys.stderr)
         return 2
