@@ -64,6 +64,7 @@ PLANNERS = [
 class Run:
     solved: bool
     runtime_s: float
+    cpu_s: float
     ratio: float
     makespan: int
 
@@ -79,24 +80,26 @@ def run_suite(suite, planners, time_limit_s: float, data: Path, log=print) -> di
                 goals = [a.goal for a in agents]
                 lb = sum_of_costs_lower_bound(grid, starts, goals)
                 for planner in planners:
+                    cpu0 = time.process_time()
                     res = plan_paths(grid, starts, goals, algorithm=planner.algorithm,
                                      time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s)
+                    cpu = time.process_time() - cpu0
                     if res.solved:
                         check_plan(grid, starts, goals, res.paths)
-                    run = Run(res.solved, res.runtime_s, res.sum_of_costs / lb if res.solved else float('nan'),
-                              res.makespan)
+                    run = Run(res.solved, res.runtime_s, cpu,
+                              res.sum_of_costs / lb if res.solved else float('nan'), res.makespan)
                     results.setdefault((map_name, n, planner.label), []).append(run)
                     how = res.stats.get('solved_by', '')
                     log(f'{map_name:24s} {scen[-12:]:>12s} N={n:4d} {planner.label:16s} '
-                        f'{"ok " if res.solved else "--"} {res.runtime_s:7.3f} s '
+                        f'{"ok " if res.solved else "--"} {res.runtime_s:7.3f} s (cpu {cpu:6.3f} s) '
                         f'soc/lb {run.ratio:6.4f} makespan {res.makespan:4d} {how}')
     return results
 
 
 def table(results: dict, suite, planners, time_limit_s: float) -> str:
-    lines = ['| map | N | planner | solved | runtime median [s] | runtime worst [s] | '
+    lines = ['| map | N | planner | solved | runtime median [s] | runtime worst [s] | CPU median [s] | '
              'sum of costs / LB | makespan |',
-             '| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |']
+             '| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |']
     for map_name, scens, counts in suite:
         for n in counts:
             for planner in planners:
@@ -105,8 +108,9 @@ def table(results: dict, suite, planners, time_limit_s: float) -> str:
                 times = [r.runtime_s for r in runs]
                 ratio = f'{statistics.mean(r.ratio for r in ok):.4f}' if ok else '-'
                 span = f'{statistics.mean(r.makespan for r in ok):.1f}' if ok else '-'
+                cpu = statistics.median(r.cpu_s for r in runs)
                 lines.append(f'| {map_name} | {n} | {planner.label} | {len(ok)}/{len(runs)} | '
-                             f'{statistics.median(times):.3f} | {max(times):.3f} | {ratio} | {span} |')
+                             f'{statistics.median(times):.3f} | {max(times):.3f} | {cpu:.3f} | {ratio} | {span} |')
     return '\n'.join(lines)
 
 
@@ -171,6 +175,8 @@ def main(argv=None) -> int:
             f'Command: `. scripts/env.sh && {cmd}` (data `{DATA_REL}/` from the repository root). '
             f'Time limit {args.time_limit:g} s per instance and planner; runtimes include the distance tables; '
             f'every plan passed the independent validator. LB = sum of 4-connected BFS distances. '
+            f'Runtime is wall-clock (what the time limit bounds); CPU is this process\'s CPU time, '
+            f'less affected by the other jobs on the shared machine. '
             f'"ours (auto)" = prioritized SIPP with priority restarts for half the limit, then LaCAM; '
             f'"ours + LNS 2 s" = the same followed by up to 2 s of LNS refinement. '
             f'Ran {elapsed:.0f} s on {platform.machine()} with {os.cpu_count()} cores '

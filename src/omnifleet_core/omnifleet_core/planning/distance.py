@@ -83,6 +83,7 @@ class DistanceCache:
         self.grid = grid
         self._tables: dict[int, list[int]] = {}
         self._manhattan: dict[int, array.array] = {}
+        self._rows_cols = None
         self._bfs = None
 
     def to(self, goal: Cell):
@@ -101,9 +102,12 @@ class DistanceCache:
         key = self.grid.index(goal)
         table = self._manhattan.get(key)
         if table is None:
-            rows, cols = np.indices(self.grid.blocked.shape)
-            values = (np.abs(cols - goal[0]) + np.abs(rows - goal[1])).astype(np.int32).ravel()
-            table = array.array('i', values.tobytes())
+            if self._rows_cols is None:
+                rows, cols = np.indices(self.grid.blocked.shape, dtype=np.int32)
+                self._rows_cols = (rows.ravel(), cols.ravel())
+            rows, cols = self._rows_cols
+            values = np.abs(cols - goal[0]) + np.abs(rows - goal[1])
+            table = array.array('i', values.astype(np.int32).tobytes())
             self._manhattan[key] = table
         return table
 
@@ -118,7 +122,7 @@ class DistanceCache:
             return True
         if self._bfs is None:
             self._bfs = _CsgraphBFS(self.grid) if _shortest_path is not None else _PythonBFS(self.grid)
-        batch = max(1, min(64, _BATCH_VALUES // max(1, self.grid.width * self.grid.height)))
+        batch = max(1, min(16, _BATCH_VALUES // max(1, self.grid.width * self.grid.height)))
         for k in range(0, len(keys), batch):
             if deadline is not None and time.perf_counter() > deadline:
                 return False

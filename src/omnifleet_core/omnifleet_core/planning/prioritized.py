@@ -82,6 +82,8 @@ def plan_paper_prioritized(grid: Grid, starts: list[Cell], goals: list[Cell], de
     paths: list[list[int] | None] = [None] * len(starts)
     try:
         for i in paper_priority_order(starts, goals):
+            if time.perf_counter() > deadline:
+                return None
             path = space_time_astar(grid, reservations, starts[i], goals[i], deadline)
             if path is None:
                 if stats is not None:

@@ -165,6 +165,8 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
         failed: list[int] = []
         try:
             for i in order:
+                if time.perf_counter() > deadline:
+                    return None
                 path = sipp_search(table, reservations, s_idx[i], g_idx[i], h_of(goals[i]), deadline, budget)
                 if path is None:
                     failed.append(i)
