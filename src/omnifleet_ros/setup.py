@@ -8,6 +8,7 @@ NODES = {
     'navigate_server': 'omnifleet_ros.navigate_server:main',
     'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',
+    'sim_mcu': 'omnifleet_ros.sim_mcu:main',
     'omnifleet': 'omnifleet_ros.cli:main',
 }
 

@@ -19,19 +19,15 @@ frame), wheel_radius_m, wheel_base_m, cmd_timeout_s, stale_after_s, odom_rate_hz
 from __future__ import annotations
 
 import math
-import signal
-import sys
 import threading
 import time
 
 import rclpy
-import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 
 from omnifleet_core.geometry import Pose2D
@@ -39,6 +35,8 @@ from omnifleet_core.kinematics import inverse_kinematics
 from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkState, OdometryUpdate
 from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
 from omnifleet_core.robot import RobotParams
+from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.node_runner import run_node
 
 WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
 _LEVEL = {LinkState.OK: DiagnosticStatus.OK, LinkState.HANDSHAKE: DiagnosticStatus.WARN,
@@ -47,11 +45,6 @@ _LEVEL = {LinkState.OK: DiagnosticStatus.OK, LinkState.HANDSHAKE: DiagnosticStat
 
 def _describe(text: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=text)
-
-
-def _prefix(namespace: str) -> str:
-    ns = namespace.strip('/')
-    return f'{ns}/' if ns else ''
 
 
 class SerialBridge(Node):
@@ -77,7 +70,7 @@ class SerialBridge(Node):
         if not rate > 0:
             raise ValueError(f'odom_rate_hz: must be > 0, got {rate}')
         self.params = RobotParams(wheel_radius_m=radius, wheel_base_m=base)
-        self.frame = _prefix(self.get_namespace())
+        self.frame = frame_prefix(self.get_namespace())
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.wheel_pub = self.create_publisher(JointState, 'wheel_states', 10)
         self.imu_pub = self.create_publisher(Imu, 'imu', 10)
@@ -137,11 +130,11 @@ class SerialBridge(Node):
         odom.child_frame_id = f'{self.frame}base_link'
         odom.pose.pose.position.x = float(u.pose.x)
         odom.pose.pose.position.y = float(u.pose.y)
-        odom.pose.pose.orientation.z = math.sin(u.pose.theta / 2.0)
-        odom.pose.pose.orientation.w = math.cos(u.pose.theta / 2.0)
+        odom.pose.pose.orientation = yaw_to_quaternion(u.pose.theta)
         d = self.driver.link.odometry.distance_m
         cov = [0.0] * 36
-        cov[0] = cov[7] = (1e-3 + 0.01 * d) ** 2          # about 1 % of distance
+        # Encoder-only drift, as mock_bridge states it: about 1 % of distance, 3 deg per metre.
+        cov[0] = cov[7] = (1e-3 + 0.01 * d) ** 2
         cov[14] = cov[21] = cov[28] = 1e6                 # z, roll, pitch: not estimated
         cov[35] = (1e-3 + 0.05 * d) ** 2
         odom.pose.covariance = cov
@@ -223,33 +216,7 @@ class SerialBridge(Node):
 
 
 def main(argv=None) -> int:
-    # Own signal handling: Ctrl-C and SIGTERM end the spin, then the wheels are stopped and the link
-    # thread is joined before the context goes away.
-    rclpy.init(args=sys.argv if argv is None else argv, signal_handler_options=SignalHandlerOptions.NO)
-
-    def _terminate(signum, _frame):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, _terminate)
-    signal.signal(signal.SIGINT, _terminate)
-    node = None
-    code = 0
-    try:
-        node = SerialBridge()
-        print(f'{node.get_name()}: ready', flush=True)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f'serial_bridge: error: {exc}', file=sys.stderr, flush=True)
-        code = 1
-    finally:
-        if node is not None:
-            node.shutdown_hook()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return run_node(SerialBridge, argv)
 
 
 if __name__ == '__main__':

@@ -171,6 +171,16 @@ class SimulatedMcu:
 
     # Lifecycle -----------------------------------------------------------------------------------
     @property
+    def pty_name(self) -> str:
+        """The current pty's slave device (changes when the port vanished and came back)."""
+        return self._slave_name
+
+    @property
+    def lock(self) -> threading.RLock:
+        """Held by the simulation thread while it steps; hold it to read the plant consistently."""
+        return self._lock
+
+    @property
     def port(self) -> str:
         """The path to open: the stable link path if one was given, else the pty's slave name."""
         return self.link_path or self._slave_name

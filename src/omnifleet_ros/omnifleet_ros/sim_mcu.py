@@ -1,0 +1,75 @@
+"""sim_mcu: one simulated STM32 (omnifleet_core.sim.mcu) on a pseudo-terminal, as a node.
+
+It stands in for the robot and its motor controller behind ``serial_bridge``: the bridge opens
+``link`` (a symlink to the pty, like a /dev/serial/by-id path) and runs unchanged. The node adds what
+the pure simulator cannot publish (relative to the robot's namespace):
+  ground_truth  out  nav_msgs/Odometry   the plant's true pose, map frame (simulation only: for
+                                         evaluation and tests, never for control), 20 Hz
+Parameters: link (path of the symlink to create), faults (e.g. "corrupt=0.01,drop=0.01,garbage=0.5",
+see LinkFaults), noise_profile, seed, initial_pose (x, y, theta in the map frame).
+"""
+from __future__ import annotations
+
+import math
+
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu
+from omnifleet_core.sim.plant import Plant
+from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.node_runner import run_node
+
+
+def _describe(text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text)
+
+
+class SimMcuNode(Node):
+    def __init__(self):
+        super().__init__('sim_mcu')
+        link = self.declare_parameter('link', '', _describe('symlink to create for the pty')).value
+        spec = self.declare_parameter('faults', '', _describe('link faults, e.g. corrupt=0.01')).value
+        profile = self.declare_parameter('noise_profile', 'realistic',
+                                         _describe('plant noise profile')).value
+        seed = self.declare_parameter('seed', 0, _describe('simulator random seed')).value
+        pose = list(self.declare_parameter('initial_pose', [0.0, 0.0, 0.0],
+                                           _describe('x [m], y [m], theta [rad], map frame')).value)
+        if not link:
+            raise ValueError('link: give the path of the symlink to create, e.g. /tmp/robot1.tty')
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+            raise ValueError(f'initial_pose: need 3 finite numbers (x, y, theta), got {pose}')
+        faults = LinkFaults.parse(spec)
+        self.plant = Plant(Pose2D(*pose), profile, seed=seed)
+        self.mcu = SimulatedMcu(self.plant, faults, seed=seed, link_path=link, record_events=False)
+        self.frame = frame_prefix(self.get_namespace())
+        self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
+        self.create_timer(0.05, self._publish_truth)
+        self.mcu.start()
+        self.get_logger().info(f'simulated MCU on {link} -> {self.mcu.pty_name} '
+                               f'(noise {profile!r}, seed {seed}, faults {spec or "none"})')
+
+    def _publish_truth(self) -> None:
+        with self.mcu.lock:
+            pose = self.plant.true_pose()
+        msg = Odometry()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = 'map'
+        msg.child_frame_id = f'{self.frame}base_link'
+        msg.pose.pose.position.x = float(pose.x)
+        msg.pose.pose.position.y = float(pose.y)
+        msg.pose.pose.orientation = yaw_to_quaternion(pose.theta)
+        self.truth_pub.publish(msg)
+
+    def shutdown_hook(self) -> None:
+        self.mcu.stop()
+
+
+def main(argv=None) -> int:
+    return run_node(SimMcuNode, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
