@@ -123,8 +123,11 @@ def test_bad_input_names_robot_and_problem(grid, starts, goals, problem, robot, 
 def test_unknown_algorithm_and_bad_time_limit():
     with pytest.raises(PlanningError, match="algorithm 'magic' unknown"):
         plan_paths(OPEN, [(0, 0)], [(3, 0)], algorithm='magic')
-    with pytest.raises(PlanningError, match='time_limit_s must be > 0'):
-        plan_paths(OPEN, [(0, 0)], [(3, 0)], time_limit_s=0)
+    for bad in (0, -1, float('inf'), float('nan')):
+        with pytest.raises(PlanningError, match='time_limit_s must be a finite number > 0'):
+            plan_paths(OPEN, [(0, 0)], [(3, 0)], time_limit_s=bad)
+    with pytest.raises(PlanningError, match='refine_time_s must be >= 0'):
+        plan_paths(OPEN, [(0, 0)], [(3, 0)], refine_time_s=-1)
 
 
 def test_time_limit_is_respected_on_a_hard_instance():
@@ -181,3 +184,12 @@ def test_distance_prefetch_stops_at_deadline():
     assert cache.prefetch(goals, deadline=0.0) is False   # deadline long passed: nothing computed
     assert cache.prefetch(goals[:5]) is True
     assert cache.to((0, 0))[grid.index((3, 4))] == 7
+
+
+def test_lacam_proves_an_instance_unsolvable():
+    # two robots swapping the ends of a corridor with no room to pass: no plan exists
+    grid = parse_movingai_map('type octile\nheight 1\nwidth 4\nmap\n....\n')
+    result = plan_paths(grid, [(0, 0), (3, 0)], [(3, 0), (0, 0)], algorithm='lacam', time_limit_s=5)
+    assert not result.solved
+    assert result.runtime_s < 1.0
+    assert 'no plan exists' in result.message

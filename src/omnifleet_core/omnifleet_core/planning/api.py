@@ -1,6 +1,7 @@
 """The one entry point of fleet planning: :func:`plan_paths` (see the package docstring)."""
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from enum import Enum
@@ -97,10 +98,11 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
         names = ', '.join(a.value for a in Algorithm)
         raise PlanningError(Problem.BAD_REQUEST, None,
                             f'algorithm {algorithm!r} unknown; choose one of {names}') from None
-    if not (refine_time_s >= 0):
+    if not (refine_time_s >= 0 and math.isfinite(refine_time_s)):
         raise PlanningError(Problem.BAD_REQUEST, None, f'refine_time_s must be >= 0 s, got {refine_time_s}')
-    if not (time_limit_s > 0):
-        raise PlanningError(Problem.BAD_REQUEST, None, f'time_limit_s must be > 0 s, got {time_limit_s}')
+    if not (time_limit_s > 0 and math.isfinite(time_limit_s)):
+        raise PlanningError(Problem.BAD_REQUEST, None,
+                            f'time_limit_s must be a finite number > 0 s, got {time_limit_s}')
     starts, goals = check_request(grid, starts, goals, components=connected_components(grid))
     deadline = t0 + float(time_limit_s)
     stats: dict = {}
@@ -122,9 +124,13 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
             stats['solved_by'] = 'lacam' if paths is not None else None
     runtime = time.perf_counter() - t0
     if paths is None:
-        timed_out = time.perf_counter() >= deadline
-        why = (f'no plan found within the time limit of {time_limit_s:g} s' if timed_out
-               else 'the planner found no plan (prioritized planning is incomplete)')
+        if stats.get('lacam_exhausted'):
+            why = 'no plan exists: LaCAM searched every reachable configuration of the robots'
+        elif time.perf_counter() >= deadline:
+            why = f'no plan found within the time limit of {time_limit_s:g} s'
+        else:
+            why = 'the planner found no plan (prioritized planning is incomplete)'
+
         if 'failed_robot' in stats:
             why += f'; robot {stats["failed_robot"]} could not be planned'
         return PlanResult(False, algo.value, runtime_s=runtime, message=why, stats=stats)

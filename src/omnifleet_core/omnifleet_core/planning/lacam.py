@@ -249,6 +249,7 @@ def plan_lacam(grid: Grid, starts: list[Cell], goals: list[Cell], deadline: floa
         explored[new_cfg] = child
         open_stack.append(child)
     if stats is not None:
+        stats['lacam_exhausted'] = found is None and not open_stack
         stats['lacam_iterations'] = iterations
         stats['lacam_configurations'] = len(explored)
     if found is None:
