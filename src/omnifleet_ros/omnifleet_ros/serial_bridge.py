@@ -160,7 +160,7 @@ class SerialBridge(Node):
     def _on_state(self, before: LinkState, after: LinkState) -> None:
         log = self.get_logger()
         text = f'link {before.value} -> {after.value} ({self.port})'
-        if after is LinkState.OK:
+        if after in (LinkState.OK, LinkState.HANDSHAKE):
             log.info(text)
         else:
             log.warning(text)

@@ -1,12 +1,14 @@
 """omnifleet launch: start simulated robots (and, with a scenario, the fleet) and keep them running.
 
     scripts/omnifleet launch --sim --robots 3 [--noise realistic] [--seed 0] [--record runs/bag]
+    scripts/omnifleet launch --sim-serial [--serial-faults corrupt=0.01,drop=0.01] --robots 2
 
 Starts, for each group of robots, one ``mock_bridge`` and one ``navigate_server`` process (robots in
 their own namespaces /robot1, /robot2, ...), prints a line containing ``ready`` once every node is up
 and every robot's action server and odometry are visible over DDS, and ends every child process on
 Ctrl-C or SIGTERM. ``--group-size K`` hosts K robots per process (default: 1 up to 6 robots, then 25:
-one process per robot part does not scale past ~16 robots on two cores).
+one process per robot part does not scale past ~16 robots on two cores). ``--sim-serial`` runs each
+robot through ``serial_bridge`` and a simulated STM32 on a pty instead (omnifleet_ros.sim_serial).
 """
 from __future__ import annotations
 
@@ -21,8 +23,13 @@ HELP = 'start simulated robots (mock bridge + navigate server per robot); prints
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument('--sim', action='store_true', required=True,
-                        help='simulated robots (the plant simulator stands in for the hardware)')
+    mode = parser.add_mutually_exclusive_group(required=True)
+    mode.add_argument('--sim', action='store_true',
+                      help='simulated robots (the plant simulator stands in for the hardware)')
+    mode.add_argument('--sim-serial', action='store_true',
+                      help='each robot through serial_bridge and a simulated STM32 on a pty')
+    parser.add_argument('--serial-faults', default='', metavar='SPEC',
+                        help='with --sim-serial: link faults, e.g. corrupt=0.01,drop=0.01,garbage=0.5')
     parser.add_argument('--robots', type=int, default=1, help='number of robots (default 1)')
     parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
     parser.add_argument('--seed', type=int, default=0, help='simulator seed (default 0)')
@@ -54,16 +61,20 @@ def build_children(names, poses, args):
     from omnifleet_ros.supervisor import ChildSpec
     size = args.group_size or (1 if len(names) <= 6 else 25)
     specs = []
+    if getattr(args, 'sim_serial', False):
+        from omnifleet_ros.sim_serial import serial_robot_children
+        specs += serial_robot_children(names, poses, args)
     for g, members in enumerate(groups(names, size)):
         flat = [c for name in members for c in poses[name]]
         tag = members[0] if len(members) == 1 else f'{members[0]}-{members[-1]}'
-        specs.append(ChildSpec(
-            f'mock_bridge[{tag}]',
-            [sys.executable, '-m', 'omnifleet_ros.mock_bridge', '--ros-args',
-             '-r', f'__node:=mock_bridge_{g}', '-p', f'robots:={_ros_list(members)}',
-             '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
-             '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}'],
-            f'simulated robots {", ".join(members)}'))
+        if not getattr(args, 'sim_serial', False):
+            specs.append(ChildSpec(
+                f'mock_bridge[{tag}]',
+                [sys.executable, '-m', 'omnifleet_ros.mock_bridge', '--ros-args',
+                 '-r', f'__node:=mock_bridge_{g}', '-p', f'robots:={_ros_list(members)}',
+                 '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
+                 '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}'],
+                f'simulated robots {", ".join(members)}'))
         nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
         if args.controller:
@@ -143,7 +154,7 @@ def run(args) -> int:
                 return 1
         sup.say('[launch] stopping')
         return 0
-    except (RuntimeError, TimeoutError) as exc:
+    except (RuntimeError, TimeoutError, ValueError) as exc:
         sup.say(f'[launch] error: {exc}')
         return 1
     finally:
