@@ -277,9 +277,42 @@ static bool i2c_wait_sr1(uint32_t flag)
     return true;
 }
 
+static void delay_us(uint32_t us)
+{
+    uint32_t start = board_time_us();
+    while ((uint32_t)(board_time_us() - start) < us) {
+    }
+}
+
+/* A gyro reset mid-transfer can hold SDA low forever: clock SCL by hand (up to 9 pulses) until the
+ * slave lets go, then make a STOP condition (UM10204 3.1.16, "bus clear"). */
+static void i2c_bus_clear(void)
+{
+    const unsigned scl = 10, sda = 11;     /* PB10, PB11 */
+    gpio_set(GPIOB_BASE, scl, true);
+    gpio_set(GPIOB_BASE, sda, true);
+    gpio_mode(GPIOB_BASE, scl, GPIO_MODE_OUT_OD_50MHZ);
+    gpio_mode(GPIOB_BASE, sda, GPIO_MODE_OUT_OD_50MHZ);
+    delay_us(5);
+    for (int i = 0; i < 9 && !(GPIO_IDR(GPIOB_BASE) & (1u << sda)); i++) {
+        gpio_set(GPIOB_BASE, scl, false);
+        delay_us(5);
+        gpio_set(GPIOB_BASE, scl, true);
+        delay_us(5);
+    }
+    gpio_set(GPIOB_BASE, sda, false);      /* STOP: SDA rises while SCL is high */
+    delay_us(5);
+    gpio_set(GPIOB_BASE, sda, true);
+    delay_us(5);
+    gpio_mode(GPIOB_BASE, scl, GPIO_MODE_AF_OD_50MHZ);
+    gpio_mode(GPIOB_BASE, sda, GPIO_MODE_AF_OD_50MHZ);
+}
+
 static void i2c_init(void)
 {
     uint32_t b = I2C2_BASE;
+    I2C_CR1(b) = 0;
+    i2c_bus_clear();
     I2C_CR1(b) = I2C_CR1_SWRST;
     I2C_CR1(b) = 0;
     I2C_CR2(b) = 36u;                   /* APB1 at 36 MHz */

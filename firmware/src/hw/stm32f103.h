@@ -57,6 +57,7 @@
 #define GPIO_MODE_OUT_PP_2MHZ 0x2u
 #define GPIO_MODE_AF_PP_50MHZ 0xBu
 #define GPIO_MODE_AF_OD_50MHZ 0xFu
+#define GPIO_MODE_OUT_OD_50MHZ 0x7u
 #define GPIO_MODE_IN_FLOATING 0x4u
 #define GPIO_MODE_IN_PULL 0x8u   /* pull-up if the ODR bit is 1, pull-down if 0 */
 

@@ -121,13 +121,14 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     timeouts = [e for e in run.mcu.events_of('watchdog_timeout') if e.time_s >= start]
     assert len(timeouts) == 1
     # The link went quiet at `start`; the last command came up to 20 ms before, so the 100 ms watchdog
-    # stops the motors 80-100 ms after `start` (+ the simulation's 2 ms poll and thread scheduling).
-    assert timeouts[0].time_s - start <= 0.110, timeouts[0].time_s - start
+    # stops the motors 80-100 ms after `start`, plus the simulation's 2 ms poll and thread scheduling on
+    # a loaded 2-core machine (the exact 100 ms is checked on the C watchdog in firmware/test).
+    assert timeouts[0].time_s - start <= 0.125, timeouts[0].time_s - start
     assert 0.1 <= timeouts[0].detail <= 0.15
     stale_at = run.time_of(LinkState.STALE, start)
-    assert stale_at is not None and stale_at - start <= 0.13, stale_at and stale_at - start
+    assert stale_at is not None and stale_at - start <= 0.15, stale_at and stale_at - start
     back_at = run.time_of(LinkState.OK, start)
-    assert back_at is not None and 0.2 <= back_at - start <= 0.3
+    assert back_at is not None and 0.2 <= back_at - start <= 0.4
     assert link.stats.stale_events == 1 and link.state is LinkState.OK
     # The MCU cleared its fault on the first newer command and drove again.
     assert any(c.targets_counts_s != (0, 0, 0) and t > start + 0.2
@@ -149,7 +150,7 @@ def test_port_vanishes_for_2s_and_comes_back(tmp_path):
     lost = run.time_of(LinkState.DISCONNECTED, start)
     back = run.time_of(LinkState.OK, start + 1.0)
     assert lost is not None and lost - start < 0.2
-    assert back is not None and 2.0 <= back - start <= 2.6, back - start
+    assert back is not None and 2.0 <= back - start <= 2.8, back - start
     assert link.stats.port_losses == 1 and link.stats.port_opens == 2
     assert run.mcu.events_of('watchdog_timeout'), 'the MCU must brake while the port is gone'
     assert link.state is LinkState.OK

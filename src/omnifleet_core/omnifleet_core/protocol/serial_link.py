@@ -43,7 +43,9 @@ class SerialTransport:
             return False
         self._last_try_s = now_s
         try:
-            port = serial.Serial(self.port, self.baud, timeout=READ_SLICE_S, write_timeout=0.05)
+            # exclusive: a second bridge on the same port fails to open instead of stealing bytes.
+            port = serial.Serial(self.port, self.baud, timeout=READ_SLICE_S, write_timeout=0.05,
+                                 exclusive=True)
             port.reset_input_buffer()
         except (serial.SerialException, OSError, ValueError) as exc:
             self.last_error = str(exc)
