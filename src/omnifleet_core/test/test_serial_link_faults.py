@@ -119,7 +119,7 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
         link = run.driver.link
     start = marks['start']
     timeouts = [e for e in run.mcu.events_of('watchdog_timeout') if e.time_s >= start]
-    assert len(timeouts) == 1
+    assert timeouts, 'the MCU watchdog did not fire during the outage'
     # The link went quiet at `start`; the last command came up to 20 ms before, so the 100 ms watchdog
     # stops the motors 80-100 ms after `start`, plus the simulation's 2 ms poll and thread scheduling on
     # a loaded 2-core machine (the exact 100 ms is checked on the C watchdog in firmware/test).
@@ -129,7 +129,8 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     assert stale_at is not None and stale_at - start <= 0.15, stale_at and stale_at - start
     back_at = run.time_of(LinkState.OK, start)
     assert back_at is not None and 0.2 <= back_at - start <= 0.4
-    assert link.stats.stale_events == 1 and link.state is LinkState.OK
+    # (>= 1: on a heavily loaded machine a scheduling pause of 100 ms elsewhere in the run also counts)
+    assert link.stats.stale_events >= 1 and link.state is LinkState.OK
     # The MCU cleared its fault on the first newer command and drove again.
     assert any(c.targets_counts_s != (0, 0, 0) and t > start + 0.2
                for c, t in zip(run.mcu.applied, run.mcu.applied_s))

@@ -37,7 +37,9 @@ from omnifleet_core.protocol import (DUTY_SCALE, CommandFrame, Frame, FrameType,
                                      HelloFrame, HelloResult, LatchCommand, LatchState, StateFrame,
                                      StatusFlags, StreamDecoder, encode_frame, seq_newer)
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+from omnifleet_core.estimation.measurements import GyroSample
 from omnifleet_core.sim.plant import Plant
+from omnifleet_core.sim.sensors import FleetSensors
 
 FIRMWARE_VERSION = 0x0100
 STATE_PERIOD_S = 0.010
@@ -167,6 +169,10 @@ class SimulatedMcu:
         self._outage_until = 0.0
         self._vanished_until: float | None = None
         self._counts_per_rad = params.counts_per_rev / (2.0 * math.pi)
+        # The gyro as the plant's sensor model has it (bias, noise per the noise profile).
+        self._sensors = FleetSensors(self.plant.fleet, seed=seed)
+        self._gyro_samples: list[float] = []
+        self._gyro_rad_s = 0.0
         self._boot(time.monotonic())
 
     # Lifecycle -----------------------------------------------------------------------------------
@@ -261,8 +267,6 @@ class SimulatedMcu:
         self._genuine_decoder = StreamDecoder(accept=[FrameType.HELLO, FrameType.COMMAND])
         self.latch_actuator_on = False
         self._count_base = self._plant_counts()
-        self._last_theta = self.plant.true_pose().theta
-        self._gyro_rad_s = 0.0
         self._next_state_s = now
         self.mode = 'stop'
         self.plant.stop()
@@ -412,11 +416,11 @@ class SimulatedMcu:
             self._drive(now)
             self.plant.step(min(dt, 0.1))
             self._last_step_s = now
-            theta = self.plant.true_pose().theta
-            dth = (theta - self._last_theta + math.pi) % (2 * math.pi) - math.pi
-            self._gyro_rad_s = dth / dt
-            self._last_theta = theta
+            self._gyro_samples += [m.rate_rad_s for m in self._sensors.take(0) if isinstance(m, GyroSample)]
         if now >= self._next_state_s:
+            if self._gyro_samples:      # the mean rate since the last STATE frame
+                self._gyro_rad_s = sum(self._gyro_samples) / len(self._gyro_samples)
+                self._gyro_samples.clear()
             self._next_state_s = max(self._next_state_s + STATE_PERIOD_S, now)
             self._send(self._state_frame(now), now)
         if self.faults.garbage > 0 and self.rng.random() < self.faults.garbage * dt:
