@@ -119,6 +119,16 @@ class NavigateServer(Node):
         if self.default_controller not in self.controllers:
             raise ValueError(f'default_controller: unknown {self.default_controller!r}; '
                              f'known: {self.controllers}')
+        # The drive's nominal non-idealities, for the tracker's lag and dead-zone compensation:
+        # 0 on hardware whose MCU closes the wheel-speed loop; the noise profile's in simulation.
+        self.drive_options = {
+            'motor_time_constant_s': self.declare_parameter(
+                'drive_motor_time_constant_s', 0.0,
+                ParameterDescriptor(description='motor lag the tracker compensates [s]')).value,
+            'pwm_dead_zone': self.declare_parameter(
+                'drive_pwm_dead_zone', 0.0,
+                ParameterDescriptor(description='PWM dead zone fraction the tracker inverts')).value,
+        }
         rate = self.declare_parameter('control_rate_hz', 20.0).value
         self.pose_timeout_s = self.declare_parameter(
             'pose_timeout_s', 0.5,
@@ -171,7 +181,9 @@ class NavigateServer(Node):
 
     async def _execute(self, robot: _Robot, goal_handle):
         goal = goal_handle.request
-        controller = make_controller(goal.controller or self.default_controller, self.params)
+        name = goal.controller or self.default_controller
+        options = self.drive_options if name == 'tracker' else {}
+        controller = make_controller(name, self.params, **options)
         pose = robot.pose
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
         controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,

@@ -58,6 +58,7 @@ def _ros_list(values) -> str:
 
 def build_children(names, poses, args):
     """ChildSpecs for the robots: (bridge, navigate server) per group."""
+    from omnifleet_core.tracking import drive_compensation_options
     from omnifleet_ros.supervisor import ChildSpec
     size = args.group_size or (1 if len(names) <= 6 else 25)
     specs = []
@@ -77,6 +78,8 @@ def build_children(names, poses, args):
                 f'simulated robots {", ".join(members)}'))
         nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
+        for key, value in drive_compensation_options(args.noise).items():
+            nav += ['-p', f'drive_{key}:={float(value)}']
         if args.controller:
             nav += ['-p', f'default_controller:={args.controller}']
         specs.append(ChildSpec(f'navigate_server[{tag}]', nav,

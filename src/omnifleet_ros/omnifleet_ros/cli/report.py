@@ -1,0 +1,44 @@
+"""omnifleet report: turn recorded runs into report.md with the report's figures and Table 5.1.
+
+    scripts/omnifleet report RUN_DIR            # a run of scripts/demo (mission.json + bag/)
+    scripts/omnifleet report A.json B.json -o OUT_DIR   # records of `omnifleet track --json`
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+COMMAND = 'report'
+HELP = 'write report.md (figures, Table 5.1 side by side with the paper) from recorded runs'
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument('inputs', nargs='+', help='a run directory, or track JSON files')
+    parser.add_argument('-o', '--output', default='',
+                        help='output directory (default: the run directory)')
+
+
+def run(args) -> int:
+    from omnifleet_ros.report import records_from_run, write_report
+    records, mission, out = [], None, args.output
+    for item in args.inputs:
+        path = Path(item)
+        if path.is_dir():
+            if not (path / 'mission.json').exists() or not (path / 'bag').exists():
+                print(f'{path}: not a run directory (needs mission.json and bag/)', file=sys.stderr)
+                return 2
+            mission = json.loads((path / 'mission.json').read_text())
+            records += records_from_run(path)
+            out = out or str(path)
+        elif path.suffix == '.json' and path.exists():
+            records.append(json.loads(path.read_text()))
+        else:
+            print(f'{path}: neither a run directory nor a track JSON file', file=sys.stderr)
+            return 2
+    if not out:
+        print('-o/--output: needed when the inputs are JSON files', file=sys.stderr)
+        return 2
+    report = write_report(out, records, mission)
+    print(f'report: {report}')
+    return 0
