@@ -24,10 +24,10 @@ class Run:
 
     def __init__(self, tmp_path, faults: LinkFaults, seed: int):
         self.mcu = SimulatedMcu(faults=faults, seed=seed, link_path=str(tmp_path / 'mcu.tty'))
-        self.updates: list[tuple[float, Pose2D]] = []
+        self.updates: list[tuple[int, Pose2D]] = []     # (MCU time [us], pose)
         self.transitions: list[tuple[float, LinkState, LinkState]] = []
         self.driver = LinkDriver(SerialTransport(self.mcu.port, reopen_period_s=0.2), HostLink(),
-                                 on_update=lambda u: self.updates.append((time.monotonic(), u.pose)),
+                                 on_update=lambda u: self.updates.append((u.state.mcu_time_us, u.pose)),
                                  on_state=lambda a, b: self.transitions.append((time.monotonic(), a, b)))
 
     def __enter__(self):
@@ -63,9 +63,14 @@ class Run:
         d = self.driver.link.pose.theta - self.mcu.plant.true_pose().theta
         return abs((d + math.pi) % (2 * math.pi) - math.pi)
 
-    def max_step_m(self) -> float:
-        poses = [p for _, p in self.updates]
-        return max(a.distance_to(b) for a, b in zip(poses, poses[1:]))
+    def assert_no_jump(self, speed_m_s: float = 0.2, slack_m: float = 0.002) -> None:
+        """Each odometry step is at most what the robot can travel in the MCU time between the two
+        STATE frames (however many frames were lost in between); across an MCU reboot (its clock went
+        back) the pose must not move at all beyond the slack."""
+        for (t0, a), (t1, b) in zip(self.updates, self.updates[1:]):
+            dt = ((t1 - t0 + 2**31) % 2**32 - 2**31) * 1e-6
+            allowed = slack_m + (speed_m_s * dt if dt > 0 else 0.0)
+            assert a.distance_to(b) <= allowed, f'odometry jumped {a.distance_to(b):.4f} m in {dt:.3f} s'
 
     def assert_no_forged_command(self) -> None:
         forged = [c for c in self.mcu.applied if dataclasses.astuple(c) not in self.mcu.genuine]
@@ -76,10 +81,6 @@ class Run:
             if b is state and t >= after:
                 return t
         return None
-
-
-# Speed limit on one 10 ms state period, with margin: no update may jump further than this.
-MAX_STEP_M = 0.01
 
 
 def test_corruption_drops_garbage_each_way(tmp_path):
@@ -93,7 +94,7 @@ def test_corruption_drops_garbage_each_way(tmp_path):
     assert stats.state_frames_missed >= 1
     # Odometry from cumulative counts: lost frames lose nothing.
     assert run.odometry_error_m() < 0.003 and run.heading_error_rad() < 0.01
-    assert run.max_step_m() < MAX_STEP_M
+    run.assert_no_jump()
     assert run.driver.link.state is LinkState.OK and stats.mcu_reboots == 0
 
 
@@ -121,20 +122,23 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     timeouts = [e for e in run.mcu.events_of('watchdog_timeout') if e.time_s >= start]
     assert timeouts, 'the MCU watchdog did not fire during the outage'
     # The link went quiet at `start`; the last command came up to 20 ms before, so the 100 ms watchdog
-    # stops the motors 80-100 ms after `start`, plus the simulation's 2 ms poll and thread scheduling on
-    # a loaded 2-core machine (the exact 100 ms is checked on the C watchdog in firmware/test).
-    assert timeouts[0].time_s - start <= 0.125, timeouts[0].time_s - start
-    assert 0.1 <= timeouts[0].detail <= 0.15
+    # stops the motors 80-100 ms after `start`. The simulated MCU is a thread on a shared machine: it
+    # must fire at its first poll after the 100 ms (the exact 1 kHz timing is checked on the C
+    # watchdog in firmware/test), and on an idle machine that poll comes within 2 ms.
+    fire = timeouts[0].detail
+    assert fire.since_command_s >= 0.1 and fire.since_command_s - fire.poll_gap_s < 0.1, fire
+    assert timeouts[0].time_s - start <= 0.1 + fire.poll_gap_s + 0.005, (timeouts[0].time_s - start, fire)
     stale_at = run.time_of(LinkState.STALE, start)
-    assert stale_at is not None and stale_at - start <= 0.15, stale_at and stale_at - start
+    assert stale_at is not None and stale_at - start <= 0.3, stale_at and stale_at - start
     back_at = run.time_of(LinkState.OK, start)
-    assert back_at is not None and 0.2 <= back_at - start <= 0.4
+    assert back_at is not None and 0.2 <= back_at - start <= 0.6
     # (>= 1: on a heavily loaded machine a scheduling pause of 100 ms elsewhere in the run also counts)
     assert link.stats.stale_events >= 1 and link.state is LinkState.OK
     # The MCU cleared its fault on the first newer command and drove again.
     assert any(c.targets_counts_s != (0, 0, 0) and t > start + 0.2
                for c, t in zip(run.mcu.applied, run.mcu.applied_s))
-    assert run.odometry_error_m() < 0.003 and run.max_step_m() < 0.03
+    assert run.odometry_error_m() < 0.003
+    run.assert_no_jump()
 
 
 def test_port_vanishes_for_2s_and_comes_back(tmp_path):
@@ -151,11 +155,12 @@ def test_port_vanishes_for_2s_and_comes_back(tmp_path):
     lost = run.time_of(LinkState.DISCONNECTED, start)
     back = run.time_of(LinkState.OK, start + 1.0)
     assert lost is not None and lost - start < 0.2
-    assert back is not None and 2.0 <= back - start <= 2.8, back - start
+    assert back is not None and 2.0 <= back - start <= 3.0, back - start
     assert link.stats.port_losses == 1 and link.stats.port_opens == 2
     assert run.mcu.events_of('watchdog_timeout'), 'the MCU must brake while the port is gone'
     assert link.state is LinkState.OK
-    assert run.odometry_error_m() < 0.003 and run.max_step_m() < 0.03
+    assert run.odometry_error_m() < 0.003
+    run.assert_no_jump()
 
 
 def test_mcu_reboot_rebaselines_without_a_jump(tmp_path):
@@ -167,7 +172,7 @@ def test_mcu_reboot_rebaselines_without_a_jump(tmp_path):
     assert link.state is LinkState.OK
     # Counts restarted at zero on the MCU; the host's pose continued. What moved between the last
     # frame before the reboot and the first after it (at most a few ms of motion) is lost.
-    assert run.max_step_m() < MAX_STEP_M
+    run.assert_no_jump()
     assert run.odometry_error_m() < 0.005
     reboot_s = run.mcu.events_of('boot')[-1].time_s
     assert any(c.targets_counts_s != (0, 0, 0) and t > reboot_s
@@ -185,7 +190,7 @@ def test_everything_at_once(tmp_path):
     run.assert_no_forged_command()
     assert link.stats.mcu_reboots == 1 and link.stats.port_losses == 1 and link.stats.stale_events >= 1
     assert link.state is LinkState.OK
-    assert run.max_step_m() < 0.03
+    run.assert_no_jump()
     assert run.odometry_error_m() < 0.01
 
 

@@ -120,6 +120,12 @@ class CommandWatchdog:
         return self.state
 
 
+@dataclass(frozen=True)
+class WatchdogFire:
+    since_command_s: float      # time from the last accepted command to the watchdog firing
+    poll_gap_s: float           # time since the simulation's previous watchdog poll
+
+
 @dataclass
 class McuEvent:
     time_s: float       # time.monotonic()
@@ -167,6 +173,7 @@ class SimulatedMcu:
         self._slave: int | None = None
         self._slave_name = ''
         self._outage_until = 0.0
+        self._last_poll_s = time.monotonic()
         self._vanished_until: float | None = None
         self._counts_per_rad = params.counts_per_rev / (2.0 * math.pi)
         # The gyro as the plant's sensor model has it (bias, noise per the noise profile).
@@ -397,8 +404,11 @@ class SimulatedMcu:
     def _drive(self, now: float) -> None:
         before = self.watchdog.state
         state = self.watchdog.poll(now)
+        poll_gap = now - self._last_poll_s
+        self._last_poll_s = now
         if state is WatchdogState.TIMEOUT and before is not WatchdogState.TIMEOUT:
-            self._event('watchdog_timeout', now - self.watchdog.last_command_s)
+            # When it fired, and how long the simulation had not polled before (a busy machine).
+            self._event('watchdog_timeout', WatchdogFire(now - self.watchdog.last_command_s, poll_gap))
         cmd = self.command
         if (not self.configured or state is not WatchdogState.ACTIVE or cmd is None or cmd.brake
                 or not cmd.enable):
