@@ -11,6 +11,16 @@ Per wheel i, each step of dt (1 ms):
     advances along the exact arc.
 The true pose is ground truth (map frame): only tests and evaluation may read it; a robot's software
 sees only the encoder counts. ``FleetPlant`` steps many robots at once with numpy.
+
+Latched pairs (docking): ``couple(a, b)`` freezes robot b's pose relative to robot a. The pair then
+moves as one rigid body: each sub-step, the six wheels' ground displacements are fitted in the least-
+squares sense by one rigid displacement of the pair (the wheels that disagree slip), robot a moves by
+it and robot b follows at its frozen offset. ``fight_rad_s(a)`` reports how much the members' commanded
+wheel speeds disagree with the rigid constraint: the RMS over the six wheels of the part of the
+speeds the commands ask of the motors (through the nominal PWM dead zone, so that a dead-zone
+pre-compensation is not counted as a fight) that no rigid motion of the pair can produce [rad/s]
+(0 when the commands agree).
+``nudge`` moves a robot without turning its wheels (the simulated bump of a missed latch).
 """
 from __future__ import annotations
 
@@ -21,6 +31,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from omnifleet_core.geometry import Pose2D
+from omnifleet_core.kinematics import wheel_matrix
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.sim.noise import NoiseProfile, load_noise_profile
 
@@ -42,6 +53,37 @@ class SubstepTrajectory:
     start_y_m: np.ndarray
     start_yaw_unwrapped_rad: np.ndarray
     start_wheel_angle_rad: np.ndarray  # (n, 3)
+
+
+@dataclass
+class Coupling:
+    """A latched pair: robot ``b`` rigidly at ``offset`` (its pose in robot ``a``'s body frame)."""
+
+    a: int
+    b: int
+    offset: Pose2D
+    yaw_offset_unwrapped_rad: float
+    rigid: np.ndarray          # (6, 3): rim displacements of a's then b's wheels per a-frame displacement
+    fit: np.ndarray            # (3, 6): least-squares inverse of ``rigid``
+    projector: np.ndarray      # (6, 6): I - rigid @ fit (the part no rigid motion produces)
+    fight_rad_s: float = 0.0   # last step's disagreement of the commanded wheel speeds
+    fight_max_rad_s: float = 0.0
+    fight_sum_sq: float = 0.0
+    fight_samples: int = 0
+
+
+def rigid_pair_matrix(offset: Pose2D, wheel_base_m: float) -> np.ndarray:
+    """(6, 3) matrix: the six rim displacements [m] (robot a's three wheels, then robot b's) caused by
+    a small rigid displacement (dx, dy [m], dtheta [rad]) of robot a's body frame, robot b being at
+    ``offset`` in that frame."""
+    m = wheel_matrix(wheel_base_m)
+    c, s = math.cos(offset.theta), math.sin(offset.theta)
+    rot = np.array([[c, s], [-s, c]])                     # a-frame vectors into b's frame
+    lever = np.array([[1.0, 0.0, -offset.y], [0.0, 1.0, offset.x]])
+    t = np.zeros((3, 3))
+    t[:2] = rot @ lever
+    t[2, 2] = 1.0
+    return np.vstack([m, m @ t])
 
 
 class FleetPlant:
@@ -79,6 +121,51 @@ class FleetPlant:
         # Called after every step() with its SubstepTrajectory (simulated sensors); the per-sub-step
         # arrays are only built when someone listens.
         self.substep_listeners: list[Callable[[SubstepTrajectory], None]] = []
+        self.couplings: list[Coupling] = []
+
+    # Latched pairs ------------------------------------------------------------------------------
+    def couple(self, a: int, b: int) -> Coupling:
+        """Latch robot ``b`` to robot ``a`` at their current relative pose (frozen from now on)."""
+        for i in (a, b):
+            if not 0 <= i < self.n:
+                raise ValueError(f'couple: robot index {i} out of range (0..{self.n - 1})')
+            if self.coupling_of(i) is not None:
+                raise ValueError(f'couple: robot {i} is already latched to another')
+        if a == b:
+            raise ValueError('couple: a robot cannot latch to itself')
+        offset = self.true_pose(b).relative_to(self.true_pose(a))
+        rigid = rigid_pair_matrix(offset, self.params.wheel_base_m)
+        fit = np.linalg.pinv(rigid)
+        coupling = Coupling(a, b, offset,
+                            float(self.yaw_unwrapped_rad[b] - self.yaw_unwrapped_rad[a]), rigid, fit,
+                            np.eye(6) - rigid @ fit)
+        self.couplings.append(coupling)
+        return coupling
+
+    def uncouple(self, index: int) -> None:
+        """Release the pair that robot ``index`` belongs to (nothing if it is not latched)."""
+        self.couplings = [c for c in self.couplings if index not in (c.a, c.b)]
+
+    def coupling_of(self, index: int) -> Coupling | None:
+        """The latched pair robot ``index`` belongs to, or None."""
+        for c in self.couplings:
+            if index in (c.a, c.b):
+                return c
+        return None
+
+    def fight_rad_s(self, index: int) -> float:
+        """Last step's RMS disagreement [rad/s] of the pair's commanded wheel speeds with the rigid
+        constraint (0 when robot ``index`` is not latched)."""
+        c = self.coupling_of(index)
+        return 0.0 if c is None else c.fight_rad_s
+
+    def nudge(self, index: int, dx_m: float, dy_m: float) -> None:
+        """Move robot ``index`` by (dx, dy) [m] in the map frame without turning its wheels (a bump:
+        the encoders do not see it)."""
+        if self.coupling_of(index) is not None:
+            raise ValueError(f'nudge: robot {index} is latched; release it first')
+        self.x[index] += dx_m
+        self.y[index] += dy_m
 
     # Inputs -------------------------------------------------------------------------------------
     def command(self, index: int, wheel_speeds_rad_s: Sequence[float]) -> None:
@@ -99,6 +186,15 @@ class FleetPlant:
         duty = np.clip(self.commanded / w0, -1.0, 1.0)
         mag = np.maximum(0.0, np.abs(duty) - p.pwm_dead_zone) / (1.0 - p.pwm_dead_zone)
         return np.sign(duty) * mag * w0 * self.motor_gain * self.speed_scale[:, None]
+
+    def _driven_speeds(self) -> np.ndarray:
+        """(n, 3) the speeds [rad/s] the commands ask of nominal motors (through the PWM dead zone,
+        without the motors' unknown gain errors): what the fight is measured on."""
+        p = self.profile
+        w0 = self.params.no_load_speed_rad_s
+        duty = np.clip(self.commanded / w0, -1.0, 1.0)
+        mag = np.maximum(0.0, np.abs(duty) - p.pwm_dead_zone) / (1.0 - p.pwm_dead_zone)
+        return np.sign(duty) * mag * w0
 
     def step(self, duration_s: float) -> None:
         """Advance every robot by ``duration_s`` [s] in steps of dt (the last step may be shorter).
@@ -141,6 +237,18 @@ class FleetPlant:
         dx = (2.0 * u1 - u2 - u3) / 3.0
         dy = (u2 - u3) / (2.0 * _S)
         dth = (u1 + u2 + u3) / (3.0 * self.params.wheel_base_m)
+        if self.couplings:
+            driven = self._driven_speeds()
+        for cp in self.couplings:
+            # One rigid displacement of robot a's frame fits all six wheels (least squares).
+            six = np.concatenate([ground[:, cp.a, :], ground[:, cp.b, :]], axis=1)    # (k, 6)
+            fitted = six @ cp.fit.T
+            dx[:, cp.a], dy[:, cp.a], dth[:, cp.a] = fitted[:, 0], fitted[:, 1], fitted[:, 2]
+            cmd = np.concatenate([driven[cp.a], driven[cp.b]])
+            cp.fight_rad_s = float(np.sqrt(np.mean((cp.projector @ cmd) ** 2)))
+            cp.fight_max_rad_s = max(cp.fight_max_rad_s, cp.fight_rad_s)
+            cp.fight_sum_sq += cp.fight_rad_s ** 2
+            cp.fight_samples += 1
         small = np.abs(dth) < 1e-9
         safe = np.where(small, 1.0, dth)
         a = np.where(small, 1.0 - dth * dth / 6.0, np.sin(safe) / safe)
@@ -152,20 +260,35 @@ class FleetPlant:
         gx, gy = c * lx - s * ly, s * lx + c * ly               # (k, n) map-frame displacements
         if listening:
             t0, x0, y0, yaw0, phi0 = start
+            xs, ys = x0[None] + np.cumsum(gx, axis=0), y0[None] + np.cumsum(gy, axis=0)
+            yaws = yaw0[None] + np.cumsum(dth, axis=0)
+            for cp in self.couplings:
+                xs[:, cp.b], ys[:, cp.b], yaws[:, cp.b] = self._follower(cp, xs[:, cp.a],
+                                                                         ys[:, cp.a], yaws[:, cp.a])
             trajectory = SubstepTrajectory(
-                t_start_s=t0, t_s=t0 + elapsed, x_m=x0[None] + np.cumsum(gx, axis=0),
-                y_m=y0[None] + np.cumsum(gy, axis=0),
-                yaw_unwrapped_rad=yaw0[None] + np.cumsum(dth, axis=0), wheel_angle_rad=wheel_angles,
+                t_start_s=t0, t_s=t0 + elapsed, x_m=xs, y_m=ys, yaw_unwrapped_rad=yaws,
+                wheel_angle_rad=wheel_angles,
                 start_x_m=x0, start_y_m=y0, start_yaw_unwrapped_rad=yaw0, start_wheel_angle_rad=phi0)
         self.x += gx.sum(axis=0)
         self.y += gy.sum(axis=0)
         total_dth = dth.sum(axis=0)
         self.yaw_unwrapped_rad = self.yaw_unwrapped_rad + total_dth
+        for cp in self.couplings:
+            bx, by, byaw = self._follower(cp, self.x[cp.a], self.y[cp.a], self.yaw_unwrapped_rad[cp.a])
+            self.x[cp.b], self.y[cp.b], self.yaw_unwrapped_rad[cp.b] = bx, by, byaw
+            total_dth[cp.b] = byaw - self.theta[cp.b]       # so that theta[b] becomes byaw, wrapped
         self.theta = (self.theta + total_dth + math.pi) % (2.0 * math.pi) - math.pi
         self.time_s += float(elapsed[-1])
         if listening:
             for listener in list(self.substep_listeners):
                 listener(trajectory)
+
+    @staticmethod
+    def _follower(cp: Coupling, xa, ya, yaw_a):
+        """Robot b's position and unwrapped heading from robot a's (arrays or floats)."""
+        c, s = np.cos(yaw_a), np.sin(yaw_a)
+        return (xa + c * cp.offset.x - s * cp.offset.y, ya + s * cp.offset.x + c * cp.offset.y,
+                yaw_a + cp.yaw_offset_unwrapped_rad)
 
     # Outputs ------------------------------------------------------------------------------------
     def encoder_counts(self, index: int) -> np.ndarray:
@@ -211,6 +334,15 @@ class Plant:
 
     def stop(self) -> None:
         self.fleet.stop(0)
+
+    def _driven_speeds(self) -> np.ndarray:
+        """(n, 3) the speeds [rad/s] the commands ask of nominal motors (through the PWM dead zone,
+        without the motors' unknown gain errors): what the fight is measured on."""
+        p = self.profile
+        w0 = self.params.no_load_speed_rad_s
+        duty = np.clip(self.commanded / w0, -1.0, 1.0)
+        mag = np.maximum(0.0, np.abs(duty) - p.pwm_dead_zone) / (1.0 - p.pwm_dead_zone)
+        return np.sign(duty) * mag * w0
 
     def step(self, duration_s: float) -> None:
         self.fleet.step(duration_s)

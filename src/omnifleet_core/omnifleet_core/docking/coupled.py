@@ -1,0 +1,168 @@
+"""Coupled-body kinematics: two latched robots driven as one rigid body.
+
+The pair's frame: its reference point is midway between the two centres, its heading is robot_a's
+(robot_b has the same heading when docked). Offsets are the members' poses in the pair frame [m, rad].
+
+A pair twist (vx, vy [m/s] in the pair frame, wz [rad/s]) moves a member at offset (px, py, phi) with
+the velocity of that point of the rigid body, (vx - wz py, vy + wz px) in the pair frame, turned into
+the member's frame by -phi; its yaw rate is wz. Each member's inverse kinematics (eq. 5.2) of that
+twist gives its three wheel speeds, and all six agree with the one rigid motion: the members do not
+fight (``rigid_residual_rad_s`` is 0 up to rounding).
+
+``PairOdometry`` estimates the pair's pose from all six encoder increments: the least-squares rigid
+displacement of the pair (the same fit the simulator uses for the motion).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from omnifleet_core.docking.geometry import DockGeometry
+from omnifleet_core.geometry import Pose2D, integrate_body_displacement
+from omnifleet_core.kinematics import forward_kinematics, inverse_kinematics, wheel_matrix
+from omnifleet_core.odometry import wrap_count_delta
+from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+
+Twist = tuple[float, float, float]
+
+
+def dead_zone_inverse(wheel_speeds_rad_s: np.ndarray, dead_zone: float, no_load_speed_rad_s: float,
+                      linear_band_rad_s: float = 0.05) -> np.ndarray:
+    """Wheel commands [rad/s] that make a motor with a PWM dead zone (fraction ``dead_zone`` of full
+    duty) turn at the wanted speeds: w_cmd = sign(w) (z w0 + (1 - z)|w|), linear through zero within
+    ``linear_band_rad_s`` so that tiny corrections do not chatter at +-z w0."""
+    w = np.asarray(wheel_speeds_rad_s, dtype=float)
+    z, w0 = dead_zone, no_load_speed_rad_s
+    if z <= 0:
+        return w.copy()
+    mag = np.abs(w)
+    out = np.sign(w) * (z * w0 + (1 - z) * mag)
+    band = mag < linear_band_rad_s
+    out[band] = w[band] * (z * w0 + (1 - z) * linear_band_rad_s) / linear_band_rad_s
+    return out
+
+
+def member_twist(pair_twist: Twist, offset: Pose2D) -> Twist:
+    """Body twist of a member at ``offset`` (pair frame) when the pair moves with ``pair_twist``."""
+    vx, vy, wz = pair_twist
+    px, py = vx - wz * offset.y, vy + wz * offset.x
+    c, s = math.cos(offset.theta), math.sin(offset.theta)
+    return (c * px + s * py, -s * px + c * py, wz)
+
+
+@dataclass(frozen=True)
+class CoupledBody:
+    """A latched pair: the members' offsets in the pair frame and their drive limits."""
+
+    offset_a: Pose2D
+    offset_b: Pose2D
+    params: RobotParams = DEFAULT_ROBOT
+    footprint_radius_m: float = 0.30
+
+    @classmethod
+    def from_relative(cls, relative_b_in_a: Pose2D, params: RobotParams = DEFAULT_ROBOT) -> 'CoupledBody':
+        """The pair of robot_a and robot_b at ``relative_b_in_a`` (robot_b's pose in robot_a's
+        frame, e.g. as latched): reference point at the midpoint, heading robot_a's."""
+        mid = Pose2D(0.5 * relative_b_in_a.x, 0.5 * relative_b_in_a.y, 0.0)
+        a = Pose2D().relative_to(mid)
+        b = relative_b_in_a.relative_to(mid)
+        radius = 0.5 * math.hypot(relative_b_in_a.x, relative_b_in_a.y) + params.footprint_radius_m
+        return cls(a, b, params, radius)
+
+    @classmethod
+    def docked(cls, geometry: DockGeometry) -> 'CoupledBody':
+        """The nominal pair of a dock mode (robot_b exactly at its docked offset)."""
+        return cls.from_relative(geometry.docked_offset, geometry.params)
+
+    # Poses ---------------------------------------------------------------------------------------
+    def pair_pose_from_a(self, pose_a: Pose2D) -> Pose2D:
+        return pose_a.compose(Pose2D().relative_to(self.offset_a))
+
+    def pair_pose_from_b(self, pose_b: Pose2D) -> Pose2D:
+        return pose_b.compose(Pose2D().relative_to(self.offset_b))
+
+    def pair_pose(self, pose_a: Pose2D, pose_b: Pose2D) -> Pose2D:
+        """The pair pose from both members' poses (same frame): the mean of the two implied poses,
+        heading averaged on the circle."""
+        pa, pb = self.pair_pose_from_a(pose_a), self.pair_pose_from_b(pose_b)
+        theta = math.atan2(math.sin(pa.theta) + math.sin(pb.theta),
+                           math.cos(pa.theta) + math.cos(pb.theta))
+        return Pose2D(0.5 * (pa.x + pb.x), 0.5 * (pa.y + pb.y), theta)
+
+    def member_poses(self, pair_pose: Pose2D) -> tuple[Pose2D, Pose2D]:
+        return pair_pose.compose(self.offset_a), pair_pose.compose(self.offset_b)
+
+    # Twists --------------------------------------------------------------------------------------
+    def member_twists(self, pair_twist: Twist) -> tuple[Twist, Twist]:
+        """Each member's body twist for the pair twist (they agree with one rigid motion)."""
+        return member_twist(pair_twist, self.offset_a), member_twist(pair_twist, self.offset_b)
+
+    def wheel_speeds(self, pair_twist: Twist) -> np.ndarray:
+        """The six wheel speeds [rad/s] (robot_a's three, then robot_b's) for the pair twist."""
+        ta, tb = self.member_twists(pair_twist)
+        return np.concatenate([inverse_kinematics(*ta, self.params),
+                               inverse_kinematics(*tb, self.params)])
+
+    def saturate(self, pair_twist: Twist, limit_rad_s: float | None = None) -> tuple[Twist, float]:
+        """Scale the pair twist by one factor so that none of the six wheels exceeds the limit;
+        returns (twist, scale in (0, 1])."""
+        limit = self.params.max_wheel_speed_rad_s if limit_rad_s is None else limit_rad_s
+        peak = float(np.max(np.abs(self.wheel_speeds(pair_twist))))
+        scale = 1.0 if peak <= limit else limit / peak
+        return tuple(v * scale for v in pair_twist), scale
+
+    def member_commands(self, pair_twist: Twist, dead_zone: float = 0.0) -> tuple[Twist, Twist]:
+        """What to send each member's bridge (body twists on cmd_vel) for the pair twist: saturated
+        at the wheel limit over all six wheels and, with a PWM dead zone, pre-compensated per wheel
+        (the bridge's inverse kinematics then yields exactly the compensated wheel speeds)."""
+        p = self.params
+        limit = p.max_wheel_speed_rad_s
+        if dead_zone > 0:
+            # Keep the compensated speed within the limit: |w| <= (limit - z w0) / (1 - z).
+            limit = (limit - dead_zone * p.no_load_speed_rad_s) / (1 - dead_zone)
+        twist, _ = self.saturate(pair_twist, limit)
+        out = []
+        for t in self.member_twists(twist):
+            wheels = dead_zone_inverse(inverse_kinematics(*t, p), dead_zone, p.no_load_speed_rad_s)
+            out.append(forward_kinematics(wheels, p))
+        return out[0], out[1]
+
+    def rigid_residual_rad_s(self, wheels_a: Sequence[float], wheels_b: Sequence[float]) -> float:
+        """RMS [rad/s] over the six wheels of the part of their speeds that no rigid motion of the
+        pair produces (the members' fight; 0 when they agree)."""
+        rigid = self.rigid_matrix() / self.params.wheel_radius_m
+        w = np.concatenate([np.asarray(wheels_a, float), np.asarray(wheels_b, float)])
+        fitted = rigid @ (np.linalg.pinv(rigid) @ w)
+        return float(np.sqrt(np.mean((w - fitted) ** 2)))
+
+    def rigid_matrix(self) -> np.ndarray:
+        """(6, 3): rim speeds [m/s] of the six wheels per pair twist."""
+        m = wheel_matrix(self.params.wheel_base_m)
+        rows = []
+        for offset in (self.offset_a, self.offset_b):
+            cols = [member_twist(tuple(np.eye(3)[k]), offset) for k in range(3)]
+            rows.append(m @ np.array(cols).T)
+        return np.vstack(rows)
+
+
+class PairOdometry:
+    """The pair's pose (odom/map frame) from the six cumulative encoder counts."""
+
+    def __init__(self, body: CoupledBody, pose: Pose2D,
+                 counts_a: Sequence[float], counts_b: Sequence[float]):
+        self.body = body
+        self.pose = pose
+        self._fit = np.linalg.pinv(body.rigid_matrix())
+        self._last = np.concatenate([np.asarray(counts_a, float), np.asarray(counts_b, float)])
+
+    def update(self, counts_a: Sequence[float], counts_b: Sequence[float]) -> Pose2D:
+        counts = np.concatenate([np.asarray(counts_a, float), np.asarray(counts_b, float)])
+        rad_per_count = 2.0 * math.pi / self.body.params.counts_per_rev
+        dphi = np.array([wrap_count_delta(c, p) for c, p in zip(counts, self._last)]) * rad_per_count
+        self._last = counts
+        dx, dy, dth = self._fit @ (dphi * self.body.params.wheel_radius_m)
+        self.pose = integrate_body_displacement(self.pose, float(dx), float(dy), float(dth))
+        return self.pose

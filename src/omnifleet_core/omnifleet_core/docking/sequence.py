@@ -1,0 +1,223 @@
+"""The docking sequence of robot_b toward a standing robot_a: a retry state machine.
+
+States (the Dock action's feedback states, plus the two ends):
+  STAGING       servo to the staging pose (``staging_standoff_m`` before contact) on the relative-pose
+                estimate, until within ``staging_tolerance_m`` / ``staging_heading_tolerance_rad``;
+  ALIGNING      hold the staging distance and remove the misalignment and the heading error, until
+                within ``align_tolerance_m`` / ``align_heading_tolerance_rad`` for ``settle_ticks``
+                control ticks;
+  INTERLOCKING  close in at the closing speed, still correcting, until the latch engages;
+  COUPLED       latched: done, success;
+  FAILED        with an error code (the Dock action's result codes) and a reason.
+A bump (the latch reports contact without engagement) or an interlocking phase that overruns backs
+robot_b off to staging (STAGING again, retry + 1); after ``max_retries`` retries the sequence fails
+with LATCH_FAILED and the last miss's reason. No reading for ``sensor_timeout_s`` fails it with
+ALIGNMENT_FAILED, as does an alignment that does not converge within ``align_timeout_s``.
+
+The sequence is pure: each control tick gives it the time, robot_b's odometry increment, the sensor
+readings that arrived and the latch's state; it returns robot_b's body twist.
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+from omnifleet_core.control.base import ControlCommand
+from omnifleet_core.docking.alignment import AlignerConfig, FineAligner, RelativePoseFilter
+from omnifleet_core.docking.geometry import DockErrors, DockGeometry
+from omnifleet_core.docking.sensor import RelativePoseReading
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+
+
+class DockState(enum.IntEnum):
+    """The Dock action feedback's STATE_* values, plus the ends (not sent as feedback)."""
+
+    STAGING = 0
+    ALIGNING = 1
+    INTERLOCKING = 2
+    COUPLED = 3
+    FAILED = 100
+
+
+class DockError(enum.IntEnum):
+    """The Dock action result's error codes."""
+
+    NONE = 0
+    UNKNOWN = 1
+    INVALID_GOAL = 2
+    STAGING_FAILED = 3
+    ALIGNMENT_FAILED = 4
+    LATCH_FAILED = 5
+    ROBOT_UNRESPONSIVE = 6
+    CANCELED = 7
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    max_retries: int = 3
+    staging_tolerance_m: float = 0.005
+    staging_heading_tolerance_rad: float = math.radians(1.0)
+    align_tolerance_m: float = 0.001
+    align_heading_tolerance_rad: float = math.radians(0.25)
+    settle_ticks: int = 3
+    sensor_timeout_s: float = 1.0
+    align_timeout_s: float = 30.0
+    # The interlocking phase may last this much longer than the standoff at the closing speed [s].
+    interlock_margin_s: float = 4.0
+    # Fault injection (tests): the first ``miss_attempts`` attempts aim this far off across the axis.
+    miss_attempts: int = 0
+    miss_offset_m: float = 0.010
+
+    def __post_init__(self) -> None:
+        if self.max_retries < 0 or self.settle_ticks < 1 or self.miss_attempts < 0:
+            raise ValueError('SequenceConfig: max_retries and miss_attempts must be >= 0, '
+                             'settle_ticks >= 1')
+        for name in ('staging_tolerance_m', 'staging_heading_tolerance_rad', 'align_tolerance_m',
+                     'align_heading_tolerance_rad', 'sensor_timeout_s', 'align_timeout_s',
+                     'interlock_margin_s'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'SequenceConfig.{name} must be a finite number > 0, got {value!r}')
+
+
+@dataclass
+class SequenceStatus:
+    state: DockState
+    retry: int
+    errors: DockErrors | None           # estimated, against the docked pose
+    error_code: DockError = DockError.NONE
+    message: str = ''
+    done: bool = False
+    misses: list[str] = field(default_factory=list)
+
+
+class DockingSequence:
+    """robot_b's docking from a pose near staging (within the sensor's range) to latched."""
+
+    def __init__(self, geometry: DockGeometry, config: SequenceConfig = SequenceConfig(),
+                 aligner: AlignerConfig = AlignerConfig(), params: RobotParams = DEFAULT_ROBOT,
+                 filter_gain: float = 0.25):
+        self.geometry = geometry
+        self.config = config
+        self.aligner = FineAligner(geometry, aligner, params)
+        self.filter = RelativePoseFilter(filter_gain)
+        self.state = DockState.STAGING
+        self.retry = 0
+        self.misses: list[str] = []
+        self._t_start: float | None = None
+        self._phase_start = 0.0
+        self._settled = 0
+        self._bumps_seen: int | None = None
+        self.status = SequenceStatus(DockState.STAGING, 0, None)
+
+    @property
+    def estimate(self) -> Pose2D | None:
+        return self.filter.pose
+
+    def _bias(self) -> float:
+        c = self.config
+        return c.miss_offset_m if self.retry < c.miss_attempts else 0.0
+
+    def _enter(self, state: DockState, t_s: float) -> None:
+        self.state = state
+        self._phase_start = t_s
+        self._settled = 0
+
+    def _fail(self, code: DockError, message: str) -> tuple[ControlCommand, SequenceStatus]:
+        self.state = DockState.FAILED
+        errors = self.aligner.errors(self.filter.pose) if self.filter.pose is not None else None
+        self.status = SequenceStatus(DockState.FAILED, self.retry, errors, code, message, True,
+                                     list(self.misses))
+        return ControlCommand(), self.status
+
+    def _miss(self, reason: str, t_s: float) -> tuple[ControlCommand, SequenceStatus] | None:
+        self.misses.append(reason)
+        if self.retry >= self.config.max_retries:
+            return self._fail(DockError.LATCH_FAILED,
+                              f'latch missed {len(self.misses)} times (retry limit '
+                              f'{self.config.max_retries}); last miss: {reason}')
+        self.retry += 1
+        self._enter(DockState.STAGING, t_s)
+        return None
+
+    def update(self, t_s: float, odom_increment: Pose2D | None,
+               readings: Sequence[RelativePoseReading], latch_engaged: bool, bumps: int,
+               bump_reason: str = '') -> tuple[ControlCommand, SequenceStatus]:
+        """One control tick at time ``t_s`` [s]: robot_b's odometry pose change since the last tick
+        (its own frame), the sensor readings that arrived, the latch state (engaged, bump counter,
+        the last bump's reason)."""
+        if self.state in (DockState.COUPLED, DockState.FAILED):
+            return ControlCommand(), self.status
+        c = self.config
+        if self._t_start is None:
+            self._t_start = t_s
+            self._phase_start = t_s
+            self._bumps_seen = bumps
+        if odom_increment is not None:
+            self.filter.predict(odom_increment)
+        for r in readings:
+            self.filter.correct(r)
+        est = self.filter.pose
+        if latch_engaged:
+            self.state = DockState.COUPLED
+            self.status = SequenceStatus(DockState.COUPLED, self.retry,
+                                         self.aligner.errors(est) if est is not None else None,
+                                         done=True, misses=list(self.misses))
+            return ControlCommand(), self.status
+        if bumps > (self._bumps_seen or 0):
+            self._bumps_seen = bumps
+            failed = self._miss(f'bumped without latching: {bump_reason or "outside the capture envelope"}',
+                                t_s)
+            if failed:
+                return failed
+        last = self.filter.last_reading_s
+        if t_s - max(last, self._t_start) > c.sensor_timeout_s:
+            return self._fail(DockError.ALIGNMENT_FAILED,
+                              f'relative-pose sensor: no reading for {c.sensor_timeout_s:.1f} s '
+                              f'(is robot_b within {0.5:.1f} m of robot_a and facing it?)')
+        if est is None:
+            self.status = SequenceStatus(self.state, self.retry, None)
+            return ControlCommand(), self.status
+        errors = self.aligner.errors(est)
+        staging = self.geometry.staging_offset
+        bias = self._bias()
+        if self.state is DockState.STAGING:
+            gap_error = errors.gap_m - self.geometry.staging_standoff_m
+            if (math.hypot(gap_error, errors.misalignment_m - bias) <= c.staging_tolerance_m
+                    and abs(errors.heading_rad) <= c.staging_heading_tolerance_rad):
+                self._enter(DockState.ALIGNING, t_s)
+            elif t_s - self._phase_start > c.align_timeout_s:
+                return self._fail(DockError.STAGING_FAILED,
+                                  f'staging pose not reached in {c.align_timeout_s:.0f} s '
+                                  f'(gap {errors.gap_m * 1000:.1f} mm, misalignment '
+                                  f'{errors.misalignment_m * 1000:.1f} mm)')
+        if self.state is DockState.ALIGNING:
+            if (abs(errors.misalignment_m - bias) <= c.align_tolerance_m
+                    and abs(errors.heading_rad) <= c.align_heading_tolerance_rad):
+                self._settled += 1
+            else:
+                self._settled = 0
+            if self._settled >= c.settle_ticks:
+                self._enter(DockState.INTERLOCKING, t_s)
+            elif t_s - self._phase_start > c.align_timeout_s:
+                return self._fail(DockError.ALIGNMENT_FAILED,
+                                  f'alignment did not converge in {c.align_timeout_s:.0f} s '
+                                  f'(misalignment {errors.misalignment_m * 1000:.1f} mm, heading '
+                                  f'{math.degrees(errors.heading_rad):.2f} deg)')
+        if self.state is DockState.INTERLOCKING:
+            limit = self.geometry.staging_standoff_m / self.aligner.config.closing_speed_mps \
+                + c.interlock_margin_s
+            if t_s - self._phase_start > limit:
+                failed = self._miss(f'no latch after {limit:.1f} s of closing in (estimated gap '
+                                    f'{errors.gap_m * 1000:.1f} mm)', t_s)
+                if failed:
+                    return failed
+        if self.state is DockState.INTERLOCKING:
+            cmd = self.aligner.close(est, bias)
+        else:
+            cmd = self.aligner.servo(est, staging, bias)
+        self.status = SequenceStatus(self.state, self.retry, errors, misses=list(self.misses))
+        return cmd, self.status
