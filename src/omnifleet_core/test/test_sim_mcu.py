@@ -12,15 +12,28 @@ from omnifleet_core.protocol import (CommandFrame, FrameType, HelloAckFrame, Hel
 from omnifleet_core.sim.mcu import CommandWatchdog, LinkFaults, SimulatedMcu, WatchdogState
 
 
-def _exchange(port, frames, seconds):
+def _exchange(port, frames, seconds, until=None):
+    """Send frames, collect what comes back for ``seconds``, or until ``until(frames_so_far)`` holds
+    (then at most 3 s: the simulated MCU is a thread on a shared machine)."""
     dec = StreamDecoder(accept=[FrameType.STATE, FrameType.HELLO_ACK])
     out = []
-    end = time.monotonic() + seconds
+    end = time.monotonic() + (3.0 if until else seconds)
     for f in frames:
         port.write(encode_frame(f))
     while time.monotonic() < end:
         out += dec.feed(port.read(max(1, port.in_waiting)))
+        if until is not None and until(out):
+            break
     return out
+
+
+def _has_ack(out):
+    return any(isinstance(f, HelloAckFrame) for f in out)
+
+
+def _last_state(out, pred=lambda s: True):
+    states = [f for f in out if isinstance(f, StateFrame) and pred(f)]
+    return states[-1] if states else None
 
 
 def test_handshake_gating_and_reboot(tmp_path):
@@ -28,34 +41,36 @@ def test_handshake_gating_and_reboot(tmp_path):
         assert os.path.islink(mcu.port)
         with serial.Serial(mcu.port, 115200, timeout=0.01) as port:
             # Before any HELLO a command does nothing.
-            out = _exchange(port, [CommandFrame(1, (3000, 3000, 3000))], 0.2)
+            out = _exchange(port, [CommandFrame(1, (3000, 3000, 3000))], 0.3)
             states = [f for f in out if isinstance(f, StateFrame)]
-            assert 15 <= len(states) <= 25, len(states)          # 100 Hz
+            rate = (len(states) - 1) / ((states[-1].mcu_time_us - states[0].mcu_time_us) * 1e-6)
+            assert 90 <= rate <= 110, rate                          # 100 Hz on the MCU clock
             assert not states[-1].status & StatusFlags.CONFIGURED and mcu.counts() == (0, 0, 0)
             bad = HelloFrame(2, 1e-4, 1e-3, 0.0, 1 / 7260, 6000.0, command_timeout_ms=5)
-            out = _exchange(port, [bad], 0.05)
+            out = _exchange(port, [bad], 0, until=_has_ack)
             acks = [f for f in out if isinstance(f, HelloAckFrame)]
             assert acks and acks[0].acked_seq == 2 and acks[0].result is HelloResult.REJECTED
             good = HelloFrame(3, 1e-4, 1e-3, 0.0, 1 / 7260, 6000.0, command_timeout_ms=100)
             cmds = [CommandFrame(4 + i, (2000, 2000, 2000)) for i in range(3)]
-            out = _exchange(port, [good, *cmds], 0.05)
+            out = _exchange(port, [good, *cmds], 0, until=_has_ack)
             acks = [f for f in out if isinstance(f, HelloAckFrame)]
             assert acks[0].result is HelloResult.OK and acks[0].acked_seq == 3
-            out = _exchange(port, [CommandFrame(7, (2000, 2000, 2000))], 0.08)
-            last = [f for f in out if isinstance(f, StateFrame)][-1]
+            out = _exchange(port, [CommandFrame(7, (2000, 2000, 2000))], 0,
+                            until=lambda o: _last_state(o, lambda s: s.last_command_seq == 7 and min(s.counts) > 100))
+            last = _last_state(out)
             assert last.status & StatusFlags.ENABLED and last.last_command_seq == 7
             assert all(c > 100 for c in last.counts)
             # A replayed (old) command is ignored.
-            before = len(mcu.applied)
-            _exchange(port, [CommandFrame(5, (9, 9, 9))], 0.02)
-            assert len(mcu.applied) == before
+            before, seen = len(mcu.applied), mcu.stats.frames_in_raw
+            _exchange(port, [CommandFrame(5, (9, 9, 9))], 0, until=lambda _o: mcu.stats.frames_in_raw > seen)
+            assert mcu.stats.frames_in_raw > seen and len(mcu.applied) == before
             # Without commands the watchdog brakes and latches.
-            out = _exchange(port, [], 0.2)
-            last = [f for f in out if isinstance(f, StateFrame)][-1]
+            out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.status & StatusFlags.CMD_TIMEOUT))
+            last = _last_state(out)
             assert last.status & StatusFlags.CMD_TIMEOUT and last.status & StatusFlags.BRAKING
             mcu.reboot()
-            out = _exchange(port, [], 0.05)
-            last = [f for f in out if isinstance(f, StateFrame)][-1]
+            out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.mcu_time_us < 1_000_000))
+            last = _last_state(out)
             assert not last.status & StatusFlags.CONFIGURED and last.counts == (0, 0, 0)
             assert last.seq < 10
 

@@ -130,7 +130,7 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         spin_for(1.5, twist)
         levels = [(t - t_out, s.level, s.message) for t, s in diags if t >= t_out]
         stale = [t for t, lvl, _ in levels if lvl == DiagnosticStatus.ERROR]
-        assert stale and stale[0] < 0.3, levels
+        assert stale and stale[0] < 0.4, levels       # during the 0.4 s outage
         assert levels[-1][1] == DiagnosticStatus.OK, levels
         values = {kv.key: kv.value for kv in diags[-1][1].values}
         assert int(values['stale_events']) >= 1 and int(values['frames_ok']) > 100
