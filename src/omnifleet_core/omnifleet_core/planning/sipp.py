@@ -46,12 +46,16 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
     h0 = heuristic[start]
     if h0 < 0:
         return None
+    goal_intervals = intervals_of(goal)
+    if not goal_intervals or goal_intervals[-1][1] < INFINITY:
+        return None
+    park_from = goal_intervals[-1][0]  # no arrival for good before this: f = max(g + h, park_from)
     stride = len(table)  # state key = interval index * cells + cell
     skey = start_k * stride + start
     best: dict[int, int] = {skey: 0}
     parent: dict[int, int] = {skey: -1}
     closed: set[int] = set()
-    heap = [(h0, 0, start, start_k)]   # (f, -arrival, cell, interval): ties go to the later arrival
+    heap = [(max(h0, park_from), 0, start, start_k)]   # (f, -arrival, cell, interval): ties go deeper
     pop, push = heapq.heappop, heapq.heappush
     counter = 0
     while heap:
@@ -95,7 +99,8 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
                     if nkey not in closed and arrive < best.get(nkey, INFINITY):
                         best[nkey] = arrive
                         parent[nkey] = key
-                        push(heap, (arrive + hv, -arrive, v, j))
+                        f = arrive + hv
+                        push(heap, (f if f > park_from else park_from, -arrive, v, j))
                 j += 1
     return None
 
