@@ -97,20 +97,19 @@ def sensitivity(seeds) -> str:
     ]
     nominal = {'motor_time_constant_s': 0.07, 'pwm_dead_zone': 0.10}
     paths = ('square', 'circle', 'turn_translate')
-    rows = ['| plant differs from the model | ' + ' | '.join(f'{p} worst odom max dev [mm]'
-                                                           for p in paths) + ' | reached |',
-            '|---|' + '---|' * (len(paths) + 1)]
+    rows = ['| plant differs from the model | worst odom max dev [mm], drive identification on '
+            '(default) | identification off | reached (on / off) |', '|---|---|---|---|']
     for label, profile, kw in cases:
         kw = dict(kw)
         options = kw.pop('controller_options', nominal)
-        cells, reached, total = [], 0, 0
-        for p in paths:
+        cells, reached = [], []
+        for identify in (True, False):
             runs = [run_tracking(named_path(p), 'tracker', profile, s, path_name=p,
-                                 controller_options=options, **kw) for s in seeds]
+                                 controller_options={**options, 'identify_drive': identify}, **kw)
+                    for p in paths for s in seeds]
             cells.append(mm(max(r.metrics.odom_max_deviation_m for r in runs)))
-            reached += sum(r.reached for r in runs)
-            total += len(runs)
-        rows.append(f'| {label} | ' + ' | '.join(cells) + f' | {reached}/{total} |')
+            reached.append(f'{sum(r.reached for r in runs)}/{len(runs)}')
+        rows.append(f'| {label} | {cells[0]} | {cells[1]} | {" / ".join(reached)} |')
     return '\n'.join(rows)
 
 
@@ -185,8 +184,10 @@ next waypoint 3 cm before the corner and cuts it.
 
 ### Tracker sensitivity: plant differs from the nominal drive model
 
-The tracker is given the nominal model (lag 70 ms, dead zone 10 %) and runs on plants that differ
-(seeds 0..{args.sensitivity_seeds - 1}, otherwise the `realistic` profile):
+The tracker is given the nominal model (lag 70 ms, dead zone 10 %; in the last row nothing: lag 0,
+dead zone 0) and runs on plants that differ (otherwise the `realistic` profile), on the square, circle
+and turn_translate paths, seeds 0..{args.sensitivity_seeds - 1}. With identification on it finds the
+plant's lag and dead zone on line (control/drive_model.py); off, it keeps the model it was given.
 
 {sens}
 """

@@ -50,7 +50,7 @@ def test_dead_zone_inverse_matches_plant_map():
     ctrl = make_controller('tracker', pwm_dead_zone=0.1)
     w0 = DEFAULT_ROBOT.no_load_speed_rad_s
     linear = np.array([3.0, -0.5, 0.02])
-    cmd = ctrl._dead_zone_command(linear)
+    cmd = ctrl._dead_zone_command(linear)  # the nominal model before any identification
     duty = cmd / w0
     effective = np.sign(duty) * np.maximum(0, np.abs(duty) - 0.1) / 0.9 * w0
     np.testing.assert_allclose(effective[:2], linear[:2], rtol=1e-12)
@@ -129,3 +129,30 @@ def test_tracker_with_timer_jitter_uses_measured_dt():
     dts = np.diff([s.t_s for s in run.samples])
     assert dts.min() < 0.04 and dts.max() > 0.06
     assert run.reached and run.metrics.odom_max_deviation_m < 3e-3
+
+
+def test_drive_identification_recovers_lag_dead_zone_and_gains():
+    # Told nothing (tau 0, dead zone 0), the tracker must find the realistic drive: 70 ms, 10 %.
+    ctrl = make_controller('tracker', motor_time_constant_s=0.0, pwm_dead_zone=0.0)
+    run = run_tracking(named_path('turn_translate'), ctrl, 'realistic', seed=4)
+    assert run.reached
+    assert ctrl.drive.tau_s == pytest.approx(0.07)
+    assert ctrl.drive.dead_zone == pytest.approx(0.10)
+    np.testing.assert_allclose(ctrl.gains, Plant(Pose2D(), 'realistic', seed=4).fleet.motor_gain[0],
+                               atol=0.01)
+    assert run.metrics.odom_max_deviation_m < 3e-3
+
+
+def test_identification_off_keeps_the_nominal_model():
+    ctrl = make_controller('tracker', motor_time_constant_s=0.0, pwm_dead_zone=0.0,
+                           identify_drive=False)
+    run_tracking(named_path('turn_translate'), ctrl, 'realistic', seed=4)
+    assert (ctrl.drive.tau_s, ctrl.drive.dead_zone) == (0.0, 0.0)
+
+
+def test_identified_drive_is_kept_across_goals():
+    ctrl = make_controller('tracker', motor_time_constant_s=0.0, pwm_dead_zone=0.0)
+    run_tracking(named_path('turn_translate'), ctrl, 'realistic', seed=4)
+    identified = (ctrl.drive.tau_s, ctrl.drive.dead_zone)
+    ctrl.start([Pose2D(1.0, 0.0)], Pose2D())
+    assert (ctrl.drive.tau_s, ctrl.drive.dead_zone) == identified == (0.07, 0.10)

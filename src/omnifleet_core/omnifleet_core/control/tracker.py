@@ -15,11 +15,13 @@ Each 50 ms tick, with the measured pose (x, y, theta) and dt:
      an unknown dead zone, a wheel that sticks near zero speed.
      The world velocity is turned into the body frame at the heading the robot will have when the
      command acts (measured heading + the reference's turn over the prediction horizon).
-  4. Drive model (the noise profile's nominal values, controller options): each wheel's unknown gain
-     is estimated on line from the pose increments (inverse kinematics of the measured body displacement
-     against a first-order-lag model of the commanded speeds; recursive least squares with forgetting)
-     and divided out; the PWM dead zone z is inverted per wheel:
-         w_cmd = sign(w) (z w0 + (1 - z)|w|)   (w0 the no-load speed; linear through 0 for |w| < 0.05).
+  4. Drive model: motor lag tau, PWM dead zone z and each wheel's gain. The nominal tau and z are
+     options (the noise profile's values, or the robot's datasheet); control/drive_model.py identifies
+     the actual ones on line (a bank of candidate (tau, z) models with per-wheel gains, compared on
+     the wheel angle increments measured by the pose change) and the tracker inverts the model it
+     picks: gains divided out, dead zone inverted per wheel,
+         w_cmd = sign(w) (z w0 + (1 - z)|w|)   (w0 the no-load speed; linear through 0 for |w| < 0.05),
+     lag inverted by the feedforward of step 3.
   5. Saturation: the twist is split into the along-track part (feedforward + along-track feedback) and
      the correction (cross-track + heading); the along-track part alone is scaled down until every
      wheel is within its limit, and the reference slows by the same factor, so the robot slows down
@@ -38,16 +40,16 @@ import numpy as np
 
 from omnifleet_core.control.base import (ControlCommand, ControlStatus, WaypointController, register,
                                          signed_cross_track)
+from omnifleet_core.control.drive_model import (DriveIdentifier, dead_zone_command,
+                                                usable_wheel_speed)
 from omnifleet_core.control.profile import PathProfile, ReferenceState
 from omnifleet_core.geometry import Pose2D, wrap_angle
 from omnifleet_core.kinematics import forward_kinematics, inverse_kinematics
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 
-_LINEAR_BAND_RAD_S = 0.05
-
 
 class TrackerController(WaypointController):
-    """Segment tracker with velocity profile, lag prediction, gain adaptation and dead-zone inverse."""
+    """Segment tracker: velocity profile, lag-inverting feedforward, identified drive model."""
 
     name = 'tracker'
 
@@ -56,7 +58,8 @@ class TrackerController(WaypointController):
                  k_heading: float = 3.0, k_integral: float = 1.5, k_integral_heading: float = 1.0,
                  integral_limit_mps: float = 0.04, motor_time_constant_s: float = 0.0,
                  pwm_dead_zone: float = 0.0, adapt_wheel_gains: bool = True,
-                 gain_forgetting: float = 0.995, wheel_budget: float = 0.8,
+                 identify_drive: bool = True, gain_forgetting: float = 0.995,
+                 wheel_budget: float = 0.8,
                  max_lead_m: float = 0.02, stopped_speed_mps: float = 0.005,
                  settle_m: float = 0.001, settle_time_s: float = 1.0):
         super().__init__(params)
@@ -84,16 +87,15 @@ class TrackerController(WaypointController):
         self.tau_s = motor_time_constant_s
         self.dead_zone = pwm_dead_zone
         self.adapt_wheel_gains = adapt_wheel_gains
+        self.identify_drive = identify_drive
         self.gain_forgetting = gain_forgetting
         self.wheel_budget = wheel_budget
         self.max_lead_m = max_lead_m
         self.stopped_speed_mps = stopped_speed_mps
         self.settle_m = settle_m
         self.settle_time_s = settle_time_s
-        w0 = params.no_load_speed_rad_s
-        # Largest linearised wheel speed whose dead-zone-inverted command is within the limit.
-        self.wheel_limit_rad_s = (params.max_wheel_speed_rad_s - pwm_dead_zone * w0) / (1 - pwm_dead_zone)
-        if self.wheel_limit_rad_s <= 0:
+        if usable_wheel_speed(params.max_wheel_speed_rad_s, pwm_dead_zone,
+                              params.no_load_speed_rad_s) <= 0:
             raise ValueError('pwm_dead_zone leaves no usable wheel speed below the limit')
         self.profile: PathProfile | None = None
         self._on_start()
@@ -101,11 +103,13 @@ class TrackerController(WaypointController):
     # State --------------------------------------------------------------------------------------
     def _on_start(self) -> None:
         self.ref = ReferenceState()
-        self.gains = np.ones(3)
-        self._gain_num = np.full(3, 20.0)      # prior: gain 1 with the weight of ~20 ticks of 1 rad
-        self._gain_den = np.full(3, 20.0)
-        self._model_speed = np.zeros(3)         # lag model of the linearised wheel speeds [rad/s]
-        self._last_linear = np.zeros(3)         # linearised speeds commanded last tick (gain applied)
+        # The drive belongs to the robot, not to the goal: what was identified is kept across start().
+        if getattr(self, 'drive', None) is None:
+            self.drive = DriveIdentifier(self.params.no_load_speed_rad_s, self.tau_s, self.dead_zone,
+                                         identify=self.identify_drive,
+                                         forgetting=self.gain_forgetting)
+        self.drive.assume_at_rest()
+        self._last_sent = np.zeros(3)           # wheel commands sent last tick [rad/s]
         self._last_pose: Pose2D | None = None
         self._speed_scale = 1.0
         self._integral = np.zeros(3)             # world-frame integral of (ex, ey, e_theta) [m s, rad s]
@@ -119,19 +123,22 @@ class TrackerController(WaypointController):
                 self.params.wheel_base_m)
 
     # Drive model --------------------------------------------------------------------------------
-    def _lag_step(self, command: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(wheel angle increments, end speeds) of a unit-gain first-order lag held at ``command``."""
-        m = self._model_speed
-        if self.tau_s <= 0:
-            return command * dt_s, command.copy()
-        decay = math.exp(-dt_s / self.tau_s)
-        return command * dt_s + (m - command) * self.tau_s * (1 - decay), command + (m - command) * decay
+    @property
+    def gains(self) -> np.ndarray:
+        """Estimated wheel gains (actual / commanded speed beyond the dead zone)."""
+        return self.drive.gains if self.adapt_wheel_gains else np.ones(3)
 
-    def _update_gains(self, pose: Pose2D, dt_s: float) -> None:
+    @property
+    def wheel_limit_rad_s(self) -> float:
+        """Largest linearised wheel speed whose dead-zone-inverted command is within the limit."""
+        dz = self.drive.dead_zone if hasattr(self, 'drive') else self.dead_zone
+        return usable_wheel_speed(self.params.max_wheel_speed_rad_s, dz,
+                                  self.params.no_load_speed_rad_s)
+
+    def _observe_drive(self, pose: Pose2D, dt_s: float) -> None:
+        """Feed the drive identifier last tick's wheel commands and the wheel angle increments
+        measured by the pose change (inverse kinematics of the body displacement along the arc)."""
         if self._last_pose is None or dt_s <= 0:
-            return
-        expected, self._model_speed = self._lag_step(self._last_linear, dt_s)
-        if not self.adapt_wheel_gains:
             return
         rel = pose.relative_to(self._last_pose)
         dth = rel.theta
@@ -142,24 +149,10 @@ class TrackerController(WaypointController):
         norm = a * a + b * b
         dx, dy = (a * rel.x + b * rel.y) / norm, (-b * rel.x + a * rel.y) / norm
         measured = inverse_kinematics(dx, dy, dth, self.params)     # wheel angle increments [rad]
-        for i in range(3):
-            e = expected[i]
-            # Only well-excited ticks, and never a jump (a re-localised pose) of more than 50 %.
-            if abs(e) < 0.03 or abs(measured[i] - self.gains[i] * e) > 0.5 * abs(e):
-                continue
-            self._gain_num[i] = self.gain_forgetting * self._gain_num[i] + measured[i] * e
-            self._gain_den[i] = self.gain_forgetting * self._gain_den[i] + e * e
-            self.gains[i] = min(1.5, max(0.67, self._gain_num[i] / self._gain_den[i]))
+        self.drive.observe(self._last_sent, measured, dt_s)
 
     def _dead_zone_command(self, linear: np.ndarray) -> np.ndarray:
-        z, w0 = self.dead_zone, self.params.no_load_speed_rad_s
-        if z <= 0:
-            return linear.copy()
-        mag = np.abs(linear)
-        out = np.sign(linear) * (z * w0 + (1 - z) * mag)
-        band = mag < _LINEAR_BAND_RAD_S
-        out[band] = linear[band] * (z * w0 + (1 - z) * _LINEAR_BAND_RAD_S) / _LINEAR_BAND_RAD_S
-        return out
+        return dead_zone_command(linear, self.drive.dead_zone, self.params.no_load_speed_rad_s)
 
     # Geometry -----------------------------------------------------------------------------------
     def _advance_index(self, pose: Pose2D) -> None:
@@ -200,7 +193,7 @@ class TrackerController(WaypointController):
     def update(self, pose: Pose2D, t_s: float, dt_s: float) -> tuple[ControlCommand, ControlStatus]:
         profile = self.profile
         first = self._last_pose is None
-        self._update_gains(pose, dt_s)
+        self._observe_drive(pose, dt_s)
         moving = self._last_pose is None or dt_s <= 0 or (
             pose.distance_to(self._last_pose) / dt_s > self.stopped_speed_mps
             or abs(wrap_angle(pose.theta - self._last_pose.theta)) * self.params.wheel_base_m / dt_s
@@ -263,10 +256,10 @@ class TrackerController(WaypointController):
                 and not moving)
         if done:
             self.index = len(self.waypoints) - 1
-            self._last_linear = np.zeros(3)
+            self._last_sent = np.zeros(3)
             return ControlCommand(), self.status(pose, True)
-        self._last_linear = linear
         wheels = self._dead_zone_command(linear)
+        self._last_sent = wheels
         vx, vy, wz = forward_kinematics(wheels, self.params)
         return ControlCommand(vx, vy, wz), self.status(pose, False)
 
@@ -298,7 +291,7 @@ class TrackerController(WaypointController):
         mean = body(((after.x - ref_pose.x) / hold_s, (after.y - ref_pose.y) / hold_s,
                      turn / hold_s), ref_pose.theta + turn_mid)
         v_end = body(profile.twist(state), after.theta)
-        u = mean + (self.tau_s / hold_s) * (v_end - v_start)
+        u = mean + (self.drive.tau_s / hold_s) * (v_end - v_start)
         return (float(u[0]), float(u[1]), float(u[2])), turn_mid
 
     def _saturation_scale(self, wa: np.ndarray, wb: np.ndarray) -> tuple[float, float]:
