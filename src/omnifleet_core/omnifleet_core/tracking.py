@@ -77,6 +77,13 @@ def drive_compensation_options(profile: NoiseProfile | str) -> dict:
             'pwm_dead_zone': profile.pwm_dead_zone}
 
 
+def controller_options_for(controller: str, profile: NoiseProfile | str) -> dict:
+    """Options that tell controller ``controller`` the drive's nominal model: the tracker takes the
+    profile's motor lag and dead zone (it identifies the actual ones on line), the seed nothing.
+    For ``make_controller(name, params, **controller_options_for(name, profile))``."""
+    return drive_compensation_options(profile) if controller == 'tracker' else {}
+
+
 @dataclass
 class TrackingSample:
     """One control tick."""
@@ -181,9 +188,7 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
         raise ValueError('waypoints: need the start pose and at least one target')
     profile = load_noise_profile(noise) if isinstance(noise, str) else noise
     if isinstance(controller, str):
-        options = dict(controller_options or {})
-        if controller == 'tracker':
-            options = {**drive_compensation_options(profile), **options}
+        options = {**controller_options_for(controller, profile), **(controller_options or {})}
         ctrl = make_controller(controller, params, **options)
     else:
         ctrl = controller
