@@ -154,6 +154,11 @@ class LocalizationFilter:
                             [0.0, 1.0 / _S3, -1.0 / _S3],
                             [1.0 / (3 * L), 1.0 / (3 * L), 1.0 / (3 * L)]])
         self._quant_var = self._q ** 2 / 12.0 if config.encoder_quantized else 0.0
+        self._F_template = np.vstack((np.eye(N_STATE), np.eye(N_STATE)[ITH]))
+        self._G_template = np.zeros((N_STATE + 1, 10))
+        self._G_template[7:10, 0:3] = np.eye(3)
+        self._G_template[IB, 6] = 1.0
+        self._G_template[IK, 7:10] = np.eye(3)
         x = np.zeros(N_STATE)
         x[IX], x[IY], x[ITH] = pose.x, pose.y, pose.theta
         x[IB] = gyro_bias_rad_s
@@ -367,57 +372,47 @@ class LocalizationFilter:
         x1[IY] += s * lx + c * ly
         x1[ITH] = th + d[2]
         x1[IE] = e_old * (1.0 - moving)
-        # Jacobians.
+        # Jacobians, built in the rows of the augmented system: the state (10) and, in row 10, a
+        # clone of the start heading for the gyro update.
         dl_dd = np.array([[a, -b, da * d[0] - db * d[1]],
                           [b, a, db * d[0] + da * d[1]]])
-        R = np.array([[c, -s], [s, c]])
         Jd = np.zeros((3, 3))
-        Jd[:2] = R @ dl_dd
+        Jd[0] = c * dl_dd[0] - s * dl_dd[1]
+        Jd[1] = s * dl_dd[0] + c * dl_dd[1]
         Jd[2, 2] = 1.0
         JdM = Jd @ M
-        F = np.eye(N_STATE)
-        F[IX, ITH] = -(s * lx + c * ly)
-        F[IY, ITH] = c * lx - s * ly
-        F[:3, IK] = JdM * (r * dphi_reg)[None, :]
-        F[:3, IE] = JdM * (-r * k * moving)[None, :]
+        Fy = self._F_template.copy()                     # identity on the state, clone row
+        Fy[IX, ITH] = -(s * lx + c * ly)
+        Fy[IY, ITH] = c * lx - s * ly
+        Fy[:3, IK] = JdM * (r * dphi_reg)
+        Fy[:3, IE] = JdM * (-r * k * moving)
         for i in range(3):
             if moving[i]:
-                F[7 + i, :] = 0.0
-        # Noise: e_new (3), slip (3), bias walk (1), radius-scale walk (3).
-        G = np.zeros((N_STATE, 10))
-        G[:3, 0:3] = JdM * (r * k * moving)[None, :]
-        G[:3, 3:6] = JdM
-        G[7:10, 0:3] = np.eye(3)
-        # A still wheel's new error is the old one plus its creep; that creep moves the robot.
-        G[:3, 0:3] += JdM * (r * k * (1.0 - moving))[None, :]
-        G[IB, 6] = 1.0
-        G[IK, 7:10] = np.eye(3)
+                Fy[7 + i, :] = 0.0
+        # Noise: e_new (3: a moving wheel's new quantization error, a still wheel's creep),
+        # slip (3), bias walk (1), radius-scale walk (3).
+        Gy = self._G_template.copy()
+        Gy[:3, 0:3] = JdM * (r * k)
+        Gy[:3, 3:6] = JdM
         w = np.empty(10)
         w[0:3] = self._quant_var * moving + creep_var * (1.0 - moving)
         w[3:6] = cfg.slip_variance_rate_s * u * u / dt
         w[6] = cfg.gyro_bias_random_walk_rad_s_sqrt_s ** 2 * dt
         w[7:10] = cfg.radius_scale_random_walk_per_sqrt_s ** 2 * dt
-        GW = G * w[None, :]
         if gyro is None:
-            P1 = F @ P0 @ F.T + GW @ G.T
+            F, G = Fy[:N_STATE], Gy[:N_STATE]
+            P1 = F @ P0 @ F.T + (G * w) @ G.T
             return x1, 0.5 * (P1 + P1.T)
-        # Clone the start heading, then the gyro measures theta1 - theta0 + b dt.
-        Fy = np.vstack((F, np.eye(N_STATE)[ITH]))
-        Gy = np.vstack((G, np.zeros((1, 10))))
-        Py = Fy @ P0 @ Fy.T + (Gy * w[None, :]) @ Gy.T
-        H = np.zeros(N_STATE + 1)
-        H[ITH], H[IB], H[N_STATE] = 1.0, dt, -1.0
+        Py = Fy @ P0 @ Fy.T + (Gy * w) @ Gy.T
+        # The gyro measures theta1 - theta0 + b dt (H = [theta: 1, b: dt, clone: -1]).
         z, var = gyro
         innovation = z - (d[2] + x1[IB] * dt)
-        PH = Py @ H
-        S = float(H @ PH) + var
+        PH = Py[:, ITH] + dt * Py[:, IB] - Py[:, N_STATE]
+        S = PH[ITH] + dt * PH[IB] - PH[N_STATE] + var
         K = PH / S
-        y = np.concatenate((x1, [th])) + K * innovation
-        A = np.eye(N_STATE + 1) - np.outer(K, H)
-        Py = A @ Py @ A.T + np.outer(K, K) * var
         self.stats.gyro_updates += 1
-        P1 = Py[:N_STATE, :N_STATE]
-        return y[:N_STATE], 0.5 * (P1 + P1.T)
+        P1 = Py[:N_STATE, :N_STATE] - np.outer(K[:N_STATE], PH[:N_STATE])
+        return x1 + K[:N_STATE] * innovation, 0.5 * (P1 + P1.T)
 
     def _fiducial_update(self, x: np.ndarray, P: np.ndarray, f: FiducialSighting,
                          shift: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
