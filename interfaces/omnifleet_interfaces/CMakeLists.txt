@@ -10,6 +10,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GoalRejection.msg"
   "msg/RobotProgress.msg"
   "msg/RobotOutcome.msg"
+  "msg/FiducialSighting.msg"
   "action/NavigateWaypoints.action"
   "action/FleetMove.action"
   "action/Dock.action"

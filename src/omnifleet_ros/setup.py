@@ -5,6 +5,7 @@ package_name = 'omnifleet_ros'
 # Executables for `ros2 run omnifleet_ros <exe>`: each is a module with a main().
 NODES = {
     'mock_bridge': 'omnifleet_ros.mock_bridge:main',
+    'localization': 'omnifleet_ros.localization_node:main',
     'navigate_server': 'omnifleet_ros.navigate_server:main',
     'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',

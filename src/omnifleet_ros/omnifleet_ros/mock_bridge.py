@@ -7,6 +7,12 @@ Topics, per robot (relative to the robot's namespace):
   wheel_states  out  sensor_msgs/JointState  wheel angles [rad] and speeds [rad/s] from the counts
   ground_truth  out  nav_msgs/Odometry       the simulator's true pose, map frame (simulation only:
                                              for evaluation and tests, never for control)
+  imu           out  sensor_msgs/Imu         simulated z gyro (sim/sensors.py): the mean yaw rate
+                                             [rad/s] over the gyro samples since the last message,
+                                             stamped at the last sample; bias and noise of the profile
+  fiducials     out  omnifleet_interfaces/FiducialSighting  floor codes seen by the simulated
+                                             camera, stamped at the camera frame, sent when they
+                                             arrive (the profile's latency later)
 One process can host many robots (parameter ``robots``), stepped together by one timer, which is how
 this scales on a small machine. With ``robots`` empty it hosts one robot named by its namespace.
 
@@ -26,13 +32,17 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
+from rclpy.time import Time
+from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
+from sensor_msgs.msg import Imu, JointState
 
+from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
 from omnifleet_core.odometry import WheelOdometry
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim import FleetPlant
+from omnifleet_core.sim.sensors import FleetSensors
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.node_runner import run_node
 
@@ -69,6 +79,8 @@ class _Robot:
         self.odom_pub = node.create_publisher(Odometry, f'{prefix}odom', 10)
         self.truth_pub = node.create_publisher(Odometry, f'{prefix}ground_truth', 10)
         self.wheel_pub = node.create_publisher(JointState, f'{prefix}wheel_states', 10)
+        self.imu_pub = node.create_publisher(Imu, f'{prefix}imu', 10)
+        self.fiducial_pub = node.create_publisher(FiducialSightingMsg, f'{prefix}fiducials', 10)
 
 
 class MockBridge(Node):
@@ -103,6 +115,9 @@ class MockBridge(Node):
             raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
         start = [Pose2D(*poses[3 * i:3 * i + 3]) for i in range(len(robots))]
         self.plant = FleetPlant(start, profile, seed=seed)
+        self.sensors = FleetSensors(self.plant)
+        p = self.plant.profile
+        self._gyro_density = p.gyro_noise_density_rad_s_sqrt_hz
         self.robots: list[_Robot] = []
         for i, name in enumerate(robots):
             prefix = '' if single else f'{name}/'
@@ -188,6 +203,36 @@ class MockBridge(Node):
                 js.velocity = [0.0, 0.0, 0.0]
             robot.last_counts = counts
             robot.wheel_pub.publish(js)
+            self._publish_sensors(i, robot, stamp)
+
+    def _publish_sensors(self, index: int, robot: _Robot, stamp) -> None:
+        """The gyro and camera measurements of this tick, stamped on the ROS clock."""
+        now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        plant_now = self.plant.time_s
+
+        def to_stamp(t_plant: float):
+            ns = now_ns - int(round((plant_now - t_plant) * 1e9))
+            return Time(seconds=0, nanoseconds=ns).to_msg()
+        angle, period, last_t = 0.0, 0.0, None
+        for m in self.sensors.take(index):
+            if isinstance(m, GyroSample):
+                angle += m.rate_rad_s * m.period_s
+                period += m.period_s
+                last_t = m.t_s
+            elif isinstance(m, FiducialSighting):
+                msg = FiducialSightingMsg(stamp=to_stamp(m.t_s), col=m.col, row=m.row,
+                                          x_m=m.x_m, y_m=m.y_m, theta_rad=m.theta_rad)
+                robot.fiducial_pub.publish(msg)
+        if last_t is not None and period > 0:
+            imu = Imu()
+            imu.header.stamp = to_stamp(last_t)
+            imu.header.frame_id = f'{robot.frame}base_link'
+            imu.orientation_covariance[0] = -1.0              # no orientation estimate
+            imu.linear_acceleration_covariance[0] = -1.0      # not simulated
+            imu.angular_velocity.z = angle / period
+            # White noise of a mean over `period`; the bias (turn-on, random walk) comes on top.
+            imu.angular_velocity_covariance[8] = self._gyro_density ** 2 / period
+            robot.imu_pub.publish(imu)
 
     def shutdown_hook(self) -> None:
         for i in range(len(self.robots)):

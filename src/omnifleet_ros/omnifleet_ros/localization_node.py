@@ -1,0 +1,185 @@
+"""localization: the fused pose of each robot in the map frame (encoders + gyro + floor fiducials).
+
+Topics, per robot (relative to the robot's namespace):
+  wheel_states       in   sensor_msgs/JointState   wheel angles [rad] (cumulative encoder counts)
+  imu                in   sensor_msgs/Imu          z gyro rate [rad/s]: the mean since the last one
+  fiducials          in   omnifleet_interfaces/FiducialSighting  floor codes (stamped at the frame)
+  localization/pose  out  nav_msgs/Odometry        fused pose, frame ``map``, child
+                                                   ``<robot>/base_link``, with the filter's pose
+                                                   covariance (x, y, yaw); twist from the encoders
+The filter is omnifleet_core.estimation.LocalizationFilter; its noise model comes from the noise
+profile named by ``noise_profile`` (the realistic one holds the sensors' datasheet figures) and the
+wheel radius scales may start from ``calibration_file`` (``omnifleet calibrate`` output). Timestamps
+of the messages are the filter's clock. A wheel reading waits (up to ``gyro_wait_s``) for the gyro
+message covering its time so that both describe the same interval. Parameters: robots (string[]),
+initial_poses (double[], x, y, theta per robot, map frame), noise_profile, calibration_file,
+gyro_wait_s. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
+"""
+from __future__ import annotations
+
+import math
+
+from nav_msgs.msg import Odometry
+from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu, JointState
+
+from omnifleet_core.estimation import (EncoderSample, FiducialSighting, GyroSample,
+                                       LocalizationFilter, config_for_profile)
+from omnifleet_core.estimation.sim_source import WheelCalibration
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.sim.noise import load_noise_profile
+from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.node_runner import run_node
+
+POSE_TOPIC = 'localization/pose'
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def fill_pose_covariance(msg: Odometry, P3) -> None:
+    """The 6x6 pose covariance (x, y, z, roll, pitch, yaw) from the 3x3 of (x, y, yaw)."""
+    cov = [0.0] * 36
+    index = (0, 1, 5)
+    for a in range(3):
+        for b in range(3):
+            cov[6 * index[a] + index[b]] = float(P3[a][b])
+    cov[14] = cov[21] = cov[28] = 1e6          # z, roll, pitch: not estimated
+    msg.pose.covariance = cov
+
+
+class _Robot:
+    def __init__(self, name: str, frame: str, pose: Pose2D, filt: LocalizationFilter):
+        self.name = name
+        self.frame = frame
+        self.filter = filt
+        self.pending: list[EncoderSample] = []
+        self.last_gyro_t: float | None = None
+        self.last_pose_t: float | None = None
+        self.last_pose = pose
+        self.pub = None
+
+
+class LocalizationNode(Node):
+    def __init__(self):
+        super().__init__('localization')
+        robots = self.declare_parameter(
+            'robots', Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description='robots localized here; empty = this namespace')
+        ).value or []
+        poses = list(self.declare_parameter(
+            'initial_poses', Parameter.Type.DOUBLE_ARRAY,
+            ParameterDescriptor(description='start pose x [m], y [m], theta [rad] per robot, map '
+                                            'frame')).value or [])
+        profile = self.declare_parameter(
+            'noise_profile', 'realistic',
+            ParameterDescriptor(description='noise profile whose sensor figures the filter assumes')
+        ).value
+        calibration_file = self.declare_parameter(
+            'calibration_file', '',
+            ParameterDescriptor(description='wheel calibration from omnifleet calibrate (optional)')
+        ).value
+        self.gyro_wait_s = self.declare_parameter(
+            'gyro_wait_s', 0.1,
+            ParameterDescriptor(description='longest wait of a wheel reading for its gyro [s]')).value
+        single = not robots
+        if single:
+            robots = [self.get_namespace().strip('/') or 'robot']
+        if not poses:
+            poses = [0.0] * (3 * len(robots))
+        if len(poses) != 3 * len(robots):
+            raise ValueError(f'initial_poses: need 3 numbers (x, y, theta) per robot, '
+                             f'{3 * len(robots)} for {len(robots)} robots; got {len(poses)}')
+        config = config_for_profile(load_noise_profile(profile), DEFAULT_ROBOT)
+        options = {}
+        if calibration_file:
+            cal = WheelCalibration.load(calibration_file)
+            options = {'radius_scale': cal.radius_scale, 'radius_scale_sigma': cal.radius_scale_sigma}
+        self._rad_per_count = 2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev
+        self.robots: list[_Robot] = []
+        for i, name in enumerate(robots):
+            prefix = '' if single else f'{name}/'
+            frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
+            start = Pose2D(*poses[3 * i:3 * i + 3])
+            # The clock starts with the first wheel reading (counts=None: it is the baseline).
+            robot = _Robot(name, frame, start, LocalizationFilter(start, 0.0, config, **options))
+            robot.pub = self.create_publisher(Odometry, f'{prefix}{POSE_TOPIC}', 10)
+            self.create_subscription(JointState, f'{prefix}wheel_states',
+                                     lambda m, r=robot: self._on_wheels(r, m), 50)
+            self.create_subscription(Imu, f'{prefix}imu', lambda m, r=robot: self._on_imu(r, m), 50)
+            self.create_subscription(FiducialSightingMsg, f'{prefix}fiducials',
+                                     lambda m, r=robot: self._on_fiducial(r, m), 50)
+            self.robots.append(robot)
+        self.get_logger().info(f'localizing {len(robots)} robot(s) {robots} (filter model '
+                               f'{profile!r}{", calibration " + calibration_file if calibration_file else ""})')
+
+    # Callbacks -----------------------------------------------------------------------------------
+    def _on_wheels(self, robot: _Robot, msg: JointState) -> None:
+        if len(msg.position) != 3 or not all(math.isfinite(a) for a in msg.position):
+            self.get_logger().warning(f'{robot.name}: dropped a wheel_states message without 3 '
+                                      f'finite positions', throttle_duration_sec=1.0)
+            return
+        counts = tuple(a / self._rad_per_count for a in msg.position)
+        counts = tuple(float(round(c)) if abs(c - round(c)) < 1e-6 else c for c in counts)
+        t = stamp_s(msg.header.stamp)
+        robot.pending.append(EncoderSample(t, counts))
+        self._flush(robot, newest=t)
+
+    def _on_imu(self, robot: _Robot, msg: Imu) -> None:
+        t = stamp_s(msg.header.stamp)
+        rate = msg.angular_velocity.z
+        if robot.last_gyro_t is not None and t > robot.last_gyro_t and math.isfinite(rate):
+            robot.filter.add_gyro(GyroSample(t, rate, t - robot.last_gyro_t))
+        robot.last_gyro_t = t if robot.last_gyro_t is None else max(t, robot.last_gyro_t)
+        self._flush(robot, newest=t)
+
+    def _on_fiducial(self, robot: _Robot, msg: FiducialSightingMsg) -> None:
+        robot.filter.add_fiducial(FiducialSighting(stamp_s(msg.stamp), msg.col, msg.row, msg.x_m,
+                                                   msg.y_m, msg.theta_rad))
+
+    # Processing ----------------------------------------------------------------------------------
+    def _flush(self, robot: _Robot, newest: float) -> None:
+        """Feed the wheel readings whose gyro interval has arrived (or waited long enough)."""
+        gyro_t = robot.last_gyro_t if robot.last_gyro_t is not None else -math.inf
+        while robot.pending:
+            sample = robot.pending[0]
+            if sample.t_s > gyro_t + 1e-6 and newest - sample.t_s < self.gyro_wait_s:
+                break
+            robot.pending.pop(0)
+            robot.filter.add_encoders(sample)
+            self._publish(robot)
+
+    def _publish(self, robot: _Robot) -> None:
+        f = robot.filter
+        pose = f.pose
+        t = f.t_s
+        msg = Odometry()
+        msg.header.stamp.sec = int(math.floor(t))
+        msg.header.stamp.nanosec = int(round((t - math.floor(t)) * 1e9)) % 1_000_000_000
+        msg.header.frame_id = 'map'
+        msg.child_frame_id = f'{robot.frame}base_link'
+        msg.pose.pose.position.x = pose.x
+        msg.pose.pose.position.y = pose.y
+        msg.pose.pose.orientation = yaw_to_quaternion(pose.theta)
+        fill_pose_covariance(msg, f.pose_covariance)
+        if robot.last_pose_t is not None and t > robot.last_pose_t:
+            dt = t - robot.last_pose_t
+            body = pose.relative_to(robot.last_pose)
+            msg.twist.twist.linear.x = body.x / dt
+            msg.twist.twist.linear.y = body.y / dt
+            msg.twist.twist.angular.z = body.theta / dt
+        robot.last_pose, robot.last_pose_t = pose, t
+        robot.pub.publish(msg)
+
+
+def main(argv=None) -> int:
+    return run_node(LocalizationNode, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,59 @@
+"""The localization node over real DDS: mock_bridge (imu, fiducials) -> localization -> navigate_server."""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from action_msgs.msg import GoalStatus
+from nav_msgs.msg import Odometry
+
+from omnifleet_ros.conversions import odometry_to_pose
+from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
+from ros_client import RobotClient
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def test_navigate_on_the_fused_pose_matches_ground_truth():
+    domain = unique_domain_id()
+    env = ros_env(domain)
+    start = '[0.25, 0.25, 0.0]'
+    procs = [
+        Process(node_command('mock_bridge', '-r', '__ns:=/robot1', '-p', 'noise_profile:=realistic',
+                             '-p', 'seed:=3', '-p', f'initial_poses:={start}'), env, 'mock_bridge'),
+        Process(node_command('localization_node', '-r', '__ns:=/robot1',
+                             '-p', f'initial_poses:={start}'), env, 'localization'),
+        Process(node_command('navigate_server', '-r', '__ns:=/robot1',
+                             '-p', 'pose_topic:=localization/pose'), env, 'navigate_server'),
+    ]
+    client = RobotClient(domain)
+    fused = []
+    client.node.create_subscription(Odometry, '/robot1/localization/pose', fused.append, 50)
+    try:
+        for p in procs:
+            p.wait_for_line(r': ready', 60)
+        client.wait_ready()
+        client.spin_for(2.0)                              # at rest: the gyro bias settles
+        assert fused, 'no fused pose published'
+        cov = fused[-1].pose.covariance
+        assert fused[-1].header.frame_id == 'map'
+        assert 0 < cov[0] < 1e-4 and 0 < cov[35] < 1e-4 and cov[1] == cov[6]
+        # Along a row of floor codes and back up a column: 2.5 m.
+        handle = client.send(client.goal([(1.75, 0.25, 0.0), (1.75, 1.25, 0.0)]))
+        assert handle.accepted
+        response = client.result(handle, 120)
+        assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+        client.spin_for(0.5)
+        truth = client.truth[-1][1]
+        estimate = odometry_to_pose(fused[-1])
+        assert math.hypot(truth.x - 1.75, truth.y - 1.25) < 0.02
+        assert estimate.distance_to(truth) < 0.01
+        sigma = math.sqrt(fused[-1].pose.covariance[0] + fused[-1].pose.covariance[7])
+        assert estimate.distance_to(truth) < max(4 * sigma, 0.002)
+    finally:
+        client.close()
+        for p in reversed(procs):
+            p.stop()
+        for p in procs:
+            print(f'--- {p.name}:\n' + p.output_tail(30))
