@@ -63,13 +63,16 @@ PLANNERS = [
 @dataclass
 class Run:
     solved: bool
-    runtime_s: float
-    cpu_s: float
+    runtime_s: float   # on the benchmark's clock (CPU by default)
+    wall_s: float
     ratio: float
     makespan: int
 
 
-def run_suite(suite, planners, time_limit_s: float, data: Path, log=print) -> dict:
+CLOCKS = {'cpu': time.process_time, 'wall': time.perf_counter}
+
+
+def run_suite(suite, planners, time_limit_s: float, data: Path, clock: str = 'cpu', log=print) -> dict:
     results: dict = {}
     for map_name, scens, counts in suite:
         grid = load_map(data / f'{map_name}.map')
@@ -80,25 +83,26 @@ def run_suite(suite, planners, time_limit_s: float, data: Path, log=print) -> di
                 goals = [a.goal for a in agents]
                 lb = sum_of_costs_lower_bound(grid, starts, goals)
                 for planner in planners:
-                    cpu0 = time.process_time()
+                    wall0 = time.perf_counter()
                     res = plan_paths(grid, starts, goals, algorithm=planner.algorithm,
-                                     time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s)
-                    cpu = time.process_time() - cpu0
+                                     time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s,
+                                     clock=CLOCKS[clock])
+                    wall = time.perf_counter() - wall0
                     if res.solved:
                         check_plan(grid, starts, goals, res.paths)
-                    run = Run(res.solved, res.runtime_s, cpu,
+                    run = Run(res.solved, res.runtime_s, wall,
                               res.sum_of_costs / lb if res.solved else float('nan'), res.makespan)
                     results.setdefault((map_name, n, planner.label), []).append(run)
                     how = res.stats.get('solved_by', '')
                     log(f'{map_name:24s} {scen[-12:]:>12s} N={n:4d} {planner.label:16s} '
-                        f'{"ok " if res.solved else "--"} {res.runtime_s:7.3f} s (cpu {cpu:6.3f} s) '
+                        f'{"ok " if res.solved else "--"} {res.runtime_s:7.3f} s {clock} (wall {wall:6.3f} s) '
                         f'soc/lb {run.ratio:6.4f} makespan {res.makespan:4d} {how}')
     return results
 
 
-def table(results: dict, suite, planners, time_limit_s: float) -> str:
-    lines = ['| map | N | planner | solved | runtime median [s] | runtime worst [s] | CPU median [s] | '
-             'sum of costs / LB | makespan |',
+def table(results: dict, suite, planners, clock: str) -> str:
+    lines = [f'| map | N | planner | solved | runtime median [{clock} s] | runtime worst [{clock} s] | '
+             'wall median [s] | sum of costs / LB | makespan |',
              '| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |']
     for map_name, scens, counts in suite:
         for n in counts:
@@ -108,9 +112,9 @@ def table(results: dict, suite, planners, time_limit_s: float) -> str:
                 times = [r.runtime_s for r in runs]
                 ratio = f'{statistics.mean(r.ratio for r in ok):.4f}' if ok else '-'
                 span = f'{statistics.mean(r.makespan for r in ok):.1f}' if ok else '-'
-                cpu = statistics.median(r.cpu_s for r in runs)
+                wall = statistics.median(r.wall_s for r in runs)
                 lines.append(f'| {map_name} | {n} | {planner.label} | {len(ok)}/{len(runs)} | '
-                             f'{statistics.median(times):.3f} | {max(times):.3f} | {cpu:.3f} | {ratio} | {span} |')
+                             f'{statistics.median(times):.3f} | {max(times):.3f} | {wall:.3f} | {ratio} | {span} |')
     return '\n'.join(lines)
 
 
@@ -152,6 +156,9 @@ def main(argv=None) -> int:
     parser.add_argument('--quick', action='store_true', help='two instances, print only')
     parser.add_argument('--time-limit', type=float, default=10.0, help='per instance and planner [s]')
     parser.add_argument('--data', type=Path, default=ROOT / DATA_REL, help='MAPF data directory')
+    parser.add_argument('--clock', choices=sorted(CLOCKS), default='cpu',
+                        help='what the time limit and runtimes are measured on: this process\'s CPU time '
+                             '(default; independent of the other jobs on a shared machine) or wall-clock')
     args = parser.parse_args(argv)
     if not args.data.is_dir():
         print(f'mapf benchmark: data directory {args.data} not found (expected {DATA_REL} from the repo root)',
@@ -160,9 +167,9 @@ def main(argv=None) -> int:
     suite = QUICK if args.quick else SUITE
     t0 = time.perf_counter()
     load_before = os.getloadavg()[0]
-    results = run_suite(suite, PLANNERS, args.time_limit, args.data)
+    results = run_suite(suite, PLANNERS, args.time_limit, args.data, args.clock)
     elapsed = time.perf_counter() - t0
-    body = table(results, suite, PLANNERS, args.time_limit)
+    body = table(results, suite, PLANNERS, args.clock)
     goals = goal_check(results)
     print(body)
     print(goals)
@@ -170,13 +177,16 @@ def main(argv=None) -> int:
         return 0
     from _results import write_section
 
-    cmd = 'python3 bench/mapf.py' + (f' --time-limit {args.time_limit:g}' if args.time_limit != 10.0 else '')
+    cmd = 'python3 bench/mapf.py' + (f' --time-limit {args.time_limit:g}' if args.time_limit != 10.0 else '') \
+        + (f' --clock {args.clock}' if args.clock != 'cpu' else '')
     text = (f'## MAPF: the paper\'s prioritized planner vs ours\n\n'
             f'Command: `. scripts/env.sh && {cmd}` (data `{DATA_REL}/` from the repository root). '
-            f'Time limit {args.time_limit:g} s per instance and planner; runtimes include the distance tables; '
-            f'every plan passed the independent validator. LB = sum of 4-connected BFS distances. '
-            f'Runtime is wall-clock (what the time limit bounds); CPU is this process\'s CPU time, '
-            f'less affected by the other jobs on the shared machine. '
+            f'Time limit {args.time_limit:g} s per instance and planner, measured on the {args.clock} clock '
+            f'(`plan_paths(..., clock=time.process_time)` for cpu: the planner\'s own CPU seconds, so that the '
+            f'other jobs on the shared machine do not decide success; the planner is single-threaded, so on an '
+            f'idle machine wall-clock is the same); runtimes include the distance tables; wall median is '
+            f'the wall-clock time seen during this run. Every plan passed the independent validator. '
+            f'LB = sum of 4-connected BFS distances. '
             f'"ours (auto)" = prioritized SIPP with priority restarts for half the limit, then LaCAM; '
             f'"ours + LNS 2 s" = the same followed by up to 2 s of LNS refinement. '
             f'Ran {elapsed:.0f} s on {platform.machine()} with {os.cpu_count()} cores '

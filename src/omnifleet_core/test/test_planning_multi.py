@@ -193,3 +193,27 @@ def test_lacam_proves_an_instance_unsolvable():
     assert not result.solved
     assert result.runtime_s < 1.0
     assert 'no plan exists' in result.message
+
+
+def test_distance_cache_reuse_between_calls():
+    from omnifleet_core.planning import DistanceCache
+    grid = parse_movingai_map(WALLED_IN)
+    cache = DistanceCache(grid)
+    starts, goals = [(2, 1), (0, 1)], [(1, 1), (5, 0)]
+    a = plan_paths(grid, starts, goals, algorithm='sipp', distance_cache=cache)
+    b = plan_paths(grid, starts, goals, algorithm='sipp', distance_cache=cache)
+    assert a.solved and b.paths == a.paths
+    with pytest.raises(PlanningError, match='another grid'):
+        plan_paths(parse_movingai_map(WALLED_IN), starts, goals, distance_cache=cache)
+
+
+def test_time_limit_follows_the_given_clock():
+    ticks = iter(range(0, 10**6, 5))   # a clock that jumps 5 s at every reading
+    grid = Grid(np.zeros((20, 20), dtype=bool))
+    starts = [(x, 0) for x in range(20)]
+    goals = [(19 - x, 19) for x in range(20)]
+    result = plan_paths(grid, starts, goals, algorithm='sipp', time_limit_s=1.0, clock=lambda: next(ticks))
+    assert not result.solved and 'time limit of 1 s' in result.message
+    assert result.runtime_s >= 5
+    normal = plan_paths(grid, starts, goals, algorithm='sipp', time_limit_s=5.0)
+    assert normal.solved   # the default clock is untouched by the call above

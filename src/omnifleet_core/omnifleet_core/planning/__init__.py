@@ -17,8 +17,8 @@ The fleet planner node calls one function::
     if result.solved:
         timed_xy_m = [grid.path_to_world(p) for p in result.paths]  # cell centres, one per timestep
 
-``plan_paths(grid, starts, goals, algorithm='auto', time_limit_s=10.0, seed=0, refine_time_s=0.0)
--> PlanResult``
+``plan_paths(grid, starts, goals, algorithm='auto', time_limit_s=10.0, seed=0, refine_time_s=0.0,
+distance_cache=None) -> PlanResult``
 
 - ``grid``: :class:`Grid`; ``starts``, ``goals``: one cell ``(col, row)`` = ``(x, y)`` per robot (ints).
 - ``algorithm`` (:class:`Algorithm` or its value): ``'paper'`` the seed report's prioritized planner
@@ -28,6 +28,8 @@ The fleet planner node calls one function::
 - ``time_limit_s`` [s]: wall-clock bound on the whole call (nothing runs past it by more than one search
   step). ``refine_time_s`` [s]: after the first plan, up to this long (within the limit) of LNS
   improvement of its sum of costs. ``seed``: for the randomized parts (results are reproducible).
+  Keep the same ``grid`` object between calls (its neighbour table is cached) and pass
+  ``distance_cache=DistanceCache(grid)`` (kept too) to reuse the BFS tables of goals seen before.
 - Result (:class:`PlanResult`): ``solved``; ``paths[i]`` = robot i's cells, one per timestep from t = 0
   (all robots start together), waits included (a repeated cell), ending at the robot's final arrival at
   its goal, after which it stays there; consecutive cells are equal or 4-neighbours; no two robots share

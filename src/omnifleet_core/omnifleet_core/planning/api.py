@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import math
-import time
+from typing import Callable
 from dataclasses import dataclass, field
 from enum import Enum
 
+from .clock import now, use_clock
 from .distance import DistanceCache, connected_components, exact_heuristic_affordable
 from .errors import PlanningError, Problem, check_request
 from .grid import Cell, Grid
@@ -40,7 +41,8 @@ class PlanResult:
         paths: per robot (same order as the request) its cells (col, row), one per timestep from t=0,
             waits included, ending with its arrival at the goal (it stays there afterwards). Empty
             when not solved.
-        runtime_s: wall-clock planning time [s], distance tables included.
+        runtime_s: planning time [s] on the ``clock`` of the call (wall-clock by default), distance
+            tables included.
         sum_of_costs: sum over robots of (len(path) - 1), i.e. each robot's final arrival time
             [timesteps]; 0 when not solved.
         makespan: the largest arrival time [timesteps]; 0 when not solved.
@@ -80,7 +82,9 @@ def trim_path(path: list[Cell], goal: Cell) -> list[Cell]:
 
 
 def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_ALGORITHM,
-               time_limit_s: float = 10.0, seed: int = 0, refine_time_s: float = 0.0) -> PlanResult:
+               time_limit_s: float = 10.0, seed: int = 0, refine_time_s: float = 0.0,
+               distance_cache: DistanceCache | None = None,
+               clock: Callable[[], float] | None = None) -> PlanResult:
     """Plan conflict-free paths for robots from ``starts`` to ``goals`` (cells (col, row)) on ``grid``.
 
     Raises :class:`PlanningError` (naming the robot) for a start or goal outside the map or blocked,
@@ -90,8 +94,20 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
     ``refine_time_s`` > 0: once a plan is found, spend up to that long (never past the time limit)
     lowering its sum of costs by large neighbourhood search (:mod:`.lns`); the plan stays valid.
     ``stats['first_solution_s']`` is the time to the first plan.
+
+    ``distance_cache``: a :class:`DistanceCache` of this same grid kept by the caller between calls, so
+    that the BFS tables of goals used before are not computed again (a fleet serving fixed stations).
+
+    ``clock``: what the time limit and ``runtime_s`` are measured on, default wall-clock
+    (``time.perf_counter``); ``time.process_time`` bounds this process's CPU time instead (used by the
+    benchmark on the shared machine, where wall-clock depends on the other jobs).
     """
-    t0 = time.perf_counter()
+    with use_clock(clock):
+        return _plan_paths(grid, starts, goals, algorithm, time_limit_s, seed, refine_time_s, distance_cache)
+
+
+def _plan_paths(grid, starts, goals, algorithm, time_limit_s, seed, refine_time_s, distance_cache) -> PlanResult:
+    t0 = now()
     try:
         algo = Algorithm(algorithm)
     except ValueError:
@@ -106,7 +122,9 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
     starts, goals = check_request(grid, starts, goals, components=connected_components(grid))
     deadline = t0 + float(time_limit_s)
     stats: dict = {}
-    cache = DistanceCache(grid)
+    if distance_cache is not None and distance_cache.grid is not grid:
+        raise PlanningError(Problem.BAD_REQUEST, None, 'distance_cache was made for another grid object')
+    cache = distance_cache if distance_cache is not None else DistanceCache(grid)
     if algo is Algorithm.PAPER:
         paths = plan_paper_prioritized(grid, starts, goals, deadline, stats=stats)
     elif algo is Algorithm.SIPP:
@@ -116,17 +134,17 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
     else:
         if exact_heuristic_affordable(grid, len(starts)):
             cache.prefetch(goals, deadline)  # both stages use the distance tables: they do not count in the split
-        first = time.perf_counter() + AUTO_SIPP_SHARE * max(0.0, deadline - time.perf_counter())
+        first = now() + AUTO_SIPP_SHARE * max(0.0, deadline - now())
         paths = plan_prioritized_sipp(grid, starts, goals, first, cache=cache, seed=seed, stats=stats)
         stats['solved_by'] = 'sipp'
         if paths is None:
             paths = plan_lacam(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
             stats['solved_by'] = 'lacam' if paths is not None else None
-    runtime = time.perf_counter() - t0
+    runtime = now() - t0
     if paths is None:
         if stats.get('lacam_exhausted'):
             why = 'no plan exists: LaCAM searched every reachable configuration of the robots'
-        elif time.perf_counter() >= deadline:
+        elif now() >= deadline:
             why = f'no plan found within the time limit of {time_limit_s:g} s'
         else:
             why = 'the planner found no plan (prioritized planning is incomplete)'
@@ -138,9 +156,9 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
     stats['first_solution_s'] = runtime
     if refine_time_s > 0:
         before = sum(len(p) - 1 for p in paths)
-        paths = improve_plan(grid, starts, goals, paths, min(deadline, time.perf_counter() + refine_time_s),
+        paths = improve_plan(grid, starts, goals, paths, min(deadline, now() + refine_time_s),
                              cache=cache, seed=seed, stats=stats)
         stats['first_sum_of_costs'] = before
-        runtime = time.perf_counter() - t0
+        runtime = now() - t0
     costs = [len(p) - 1 for p in paths]
     return PlanResult(True, algo.value, paths, runtime, sum(costs), max(costs), '', stats)

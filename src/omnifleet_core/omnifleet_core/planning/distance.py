@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import array
-import time
 from collections import deque
 
+from .clock import now
 from .grid import Cell, Grid
 
 UNREACHABLE = -1
@@ -114,7 +114,7 @@ class DistanceCache:
     def prefetch(self, goals: list[Cell], deadline: float | None = None) -> bool:
         """Compute the tables of all ``goals`` not known yet, in batches (faster than one by one).
 
-        With ``deadline`` (time.perf_counter() seconds) it stops between batches once the deadline has
+        With ``deadline`` (a :func:`clock.now` reading) it stops between batches once the deadline has
         passed and returns False; True when every table is there.
         """
         keys = list(dict.fromkeys(self.grid.index(g) for g in goals if self.grid.index(g) not in self._tables))
@@ -124,7 +124,7 @@ class DistanceCache:
             self._bfs = _CsgraphBFS(self.grid) if _shortest_path is not None else _PythonBFS(self.grid)
         batch = max(1, min(16, _BATCH_VALUES // max(1, self.grid.width * self.grid.height)))
         for k in range(0, len(keys), batch):
-            if deadline is not None and time.perf_counter() > deadline:
+            if deadline is not None and now() > deadline:
                 return False
             chunk = keys[k:k + batch]
             for key, table in zip(chunk, self._bfs.many(chunk)):

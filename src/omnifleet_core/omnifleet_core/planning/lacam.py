@@ -15,9 +15,9 @@ drops back to its fractional part; the initial fraction is its distance to the g
 from __future__ import annotations
 
 import random
-import time
 from collections import deque
 
+from .clock import now
 from .distance import DistanceCache
 from .grid import Cell, Grid
 
@@ -220,7 +220,7 @@ def plan_lacam(grid: Grid, starts: list[Cell], goals: list[Cell], deadline: floa
     found = None
     while open_stack:
         iterations += 1
-        if iterations & 63 == 0 and time.perf_counter() > deadline:
+        if iterations & 63 == 0 and now() > deadline:
             break
         node = open_stack[-1]
         if node.config == goal_cfg:

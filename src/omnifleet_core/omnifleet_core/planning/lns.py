@@ -10,8 +10,8 @@ at any moment with a valid plan.
 from __future__ import annotations
 
 import random
-import time
 
+from .clock import now
 from .distance import DistanceCache
 from .grid import Cell, Grid
 from .reservations import PlanningTimeout, ReservationTable
@@ -22,7 +22,7 @@ def improve_plan(grid: Grid, starts: list[Cell], goals: list[Cell], paths: list[
                  deadline: float, cache: DistanceCache | None = None, seed: int = 0, group_size: int = 8,
                  stats: dict | None = None) -> list[list[Cell]]:
     """A plan at most as costly as ``paths`` (each path trimmed to its final arrival), by LNS until
-    ``deadline`` (perf_counter seconds) or until every robot runs on its shortest path."""
+    ``deadline`` (a :func:`clock.now` reading) or until every robot runs on its shortest path."""
     cache = cache or DistanceCache(grid)
     table = grid.neighbour_table()
     w = grid.width
@@ -43,7 +43,7 @@ def improve_plan(grid: Grid, starts: list[Cell], goals: list[Cell], paths: list[
             visitors.setdefault(c, set()).add(i)
     tried = accepted = 0
     group_size = max(1, min(group_size, n))
-    while time.perf_counter() < deadline:
+    while now() < deadline:
         delays = [len(cur[i]) - 1 - lower[i] for i in range(n)]
         delayed = [i for i in range(n) if delays[i] > 0]
         if not delayed:

@@ -15,8 +15,8 @@ than that are merged with the state at that timestep + 1.
 from __future__ import annotations
 
 import heapq
-import time
 
+from .clock import now
 from .grid import Cell, Grid
 from .reservations import PlanningTimeout, ReservationTable
 from .sipp import paper_priority_order
@@ -50,7 +50,7 @@ def space_time_astar(grid: Grid, reservations: ReservationTable, start: Cell, go
             continue
         closed.add(key)
         counter += 1
-        if counter & 511 == 0 and time.perf_counter() > deadline:
+        if counter & 511 == 0 and now() > deadline:
             raise PlanningTimeout
         t = arrival[key]
         if u == t_goal and can_park(u, t):
@@ -82,7 +82,7 @@ def plan_paper_prioritized(grid: Grid, starts: list[Cell], goals: list[Cell], de
     paths: list[list[int] | None] = [None] * len(starts)
     try:
         for i in paper_priority_order(starts, goals):
-            if time.perf_counter() > deadline:
+            if now() > deadline:
                 return None
             path = space_time_astar(grid, reservations, starts[i], goals[i], deadline)
             if path is None:

@@ -20,8 +20,8 @@ import bisect
 import heapq
 import math
 import random
-import time
 
+from .clock import now
 from .distance import DistanceCache, exact_heuristic_affordable
 from .grid import Cell, Grid
 from .reservations import INFINITY, PlanningTimeout, ReservationTable
@@ -34,7 +34,7 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
     ``max_expansions`` states were expanded without reaching the goal (a failing search is the
     expensive case: it explores everything reachable).
 
-    Raises :class:`PlanningTimeout` once ``time.perf_counter()`` passes ``deadline``.
+    Raises :class:`PlanningTimeout` once :func:`clock.now` passes ``deadline``.
     """
     limit = max_expansions if max_expansions is not None else INFINITY
     intervals_of = reservations.safe_intervals
@@ -66,7 +66,7 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
         closed.add(key)
         counter += 1
         if counter & 511 == 0:
-            if time.perf_counter() > deadline:
+            if now() > deadline:
                 raise PlanningTimeout
             if counter > limit:
                 return None
@@ -134,7 +134,7 @@ def paper_priority_order(starts: list[Cell], goals: list[Cell]) -> list[int]:
 def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], deadline: float,
                           cache: DistanceCache | None = None, seed: int = 0, restarts: bool = True,
                           stats: dict | None = None, heuristic: str = 'auto') -> list[list[Cell]] | None:
-    """Prioritized planning with SIPP and priority restarts until ``deadline`` (perf_counter seconds).
+    """Prioritized planning with SIPP and priority restarts until ``deadline`` (a :func:`clock.now` reading).
 
     Returns one path per robot (cells, one per timestep, ending at the goal) or None when no order
     tried before the deadline worked (or, with ``restarts`` False, when the first order fails).
@@ -170,7 +170,7 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
         failed: list[int] = []
         try:
             for i in order:
-                if time.perf_counter() > deadline:
+                if now() > deadline:
                     return None
                 path = sipp_search(table, reservations, s_idx[i], g_idx[i], h_of(goals[i]), deadline, budget)
                 if path is None:
@@ -185,7 +185,7 @@ def plan_prioritized_sipp(grid: Grid, starts: list[Cell], goals: list[Cell], dea
         if not failed:
             return [[(c % w, c // w) for c in p] for p in paths]
         stats['failed_robots'] = len(failed)
-        if not restarts or time.perf_counter() > deadline:
+        if not restarts or now() > deadline:
             return None
         attempt += 1
         stats['restarts'] = attempt
