@@ -8,7 +8,7 @@ instances (an unsolved instance counts with its time spent), sum of costs over t
 bound (mean over solved instances) and makespan (mean over solved). Results go to bench/RESULTS.md,
 section ``mapf``.
 
-    python3 bench/mapf.py            # full run (about 15 min on the 2-core machine)
+    python3 bench/mapf.py            # full run (about 5 min of CPU; much longer wall-clock when shared)
     python3 bench/mapf.py --quick    # a few instances, no RESULTS.md update
 """
 from __future__ import annotations
@@ -26,8 +26,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'bench'))
 sys.path.insert(0, str(ROOT / 'src' / 'omnifleet_core'))
 
-from omnifleet_core.planning import (check_plan, load_map, load_scenario, plan_paths,  # noqa: E402
-                                     sum_of_costs_lower_bound)
+from omnifleet_core.planning import (PlanResult, check_plan, load_map, load_scenario,  # noqa: E402
+                                     plan_paths, sum_of_costs_lower_bound)
+from omnifleet_core.planning.clock import now, use_clock  # noqa: E402
+from omnifleet_core.planning.lns import improve_plan  # noqa: E402
 
 DATA_REL = Path('..') / 'shared' / 'data' / 'mapf'
 
@@ -72,6 +74,21 @@ class Run:
 CLOCKS = {'cpu': time.process_time, 'wall': time.perf_counter}
 
 
+def refine(grid, starts, goals, first, refine_time_s: float, time_limit_s: float, clock: str):
+    """``first`` followed by LNS, as ``plan_paths(..., refine_time_s=...)`` would do after making it."""
+    if not first.solved:
+        return first
+    stats = dict(first.stats)
+    with use_clock(CLOCKS[clock]):
+        t0 = now()
+        budget = min(refine_time_s, max(0.0, time_limit_s - first.runtime_s))
+        paths = improve_plan(grid, starts, goals, first.paths, t0 + budget, stats=stats)
+        spent = now() - t0
+    stats['first_sum_of_costs'] = first.sum_of_costs
+    costs = [len(p) - 1 for p in paths]
+    return PlanResult(True, first.algorithm, paths, first.runtime_s + spent, sum(costs), max(costs), '', stats)
+
+
 def run_suite(suite, planners, time_limit_s: float, data: Path, clock: str = 'cpu', log=print) -> dict:
     results: dict = {}
     for map_name, scens, counts in suite:
@@ -82,12 +99,21 @@ def run_suite(suite, planners, time_limit_s: float, data: Path, clock: str = 'cp
                 starts = [a.start for a in agents]
                 goals = [a.goal for a in agents]
                 lb = sum_of_costs_lower_bound(grid, starts, goals)
+                first = None
                 for planner in planners:
                     wall0 = time.perf_counter()
-                    res = plan_paths(grid, starts, goals, algorithm=planner.algorithm,
-                                     time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s,
-                                     clock=CLOCKS[clock])
-                    wall = time.perf_counter() - wall0
+                    if planner.refine_time_s > 0 and first is not None and first.algorithm == planner.algorithm:
+                        # same algorithm and seed: the first plan is the one just made; refine it
+                        res = refine(grid, starts, goals, first, planner.refine_time_s, time_limit_s, clock)
+                    else:
+                        res = plan_paths(grid, starts, goals, algorithm=planner.algorithm,
+                                         time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s,
+                                         clock=CLOCKS[clock])
+                        if planner.refine_time_s == 0:
+                            first = res
+                    wall = time.perf_counter() - wall0 + (first.stats.get('wall_s', 0.0)
+                                                          if planner.refine_time_s > 0 and first else 0.0)
+                    res.stats['wall_s'] = wall
                     if res.solved:
                         check_plan(grid, starts, goals, res.paths)
                     run = Run(res.solved, res.runtime_s, wall,
@@ -167,19 +193,27 @@ def main(argv=None) -> int:
     suite = QUICK if args.quick else SUITE
     t0 = time.perf_counter()
     load_before = os.getloadavg()[0]
-    results = run_suite(suite, PLANNERS, args.time_limit, args.data, args.clock)
-    elapsed = time.perf_counter() - t0
-    body = table(results, suite, PLANNERS, args.clock)
-    goals = goal_check(results)
-    print(body)
-    print(goals)
-    if args.quick:
-        return 0
+    results: dict = {}
+    for done in range(1, len(suite) + 1):
+        results.update(run_suite(suite[done - 1:done], PLANNERS, args.time_limit, args.data, args.clock))
+        if not args.quick:
+            write(args, suite[:done], results, time.perf_counter() - t0, load_before, complete=done == len(suite))
+    print(table(results, suite, PLANNERS, args.clock))
+    print(goal_check(results))
+    return 0
+
+
+def write(args, suite, results, elapsed: float, load_before: float, complete: bool) -> None:
+    """Write the section (after every map, so that an interrupted run still leaves its results)."""
     from _results import write_section
 
+    body = table(results, suite, PLANNERS, args.clock)
+    goals = goal_check(results)
     cmd = 'python3 bench/mapf.py' + (f' --time-limit {args.time_limit:g}' if args.time_limit != 10.0 else '') \
         + (f' --clock {args.clock}' if args.clock != 'cpu' else '')
-    text = (f'## MAPF: the paper\'s prioritized planner vs ours\n\n'
+    status = '' if complete else (f'**Partial run** (interrupted or still running): maps done so far: '
+                                  f'{", ".join(m for m, _s, _n in suite)}.\n\n')
+    text = (f'## MAPF: the paper\'s prioritized planner vs ours\n\n{status}'
             f'Command: `. scripts/env.sh && {cmd}` (data `{DATA_REL}/` from the repository root). '
             f'Time limit {args.time_limit:g} s per instance and planner, measured on the {args.clock} clock '
             f'(`plan_paths(..., clock=time.process_time)` for cpu: the planner\'s own CPU seconds, so that the '
@@ -187,14 +221,15 @@ def main(argv=None) -> int:
             f'idle machine wall-clock is the same); runtimes include the distance tables; wall median is '
             f'the wall-clock time seen during this run. Every plan passed the independent validator. '
             f'LB = sum of 4-connected BFS distances. '
-            f'"ours (auto)" = prioritized SIPP with priority restarts for half the limit, then LaCAM; '
-            f'"ours + LNS 2 s" = the same followed by up to 2 s of LNS refinement. '
-            f'Ran {elapsed:.0f} s on {platform.machine()} with {os.cpu_count()} cores '
-            f'(load average {load_before:.1f} at the start, machine shared).\n\n'
+            f'"ours (auto)" = prioritized SIPP with priority restarts for 70 % of the limit, then LaCAM; '
+            f'"ours + LNS 2 s" = the same plan followed by up to 2 s of LNS refinement (runtime = both; '
+            f'the first plan is reused from the auto row, as plan_paths(refine_time_s=2) would make it). '
+            f'Ran {elapsed:.0f} s wall on {platform.machine()} with {os.cpu_count()} cores '
+            f'(load average {load_before:.1f} at the start, {os.getloadavg()[0]:.1f} at the end: the machine '
+            f'was shared).\n\n'
             f'{body}\n\nGoals (issue 6):\n\n{goals}\n')
     write_section('mapf', text)
-    print('wrote bench/RESULTS.md section mapf')
-    return 0
+    print('wrote bench/RESULTS.md section mapf' + ('' if complete else ' (partial)'))
 
 
 if __name__ == '__main__':
