@@ -134,10 +134,12 @@ def main() -> int:
                      f'| {e["bias_error_rad_s"]:.2e} | {e["bias_sigma_rad_s"]:.2e} |')
     lines += [
         '',
-        'Where the path never passes within 3 cm of a code (square and circle: their lines run along '
-        'cell borders or between centres; turn_translate mostly), the fused pose is encoders + gyro '
-        'alone, and its heading error is set by the gyro\'s bias random walk (1e-4 rad/s/sqrt(s)), '
-        'which only the slip-noisy encoder rotation can track while driving.',
+        'Where a path never passes within 3 cm of a code (fiducials used 0: the square\'s and '
+        'turn_translate\'s legs run along cell borders, the circle between the centres), the fused '
+        'pose is encoders + gyro alone: its heading error is then set by the gyro\'s bias random '
+        'walk (1e-4 rad/s/sqrt(s)), which only the slip-noisy encoder rotation can track while '
+        'driving (square, seed 1, calibrated: 9.2 mm with the walk, 2.4 mm without it), and the '
+        'mean wheel scale, which straight driving cannot reveal, comes from the calibration.',
     ]
     text = '\n'.join(lines)
     print(text)
