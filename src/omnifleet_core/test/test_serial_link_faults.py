@@ -257,3 +257,17 @@ def test_clock_going_back_is_a_reboot_and_large_count_gaps_integrate():
     assert link.pose == before
     link.on_bytes(_state(1, 30_000, (5 + 396, 5 + 396, 5 + 396)), 1.02)   # pure rotation, 0.1 rev
     assert (link.pose.theta - before.theta) % (2 * math.pi) == pytest.approx(0.1 * 2 * math.pi * 0.029 / 0.10, abs=1e-3)
+
+
+def test_latch_command_is_repeated_until_changed():
+    from omnifleet_core.protocol import LatchCommand
+    link = HostLink()
+    assert link.set_latch(LatchCommand.ENGAGE, 0.0) == b''      # not configured: nothing sent
+    _ack_hello(link, 0.0)
+    link.on_bytes(_state(0, 0, (0, 0, 0)), 0.0)
+    assert _commands(link.set_latch(LatchCommand.ENGAGE, 0.0))[0].latch is LatchCommand.ENGAGE
+    # Every later command repeats it (a lost frame cannot lose the engage), wheel targets or not.
+    assert _commands(link.poll(0.02))[0].latch is LatchCommand.ENGAGE
+    assert _commands(link.set_wheel_speeds((1, 1, 1), 0.03))[0].latch is LatchCommand.ENGAGE
+    assert _commands(link.set_latch(LatchCommand.RELEASE, 0.04))[0].latch is LatchCommand.RELEASE
+    assert _commands(link.poll(0.07))[0].latch is LatchCommand.RELEASE

@@ -8,6 +8,8 @@ namespace):
   wheel_states  out  sensor_msgs/JointState       wheel1..3 angle [rad] and speed [rad/s]
   imu           out  sensor_msgs/Imu              gyro yaw rate [rad/s] (no orientation, no acceleration)
   diagnostics   out  diagnostic_msgs/DiagnosticArray   link state and statistics, 1 Hz and on change
+  latch         srv  std_srvs/SetBool             docking latch: true = engage, false = release
+  latch_engaged out  std_msgs/Bool                the latch sensor, on change and at 1 Hz
 
 Link behaviour (omnifleet_core.protocol.host_link): bad frames are dropped and counted, never acted on;
 no valid STATE frame for stale_after_s -> link STALE (diagnostics ERROR), zero commands with brake,
@@ -29,9 +31,12 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
 
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics
+from omnifleet_core.protocol import LatchCommand, LatchState
 from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkState, OdometryUpdate
 from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
 from omnifleet_core.robot import RobotParams
@@ -75,7 +80,10 @@ class SerialBridge(Node):
         self.wheel_pub = self.create_publisher(JointState, 'wheel_states', 10)
         self.imu_pub = self.create_publisher(Imu, 'imu', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.latch_pub = self.create_publisher(Bool, 'latch_engaged', 10)
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
+        self.create_service(SetBool, 'latch', self._on_latch)
+        self._latch_engaged: bool | None = None
         self.bad_cmd_vel = 0
         self._last_cmd_s = -math.inf
         self._zeroed = True
@@ -105,6 +113,20 @@ class SerialBridge(Node):
         self._last_cmd_s = time.monotonic()
         self._zeroed = False
 
+    def _on_latch(self, request, response):
+        with self.driver.lock:
+            configured = self.driver.link.configured
+        if not configured:
+            response.success = False
+            response.message = f'link {self.driver.link.state.value}: the MCU cannot be commanded now'
+            return response
+        self.driver.set_latch(LatchCommand.ENGAGE if request.data else LatchCommand.RELEASE)
+        response.success = True
+        response.message = (f'latch {"engage" if request.data else "release"} commanded; sensed '
+                            f'{"engaged" if self._latch_engaged else "not engaged"} so far '
+                            f'(see latch_engaged)')
+        return response
+
     def _watch_cmd_vel(self) -> None:
         if not self._zeroed and time.monotonic() - self._last_cmd_s > self.cmd_timeout_s:
             self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
@@ -113,6 +135,10 @@ class SerialBridge(Node):
     # STATE frames -> odom, wheel_states, imu (called on the link thread) -------------------------
     def _on_update(self, u: OdometryUpdate) -> None:
         try:
+            engaged = bool(u.state.latch & LatchState.ENGAGED)
+            if engaged != self._latch_engaged:
+                self._latch_engaged = engaged
+                self.latch_pub.publish(Bool(data=engaged))
             self._publish_update(u)
         except Exception as exc:  # the link thread must survive a publish failing at shutdown
             if rclpy.ok(context=self.context):
@@ -173,6 +199,8 @@ class SerialBridge(Node):
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
+        if self._latch_engaged is not None:
+            self.latch_pub.publish(Bool(data=self._latch_engaged))
         with self.driver.lock:
             link = self.driver.link
             state = link.state

@@ -20,6 +20,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
 
 from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu  # noqa: E402
 
@@ -84,6 +86,9 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
     node.create_subscription(Imu, '/robot1/imu', imus.append, 50)
     node.create_subscription(DiagnosticArray, '/robot1/diagnostics',
                              lambda m: diags.append((time.monotonic(), m.status[0])), 50)
+    latch: list[bool] = []
+    node.create_subscription(Bool, '/robot1/latch_engaged', lambda m: latch.append(m.data), 10)
+    latch_srv = node.create_client(SetBool, '/robot1/latch')
     cmd = node.create_publisher(Twist, '/robot1/cmd_vel', 10)
 
     def spin_for(seconds: float, twist: Twist | None = None) -> None:
@@ -132,6 +137,15 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         stale = [t for t, lvl, _ in levels if lvl == DiagnosticStatus.ERROR]
         assert stale and stale[0] < 0.4, levels       # during the 0.4 s outage
         assert levels[-1][1] == DiagnosticStatus.OK, levels
+        # The docking latch: commanded through the service, sensed on latch_engaged.
+        assert latch and latch[-1] is False
+        assert latch_srv.wait_for_service(timeout_sec=10)
+        future = latch_srv.call_async(SetBool.Request(data=True))
+        end = time.monotonic() + 5
+        while time.monotonic() < end and not (future.done() and latch and latch[-1]):
+            executor.spin_once(timeout_sec=0.05)
+        assert future.done() and future.result().success, future.result()
+        assert latch[-1] is True and mcu.latch_actuator_on
         values = {kv.key: kv.value for kv in diags[-1][1].values}
         assert int(values['stale_events']) >= 1 and int(values['frames_ok']) > 100
         assert values['state'] == 'ok' and values['firmware_version'] == '1.0'

@@ -271,6 +271,13 @@ class HostLink:
             self._latch = latch     # kept until the opposite command
         return self._send_command(now_s) if self.configured else b''
 
+    def set_latch(self, latch: LatchCommand, now_s: float) -> bytes:
+        """Command the docking latch (ENGAGE or RELEASE; repeated in every COMMAND until changed).
+        Returns a COMMAND frame to send right away (empty if not configured)."""
+        if latch is not LatchCommand.HOLD:
+            self._latch = latch
+        return self._send_command(now_s) if self.configured else b''
+
     def poll(self, now_s: float) -> bytes:
         """Call often (50 Hz or more): staleness, HELLO retries, the periodic COMMAND."""
         out = b''

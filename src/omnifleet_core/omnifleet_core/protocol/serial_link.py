@@ -129,6 +129,12 @@ class LinkDriver:
             now = self.clock()
             self._write(self.link.set_wheel_speeds(wheel_speeds_rad_s, now, latch), now)
 
+    def set_latch(self, latch: LatchCommand) -> None:
+        """Command the docking latch, sent at once (and in every COMMAND after)."""
+        with self.lock:
+            now = self.clock()
+            self._write(self.link.set_latch(latch, now), now)
+
     def _write(self, data: bytes, now: float) -> None:
         if data and self.transport.write(data) and self.on_write is not None:
             self.on_write(data, now)
