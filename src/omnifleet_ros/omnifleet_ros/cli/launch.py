@@ -38,6 +38,10 @@ def add_arguments(parser) -> None:
     parser.add_argument('--group-size', type=int, default=0,
                         help='robots per process (default: 1 up to 6 robots, else 25)')
     parser.add_argument('--controller', default='', help='default controller of the navigate servers')
+    parser.add_argument('--localization', choices=('fused', 'odom'), default='fused',
+                        help='pose the navigate servers follow: fused (a localization node per group: '
+                             'encoders + gyro + floor fiducials, map frame; default) or odom '
+                             '(encoder odometry only)')
     parser.add_argument('--record', metavar='BAG_DIR', default='',
                         help='record every robot topic to this rosbag2 (MCAP) directory')
     parser.add_argument('--ready-timeout', type=float, default=60.0,
@@ -80,6 +84,14 @@ def build_children(names, poses, args):
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
         for key, value in drive_compensation_options(args.noise).items():
             nav += ['-p', f'drive_{key}:={float(value)}']
+        if getattr(args, 'localization', 'odom') == 'fused':
+            specs.append(ChildSpec(
+                f'localization[{tag}]',
+                [sys.executable, '-m', 'omnifleet_ros.localization_node', '--ros-args',
+                 '-r', f'__node:=localization_{g}', '-p', f'robots:={_ros_list(members)}',
+                 '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}'],
+                f'fused pose of {", ".join(members)}'))
+            nav += ['-p', 'pose_topic:=localization/pose']
         if args.controller:
             nav += ['-p', f'default_controller:={args.controller}']
         specs.append(ChildSpec(f'navigate_server[{tag}]', nav,
