@@ -16,7 +16,8 @@ no valid STATE frame for stale_after_s -> link STALE (diagnostics ERROR), zero c
 odometry held; a vanished port is reopened every 0.5 s; an MCU reboot re-baselines the counts.
 
 Parameters: port (use the /dev/serial/by-id/ path), baud, initial_pose (x, y, theta in the odom
-frame), wheel_radius_m, wheel_base_m, cmd_timeout_s, stale_after_s, odom_rate_hz.
+frame), wheel_radius_m, wheel_base_m, cmd_timeout_s, stale_after_s, odom_rate_hz, and what the HELLO
+sends the MCU: pid_kp, pid_ki, pid_kd, mcu_command_timeout_ms.
 """
 from __future__ import annotations
 
@@ -70,6 +71,14 @@ class SerialBridge(Node):
                                        _describe('link stale without a valid STATE frame [s]')).value
         rate = self.declare_parameter('odom_rate_hz', 50.0,
                                       _describe('odom/wheel_states/imu publish rate limit [Hz]')).value
+        defaults = HostLinkConfig()
+        kp = self.declare_parameter('pid_kp', defaults.kp,
+                                    _describe('wheel PID on the MCU: duty per count/s of error')).value
+        ki = self.declare_parameter('pid_ki', defaults.ki,
+                                    _describe('wheel PID: duty per count of integrated error')).value
+        kd = self.declare_parameter('pid_kd', defaults.kd, _describe('wheel PID: duty per count/s^2')).value
+        timeout_ms = self.declare_parameter('mcu_command_timeout_ms', defaults.command_timeout_ms,
+                                            _describe('the MCU brakes without a command this long [ms]')).value
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f'initial_pose: need 3 finite numbers (x, y, theta), got {pose}')
         if not rate > 0:
@@ -90,7 +99,12 @@ class SerialBridge(Node):
         self._publish_period_s = 1.0 / rate
         self._last_publish_s = -math.inf
         self._state_changed = threading.Event()
-        link = HostLink(HostLinkConfig(params=self.params, stale_after_s=stale), Pose2D(*pose))
+        for name, value in (('pid_kp', kp), ('pid_ki', ki), ('pid_kd', kd)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f'{name}: must be a finite number >= 0, got {value}')
+        config = HostLinkConfig(params=self.params, stale_after_s=stale, kp=kp, ki=ki, kd=kd,
+                                command_timeout_ms=timeout_ms)
+        link = HostLink(config, Pose2D(*pose))
         self.driver = LinkDriver(SerialTransport(port, baud), link, on_update=self._on_update,
                                  on_state=self._on_state)
         self.port = port

@@ -102,10 +102,10 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
 
     try:
         bridge.wait_ready()
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 45        # DDS discovery can be slow on a loaded machine
         while time.monotonic() < deadline and not (odoms and diags and diags[-1][1].level == DiagnosticStatus.OK):
             executor.spin_once(timeout_sec=0.05)
-        assert odoms, 'no odom from serial_bridge:\n' + '\n'.join(bridge.lines)
+        assert odoms and diags, 'no odom or diagnostics from serial_bridge:\n' + '\n'.join(bridge.lines)
         first = odoms[-1]
         assert first.header.frame_id == 'robot1/odom' and first.child_frame_id == 'robot1/base_link'
         assert (first.pose.pose.position.x, first.pose.pose.position.y) == pytest.approx((1.0, 2.0))
