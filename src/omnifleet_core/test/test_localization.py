@@ -135,3 +135,22 @@ def test_ideal_sensors_track_exactly_and_learn_radii():
     true_scale = plant.wheel_radii_m / 0.029
     assert np.allclose(filt.radius_scale, true_scale, atol=2e-4)
     assert filt.pose.distance_to(plant.true_pose()) < 1e-3
+
+
+def test_orderer_puts_the_gyro_before_the_encoder_reading_it_covers():
+    from omnifleet_core.estimation import EncoderSample, GyroSample
+    from omnifleet_core.estimation.ordering import MeasurementOrderer, counts_from_wheel_angles
+    o = MeasurementOrderer(gyro_wait_s=0.1)
+    o.add_gyro(1.00, 0.5)                      # starts the gyro clock
+    o.add_encoders(1.01, (1, 2, 3))            # waits for its gyro
+    assert o.ready() == []
+    o.add_gyro(1.01, 0.7)
+    out = o.ready()
+    assert [type(m) for m in out] == [GyroSample, EncoderSample]
+    assert out[0].period_s == pytest.approx(0.01) and out[0].rate_rad_s == 0.7
+    o.add_encoders(1.02, (2, 3, 4))            # its gyro is lost: released once 0.1 s older
+    o.add_encoders(1.13, (3, 4, 5))
+    assert [m.t_s for m in o.ready()] == [1.02]
+    assert counts_from_wheel_angles([2 * math.pi, -math.pi, 0.1], 3960) == (3960.0, -1980.0,
+                                                                             pytest.approx(63.025,
+                                                                                           abs=1e-3))

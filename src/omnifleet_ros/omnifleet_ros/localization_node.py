@@ -26,8 +26,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
-from omnifleet_core.estimation import (EncoderSample, FiducialSighting, GyroSample,
-                                       LocalizationFilter, config_for_profile)
+from omnifleet_core.estimation import (EncoderSample, FiducialSighting, LocalizationFilter,
+                                       config_for_profile)
+from omnifleet_core.estimation.ordering import MeasurementOrderer, counts_from_wheel_angles
 from omnifleet_core.estimation.sim_source import WheelCalibration
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
@@ -54,12 +55,12 @@ def fill_pose_covariance(msg: Odometry, P3) -> None:
 
 
 class _Robot:
-    def __init__(self, name: str, frame: str, pose: Pose2D, filt: LocalizationFilter):
+    def __init__(self, name: str, frame: str, pose: Pose2D, filt: LocalizationFilter,
+                 gyro_wait_s: float):
         self.name = name
         self.frame = frame
         self.filter = filt
-        self.pending: list[EncoderSample] = []
-        self.last_gyro_t: float | None = None
+        self.orderer = MeasurementOrderer(gyro_wait_s)
         self.last_pose_t: float | None = None
         self.last_pose = pose
         self.pub = None
@@ -100,14 +101,14 @@ class LocalizationNode(Node):
         if calibration_file:
             cal = WheelCalibration.load(calibration_file)
             options = {'radius_scale': cal.radius_scale, 'radius_scale_sigma': cal.radius_scale_sigma}
-        self._rad_per_count = 2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev
         self.robots: list[_Robot] = []
         for i, name in enumerate(robots):
             prefix = '' if single else f'{name}/'
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
             start = Pose2D(*poses[3 * i:3 * i + 3])
             # The clock starts with the first wheel reading (counts=None: it is the baseline).
-            robot = _Robot(name, frame, start, LocalizationFilter(start, 0.0, config, **options))
+            robot = _Robot(name, frame, start, LocalizationFilter(start, 0.0, config, **options),
+                           self.gyro_wait_s)
             robot.pub = self.create_publisher(Odometry, f'{prefix}{POSE_TOPIC}', 10)
             self.create_subscription(JointState, f'{prefix}wheel_states',
                                      lambda m, r=robot: self._on_wheels(r, m), 50)
@@ -124,35 +125,25 @@ class LocalizationNode(Node):
             self.get_logger().warning(f'{robot.name}: dropped a wheel_states message without 3 '
                                       f'finite positions', throttle_duration_sec=1.0)
             return
-        counts = tuple(a / self._rad_per_count for a in msg.position)
-        counts = tuple(float(round(c)) if abs(c - round(c)) < 1e-6 else c for c in counts)
-        t = stamp_s(msg.header.stamp)
-        robot.pending.append(EncoderSample(t, counts))
-        self._flush(robot, newest=t)
+        robot.orderer.add_encoders(stamp_s(msg.header.stamp),
+                                   counts_from_wheel_angles(msg.position, DEFAULT_ROBOT.counts_per_rev))
+        self._feed(robot)
 
     def _on_imu(self, robot: _Robot, msg: Imu) -> None:
-        t = stamp_s(msg.header.stamp)
-        rate = msg.angular_velocity.z
-        if robot.last_gyro_t is not None and t > robot.last_gyro_t and math.isfinite(rate):
-            robot.filter.add_gyro(GyroSample(t, rate, t - robot.last_gyro_t))
-        robot.last_gyro_t = t if robot.last_gyro_t is None else max(t, robot.last_gyro_t)
-        self._flush(robot, newest=t)
+        robot.orderer.add_gyro(stamp_s(msg.header.stamp), msg.angular_velocity.z)
+        self._feed(robot)
 
     def _on_fiducial(self, robot: _Robot, msg: FiducialSightingMsg) -> None:
-        robot.filter.add_fiducial(FiducialSighting(stamp_s(msg.stamp), msg.col, msg.row, msg.x_m,
-                                                   msg.y_m, msg.theta_rad))
+        robot.orderer.add_fiducial(FiducialSighting(stamp_s(msg.stamp), msg.col, msg.row, msg.x_m,
+                                                    msg.y_m, msg.theta_rad))
+        self._feed(robot)
 
     # Processing ----------------------------------------------------------------------------------
-    def _flush(self, robot: _Robot, newest: float) -> None:
-        """Feed the wheel readings whose gyro interval has arrived (or waited long enough)."""
-        gyro_t = robot.last_gyro_t if robot.last_gyro_t is not None else -math.inf
-        while robot.pending:
-            sample = robot.pending[0]
-            if sample.t_s > gyro_t + 1e-6 and newest - sample.t_s < self.gyro_wait_s:
-                break
-            robot.pending.pop(0)
-            robot.filter.add_encoders(sample)
-            self._publish(robot)
+    def _feed(self, robot: _Robot) -> None:
+        for m in robot.orderer.ready():
+            robot.filter.add(m)
+            if isinstance(m, EncoderSample):
+                self._publish(robot)
 
     def _publish(self, robot: _Robot) -> None:
         f = robot.filter

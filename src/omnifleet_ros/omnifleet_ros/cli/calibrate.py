@@ -1,13 +1,17 @@
 """`omnifleet calibrate`: drive the calibration pattern and estimate the wheel radii and gyro bias.
 
     scripts/omnifleet calibrate --noise realistic --seed 3 --out runs/calibration.yaml
+    scripts/omnifleet calibrate --robot /robot1 --out robot1.yaml     # a running robot, over ROS
 
 The pattern (omnifleet_core/estimation/calibration.py: stand still, translate along six directions
 and back, spin both ways, with stops) runs through the localization filter, which estimates the three
 wheel radius scale factors and the gyro bias on line; the result is printed and saved (YAML, or JSON
-when the file name ends in .json) for `omnifleet track --calibration FILE`. It drives the simulator
-here; the pattern talks to the robot only through ``CalibrationRobot`` (command a twist, let time
-pass, take the measurements), which a hardware driver implements over the serial link.
+when the file name ends in .json) for `omnifleet track --calibration FILE` and the localization
+node's ``calibration_file``. Without ``--robot`` it drives the simulator in process; with ``--robot NS``
+it drives a running robot (serial_bridge on hardware, or mock_bridge) over its ROS topics (cmd_vel
+out; wheel_states, imu, fiducials in). Give it about 1 m of free floor around the start; the pattern
+returns to where it started. Either way the pattern talks to the robot only through
+``CalibrationRobot`` (command a twist, let time pass, take the measurements).
 """
 from __future__ import annotations
 
@@ -23,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from omnifleet_core.sim.noise import noise_profile_names
 
     parser.add_argument('--noise', choices=noise_profile_names(), default='realistic',
-                        help='plant noise profile of the simulated robot')
+                        help='noise profile of the simulated robot; with --robot, the one whose '
+                             'sensor figures the filter assumes (realistic: the datasheets)')
     parser.add_argument('--seed', type=int, default=0, help='random seed: which simulated robot')
     parser.add_argument('--repeats', type=int, default=2,
                         help='how often the pattern is driven (default 2, about 77 s)')
@@ -31,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar=('X', 'Y', 'THETA'),
                         help='start pose in the map frame [m, m, rad] (default: on the floor code '
                              'of cell (0, 0))')
+    parser.add_argument('--robot', metavar='NAMESPACE', default='',
+                        help='calibrate this running robot over ROS (e.g. /robot1) instead of a '
+                             'simulated one; --start is then its pose on the floor grid')
     parser.add_argument('--out', metavar='FILE', type=Path,
                         help='write the result (YAML; JSON if FILE ends in .json)')
 
@@ -56,12 +64,25 @@ def run(args: argparse.Namespace) -> int:
         return 2
     profile = load_noise_profile(args.noise)
     start = Pose2D(*args.start)
-    plant = Plant(start, profile, args.seed)
-    sensors = RobotSensors(plant)
-    result, _ = run_calibration(SimulatedCalibrationRobot(plant, sensors, plant.params),
-                                config_for_profile(profile, plant.params),
-                                calibration_pattern(repeats=args.repeats), start_pose=start)
-    record = {'robot': f'simulated, noise {args.noise}, seed {args.seed}', **result.to_dict()}
+    config = config_for_profile(profile)
+    steps = calibration_pattern(repeats=args.repeats)
+    if args.robot:
+        from omnifleet_ros.calibration_robot import RosCalibrationRobot
+        robot = RosCalibrationRobot(args.robot)
+        try:
+            result, _ = run_calibration(robot, config, steps, start_pose=start)
+        except TimeoutError as exc:
+            print(f'calibrate: {exc}', file=sys.stderr)
+            return 1
+        finally:
+            robot.close()
+        record = {'robot': args.robot, **result.to_dict()}
+    else:
+        plant = Plant(start, profile, args.seed)
+        sensors = RobotSensors(plant)
+        result, _ = run_calibration(SimulatedCalibrationRobot(plant, sensors, plant.params), config,
+                                    steps, start_pose=start)
+        record = {'robot': f'simulated, noise {args.noise}, seed {args.seed}', **result.to_dict()}
     print(f'calibrate: {record["robot"]}: pattern of {result.duration_s:.1f} s, '
           f'{result.fiducials_used} fiducial sightings used')
     for i, (r, s) in enumerate(zip(result.wheel_radius_m, result.wheel_radius_sigma_m), start=1):
@@ -69,12 +90,13 @@ def run(args: argparse.Namespace) -> int:
               f'(scale {result.radius_scale[i - 1]:.5f})')
     print(f'  gyro bias: {result.gyro_bias_rad_s:+.6f} rad/s +- {result.gyro_bias_sigma_rad_s:.6f} '
           f'({math.degrees(result.gyro_bias_rad_s):+.4f} deg/s)')
-    truth = plant.wheel_radii_m
-    record['simulator_truth'] = {'wheel_radius_m': [float(v) for v in truth],
-                                 'gyro_bias_rad_s': sensors.gyro_bias_rad_s}
-    print('  simulator truth (for comparison): radii '
-          + ', '.join(f'{v * 1000:.4f}' for v in truth)
-          + f' mm; gyro bias {sensors.gyro_bias_rad_s:+.6f} rad/s')
+    if not args.robot:
+        truth = plant.wheel_radii_m
+        record['simulator_truth'] = {'wheel_radius_m': [float(v) for v in truth],
+                                     'gyro_bias_rad_s': sensors.gyro_bias_rad_s}
+        print('  simulator truth (for comparison): radii '
+              + ', '.join(f'{v * 1000:.4f}' for v in truth)
+              + f' mm; gyro bias {sensors.gyro_bias_rad_s:+.6f} rad/s')
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         if args.out.suffix == '.json':
