@@ -115,7 +115,8 @@ class MockBridge(Node):
             raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
         start = [Pose2D(*poses[3 * i:3 * i + 3]) for i in range(len(robots))]
         self.plant = FleetPlant(start, profile, seed=seed)
-        self.sensors = FleetSensors(self.plant)
+        # Gyro and camera; the encoder counts are read at each tick (wheel_states).
+        self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0)
         p = self.plant.profile
         self._gyro_density = p.gyro_noise_density_rad_s_sqrt_hz
         self.robots: list[_Robot] = []

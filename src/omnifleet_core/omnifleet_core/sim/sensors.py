@@ -3,8 +3,8 @@
 Attached to a ``FleetPlant``, they read its true sub-step trajectory after every ``step`` call
 (``SubstepTrajectory``) and queue timestamped measurements (estimation/measurements.py) per robot:
 
-* encoder frames: the cumulative counts at ``encoder_rate_hz`` (100 Hz, the STM32's state frames),
-  quantized like ``FleetPlant.encoder_counts``;
+* encoder frames: the cumulative counts at ``encoder_rate_hz`` (100 Hz, the STM32's state frames;
+  0 for none, when the caller reads ``FleetPlant.encoder_counts`` itself), quantized like it;
 * gyro at the profile's ``gyro_rate_hz``: each sample is the true mean yaw rate over its period plus
   a bias (turn-on value drawn uniformly from +-``gyro_turn_on_bias_rad_s``, then a random walk of
   ``gyro_bias_random_walk_rad_s_sqrt_s``) plus white noise of density
@@ -53,8 +53,9 @@ class FleetSensors:
     """The sensors of every robot of a ``FleetPlant``; measurements are collected with ``take``."""
 
     def __init__(self, fleet: FleetPlant, seed: int | None = None, encoder_rate_hz: float = 100.0):
-        if encoder_rate_hz <= 0:
-            raise ValueError(f'encoder_rate_hz must be > 0, got {encoder_rate_hz}')
+        if not (math.isfinite(encoder_rate_hz) and encoder_rate_hz >= 0):
+            raise ValueError(f'encoder_rate_hz must be >= 0 (0: no encoder frames), '
+                             f'got {encoder_rate_hz}')
         self.fleet = fleet
         self.profile = fleet.profile
         p = self.profile
@@ -68,7 +69,7 @@ class FleetSensors:
         self._miss_z = (NormalDist().inv_cdf(p.fiducial_dropout) if p.fiducial_dropout > 0
                         else -math.inf)
         t = fleet.time_s
-        self._next = {'enc': math.floor(t * encoder_rate_hz + _EPS_S) + 1,
+        self._next = {'enc': math.floor(t * max(encoder_rate_hz, 1.0) + _EPS_S) + 1,
                       'gyro': math.floor(t * p.gyro_rate_hz + _EPS_S) + 1,
                       'cam': math.floor(t * p.fiducial_camera_rate_hz + _EPS_S) + 1}
         self._last_gyro_yaw = fleet.yaw_unwrapped_rad.copy()
@@ -111,6 +112,8 @@ class FleetSensors:
         self._camera(tr, times, t_end)
 
     def _encoders(self, tr: SubstepTrajectory, times: np.ndarray, t_end: float) -> None:
+        if self.encoder_rate_hz == 0:
+            return
         at = self._sample_times('enc', self.encoder_rate_hz, t_end)
         if at.size == 0:
             return
