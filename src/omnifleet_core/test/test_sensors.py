@@ -104,3 +104,32 @@ def test_sensors_leave_the_plant_unchanged_and_are_deterministic_in_any_chunking
         assert type(a) is type(b) and a.t_s == pytest.approx(b.t_s, abs=1e-9)
         if isinstance(a, GyroSample):
             assert a.rate_rad_s == pytest.approx(b.rate_rad_s, abs=1e-9)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.lists(st.integers(min_value=1, max_value=120), min_size=1, max_size=8))
+def test_measurements_do_not_depend_on_how_the_plant_is_stepped(chunks_ms):
+    # Whole milliseconds: the plant's own slip draws are per 1 ms sub-step.
+    chunks = [c * 0.001 for c in chunks_ms]
+    total = sum(chunks)
+
+    def run(pieces):
+        plant = Plant(Pose2D(0.25, 0.25, 0.0), 'realistic', seed=2)
+        sensors = RobotSensors(plant)
+        plant.command(inverse_kinematics(0.05, 0.0, 0.4))
+        for d in pieces:
+            plant.step(d)
+        return [(type(m).__name__, round(m.t_s, 9), getattr(m, 'rate_rad_s', None))
+                for m in sensors.take()], plant.true_pose()
+    chunked, pose_a = run(chunks)
+    whole, pose_b = run([total])
+    assert pose_a.distance_to(pose_b) < 1e-9
+    key = lambda r: (r[1], r[0])  # noqa: E731
+    a, b = sorted(chunked, key=key), sorted(whole, key=key)
+    assert [r[:2] for r in a] == [r[:2] for r in b]
+    for ra, rb in zip(a, b):
+        if ra[2] is not None:
+            assert ra[2] == pytest.approx(rb[2], abs=1e-9)

@@ -150,7 +150,8 @@ def run(args) -> int:
             sup.start(spec)
         if args.record:
             topics = [f'/{n}/{t}' for n in names for t in ('odom', 'cmd_vel', 'wheel_states',
-                                                             'ground_truth')]
+                                                             'ground_truth', 'imu', 'fiducials',
+                                                             'localization/pose')]
             sup.start(ChildSpec('recorder', [sys.executable, '-m', 'omnifleet_ros.recorder',
                                              '--ros-args', '-p', f'output:={args.record}',
                                              '-p', f'topics:={_ros_list(topics)}'],
