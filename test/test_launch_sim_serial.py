@@ -23,7 +23,7 @@ def test_launch_sim_serial_with_faults_drives_a_goal():
     try:
         launcher.wait_for_line(r'\[launch\] ready: 2 simulated robot', 120)
         pids = [int(m) for m in re.findall(r'started \S+ pid (\d+)', launcher.output)]
-        assert len(pids) == 8, launcher.output   # per robot: sim_mcu, serial_bridge, localization, server
+        assert len(pids) == 9, launcher.output   # per robot: sim_mcu, serial_bridge, localization, server; fleet_planner
         links = re.findall(r'on (\S+robot\d\.tty)', launcher.output)
         assert len(set(links)) == 2 and all(os.path.islink(p) for p in set(links))
         goal = ('{waypoints: [{x: 1.05, y: 0.45, theta: 0.3}], max_speed_mps: 0.15, '

@@ -7,6 +7,7 @@ NODES = {
     'mock_bridge': 'omnifleet_ros.mock_bridge:main',
     'localization': 'omnifleet_ros.localization_node:main',
     'navigate_server': 'omnifleet_ros.navigate_server:main',
+    'fleet_planner': 'omnifleet_ros.fleet_planner:main',
     'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',
     'sim_mcu': 'omnifleet_ros.sim_mcu:main',

@@ -9,6 +9,13 @@ and every robot's action server and odometry are visible over DDS, and ends ever
 Ctrl-C or SIGTERM. ``--group-size K`` hosts K robots per process (default: 1 up to 6 robots, then 25:
 one process per robot part does not scale past ~16 robots on two cores). ``--sim-serial`` runs each
 robot through ``serial_bridge`` and a simulated STM32 on a pty instead (omnifleet_ros.sim_serial).
+
+The fleet: the launcher also starts one ``fleet_planner`` (``/fleet/move``) on the map (and waits
+for /fleet/move before it prints ``ready``; ``--no-fleet`` leaves it out). It follows the same pose
+as the navigate servers (``--localization``). Robots come from ``--scenario FILE.yaml`` (map and
+start poses; see omnifleet_core.fleet.scenario) or ``--robots N`` on the default warehouse map
+(robot1 at (0.25, 0.25), then along +x on the top aisle's free cells, then the other aisles).
+The launcher prints each child's pid (``started NAME pid N``).
 """
 from __future__ import annotations
 
@@ -30,11 +37,15 @@ def add_arguments(parser) -> None:
                       help='each robot through serial_bridge and a simulated STM32 on a pty')
     parser.add_argument('--serial-faults', default='', metavar='SPEC',
                         help='with --sim-serial: link faults, e.g. corrupt=0.01,drop=0.01,garbage=0.5')
-    parser.add_argument('--robots', type=int, default=1, help='number of robots (default 1)')
+    parser.add_argument('--robots', type=int, default=1,
+                        help='number of robots on the default warehouse map (default 1)')
+    parser.add_argument('--scenario', metavar='FILE.yaml', default='',
+                        help='map and robots with their start poses (instead of --robots)')
+    parser.add_argument('--no-fleet', action='store_true', help='do not start the fleet planner')
+    parser.add_argument('--bridge-rate', type=float, default=50.0,
+                        help='simulator step and odometry rate of the mock bridges [Hz] (default 50)')
     parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
     parser.add_argument('--seed', type=int, default=0, help='simulator seed (default 0)')
-    parser.add_argument('--spacing', type=float, default=0.5,
-                        help='robots start in a row along +x this far apart [m] (default 0.5)')
     parser.add_argument('--group-size', type=int, default=0,
                         help='robots per process (default: 1 up to 6 robots, else 25)')
     parser.add_argument('--controller', default='', help='default controller of the navigate servers')
@@ -60,8 +71,13 @@ def _ros_list(values) -> str:
     return '[' + ', '.join(str(v) for v in values) + ']'
 
 
-def build_children(names, poses, args):
-    """ChildSpecs for the robots: (bridge, navigate server) per group."""
+def pose_topic(args) -> str:
+    """The pose topic (in each robot's namespace) the navigate servers and the fleet follow."""
+    return 'localization/pose' if getattr(args, 'localization', 'odom') == 'fused' else 'odom'
+
+
+def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 0.5):
+    """ChildSpecs: (bridge, navigate server[, localization]) per group, then the fleet planner."""
     from omnifleet_core.tracking import drive_compensation_options
     from omnifleet_ros.supervisor import ChildSpec
     size = args.group_size or (1 if len(names) <= 6 else 25)
@@ -78,7 +94,8 @@ def build_children(names, poses, args):
                 [sys.executable, '-m', 'omnifleet_ros.mock_bridge', '--ros-args',
                  '-r', f'__node:=mock_bridge_{g}', '-p', f'robots:={_ros_list(members)}',
                  '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
-                 '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}'],
+                 '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}',
+                 '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}'],
                 f'simulated robots {", ".join(members)}'))
         nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
@@ -96,14 +113,22 @@ def build_children(names, poses, args):
             nav += ['-p', f'default_controller:={args.controller}']
         specs.append(ChildSpec(f'navigate_server[{tag}]', nav,
                                f'navigate_waypoints for {", ".join(members)}'))
+    if not getattr(args, 'no_fleet', False):
+        fleet = [sys.executable, '-m', 'omnifleet_ros.fleet_planner', '--ros-args',
+                 '-p', f'robots:={_ros_list(names)}', '-p', f'pose_topic:={pose_topic(args)}',
+                 '-p', f'cell_size_m:={float(cell_size_m)}']
+        if map_path:
+            fleet += ['-p', f'map:={map_path}']
+        specs.append(ChildSpec('fleet_planner', fleet, f'/fleet/move for {len(names)} robot(s)'))
     return specs
 
 
-def wait_for_robots_over_dds(names: list[str], timeout_s: float) -> list[str]:
-    """Wait until every robot's action server and odometry are visible; returns the missing ones."""
+def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = False) -> list[str]:
+    """Wait until every robot's action server and odometry (and with ``fleet`` the /fleet/move
+    server) are visible; returns the missing ones."""
     import rclpy
     from nav_msgs.msg import Odometry
-    from omnifleet_interfaces.action import NavigateWaypoints
+    from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
     from rclpy.action import ActionClient
     from rclpy.signals import SignalHandlerOptions
 
@@ -115,10 +140,13 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float) -> list[str]:
         for name in names:
             node.create_subscription(Odometry, f'/{name}/odom', lambda _m, n=name: seen.add(n), 1)
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
+        fleet_client = ActionClient(node, FleetMove, '/fleet/move') if fleet else None
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
             missing = [n for n in names if n not in seen or not clients[n].server_is_ready()]
+            if fleet_client is not None and not fleet_client.server_is_ready():
+                missing.append('/fleet/move')
             if not missing:
                 return []
         return missing
@@ -128,15 +156,19 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float) -> list[str]:
 
 
 def run(args) -> int:
+    from omnifleet_core.fleet import ScenarioError, default_scenario, load_fleet_scenario
     from omnifleet_ros.supervisor import ChildSpec, Supervisor
-    if args.robots < 1:
-        print('--robots: need at least 1', file=sys.stderr)
+    if not math.isfinite(args.bridge_rate) or args.bridge_rate <= 0:
+        print('--bridge-rate: must be > 0 Hz', file=sys.stderr)
         return 2
-    if not math.isfinite(args.spacing) or args.spacing <= 0:
-        print('--spacing: must be > 0', file=sys.stderr)
+    try:
+        scenario = (load_fleet_scenario(args.scenario) if args.scenario
+                    else default_scenario(args.robots))
+    except ScenarioError as exc:
+        print(f'{"--scenario" if args.scenario else "--robots"}: {exc}', file=sys.stderr)
         return 2
-    names = robot_names(args.robots)
-    poses = {n: (0.25 + i * args.spacing, 0.25, 0.0) for i, n in enumerate(names)}
+    names = scenario.robot_names()
+    poses = {n: (p.x, p.y, p.theta) for n, p in scenario.robots.items()}
     sup = Supervisor()
     stop = threading.Event()
 
@@ -146,7 +178,7 @@ def run(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        for spec in build_children(names, poses, args):
+        for spec in build_children(names, poses, args, str(scenario.map_path), scenario.cell_size_m):
             sup.start(spec)
         if args.record:
             topics = [f'/{n}/{t}' for n in names for t in ('odom', 'cmd_vel', 'wheel_states',
@@ -157,12 +189,13 @@ def run(args) -> int:
                                              '-p', f'topics:={_ros_list(topics)}'],
                                 f'rosbag2 MCAP to {args.record}'))
         sup.wait_ready(args.ready_timeout)
-        missing = wait_for_robots_over_dds(names, args.ready_timeout)
+        missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet)
         if missing:
             sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
                     f'{", ".join(missing)}')
             return 1
-        sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)} '
+        fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
+        sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
                 f'(ROS_DOMAIN_ID={__import__("os").environ.get("ROS_DOMAIN_ID", "0")})')
         while not stop.wait(0.2):
             if all(c.proc.poll() is not None for c in sup.children):

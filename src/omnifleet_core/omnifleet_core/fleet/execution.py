@@ -1,0 +1,521 @@
+"""One fleet mission: plan all agents together, then execute the plan robustly (pure, no ROS).
+
+:class:`FleetExecution` is a state machine the fleet planner node drives with what it hears (poses,
+navigate goal answers and results, liveness verdicts) and asks each tick which navigate goals to send
+(:meth:`FleetExecution.step`). Execution follows the action dependency graph (:mod:`.adg`): each agent
+is sent the sub-path up to its next unmet dependency as one navigate goal of timed waypoints; when
+dependencies are met the goal is extended by sending a newer goal (which preempts the running one).
+
+Robustness:
+* delays never cause collisions or deadlocks (ADG order, see :mod:`.adg`);
+* an unresponsive agent is held in place by the graph (nobody enters the cells it occupies or is
+  moving into); once every other agent is done or waiting, the waiting ones are re-planned around it
+  (its cells blocked); if it comes back, it is re-planned into the mission at the next quiet moment;
+* a mission whose other agents are done ends ``rejoin_wait_s`` later if the lost agent stays away.
+
+Frames and units: poses in the map frame [m, rad]; cells ``(col, row)`` of the planning grid; times
+[s] on one monotonic clock given by the caller.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum, IntEnum
+from typing import Callable, Sequence
+
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.planning import Grid, PlanningError
+
+from .adg import AdgState, Cell, DependencyGraph
+
+Planner = Callable[[list[Cell], list[Cell], set[Cell]], list[list[Cell]]]
+"""``planner(starts, goals, blocked_cells) -> paths``: plans agents on the fleet's grid with extra
+blocked cells; raises PlanningError for a bad request, RuntimeError when no plan was found."""
+
+
+class AgentState(str, Enum):
+    """An agent's state in a mission (the strings of omnifleet_interfaces/msg/RobotProgress)."""
+
+    PLANNING = 'planning'
+    WAITING = 'waiting'          # held: its next cell is not yet released by the agents planned before it
+    MOVING = 'moving'
+    ARRIVED = 'arrived'
+    UNRESPONSIVE = 'unresponsive'
+    FAILED = 'failed'
+
+
+class MissionError(IntEnum):
+    """Result codes (the same values as omnifleet_interfaces/action/FleetMove.Result)."""
+
+    NONE = 0
+    UNKNOWN = 1
+    INVALID_GOAL = 2
+    PLANNING_FAILED = 3
+    ROBOT_UNRESPONSIVE = 4
+    ROBOT_FAILED = 5
+    CANCELED = 6
+
+
+@dataclass(frozen=True)
+class ExecutionParams:
+    """Tuning of the execution.
+
+    Attributes:
+        step_duration_s: time planned per grid timestep [s] (a cell move at cruise speed plus slack).
+        follow_plan_timing: send each waypoint's planned arrival time as its earliest arrival, so a
+            robot does not run ahead of the plan (the ADG keeps it safe either way).
+        arrive_radius_m: an action is complete when the robot's centre is this close to the centre of
+            the cell it moves into [m] (it has then left the cell it came from by 0.5 m - this).
+        centre_tolerance_m: a robot further than this from its start cell's centre is first sent to
+            the centre [m].
+        rejoin_wait_s: how long a mission whose other agents are done waits for a lost agent [s].
+        max_goal_retries: navigate goals that fail (not preempted) are re-sent this often.
+    """
+
+    step_duration_s: float = 2.5
+    follow_plan_timing: bool = True
+    arrive_radius_m: float = 0.12
+    centre_tolerance_m: float = 0.03
+    rejoin_wait_s: float = 3.0
+    max_goal_retries: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ('step_duration_s', 'arrive_radius_m', 'centre_tolerance_m'):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f'{name}: must be a finite number > 0, got {v}')
+        if not (self.rejoin_wait_s >= 0):
+            raise ValueError(f'rejoin_wait_s: must be >= 0 s, got {self.rejoin_wait_s}')
+
+
+@dataclass(frozen=True)
+class GoalCommand:
+    """A navigate goal to send to an agent (it preempts the agent's running goal).
+
+    ``waypoints`` are (x [m], y [m], theta [rad]) in the map frame; ``earliest_arrival_s`` one per
+    waypoint relative to the goal's sending (or empty); ``through`` is the number of the agent's plan
+    actions complete once the goal succeeds; ``final`` is True when it ends at the agent's goal.
+    """
+
+    agent: int
+    seq: int
+    waypoints: list[tuple[float, float, float]]
+    earliest_arrival_s: list[float]
+    through: int
+    final: bool
+
+
+@dataclass
+class AgentOutcome:
+    name: str
+    error_code: MissionError
+    error_msg: str
+    pose: Pose2D | None
+
+
+@dataclass
+class _Agent:
+    name: str
+    goal_pose: Pose2D
+    pose: Pose2D | None = None
+    heading_rad: float = 0.0
+    arrived: bool = False
+    failed_reason: str = ''
+    lost_reason: str = ''
+    lost_since_s: float = math.nan
+    rejoin_pending: bool = False
+    held_reason: str = ''         # could not be re-planned while others are unresponsive: waits
+    dispatched: int = -1          # `through` of the last goal sent in this plan; -1: none yet
+    seq: int = 0                  # sequence number of the last goal sent
+    seq_through: dict = field(default_factory=dict)
+    seq_final: dict = field(default_factory=dict)
+    goal_running: bool = False    # a goal was sent and has not ended
+    retries: int = 0
+
+    @property
+    def lost(self) -> bool:
+        return bool(self.lost_reason)
+
+    @property
+    def settled(self) -> bool:
+        """Nothing more will happen to it without outside help."""
+        return self.arrived or bool(self.failed_reason) or self.lost or bool(self.held_reason)
+
+
+class FleetExecution:
+    """Plan and execute one mission of ``names`` to ``goals`` (poses, map frame) on ``grid``.
+
+    Usage (the node's loop): ``plan(now)``; then on every tick ``for cmd in step(now): send(cmd)``;
+    feed ``on_pose``, ``on_goal_answer``, ``on_goal_result``, ``set_unresponsive``; stop when
+    ``finished``; read ``outcomes()`` and ``error()``.
+    """
+
+    def __init__(self, grid: Grid, names: Sequence[str], goals: Sequence[Pose2D],
+                 poses: Sequence[Pose2D], planner: Planner, params: ExecutionParams = ExecutionParams(),
+                 static_blocked: Sequence[Cell] = ()):
+        if not (len(names) == len(goals) == len(poses)) or not names:
+            raise ValueError(f'names, goals, poses: need one of each per agent, got {len(names)}, '
+                             f'{len(goals)}, {len(poses)}')
+        self.grid = grid
+        self.params = params
+        self.planner = planner
+        self.static_blocked = set(static_blocked)
+        self.agents = [_Agent(n, g, p, heading_rad=p.theta) for n, g, p in zip(names, goals, poses)]
+        self.graph: DependencyGraph | None = None
+        self.state: AdgState | None = None
+        self.paths: list[list[Cell]] = []
+        self.plan_t0_s = 0.0
+        self.replans = 0
+        self.finished = False
+        self.canceled = False
+        self.planning_error = ''
+        self._settled_since_s: float | None = None
+
+    # ----- planning ------------------------------------------------------------------------------
+    def goal_cell(self, i: int) -> Cell:
+        g = self.agents[i].goal_pose
+        return self.grid.world_to_cell(g.x, g.y)
+
+    def plan(self, now_s: float) -> str:
+        """Plan every agent from the cell it is in; returns '' or why planning failed (then finished)."""
+        starts = [self.grid.world_to_cell(a.pose.x, a.pose.y) for a in self.agents]
+        goals = [self.goal_cell(i) for i in range(len(self.agents))]
+        try:
+            paths = self.planner(starts, goals, set(self.static_blocked))
+        except PlanningError as exc:
+            who = f'{self.agents[exc.robot].name}: ' if exc.robot is not None else ''
+            self.planning_error = f'{who}{exc.problem.value}: {exc.detail}'
+        except RuntimeError as exc:
+            self.planning_error = str(exc)
+        if self.planning_error:
+            self.finished = True
+            return self.planning_error
+        self._install(paths, now_s)
+        return ''
+
+    def _install(self, paths: list[list[Cell]], now_s: float) -> None:
+        self.paths = [list(p) for p in paths]
+        self.graph = DependencyGraph.from_paths(self.paths)
+        self.state = AdgState(self.graph)
+        self.plan_t0_s = now_s
+        for a in self.agents:
+            a.dispatched = -1
+            if a.pose is not None:
+                a.heading_rad = a.pose.theta
+
+    def _replan(self, now_s: float) -> None:
+        """Re-plan the agents that can still move, around the settled ones (blocked cells)."""
+        assert self.state is not None
+        blocked = set(self.static_blocked)
+        movers: list[int] = []
+        for i, a in enumerate(self.agents):
+            if a.arrived or a.failed_reason or (a.lost and not a.rejoin_pending):
+                blocked.add(self.state.cell(i))
+                if a.lost and a.dispatched > self.state.completed[i]:
+                    nxt = self.state.next_cell(i)
+                    if nxt is not None:
+                        blocked.add(nxt)
+                if a.failed_reason and a.pose is not None:
+                    try:
+                        blocked.add(self.grid.world_to_cell(a.pose.x, a.pose.y))
+                    except ValueError:
+                        pass
+            else:
+                a.held_reason = ''
+                movers.append(i)
+        lost = [a.name for a in self.agents if a.lost]
+        starts: dict[int, Cell] = {}
+        for i in movers:
+            a = self.agents[i]
+            if a.rejoin_pending:
+                try:
+                    starts[i] = self.grid.world_to_cell(a.pose.x, a.pose.y)
+                except (ValueError, AttributeError):
+                    a.failed_reason = 'came back outside the map'
+                    continue
+                a.rejoin_pending = False
+            else:
+                starts[i] = self.state.cell(i)
+        movers = [i for i in movers if i in starts]
+        new_paths = {i: [self.state.cell(i)] for i in range(len(self.agents))}
+        while movers:
+            try:
+                paths = self.planner([starts[i] for i in movers], [self.goal_cell(i) for i in movers],
+                                     blocked - {starts[i] for i in movers})
+            except PlanningError as exc:
+                if exc.robot is None:
+                    for i in movers:
+                        self.agents[i].failed_reason = f're-planning failed: {exc}'
+                    break
+                culprit = movers[exc.robot]
+                why = f'{exc.problem.value}: {exc.detail}'
+                if lost:   # wait: the way may open when the lost robots come back
+                    self.agents[culprit].held_reason = (f'held: no way around unresponsive '
+                                                        f'{", ".join(lost)} ({why})')
+                else:
+                    self.agents[culprit].failed_reason = f're-planning around the failed robots: {why}'
+                blocked.add(starts[culprit])
+                movers.remove(culprit)
+                continue
+            except RuntimeError as exc:
+                for i in movers:
+                    self.agents[i].failed_reason = f're-planning failed: {exc}'
+                break
+            for i, p in zip(movers, paths):
+                new_paths[i] = p
+            break
+        for i in range(len(self.agents)):
+            if i in starts and not self.agents[i].failed_reason and not self.agents[i].held_reason:
+                continue
+            new_paths[i] = [starts.get(i, self.state.cell(i))]
+        self._install([new_paths[i] for i in range(len(self.agents))], now_s)
+        self.replans += 1
+
+    # ----- inputs --------------------------------------------------------------------------------
+    def on_pose(self, i: int, pose: Pose2D) -> None:
+        """The agent's pose (map frame): completes the actions whose target cell it has reached."""
+        a = self.agents[i]
+        a.pose = pose
+        if self.state is None or a.rejoin_pending:
+            return
+        k = self.state.completed[i]
+        limit = max(a.dispatched, 0)
+        acts = self.graph.actions[i]
+        r = self.params.arrive_radius_m
+        while k < limit:
+            cx, cy = self.grid.cell_to_world(acts[k].goal)
+            if math.hypot(pose.x - cx, pose.y - cy) >= r:
+                break
+            k += 1
+        if k > self.state.completed[i]:
+            self.state.complete(i, k)
+
+    def on_goal_answer(self, i: int, seq: int, accepted: bool, reason: str = '') -> None:
+        a = self.agents[i]
+        if seq != a.seq:
+            return
+        if accepted:
+            a.goal_running = True
+        else:
+            self._goal_failed(a, f'navigate goal rejected: {reason or "no reason given"}')
+
+    def on_goal_result(self, i: int, seq: int, succeeded: bool, message: str = '',
+                       preempted: bool = False) -> None:
+        """A navigate goal ended. Results of goals older than the last one sent are ignored."""
+        a = self.agents[i]
+        if seq != a.seq:
+            return
+        a.goal_running = False
+        if succeeded:
+            through = a.seq_through.get(seq, 0)
+            if self.state is not None and through > self.state.completed[i]:
+                self.state.complete(i, through)
+            if a.seq_final.get(seq):
+                a.arrived = True
+            a.retries = 0
+        elif not preempted:
+            self._goal_failed(a, f'navigate goal failed: {message or "no reason given"}')
+
+    def _goal_failed(self, a: _Agent, why: str) -> None:
+        a.goal_running = False
+        a.retries += 1
+        if a.retries > self.params.max_goal_retries:
+            a.failed_reason = why
+        else:
+            a.dispatched = -1 if a.dispatched >= 0 else a.dispatched   # re-send at the next step
+
+    def set_unresponsive(self, i: int, reason: str, now_s: float) -> None:
+        """Liveness verdict for agent i: '' = responsive."""
+        a = self.agents[i]
+        if reason and not a.lost:
+            a.lost_reason = reason
+            a.lost_since_s = now_s
+            a.goal_running = False
+        elif not reason and a.lost:
+            a.lost_reason = ''
+            a.lost_since_s = math.nan
+            if not a.arrived and not a.failed_reason:
+                a.rejoin_pending = True
+
+    def cancel(self) -> list[int]:
+        """End the mission as canceled; returns the agents whose goals must be canceled."""
+        self.canceled = True
+        self.finished = True
+        return [i for i, a in enumerate(self.agents) if a.goal_running]
+
+    # ----- decisions -----------------------------------------------------------------------------
+    def _quiet(self) -> bool:
+        """Every agent that is not settled is waiting: no goal running, nothing released."""
+        for i, a in enumerate(self.agents):
+            if a.settled and not a.rejoin_pending:
+                continue
+            if a.goal_running:
+                return False
+            if not a.rejoin_pending and self.state.horizon(i) > self.state.completed[i]:
+                return False
+            if not a.rejoin_pending and len(self.graph.actions[i]) == 0 and not a.arrived:
+                return False     # its final in-place goal is still to be sent
+        return True
+
+    def _needs_replan(self) -> bool:
+        if any(a.rejoin_pending for a in self.agents):
+            return True
+        stuck = [i for i, a in enumerate(self.agents) if not a.settled and not self.state.done(i)]
+        return bool(stuck) and any(a.lost or a.failed_reason for a in self.agents)
+
+    def step(self, now_s: float) -> list[GoalCommand]:
+        """The navigate goals to send now; also re-plans and ends the mission when it is time."""
+        if self.finished or self.state is None:
+            return []
+        if self._needs_replan() and self._quiet():
+            self._replan(now_s)
+        if all(a.settled for a in self.agents):
+            if self._settled_since_s is None:
+                self._settled_since_s = now_s
+            lost = any(a.lost for a in self.agents)
+            if not lost or now_s - self._settled_since_s >= self.params.rejoin_wait_s:
+                self.finished = True
+                return []
+        else:
+            self._settled_since_s = None
+        out = []
+        for i, a in enumerate(self.agents):
+            if a.settled or a.rejoin_pending:
+                continue
+            total = len(self.graph.actions[i])
+            k0 = self.state.completed[i]
+            h = self.state.horizon(i)
+            if a.dispatched >= 0 and h <= a.dispatched:
+                continue
+            if h == k0 and total > 0:
+                # Nothing released yet: at most centre the robot in its cell, once.
+                if a.dispatched < 0 and k0 == 0 and self._off_centre(i):
+                    out.append(self._command(i, h, now_s))
+                else:
+                    a.dispatched = max(a.dispatched, k0)
+                continue
+            out.append(self._command(i, h, now_s))
+        return out
+
+    def _off_centre(self, i: int) -> bool:
+        a = self.agents[i]
+        if a.pose is None:
+            return False
+        cx, cy = self.grid.cell_to_world(self.state.cell(i))
+        return math.hypot(a.pose.x - cx, a.pose.y - cy) > self.params.centre_tolerance_m
+
+    def _command(self, i: int, through: int, now_s: float) -> GoalCommand:
+        a = self.agents[i]
+        acts = self.graph.actions[i]
+        total = len(acts)
+        k0 = self.state.completed[i]
+        final = through == total
+        waypoints: list[tuple[float, float, float]] = []
+        times: list[float] = []
+        step = self.params.step_duration_s
+        first = a.dispatched < 0 and k0 == 0
+        sx, sy = self.grid.cell_to_world(self.state.cell(i))
+        if (first and self._off_centre(i)) or k0 == through:
+            waypoints.append((sx, sy, a.heading_rad))
+            times.append(0.0)
+        for k in range(k0, through):
+            cx, cy = self.grid.cell_to_world(acts[k].goal)
+            waypoints.append((cx, cy, a.heading_rad))
+            times.append(max(0.0, self.plan_t0_s + (acts[k].time + 1) * step - now_s))
+        if final:
+            x, y, _ = waypoints[-1]
+            waypoints[-1] = (x, y, a.goal_pose.theta)
+        a.seq += 1
+        a.dispatched = through
+        a.seq_through[a.seq] = through
+        a.seq_final[a.seq] = final
+        a.goal_running = True
+        return GoalCommand(i, a.seq, waypoints, times if self.params.follow_plan_timing else [],
+                           through, final)
+
+    # ----- reporting -----------------------------------------------------------------------------
+    def agent_state(self, i: int) -> AgentState:
+        a = self.agents[i]
+        if a.arrived:
+            return AgentState.ARRIVED
+        if a.failed_reason:
+            return AgentState.FAILED
+        if a.lost:
+            return AgentState.UNRESPONSIVE
+        if a.held_reason:
+            return AgentState.WAITING
+        if self.state is None or a.rejoin_pending:
+            return AgentState.PLANNING
+        if self.state.horizon(i) == self.state.completed[i] and not self.state.done(i):
+            return AgentState.WAITING
+        return AgentState.MOVING
+
+    def progress(self, i: int) -> tuple[int, int]:
+        """(actions complete, actions planned) of agent i in the current plan."""
+        if self.state is None:
+            return 0, 0
+        return self.state.completed[i], len(self.graph.actions[i])
+
+    def blockers(self, i: int) -> list[str]:
+        """Names of the agents agent i waits for (empty when it is not waiting)."""
+        if self.state is None or self.state.done(i):
+            return []
+        k = self.state.completed[i]
+        return sorted({self.agents[o].name for o, _ in self.state.blockers(i, k)})
+
+    def outcomes(self) -> list[AgentOutcome]:
+        out = []
+        for a in self.agents:
+            if a.arrived:
+                out.append(AgentOutcome(a.name, MissionError.NONE, '', a.pose))
+            elif a.lost:
+                out.append(AgentOutcome(a.name, MissionError.ROBOT_UNRESPONSIVE,
+                                        f'{a.name} unresponsive: {a.lost_reason}', a.pose))
+            elif a.failed_reason:
+                out.append(AgentOutcome(a.name, MissionError.ROBOT_FAILED,
+                                        f'{a.name} failed: {a.failed_reason}', a.pose))
+            elif a.held_reason:
+                out.append(AgentOutcome(a.name, MissionError.ROBOT_FAILED,
+                                        f'{a.name} failed: {a.held_reason}', a.pose))
+            elif self.canceled:
+                out.append(AgentOutcome(a.name, MissionError.CANCELED, 'canceled', a.pose))
+            else:
+                out.append(AgentOutcome(a.name, MissionError.UNKNOWN, 'mission not finished', a.pose))
+        return out
+
+    def error(self) -> tuple[MissionError, str]:
+        """The mission's result code and message (NONE, '' when every agent arrived)."""
+        if self.planning_error:
+            return MissionError.PLANNING_FAILED, f'planning failed: {self.planning_error}'
+        if self.canceled:
+            return MissionError.CANCELED, 'canceled'
+        outs = self.outcomes()
+        lost = [o for o in outs if o.error_code == MissionError.ROBOT_UNRESPONSIVE]
+        if lost:
+            return MissionError.ROBOT_UNRESPONSIVE, '; '.join(o.error_msg for o in lost)
+        failed = [o for o in outs if o.error_code != MissionError.NONE]
+        if failed:
+            code = failed[0].error_code
+            return (code if code != MissionError.UNKNOWN else MissionError.ROBOT_FAILED,
+                    '; '.join(o.error_msg for o in failed))
+        return MissionError.NONE, ''
+
+
+def grid_planner(grid: Grid, algorithm: str = 'auto', time_limit_s: float = 5.0, seed: int = 0) -> Planner:
+    """A :data:`Planner` over ``grid`` with :func:`omnifleet_core.planning.plan_paths`."""
+    from omnifleet_core.planning import plan_paths
+
+    def planner(starts: list[Cell], goals: list[Cell], blocked: set[Cell]) -> list[list[Cell]]:
+        g = grid
+        if blocked:
+            mask = grid.blocked.copy()
+            for col, row in blocked:
+                if grid.in_bounds((col, row)):
+                    mask[row, col] = True
+            g = Grid(mask, cell_size_m=grid.cell_size_m, name=grid.name)
+        result = plan_paths(g, starts, goals, algorithm=algorithm, time_limit_s=time_limit_s, seed=seed)
+        if not result.solved:
+            raise RuntimeError(result.message or 'no plan found')
+        return result.paths
+
+    return planner

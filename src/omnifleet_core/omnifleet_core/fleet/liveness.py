@@ -1,0 +1,77 @@
+"""Is a robot still responding? A pure monitor fed with the times [s, monotonic] of what it heard.
+
+A robot is unresponsive when no pose arrived for longer than ``timeout_s``, or while one of its
+navigate goals runs, no feedback arrived for longer than ``timeout_s``, or a goal sent to it was not
+answered (accepted or rejected) within ``timeout_s``. It is responsive again once poses have been
+fresh for ``recovery_s`` and its action server is visible.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+DEFAULT_TIMEOUT_S = 1.5
+
+
+@dataclass
+class Liveness:
+    """The last times [s] a robot was heard from, and the verdict."""
+
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    recovery_s: float = 1.0
+    last_pose_s: float = -math.inf
+    first_fresh_pose_s: float = -math.inf
+    goal_active: bool = False
+    last_feedback_s: float = -math.inf
+    goal_sent_s: float | None = None
+    server_ready: bool = True
+    unresponsive_reason: str = ''
+
+    def __post_init__(self) -> None:
+        if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
+            raise ValueError(f'timeout_s: must be > 0 s, got {self.timeout_s}')
+
+    def on_pose(self, now_s: float) -> None:
+        if now_s - self.last_pose_s > self.timeout_s:
+            self.first_fresh_pose_s = now_s
+        self.last_pose_s = now_s
+
+    def on_goal_sent(self, now_s: float) -> None:
+        self.goal_sent_s = now_s
+
+    def on_goal_answered(self, accepted: bool, now_s: float) -> None:
+        self.goal_sent_s = None
+        self.goal_active = accepted
+        self.last_feedback_s = now_s
+
+    def on_feedback(self, now_s: float) -> None:
+        self.last_feedback_s = now_s
+
+    def on_goal_ended(self) -> None:
+        self.goal_active = False
+
+    @property
+    def responsive(self) -> bool:
+        return not self.unresponsive_reason
+
+    def check(self, now_s: float) -> str:
+        """Update and return the verdict: '' when responsive, else why not (with the ages [s])."""
+        reason = ''
+        pose_age = now_s - self.last_pose_s
+        if pose_age > self.timeout_s:
+            reason = ('no pose received yet' if math.isinf(pose_age)
+                      else f'no pose for {pose_age:.1f} s')
+        elif not self.unresponsive_reason:
+            if self.goal_sent_s is not None and now_s - self.goal_sent_s > self.timeout_s:
+                reason = f'navigate goal not answered for {now_s - self.goal_sent_s:.1f} s'
+            elif self.goal_active and now_s - self.last_feedback_s > self.timeout_s:
+                reason = f'no navigate feedback for {now_s - self.last_feedback_s:.1f} s'
+        if reason:
+            self.unresponsive_reason = reason
+        elif self.unresponsive_reason:
+            # Back only once the pose has been fresh for a while and the server is visible again.
+            if now_s - self.first_fresh_pose_s >= self.recovery_s and self.server_ready:
+                self.unresponsive_reason = ''
+                self.goal_active = False
+                self.goal_sent_s = None
+        return self.unresponsive_reason

@@ -1,0 +1,285 @@
+"""The mission state machine against a small kinematic fleet simulator: arrival, no collisions under
+uneven speeds, an unresponsive robot held and re-planned around, rejoin, bad requests, liveness."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from omnifleet_core.fleet import (AgentState, ExecutionParams, FleetExecution, Liveness, MissionError,
+                                  check_move_request, default_scenario, grid_planner,
+                                  load_fleet_scenario, ScenarioError)
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.planning import Grid, parse_movingai_map
+
+FOOTPRINT_M = 0.15
+DT_S = 0.05
+
+
+class KinematicFleet:
+    """Point robots that drive at speed * scale straight through their waypoints (no timing)."""
+
+    def __init__(self, mission: FleetExecution, poses, speed_mps=0.25, scales=None):
+        self.m = mission
+        self.pose = [Pose2D(p.x, p.y, p.theta) for p in poses]
+        self.goal = [None] * len(poses)     # (seq, waypoints, index)
+        self.speed = speed_mps
+        self.scales = [1.0] * len(poses) if scales is None else [float(s) for s in scales]
+        self.dead = set()
+        self.min_gap_m = math.inf
+        self.t = 0.0
+
+    def tick(self):
+        self.t += DT_S
+        for cmd in self.m.step(self.t):
+            if cmd.agent in self.dead:
+                continue
+            self.goal[cmd.agent] = [cmd.seq, list(cmd.waypoints), 0]
+            self.m.on_goal_answer(cmd.agent, cmd.seq, True)
+        for i, g in enumerate(self.goal):
+            if i in self.dead or g is None:
+                continue
+            seq, wps, k = g
+            x, y, th = wps[k]
+            p = self.pose[i]
+            d = math.hypot(x - p.x, y - p.y)
+            step = self.speed * self.scales[i] * DT_S
+            if d <= step:
+                self.pose[i] = Pose2D(x, y, th)
+                if k + 1 == len(wps):
+                    self.goal[i] = None
+                    self.m.on_pose(i, self.pose[i])
+                    self.m.on_goal_result(i, seq, True)
+                    continue
+                g[2] = k + 1
+            else:
+                self.pose[i] = Pose2D(p.x + (x - p.x) * step / d, p.y + (y - p.y) * step / d, th)
+        for i in range(len(self.pose)):
+            if i not in self.dead:
+                self.m.on_pose(i, self.pose[i])
+        for i in range(len(self.pose)):
+            for j in range(i + 1, len(self.pose)):
+                self.min_gap_m = min(self.min_gap_m, math.hypot(self.pose[i].x - self.pose[j].x,
+                                                                self.pose[i].y - self.pose[j].y))
+
+    def run(self, limit_s=600.0, on_tick=None):
+        while not self.m.finished and self.t < limit_s:
+            self.tick()
+            if on_tick:
+                on_tick(self)
+        assert self.m.finished, f'mission not finished after {limit_s} s'
+
+
+CORRIDOR = parse_movingai_map('type octile\nheight 3\nwidth 7\nmap\n@@@.@@@\n.......\n@@@@@@@\n',
+                              cell_size_m=0.5)
+
+
+def centre(grid, c, r, theta=0.0):
+    x, y = grid.cell_to_world((c, r))
+    return Pose2D(x, y, theta)
+
+
+def mission_for(grid, starts, goals, params=ExecutionParams(follow_plan_timing=False)):
+    names = [f'robot{i + 1}' for i in range(len(starts))]
+    return FleetExecution(grid, names, goals, starts, grid_planner(grid, 'auto', 5.0), params)
+
+
+def test_two_robots_swap_ends_of_a_corridor_with_one_pocket():
+    a, b = centre(CORRIDOR, 0, 1), centre(CORRIDOR, 6, 1)
+    m = mission_for(CORRIDOR, [a, b], [Pose2D(b.x, b.y, 1.0), Pose2D(a.x, a.y, -1.0)])
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, [a, b])
+    fleet.run()
+    assert m.error() == (MissionError.NONE, '')
+    assert [o.error_code for o in m.outcomes()] == [MissionError.NONE] * 2
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M + 0.05
+    assert math.hypot(fleet.pose[0].x - b.x, fleet.pose[0].y - b.y) < 1e-9
+    assert fleet.pose[0].theta == 1.0 and fleet.pose[1].theta == -1.0
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_random_speeds_never_bring_two_robots_closer_than_two_radii(seed):
+    scen = default_scenario(8)
+    grid = scen.grid
+    rng = np.random.default_rng(seed)
+    starts = list(scen.robots.values())
+    free = [(c, r) for r in range(grid.height) for c in range(grid.width) if grid.is_free((c, r))]
+    picks = rng.choice(len(free), size=len(starts), replace=False)
+    goals = [centre(grid, *free[k]) for k in picks]
+    m = mission_for(grid, starts, goals, ExecutionParams(follow_plan_timing=bool(seed % 2)))
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, starts, scales=rng.uniform(0.3, 1.0, len(starts)))
+    fleet.scales[0] = 0.5
+    fleet.run()
+    assert m.error()[0] == MissionError.NONE
+    # A robot enters a cell only once the one before has reached (within arrive_radius_m) the next.
+    assert fleet.min_gap_m >= 0.5 - ExecutionParams().arrive_radius_m - 1e-6
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M
+
+
+def test_without_the_graph_the_same_missions_collide():
+    """The check above can fail: executing the same plan open-loop (everyone released) collides."""
+    scen = default_scenario(8)
+    grid = scen.grid
+    collided = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        starts = list(scen.robots.values())
+        free = [(c, r) for r in range(grid.height) for c in range(grid.width) if grid.is_free((c, r))]
+        goals = [centre(grid, *free[k]) for k in rng.choice(len(free), size=len(starts), replace=False)]
+        m = mission_for(grid, starts, goals)
+        m.plan(0.0)
+        m.state.is_enabled = lambda agent, index: True
+        fleet = KinematicFleet(m, starts, scales=rng.uniform(0.3, 1.0, len(starts)))
+        fleet.run()
+        collided += fleet.min_gap_m < 2 * FOOTPRINT_M
+    assert collided >= 1
+
+
+def test_an_unresponsive_robot_is_held_around_and_reported_by_name():
+    grid = default_scenario(1).grid
+    # robot1 and robot2 swap along the top aisle, robot3 crosses them from the next aisle down.
+    starts = [centre(grid, 0, 0), centre(grid, 6, 0), centre(grid, 5, 2)]
+    goals = [centre(grid, 6, 0), centre(grid, 0, 0), centre(grid, 8, 0)]
+    m = mission_for(grid, starts, goals, ExecutionParams(follow_plan_timing=False, rejoin_wait_s=2.0))
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, starts)
+    killed_at = []
+
+    def kill_robot2(f):
+        if not killed_at and f.t > 3.0:
+            f.dead.add(1)
+            killed_at.append(f.t)
+        if killed_at and f.t - killed_at[0] >= 1.5 and not m.agents[1].lost:
+            m.set_unresponsive(1, 'no pose for 1.5 s', f.t)
+
+    fleet.run(on_tick=kill_robot2)
+    assert m.agent_state(1) is AgentState.UNRESPONSIVE
+    code, msg = m.error()
+    assert code == MissionError.ROBOT_UNRESPONSIVE and 'robot2 unresponsive: no pose' in msg
+    outs = {o.name: o for o in m.outcomes()}
+    assert outs['robot2'].error_code == MissionError.ROBOT_UNRESPONSIVE
+    assert m.replans >= 1
+    # The others still got where they were going (re-planned around robot2's cells)...
+    assert outs['robot1'].error_code == MissionError.NONE
+    assert outs['robot3'].error_code == MissionError.NONE
+    # ... and never came near the stopped robot.
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M
+
+
+def test_a_robot_that_comes_back_rejoins_the_mission():
+    starts = [centre(CORRIDOR, 0, 1), centre(CORRIDOR, 6, 1)]
+    goals = [centre(CORRIDOR, 6, 1), centre(CORRIDOR, 0, 1)]
+    m = mission_for(CORRIDOR, starts, goals, ExecutionParams(follow_plan_timing=False, rejoin_wait_s=30))
+    m.plan(0.0)
+    fleet = KinematicFleet(m, starts)
+    events = []
+
+    def flap(f):
+        if not events and f.t > 2.0:
+            f.dead.add(0)
+            m.set_unresponsive(0, 'no pose for 1.6 s', f.t)
+            events.append(('lost', f.t))
+        elif len(events) == 1 and f.t > 8.0:
+            f.dead.discard(0)
+            f.goal[0] = None
+            m.set_unresponsive(0, '', f.t)
+            events.append(('back', f.t))
+
+    fleet.run(on_tick=flap)
+    assert len(events) == 2
+    assert m.error() == (MissionError.NONE, '')
+    assert m.replans >= 1
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M
+
+
+def test_planning_failure_names_the_robot():
+    starts = [centre(CORRIDOR, 0, 1), centre(CORRIDOR, 6, 1)]
+    m = mission_for(CORRIDOR, starts, [centre(CORRIDOR, 3, 0), centre(CORRIDOR, 3, 0)])
+    assert 'robot2: goal shared with another robot' in m.plan(0.0)
+    assert m.finished and m.error()[0] == MissionError.PLANNING_FAILED
+
+
+def test_timed_waypoints_follow_the_plan_clock():
+    starts = [centre(CORRIDOR, 0, 1)]
+    m = mission_for(starts and CORRIDOR, starts, [centre(CORRIDOR, 3, 1)],
+                    ExecutionParams(step_duration_s=2.0))
+    m.plan(10.0)
+    (cmd,) = m.step(11.0)
+    assert cmd.final and cmd.through == 3
+    assert [w[:2] for w in cmd.waypoints] == [(0.75, 0.75), (1.25, 0.75), (1.75, 0.75)]
+    assert cmd.earliest_arrival_s == pytest.approx([1.0, 3.0, 5.0])
+
+
+def test_move_requests_are_checked_field_by_field():
+    grid = default_scenario(1).grid.inflated(FOOTPRINT_M)
+    known = ['robot1', 'robot2', 'robot3']
+    ok = [(0.25, 0.25, 0.0), (1.25, 0.25, 0.0)]
+
+    def check(robots, goals, **kw):
+        return check_move_request(robots, goals, known, grid, **kw)
+
+    assert check(['robot1', 'robot2'], ok) is None
+    assert check([], []) == 'robots: empty; name at least one robot'
+    assert 'give one goal per robot' in check(['robot1'], ok)
+    assert "robots[1]: 'robot1' is listed twice" in check(['robot1', 'robot1'], ok)
+    assert "robots[1]: unknown robot 'robot9'" in check(['robot1', 'robot9'], ok)
+    assert 'robot2 is unresponsive (no pose' in check(['robot1', 'robot2'], ok,
+                                                      unresponsive={'robot2': 'no pose for 2 s'})
+    assert 'busy' in check(['robot1'], ok[:1], busy=['robot1'])
+    assert 'goals[1].y: not a finite number' in check(['robot1', 'robot2'], [ok[0], (1.0, math.nan, 0)])
+    assert 'outside the map' in check(['robot1'], [(20.0, 1.0, 0.0)])
+    assert 'which is an obstacle' in check(['robot1'], [(0.75, 0.75, 0.0)])
+    assert 'also the goal of robot1' in check(['robot1', 'robot2'], [ok[0], (0.3, 0.3, 1.0)])
+    assert 'occupied by robot3' in check(['robot1'], [(2.25, 0.25, 0.0)],
+                                         occupied={(4, 0): 'robot3'})
+
+
+def test_liveness_detects_silence_and_recovery():
+    live = Liveness(timeout_s=1.5, recovery_s=1.0)
+    assert live.check(0.0) == 'no pose received yet'
+    for t in np.arange(0.0, 3.0, 0.02):
+        live.on_pose(t)
+    assert live.check(3.0) == ''
+    assert live.check(4.45) == ''
+    assert live.check(4.6).startswith('no pose for 1.6')
+    live.on_pose(5.0)
+    assert live.check(5.5) != ''               # fresh again, but not for long enough
+    for t in np.arange(5.0, 6.2, 0.02):
+        live.on_pose(t)
+    assert live.check(6.2) == ''
+    live.on_goal_sent(6.2)
+    live.on_pose(7.8)
+    assert 'not answered' in live.check(7.8)
+    live2 = Liveness()
+    live2.on_pose(0.0)
+    live2.on_goal_sent(0.0)
+    live2.on_goal_answered(True, 0.1)
+    live2.on_pose(1.7)
+    assert 'no navigate feedback for 1.6' in live2.check(1.7)
+
+
+def test_scenario_files(tmp_path):
+    (tmp_path / 'maps').mkdir()
+    (tmp_path / 'maps' / 'tiny.map').write_text('type octile\nheight 2\nwidth 3\nmap\n...\n.@.\n')
+    good = tmp_path / 'scen.yaml'
+    good.write_text('map: maps/tiny.map\ncell_size_m: 0.5\nrobots:\n'
+                    '  - {name: robot1, start: {x: 0.25, y: 0.25, theta: 0.0}}\n'
+                    '  - {name: robot2, start: {x: 1.25, y: 0.75, theta: 1.5}}\n')
+    scen = load_fleet_scenario(good)
+    assert scen.robot_names() == ['robot1', 'robot2'] and scen.robots['robot2'].theta == 1.5
+    assert scen.grid.width == 3
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('map: maps/tiny.map\nrobots:\n  - {name: robot1, start: {x: 0.75, y: 0.75}}\n')
+    with pytest.raises(ScenarioError, match=r'robot1: start \(0.75, 0.75\) is in cell \(1, 1\), which is blocked'):
+        load_fleet_scenario(bad)
+    bad.write_text('map: maps/none.map\nrobots: []\n')
+    with pytest.raises(ScenarioError, match='map:'):
+        load_fleet_scenario(bad)
+    bad.write_text('map: maps/tiny.map\nrobots:\n  - {name: 1robot, start: {x: 0.25, y: 0.25}}\n')
+    with pytest.raises(ScenarioError, match=r'robots\[0\].name'):
+        load_fleet_scenario(bad)
+    assert len(default_scenario(50).robots) == 50
+    with pytest.raises(ScenarioError, match='room for 175'):
+        default_scenario(176)

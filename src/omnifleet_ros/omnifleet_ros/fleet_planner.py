@@ -1,0 +1,454 @@
+"""fleet_planner: plans, dispatches and supervises every robot of the fleet (a thin node over
+:mod:`omnifleet_core.fleet`).
+
+Serves ``/fleet/move`` (omnifleet_interfaces/action/FleetMove): validates the goal (a rejected goal's
+reason goes to ``/fleet/move/rejections`` as omnifleet_interfaces/GoalRejection), plans all the goal's
+robots together on the map (robots outside the goal are obstacles where they stand), and executes
+the plan with the action dependency graph: each robot gets the sub-path up to its next unmet
+dependency as a timed NavigateWaypoints goal on ``/<robot>/navigate_waypoints``, extended (a newer
+goal preempts the running one) as the robots it waits for move on. Feedback (5 Hz) gives each robot's
+state, progress and pose; the result gives error_code / error_msg and each robot's outcome and final
+pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s``
+is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
+comes back.
+
+Topics: ``/map`` (nav_msgs/OccupancyGrid, transient local), ``/<robot>/plan`` (nav_msgs/Path, map
+frame, stamped with the planned times), ``/fleet/markers`` (visualization_msgs/MarkerArray); in:
+``/<robot>/<pose_topic>`` (nav_msgs/Odometry, a map-aligned frame).
+
+Parameters: robots (string[]), map (path; empty = the default warehouse), cell_size_m,
+pose_topic ('odom'), footprint_radius_m, algorithm, max_speed_mps, step_duration_s (0 = from the
+speed), follow_plan_timing, arrive_radius_m, unresponsive_timeout_s, rejoin_wait_s, tick_rate_hz.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
+from omnifleet_interfaces.msg import GoalRejection, RobotOutcome, RobotProgress, Waypoint
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from visualization_msgs.msg import Marker, MarkerArray
+
+from omnifleet_core.fleet import (AgentSpec, ExecutionParams, FleetExecution, Liveness, MissionError,
+                                  check_move_request, grid_planner)
+from omnifleet_core.fleet.scenario import DEFAULT_MAP
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.planning import Algorithm, load_map
+from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_ros.conversions import odometry_to_pose, pose_to_waypoint, yaw_to_quaternion
+from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.node_runner import run_node
+
+Result = FleetMove.Result
+NavResult = NavigateWaypoints.Result
+_COLOURS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
+            (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5)]
+
+
+def _describe(text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text)
+
+
+@dataclass
+class _Robot:
+    spec: AgentSpec
+    client: ActionClient
+    liveness: Liveness
+    pose: Pose2D | None = None
+    path_pub: object = None
+    handle: object = None           # goal handle of the last accepted navigate goal
+    reported: str = ''              # last liveness verdict logged
+
+
+@dataclass
+class _Mission:
+    goal_handle: object
+    execution: FleetExecution
+    names: list[str]
+    future: Future = field(default_factory=Future)
+    index: dict = field(default_factory=dict)   # robot name -> agent index
+    started: float = 0.0
+    ticks: int = 0
+
+
+class FleetPlanner(Node):
+    def __init__(self):
+        super().__init__('fleet_planner')
+        names = list(self.declare_parameter(
+            'robots', Parameter.Type.STRING_ARRAY, _describe('robot names (namespaces) of the fleet')
+        ).value or [])
+        map_path = self.declare_parameter(
+            'map', '', _describe('MovingAI .map or Nav2 .yaml map; empty = the default warehouse')).value
+        cell = self.declare_parameter('cell_size_m', 0.5, _describe('cell size of a .map [m]')).value
+        pose_topic = self.declare_parameter(
+            'pose_topic', 'odom', _describe('nav_msgs/Odometry pose topic in each robot namespace')).value
+        self.footprint_m = self.declare_parameter(
+            'footprint_radius_m', DEFAULT_ROBOT.footprint_radius_m,
+            _describe('robot footprint radius for planning clearance [m]')).value
+        self.default_algorithm = self.declare_parameter(
+            'algorithm', 'auto', _describe('planner when a goal names none')).value
+        self.max_speed_mps = self.declare_parameter(
+            'max_speed_mps', 0.25, _describe('cruise speed of the navigate goals [m/s]')).value
+        step = self.declare_parameter(
+            'step_duration_s', 0.0,
+            _describe('planned time per grid step [s]; 0 = cell / max_speed_mps * 1.25')).value
+        timing = self.declare_parameter(
+            'follow_plan_timing', True,
+            _describe('send planned arrival times as earliest arrivals')).value
+        arrive = self.declare_parameter(
+            'arrive_radius_m', 0.12, _describe('a cell is reached within this distance [m]')).value
+        self.timeout_s = self.declare_parameter(
+            'unresponsive_timeout_s', 1.5,
+            _describe('no pose (or navigate feedback during a goal) for longer: unresponsive [s]')).value
+        rejoin = self.declare_parameter(
+            'rejoin_wait_s', 3.0,
+            _describe('how long a mission waits for an unresponsive robot once the rest is done [s]')
+        ).value
+        rate = self.declare_parameter('tick_rate_hz', 10.0,
+                                      _describe('supervision and dispatch rate [Hz]')).value
+        if not names:
+            raise ValueError('robots: empty; name the fleet\'s robots, e.g. -p robots:=[robot1, robot2]')
+        if self.default_algorithm not in [a.value for a in Algorithm]:
+            raise ValueError(f'algorithm: unknown {self.default_algorithm!r}; known: '
+                             f'{", ".join(a.value for a in Algorithm)}')
+        if not (0 < self.max_speed_mps <= DEFAULT_ROBOT.max_linear_speed_m_s):
+            raise ValueError(f'max_speed_mps: must be in (0, {DEFAULT_ROBOT.max_linear_speed_m_s:.3f}] '
+                             f'm/s, got {self.max_speed_mps}')
+        self.grid = load_map(map_path or DEFAULT_MAP, cell_size_m=cell)
+        self.fits = self.grid.inflated(self.footprint_m)
+        if step <= 0:
+            step = self.grid.cell_size_m / self.max_speed_mps * 1.25
+        self.exec_params = ExecutionParams(step_duration_s=step, follow_plan_timing=timing,
+                                           arrive_radius_m=arrive, rejoin_wait_s=rejoin)
+        self.robots: dict[str, _Robot] = {}
+        for name in names:
+            spec = AgentSpec.robot(name, pose_topic, self.footprint_m)
+            robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name),
+                           Liveness(timeout_s=self.timeout_s))
+            robot.path_pub = self.create_publisher(Path, f'/{name}/plan', 1)
+            self.create_subscription(Odometry, spec.pose_topic,
+                                     lambda msg, r=robot: self._on_pose(r, msg), 5)
+            self.robots[name] = robot
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self.map_pub = self.create_publisher(OccupancyGrid, '/map', latched)
+        self.marker_pub = self.create_publisher(MarkerArray, '/fleet/markers', latched)
+        self.reject_pub = self.create_publisher(GoalRejection, '/fleet/move/rejections', 10)
+        self.mission: _Mission | None = None
+        self._last_tick = time.monotonic()
+        self._grace_until = 0.0
+        self.server = ActionServer(self, FleetMove, '/fleet/move', execute_callback=self._execute,
+                                   goal_callback=self._on_goal,
+                                   handle_accepted_callback=lambda gh: gh.execute(),
+                                   cancel_callback=lambda _gh: CancelResponse.ACCEPT)
+        self._publish_map()
+        self.create_timer(1.0 / rate, self._tick)
+        self.get_logger().info(
+            f'fleet of {len(names)} robot(s) on {self.grid.name} ({self.grid.width} x '
+            f'{self.grid.height} cells of {self.grid.cell_size_m} m), poses from {pose_topic}, '
+            f'{step:.2f} s per plan step')
+
+    # ----- inputs --------------------------------------------------------------------------------
+    def _on_pose(self, robot: _Robot, msg: Odometry) -> None:
+        robot.pose = odometry_to_pose(msg)
+        robot.liveness.on_pose(time.monotonic())
+
+    def _unresponsive(self) -> dict[str, str]:
+        now = time.monotonic()
+        verdicts = {n: r.liveness.check(now) for n, r in self.robots.items()}
+        return {n: why for n, why in verdicts.items() if why}
+
+    def _check_goal(self, goal) -> str | None:
+        if self.mission is not None:
+            return (f'the fleet is running a goal for {", ".join(self.mission.names)}; wait for it '
+                    f'or cancel it first')
+        names = list(goal.robots)
+        goals = [(w.x, w.y, w.theta) for w in goal.goals]
+        occupied = {}
+        for n, r in self.robots.items():
+            if r.pose is not None:
+                try:
+                    occupied[self.grid.world_to_cell(r.pose.x, r.pose.y)] = n
+                except ValueError:
+                    pass
+        reason = check_move_request(names, goals, list(self.robots), self.fits,
+                                    unresponsive=self._unresponsive(), occupied=occupied)
+        if reason:
+            return reason
+        for i, n in enumerate(names):
+            pose = self.robots[n].pose
+            try:
+                cell = self.grid.world_to_cell(pose.x, pose.y)
+            except ValueError:
+                return f'robots[{i}]: {n} is at ({pose.x:.2f}, {pose.y:.2f}) m, outside the map'
+            if self.fits.blocked[cell[1], cell[0]]:
+                return f'robots[{i}]: {n} stands in cell {cell}, which is an obstacle cell of the map'
+        if goal.algorithm and goal.algorithm not in [a.value for a in Algorithm]:
+            return (f'algorithm: unknown {goal.algorithm!r}; known: '
+                    f'{", ".join(a.value for a in Algorithm)}')
+        if not (goal.planning_time_limit_s > 0 and math.isfinite(goal.planning_time_limit_s)):
+            return f'planning_time_limit_s: must be > 0 s, got {goal.planning_time_limit_s}'
+        return None
+
+    def _on_goal(self, goal) -> GoalResponse:
+        reason = self._check_goal(goal)
+        if reason is None:
+            return GoalResponse.ACCEPT
+        self.get_logger().warning(f'rejected a fleet goal: {reason}')
+        self.reject_pub.publish(GoalRejection(goal_sha256=goal_fingerprint(goal),
+                                              action_name='/fleet/move', reason=reason))
+        return GoalResponse.REJECT
+
+    # ----- the mission ---------------------------------------------------------------------------
+    async def _execute(self, goal_handle):
+        goal = goal_handle.request
+        names = list(goal.robots)
+        now = time.monotonic()
+        planner = grid_planner(self.fits, goal.algorithm or self.default_algorithm,
+                               goal.planning_time_limit_s)
+        static = []
+        for n, r in self.robots.items():
+            if n not in names and r.pose is not None:
+                try:
+                    static.append(self.grid.world_to_cell(r.pose.x, r.pose.y))
+                except ValueError:
+                    pass
+        execution = FleetExecution(self.fits, names, [Pose2D(w.x, w.y, w.theta) for w in goal.goals],
+                                   [self.robots[n].pose for n in names], planner, self.exec_params,
+                                   static_blocked=static)
+        mission = _Mission(goal_handle, execution, names, index={n: i for i, n in enumerate(names)},
+                           started=now)
+        self.mission = mission
+        t0 = time.perf_counter()
+        error = execution.plan(time.monotonic())
+        plan_s = time.perf_counter() - t0
+        if error:
+            self.get_logger().warning(f'planning failed: {error}')
+        else:
+            self.get_logger().info(
+                f'planned {len(names)} robot(s) in {plan_s * 1000:.0f} ms: makespan '
+                f'{max(len(p) - 1 for p in execution.paths)} steps, '
+                f'{execution.graph.edge_count()} dependencies')
+            self._publish_plan(mission)
+            self._dispatch(mission, time.monotonic())
+        if execution.finished:
+            self._finish(mission)
+        return await mission.future
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        if now - self._last_tick > 0.5:
+            # This node itself was busy (e.g. planning a large fleet): its queued messages are not
+            # yet taken, so silence now says nothing about the robots. Judge again shortly.
+            self._grace_until = now + 0.3
+        self._last_tick = now
+        mission = self.mission
+        for name, robot in self.robots.items():
+            live = robot.liveness
+            if not live.responsive:
+                live.server_ready = robot.client.server_is_ready()
+            reason = live.unresponsive_reason if now < self._grace_until else live.check(now)
+            if reason != robot.reported:
+                if reason and not math.isinf(live.last_pose_s):
+                    self.get_logger().warning(f'{name} unresponsive: {reason}')
+                elif not reason and robot.reported and robot.reported != 'no pose received yet':
+                    self.get_logger().info(f'{name} responsive again')
+                robot.reported = reason
+            if mission is not None and name in mission.index:
+                i = mission.index[name]
+                mission.execution.set_unresponsive(i, reason, now)
+                if robot.pose is not None:
+                    mission.execution.on_pose(i, robot.pose)
+        if mission is None or mission.execution.finished:
+            return
+        if mission.goal_handle.is_cancel_requested:
+            for i in mission.execution.cancel():
+                handle = self.robots[mission.names[i]].handle
+                if handle is not None:
+                    handle.cancel_goal_async()
+            self._finish(mission)
+            return
+        replans = mission.execution.replans
+        self._dispatch(mission, now)
+        if mission.execution.replans != replans:
+            self.get_logger().info(f're-planned (#{mission.execution.replans}) around '
+                                   f'{self._lost_names(mission) or "nobody"}')
+            self._publish_plan(mission)
+        mission.ticks += 1
+        if mission.ticks % 2 == 0:
+            self._publish_feedback(mission)
+        if mission.execution.finished:
+            self._finish(mission)
+
+    def _lost_names(self, mission: _Mission) -> str:
+        return ', '.join(a.name for a in mission.execution.agents if a.lost)
+
+    def _dispatch(self, mission: _Mission, now: float) -> None:
+        for cmd in mission.execution.step(now):
+            name = mission.names[cmd.agent]
+            robot = self.robots[name]
+            goal = NavigateWaypoints.Goal()
+            goal.waypoints = [Waypoint(x=float(x), y=float(y), theta=float(t))
+                              for x, y, t in cmd.waypoints]
+            goal.earliest_arrival_s = [float(t) for t in cmd.earliest_arrival_s]
+            goal.max_speed_mps = float(self.max_speed_mps)
+            robot.liveness.on_goal_sent(now)
+            future = robot.client.send_goal_async(
+                goal, feedback_callback=lambda _fb, r=robot: r.liveness.on_feedback(time.monotonic()))
+            future.add_done_callback(
+                lambda f, m=mission, i=cmd.agent, s=cmd.seq: self._on_answer(m, i, s, f))
+
+    def _on_answer(self, mission: _Mission, i: int, seq: int, future) -> None:
+        robot = self.robots[mission.names[i]]
+        try:
+            handle = future.result()
+        except Exception as exc:  # the transport failed: treat as a rejection
+            mission.execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
+            return
+        robot.liveness.on_goal_answered(handle.accepted, time.monotonic())
+        if mission.execution.finished:
+            if handle.accepted:
+                handle.cancel_goal_async()
+            return
+        mission.execution.on_goal_answer(i, seq, handle.accepted, 'rejected by the navigate server')
+        if handle.accepted:
+            robot.handle = handle
+            handle.get_result_async().add_done_callback(
+                lambda f, m=mission: self._on_result(m, i, seq, f))
+
+    def _on_result(self, mission: _Mission, i: int, seq: int, future) -> None:
+        robot = self.robots[mission.names[i]]
+        response = future.result()
+        result = response.result
+        if mission.execution.agents[i].seq == seq:
+            robot.liveness.on_goal_ended()
+        mission.execution.on_goal_result(i, seq, result.error_code == NavResult.NONE and
+                                         response.status == GoalStatus.STATUS_SUCCEEDED, result.error_msg,
+                                         preempted=result.error_code == NavResult.PREEMPTED)
+
+    def _progress_msgs(self, mission: _Mission) -> list[RobotProgress]:
+        out = []
+        for i, name in enumerate(mission.names):
+            done, total = mission.execution.progress(i)
+            msg = RobotProgress(name=name, state=mission.execution.agent_state(i).value,
+                                step=done, steps=total)
+            msg.progress = 1.0 if mission.execution.agents[i].arrived else (
+                done / total if total else 0.0)
+            pose = self.robots[name].pose
+            if pose is not None:
+                msg.pose = pose_to_waypoint(pose)
+            out.append(msg)
+        return out
+
+    def _publish_feedback(self, mission: _Mission) -> None:
+        if mission.goal_handle.is_active:
+            mission.goal_handle.publish_feedback(FleetMove.Feedback(robots=self._progress_msgs(mission)))
+
+    def _finish(self, mission: _Mission) -> None:
+        if mission.future.done():
+            return
+        execution = mission.execution
+        code, message = execution.error()
+        result = Result(error_code=int(code), error_msg=message)
+        for o in execution.outcomes():
+            pose = self.robots[o.name].pose
+            result.outcomes.append(RobotOutcome(
+                name=o.name, error_code=int(o.error_code), error_msg=o.error_msg,
+                final_pose=pose_to_waypoint(pose) if pose is not None else Waypoint()))
+        self._publish_feedback(mission)
+        gh = mission.goal_handle
+        if gh.is_active:
+            if code == MissionError.NONE:
+                gh.succeed()
+            elif code == MissionError.CANCELED and gh.is_cancel_requested:
+                gh.canceled()
+            else:
+                gh.abort()
+        took = time.monotonic() - mission.started
+        if code == MissionError.NONE:
+            self.get_logger().info(f'fleet goal done in {took:.1f} s: {len(mission.names)} robot(s) '
+                                   f'arrived ({execution.replans} re-plans)')
+        else:
+            self.get_logger().warning(f'fleet goal ended after {took:.1f} s: {message}')
+        self.mission = None
+        mission.future.set_result(result)
+
+    # ----- visualisation -------------------------------------------------------------------------
+    def _publish_map(self) -> None:
+        msg = OccupancyGrid()
+        msg.header.frame_id = 'map'
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.info.resolution = float(self.grid.cell_size_m)
+        msg.info.width = self.grid.width
+        msg.info.height = self.grid.height
+        msg.info.origin.orientation.w = 1.0
+        msg.data = self.grid.to_occupancy_data()
+        self.map_pub.publish(msg)
+
+    def _publish_plan(self, mission: _Mission) -> None:
+        execution = mission.execution
+        now = self.get_clock().now()
+        step = self.exec_params.step_duration_s
+        markers = MarkerArray()
+        markers.markers.append(Marker(action=Marker.DELETEALL))
+        for i, name in enumerate(mission.names):
+            path = Path()
+            path.header.frame_id = 'map'
+            path.header.stamp = now.to_msg()
+            goal_theta = execution.agents[i].goal_pose.theta
+            cells = execution.paths[i]
+            for t, cell in enumerate(cells):
+                x, y = self.grid.cell_to_world(cell)
+                ps = PoseStamped()
+                ps.header.frame_id = 'map'
+                ps.header.stamp = (now + Duration(seconds=t * step)).to_msg()
+                ps.pose.position.x, ps.pose.position.y = x, y
+                ps.pose.orientation = yaw_to_quaternion(goal_theta if t == len(cells) - 1
+                                                        else execution.agents[i].heading_rad)
+                path.poses.append(ps)
+            self.robots[name].path_pub.publish(path)
+            r, g, b = _COLOURS[i % len(_COLOURS)]
+            line = Marker(type=Marker.LINE_STRIP, action=Marker.ADD, ns='plan', id=i)
+            line.header = path.header
+            line.scale.x = 0.04
+            line.color.r, line.color.g, line.color.b, line.color.a = r, g, b, 0.9
+            line.pose.orientation.w = 1.0
+            for ps in path.poses:
+                line.points.append(ps.pose.position)
+            goal = Marker(type=Marker.CYLINDER, action=Marker.ADD, ns='goal', id=i)
+            goal.header = path.header
+            goal.pose = path.poses[-1].pose
+            goal.scale.x = goal.scale.y = 2 * self.footprint_m
+            goal.scale.z = 0.02
+            goal.color.r, goal.color.g, goal.color.b, goal.color.a = r, g, b, 0.5
+            markers.markers += [line, goal]
+        self.marker_pub.publish(markers)
+
+    def shutdown_hook(self) -> None:
+        mission = self.mission
+        if mission is None:
+            return
+        for i in mission.execution.cancel():
+            handle = self.robots[mission.names[i]].handle
+            if handle is not None:
+                handle.cancel_goal_async()
+        self._finish(mission)
+
+
+def main(argv=None) -> int:
+    return run_node(FleetPlanner, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

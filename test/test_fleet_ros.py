@@ -1,0 +1,201 @@
+"""The fleet over real DDS: the launcher starts simulated robots (one process per robot part) and the
+fleet planner; FleetMove goals move them. Collisions are judged on the simulator's ground truth:
+robot centres closer than two footprint radii (0.30 m)."""
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import time
+
+import pytest
+from action_msgs.msg import GoalStatus
+from omnifleet_interfaces.action import FleetMove
+
+from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
+from fleet_client import FOOTPRINT_RADIUS_M, FleetClient
+
+Result = FleetMove.Result
+COLLISION_M = 2 * FOOTPRINT_RADIUS_M
+pytestmark = pytest.mark.timeout(400)
+
+CROSSING_MAP = """type octile
+height 7
+width 11
+map
+@@@@@.@@@@@
+@@@@...@@@@
+@@.@@.@@.@@
+...........
+@@.@@.@@.@@
+@@@@...@@@@
+@@@@@.@@@@@
+"""
+
+
+def launch_fleet(domain: int, *args: str) -> tuple[Process, dict[str, int]]:
+    launcher = Process(omnifleet_command('launch', '--sim', '--noise', 'ideal', '--group-size', '1',
+                                         *args), ros_env(domain), 'launch')
+    launcher.wait_for_line(r'\[launch\] ready: ', 150)
+    pids = {m.group(1): int(m.group(2)) for m in
+            re.finditer(r'started (\S+) pid (\d+)', launcher.output)}
+    return launcher, pids
+
+
+@pytest.fixture(scope='module')
+def warehouse():
+    domain = unique_domain_id()
+    names = [f'robot{i}' for i in range(1, 7)]
+    launcher, pids = launch_fleet(domain, '--robots', '6')
+    client = FleetClient(domain, names)
+    try:
+        client.wait_ready()
+        yield client, launcher, pids
+    finally:
+        client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(120))
+
+
+def cell(c: int, r: int, theta: float = 0.0) -> tuple[float, float, float]:
+    return ((c + 0.5) * 0.5, (r + 0.5) * 0.5, theta)
+
+
+def run_goal(client: FleetClient, goal, timeout_s: float = 200.0):
+    client.reset_gap()
+    handle = client.send(goal)
+    assert handle.accepted, client.rejection_reason(goal)
+    return client.result(handle, timeout_s)
+
+
+def assert_arrived(client: FleetClient, response, goal) -> None:
+    r = response.result
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, r.error_msg
+    assert r.error_code == Result.NONE and r.error_msg == ''
+    assert [o.name for o in r.outcomes] == list(goal.robots)
+    for o, g in zip(r.outcomes, goal.goals):
+        assert o.error_code == 0, o.error_msg
+        assert math.hypot(o.final_pose.x - g.x, o.final_pose.y - g.y) < 0.015, o
+        assert abs(math.remainder(o.final_pose.theta - g.theta, 2 * math.pi)) < 0.03
+        truth = client.truth[o.name]
+        assert math.hypot(truth.x - g.x, truth.y - g.y) < 0.03, (o.name, truth)
+
+
+@pytest.mark.parametrize('robots, points, fields, reason', [
+    (['robot1', 'robot9'], [cell(0, 2), cell(1, 2)], {}, "robots[1]: unknown robot 'robot9'"),
+    (['robot1', 'robot2'], [cell(0, 2)], {}, 'goals: 1 goal(s) for 2 robot(s)'),
+    (['robot1', 'robot1'], [cell(0, 2), cell(1, 2)], {}, "robots[1]: 'robot1' is listed twice"),
+    (['robot1'], [(30.0, 0.25, 0.0)], {}, 'goals[0]: (30, 0.25) m is outside the map'),
+    (['robot1'], [cell(1, 1)], {}, 'which is an obstacle'),
+    (['robot1', 'robot2'], [cell(3, 2), (1.8, 1.2, 0.0)], {}, 'goals[1]: cell (3, 2) is also the goal'),
+    (['robot1'], [cell(1, 0)], {}, 'occupied by robot2, which is not part of this goal'),
+    (['robot1'], [cell(0, 2)], {'algorithm': 'magic'}, "algorithm: unknown 'magic'"),
+    ([], [], {}, 'robots: empty'),
+])
+def test_bad_fleet_goals_are_rejected_with_a_reason(warehouse, robots, points, fields, reason):
+    client, _, _ = warehouse
+    goal = client.goal(robots, points, **fields)
+    handle = client.send(goal)
+    assert not handle.accepted
+    assert reason in client.rejection_reason(goal)
+
+
+def test_two_robots_swap_places_in_a_dead_end(warehouse):
+    client, _, _ = warehouse
+    # robot5 at (4, 0) sits in a dead end (robot4 on its left, a rack below); robot6 at (5, 0) by
+    # a cross aisle: they can only swap by using the cross aisle and the aisle beyond.
+    goal = client.goal(['robot5', 'robot6'], [cell(5, 0, 1.0), cell(4, 0, -1.0)])
+    response = run_goal(client, goal)
+    assert_arrived(client, response, goal)
+    assert client.min_gap_m > COLLISION_M, client.min_gap_pair
+    states = {p.state for _, fb in client.feedback for p in fb.robots}
+    assert {'waiting', 'moving', 'arrived'} <= states
+    last = {p.name: p for p in client.feedback[-1][1].robots}
+    assert last['robot5'].progress == 1.0 and last['robot5'].step == last['robot5'].steps > 0
+
+
+def test_six_robots_cross_one_of_them_at_half_speed(warehouse):
+    client, _, pids = warehouse
+    client.set_speed_scales('mock_bridge_2', [0.5])          # robot3 at half speed
+    try:
+        # Every robot to the aisle below, in reverse order: they funnel through two cross aisles.
+        goal = client.goal([f'robot{i}' for i in range(1, 7)],
+                           [cell(6 - i, 2, math.pi / 2) for i in range(1, 7)])
+        start = time.monotonic()
+        response = run_goal(client, goal, 300)
+        assert_arrived(client, response, goal)
+        assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
+        print(f'six robots crossed in {time.monotonic() - start:.1f} s; closest '
+              f'{client.min_gap_m:.3f} m ({client.min_gap_pair})')
+    finally:
+        client.set_speed_scales('mock_bridge_2', [1.0])
+
+
+def test_killing_a_robot_mid_mission_is_reported_by_name_within_2_s(warehouse):
+    client, launcher, pids = warehouse
+    # Back to the top aisle (they stand on the aisle below after the previous test, or where
+    # they were: the goal is planned from wherever they are).
+    goal = client.goal([f'robot{i}' for i in range(1, 7)], [cell(i - 1, 0) for i in range(1, 7)])
+    client.reset_gap()
+    client.feedback.clear()
+    handle = client.send(goal)
+    assert handle.accepted, client.rejection_reason(goal)
+    client.spin_for(6.0)
+    victim = 'robot4'
+    killed = time.monotonic()
+    for part in ('mock_bridge', 'navigate_server'):
+        os.killpg(pids[f'{part}[{victim}]'], signal.SIGKILL)
+    reported = None
+    while time.monotonic() - killed < 5.0 and reported is None:
+        client.spin_for(0.05)
+        for t, fb in client.feedback:
+            if t > killed and any(p.name == victim and p.state == 'unresponsive' for p in fb.robots):
+                reported = t - killed
+                break
+    assert reported is not None, 'the killed robot was never reported unresponsive'
+    assert reported < 2.0, f'reported after {reported:.2f} s'
+    response = client.result(handle, 200)
+    r = response.result
+    assert response.status == GoalStatus.STATUS_ABORTED
+    assert r.error_code == Result.ROBOT_UNRESPONSIVE and victim in r.error_msg
+    outcomes = {o.name: o for o in r.outcomes}
+    assert outcomes[victim].error_code == Result.ROBOT_UNRESPONSIVE
+    # The others arrived or were held (never driven into the dead robot).
+    for name, o in outcomes.items():
+        if name != victim:
+            assert o.error_code in (Result.NONE, Result.ROBOT_FAILED), o
+    assert sum(o.error_code == Result.NONE for o in outcomes.values()) >= 3
+    assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
+    print(f'{victim} reported unresponsive {reported:.2f} s after the kill: {r.error_msg}')
+
+
+def test_corridor_crossings_and_a_junction_from_a_scenario_file(tmp_path):
+    (tmp_path / 'maps').mkdir()
+    (tmp_path / 'maps' / 'crossing.map').write_text(CROSSING_MAP)
+    starts = {'east': (0, 3), 'west': (10, 3), 'south': (5, 0), 'north': (5, 6)}
+    goals = {'east': (10, 3), 'west': (0, 3), 'south': (5, 6), 'north': (5, 0)}
+    lines = ['map: maps/crossing.map', 'cell_size_m: 0.5', 'robots:']
+    for name, (c, r) in starts.items():
+        x, y, _ = cell(c, r)
+        lines.append(f'  - {{name: {name}, start: {{x: {x}, y: {y}, theta: 0.0}}}}')
+    scenario = tmp_path / 'crossing.yaml'
+    scenario.write_text('\n'.join(lines) + '\n')
+    domain = unique_domain_id()
+    launcher, _ = launch_fleet(domain, '--scenario', str(scenario))
+    client = FleetClient(domain, list(starts))
+    try:
+        client.wait_ready()
+        for name, (c, r) in starts.items():      # robots start at the scenario's poses
+            x, y, _ = cell(c, r)
+            assert math.hypot(client.truth[name].x - x, client.truth[name].y - y) < 1e-6
+        goal = client.goal(list(goals), [cell(*goals[n]) for n in goals])
+        response = run_goal(client, goal, 300)
+        assert_arrived(client, response, goal)
+        assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
+        waited = {p.name for _, fb in client.feedback for p in fb.robots if p.state == 'waiting'}
+        assert waited, 'nobody ever waited: the crossing was not exercised'
+    finally:
+        client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(80))
