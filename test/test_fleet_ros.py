@@ -35,8 +35,9 @@ map
 
 
 def launch_fleet(domain: int, *args: str) -> tuple[Process, dict[str, int]]:
-    launcher = Process(omnifleet_command('launch', '--sim', '--noise', 'ideal', '--group-size', '1',
-                                         *args), ros_env(domain), 'launch')
+    """The launcher with one process per robot part (so that one robot can be killed)."""
+    launcher = Process(omnifleet_command('launch', '--sim', '--group-size', '1', *args),
+                       ros_env(domain), 'launch')
     launcher.wait_for_line(r'\[launch\] ready: ', 150)
     pids = {m.group(1): int(m.group(2)) for m in
             re.finditer(r'started (\S+) pid (\d+)', launcher.output)}
@@ -47,7 +48,8 @@ def launch_fleet(domain: int, *args: str) -> tuple[Process, dict[str, int]]:
 def warehouse():
     domain = unique_domain_id()
     names = [f'robot{i}' for i in range(1, 7)]
-    launcher, pids = launch_fleet(domain, '--robots', '6')
+    # Ideal plant: odometry is the truth, so every ground-truth figure here is the fleet's doing.
+    launcher, pids = launch_fleet(domain, '--robots', '6', '--noise', 'ideal', '--localization', 'odom')
     client = FleetClient(domain, names)
     try:
         client.wait_ready()
@@ -182,7 +184,9 @@ def test_corridor_crossings_and_a_junction_from_a_scenario_file(tmp_path):
     scenario = tmp_path / 'crossing.yaml'
     scenario.write_text('\n'.join(lines) + '\n')
     domain = unique_domain_id()
-    launcher, _ = launch_fleet(domain, '--scenario', str(scenario))
+    # The realistic plant (slip, wheel radius and motor gain errors) with the fused pose.
+    launcher, _ = launch_fleet(domain, '--scenario', str(scenario), '--noise', 'realistic',
+                               '--localization', 'fused')
     client = FleetClient(domain, list(starts))
     try:
         client.wait_ready()
