@@ -25,7 +25,7 @@ class DriveIdentifier:
 
     def __init__(self, no_load_speed_rad_s: float, tau_s: float, dead_zone: float,
                  identify: bool = True, forgetting: float = 0.995, switch_ratio: float = 0.6,
-                 prior_weight: float = 1.0, min_samples: int = 10,
+                 prior_weight: float = 0.1, min_samples: int = 10,
                  min_evidence_rad2: float = 5e-4,
                  taus_s: tuple[float, ...] = DEFAULT_TAUS_S, zones: tuple[float, ...] = DEFAULT_ZONES):
         self.w0 = no_load_speed_rad_s
