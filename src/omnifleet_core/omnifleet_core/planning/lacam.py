@@ -11,6 +11,15 @@ eventually tried: the search is complete (it finds a solution if one exists, giv
 good greedy PIBT, usually needs only one descent. Known configurations are pushed again rather than
 duplicated. Priorities follow PIBT: a robot not at its goal gains 1 per step, a robot at its goal
 drops back to its fractional part; the initial fraction is its distance to the goal (normalized).
+PIBT also uses the swap manoeuvre of Okumura, "Improving LaCAM for Scalable Eventually Optimal
+Multi-Agent Pathfinding" (IJCAI 2023): two robots meeting head-on in a corridor retreat to the nearest
+branching cell and exchange there, instead of pushing each other back and forth.
+
+Strength and limit (bench/mapf.py): on dense open maps (random-32-32-20 with 200 robots) it finds a
+plan in a fraction of a second where prioritized planning fails, at a higher sum of costs; in the
+warehouse maps' one-cell corridors greedy PIBT can cycle (two robots needing the same corridor in the
+same direction), and resolving that needs many search iterations, which Python makes slow. That is
+why ``auto`` tries prioritized SIPP first.
 """
 from __future__ import annotations
 
