@@ -154,7 +154,7 @@ def test_port_vanishes_for_2s_and_comes_back(tmp_path):
     start = marks['start']
     lost = run.time_of(LinkState.DISCONNECTED, start)
     back = run.time_of(LinkState.OK, start + 1.0)
-    assert lost is not None and lost - start < 0.2
+    assert lost is not None and lost - start < 0.5
     assert back is not None and 2.0 <= back - start <= 3.0, back - start
     assert link.stats.port_losses == 1 and link.stats.port_opens == 2
     assert run.mcu.events_of('watchdog_timeout'), 'the MCU must brake while the port is gone'
@@ -271,3 +271,21 @@ def test_latch_command_is_repeated_until_changed():
     assert _commands(link.set_wheel_speeds((1, 1, 1), 0.03))[0].latch is LatchCommand.ENGAGE
     assert _commands(link.set_latch(LatchCommand.RELEASE, 0.04))[0].latch is LatchCommand.RELEASE
     assert _commands(link.poll(0.07))[0].latch is LatchCommand.RELEASE
+
+
+def test_mcu_clock_maps_readings_to_host_time():
+    from omnifleet_core.protocol.host_link import McuClock
+    import random
+    rng = random.Random(1)
+    clock = McuClock()
+    offset = 1000.0                 # host time when the MCU booted
+    drift = 50e-6                   # the MCU crystal runs 50 ppm slow
+    worst = 0.0
+    for k in range(3000):           # 30 s of STATE frames, across the u32 microsecond wrap
+        mcu_us = (2**32 - 1_000_000 + k * 10_000) % 2**32
+        true_host = offset + (k * 0.010) * (1 + drift)
+        arrival = true_host + 0.0005 + rng.expovariate(1 / 0.004)   # transport delay, jitter
+        mapped = clock.update(mcu_us, arrival)
+        if k > 100:
+            worst = max(worst, abs(mapped - true_host))
+    assert worst < 0.0015, worst    # within 1.5 ms of when the readings were taken

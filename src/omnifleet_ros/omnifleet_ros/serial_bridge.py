@@ -6,7 +6,9 @@ namespace):
   odom          out  nav_msgs/Odometry            wheel odometry from the MCU's cumulative encoder counts
                                                   (frame <ns>/odom, child <ns>/base_link)
   wheel_states  out  sensor_msgs/JointState       wheel1..3 angle [rad] and speed [rad/s]
-  imu           out  sensor_msgs/Imu              gyro yaw rate [rad/s] (no orientation, no acceleration)
+  imu           out  sensor_msgs/Imu              gyro yaw rate [rad/s]: the mean since the last message
+                                                  (no orientation, no acceleration)
+All three are stamped with the time the MCU took the readings (its clock mapped to the host's).
   diagnostics   out  diagnostic_msgs/DiagnosticArray   link state and statistics, 1 Hz and on change
   latch         srv  std_srvs/SetBool             docking latch: true = engage, false = release
   latch_engaged out  std_msgs/Bool                the latch sensor, on change and at 1 Hz
@@ -30,6 +32,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
@@ -93,6 +96,8 @@ class SerialBridge(Node):
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.create_service(SetBool, 'latch', self._on_latch)
         self._latch_engaged: bool | None = None
+        self._gyro_angle = 0.0      # rad, integrated since the last imu message
+        self._gyro_period = 0.0     # s
         self.bad_cmd_vel = 0
         self._last_cmd_s = -math.inf
         self._zeroed = True
@@ -159,11 +164,18 @@ class SerialBridge(Node):
                 self.get_logger().error(f'publishing odometry failed: {exc}', throttle_duration_sec=1.0)
 
     def _publish_update(self, u: OdometryUpdate) -> None:
+        # The gyro is reported as the mean rate since the previous imu message (as mock_bridge does),
+        # weighted by the MCU time each STATE frame covers, including the frames not published.
+        if u.dt_s > 0:
+            self._gyro_angle += u.gyro_z_rad_s * u.dt_s
+            self._gyro_period += u.dt_s
         now = time.monotonic()
         if now - self._last_publish_s < self._publish_period_s * 0.9:
             return
         self._last_publish_s = now
-        stamp = self.get_clock().now().to_msg()
+        # Stamped when the MCU took the readings (its clock mapped to ours), not when they arrived.
+        ros_now = self.get_clock().now()
+        stamp = (ros_now - Duration(nanoseconds=int(max(0.0, now - u.host_time_s) * 1e9))).to_msg()
         odom = Odometry()
         odom.header.stamp = stamp
         odom.header.frame_id = f'{self.frame}odom'
@@ -193,9 +205,11 @@ class SerialBridge(Node):
         imu.header.frame_id = f'{self.frame}base_link'
         imu.orientation_covariance[0] = -1.0              # no orientation estimate
         imu.linear_acceleration_covariance[0] = -1.0      # not reported by the MCU
-        imu.angular_velocity.z = float(u.gyro_z_rad_s)
-        imu.angular_velocity_covariance[8] = 1e-4
-        self.imu_pub.publish(imu)
+        if self._gyro_period > 0:
+            imu.angular_velocity.z = float(self._gyro_angle / self._gyro_period)
+            imu.angular_velocity_covariance[8] = 1e-4
+            self.imu_pub.publish(imu)
+        self._gyro_angle = self._gyro_period = 0.0
 
     def _on_state(self, before: LinkState, after: LinkState) -> None:
         log = self.get_logger()

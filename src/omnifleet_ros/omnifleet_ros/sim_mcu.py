@@ -5,6 +5,9 @@ It stands in for the robot and its motor controller behind ``serial_bridge``: th
 the pure simulator cannot publish (relative to the robot's namespace):
   ground_truth  out  nav_msgs/Odometry   the plant's true pose, map frame (simulation only: for
                                          evaluation and tests, never for control), 20 Hz
+  fiducials     out  omnifleet_interfaces/FiducialSighting  floor codes seen by the simulated camera
+                                         (not the MCU's: on a robot a camera node publishes them),
+                                         stamped at the camera frame, as mock_bridge does
 Parameters: link (path of the symlink to create), faults (e.g. "corrupt=0.01,drop=0.01,garbage=0.5",
 see LinkFaults), noise_profile, seed, initial_pose (x, y, theta in the map frame).
 """
@@ -13,7 +16,9 @@ from __future__ import annotations
 import math
 
 from nav_msgs.msg import Odometry
+from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from omnifleet_core.geometry import Pose2D
@@ -46,6 +51,8 @@ class SimMcuNode(Node):
         self.mcu = SimulatedMcu(self.plant, faults, seed=seed, link_path=link, record_events=False)
         self.frame = frame_prefix(self.get_namespace())
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
+        self.fiducial_pub = self.create_publisher(FiducialSightingMsg, 'fiducials', 10)
+        self.mcu.collect_fiducials = True
         self.create_timer(0.05, self._publish_truth)
         self.mcu.start()
         self.get_logger().info(f'simulated MCU on {link} -> {self.mcu.pty_name} '
@@ -62,6 +69,12 @@ class SimMcuNode(Node):
         msg.pose.pose.position.y = float(pose.y)
         msg.pose.pose.orientation = yaw_to_quaternion(pose.theta)
         self.truth_pub.publish(msg)
+        sightings, plant_now = self.mcu.take_fiducials()
+        now = self.get_clock().now()
+        for m in sightings:
+            stamp = (now - Duration(nanoseconds=int(max(0.0, plant_now - m.t_s) * 1e9))).to_msg()
+            self.fiducial_pub.publish(FiducialSightingMsg(stamp=stamp, col=m.col, row=m.row, x_m=m.x_m,
+                                                          y_m=m.y_m, theta_rad=m.theta_rad))
 
     def shutdown_hook(self) -> None:
         self.mcu.stop()

@@ -29,11 +29,13 @@ def serial_robot_children(names: list[str], poses: dict, args) -> list:
     for i, name in enumerate(names):
         link = link_dir / f'{name}.tty'
         pose = _ros_list(float(c) for c in poses[name])
+        argv = [sys.executable, '-m', 'omnifleet_ros.sim_mcu', '--ros-args', '-r', f'__ns:=/{name}',
+                '-p', f'link:={link}', '-p', f'noise_profile:={args.noise}',
+                '-p', f'seed:={args.seed + i}', '-p', f'initial_pose:={pose}']
+        if faults:                  # an empty `-p faults:=` is not a valid ROS argument
+            argv += ['-p', f'faults:={faults}']
         specs.append(ChildSpec(
-            f'sim_mcu[{name}]',
-            [sys.executable, '-m', 'omnifleet_ros.sim_mcu', '--ros-args', '-r', f'__ns:=/{name}',
-             '-p', f'link:={link}', '-p', f'faults:={faults}', '-p', f'noise_profile:={args.noise}',
-             '-p', f'seed:={args.seed + i}', '-p', f'initial_pose:={pose}'],
+            f'sim_mcu[{name}]', argv,
             f'simulated STM32 of {name} on {link}' + (f' (faults {faults})' if faults else '')))
         specs.append(ChildSpec(
             f'serial_bridge[{name}]',

@@ -105,6 +105,36 @@ class OdometryUpdate:
     wheel_speeds_rad_s: tuple[float, float, float]
     gyro_z_rad_s: float
     state: StateFrame
+    # When the MCU took this frame's readings, on the host's clock [s] (see McuClock).
+    host_time_s: float = 0.0
+    # MCU time since the previous valid STATE frame [s] (0 for the first after a (re)boot).
+    dt_s: float = 0.0
+
+
+class McuClock:
+    """Maps the MCU's microsecond clock to the host clock: host = mcu + offset, with the offset the
+    smallest (arrival - mcu) of the last ``window`` frames, so transport delays do not enter it and a
+    slow drift between the two crystals is followed. The u32 MCU clock is unwrapped."""
+
+    def __init__(self, window: int = 100):
+        self.window = window
+        self.reset()
+
+    def reset(self) -> None:
+        self._last_us: int | None = None
+        self._mcu_s = 0.0
+        self._offsets: list[float] = []
+
+    def update(self, mcu_time_us: int, arrival_s: float) -> float:
+        if self._last_us is not None:
+            self._mcu_s += _int32_delta(mcu_time_us, self._last_us) * 1e-6
+        else:
+            self._mcu_s = mcu_time_us * 1e-6
+        self._last_us = mcu_time_us
+        self._offsets.append(arrival_s - self._mcu_s)
+        if len(self._offsets) > self.window:
+            self._offsets.pop(0)
+        return self._mcu_s + min(self._offsets)
 
 
 def wheel_targets_counts_s(wheel_speeds_rad_s: Sequence[float],
@@ -149,6 +179,7 @@ class HostLink:
         self._odom_counts: list[float] | None = None     # unwrapped counts fed to WheelOdometry
         self._wheel_angle = [0.0, 0.0, 0.0]
         self._wheel_speed = (0.0, 0.0, 0.0)
+        self.clock = McuClock()
 
     # Transport events --------------------------------------------------------------------------
     def on_open(self, now_s: float) -> bytes:
@@ -221,6 +252,7 @@ class HostLink:
             self.stats.mcu_reboots += 1
             self.mcu_configured_seen = False
             self._odom_counts = None            # re-baseline on these counts: the pose stays
+            self.clock.reset()
             if self.state is not LinkState.DISCONNECTED:
                 self.state = LinkState.HANDSHAKE
                 self._hello_seq = None
@@ -235,7 +267,8 @@ class HostLink:
         self.last_state_host_s = now_s
         self._integrate(s.counts, dt_s)
         return OdometryUpdate(self.odometry.pose, self.odometry.twist, tuple(self._wheel_angle),
-                              self._wheel_speed, s.gyro_z_rad_s, s)
+                              self._wheel_speed, s.gyro_z_rad_s, s, self.clock.update(s.mcu_time_us, now_s),
+                              max(dt_s, 0.0))
 
     def _integrate(self, counts: Sequence[int], dt_s: float) -> None:
         rad_per_count = 1.0 / self.config.counts_per_rad

@@ -37,7 +37,7 @@ from omnifleet_core.protocol import (DUTY_SCALE, CommandFrame, Frame, FrameType,
                                      HelloFrame, HelloResult, LatchCommand, LatchState, StateFrame,
                                      StatusFlags, StreamDecoder, encode_frame, seq_newer)
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
-from omnifleet_core.estimation.measurements import GyroSample
+from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
 from omnifleet_core.sim.plant import Plant
 from omnifleet_core.sim.sensors import FleetSensors
 
@@ -180,6 +180,10 @@ class SimulatedMcu:
         self._sensors = FleetSensors(self.plant.fleet, seed=seed)
         self._gyro_samples: list[float] = []
         self._gyro_rad_s = 0.0
+        # Floor-code camera sightings (not part of the MCU: a camera node would publish them). Kept
+        # only when collect_fiducials is set; take them with take_fiducials().
+        self.collect_fiducials = False
+        self._fiducials: list[FiducialSighting] = []
         self._boot(time.monotonic())
 
     # Lifecycle -----------------------------------------------------------------------------------
@@ -285,6 +289,12 @@ class SimulatedMcu:
         with self._lock:
             c = self._plant_counts()
             return tuple(int(a - b) for a, b in zip(c, self._count_base))
+
+    def take_fiducials(self) -> tuple[list[FiducialSighting], float]:
+        """The camera sightings since the last call (times on the plant clock) and the plant time now."""
+        with self._lock:
+            out, self._fiducials = self._fiducials, []
+            return out, self.plant.time_s
 
     def events_of(self, kind: str) -> list[McuEvent]:
         return [e for e in self.events if e.kind == kind]
@@ -426,7 +436,11 @@ class SimulatedMcu:
             self._drive(now)
             self.plant.step(min(dt, 0.1))
             self._last_step_s = now
-            self._gyro_samples += [m.rate_rad_s for m in self._sensors.take(0) if isinstance(m, GyroSample)]
+            for m in self._sensors.take(0):
+                if isinstance(m, GyroSample):
+                    self._gyro_samples.append(m.rate_rad_s)
+                elif isinstance(m, FiducialSighting) and self.collect_fiducials:
+                    self._fiducials.append(m)
         if now >= self._next_state_s:
             if self._gyro_samples:      # the mean rate since the last STATE frame
                 self._gyro_rad_s = sum(self._gyro_samples) / len(self._gyro_samples)
