@@ -217,3 +217,26 @@ def test_time_limit_follows_the_given_clock():
     assert result.runtime_s >= 5
     normal = plan_paths(grid, starts, goals, algorithm='sipp', time_limit_s=5.0)
     assert normal.solved   # the default clock is untouched by the call above
+
+
+@settings(max_examples=60, deadline=None)
+@given(instance())
+def test_sipp_arrival_is_optimal_like_space_time_astar(case):
+    """SIPP (safe intervals) and the paper's space-time A* solve the same single-robot problem around
+    the same reservations; both are optimal, so the arrival times must agree."""
+    from omnifleet_core.planning import DistanceCache
+    from omnifleet_core.planning.prioritized import space_time_astar
+    from omnifleet_core.planning.reservations import ReservationTable
+    from omnifleet_core.planning.sipp import sipp_search
+    grid, starts, goals = case
+    table = grid.neighbour_table()
+    cache = DistanceCache(grid)
+    reservations = ReservationTable()
+    for s, g in zip(starts, goals):
+        a = sipp_search(table, reservations, grid.index(s), grid.index(g), cache.to(g), deadline=1e18)
+        b = space_time_astar(grid, reservations, s, g, deadline=1e18)
+        assert (a is None) == (b is None)
+        if a is None:
+            return
+        assert len(a) == len(b)
+        reservations.add_path(a)

@@ -54,23 +54,26 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
     skey = start_k * stride + start
     best: dict[int, int] = {skey: 0}
     parent: dict[int, int] = {skey: -1}
-    closed: set[int] = set()
+    # state -> arrival it was expanded with. With f = max(g + h, park_from) two arrivals at one state
+    # can tie on f; a state reached again earlier than it was expanded is expanded again, so every
+    # state is finally expanded with its earliest arrival (SIPP's optimality and completeness).
+    closed: dict[int, int] = {}
     heap = [(max(h0, park_from), 0, start, start_k)]   # (f, -arrival, cell, interval): ties go deeper
     pop, push = heapq.heappop, heapq.heappush
     counter = 0
     while heap:
         _f, neg_t, u, k = pop(heap)
         key = k * stride + u
-        if key in closed:
-            continue
-        closed.add(key)
+        t = -neg_t
+        if t > best[key] or closed.get(key, INFINITY) <= t:
+            continue  # a stale entry: this state has a better one
+        closed[key] = t
         counter += 1
         if counter & 511 == 0:
             if now() > deadline:
                 raise PlanningTimeout
             if counter > limit:
                 return None
-        t = -neg_t
         iu = cached.get(u) or intervals_of(u)
         u_end = iu[k][1]
         if u == goal and u_end >= INFINITY:
@@ -96,7 +99,7 @@ def sipp_search(table: list[tuple[int, ...]], reservations: ReservationTable, st
                     arrive += 1
                 if arrive <= stop:
                     nkey = j * stride + v
-                    if nkey not in closed and arrive < best.get(nkey, INFINITY):
+                    if arrive < best.get(nkey, INFINITY):
                         best[nkey] = arrive
                         parent[nkey] = key
                         f = arrive + hv
