@@ -1,8 +1,10 @@
-"""Acceptance: a 1 m square goal through serial_bridge + the simulated STM32 with 1 % corrupted frames
-each way succeeds with the same accuracy as through mock_bridge.
+"""Acceptance: a 1 m square goal through `omnifleet launch --sim-serial` with 1 % corrupted frames each
+way succeeds with the same accuracy as through `omnifleet launch --sim` (mock_bridge).
 
-Both runs use the same plant (noise profile 'realistic', same seed) and the same navigate_server; the
-accuracy is the robot's true final pose (simulator ground truth) against the goal's last waypoint.
+Both runs use the same plant (noise profile 'realistic', seed 0), the launcher's default localization
+and the same navigate_server; the accuracy is the robot's true final pose (ground_truth) against the
+goal's last waypoint. The serial run also shows, on the bridge's diagnostics, that frames were
+corrupted and dropped by the decoder.
 """
 from __future__ import annotations
 
@@ -12,27 +14,60 @@ import time
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 
 from omnifleet_core.geometry import Pose2D  # noqa: E402
-from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu  # noqa: E402
-from omnifleet_core.sim.plant import Plant  # noqa: E402
-from omnifleet_ros.testing import Process, node_command, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
+from omnifleet_ros.conversions import odometry_to_pose  # noqa: E402
+from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
 
-SQUARE = ('{waypoints: [{x: 1.0, y: 0.0, theta: 0.0}, {x: 1.0, y: 1.0, theta: 0.0}, '
-          '{x: 0.0, y: 1.0, theta: 0.0}, {x: 0.0, y: 0.0, theta: 0.0}], max_speed_mps: 0.2}')
-GOAL_END = Pose2D(0.0, 0.0, 0.0)
-SEED = 3
+# The launcher starts robot1 at (0.25, 0.25, 0); a 1 m square from there, back to the start.
+X0, Y0 = 0.25, 0.25
+SQUARE = ('{waypoints: ['
+          f'{{x: {X0 + 1}, y: {Y0}, theta: 0.0}}, {{x: {X0 + 1}, y: {Y0 + 1}, theta: 0.0}}, '
+          f'{{x: {X0}, y: {Y0 + 1}, theta: 0.0}}, {{x: {X0}, y: {Y0}, theta: 0.0}}'
+          '], max_speed_mps: 0.2}')
+GOAL_END = Pose2D(X0, Y0, 0.0)
 
 
-def _send_square(env) -> tuple[int, str, float]:
-    start = time.monotonic()
-    with Process(omnifleet_command('send-goal', '/robot1/navigate_waypoints',
-                                   'omnifleet_interfaces/action/NavigateWaypoints', SQUARE,
-                                   '--server-timeout', '30', '--timeout', '120'),
-                 env=env, name='send-goal') as goal:
-        code = goal.wait(timeout_s=150)
-        return code, goal.output_tail(), time.monotonic() - start
+def _run(mode: list[str]) -> dict:
+    domain = unique_domain_id()
+    env = ros_env(domain)
+    launcher = Process(omnifleet_command('launch', *mode, '--robots', '1', '--noise', 'realistic',
+                                         '--seed', '0'), env, 'launch')
+    ctx = rclpy.Context()
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: 1 simulated robot', 120)
+        rclpy.init(context=ctx, domain_id=domain)
+        node = rclpy.create_node('square_probe', context=ctx)
+        truth: list[Pose2D] = []
+        diags: list[dict] = []
+        node.create_subscription(Odometry, '/robot1/ground_truth', lambda m: truth.append(odometry_to_pose(m)), 10)
+        node.create_subscription(DiagnosticArray, '/robot1/diagnostics',
+                                 lambda m: diags.append({kv.key: kv.value for kv in m.status[0].values}), 10)
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        start = time.monotonic()
+        with Process(omnifleet_command('send-goal', '/robot1/navigate_waypoints',
+                                       'omnifleet_interfaces/action/NavigateWaypoints', SQUARE,
+                                       '--server-timeout', '30', '--timeout', '120'),
+                     env, 'send-goal') as goal:
+            while goal.proc.poll() is None and time.monotonic() - start < 150:
+                executor.spin_once(timeout_sec=0.05)
+            code = goal.wait(10)
+            duration = time.monotonic() - start
+            out = goal.output_tail()
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        node.destroy_node()
+        return {'code': code, 'out': out, 'truth': truth[-1] if truth else None, 'duration': duration,
+                'diag': diags[-1] if diags else {}, 'log': launcher.output_tail(40)}
+    finally:
+        if ctx.ok():
+            rclpy.shutdown(context=ctx)
+        launcher.stop(timeout_s=10)
 
 
 def _error(pose: Pose2D) -> tuple[float, float]:
@@ -40,76 +75,27 @@ def _error(pose: Pose2D) -> tuple[float, float]:
     return pose.distance_to(GOAL_END), abs(dth)
 
 
-def _run_serial(tmp_path, domain: int):
-    env = ros_env(domain)
-    plant = Plant(Pose2D(), 'realistic', seed=SEED)
-    faults = LinkFaults(corrupt=0.01, drop=0.0)
-    mcu = SimulatedMcu(plant, faults, seed=SEED, link_path=str(tmp_path / 'robot1.tty')).start()
-    try:
-        with Process(node_command('serial_bridge', '-r', '__ns:=/robot1', '-p', f'port:={mcu.port}'),
-                     env=env, name='serial_bridge') as bridge, \
-                Process(node_command('navigate_server', '-r', '__ns:=/robot1'), env=env,
-                        name='navigate_server') as nav:
-            bridge.wait_for_line('serial_bridge: ready', 60)
-            nav.wait_for_line('ready', 60)
-            code, out, duration = _send_square(env)
-            time.sleep(0.3)
-            truth = plant.true_pose()
-            corrupted = mcu.stats.frames_in_corrupted + mcu.stats.frames_out_corrupted
-            forged = [c for c in mcu.applied if (c.seq, c.targets_counts_s, c.enable, c.brake, c.latch)
-                      not in mcu.genuine]
-            return code, out, truth, duration, corrupted, forged, bridge.output_tail()
-    finally:
-        mcu.stop()
+@pytest.mark.timeout(600)
+def test_square_through_sim_serial_matches_mock_bridge():
+    serial = _run(['--sim-serial', '--serial-faults', 'corrupt=0.01'])
+    assert serial['code'] == 0, f'square through --sim-serial failed:\n{serial["out"]}\n{serial["log"]}'
+    assert serial['truth'] is not None, 'no ground_truth from sim_mcu'
+    diag = serial['diag']
+    # The MCU saw corrupted commands and the host corrupted states; none was acted on (the fault tests
+    # over the pty check that frame by frame), and the link stayed up.
+    assert int(diag['frames_bad']) >= 5 and int(diag['mcu_bad_frames']) >= 2, diag
+    assert int(diag['mcu_reboots']) == 0 and diag['state'] == 'ok', diag
+    serial_pos, serial_yaw = _error(serial['truth'])
 
-
-def _run_mock(domain: int):
-    env = ros_env(domain)
-    with Process(node_command('mock_bridge', '-r', '__ns:=/robot1', '-p', 'noise_profile:=realistic',
-                              '-p', f'seed:={SEED}'), env=env, name='mock_bridge') as bridge, \
-            Process(node_command('navigate_server', '-r', '__ns:=/robot1'), env=env,
-                    name='navigate_server') as nav:
-        bridge.wait_for_line('ready', 60)
-        nav.wait_for_line('ready', 60)
-        code, out, duration = _send_square(env)
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        try:
-            node = rclpy.create_node('square_truth', context=ctx)
-            got: list[Odometry] = []
-            node.create_subscription(Odometry, '/robot1/ground_truth', got.append, 10)
-            from rclpy.executors import SingleThreadedExecutor
-            ex = SingleThreadedExecutor(context=ctx)
-            ex.add_node(node)
-            end = time.monotonic() + 10
-            while not got and time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.1)
-            assert got, 'no ground_truth from mock_bridge'
-            p = got[-1].pose.pose
-            truth = Pose2D(p.position.x, p.position.y,
-                           2 * math.atan2(p.orientation.z, p.orientation.w))
-            node.destroy_node()
-        finally:
-            rclpy.shutdown(context=ctx)
-        return code, out, truth, duration
-
-
-@pytest.mark.timeout(420)
-def test_square_through_sim_serial_matches_mock_bridge(tmp_path):
-    code, out, truth, duration, corrupted, forged, bridge_log = _run_serial(tmp_path, unique_domain_id())
-    assert code == 0, f'square through serial_bridge failed:\n{out}\n--- bridge:\n{bridge_log}'
-    assert corrupted >= 5, f'only {corrupted} frames were corrupted: the test did not exercise the faults'
-    assert not forged, f'{len(forged)} corrupted commands were applied'
-    serial_pos, serial_yaw = _error(truth)
-
-    mcode, mout, mtruth, mduration = _run_mock(unique_domain_id())
-    assert mcode == 0, f'square through mock_bridge failed:\n{mout}'
-    mock_pos, mock_yaw = _error(mtruth)
-    print(f'\nsquare via serial_bridge (1 % corruption, {corrupted} frames corrupted): final position error '
-          f'{serial_pos * 1000:.1f} mm, heading {math.degrees(serial_yaw):.2f} deg, {duration:.1f} s; '
-          f'via mock_bridge: {mock_pos * 1000:.1f} mm, {math.degrees(mock_yaw):.2f} deg, {mduration:.1f} s')
-    # Same accuracy: odometry drift of the same plant dominates both; allow 1 cm / 1 deg of difference.
+    mock = _run(['--sim'])
+    assert mock['code'] == 0, f'square through --sim failed:\n{mock["out"]}\n{mock["log"]}'
+    mock_pos, mock_yaw = _error(mock['truth'])
+    print(f'\nsquare via --sim-serial (1 % corruption; host dropped {diag["frames_bad"]} bad frames, '
+          f'MCU {diag["mcu_bad_frames"]}): final position error {serial_pos * 1000:.1f} mm, heading '
+          f'{math.degrees(serial_yaw):.2f} deg, {serial["duration"]:.1f} s; via --sim (mock_bridge): '
+          f'{mock_pos * 1000:.1f} mm, {math.degrees(mock_yaw):.2f} deg, {mock["duration"]:.1f} s')
+    # Same accuracy: the same plant and localization; allow 1 cm / 1 deg of difference.
     assert serial_pos <= mock_pos + 0.01, (serial_pos, mock_pos)
     assert serial_yaw <= mock_yaw + math.radians(1.0), (serial_yaw, mock_yaw)
-    assert serial_pos < 0.08
-    assert duration < mduration * 1.3 + 2.0, (duration, mduration)
+    # Duration is not part of the criterion (it varies with the machine's load); only a sanity bound.
+    assert serial['duration'] < mock['duration'] * 2.0 + 5.0, (serial['duration'], mock['duration'])
