@@ -1,10 +1,11 @@
 """Acceptance: a 1 m square goal through `omnifleet launch --sim-serial` with 1 % corrupted frames each
 way succeeds with the same accuracy as through `omnifleet launch --sim` (mock_bridge).
 
-Both runs use the same plant (noise profile 'realistic', seed 0), the launcher's default localization
-and the same navigate_server; the accuracy is the robot's true final pose (ground_truth) against the
-goal's last waypoint. The serial run also shows, on the bridge's diagnostics, that frames were
-corrupted and dropped by the decoder.
+Both runs use the same plant (noise profile 'realistic', seed 0) and the same navigate_server following
+wheel odometry (``--localization odom``: the bridge's own output, so the comparison is of the bridges);
+the accuracy is the robot's true final pose (ground_truth) against the goal's last waypoint. The serial
+run also shows, on the bridge's diagnostics, that frames were corrupted and dropped by the decoder.
+(The fused localization over --sim-serial with faults is exercised by test_launch_sim_serial.py.)
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ def _run(mode: list[str]) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain)
     launcher = Process(omnifleet_command('launch', *mode, '--robots', '1', '--noise', 'realistic',
-                                         '--seed', '0'), env, 'launch')
+                                         '--seed', '0', '--localization', 'odom'), env, 'launch')
     ctx = rclpy.Context()
     try:
         launcher.wait_for_line(r'\[launch\] ready: 1 simulated robot', 120)
@@ -94,7 +95,7 @@ def test_square_through_sim_serial_matches_mock_bridge():
           f'MCU {diag["mcu_bad_frames"]}): final position error {serial_pos * 1000:.1f} mm, heading '
           f'{math.degrees(serial_yaw):.2f} deg, {serial["duration"]:.1f} s; via --sim (mock_bridge): '
           f'{mock_pos * 1000:.1f} mm, {math.degrees(mock_yaw):.2f} deg, {mock["duration"]:.1f} s')
-    # Same accuracy: the same plant and localization; allow 1 cm / 1 deg of difference.
+    # Same accuracy: the same plant and odometry; allow 1 cm / 1 deg of difference.
     assert serial_pos <= mock_pos + 0.01, (serial_pos, mock_pos)
     assert serial_yaw <= mock_yaw + math.radians(1.0), (serial_yaw, mock_yaw)
     # Duration is not part of the criterion (it varies with the machine's load); only a sanity bound.

@@ -178,7 +178,7 @@ class SimulatedMcu:
         self._counts_per_rad = params.counts_per_rev / (2.0 * math.pi)
         # The gyro as the plant's sensor model has it (bias, noise per the noise profile).
         self._sensors = FleetSensors(self.plant.fleet, seed=seed)
-        self._gyro_samples: list[float] = []
+        self._gyro_samples: list[tuple[float, float]] = []     # (rate [rad/s], period [s])
         self._gyro_rad_s = 0.0
         # Floor-code camera sightings (not part of the MCU: a camera node would publish them). Kept
         # only when collect_fiducials is set; take them with take_fiducials().
@@ -434,16 +434,19 @@ class SimulatedMcu:
         dt = now - self._last_step_s
         if dt > 0:
             self._drive(now)
-            self.plant.step(min(dt, 0.1))
+            # The plant follows the MCU's clock exactly (no cap): a thread starved by a busy machine
+            # must not make the counts and the gyro describe less time than the frames' timestamps.
+            self.plant.step(min(dt, 1.0))
             self._last_step_s = now
             for m in self._sensors.take(0):
                 if isinstance(m, GyroSample):
-                    self._gyro_samples.append(m.rate_rad_s)
+                    self._gyro_samples.append((m.rate_rad_s, m.period_s))
                 elif isinstance(m, FiducialSighting) and self.collect_fiducials:
                     self._fiducials.append(m)
         if now >= self._next_state_s:
             if self._gyro_samples:      # the mean rate since the last STATE frame
-                self._gyro_rad_s = sum(self._gyro_samples) / len(self._gyro_samples)
+                angle = sum(rate * period for rate, period in self._gyro_samples)
+                self._gyro_rad_s = angle / sum(period for _, period in self._gyro_samples)
                 self._gyro_samples.clear()
             self._next_state_s = max(self._next_state_s + STATE_PERIOD_S, now)
             self._send(self._state_frame(now), now)
