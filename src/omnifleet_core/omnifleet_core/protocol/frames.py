@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import enum
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Union
 
 from omnifleet_core.protocol.cobs import CobsError, cobs_decode, cobs_encode

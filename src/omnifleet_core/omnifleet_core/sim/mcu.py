@@ -29,7 +29,7 @@ import sys
 import threading
 import time
 import tty
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 from omnifleet_core.geometry import Pose2D
