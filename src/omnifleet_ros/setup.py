@@ -1,9 +1,12 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'omnifleet_ros'
 
 # Executables for `ros2 run omnifleet_ros <exe>`: each is a module with a main().
 NODES = {
+    'dashboard': 'omnifleet_ros.dashboard:main',
     'mock_bridge': 'omnifleet_ros.mock_bridge:main',
     'localization': 'omnifleet_ros.localization_node:main',
     'navigate_server': 'omnifleet_ros.navigate_server:main',
@@ -18,9 +21,11 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
+    package_data={package_name: ['web/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/web', glob('omnifleet_ros/web/*')),
     ],
     install_requires=['setuptools'],
     zip_safe=False,

@@ -1,6 +1,7 @@
 """omnifleet launch: start simulated robots (and, with a scenario, the fleet) and keep them running.
 
     scripts/omnifleet launch --sim --robots 3 [--noise realistic] [--seed 0] [--record runs/bag]
+    scripts/omnifleet launch --sim --robots 2 --dashboard [PORT]     (web view at http://localhost:8080/)
     scripts/omnifleet launch --sim-serial [--serial-faults corrupt=0.01,drop=0.01] --robots 2
 
 Starts, for each group of robots, one ``mock_bridge`` and one ``navigate_server`` process (robots in
@@ -55,6 +56,10 @@ def add_arguments(parser) -> None:
                              '(encoder odometry only)')
     parser.add_argument('--record', metavar='BAG_DIR', default='',
                         help='record every robot topic to this rosbag2 (MCAP) directory')
+    parser.add_argument('--dashboard', nargs='?', type=int, const=8080, default=None, metavar='PORT',
+                        help='also serve the web dashboard on PORT (default 8080) and print its URL')
+    parser.add_argument('--dashboard-host', default='127.0.0.1',
+                        help='dashboard address (default 127.0.0.1; 0.0.0.0 = every interface)')
     parser.add_argument('--ready-timeout', type=float, default=60.0,
                         help='seconds to wait for every node (default 60)')
 
@@ -161,6 +166,9 @@ def run(args) -> int:
     if not math.isfinite(args.bridge_rate) or args.bridge_rate <= 0:
         print('--bridge-rate: must be > 0 Hz', file=sys.stderr)
         return 2
+    if args.dashboard is not None and not 0 < args.dashboard < 65536:
+        print(f'--dashboard: port must be in 1..65535, got {args.dashboard}', file=sys.stderr)
+        return 2
     try:
         scenario = (load_fleet_scenario(args.scenario) if args.scenario
                     else default_scenario(args.robots))
@@ -188,12 +196,20 @@ def run(args) -> int:
                                              '--ros-args', '-p', f'output:={args.record}',
                                              '-p', f'topics:={_ros_list(topics)}'],
                                 f'rosbag2 MCAP to {args.record}'))
+        if args.dashboard is not None:
+            sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
+                                              '--ros-args', '-p', f'port:={args.dashboard}',
+                                              '-p', f'host:={args.dashboard_host}'],
+                                'web dashboard'))
         sup.wait_ready(args.ready_timeout)
         missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet)
         if missing:
             sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
                     f'{", ".join(missing)}')
             return 1
+        if args.dashboard is not None:
+            host = 'localhost' if args.dashboard_host == '127.0.0.1' else args.dashboard_host
+            sup.say(f'[launch] dashboard: http://{host}:{args.dashboard}/')
         fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
         sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
                 f'(ROS_DOMAIN_ID={__import__("os").environ.get("ROS_DOMAIN_ID", "0")})')

@@ -1,0 +1,428 @@
+"""dashboard: a live web page of the fleet (map, robots, planned paths, coupled pairs, action states)
+with buttons to send a robot to a clicked cell and to cancel that goal.
+
+Serves http://<host>:<port>/ (default 127.0.0.1:8080, loopback only; host 0.0.0.0 opens it to the
+robots' network, e.g. for a phone) from Python's standard-library HTTP server in a thread
+(omnifleet_ros.dashboard_http); the page gets the state by server-sent events at ``update_rate_hz``.
+
+Discovered by topic type (every ``discovery_period_s``), so it needs no list of robots:
+  /<robot>/<pose_topic>        nav_msgs/Odometry   a robot (a latched pair's /<a>_<b>/odom too)
+  any nav_msgs/Path topic      a planned path (map frame), drawn in its robot's colour
+  any .../_action/status       action_msgs/GoalStatusArray: each action's latest goal state
+  /<robot>/latch_state         omnifleet_interfaces/LatchState (when the interface has it): pairs
+In: /map (nav_msgs/OccupancyGrid, transient local); without a map the page draws a plain grid of
+``grid_cell_m`` cells around the robots.
+Out (on the page's buttons): a FleetMove goal on /fleet/move for the chosen robot when that server is
+up, else a NavigateWaypoints goal on /<robot>/navigate_waypoints (one waypoint: the clicked cell's
+centre, the robot's current heading); "cancel" cancels the dashboard's own goal for that robot.
+Poses are map frame [m, rad]; the simulator's odom frame starts at the robot's map pose.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import re
+import threading
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+
+import rclpy
+from action_msgs.msg import GoalStatus, GoalStatusArray
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
+from omnifleet_interfaces.msg import GoalRejection, Waypoint
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_action_status_default)
+
+from omnifleet_ros.conversions import odometry_to_pose, quaternion_to_yaw
+from omnifleet_ros.dashboard_http import DashboardHttpServer
+from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.node_runner import run_node
+
+try:  # the docking interfaces; without them the dashboard shows no pairs
+    from omnifleet_interfaces.msg import LatchState
+except ImportError:  # pragma: no cover - depends on the interface package's version
+    LatchState = None
+
+FLEET_ACTION = '/fleet/move'
+STATUS_NAMES = {GoalStatus.STATUS_UNKNOWN: 'unknown', GoalStatus.STATUS_ACCEPTED: 'accepted',
+                GoalStatus.STATUS_EXECUTING: 'active', GoalStatus.STATUS_CANCELING: 'canceling',
+                GoalStatus.STATUS_SUCCEEDED: 'succeeded', GoalStatus.STATUS_CANCELED: 'canceled',
+                GoalStatus.STATUS_ABORTED: 'aborted'}
+# Robot marker colours (sRGB): robotN gets PALETTE[N - 1] (cycling), other names a stable pick.
+PALETTE = ['#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b', '#e377c2', '#17becf',
+           '#bcbd22', '#7f7f7f']
+MAX_PATH_POINTS = 400
+STATUS_SUFFIX = '/_action/status'
+
+
+def web_directory() -> FsPath:
+    """The page's files: the package's web/ folder, else share/omnifleet_ros/web of the install."""
+    here = FsPath(__file__).resolve().parent / 'web'
+    if (here / 'index.html').is_file():
+        return here
+    from ament_index_python.packages import get_package_share_directory
+    return FsPath(get_package_share_directory('omnifleet_ros')) / 'web'
+
+
+def occupancy_to_text(data, width: int, height: int) -> str:
+    """Row-major cells from the grid origin: '#' occupied (>= 50), '.' free, '?' unknown (< 0)."""
+    if len(data) != width * height:
+        raise ValueError(f'map data: {len(data)} cells, expected width*height = {width * height}')
+    return ''.join('?' if v < 0 else ('#' if v >= 50 else '.') for v in data)
+
+
+def robot_colour(name: str) -> str:
+    """The marker colour of a robot, the same in every run: by its number, else by its name."""
+    match = re.fullmatch(r'[A-Za-z]+(\d+)', name)
+    index = int(match.group(1)) - 1 if match else zlib.crc32(name.encode())
+    return PALETTE[index % len(PALETTE)]
+
+
+def robot_of(topic: str) -> str:
+    """'/robot1/plan' -> 'robot1'; '' for a topic outside a robot namespace ('/fleet/...' too)."""
+    parts = topic.strip('/').split('/')
+    return parts[0] if len(parts) >= 2 and parts[0] != 'fleet' else ''
+
+
+@dataclass
+class RobotView:
+    name: str
+    colour: str
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+    last_seen: float = -math.inf    # monotonic time of the last pose [s]
+
+
+@dataclass
+class ActionView:
+    """The latest goal of one action server, as its status topic tells."""
+    status: str = 'idle'
+    goal_id: str = ''
+    active: int = 0
+    since: float = 0.0              # monotonic time the status was first seen [s]
+
+
+@dataclass
+class DashboardGoal:
+    """The goal the dashboard sent for one robot."""
+    robot: str
+    action: str
+    target: tuple[float, float]
+    fingerprint: str
+    state: str = 'sending'          # sending, active, rejected, succeeded, aborted, canceled, canceling
+    message: str = ''
+    handle: object = None
+    sent: float = field(default_factory=time.monotonic)
+
+
+@dataclass
+class _Command:
+    kind: str
+    body: dict
+    done: threading.Event = field(default_factory=threading.Event)
+    ok: bool = False
+    message: str = 'no answer yet'
+
+
+class Dashboard(Node):
+    def __init__(self):
+        super().__init__('dashboard')
+
+        def param(name, default, text):
+            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+        host = param('host', '127.0.0.1', 'address to listen on (0.0.0.0 = every interface)')
+        port = param('port', 8080, 'TCP port of the page (0 = any free port)')
+        self.pose_topic = param('pose_topic', 'odom',
+                                'robot pose topic under each robot namespace (nav_msgs/Odometry)')
+        rate = param('update_rate_hz', 8.0, 'state updates to the page per second [Hz]')
+        self.grid_cell_m = param('grid_cell_m', 0.5, 'cell size of the plain grid without a map [m]')
+        self.max_speed_mps = param('max_speed_mps', 0.2, 'speed of NavigateWaypoints goals [m/s]')
+        self.stale_after_s = param('stale_after_s', 2.0, 'a robot with no pose this long is stale [s]')
+        discovery_s = param('discovery_period_s', 1.0, 'how often to look for new topics [s]')
+        if not (self.grid_cell_m > 0 and math.isfinite(self.grid_cell_m)):
+            raise ValueError(f'grid_cell_m: must be > 0, got {self.grid_cell_m}')
+        if not (0 < self.max_speed_mps <= 1.0):
+            raise ValueError(f'max_speed_mps: must be in (0, 1], got {self.max_speed_mps}')
+        if not discovery_s > 0:
+            raise ValueError(f'discovery_period_s: must be > 0, got {discovery_s}')
+
+        self.robots: dict[str, RobotView] = {}
+        self.paths: dict[str, list[tuple[float, float]]] = {}
+        self.actions: dict[str, ActionView] = {}
+        self.latches: dict[str, tuple[str, bool]] = {}        # robot -> (peer, engaged)
+        self.goals: dict[str, DashboardGoal] = {}
+        self.fleet_feedback: dict[str, str] = {}              # robot -> fleet state text
+        self.rejections: dict[str, str] = {}                  # goal fingerprint -> reason
+        self._subscribed: set[str] = set()
+        self._action_clients: dict[str, ActionClient] = {}
+        self._commands: queue.Queue[_Command] = queue.Queue()
+        self._map: dict | None = None
+        self._map_version = 0
+        self._snapshot: dict = {}
+
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(OccupancyGrid, '/map', self._on_map, latched)
+        self._fleet_client = self._client(FleetMove, FLEET_ACTION)
+        self._rejection_topic(FLEET_ACTION)
+        self._discover()
+        self._refresh()
+        self.server = DashboardHttpServer(host, port, web_directory(), lambda: self._snapshot,
+                                          self._map_data, self._submit, rate)
+        self.server.start()
+        self.create_timer(discovery_s, self._discover)
+        self.create_timer(1.0 / max(rate, 10.0), self._tick)
+        shown = 'localhost' if host in ('127.0.0.1', '::1') else host
+        self.url = f'http://{shown}:{self.server.port}/'
+        print(f'dashboard: serving {self.url}', flush=True)
+
+    # ----- discovery and subscriptions ------------------------------------------------------------
+    def _discover(self) -> None:
+        new_robots = []
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subscribed or self.count_publishers(topic) == 0:
+                continue   # only what someone publishes (our own action clients subscribe too)
+            if 'nav_msgs/msg/Odometry' in types:
+                parts = topic.strip('/').split('/')
+                if len(parts) == 2 and parts[1] == self.pose_topic:
+                    new_robots.append((parts[0], topic))
+            elif 'nav_msgs/msg/Path' in types:
+                self._subscribed.add(topic)
+                self.create_subscription(Path, topic, lambda m, t=topic: self._on_path(t, m), 5)
+            elif 'action_msgs/msg/GoalStatusArray' in types and topic.endswith(STATUS_SUFFIX):
+                self._subscribed.add(topic)
+                action = topic[:-len(STATUS_SUFFIX)]
+                self.actions.setdefault(action, ActionView())
+                self.create_subscription(GoalStatusArray, topic,
+                                         lambda m, a=action: self._on_status(a, m),
+                                         qos_profile_action_status_default)
+            elif LatchState is not None and 'omnifleet_interfaces/msg/LatchState' in types:
+                name = robot_of(topic)
+                if name:
+                    self._subscribed.add(topic)
+                    self.create_subscription(LatchState, topic,
+                                             lambda m, n=name: self._on_latch(n, m), 5)
+        for name, topic in sorted(new_robots):
+            self._subscribed.add(topic)
+            self.robots[name] = RobotView(name, robot_colour(name))
+            self.create_subscription(Odometry, topic, lambda m, n=name: self._on_pose(n, m), 5)
+            self.get_logger().info(f'robot {name} on {topic}')
+
+    def _client(self, action_type, name: str) -> ActionClient:
+        if name not in self._action_clients:
+            self._action_clients[name] = ActionClient(self, action_type, name)
+        return self._action_clients[name]
+
+    def _rejection_topic(self, action: str) -> None:
+        topic = f'{action}/rejections'
+        if topic not in self._subscribed:
+            self._subscribed.add(topic)
+            self.create_subscription(GoalRejection, topic, self._on_rejection, 10)
+
+    # ----- callbacks ------------------------------------------------------------------------------
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        info = msg.info
+        try:
+            cells = occupancy_to_text(msg.data, info.width, info.height)
+        except ValueError as exc:
+            self.get_logger().warning(f'/map ignored: {exc}')
+            return
+        self._map_version += 1
+        self._map = {'version': self._map_version, 'frame': msg.header.frame_id,
+                     'resolution': float(info.resolution), 'width': int(info.width),
+                     'height': int(info.height),
+                     'origin': [info.origin.position.x, info.origin.position.y,
+                                quaternion_to_yaw(info.origin.orientation)],
+                     'cells': cells}
+
+    def _on_pose(self, name: str, msg: Odometry) -> None:
+        robot = self.robots[name]
+        pose = odometry_to_pose(msg)
+        robot.x, robot.y, robot.theta = pose.x, pose.y, pose.theta
+        robot.last_seen = time.monotonic()
+
+    def _on_path(self, topic: str, msg: Path) -> None:
+        points = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+        step = max(1, math.ceil(len(points) / MAX_PATH_POINTS))
+        kept = points[::step]
+        if points and kept[-1] != points[-1]:
+            kept.append(points[-1])
+        self.paths[topic] = kept
+
+    def _on_status(self, action: str, msg: GoalStatusArray) -> None:
+        view = self.actions[action]
+        if not msg.status_list:
+            status, goal_id, active = 'idle', '', 0
+        else:
+            def accepted(s):
+                return (s.goal_info.stamp.sec, s.goal_info.stamp.nanosec)
+            latest = max(msg.status_list, key=accepted)
+            status = STATUS_NAMES.get(latest.status, str(latest.status))
+            goal_id = bytes(latest.goal_info.goal_id.uuid).hex()[:8]
+            active = sum(s.status in (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_EXECUTING,
+                                      GoalStatus.STATUS_CANCELING) for s in msg.status_list)
+        if (status, goal_id) != (view.status, view.goal_id):
+            view.since = time.monotonic()
+        view.status, view.goal_id, view.active = status, goal_id, active
+
+    def _on_latch(self, name: str, msg) -> None:
+        self.latches[name] = (msg.peer, bool(msg.engaged))
+
+    def _on_rejection(self, msg: GoalRejection) -> None:
+        if len(self.rejections) > 200:
+            self.rejections.clear()
+        self.rejections[msg.goal_sha256] = msg.reason
+
+    # ----- commands from the page (queued by the HTTP threads, run here in the executor) ----------
+    def _submit(self, kind: str, body: dict) -> tuple[bool, str]:
+        command = _Command(kind, body)
+        self._commands.put(command)
+        command.done.wait(5.0)
+        return command.ok, command.message
+
+    def _run_command(self, command: _Command) -> None:
+        def finish(ok: bool, message: str) -> None:
+            command.ok, command.message = ok, message
+            command.done.set()
+        name = command.body.get('robot')
+        if not isinstance(name, str) or name not in self.robots:
+            finish(False, f'robot: unknown {name!r}; known: {", ".join(sorted(self.robots)) or "none"}')
+            return
+        if command.kind == 'cancel':
+            self._cancel(name, finish)
+            return
+        try:
+            x, y = float(command.body.get('x')), float(command.body.get('y'))
+        except (TypeError, ValueError):
+            finish(False, 'x, y: need numbers (map frame, metres)')
+            return
+        if not (math.isfinite(x) and math.isfinite(y)):
+            finish(False, f'x, y: need finite numbers, got {x}, {y}')
+            return
+        self._send(name, x, y, finish)
+
+    def _send(self, name: str, x: float, y: float, finish) -> None:
+        robot = self.robots[name]
+        target = Waypoint(x=x, y=y, theta=float(robot.theta))
+        if self._fleet_client.server_is_ready():
+            action, client = FLEET_ACTION, self._fleet_client
+            goal = FleetMove.Goal(robots=[name], goals=[target])
+        else:
+            action = f'/{name}/navigate_waypoints'
+            client = self._client(NavigateWaypoints, action)
+            self._rejection_topic(action)
+            if not client.server_is_ready():
+                finish(False, f'{name}: neither {FLEET_ACTION} nor {action} is available')
+                return
+            goal = NavigateWaypoints.Goal(waypoints=[target], max_speed_mps=float(self.max_speed_mps))
+        old = self.goals.get(name)
+        record = DashboardGoal(name, action, (x, y), goal_fingerprint(goal))
+        self.goals[name] = record
+        feedback = self._on_fleet_feedback if action == FLEET_ACTION else None
+        future = client.send_goal_async(goal, feedback_callback=feedback)
+
+        def on_response(fut) -> None:
+            handle = fut.result() if fut.exception() is None else None
+            if handle is None or not handle.accepted:
+                record.state = 'rejected'
+                record.message = self.rejections.get(record.fingerprint, '')
+                finish(False, f'{action} rejected the goal' +
+                       (f': {record.message}' if record.message else ''))
+                return
+            record.handle, record.state = handle, 'active'
+            handle.get_result_async().add_done_callback(lambda f: self._on_result(record, f))
+            finish(True, f'{name} -> ({x:.2f}, {y:.2f}) m via {action}')
+        future.add_done_callback(on_response)
+        if old is not None and old.state == 'active' and old.action != action and old.handle:
+            old.handle.cancel_goal_async()      # the robot's previous dashboard goal on another server
+
+    def _on_result(self, record: DashboardGoal, future) -> None:
+        response = future.result()
+        record.state = STATUS_NAMES.get(response.status, str(response.status))
+        record.message = getattr(response.result, 'error_msg', '')
+
+    def _on_fleet_feedback(self, msg) -> None:
+        for progress in msg.feedback.robots:
+            self.fleet_feedback[progress.name] = f'{progress.state} {100 * progress.progress:.0f} %'
+
+    def _cancel(self, name: str, finish) -> None:
+        record = self.goals.get(name)
+        if record is None or record.handle is None or record.state not in ('active', 'canceling'):
+            finish(False, f'{name}: the dashboard has no running goal for this robot')
+            return
+        record.state = 'canceling'
+
+        def on_cancel(fut) -> None:
+            response = fut.result() if fut.exception() is None else None
+            if response is not None and response.goals_canceling:
+                finish(True, f'{name}: cancel accepted by {record.action}')
+            else:
+                finish(False, f'{name}: {record.action} refused to cancel (the goal may have ended)')
+        record.handle.cancel_goal_async().add_done_callback(on_cancel)
+
+    # ----- the state the page shows -------------------------------------------------------------------
+    def _tick(self) -> None:
+        while True:
+            try:
+                command = self._commands.get_nowait()
+            except queue.Empty:
+                break
+            self._run_command(command)
+        self._refresh()
+
+    def _map_data(self) -> dict:
+        return self._map or {'version': 0}
+
+    def _refresh(self) -> None:
+        now = time.monotonic()
+        for record in self.goals.values():
+            if record.state == 'rejected' and not record.message:
+                record.message = self.rejections.get(record.fingerprint, '')
+        robots = []
+        for name in sorted(self.robots):
+            r = self.robots[name]
+            action = self.actions.get(f'/{name}/navigate_waypoints')
+            goal = self.goals.get(name)
+            robots.append({
+                'name': name, 'colour': r.colour, 'x': round(r.x, 4), 'y': round(r.y, 4),
+                'theta': round(r.theta, 4), 'seen': math.isfinite(r.last_seen),
+                'stale': now - r.last_seen > self.stale_after_s,
+                'action': action.status if action else '',
+                'fleet': self.fleet_feedback.get(name, ''),
+                'goal': None if goal is None else {
+                    'action': goal.action, 'state': goal.state, 'message': goal.message,
+                    'x': goal.target[0], 'y': goal.target[1]},
+            })
+        pairs = []
+        for name, (peer, engaged) in sorted(self.latches.items()):
+            if engaged and peer and [peer, name] not in pairs:
+                pairs.append([name, peer])
+        self._snapshot = {
+            'time': time.time(), 'map_version': self._map_version, 'grid_cell_m': self.grid_cell_m,
+            'fleet': self._fleet_client.server_is_ready(),
+            'robots': robots, 'pairs': pairs,
+            'paths': [{'topic': t, 'robot': robot_of(t), 'points': [[round(x, 3), round(y, 3)]
+                                                                     for x, y in pts]}
+                      for t, pts in sorted(self.paths.items()) if pts],
+            'actions': [{'name': a, 'status': v.status, 'goal': v.goal_id, 'active': v.active,
+                         'age_s': round(now - v.since, 1) if v.since else None}
+                        for a, v in sorted(self.actions.items())],
+        }
+
+    def shutdown_hook(self) -> None:
+        self.server.stop()
+
+
+def main(argv=None) -> int:
+    return run_node(Dashboard, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
