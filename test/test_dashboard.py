@@ -108,8 +108,8 @@ def start_browser(profile_dir: str):
     for flag in BROWSER_FLAGS + [f'--user-data-dir={profile_dir}', '--window-size=1100,850']:
         options.add_argument(flag)
     driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
-    driver.set_page_load_timeout(30)
-    driver.set_script_timeout(10)
+    driver.set_page_load_timeout(60)
+    driver.set_script_timeout(30)
     return driver
 
 
@@ -213,7 +213,11 @@ def test_dashboard_in_headless_chromium():
         state = wait_until(lambda: (s := page_state(driver)) and
                            sum(r['seen'] for r in s['robots']) == len(ROBOTS) and s,
                            30, 'both robots on the page')
-        # Let the map (if the fleet planner serves one) and a few frames arrive.
+        # The map too, when the fleet planner serves one; then a few more frames.
+        wait_until(lambda: driver.execute_script(
+            'const d = window.omnifleetDashboard;'
+            'return !d.state.map_version || (d.map && d.map.version === d.state.map_version);'),
+            30, 'the map on the page')
         time.sleep(1.0)
         state = page_state(driver)
         colours = {r['name']: r['colour'] for r in state['robots']}

@@ -167,7 +167,9 @@
       ctx.beginPath(); ctx.moveTo(cx + radius * hx, cy + radius * hy);
       ctx.lineTo(cx + 1.4 * radius * hx, cy + 1.4 * radius * hy); ctx.stroke();
       ctx.fillStyle = '#263238'; ctx.font = '12px system-ui, sans-serif'; ctx.textAlign = 'center';
-      ctx.fillText(r.name, cx, cy - radius - 6);
+      const half = ctx.measureText(r.name).width / 2 + 2;
+      const lx = Math.min(Math.max(cx, half), view.cssWidth - half);
+      ctx.fillText(r.name, lx, cy - radius > 18 ? cy - radius - 6 : cy + radius + 14);
       ctx.globalAlpha = 1;
     }
   }
@@ -213,7 +215,10 @@
   async function fetchMap(version) {
     try {
       const answer = await (await fetch('/api/map')).json();
-      if (answer.version && answer.version >= version) { map = answer; mapVersion = answer.version; bounds = null; }
+      if (answer.version && answer.version >= version) {
+        map = answer; mapVersion = answer.version;
+        updateBounds(); draw();
+      }
     } catch (e) { /* the next state event retries */ }
   }
 
