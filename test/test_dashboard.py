@@ -85,6 +85,18 @@ class TruthWatcher:
         while not self._stop.is_set():
             self.executor.spin_once(timeout_sec=0.05)
 
+    def pair_publisher(self, name: str):
+        from nav_msgs.msg import Odometry
+        return self.node.create_publisher(Odometry, f'/{name}/odom', 10)
+
+    def publish_pose(self, publisher, x: float, y: float) -> None:
+        from nav_msgs.msg import Odometry
+        msg = Odometry()
+        msg.header.frame_id = 'map'
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+        msg.pose.pose.orientation.w = 1.0
+        publisher.publish(msg)
+
     def pose(self, name: str):
         with self._lock:
             entry = self.poses.get(name)
@@ -107,10 +119,23 @@ def start_browser(profile_dir: str):
     options.binary_location = CHROMIUM
     for flag in BROWSER_FLAGS + [f'--user-data-dir={profile_dir}', '--window-size=1100,850']:
         options.add_argument(flag)
+    options.page_load_strategy = 'eager'      # the page's own script waits for the live state
     driver = webdriver.Chrome(options=options, service=Service(CHROMEDRIVER))
-    driver.set_page_load_timeout(60)
+    driver.set_page_load_timeout(90)
     driver.set_script_timeout(30)
     return driver
+
+
+def open_page(driver, url: str, attempts: int = 2) -> None:
+    """Load the page; once more if the renderer was too slow the first time (a loaded machine)."""
+    from selenium.common.exceptions import TimeoutException
+    for attempt in range(attempts):
+        try:
+            driver.get(url)
+            return
+        except TimeoutException:
+            if attempt == attempts - 1:
+                raise
 
 
 def hex_rgb(colour: str) -> tuple[int, int, int]:
@@ -209,7 +234,7 @@ def test_dashboard_in_headless_chromium():
         truth = TruthWatcher(domain, ROBOTS)
         wait_until(lambda: all(truth.pose(n) for n in ROBOTS), 30, 'ground truth of both robots')
         driver = start_browser(profile)
-        driver.get(f'http://127.0.0.1:{port}/')
+        open_page(driver, f'http://127.0.0.1:{port}/')
         state = wait_until(lambda: (s := page_state(driver)) and
                            sum(r['seen'] for r in s['robots']) == len(ROBOTS) and s,
                            30, 'both robots on the page')
@@ -285,7 +310,22 @@ def test_dashboard_in_headless_chromium():
         wait_until(lambda: (r := robot_row(page_state(driver), 'robot1')) and r['goal'] and
                    r['goal']['state'] == 'canceled', 10, 'the page showing the goal canceled')
 
-        # 4. A phone-sized window: the map fits the width, nothing scrolls sideways.
+        # 4. A coupled pair: a pair body publishing its pose (as the dock coordinator does) shows
+        # as a pair of its two members, and goes when it is no longer published.
+        pair_pub = truth.pair_publisher('robot1_robot2')
+        p1, p2 = truth.pose('robot1'), truth.pose('robot2')
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            truth.publish_pose(pair_pub, (p1.x + p2.x) / 2, (p1.y + p2.y) / 2)
+            if ['robot1', 'robot2'] in page_state(driver)['pairs']:
+                break
+            time.sleep(0.1)
+        assert ['robot1', 'robot2'] in page_state(driver)['pairs'], page_state(driver)
+        assert robot_row(page_state(driver), 'robot1_robot2')['pair'] == ['robot1', 'robot2']
+        (out / 'dashboard-pair.png').write_bytes(driver.get_screenshot_as_png())
+        wait_until(lambda: not page_state(driver)['pairs'], 10, 'the pair gone once unpublished')
+
+        # 5. A phone-sized window: the map fits the width, nothing scrolls sideways.
         driver.set_window_size(390, 844)
         time.sleep(1.0)
         layout = driver.execute_script(

@@ -6,7 +6,8 @@ robots' network, e.g. for a phone) from Python's standard-library HTTP server in
 (omnifleet_ros.dashboard_http); the page gets the state by server-sent events at ``update_rate_hz``.
 
 Discovered by topic type (every ``discovery_period_s``), so it needs no list of robots:
-  /<robot>/<pose_topic>        nav_msgs/Odometry   a robot (a latched pair's /<a>_<b>/odom too)
+  /<robot>/<pose_topic>        nav_msgs/Odometry   a robot; /<robot>/odom while that is silent
+                                                   (a docked pair's body /<a>_<b>/odom too)
   any nav_msgs/Path topic      a planned path (map frame), drawn in its robot's colour
   any .../_action/status       action_msgs/GoalStatusArray: each action's latest goal state
   /<robot>/latch_state         omnifleet_interfaces/LatchState (when the interface has it): pairs
@@ -57,6 +58,7 @@ STATUS_NAMES = {GoalStatus.STATUS_UNKNOWN: 'unknown', GoalStatus.STATUS_ACCEPTED
 # Robot marker colours (sRGB): robotN gets PALETTE[N - 1] (cycling), other names a stable pick.
 PALETTE = ['#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b', '#e377c2', '#17becf',
            '#bcbd22', '#7f7f7f']
+PAIR_COLOUR = '#455a64'
 MAX_PATH_POINTS = 400
 STATUS_SUFFIX = '/_action/status'
 
@@ -98,6 +100,7 @@ class RobotView:
     y: float = 0.0
     theta: float = 0.0
     last_seen: float = -math.inf    # monotonic time of the last pose [s]
+    primary_seen: float = -math.inf  # ... of the last pose on pose_topic (not the odom fallback)
 
 
 @dataclass
@@ -140,7 +143,8 @@ class Dashboard(Node):
         host = param('host', '127.0.0.1', 'address to listen on (0.0.0.0 = every interface)')
         port = param('port', 8080, 'TCP port of the page (0 = any free port)')
         self.pose_topic = param('pose_topic', 'odom',
-                                'robot pose topic under each robot namespace (nav_msgs/Odometry)')
+                                'robot pose topic under each robot namespace (nav_msgs/Odometry, '
+                                'map frame), e.g. localization/pose; odom is the fallback')
         rate = param('update_rate_hz', 8.0, 'state updates to the page per second [Hz]')
         self.grid_cell_m = param('grid_cell_m', 0.5, 'cell size of the plain grid without a map [m]')
         self.max_speed_mps = param('max_speed_mps', 0.2, 'speed of NavigateWaypoints goals [m/s]')
@@ -190,9 +194,9 @@ class Dashboard(Node):
             if topic in self._subscribed or self.count_publishers(topic) == 0:
                 continue   # only what someone publishes (our own action clients subscribe too)
             if 'nav_msgs/msg/Odometry' in types:
-                parts = topic.strip('/').split('/')
-                if len(parts) == 2 and parts[1] == self.pose_topic:
-                    new_robots.append((parts[0], topic))
+                name, _, rest = topic.strip('/').partition('/')
+                if rest in (self.pose_topic, 'odom') and name and name != 'fleet':
+                    new_robots.append((name, topic, rest == self.pose_topic))
             elif 'nav_msgs/msg/Path' in types:
                 self._subscribed.add(topic)
                 self.create_subscription(Path, topic, lambda m, t=topic: self._on_path(t, m), 5)
@@ -209,10 +213,12 @@ class Dashboard(Node):
                     self._subscribed.add(topic)
                     self.create_subscription(LatchState, topic,
                                              lambda m, n=name: self._on_latch(n, m), 5)
-        for name, topic in sorted(new_robots):
+        for name, topic, primary in sorted(new_robots):
             self._subscribed.add(topic)
-            self.robots[name] = RobotView(name, robot_colour(name))
-            self.create_subscription(Odometry, topic, lambda m, n=name: self._on_pose(n, m), 5)
+            if name not in self.robots:
+                self.robots[name] = RobotView(name, robot_colour(name))
+            self.create_subscription(Odometry, topic,
+                                     lambda m, n=name, p=primary: self._on_pose(n, m, p), 5)
             self.get_logger().info(f'robot {name} on {topic}')
 
     def _client(self, action_type, name: str) -> ActionClient:
@@ -242,11 +248,17 @@ class Dashboard(Node):
                                 quaternion_to_yaw(info.origin.orientation)],
                      'cells': cells}
 
-    def _on_pose(self, name: str, msg: Odometry) -> None:
+    def _on_pose(self, name: str, msg: Odometry, primary: bool) -> None:
+        """A pose from ``pose_topic`` (primary) or from ``odom``, used while the primary is silent."""
         robot = self.robots[name]
+        now = time.monotonic()
+        if primary:
+            robot.primary_seen = now
+        elif now - robot.primary_seen < self.stale_after_s:
+            return
         pose = odometry_to_pose(msg)
         robot.x, robot.y, robot.theta = pose.x, pose.y, pose.theta
-        robot.last_seen = time.monotonic()
+        robot.last_seen = now
 
     def _on_path(self, topic: str, msg: Path) -> None:
         points = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
@@ -308,10 +320,22 @@ class Dashboard(Node):
             return
         self._send(name, x, y, finish)
 
+    def pair_members(self, name: str) -> tuple[str, str] | None:
+        """(a, b) when ``name`` is a docked pair's body ``a_b`` of two known robots."""
+        parts = name.split('_')
+        for i in range(1, len(parts)):
+            a, b = '_'.join(parts[:i]), '_'.join(parts[i:])
+            if a in self.robots and b in self.robots:
+                return a, b
+        return None
+
     def _send(self, name: str, x: float, y: float, finish) -> None:
         robot = self.robots[name]
         target = Waypoint(x=x, y=y, theta=float(robot.theta))
-        if self._fleet_client.server_is_ready():
+        own = self._client(NavigateWaypoints, f'/{name}/navigate_waypoints')
+        # A docked pair goes through its own server (the dock coordinator's); robots through the fleet.
+        if self._fleet_client.server_is_ready() and not (self.pair_members(name)
+                                                          and own.server_is_ready()):
             action, client = FLEET_ACTION, self._fleet_client
             goal = FleetMove.Goal(robots=[name], goals=[target])
         else:
@@ -404,6 +428,14 @@ class Dashboard(Node):
         for name, (peer, engaged) in sorted(self.latches.items()):
             if engaged and peer and [peer, name] not in pairs:
                 pairs.append([name, peer])
+        for entry in robots:          # a pair body that publishes its pose is a coupled pair too
+            members = self.pair_members(entry['name'])
+            entry['pair'] = list(members) if members else None
+            if members:
+                entry['colour'] = PAIR_COLOUR
+            if members and not entry['stale'] and entry['seen'] \
+                    and list(members) not in pairs and list(members[::-1]) not in pairs:
+                pairs.append(list(members))
         self._snapshot = {
             'time': time.time(), 'map_version': self._map_version, 'grid_cell_m': self.grid_cell_m,
             'fleet': self._fleet_client.server_is_ready(),

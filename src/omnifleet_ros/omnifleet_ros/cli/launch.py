@@ -199,7 +199,8 @@ def run(args) -> int:
         if args.dashboard is not None:
             sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
                                               '--ros-args', '-p', f'port:={args.dashboard}',
-                                              '-p', f'host:={args.dashboard_host}'],
+                                              '-p', f'host:={args.dashboard_host}',
+                                              '-p', f'pose_topic:={pose_topic(args)}'],
                                 'web dashboard'))
         sup.wait_ready(args.ready_timeout)
         missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet)

@@ -109,6 +109,16 @@
       const [, cy] = worldToCanvas(0, y); ctx.moveTo(view.offsetX, cy); ctx.lineTo(view.cssWidth - view.offsetX, cy);
     }
     ctx.stroke();
+    // Metre labels along the bottom and left edges (every 1, 2, 5 or 10 m, whatever is readable).
+    const stepM = [1, 2, 5, 10, 20, 50].find(k => k * view.scale >= 40) || 100;
+    ctx.fillStyle = '#78909c'; ctx.font = '10px system-ui, sans-serif'; ctx.textAlign = 'left';
+    for (let x = Math.ceil(bounds.minX / stepM) * stepM; x < bounds.maxX; x += stepM) {
+      const [cx] = worldToCanvas(x, 0); ctx.fillText(x + ' m', cx + 2, view.cssHeight - 3);
+    }
+    for (let y = Math.ceil(bounds.minY / stepM) * stepM; y < bounds.maxY; y += stepM) {
+      if (y === 0) continue;
+      const [, cy] = worldToCanvas(0, y); ctx.fillText(y + ' m', view.offsetX + 2, cy - 2);
+    }
     // The axes of the map frame at its origin, if in view.
     const [ax, ay] = worldToCanvas(0, 0);
     ctx.lineWidth = 2;
@@ -154,11 +164,17 @@
     const radius = Math.max(MIN_ROBOT_RADIUS_PX, ROBOT_RADIUS_M * view.scale);
     for (const r of state.robots) {
       if (!r.seen) continue;
+      if (r.pair && r.stale) continue;      // a pair body no longer published: undocked
       const [cx, cy] = worldToCanvas(r.x, r.y);
       ctx.globalAlpha = r.stale ? 0.35 : 1;
-      ctx.fillStyle = r.colour;
-      ctx.beginPath(); ctx.arc(cx, cy, radius, 0, 2 * Math.PI); ctx.fill();
-      ctx.strokeStyle = '#263238'; ctx.lineWidth = 1.5; ctx.stroke();
+      if (r.pair) {            // a docked pair's body: a ring around its reference point
+        ctx.strokeStyle = '#263238'; ctx.lineWidth = 3;
+        ctx.beginPath(); ctx.arc(cx, cy, 0.6 * radius, 0, 2 * Math.PI); ctx.stroke();
+      } else {
+        ctx.fillStyle = r.colour;
+        ctx.beginPath(); ctx.arc(cx, cy, radius, 0, 2 * Math.PI); ctx.fill();
+        ctx.strokeStyle = '#263238'; ctx.lineWidth = 1.5; ctx.stroke();
+      }
       const hx = Math.cos(r.theta), hy = -Math.sin(r.theta);
       ctx.strokeStyle = '#ffffff'; ctx.lineWidth = 3;
       ctx.beginPath(); ctx.moveTo(cx + 0.45 * radius * hx, cy + 0.45 * radius * hy);
@@ -199,7 +215,7 @@
       const goal = r.goal ? r.goal.state + note : (r.action || '-');
       const st = text('td', r.fleet && r.goal && r.goal.state === 'active' ? 'fleet ' + r.fleet : goal,
                       r.goal ? 's-' + r.goal.state : 's-' + r.action);
-      tr.append(sw, text('td', r.name), text('td', r.x.toFixed(2), 'num'), text('td', r.y.toFixed(2), 'num'),
+      tr.append(sw, text('td', r.pair ? r.name + ' (pair)' : r.name), text('td', r.x.toFixed(2), 'num'), text('td', r.y.toFixed(2), 'num'),
                 text('td', (r.theta * 180 / Math.PI).toFixed(0), 'num'), st);
       return tr;
     }));

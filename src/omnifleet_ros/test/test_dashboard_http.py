@@ -1,0 +1,127 @@
+"""The dashboard's web server and helpers without ROS traffic: routes, server-sent events, commands,
+bad requests, and the map/colour/topic helpers of the node module."""
+from __future__ import annotations
+
+import http.client
+import json
+import threading
+import time
+
+import pytest
+
+from omnifleet_ros.dashboard import occupancy_to_text, robot_colour, robot_of, web_directory
+from omnifleet_ros.dashboard_http import DashboardHttpServer
+
+
+@pytest.fixture
+def server():
+    commands = []
+
+    def command(kind, body):
+        commands.append((kind, body))
+        return (body.get('robot') == 'robot1', f'{kind} for {body.get("robot")}')
+    counter = iter(range(10 ** 6))
+    srv = DashboardHttpServer('127.0.0.1', 0, web_directory(),
+                              lambda: {'n': next(counter), 'robots': []},
+                              lambda: {'version': 3, 'cells': '.#?'}, command, update_rate_hz=20.0)
+    srv.start()
+    srv.commands = commands
+    yield srv
+    srv.stop()
+
+
+def request(srv, method, path, body=None, headers=None):
+    conn = http.client.HTTPConnection('127.0.0.1', srv.port, timeout=5)
+    try:
+        conn.request(method, path, body=body, headers=headers or {})
+        resp = conn.getresponse()
+        return resp.status, resp.getheader('Content-Type'), resp.read()
+    finally:
+        conn.close()
+
+
+def test_page_and_static_files(server):
+    status, kind, body = request(server, 'GET', '/')
+    assert status == 200 and kind.startswith('text/html') and b'<canvas id="map"' in body
+    status, kind, body = request(server, 'GET', '/static/dashboard.js')
+    assert status == 200 and 'javascript' in kind and b'EventSource' in body
+    assert request(server, 'GET', '/static/dashboard.css')[0] == 200
+    assert request(server, 'GET', '/static/../dashboard_http.py')[0] == 404
+    assert request(server, 'GET', '/static/%2e%2e/dashboard.py')[0] == 404
+    assert request(server, 'GET', '/nothing')[0] == 404
+
+
+def test_state_map_and_events(server):
+    status, kind, body = request(server, 'GET', '/api/state')
+    assert status == 200 and kind == 'application/json' and 'n' in json.loads(body)
+    assert json.loads(request(server, 'GET', '/api/map')[2]) == {'version': 3, 'cells': '.#?'}
+    conn = http.client.HTTPConnection('127.0.0.1', server.port, timeout=5)
+    conn.request('GET', '/events')
+    resp = conn.getresponse()
+    assert resp.getheader('Content-Type') == 'text/event-stream'
+    events, t0 = [], time.monotonic()
+    while len(events) < 6:
+        line = resp.fp.readline().decode()
+        if line.startswith('data: '):
+            events.append(json.loads(line[6:]))
+    took = time.monotonic() - t0
+    conn.close()
+    numbers = [e['n'] for e in events]
+    assert numbers == sorted(numbers) and len(set(numbers)) == 6   # a fresh snapshot each time
+    assert 0.15 < took < 3.0, f'6 events at 20 Hz took {took:.2f} s'
+
+
+def test_commands(server):
+    goal = json.dumps({'robot': 'robot1', 'x': 1.25, 'y': 0.75})
+    status, _, body = request(server, 'POST', '/api/goal', goal, {'Content-Type': 'application/json'})
+    assert status == 200 and json.loads(body) == {'ok': True, 'message': 'goal for robot1'}
+    status, _, body = request(server, 'POST', '/api/cancel', json.dumps({'robot': 'robot7'}))
+    assert status == 422 and json.loads(body)['ok'] is False
+    assert server.commands == [('goal', {'robot': 'robot1', 'x': 1.25, 'y': 0.75}),
+                               ('cancel', {'robot': 'robot7'})]
+    status, _, body = request(server, 'POST', '/api/goal', '{not json')
+    assert status == 400 and 'not JSON' in json.loads(body)['message']
+    assert request(server, 'POST', '/api/goal', '[1, 2]')[0] == 400
+    assert request(server, 'POST', '/api/goal', 'x' * 5000)[0] == 400
+    assert request(server, 'POST', '/api/other', '{}')[0] == 404
+    assert len(server.commands) == 2
+
+
+def test_stop_ends_open_event_streams():
+    srv = DashboardHttpServer('127.0.0.1', 0, web_directory(), dict, dict,
+                              lambda k, b: (True, ''), update_rate_hz=10.0)
+    srv.start()
+    conn = http.client.HTTPConnection('127.0.0.1', srv.port, timeout=5)
+    conn.request('GET', '/events')
+    resp = conn.getresponse()
+    resp.fp.readline()
+    stopper = threading.Thread(target=srv.stop)
+    t0 = time.monotonic()
+    stopper.start()
+    stopper.join(timeout=5)
+    assert not stopper.is_alive() and time.monotonic() - t0 < 3.0
+    conn.close()
+
+
+def test_bad_server_arguments(tmp_path):
+    with pytest.raises(ValueError, match='update_rate_hz'):
+        DashboardHttpServer('127.0.0.1', 0, web_directory(), dict, dict, None, update_rate_hz=0)
+    with pytest.raises(ValueError, match='web_dir'):
+        DashboardHttpServer('127.0.0.1', 0, tmp_path, dict, dict, None)
+    busy = DashboardHttpServer('127.0.0.1', 0, web_directory(), dict, dict, None)
+    try:
+        with pytest.raises(RuntimeError, match=f'cannot listen on 127.0.0.1:{busy.port}'):
+            DashboardHttpServer('127.0.0.1', busy.port, web_directory(), dict, dict, None)
+    finally:
+        busy.httpd.server_close()
+
+
+def test_helpers():
+    assert occupancy_to_text([0, 100, -1, 49, 50, 0], 3, 2) == '.#?.#.'
+    with pytest.raises(ValueError, match='width\\*height'):
+        occupancy_to_text([0, 0, 0], 2, 2)
+    assert robot_of('/robot1/plan') == 'robot1'
+    assert robot_of('/fleet/markers') == '' and robot_of('/map') == ''
+    assert robot_colour('robot1') != robot_colour('robot2')
+    assert robot_colour('robot1') == robot_colour('robot1') == '#1f77b4'
+    assert robot_colour('robot1_robot2') == robot_colour('robot1_robot2')
