@@ -99,3 +99,33 @@ class MissionClient:
             client.destroy()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+def _waypoints(poses: list[Pose2D]) -> list[Waypoint]:
+    return [Waypoint(x=float(p.x), y=float(p.y), theta=float(p.theta)) for p in poses]
+
+
+class FleetMissionClient(MissionClient):
+    """MissionClient with the fleet's actions: /fleet/move, /fleet/dock, /fleet/undock."""
+
+    def fleet_move(self, goals: dict[str, Pose2D], timeout_s: float = 300.0,
+                   on_feedback=None) -> Event:
+        from omnifleet_interfaces.action import FleetMove
+        goal = FleetMove.Goal()
+        goal.robots = list(goals)
+        goal.goals = _waypoints(list(goals.values()))
+        return self.run_goal(FleetMove, '/fleet/move', goal, ','.join(goals), 'fleet_move',
+                             timeout_s, on_feedback)
+
+    def dock(self, robot_a: str, robot_b: str, lateral: bool, timeout_s: float = 240.0,
+             on_feedback=None) -> Event:
+        from omnifleet_interfaces.action import Dock
+        goal = Dock.Goal(robot_a=robot_a, robot_b=robot_b,
+                         mode=Dock.Goal.MODE_LATERAL if lateral else Dock.Goal.MODE_LONGITUDINAL)
+        return self.run_goal(Dock, '/fleet/dock', goal, f'{robot_a},{robot_b}', 'dock', timeout_s,
+                             on_feedback)
+
+    def undock(self, coupled_name: str, timeout_s: float = 120.0) -> Event:
+        from omnifleet_interfaces.action import Undock
+        goal = Undock.Goal(coupled_name=coupled_name)
+        return self.run_goal(Undock, '/fleet/undock', goal, coupled_name, 'undock', timeout_s)

@@ -16,7 +16,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -77,6 +77,8 @@ class Recorder(Node):
                 continue
             if self.wanted and topic not in self.wanted:
                 continue
+            if '/_action/' in topic:          # action internals: their types are not messages
+                continue
             type_name = types[0]
             if not self._ensure_type(type_name):
                 self.connections[topic] = None
@@ -84,9 +86,13 @@ class Recorder(Node):
             connection = self.writer.add_connection(topic, type_name, typestore=self.typestore)
             self.connections[topic] = connection
             self.counts[topic] = 0
+            qos = QoSProfile(depth=100)
+            # Latched topics (the map) need a transient-local subscription to get their message.
+            if any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                   for info in self.get_publishers_info_by_topic(topic)):
+                qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
             self.create_subscription(_message_class(type_name), topic,
-                                     lambda data, t=topic: self._on_message(t, data),
-                                     QoSProfile(depth=100), raw=True)
+                                     lambda data, t=topic: self._on_message(t, data), qos, raw=True)
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.writer.write(self.connections[topic], self.get_clock().now().nanoseconds, data)

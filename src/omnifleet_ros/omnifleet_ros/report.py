@@ -33,15 +33,24 @@ def read_bag(bag_dir: str | Path) -> dict:
     """Per topic, the samples: odometry as [t_ns, x, y, theta], joint states as [t_ns, v1, v2, v3]."""
     streams: dict[str, list] = {}
     with AnyReader([Path(bag_dir)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        wanted = [c for c in reader.connections
-                  if c.msgtype in ('nav_msgs/msg/Odometry', 'sensor_msgs/msg/JointState')]
+        wanted = [c for c in reader.connections if c.msgtype in (
+            'nav_msgs/msg/Odometry', 'sensor_msgs/msg/JointState', 'nav_msgs/msg/Path',
+            'nav_msgs/msg/OccupancyGrid')]
         for connection, t_ns, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, connection.msgtype)
             if connection.msgtype == 'nav_msgs/msg/Odometry':
                 p = msg.pose.pose
                 sample = [t_ns, p.position.x, p.position.y, _yaw(p.orientation)]
-            else:
+            elif connection.msgtype == 'sensor_msgs/msg/JointState':
                 sample = [t_ns, *[float(v) for v in msg.velocity[:3]]]
+            elif connection.msgtype == 'nav_msgs/msg/Path':
+                sample = [t_ns, [(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]]
+            else:
+                info = msg.info
+                sample = [t_ns, {'width': info.width, 'height': info.height,
+                                 'resolution': info.resolution,
+                                 'origin': (info.origin.position.x, info.origin.position.y),
+                                 'data': list(msg.data)}]
             streams.setdefault(connection.topic, []).append(sample)
     return streams
 
@@ -64,13 +73,19 @@ def records_from_run(run_dir: str | Path) -> list[dict]:
     """One tracking record per navigate goal of the run."""
     run_dir = Path(run_dir)
     mission = json.loads((run_dir / 'mission.json').read_text())
-    streams = read_bag(run_dir / 'bag')
+    bags: dict[str, dict] = {}
     records = []
     for event in mission['events']:
         if event['kind'] != 'navigate' or not event.get('end_ns'):
             continue
+        bag = event.get('bag', 'bag')
+        if bag not in bags:
+            bags[bag] = read_bag(run_dir / bag)
+        streams = bags[bag]
         robot = event['robot']
-        odom = _window(streams.get(f'/{robot}/odom', []), event['start_ns'], event['end_ns'])
+        # The pose the robot followed: the fused estimate when localization ran, else odometry.
+        estimate = streams.get(f'/{robot}/localization/pose') or streams.get(f'/{robot}/odom', [])
+        odom = _window(estimate, event['start_ns'], event['end_ns'])
         truth = _window(streams.get(f'/{robot}/ground_truth', []), event['start_ns'], event['end_ns'])
         wheels = _window(streams.get(f'/{robot}/wheel_states', []), event['start_ns'], event['end_ns'])
         if not odom:
@@ -90,12 +105,19 @@ def records_from_run(run_dir: str | Path) -> list[dict]:
             'odom': rel(odom), 'truth': rel(truth), 'wheel_speeds': rel(wheels),
         }
         record['odom_max_deviation_m'], record['odom_rmse_m'] = cross_track_figures(record['odom'], wps)
-        record['max_deviation_m'], record['rmse_m'] = cross_track_figures(record['truth'], wps)
+        if truth:
+            record['max_deviation_m'], record['rmse_m'] = cross_track_figures(record['truth'], wps)
+        else:   # a coupled pair has no ground-truth topic of its own
+            record['max_deviation_m'] = record['rmse_m'] = None
         last = truth[-1] if truth else odom[-1]
         record['final_position_error_m'] = math.hypot(last[1] - goal_wps[-1].x,
                                                       last[2] - goal_wps[-1].y)
         records.append(record)
     return records
+
+
+def fmt_cm(value_m) -> str:
+    return '-' if value_m is None else f'{value_m * 100:.3g}'
 
 
 def tracking_table(records: list[dict]) -> str:
@@ -110,7 +132,7 @@ def tracking_table(records: list[dict]) -> str:
             f"| {r['path']} | {r['controller']} | {r.get('robot', 'sim')} | "
             f"{'yes' if r['reached'] else 'no'} | {r['duration_s']:.1f} | "
             f"{r['odom_max_deviation_m'] * 100:.3g} | {r['odom_rmse_m'] * 100:.3g} | "
-            f"{r['max_deviation_m'] * 100:.3g} | {r['rmse_m'] * 100:.3g} | "
+            f"{fmt_cm(r['max_deviation_m'])} | {fmt_cm(r['rmse_m'])} | "
             f"{fmt(paper[0])} | {fmt(paper[1])} |")
     return '\n'.join(lines)
 
@@ -127,13 +149,16 @@ def write_report(out_dir: str | Path, records: list[dict], mission: dict | None 
                   f"wall time {mission.get('wall_time_s', 0):.0f} s.", '']
     parts += ['## Tracking against the paper (Table 5.1)', '',
               'Cross-track deviation from the segment between the previous and the current target '
-              'waypoint, every sample; "odom" is what the robot believed (what the paper measured), '
-              '"truth" the simulator\'s ground truth. The paper\'s RMSE figures are implausibly '
+              'waypoint, every sample; "odom" is the pose the robot followed and believed (its '
+              'fused estimate when localization runs, else wheel odometry: what the paper '
+              'measured), "truth" the simulator\'s ground truth. The paper\'s RMSE figures are implausibly '
               'small beside its maxima; ours are computed over all samples.', '',
               tracking_table(records), '']
     for r in records:
-        name = f"{r['path']}_{r['controller']}_{r.get('robot', 'sim')}".replace('/', '_')
-        files = plot_run(r, figures, prefix=name)
+        name = f"{r['path']}_{r['controller']}_{r.get('robot', 'sim')}".replace('/', '_').replace(' ', '_')
+        drawable = dict(r, max_deviation_m=(float('nan') if r['max_deviation_m'] is None
+                                            else r['max_deviation_m']))
+        files = plot_run(drawable, figures, prefix=name)
         parts += [f"### {r['path']} with {r['controller']} ({r.get('robot', 'sim')})", '']
         parts += [f'![{f.stem}](figures/{f.name})' for f in files] + ['']
     if mission and mission.get('events'):
@@ -148,4 +173,163 @@ def write_report(out_dir: str | Path, records: list[dict], mission: dict | None 
     parts += extra_sections or []
     path = out / 'report.md'
     path.write_text('\n'.join(parts), encoding='utf-8')
+    return path
+
+
+def _truth_at(samples: list, t_ns: int):
+    """The last [t, x, y, theta] sample at or before t_ns (or the first one)."""
+    best = None
+    for sample in samples:
+        if sample[0] > t_ns:
+            break
+        best = sample
+    return best or (samples[0] if samples else None)
+
+
+def warehouse_sections(run_dir: str | Path, mission: dict, bag: str = 'bag_warehouse') -> list[str]:
+    """Markdown sections for a fleet run: plans and trajectories on the map, fleet moves, docking,
+    and the closest approach between robots (ground truth)."""
+    run_dir = Path(run_dir)
+    events = [e for e in mission.get('events', []) if e.get('bag') == bag]
+    if not events or not (run_dir / bag).exists():
+        return []
+    streams = read_bag(run_dir / bag)
+    robots = sorted({t.split('/')[1] for t in streams if t.endswith('/ground_truth')})
+    parts = ['## Warehouse mission', '']
+    figure = _warehouse_figure(streams, robots, run_dir / 'figures' / 'warehouse.png')
+    if figure:
+        parts += ['Planned paths (dashed, every plan the fleet planner published) and the robots\' '
+                  'true trajectories (simulator ground truth) on the warehouse map.', '',
+                  f'![warehouse](figures/{figure.name})', '']
+    moves = [e for e in events if e['kind'] == 'fleet_move']
+    if moves:
+        parts += ['### Fleet moves', '', '| move | outcome | duration (s) | robot | robot outcome | '
+                  'final position error, truth (mm) |', '|---|---|---|---|---|---|']
+        for e in moves:
+            duration = (e.get('end_ns', e['start_ns']) - e['start_ns']) * 1e-9
+            goals = dict(zip(e['goal'].get('robots', []), e['goal'].get('goals', [])))
+            for o in (e.get('result') or {}).get('outcomes', []) or [{'name': '-', 'error_msg': ''}]:
+                goal = goals.get(o['name'])
+                truth = _truth_at(streams.get(f"/{o['name']}/ground_truth", []), e.get('end_ns', 0))
+                err = (f'{math.hypot(truth[1] - goal["x"], truth[2] - goal["y"]) * 1000:.1f}'
+                       if goal and truth else '-')
+                code = o.get('error_code', 0)
+                parts.append(f"| {e.get('label', '')} | {e['outcome']} | {duration:.1f} | {o['name']} "
+                             f"| {'arrived' if code == 0 else o.get('error_msg', code)} | {err} |")
+        parts.append('')
+    docks = [e for e in events if e['kind'] == 'dock']
+    if docks:
+        from omnifleet_core.docking import DockGeometry
+        parts += ['### Docking', '', 'Errors of robot_b against its docked pose relative to robot_a at '
+                  'latch: as the coordinator measured them (relative-pose sensor) and from the '
+                  'simulator\'s ground truth.', '',
+                  '| mode | pair | outcome | retries | time (s) | lateral (mm) | longitudinal (mm) | '
+                  'heading (deg) | truth lateral (mm) | truth longitudinal (mm) | truth heading (deg) |',
+                  '|' + '---|' * 11]
+        for e in docks:
+            a, b = e['goal']['robot_a'], e['goal']['robot_b']
+            mode = 'lateral' if e['goal']['mode'] == 0 else 'longitudinal'
+            r = e.get('result') or {}
+            ta = _truth_at(streams.get(f'/{a}/ground_truth', []), e.get('end_ns', 0))
+            tb = _truth_at(streams.get(f'/{b}/ground_truth', []), e.get('end_ns', 0))
+            truth_cols = '- | - | -'
+            if ta and tb and e['outcome'] == 'succeeded':
+                rel = Pose2D(*tb[1:]).relative_to(Pose2D(*ta[1:]))
+                target = DockGeometry(mode).offset_at(0.0)
+                dx, dy = rel.x - target.x, rel.y - target.y
+                lateral, longitudinal = (dx, dy) if mode == 'lateral' else (dy, dx)
+                truth_cols = (f'{lateral * 1000:.2f} | {longitudinal * 1000:.2f} | '
+                              f'{math.degrees(rel.theta):.2f}')
+            duration = (e.get('end_ns', e['start_ns']) - e['start_ns']) * 1e-9
+            parts.append(f"| {mode} | {a}+{b} | {e['outcome']} | {r.get('retries', '-')} | "
+                         f"{duration:.1f} | {r.get('lateral_error_m', 0) * 1000:.2f} | "
+                         f"{r.get('longitudinal_error_m', 0) * 1000:.2f} | "
+                         f"{math.degrees(r.get('heading_error_rad', 0)):.2f} | {truth_cols} |")
+        parts.append('')
+    gap, pair = _closest_approach(streams, robots, events)
+    if gap is not None:
+        parts += [f'Closest approach of two robots not docked to each other (ground truth, centre '
+                  f'to centre): **{gap * 1000:.0f} mm** ({pair[0]} and {pair[1]}); robots touch at '
+                  f'300 mm.', '']
+    return parts
+
+
+def _coupled_windows(events: list[dict]) -> list[tuple[set, int, int]]:
+    windows, open_docks = [], {}
+    for e in events:
+        if e['kind'] == 'dock' and e.get('outcome') == 'succeeded':
+            name = (e.get('result') or {}).get('coupled_name', '')
+            open_docks[name] = ({e['goal']['robot_a'], e['goal']['robot_b']}, e['start_ns'])
+        elif e['kind'] == 'undock' and e['robot'] in open_docks:
+            members, start = open_docks.pop(e['robot'])
+            windows.append((members, start, e.get('end_ns', 0)))
+    for members, start in open_docks.values():
+        windows.append((members, start, 2 ** 62))
+    return windows
+
+
+def _closest_approach(streams: dict, robots: list[str], events: list[dict]):
+    """Smallest centre distance between two robots sampled at 10 Hz, pairs while docked excepted."""
+    import numpy as np
+    tracks = {r: np.array(streams.get(f'/{r}/ground_truth', []), dtype=float) for r in robots}
+    tracks = {r: t for r, t in tracks.items() if len(t)}
+    if len(tracks) < 2:
+        return None, None
+    t0 = max(t[0, 0] for t in tracks.values())
+    t1 = min(t[-1, 0] for t in tracks.values())
+    times = np.arange(t0, t1, 1e8)
+    pos = {r: (np.interp(times, t[:, 0], t[:, 1]), np.interp(times, t[:, 0], t[:, 2]))
+           for r, t in tracks.items()}
+    windows = _coupled_windows(events)
+    best, best_pair = None, None
+    names = sorted(pos)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            d = np.hypot(pos[a][0] - pos[b][0], pos[a][1] - pos[b][1])
+            mask = np.ones_like(d, dtype=bool)
+            for members, start, end in windows:
+                if {a, b} <= members:
+                    mask &= ~((times >= start - 5e9) & (times <= end + 5e9))
+            if mask.any():
+                m = float(d[mask].min())
+                if best is None or m < best:
+                    best, best_pair = m, (a, b)
+    return best, best_pair
+
+
+def _warehouse_figure(streams: dict, robots: list[str], path: Path) -> Path | None:
+    grids = streams.get('/map')
+    if not grids:
+        return None
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import numpy as np
+    info = grids[-1][1]
+    w, h, res = info['width'], info['height'], info['resolution']
+    occ = np.array(info['data'], dtype=float).reshape(h, w)
+    fig, ax = plt.subplots(figsize=(10, 10 * h / max(w, 1) + 1.5))
+    ox, oy = info['origin']
+    ax.imshow(np.where(occ > 50, 0.25, 1.0), cmap='gray', vmin=0, vmax=1, origin='lower',
+              extent=(ox, ox + w * res, oy, oy + h * res))
+    colours = plt.rcParams['axes.prop_cycle'].by_key()['color']
+    for i, robot in enumerate(robots):
+        c = colours[i % len(colours)]
+        for _t, points in streams.get(f'/{robot}/plan', []):
+            if points:
+                ax.plot([p[0] for p in points], [p[1] for p in points], '--', color=c, lw=1.0,
+                        alpha=0.6)
+        truth = streams.get(f'/{robot}/ground_truth', [])
+        if truth:
+            ax.plot([s[1] for s in truth], [s[2] for s in truth], color=c, lw=1.6, label=robot)
+            ax.plot(truth[0][1], truth[0][2], 'o', color=c, ms=7)
+            ax.plot(truth[-1][1], truth[-1][2], 's', color=c, ms=6)
+    ax.set_xlabel('x [m] (map frame)')
+    ax.set_ylabel('y [m]')
+    ax.set_aspect('equal')
+    ax.legend(loc='upper right', fontsize=8)
+    ax.set_title('Warehouse mission: plans (dashed) and true trajectories (o start, square end)')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches='tight')
+    plt.close(fig)
     return path

@@ -1,23 +1,34 @@
 """omnifleet demo: the main job, in simulation, recorded and reported.
 
-Starts the simulated robots with recording to a rosbag2 MCAP file, drives the mission over ROS 2
-(the action servers, exactly as a user's own client would), prints one line per event, then writes
-``runs/<timestamp>/report.md`` with the figures and tables and prints its path.
-
-Mission today: robot1 drives the seed report's 2 m square with the report's go-to-pose controller
-(`seed`) and then with ours (`tracker`), under the realistic noise profile.
+Phase 1, the warehouse mission, on the default warehouse map (0.5 m cells) with four robots:
+  1. the fleet planner dispatches robot1..robot4 to their pick-up cells (one FleetMove goal);
+  2. robot2 docks to robot1 laterally; the pair carries a long load 4 m down its aisle; undock;
+  3. robot4 docks to robot3 longitudinally; the pair carries 3 m down its aisle; undock;
+  4. the fleet planner brings all four back to their start cells.
+Phase 2, the paper's experiment: one robot drives the report's 2 m square with the report's
+go-to-pose controller (`seed`) and with ours (`tracker`), for Table 5.1.
+Every topic is recorded to rosbag2 MCAP files in the run directory; the demo prints one line per
+event and ends by writing ``runs/<timestamp>/report.md`` and printing its path.
 """
 from __future__ import annotations
 
 import json
+import math
 import os
-import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
 COMMAND = 'demo'
-HELP = 'run the simulated mission end to end, record a bag and write runs/<timestamp>/report.md'
+HELP = 'run the simulated warehouse mission end to end, record bags, write runs/<timestamp>/report.md'
+
+STARTS = {'robot1': (0.25, 0.25, 0.0), 'robot2': (1.25, 0.25, 0.0),
+          'robot3': (2.25, 0.25, 0.0), 'robot4': (3.25, 0.25, 0.0)}
+PICKUPS = {'robot1': (2.75, 2.25, -math.pi / 2), 'robot2': (3.75, 2.25, -math.pi / 2),
+           'robot3': (5.25, 4.25, 0.0), 'robot4': (4.25, 4.25, 0.0)}
+# (robot_a, robot_b, lateral, where the pair's reference point carries the load to)
+CARRIES = [('robot1', 'robot2', True, (6.9, 2.25, -math.pi / 2)),
+           ('robot3', 'robot4', False, (8.1, 4.25, 0.0))]
 
 
 def add_arguments(parser) -> None:
@@ -27,17 +38,173 @@ def add_arguments(parser) -> None:
     parser.add_argument('--domain-id', type=int, default=-1,
                         help='ROS_DOMAIN_ID for the run (default: one derived from the pid, so '
                              'the demo never talks to other ROS processes)')
+    parser.add_argument('--skip-warehouse', action='store_true', help='only the paper\'s square')
+    parser.add_argument('--skip-square', action='store_true', help='only the warehouse mission')
+    parser.add_argument('--dashboard', nargs='?', const=8080, type=int, default=None, metavar='PORT',
+                        help='also serve the live web dashboard (default port 8080) and keep the '
+                             'warehouse running after the mission until Ctrl-C')
 
 
 def _say(text: str) -> None:
     print(f'[demo {time.strftime("%H:%M:%S")}] {text}', flush=True)
 
 
-def run(args) -> int:
+class _Progress:
+    """Prints a line when a robot's or a dock's state changes (no flood)."""
+
+    def __init__(self):
+        self.last: dict[str, str] = {}
+
+    def fleet(self, msg) -> None:
+        for r in msg.feedback.robots:
+            if self.last.get(r.name) != r.state:
+                self.last[r.name] = r.state
+                _say(f'{r.name}: {r.state} (step {r.step}/{r.steps})')
+
+    def dock(self, msg) -> None:
+        names = {0: 'staging', 1: 'aligning', 2: 'interlocking', 3: 'coupled'}
+        fb = msg.feedback
+        state = f'{names.get(fb.state, fb.state)}, retry {fb.retry}'
+        if self.last.get('dock') != state:
+            self.last['dock'] = state
+            _say(f'dock: {state} (lateral {fb.lateral_error_m * 1000:.1f} mm, longitudinal '
+                 f'{fb.longitudinal_error_m * 1000:.1f} mm, heading '
+                 f'{math.degrees(fb.heading_error_rad):.2f} deg)')
+
+
+def _record(mission: dict, event, bag: str, label: str = '') -> dict:
+    entry = dict(vars(event), bag=bag, label=label)
+    mission['events'].append(entry)
+    return entry
+
+
+def _outcome(event) -> str:
+    result = event.result or {}
+    text = event.outcome
+    if result.get('error_msg'):
+        text += f': {result["error_msg"]}'
+    return text
+
+
+def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
+    from omnifleet_core.fleet.scenario import DEFAULT_MAP
+    from omnifleet_core.geometry import Pose2D
+    from omnifleet_ros.mission import FleetMissionClient
+    from omnifleet_ros.testing import Process, omnifleet_command, ros_env
+    import yaml
+
+    scenario = run_dir / 'scenario.yaml'
+    scenario.write_text(yaml.safe_dump({
+        'map': str(DEFAULT_MAP), 'cell_size_m': 0.5,
+        'robots': [{'name': n, 'start': {'x': x, 'y': y, 'theta': t}}
+                   for n, (x, y, t) in STARTS.items()]}, sort_keys=False))
+    argv = ['launch', '--sim', '--scenario', str(scenario), '--noise', args.noise,
+            '--seed', str(args.seed), '--record', str(run_dir / 'bag_warehouse')]
+    if args.dashboard is not None:
+        argv += ['--dashboard', str(args.dashboard)]
+    launcher = Process(omnifleet_command(*argv), ros_env(domain), 'launch')
+    ok = True
+    client = None
+    progress = _Progress()
+    try:
+        launcher.wait_for_line(r'\[launch\] ready', 180)
+        _say(f'warehouse up: {", ".join(STARTS)} on {DEFAULT_MAP.name} (fleet planner, docking)')
+        client = FleetMissionClient()
+        pose = lambda t: Pose2D(*t)  # noqa: E731
+        _say('fleet: dispatching every robot to its pick-up cell')
+        event = client.fleet_move({n: pose(p) for n, p in PICKUPS.items()},
+                                  on_feedback=progress.fleet)
+        _record(mission, event, 'bag_warehouse', 'to pick-up')
+        _say(f'fleet: {_outcome(event)}')
+        ok &= event.outcome == 'succeeded'
+        for robot_a, robot_b, lateral, drop in CARRIES:
+            mode = 'laterally' if lateral else 'longitudinally'
+            _say(f'dock: {robot_b} docks to {robot_a} {mode}')
+            event = client.dock(robot_a, robot_b, lateral, on_feedback=progress.dock)
+            _record(mission, event, 'bag_warehouse', f'dock {"lateral" if lateral else "longitudinal"}')
+            result = event.result or {}
+            if event.outcome != 'succeeded':
+                _say(f'dock: {_outcome(event)}')
+                ok = False
+                continue
+            pair = result['coupled_name']
+            _say(f'dock: {pair} coupled after {result["retries"]} retries: lateral '
+                 f'{result["lateral_error_m"] * 1000:.2f} mm, longitudinal '
+                 f'{result["longitudinal_error_m"] * 1000:.2f} mm, heading '
+                 f'{math.degrees(result["heading_error_rad"]):.2f} deg')
+            _say(f'{pair}: carrying the load to the drop-off at ({drop[0]:.2f}, {drop[1]:.2f})')
+            event = client.navigate(pair, [pose(drop)], controller='tracker', max_speed_mps=0.1)
+            _record(mission, event, 'bag_warehouse', f'carry {pair}')
+            result = event.result or {}
+            _say(f'{pair}: {_outcome(event)} (max deviation '
+                 f'{result.get("max_deviation_m", float("nan")) * 1000:.1f} mm)')
+            ok &= event.outcome == 'succeeded'
+            event = client.undock(pair)
+            _record(mission, event, 'bag_warehouse', f'undock {pair}')
+            _say(f'undock {pair}: {_outcome(event)}')
+            ok &= event.outcome == 'succeeded'
+        _say('fleet: every robot back to its start cell')
+        progress.last.clear()
+        event = client.fleet_move({n: pose(p) for n, p in STARTS.items()}, on_feedback=progress.fleet)
+        _record(mission, event, 'bag_warehouse', 'return')
+        _say(f'fleet: {_outcome(event)}')
+        ok &= event.outcome == 'succeeded'
+        if args.dashboard is not None:
+            _say(f'dashboard on http://127.0.0.1:{args.dashboard}/ : Ctrl-C to end')
+            try:
+                while launcher.proc.poll() is None:
+                    time.sleep(0.5)
+            except KeyboardInterrupt:
+                pass
+    except (RuntimeError, TimeoutError) as exc:
+        _say(f'error: {exc}')
+        ok = False
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+    return ok
+
+
+def run_square(run_dir: Path, args, domain: int, mission: dict) -> bool:
     from omnifleet_core.geometry import Pose2D
     from omnifleet_core.paths import square_path
-    from omnifleet_ros.report import records_from_run, write_report
+    from omnifleet_ros.mission import MissionClient
     from omnifleet_ros.testing import Process, omnifleet_command, ros_env
+
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--no-fleet',
+                                         '--noise', args.noise, '--seed', str(args.seed),
+                                         '--record', str(run_dir / 'bag_square')),
+                       ros_env(domain), 'launch')
+    ok = True
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready', 120)
+        client = MissionClient()
+        start = Pose2D(0.25, 0.25, 0.0)
+        square = [Pose2D(start.x + p.x, start.y + p.y, p.theta) for p in square_path()[1:]]
+        for controller in ('seed', 'tracker'):
+            _say(f'robot1: the report\'s 2 m square with the {controller} controller')
+            event = client.navigate('robot1', square, controller=controller)
+            event.goal['controller'] = controller
+            _record(mission, event, 'bag_square', 'square')
+            result = event.result or {}
+            _say(f'robot1: {_outcome(event)} in {(event.end_ns - event.start_ns) * 1e-9:.1f} s, '
+                 f'max deviation {result.get("max_deviation_m", float("nan")) * 1000:.1f} mm '
+                 f'(as the robot measures it)')
+            ok &= event.outcome == 'succeeded'
+    except (RuntimeError, TimeoutError) as exc:
+        _say(f'error: {exc}')
+        ok = False
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+    return ok
+
+
+def run(args) -> int:
+    from omnifleet_ros.report import records_from_run, warehouse_sections, write_report
 
     started = time.time()
     root = Path(os.environ.get('OMNIFLEET_ROOT', '.'))
@@ -47,44 +214,18 @@ def run(args) -> int:
     domain = args.domain_id if args.domain_id >= 0 else 100 + os.getpid() % 100
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     _say(f'run directory {run_dir} (ROS_DOMAIN_ID={domain}, noise {args.noise}, seed {args.seed})')
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', args.noise,
-                                         '--seed', str(args.seed), '--record', str(run_dir / 'bag')),
-                       ros_env(domain), 'launch')
     mission = {'started': datetime.now(timezone.utc).isoformat(timespec='seconds'),
                'noise': args.noise, 'seed': args.seed, 'events': []}
-    client = None
-    code = 0
-    try:
-        launcher.wait_for_line(r'\[launch\] ready', 120)
-        _say('robots up: robot1')
-        from omnifleet_ros.mission import MissionClient
-        client = MissionClient()
-        start = Pose2D(0.25, 0.25, 0.0)
-        square = [Pose2D(start.x + p.x, start.y + p.y, p.theta) for p in square_path()[1:]]
-        for controller in ('seed', 'tracker'):
-            _say(f'robot1: square path (2 m side) with the {controller} controller')
-            event = client.navigate('robot1', square, controller=controller)
-            event.goal['controller'] = controller
-            mission['events'].append(dict(vars(event), label='square'))
-            result = event.result or {}
-            _say(f'robot1: {event.outcome} in {(event.end_ns - event.start_ns) * 1e-9:.1f} s, '
-                 f'max deviation {result.get("max_deviation_m", float("nan")) * 1000:.1f} mm '
-                 f'(odometry frame)')
-            if event.outcome != 'succeeded':
-                code = 1
-    except (RuntimeError, TimeoutError) as exc:
-        _say(f'error: {exc}')
-        code = 1
-    finally:
-        if client is not None:
-            client.close()
-        launcher.stop(timeout_s=10)
+    ok = True
+    if not args.skip_warehouse:
+        ok &= run_warehouse(run_dir, args, domain, mission)
+    if not args.skip_square:
+        ok &= run_square(run_dir, args, domain, mission)
     mission['wall_time_s'] = time.time() - started
     (run_dir / 'mission.json').write_text(json.dumps(mission, indent=1))
-    if not (run_dir / 'bag' / 'metadata.yaml').exists():
-        _say('error: the bag was not written:\n' + launcher.output_tail(30))
-        return 1
-    report = write_report(run_dir, records_from_run(run_dir), mission)
+    report = write_report(run_dir, records_from_run(run_dir), mission,
+                          extra_sections=warehouse_sections(run_dir, mission))
+    _say(f'finished in {mission["wall_time_s"]:.0f} s: {"all steps succeeded" if ok else "some steps FAILED"}')
     _say(f'report: {report}')
     print(report)
-    return code
+    return 0 if ok else 1

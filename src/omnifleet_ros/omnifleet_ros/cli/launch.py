@@ -55,7 +55,7 @@ def add_arguments(parser) -> None:
                              'encoders + gyro + floor fiducials, map frame; default) or odom '
                              '(encoder odometry only)')
     parser.add_argument('--record', metavar='BAG_DIR', default='',
-                        help='record every robot topic to this rosbag2 (MCAP) directory')
+                        help='record every topic to this rosbag2 (MCAP) directory')
     parser.add_argument('--dashboard', nargs='?', type=int, const=8080, default=None, metavar='PORT',
                         help='also serve the web dashboard on PORT (default 8080) and print its URL')
     parser.add_argument('--dashboard-host', default='127.0.0.1',
@@ -189,13 +189,10 @@ def run(args) -> int:
         for spec in build_children(names, poses, args, str(scenario.map_path), scenario.cell_size_m):
             sup.start(spec)
         if args.record:
-            topics = [f'/{n}/{t}' for n in names for t in ('odom', 'cmd_vel', 'wheel_states',
-                                                             'ground_truth', 'imu', 'fiducials',
-                                                             'localization/pose')]
+            # Every topic (robots, fleet map and plans, docking, localization): an empty list.
             sup.start(ChildSpec('recorder', [sys.executable, '-m', 'omnifleet_ros.recorder',
-                                             '--ros-args', '-p', f'output:={args.record}',
-                                             '-p', f'topics:={_ros_list(topics)}'],
-                                f'rosbag2 MCAP to {args.record}'))
+                                             '--ros-args', '-p', f'output:={args.record}'],
+                                f'rosbag2 MCAP of every topic to {args.record}'))
         if args.dashboard is not None:
             sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
                                               '--ros-args', '-p', f'port:={args.dashboard}',

@@ -20,7 +20,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from omnifleet_ros.report import records_from_run, write_report
+    from omnifleet_ros.report import records_from_run, warehouse_sections, write_report
     records, mission, out = [], None, args.output
     for item in args.inputs:
         path = Path(item)
@@ -39,6 +39,7 @@ def run(args) -> int:
     if not out:
         print('-o/--output: needed when the inputs are JSON files', file=sys.stderr)
         return 2
-    report = write_report(out, records, mission)
+    extra = warehouse_sections(out, mission) if mission else []
+    report = write_report(out, records, mission, extra_sections=extra)
     print(f'report: {report}')
     return 0
