@@ -26,8 +26,14 @@ the epoch just before its frame time, shifted by the fraction of that interval's
 chi-square gate on its Mahalanobis distance (an outlier 0.3 m off is rejected), and the later epochs
 are propagated again from their stored inputs (a state history buffer of ``history_s``).
 
-References: Kelly, "A General Framework for Temporal Calibration..." for stochastic cloning;
-Thrun, Burgard, Fox, Probabilistic Robotics, ch. 3 and 7, for the EKF and gating.
+Two details keep the estimate unbiased with whole-count encoders: a wheel whose count did not change
+may still creep by less than a count (``_creep_variance``), and the Jacobian with respect to the
+radius scales is evaluated at recent mean wheel speeds rather than at this interval's quantized
+counts (``_regressor``).
+
+References: Roumeliotis and Burdick, "Stochastic cloning: a generalized framework for processing
+relative state measurements" (ICRA 2002); Thrun, Burgard and Fox, Probabilistic Robotics (2005),
+ch. 3 and 7, for the EKF and gating.
 """
 from __future__ import annotations
 
@@ -475,7 +481,9 @@ class LocalizationFilter:
 
 def config_for_profile(profile, params: RobotParams = DEFAULT_ROBOT) -> LocalizationConfig:
     """A filter configuration whose noise model matches a simulator noise profile (the figures a
-    datasheet and the hardware survey give; the robot's own radius errors and bias stay unknown)."""
+    datasheet and the hardware survey give; the robot's own radius errors and bias stay unknown).
+    The plant draws slip per 1 ms sub-step. Small floors keep the filter well conditioned with the
+    noise-free ``ideal`` profile."""
     base = LocalizationConfig(params=params)
     return replace(
         base,
