@@ -141,6 +141,8 @@ def test_orderer_puts_the_gyro_before_the_encoder_reading_it_covers():
     from omnifleet_core.estimation import EncoderSample, GyroSample
     from omnifleet_core.estimation.ordering import MeasurementOrderer, counts_from_wheel_angles
     o = MeasurementOrderer(gyro_wait_s=0.1)
+    o.add_encoders(0.99, (0, 0, 0))            # no gyro seen yet: passes straight
+    assert [m.t_s for m in o.ready()] == [0.99]
     o.add_gyro(1.00, 0.5)                      # starts the gyro clock
     o.add_encoders(1.01, (1, 2, 3))            # waits for its gyro
     assert o.ready() == []
@@ -154,3 +156,13 @@ def test_orderer_puts_the_gyro_before_the_encoder_reading_it_covers():
     assert counts_from_wheel_angles([2 * math.pi, -math.pi, 0.1], 3960) == (3960.0, -1980.0,
                                                                              pytest.approx(63.025,
                                                                                            abs=1e-3))
+
+
+def test_a_sighting_older_than_max_delay_is_dropped():
+    plant, sensors, filt = make(start=Pose2D(0.25, 0.25, 0.0), seed=1)
+    drive(plant, sensors, filt, (0, 0, 0), 1.0, skip_fiducials=True)
+    before = filt.pose
+    filt.add(FiducialSighting(filt.t_s - 0.6, 0, 0, 0.0, 0.0, 0.0))
+    assert filt.stats.fiducials_too_old == 1 and filt.pose == before
+    filt.add(FiducialSighting(filt.t_s - 0.2, 0, 0, 0.0, 0.0, 0.0))
+    assert filt.stats.fiducials_accepted == 1

@@ -43,9 +43,9 @@ class RosCalibrationRobot:
         self._first: EncoderSample | None = None
         self._twist = Twist()
         self.cmd_pub = self.node.create_publisher(Twist, 'cmd_vel', 10)
-        self.node.create_subscription(JointState, 'wheel_states', self._on_wheels, 50)
-        self.node.create_subscription(Imu, 'imu', self._on_imu, 50)
-        self.node.create_subscription(FiducialSightingMsg, 'fiducials', self._on_fiducial, 50)
+        self.node.create_subscription(JointState, 'wheel_states', self._on_wheels, 200)
+        self.node.create_subscription(Imu, 'imu', self._on_imu, 200)
+        self.node.create_subscription(FiducialSightingMsg, 'fiducials', self._on_fiducial, 200)
         self.node.create_timer(0.05, lambda: self.cmd_pub.publish(self._twist))
 
     # Topic callbacks ----------------------------------------------------------------------------

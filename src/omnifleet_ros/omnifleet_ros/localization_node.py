@@ -86,7 +86,7 @@ class LocalizationNode(Node):
             ParameterDescriptor(description='wheel calibration from omnifleet calibrate (optional)')
         ).value
         self.gyro_wait_s = self.declare_parameter(
-            'gyro_wait_s', 0.1,
+            'gyro_wait_s', 0.2,
             ParameterDescriptor(description='longest wait of a wheel reading for its gyro [s]')).value
         single = not robots
         if single:
@@ -111,10 +111,11 @@ class LocalizationNode(Node):
                            self.gyro_wait_s)
             robot.pub = self.create_publisher(Odometry, f'{prefix}{POSE_TOPIC}', 10)
             self.create_subscription(JointState, f'{prefix}wheel_states',
-                                     lambda m, r=robot: self._on_wheels(r, m), 50)
-            self.create_subscription(Imu, f'{prefix}imu', lambda m, r=robot: self._on_imu(r, m), 50)
+                                     lambda m, r=robot: self._on_wheels(r, m), 200)
+            self.create_subscription(Imu, f'{prefix}imu', lambda m, r=robot: self._on_imu(r, m),
+                                     200)
             self.create_subscription(FiducialSightingMsg, f'{prefix}fiducials',
-                                     lambda m, r=robot: self._on_fiducial(r, m), 50)
+                                     lambda m, r=robot: self._on_fiducial(r, m), 200)
             self.robots.append(robot)
         self.get_logger().info(f'localizing {len(robots)} robot(s) {robots} (filter model '
                                f'{profile!r}{", calibration " + calibration_file if calibration_file else ""})')

@@ -9,7 +9,7 @@ Topics, per robot (relative to the robot's namespace):
                                              for evaluation and tests, never for control)
   imu           out  sensor_msgs/Imu         simulated z gyro (sim/sensors.py): the mean yaw rate
                                              [rad/s] over the gyro samples since the last message,
-                                             stamped at the last sample; bias and noise of the profile
+                                             stamped with the tick; bias and noise of the profile
   fiducials     out  omnifleet_interfaces/FiducialSighting  floor codes seen by the simulated
                                              camera, stamped at the camera frame, sent when they
                                              arrive (the profile's latency later)
@@ -130,6 +130,7 @@ class MockBridge(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self._apply_speed_scales(scales)
         self._last_step = time.monotonic()
+        self._clock_origin_ns = self.get_clock().now().nanoseconds
         self.create_timer(1.0 / rate, self._tick)
         self.get_logger().info(f'simulating {len(robots)} robot(s) {robots} with noise profile '
                                f'{profile!r}, seed {seed}')
@@ -173,7 +174,10 @@ class MockBridge(Node):
             if now - robot.last_cmd_time > self.cmd_timeout_s:
                 self.plant.stop(i)
         self.plant.step(dt)
-        stamp = self.get_clock().now().to_msg()
+        # Stamps on the simulated robot's clock (its plant time from a fixed origin), so intervals
+        # between stamps are the intervals the sensors measured, even when this process stalls.
+        stamp = Time(nanoseconds=self._clock_origin_ns
+                     + int(round(self.plant.time_s * 1e9))).to_msg()
         rad_per_count = 2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev
         for i, robot in enumerate(self.robots):
             counts = self.plant.encoder_counts(i)
@@ -213,7 +217,7 @@ class MockBridge(Node):
 
         def to_stamp(t_plant: float):
             ns = now_ns - int(round((plant_now - t_plant) * 1e9))
-            return Time(seconds=0, nanoseconds=ns).to_msg()
+            return Time(nanoseconds=ns).to_msg()
         angle, period, last_t = 0.0, 0.0, None
         for m in self.sensors.take(index):
             if isinstance(m, GyroSample):
@@ -226,7 +230,9 @@ class MockBridge(Node):
                 robot.fiducial_pub.publish(msg)
         if last_t is not None and period > 0:
             imu = Imu()
-            imu.header.stamp = to_stamp(last_t)
+            # Stamped with the tick, like wheel_states: the message stands for the interval since
+            # the previous one (its samples end at most one gyro period earlier).
+            imu.header.stamp = stamp
             imu.header.frame_id = f'{robot.frame}base_link'
             imu.orientation_covariance[0] = -1.0              # no orientation estimate
             imu.linear_acceleration_covariance[0] = -1.0      # not simulated

@@ -85,6 +85,8 @@ class LocalizationConfig:
     fiducial_yaw_sigma_rad: float = 3.4907e-3
     gate_chi2: float = CHI2_3DOF_999
     history_s: float = 1.0
+    # Sightings older than this (behind the latest encoder reading) are dropped as too old [s].
+    max_delay_s: float = 0.5
     # A gyro interval not covered by samples is bridged with the last rate, with this uncertainty.
     gyro_gap_rate_sigma_rad_s: float = 0.05
 
@@ -97,7 +99,7 @@ class LocalizationConfig:
                 raise ValueError(f'LocalizationConfig.{name} must be finite and >= 0, got {value!r}')
         for name in ('position_sigma_m', 'heading_sigma_rad', 'gyro_bias_sigma_rad_s',
                      'radius_scale_sigma', 'fiducial_grid_m', 'fiducial_position_sigma_m',
-                     'fiducial_yaw_sigma_rad', 'gate_chi2', 'history_s'):
+                     'fiducial_yaw_sigma_rad', 'gate_chi2', 'history_s', 'max_delay_s'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'LocalizationConfig.{name} must be finite and > 0, got {value!r}')
@@ -179,6 +181,7 @@ class LocalizationFilter:
         self._counts = None if counts is None else np.asarray(counts, dtype=float)
         self._epochs: list[_Epoch] = [_Epoch(t_s, x, P, np.zeros(3), 0.0, None, np.zeros(3),
                                              np.zeros(3))]
+        self._valid_upto = 0          # epochs after this one wait for re-propagation
         # Time of each wheel's latest count change (a still wheel may creep less than a count).
         self._last_change_s = np.full(3, -math.inf)
         # Recent (t, counts) readings, for the regressor of the radius scales (see _regressor).
@@ -200,43 +203,44 @@ class LocalizationFilter:
 
     @property
     def state(self) -> np.ndarray:
-        return self._epochs[-1].x.copy()
+        return self._latest().x.copy()
 
     @property
     def covariance(self) -> np.ndarray:
-        return self._epochs[-1].P.copy()
+        return self._latest().P.copy()
 
     @property
     def pose(self) -> Pose2D:
         """The pose estimate at the latest epoch (map frame)."""
-        x = self._epochs[-1].x
+        x = self._latest().x
         return Pose2D(float(x[IX]), float(x[IY]), wrap_angle(float(x[ITH])))
 
     @property
     def pose_covariance(self) -> np.ndarray:
         """3x3 covariance of (x [m], y [m], theta [rad])."""
-        return self._epochs[-1].P[:3, :3].copy()
+        return self._latest().P[:3, :3].copy()
 
     @property
     def gyro_bias_rad_s(self) -> float:
-        return float(self._epochs[-1].x[IB])
+        return float(self._latest().x[IB])
 
     @property
     def gyro_bias_sigma_rad_s(self) -> float:
-        return math.sqrt(self._epochs[-1].P[IB, IB])
+        return math.sqrt(self._latest().P[IB, IB])
 
     @property
     def radius_scale(self) -> np.ndarray:
         """Estimated true / nominal wheel radius, per wheel."""
-        return self._epochs[-1].x[IK].copy()
+        return self._latest().x[IK].copy()
 
     @property
     def radius_scale_sigma(self) -> np.ndarray:
-        return np.sqrt(np.diag(self._epochs[-1].P)[IK])
+        return np.sqrt(np.diag(self._latest().P)[IK])
 
     def pose_at(self, t_s: float) -> Pose2D | None:
         """The (smoothed by later fiducials) pose at the latest epoch at or before ``t_s``, if the
         history still holds it."""
+        self._repropagate()
         for e in reversed(self._epochs):
             if e.t_s <= t_s + _EPS_S:
                 return Pose2D(float(e.x[IX]), float(e.x[IY]), wrap_angle(float(e.x[ITH])))
@@ -265,7 +269,7 @@ class LocalizationFilter:
         counts = np.asarray(sample.counts, dtype=float)
         if counts.shape != (3,) or not np.all(np.isfinite(counts)):
             raise ValueError(f'encoder sample: need 3 finite counts, got {sample.counts!r}')
-        last = self._epochs[-1]
+        last = self._latest()
         if self._counts is None:
             self._counts = counts
             last.t_s = max(last.t_s, sample.t_s)
@@ -283,10 +287,12 @@ class LocalizationFilter:
         self._last_change_s[dn != 0] = sample.t_s
         x, P = self._propagate(last.x, last.P, dn, dt, gyro, reg, creep)
         self._epochs.append(_Epoch(sample.t_s, x, P, dn, dt, gyro, reg, creep))
+        self._valid_upto = len(self._epochs) - 1
         self.stats.epochs += 1
         horizon = sample.t_s - self.config.history_s
         while len(self._epochs) > 2 and self._epochs[1].t_s < horizon:
             self._epochs.pop(0)
+            self._valid_upto -= 1
         if self._pending:
             ready = [f for f in self._pending if f.t_s <= sample.t_s + _EPS_S]
             self._pending = [f for f in self._pending if f.t_s > sample.t_s + _EPS_S]
@@ -452,9 +458,10 @@ class LocalizationFilter:
             if epochs[i].t_s <= f.t_s + _EPS_S:
                 j = i
                 break
-        if j is None:
+        if j is None or epochs[-1].t_s - f.t_s > self.config.max_delay_s:
             self.stats.fiducials_too_old += 1
             return
+        self._repropagate(j + 1)
         shift = np.zeros(3)
         if j + 1 < len(epochs):
             e0, e1 = epochs[j], epochs[j + 1]
@@ -470,13 +477,26 @@ class LocalizationFilter:
         self.stats.fiducials_accepted += 1
         e.x, e.P = x, P
         e.sightings.append(_Sighting(f, shift))
-        for i in range(j + 1, len(epochs)):
+        # The later epochs are propagated again when next needed (one pass for a burst of late
+        # sightings, not one per sighting).
+        self._valid_upto = min(self._valid_upto, j)
+
+    def _repropagate(self, upto: int | None = None) -> None:
+        """Bring epochs (valid_upto, upto] up to date from their stored inputs and sightings."""
+        epochs = self._epochs
+        upto = len(epochs) - 1 if upto is None else min(upto, len(epochs) - 1)
+        for i in range(self._valid_upto + 1, upto + 1):
             prev, cur = epochs[i - 1], epochs[i]
             x, P = self._propagate(prev.x, prev.P, cur.dn, cur.dt_s, cur.gyro, cur.dphi_reg,
                                    cur.creep_var)
             for sg in cur.sightings:
                 x, P, _ = self._fiducial_update(x, P, sg.sighting, sg.shift)
             cur.x, cur.P = x, P
+        self._valid_upto = max(self._valid_upto, upto)
+
+    def _latest(self) -> _Epoch:
+        self._repropagate()
+        return self._epochs[-1]
 
 
 def config_for_profile(profile, params: RobotParams = DEFAULT_ROBOT) -> LocalizationConfig:

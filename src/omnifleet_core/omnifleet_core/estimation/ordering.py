@@ -3,8 +3,8 @@
 Encoder readings, gyro rates and fiducial sightings arrive on separate topics, in any order. The
 filter wants a gyro interval before the encoder reading that closes it, so that both describe the
 same motion: ``MeasurementOrderer`` holds each encoder reading until a gyro message with a time at
-or after it has arrived, or until it is ``gyro_wait_s`` older than the newest message (no gyro, or a
-lost one). Gyro messages carry a rate [rad/s] taken as the mean since the previous gyro message.
+or after it has arrived, or until it is ``gyro_wait_s`` older than the newest message (a lost or
+late gyro message); before the first gyro message nothing waits (a robot without a gyro). Gyro messages carry a rate [rad/s] taken as the mean since the previous gyro message.
 Sightings pass straight through (the filter applies them at their own, earlier, time).
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ from omnifleet_core.estimation.measurements import (EncoderSample, FiducialSight
 class MeasurementOrderer:
     """Collects messages with ``add_*``; ``ready()`` hands out what the filter can take, in order."""
 
-    def __init__(self, gyro_wait_s: float = 0.1):
+    def __init__(self, gyro_wait_s: float = 0.2):
         if not (math.isfinite(gyro_wait_s) and gyro_wait_s >= 0):
             raise ValueError(f'gyro_wait_s must be finite and >= 0, got {gyro_wait_s}')
         self.gyro_wait_s = gyro_wait_s
@@ -50,10 +50,13 @@ class MeasurementOrderer:
         return out
 
     def _release(self) -> None:
-        gyro_t = self._last_gyro_t if self._last_gyro_t is not None else -math.inf
+        if self._last_gyro_t is None:          # no gyro (yet): nothing to wait for
+            self._out += self._pending
+            self._pending = []
+            return
         while self._pending:
             sample = self._pending[0]
-            if sample.t_s > gyro_t + 1e-6 and self._newest - sample.t_s < self.gyro_wait_s:
+            if sample.t_s > self._last_gyro_t + 1e-6 and self._newest - sample.t_s < self.gyro_wait_s:
                 break
             self._out.append(self._pending.pop(0))
 

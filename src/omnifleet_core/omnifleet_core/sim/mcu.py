@@ -177,7 +177,7 @@ class SimulatedMcu:
         self._vanished_until: float | None = None
         self._counts_per_rad = params.counts_per_rev / (2.0 * math.pi)
         # The gyro as the plant's sensor model has it (bias, noise per the noise profile).
-        self._sensors = FleetSensors(self.plant.fleet, seed=seed)
+        self._sensors = FleetSensors(self.plant.fleet, seed=seed, encoder_rate_hz=0.0)
         self._gyro_samples: list[tuple[float, float]] = []     # (rate [rad/s], period [s])
         self._gyro_rad_s = 0.0
         # Floor-code camera sightings (not part of the MCU: a camera node would publish them). Kept
