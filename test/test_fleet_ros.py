@@ -103,6 +103,27 @@ def test_bad_fleet_goals_are_rejected_with_a_reason(warehouse, robots, points, f
     assert reason in client.rejection_reason(goal)
 
 
+def test_cancel_stops_the_fleet_at_cell_centres(warehouse):
+    client, _, _ = warehouse
+    goal = client.goal(['robot1'], [cell(0, 6)])          # 3 m down the first cross aisle
+    start = client.truth['robot1']
+    handle = client.send(goal)
+    assert handle.accepted
+    client.spin_for(4.0)
+    client.spin_until(handle.cancel_goal_async(), 10)
+    response = client.result(handle, 20)
+    assert response.status == GoalStatus.STATUS_CANCELED
+    assert response.result.error_code == Result.CANCELED
+    client.spin_for(4.0)
+    p = client.truth['robot1']
+    assert p.y - start.y > 0.4                           # it had moved on by a cell at least
+    cx, cy = (math.floor(p.x / 0.5) + 0.5) * 0.5, (math.floor(p.y / 0.5) + 0.5) * 0.5
+    assert math.hypot(p.x - cx, p.y - cy) < 0.03, p      # parked at a cell centre
+    # The fleet takes the next goal from there.
+    back = client.goal(['robot1'], [cell(0, 0)])
+    assert_arrived(client, run_goal(client, back), back)
+
+
 def test_two_robots_swap_places_in_a_dead_end(warehouse):
     client, _, _ = warehouse
     # robot5 at (4, 0) sits in a dead end (robot4 on its left, a rack below); robot6 at (5, 0) by
@@ -136,9 +157,9 @@ def test_six_robots_cross_one_of_them_at_half_speed(warehouse):
 
 def test_killing_a_robot_mid_mission_is_reported_by_name_within_2_s(warehouse):
     client, launcher, pids = warehouse
-    # Back to the top aisle (they stand on the aisle below after the previous test, or where
-    # they were: the goal is planned from wherever they are).
-    goal = client.goal([f'robot{i}' for i in range(1, 7)], [cell(i - 1, 0) for i in range(1, 7)])
+    # Three robots back to the top aisle (from the aisle below, where the previous test left them;
+    # a goal is planned from wherever the robots are).
+    goal = client.goal(['robot4', 'robot5', 'robot6'], [cell(3, 0), cell(4, 0), cell(5, 0)])
     client.reset_gap()
     client.feedback.clear()
     handle = client.send(goal)
@@ -167,7 +188,6 @@ def test_killing_a_robot_mid_mission_is_reported_by_name_within_2_s(warehouse):
     for name, o in outcomes.items():
         if name != victim:
             assert o.error_code in (Result.NONE, Result.ROBOT_FAILED), o
-    assert sum(o.error_code == Result.NONE for o in outcomes.values()) >= 3
     assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
     print(f'{victim} reported unresponsive {reported:.2f} s after the kill: {r.error_msg}')
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from omnifleet_core.fleet import AdgState, DependencyGraph, moves_from_path
+from omnifleet_core.fleet import AdgState, DependencyGraph, grid_planner, moves_from_path
 from omnifleet_core.planning import Grid, plan_paths
 
 
@@ -93,4 +93,29 @@ def test_random_plans_execute_safely_under_random_delays(seed, agents, density):
         return
     graph = DependencyGraph.from_paths(result.paths)
     assert [graph.goal_cell(i) for i in range(agents)] == goals
+    if graph.find_cycle() is not None:
+        # A rotation: grid_planner replaces such plans; the replacement must execute.
+        try:
+            paths = grid_planner(grid, 'auto', 2.0, seed)(starts, goals, set())
+        except RuntimeError:
+            return
+        graph = DependencyGraph.from_paths(paths)
+        assert graph.find_cycle() is None
     _run_with_random_delays(graph, random.Random(seed))
+
+
+def test_a_rotation_is_a_dependency_cycle_and_the_planner_replaces_it():
+    # Four robots on a 2 x 2 block of cells, all moving one step clockwise at once: a valid MAPF
+    # step (no vertex or swap conflict) that robots cannot execute one at a time.
+    rotation = [[(0, 0), (1, 0)], [(1, 0), (1, 1)], [(1, 1), (0, 1)], [(0, 1), (0, 0)]]
+    graph = DependencyGraph.from_paths(rotation)
+    cycle = graph.find_cycle()
+    assert cycle is not None and sorted(a for a, _ in cycle) == [0, 1, 2, 3]
+    state = AdgState(graph)
+    assert state.deadlocked()
+    assert DependencyGraph.from_paths([[(0, 0), (1, 0)], [(1, 0), (2, 0)]]).find_cycle() is None
+    # The planners return exactly this rotation for the request; grid_planner never hands it on.
+    grid = Grid(np.zeros((3, 3), dtype=bool), cell_size_m=0.5)
+    with pytest.raises(RuntimeError, match='rotating in a closed loop'):
+        grid_planner(grid, 'auto', 1.0)([(0, 0), (1, 0), (1, 1), (0, 1)],
+                                        [(1, 0), (1, 1), (0, 1), (0, 0)], set())

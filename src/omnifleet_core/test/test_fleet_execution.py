@@ -82,7 +82,7 @@ def centre(grid, c, r, theta=0.0):
 
 def mission_for(grid, starts, goals, params=ExecutionParams(follow_plan_timing=False)):
     names = [f'robot{i + 1}' for i in range(len(starts))]
-    return FleetExecution(grid, names, goals, starts, grid_planner(grid, 'auto', 5.0), params)
+    return FleetExecution(grid, names, goals, starts, grid_planner(grid, 'auto', 1.0), params)
 
 
 def test_two_robots_swap_ends_of_a_corridor_with_one_pocket():
@@ -192,6 +192,30 @@ def test_a_robot_that_comes_back_rejoins_the_mission():
     assert m.error() == (MissionError.NONE, '')
     assert m.replans >= 1
     assert fleet.min_gap_m > 2 * FOOTPRINT_M
+
+
+def test_cancel_parks_each_moving_robot_in_one_of_its_own_cells():
+    starts = [centre(CORRIDOR, 0, 1), centre(CORRIDOR, 6, 1)]
+    goals = [centre(CORRIDOR, 6, 1), centre(CORRIDOR, 0, 1)]
+    m = mission_for(CORRIDOR, starts, goals)
+    m.plan(0.0)
+    fleet = KinematicFleet(m, starts)
+    while fleet.t < 3.1:
+        fleet.tick()
+    moving = [i for i, a in enumerate(m.agents) if a.goal_running]
+    own = {i: {m.state.cell(i), m.state.next_cell(i)} for i in moving}
+    commands = m.cancel()
+    assert m.finished and m.error() == (MissionError.CANCELED, 'canceled')
+    assert sorted(c.agent for c in commands) == moving and moving
+    for c in commands:
+        (x, y, _), = c.waypoints
+        target = CORRIDOR.world_to_cell(x, y)
+        assert target in own[c.agent]
+        p = fleet.pose[c.agent]
+        nearest = min(own[c.agent] - {None},
+                      key=lambda cell: math.dist(CORRIDOR.cell_to_world(cell), (p.x, p.y)))
+        assert target == nearest
+    assert m.step(4.0) == []
 
 
 def test_planning_failure_names_the_robot():

@@ -68,6 +68,7 @@ class _Robot:
     pose: Pose2D | None = None
     path_pub: object = None
     handle: object = None           # goal handle of the last accepted navigate goal
+    sent: int = 0                   # navigate goals sent (the last one's token)
     reported: str = ''              # last liveness verdict logged
 
 
@@ -273,10 +274,7 @@ class FleetPlanner(Node):
         if mission is None or mission.execution.finished:
             return
         if mission.goal_handle.is_cancel_requested:
-            for i in mission.execution.cancel():
-                handle = self.robots[mission.names[i]].handle
-                if handle is not None:
-                    handle.cancel_goal_async()
+            self._send(mission, mission.execution.cancel(), now)   # park at the nearest own cell
             self._finish(mission)
             return
         replans = mission.execution.replans
@@ -295,7 +293,10 @@ class FleetPlanner(Node):
         return ', '.join(a.name for a in mission.execution.agents if a.lost)
 
     def _dispatch(self, mission: _Mission, now: float) -> None:
-        for cmd in mission.execution.step(now):
+        self._send(mission, mission.execution.step(now), now)
+
+    def _send(self, mission: _Mission, commands, now: float) -> None:
+        for cmd in commands:
             name = mission.names[cmd.agent]
             robot = self.robots[name]
             goal = NavigateWaypoints.Goal()
@@ -303,38 +304,42 @@ class FleetPlanner(Node):
                               for x, y, t in cmd.waypoints]
             goal.earliest_arrival_s = [float(t) for t in cmd.earliest_arrival_s]
             goal.max_speed_mps = float(self.max_speed_mps)
+            robot.sent += 1
+            token = robot.sent
             robot.liveness.on_goal_sent(now)
             future = robot.client.send_goal_async(
                 goal, feedback_callback=lambda _fb, r=robot: r.liveness.on_feedback(time.monotonic()))
             future.add_done_callback(
-                lambda f, m=mission, i=cmd.agent, s=cmd.seq: self._on_answer(m, i, s, f))
+                lambda f, m=mission, i=cmd.agent, s=cmd.seq, k=token: self._on_answer(m, i, s, k, f))
 
-    def _on_answer(self, mission: _Mission, i: int, seq: int, future) -> None:
+    def _on_answer(self, mission: _Mission, i: int, seq: int, token: int, future) -> None:
         robot = self.robots[mission.names[i]]
         try:
             handle = future.result()
         except Exception as exc:  # the transport failed: treat as a rejection
-            mission.execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
+            if not mission.execution.finished:
+                mission.execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
             return
-        robot.liveness.on_goal_answered(handle.accepted, time.monotonic())
-        if mission.execution.finished:
-            if handle.accepted:
-                handle.cancel_goal_async()
-            return
-        mission.execution.on_goal_answer(i, seq, handle.accepted, 'rejected by the navigate server')
+        if token == robot.sent:
+            robot.liveness.on_goal_answered(handle.accepted, time.monotonic())
+        if not mission.execution.finished:
+            mission.execution.on_goal_answer(i, seq, handle.accepted, 'rejected by the navigate server')
         if handle.accepted:
             robot.handle = handle
             handle.get_result_async().add_done_callback(
-                lambda f, m=mission: self._on_result(m, i, seq, f))
+                lambda f, m=mission: self._on_result(m, i, seq, token, f))
 
-    def _on_result(self, mission: _Mission, i: int, seq: int, future) -> None:
+    def _on_result(self, mission: _Mission, i: int, seq: int, token: int, future) -> None:
         robot = self.robots[mission.names[i]]
+        if token == robot.sent:
+            robot.liveness.on_goal_ended()
+        if mission.execution.finished:
+            return
         response = future.result()
         result = response.result
-        if mission.execution.agents[i].seq == seq:
-            robot.liveness.on_goal_ended()
         mission.execution.on_goal_result(i, seq, result.error_code == NavResult.NONE and
-                                         response.status == GoalStatus.STATUS_SUCCEEDED, result.error_msg,
+                                         response.status == GoalStatus.STATUS_SUCCEEDED,
+                                         result.error_msg,
                                          preempted=result.error_code == NavResult.PREEMPTED)
 
     def _progress_msgs(self, mission: _Mission) -> list[RobotProgress]:
@@ -439,15 +444,16 @@ class FleetPlanner(Node):
         mission = self.mission
         if mission is None:
             return
-        for i in mission.execution.cancel():
-            handle = self.robots[mission.names[i]].handle
+        mission.execution.cancel()
+        for name in mission.names:           # stop every robot of the mission where it is
+            handle = self.robots[name].handle
             if handle is not None:
                 handle.cancel_goal_async()
         self._finish(mission)
 
 
 def main(argv=None) -> int:
-    return run_node(FleetPlanner, argv)
+    return run_node(FleetPlanner, argv, keep_going=True)
 
 
 if __name__ == '__main__':

@@ -100,6 +100,49 @@ class DependencyGraph:
         """Number of type-2 edges kept (for statistics)."""
         return sum(len(d) for per in self.depends_on for d in per)
 
+    def find_cycle(self) -> list[tuple[int, int]] | None:
+        """A cycle of dependencies (agent, action index) if there is one, else None.
+
+        A valid MAPF plan may still make robots move in a closed rotation (each into the cell the
+        next one leaves, all at the same timestep): robots cannot execute that one at a time, and
+        the graph then has a cycle. Such a plan must be replaced (see ``execution.grid_planner``).
+        """
+        succ: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        for j, per in enumerate(self.depends_on):
+            for l, deps in enumerate(per):
+                for dep in deps:
+                    succ.setdefault(dep, []).append((j, l))
+        colour: dict[tuple[int, int], int] = {}       # 1 on the stack, 2 done
+        for i, acts in enumerate(self.actions):
+            for k in range(len(acts)):
+                root = (i, k)
+                if root in colour:
+                    continue
+                stack = [(root, iter(self._successors(root, succ)))]
+                path = [root]
+                colour[root] = 1
+                while stack:
+                    node, it = stack[-1]
+                    nxt = next(it, None)
+                    if nxt is None:
+                        colour[node] = 2
+                        stack.pop()
+                        path.pop()
+                    elif colour.get(nxt) == 1:
+                        return path[path.index(nxt):]
+                    elif nxt not in colour:
+                        colour[nxt] = 1
+                        stack.append((nxt, iter(self._successors(nxt, succ))))
+                        path.append(nxt)
+        return None
+
+    def _successors(self, node: tuple[int, int], succ: dict) -> list[tuple[int, int]]:
+        i, k = node
+        out = list(succ.get(node, ()))
+        if k + 1 < len(self.actions[i]):
+            out.append((i, k + 1))          # type 1: the agent's next action
+        return out
+
     def goal_cell(self, agent: int) -> Cell:
         acts = self.actions[agent]
         return acts[-1].goal if acts else self.starts[agent]

@@ -337,11 +337,26 @@ class FleetExecution:
             if not a.arrived and not a.failed_reason:
                 a.rejoin_pending = True
 
-    def cancel(self) -> list[int]:
-        """End the mission as canceled; returns the agents whose goals must be canceled."""
+    def cancel(self) -> list[GoalCommand]:
+        """End the mission as canceled. Returns the goals that park each moving agent at the centre
+        of whichever of its two cells (the one it left, the one it was released into) is nearer: both
+        are still reserved for it by the graph, so no other robot is there."""
         self.canceled = True
         self.finished = True
-        return [i for i, a in enumerate(self.agents) if a.goal_running]
+        out = []
+        if self.state is None:
+            return out
+        for i, a in enumerate(self.agents):
+            if not a.goal_running or a.pose is None:
+                continue
+            cells = [self.state.cell(i)]
+            if a.dispatched > self.state.completed[i] and self.state.next_cell(i) is not None:
+                cells.append(self.state.next_cell(i))
+            best = min(cells, key=lambda c: math.dist(self.grid.cell_to_world(c), (a.pose.x, a.pose.y)))
+            x, y = self.grid.cell_to_world(best)
+            a.seq += 1
+            out.append(GoalCommand(i, a.seq, [(x, y, a.pose.theta)], [], self.state.completed[i], False))
+        return out
 
     # ----- decisions -----------------------------------------------------------------------------
     def _quiet(self) -> bool:
@@ -502,7 +517,14 @@ class FleetExecution:
 
 
 def grid_planner(grid: Grid, algorithm: str = 'auto', time_limit_s: float = 5.0, seed: int = 0) -> Planner:
-    """A :data:`Planner` over ``grid`` with :func:`omnifleet_core.planning.plan_paths`."""
+    """A :data:`Planner` over ``grid`` with :func:`omnifleet_core.planning.plan_paths`.
+
+    Plans whose dependency graph has a cycle (robots rotating in a closed loop in one timestep,
+    which robots cannot execute one at a time) are replaced: prioritized SIPP and LaCAM with other
+    seeds are tried within the time limit; RuntimeError if no acyclic plan was found.
+    """
+    import time
+
     from omnifleet_core.planning import plan_paths
 
     def planner(starts: list[Cell], goals: list[Cell], blocked: set[Cell]) -> list[list[Cell]]:
@@ -513,9 +535,20 @@ def grid_planner(grid: Grid, algorithm: str = 'auto', time_limit_s: float = 5.0,
                 if grid.in_bounds((col, row)):
                     mask[row, col] = True
             g = Grid(mask, cell_size_m=grid.cell_size_m, name=grid.name)
-        result = plan_paths(g, starts, goals, algorithm=algorithm, time_limit_s=time_limit_s, seed=seed)
-        if not result.solved:
-            raise RuntimeError(result.message or 'no plan found')
-        return result.paths
+        deadline = time.monotonic() + time_limit_s
+        attempts = [(algorithm, seed)] + [(a, seed + k) for k in range(1, 50) for a in ('sipp', 'lacam')]
+        message = ''
+        for algo, s in attempts:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            result = plan_paths(g, starts, goals, algorithm=algo, time_limit_s=left, seed=s)
+            if not result.solved:
+                message = result.message or 'no plan found'
+                continue
+            if DependencyGraph.from_paths(result.paths).find_cycle() is None:
+                return result.paths
+            message = 'every plan found has robots rotating in a closed loop (a dependency cycle)'
+        raise RuntimeError(message or f'no plan found within {time_limit_s:g} s')
 
     return planner

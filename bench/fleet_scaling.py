@@ -1,0 +1,278 @@
+"""Fleet scaling benchmark: how many simulated robots this machine runs in real time, and the latency
+from a FleetMove goal to the first wheel motion.
+
+For each executor (the default SingleThreadedExecutor, rclpy's EventsExecutor; see
+omnifleet_ros.node_runner) and each fleet size N, the launcher starts N simulated robots on the
+default warehouse (realistic plant, fused localization, robots batched per process as the launcher
+does by default) and the fleet planner. Then:
+
+* latency: three FleetMove goals of one robot (robot1 one cell down and back), each timed from the
+  goal being sent to the first /robot1/wheel_states message with a wheel turning (> 0.05 rad/s);
+* load: every robot gets a navigate_waypoints goal at once (2 m along +y and back, 0.2 m/s), so all
+  N control loops run (the plant has no collisions; the fleet planner keeps following all N poses).
+  Over a window of the run, the periods between successive cmd_vel messages of up to 6 sampled
+  robots (the navigate servers' 20 Hz control ticks as seen over DDS) give the control rate and the
+  period percentiles; a plain Python 20 Hz sleep loop in its own process, run during the same
+  window, is the idle-loop baseline; CPU is the children's user+system time over the window.
+
+"Real time": the sampled robots' mean control rate >= 19 Hz and their p99 period no more than 25 ms
+above the idle loop's p99.
+
+    python3 bench/fleet_scaling.py                        # writes bench/RESULTS.md section fleet_scaling
+    python3 bench/fleet_scaling.py --robots 10 --executors default --quick   # no RESULTS.md update
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'bench'))
+
+import rclpy  # noqa: E402
+from geometry_msgs.msg import Twist  # noqa: E402
+from omnifleet_interfaces.action import FleetMove, NavigateWaypoints  # noqa: E402
+from omnifleet_interfaces.msg import Waypoint  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from omnifleet_core.fleet import default_scenario  # noqa: E402
+from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
+
+PERIOD_S = 0.05
+IDLE_LOOP = r'''
+import json, sys, time
+period, duration = float(sys.argv[1]), float(sys.argv[2])
+out, nxt, last = [], time.monotonic() + period, time.monotonic()
+end = last + duration
+while True:
+    time.sleep(max(0.0, nxt - time.monotonic()))
+    now = time.monotonic()
+    out.append(now - last)
+    last = now
+    nxt += period
+    if now > end:
+        break
+print(json.dumps(out))
+'''
+
+
+def pct(values, q):
+    v = sorted(values)
+    return v[min(len(v) - 1, int(round(q * (len(v) - 1))))] if v else math.nan
+
+
+def cpu_seconds(pids) -> float:
+    tick = os.sysconf('SC_CLK_TCK')
+    total = 0.0
+    for pid in pids:
+        try:
+            fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
+class Probe:
+    """This benchmark's own ROS node (its own context): cmd_vel of sampled robots, robot1's wheels."""
+
+    def __init__(self, domain: int, names: list[str], sampled: list[str]):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node('fleet_scaling_probe', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.cmd_times: dict[str, list[float]] = {n: [] for n in sampled}
+        for n in sampled:
+            self.node.create_subscription(Twist, f'/{n}/cmd_vel',
+                                          lambda _m, n=n: self.cmd_times[n].append(time.monotonic()), 50)
+        self.wheel_moving: list[float] = []
+        self.node.create_subscription(JointState, '/robot1/wheel_states', self._on_wheels, 50)
+        self.fleet = ActionClient(self.node, FleetMove, '/fleet/move')
+        self.nav = {n: ActionClient(self.node, NavigateWaypoints, f'/{n}/navigate_waypoints')
+                    for n in names}
+
+    def _on_wheels(self, msg: JointState) -> None:
+        if msg.velocity and max(abs(v) for v in msg.velocity) > 0.05:
+            self.wheel_moving.append(time.monotonic())
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def wait(self, future, timeout_s: float):
+        end = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > end:
+                raise TimeoutError(f'no answer within {timeout_s} s')
+            self.executor.spin_once(timeout_sec=0.01)
+        return future.result()
+
+    def fleet_move_latency(self, x: float, y: float) -> float:
+        goal = FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=x, y=y, theta=0.0)])
+        self.spin_for(1.0)            # the robot is at rest: no wheel motion
+        self.wheel_moving.clear()
+        t0 = time.monotonic()
+        handle = self.wait(self.fleet.send_goal_async(goal), 30)
+        if not handle.accepted:
+            raise RuntimeError('FleetMove goal rejected')
+        result = handle.get_result_async()
+        while not self.wheel_moving and time.monotonic() - t0 < 30:
+            self.executor.spin_once(timeout_sec=0.005)
+        first = [t for t in self.wheel_moving if t > t0]
+        response = self.wait(result, 90)
+        if response.result.error_code != 0:
+            raise RuntimeError(f'FleetMove failed: {response.result.error_msg}')
+        return (first[0] - t0) if first else math.nan
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def run_one(executor: str, n: int, window_s: float) -> dict:
+    domain = unique_domain_id()
+    env = ros_env(domain, OMNIFLEET_EXECUTOR=executor)
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(n), '--noise', 'realistic',
+                                         '--localization', 'fused', '--ready-timeout', '240'),
+                       env, 'launch')
+    row = {'executor': executor, 'robots': n}
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: ', 300)
+        pids = [int(p) for p in re.findall(r'started \S+ pid (\d+)', launcher.output)]
+        row['processes'] = len(pids)
+        names = [f'robot{i + 1}' for i in range(n)]
+        step = max(1, n // 6)
+        sampled = names[::step][:6]
+        probe = Probe(domain, names, sampled)
+        try:
+            end = time.monotonic() + 60
+            while not (probe.fleet.server_is_ready() and all(c.server_is_ready() for c in probe.nav.values())):
+                if time.monotonic() > end:
+                    raise TimeoutError('servers not visible to the probe')
+                probe.executor.spin_once(timeout_sec=0.1)
+            lat = []
+            for x, y in ((0.25, 0.75), (0.25, 0.25), (0.25, 0.75)):
+                lat.append(probe.fleet_move_latency(x, y))
+            row['latency_s'] = lat
+            # Load: every control loop at once.
+            starts = default_scenario(n).robots
+            start_cpu = None
+            handles = []
+            for name in names:
+                p = starts[name]
+                y0 = 0.75 if name == 'robot1' else p.y
+                goal = NavigateWaypoints.Goal(
+                    waypoints=[Waypoint(x=p.x, y=y0 + 2.0, theta=0.0), Waypoint(x=p.x, y=y0, theta=0.0)],
+                    max_speed_mps=0.2)
+                handles.append(probe.nav[name].send_goal_async(goal))
+            for h in handles:
+                probe.wait(h, 30)
+            t_sent = time.monotonic()
+            probe.spin_for(3.0)
+            idle = subprocess.Popen([sys.executable, '-c', IDLE_LOOP, str(PERIOD_S), str(window_s)],
+                                    stdout=subprocess.PIPE, text=True)
+            w0 = time.monotonic()
+            start_cpu = cpu_seconds(pids)
+            probe.spin_for(window_s)
+            w1 = time.monotonic()
+            row['cpu_pct'] = 100.0 * (cpu_seconds(pids) - start_cpu) / (w1 - w0)
+            idle_out, _ = idle.communicate(timeout=window_s + 30)
+            idle_periods = json.loads(idle_out)
+            periods, rates = [], []
+            for name, times in probe.cmd_times.items():
+                ts = [t for t in times if w0 <= t <= w1]
+                periods += [b - a for a, b in zip(ts, ts[1:])]
+                rates.append((len(ts) - 1) / (w1 - w0) if len(ts) > 1 else 0.0)
+            row.update(rate_hz=statistics.mean(rates), rate_min_hz=min(rates),
+                       p50_ms=1000 * pct(periods, 0.5), p99_ms=1000 * pct(periods, 0.99),
+                       max_ms=1000 * max(periods) if periods else math.nan,
+                       idle_p99_ms=1000 * pct(idle_periods, 0.99),
+                       idle_max_ms=1000 * max(idle_periods), sampled=sampled,
+                       load_start_s=w0 - t_sent)
+            row['real_time'] = bool(row['rate_hz'] >= 19.0
+                                    and row['p99_ms'] <= row['idle_p99_ms'] + 25.0)
+        finally:
+            probe.close()
+    finally:
+        launcher.stop(timeout_s=15)
+    return row
+
+
+def table(rows: list[dict]) -> str:
+    head = ('| executor | robots | processes | control rate mean / min of sampled [Hz] | '
+            'cmd_vel period p50 / p99 / max [ms] | idle loop p99 / max [ms] | CPU [% of one core] | '
+            'FleetMove -> first wheel motion, 3 goals [ms] | real time |\n'
+            '| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n')
+    lines = []
+    for r in rows:
+        if 'error' in r:
+            lines.append(f'| {r["executor"]} | {r["robots"]} | - | failed: {r["error"]} | | | | | no |')
+            continue
+        lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
+        lines.append(
+            f'| {r["executor"]} | {r["robots"]} | {r["processes"]} | {r["rate_hz"]:.2f} / '
+            f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
+            f'{r["idle_p99_ms"]:.1f} / {r["idle_max_ms"]:.1f} | {r["cpu_pct"]:.0f} | {lat} | '
+            f'{"yes" if r["real_time"] else "no"} |')
+    return head + '\n'.join(lines) + '\n'
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--robots', default='10,25,50', help='fleet sizes (default 10,25,50)')
+    parser.add_argument('--executors', default='default,events', help='default,events')
+    parser.add_argument('--window', type=float, default=15.0, help='load measurement window [s]')
+    parser.add_argument('--quick', action='store_true', help='do not write bench/RESULTS.md')
+    args = parser.parse_args()
+    sizes = [int(s) for s in args.robots.split(',')]
+    rows = []
+    for executor in args.executors.split(','):
+        for n in sizes:
+            t0 = time.monotonic()
+            try:
+                row = run_one(executor, n, args.window)
+            except (RuntimeError, TimeoutError) as exc:
+                row = {'executor': executor, 'robots': n, 'error': str(exc).splitlines()[0][:120]}
+            rows.append(row)
+            print(json.dumps(row), f'({time.monotonic() - t0:.0f} s)', flush=True)
+    text = table(rows)
+    print(text)
+    ok = [r['robots'] for r in rows if r.get('real_time')]
+    best = {e: max([r['robots'] for r in rows if r.get('real_time') and r['executor'] == e], default=0)
+            for e in args.executors.split(',')}
+    summary = ', '.join(f'{e}: {n or "none"} of {sizes}' for e, n in best.items())
+    if not args.quick:
+        from _results import write_section
+        cmd = 'python3 bench/fleet_scaling.py' + (f' --robots {args.robots}' if args.robots != '10,25,50' else '') \
+            + (f' --executors {args.executors}' if args.executors != 'default,events' else '') \
+            + (f' --window {args.window:g}' if args.window != 15.0 else '')
+        body = (f'## fleet_scaling\n\nCommand: `{cmd}` (from a sourced workspace, `. scripts/env.sh`), '
+                f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, on the shared 2-core machine '
+                f'(other engineers\' jobs were running: compare rows of one run).\n\n'
+                'Launcher defaults: realistic plant, fused localization, robots batched 25 per process '
+                'above 6 robots (one process per robot part up to 6); fleet planner following every '
+                'pose. Control rate and periods: cmd_vel of up to 6 sampled robots while all N robots '
+                'drive (navigate goals to all at once). Idle loop: a plain Python 20 Hz sleep loop in '
+                'its own process during the same window. Real time: mean rate >= 19 Hz and p99 period '
+                '<= idle p99 + 25 ms. Latency: FleetMove of robot1 one cell, goal sent -> first wheel '
+                'turning on /robot1/wheel_states (planning, dispatch, the navigate server, the bridge).'
+                f'\n\n{text}\nLargest fleet in real time: {summary}.\n')
+        write_section('fleet_scaling', body)
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
