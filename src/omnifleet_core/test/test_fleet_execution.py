@@ -218,6 +218,30 @@ def test_cancel_parks_each_moving_robot_in_one_of_its_own_cells():
     assert m.step(4.0) == []
 
 
+def test_a_short_silence_resumes_without_re_planning():
+    starts = [centre(CORRIDOR, 0, 1), centre(CORRIDOR, 6, 1)]
+    goals = [centre(CORRIDOR, 6, 1), centre(CORRIDOR, 0, 1)]
+    m = mission_for(CORRIDOR, starts, goals)
+    m.plan(0.0)
+    fleet = KinematicFleet(m, starts)
+    blips = []
+
+    def blip(f):
+        if not blips and f.t > 2.0:
+            m.set_unresponsive(1, 'no navigate feedback for 1.6 s', f.t)
+            blips.append(f.t)
+            assert m.agent_state(1) is AgentState.UNRESPONSIVE
+        elif len(blips) == 1 and f.t > 2.5:
+            m.set_unresponsive(1, '', f.t)
+            blips.append(f.t)
+            assert m.agent_state(1) is not AgentState.UNRESPONSIVE
+
+    fleet.run(on_tick=blip)
+    assert len(blips) == 2 and m.replans == 0
+    assert m.error() == (MissionError.NONE, '')
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M
+
+
 def test_planning_failure_names_the_robot():
     starts = [centre(CORRIDOR, 0, 1), centre(CORRIDOR, 6, 1)]
     m = mission_for(CORRIDOR, starts, [centre(CORRIDOR, 3, 0), centre(CORRIDOR, 3, 0)])

@@ -69,6 +69,7 @@ class _Robot:
     path_pub: object = None
     handle: object = None           # goal handle of the last accepted navigate goal
     sent: int = 0                   # navigate goals sent (the last one's token)
+    arrived_pose: Pose2D | None = None   # the navigate server's final pose of the last success
     reported: str = ''              # last liveness verdict logged
 
 
@@ -230,6 +231,8 @@ class FleetPlanner(Node):
                                    static_blocked=static)
         mission = _Mission(goal_handle, execution, names, index={n: i for i, n in enumerate(names)},
                            started=now)
+        for n in names:
+            self.robots[n].arrived_pose = None
         self.mission = mission
         t0 = time.perf_counter()
         error = execution.plan(time.monotonic())
@@ -260,10 +263,10 @@ class FleetPlanner(Node):
             if not live.responsive:
                 live.server_ready = robot.client.server_is_ready()
             reason = live.unresponsive_reason if now < self._grace_until else live.check(now)
-            if reason != robot.reported:
+            if bool(reason) != bool(robot.reported):
                 if reason and not math.isinf(live.last_pose_s):
                     self.get_logger().warning(f'{name} unresponsive: {reason}')
-                elif not reason and robot.reported and robot.reported != 'no pose received yet':
+                elif not reason and robot.reported != 'no pose received yet':
                     self.get_logger().info(f'{name} responsive again')
                 robot.reported = reason
             if mission is not None and name in mission.index:
@@ -337,6 +340,10 @@ class FleetPlanner(Node):
             return
         response = future.result()
         result = response.result
+        succeeded = result.error_code == NavResult.NONE and response.status == GoalStatus.STATUS_SUCCEEDED
+        if succeeded:
+            p = result.final_pose
+            robot.arrived_pose = Pose2D(p.x, p.y, p.theta)
         mission.execution.on_goal_result(i, seq, result.error_code == NavResult.NONE and
                                          response.status == GoalStatus.STATUS_SUCCEEDED,
                                          result.error_msg,
@@ -367,7 +374,11 @@ class FleetPlanner(Node):
         code, message = execution.error()
         result = Result(error_code=int(code), error_msg=message)
         for o in execution.outcomes():
-            pose = self.robots[o.name].pose
+            robot = self.robots[o.name]
+            # An arrived robot's final pose is the one its navigate server judged the arrival on
+            # (this node's latest odometry may be a few messages behind).
+            pose = robot.arrived_pose if (o.error_code == MissionError.NONE
+                                          and robot.arrived_pose is not None) else robot.pose
             result.outcomes.append(RobotOutcome(
                 name=o.name, error_code=int(o.error_code), error_msg=o.error_msg,
                 final_pose=pose_to_waypoint(pose) if pose is not None else Waypoint()))

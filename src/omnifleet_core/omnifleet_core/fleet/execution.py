@@ -125,6 +125,7 @@ class _Agent:
     lost_since_s: float = math.nan
     rejoin_pending: bool = False
     held_reason: str = ''         # could not be re-planned while others are unresponsive: waits
+    lost_replans: int = 0         # the mission's re-plan count when it was lost
     dispatched: int = -1          # `through` of the last goal sent in this plan; -1: none yet
     seq: int = 0                  # sequence number of the last goal sent
     seq_through: dict = field(default_factory=dict)
@@ -330,12 +331,29 @@ class FleetExecution:
         if reason and not a.lost:
             a.lost_reason = reason
             a.lost_since_s = now_s
+            a.lost_replans = self.replans
             a.goal_running = False
         elif not reason and a.lost:
             a.lost_reason = ''
             a.lost_since_s = math.nan
-            if not a.arrived and not a.failed_reason:
-                a.rejoin_pending = True
+            if a.arrived or a.failed_reason:
+                return
+            if a.lost_replans == self.replans and self._where_the_graph_has_it(i):
+                # A short silence: nothing was re-planned around it and it is where its plan has
+                # it, so it carries on (its goal is sent again).
+                a.dispatched = -1 if a.dispatched >= 0 else a.dispatched
+                return
+            a.rejoin_pending = True
+
+    def _where_the_graph_has_it(self, i: int) -> bool:
+        """True if agent i's pose is within half a cell of its cell or of the cell it moves into."""
+        a = self.agents[i]
+        if self.state is None or a.pose is None:
+            return False
+        cells = [self.state.cell(i), self.state.next_cell(i)]
+        half = 0.5 * self.grid.cell_size_m
+        return any(c is not None and math.dist(self.grid.cell_to_world(c), (a.pose.x, a.pose.y)) <= half
+                   for c in cells)
 
     def cancel(self) -> list[GoalCommand]:
         """End the mission as canceled. Returns the goals that park each moving agent at the centre
