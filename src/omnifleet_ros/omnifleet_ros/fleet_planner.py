@@ -8,7 +8,7 @@ the plan with the action dependency graph: each robot gets the sub-path up to it
 dependency as a timed NavigateWaypoints goal on ``/<robot>/navigate_waypoints``, extended (a newer
 goal preempts the running one) as the robots it waits for move on. Feedback (5 Hz) gives each robot's
 state, progress and pose; the result gives error_code / error_msg and each robot's outcome and final
-pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s``
+pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s`` (1.2 s)
 is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
 comes back.
 
@@ -111,7 +111,7 @@ class FleetPlanner(Node):
         arrive = self.declare_parameter(
             'arrive_radius_m', 0.12, _describe('a cell is reached within this distance [m]')).value
         self.timeout_s = self.declare_parameter(
-            'unresponsive_timeout_s', 1.5,
+            'unresponsive_timeout_s', 1.2,
             _describe('no pose (or navigate feedback during a goal) for longer: unresponsive [s]')).value
         rejoin = self.declare_parameter(
             'rejoin_wait_s', 3.0,
@@ -252,12 +252,13 @@ class FleetPlanner(Node):
 
     def _tick(self) -> None:
         now = time.monotonic()
-        if now - self._last_tick > 0.5:
+        if now - self._last_tick > 1.0:
             # This node itself was busy (e.g. planning a large fleet): its queued messages are not
             # yet taken, so silence now says nothing about the robots. Judge again shortly.
             self._grace_until = now + 0.3
         self._last_tick = now
         mission = self.mission
+        changed = False
         for name, robot in self.robots.items():
             live = robot.liveness
             if not live.responsive:
@@ -271,6 +272,8 @@ class FleetPlanner(Node):
                 robot.reported = reason
             if mission is not None and name in mission.index:
                 i = mission.index[name]
+                if bool(reason) != mission.execution.agents[i].lost:
+                    changed = True
                 mission.execution.set_unresponsive(i, reason, now)
                 if robot.pose is not None:
                     mission.execution.on_pose(i, robot.pose)
@@ -287,7 +290,7 @@ class FleetPlanner(Node):
                                    f'{self._lost_names(mission) or "nobody"}')
             self._publish_plan(mission)
         mission.ticks += 1
-        if mission.ticks % 2 == 0:
+        if changed or mission.ticks % 2 == 0:      # a robot lost or back: say so at once
             self._publish_feedback(mission)
         if mission.execution.finished:
             self._finish(mission)
@@ -347,7 +350,8 @@ class FleetPlanner(Node):
         mission.execution.on_goal_result(i, seq, result.error_code == NavResult.NONE and
                                          response.status == GoalStatus.STATUS_SUCCEEDED,
                                          result.error_msg,
-                                         preempted=result.error_code == NavResult.PREEMPTED)
+                                         preempted=result.error_code == NavResult.PREEMPTED,
+                                         transient=result.error_code == NavResult.POSE_STALE)
 
     def _progress_msgs(self, mission: _Mission) -> list[RobotProgress]:
         out = []

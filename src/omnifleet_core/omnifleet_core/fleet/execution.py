@@ -301,8 +301,12 @@ class FleetExecution:
             self._goal_failed(a, f'navigate goal rejected: {reason or "no reason given"}')
 
     def on_goal_result(self, i: int, seq: int, succeeded: bool, message: str = '',
-                       preempted: bool = False) -> None:
-        """A navigate goal ended. Results of goals older than the last one sent are ignored."""
+                       preempted: bool = False, transient: bool = False) -> None:
+        """A navigate goal ended. Results of goals older than the last one sent are ignored.
+
+        ``transient``: it failed for a reason that passes (the server saw a stale pose for a moment):
+        it is sent again without counting against ``max_goal_retries`` (a robot that stays silent
+        is caught by the liveness check instead)."""
         a = self.agents[i]
         if seq != a.seq:
             return
@@ -314,6 +318,8 @@ class FleetExecution:
             if a.seq_final.get(seq):
                 a.arrived = True
             a.retries = 0
+        elif transient:
+            a.dispatched = -1 if a.dispatched >= 0 else a.dispatched
         elif not preempted:
             self._goal_failed(a, f'navigate goal failed: {message or "no reason given"}')
 
