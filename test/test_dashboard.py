@@ -44,14 +44,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def wait_until(predicate, timeout_s: float, what: str, period_s: float = 0.1):
+def wait_until(predicate, timeout_s: float, what: str, period_s: float = 0.1, detail=None):
     deadline = time.monotonic() + timeout_s
     while True:
         value = predicate()
         if value:
             return value
         if time.monotonic() > deadline:
-            raise TimeoutError(f'{what}: not within {timeout_s} s')
+            raise TimeoutError(f'{what}: not within {timeout_s} s' +
+                               (f' ({detail()})' if detail else ''))
         time.sleep(period_s)
 
 
@@ -259,6 +260,18 @@ def test_dashboard_in_headless_chromium():
             assert colour_distance(seen, hex_rgb(colours[name])) <= 40, (
                 f'{name}: screenshot at ({sx:.0f}, {sy:.0f}) px is {seen}, expected its marker '
                 f'{colours[name]} (true pose {pose.x:.3f}, {pose.y:.3f} m)')
+            # The heading tick: white, from 0.45 to 1.0 of the radius along theta (screen y down).
+            x0, y0, _, _ = screen_point(driver, 0.0, 0.0)
+            x1, _, _, _ = screen_point(driver, 1.0, 0.0)
+            radius = max(9.0, 0.12 * (x1 - x0))
+            tx = sx + 0.75 * radius * math.cos(pose.theta)
+            ty = sy - 0.75 * radius * math.sin(pose.theta)
+            # (a 3 px line; the marker is drawn at the estimated pose, so look 3 px either side)
+            across = [patch_colour(image, tx - k * math.sin(pose.theta), ty - k * math.cos(pose.theta),
+                                   half=0) for k in range(-3, 4)]
+            whitest = min(across, key=lambda c: colour_distance(c, (255, 255, 255)))
+            assert colour_distance(whitest, (255, 255, 255)) <= 40, (
+                f'{name}: no white heading tick at ({tx:.0f}, {ty:.0f}) px: {across}')
         # ... and not everywhere: half a metre beside robot1, away from robot2, the marker colour is gone.
         p1, p2 = truth.pose('robot1'), truth.pose('robot2')
         gap = max(1e-6, math.hypot(p1.x - p2.x, p1.y - p2.y))
@@ -300,7 +313,8 @@ def test_dashboard_in_headless_chromium():
         wait_until(lambda: (p := truth.pose('robot1')) and
                    math.hypot(p.x - start[0], p.y - start[1]) > 0.15, 60, 'robot1 on its way')
         driver.find_element(By.ID, 'cancel').click()
-        wait_until(lambda: 'cancel accepted' in message(driver), 15, 'the cancel answer')
+        wait_until(lambda: 'cancel accepted' in message(driver), 20, 'the cancel answer',
+                   detail=lambda: f'page says {message(driver)!r}')
         time.sleep(1.0)
         a = truth.pose('robot1')
         time.sleep(1.5)
@@ -335,6 +349,9 @@ def test_dashboard_in_headless_chromium():
         assert 0 < width <= inner and scroll <= inner and height > 100, layout
         (out / 'dashboard-phone.png').write_bytes(driver.get_screenshot_as_png())
         print(f'dashboard test: screenshots in {out}; {time.monotonic() - t_start:.1f} s')
+    except Exception:
+        print('launcher output (tail):\n' + launcher.output_tail(80))
+        raise
     finally:
         if driver is not None:
             driver.quit()

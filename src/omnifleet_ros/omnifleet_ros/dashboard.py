@@ -131,7 +131,7 @@ class _Command:
     body: dict
     done: threading.Event = field(default_factory=threading.Event)
     ok: bool = False
-    message: str = 'no answer yet'
+    message: str = ''
 
 
 class Dashboard(Node):
@@ -296,7 +296,8 @@ class Dashboard(Node):
     def _submit(self, kind: str, body: dict) -> tuple[bool, str]:
         command = _Command(kind, body)
         self._commands.put(command)
-        command.done.wait(5.0)
+        if not command.done.wait(10.0):
+            return False, f'{kind}: sent, no answer from the action server within 10 s'
         return command.ok, command.message
 
     def _run_command(self, command: _Command) -> None:
