@@ -315,12 +315,20 @@ def test_dashboard_in_headless_chromium():
         driver.find_element(By.ID, 'cancel').click()
         wait_until(lambda: 'cancel accepted' in message(driver), 20, 'the cancel answer',
                    detail=lambda: f'page says {message(driver)!r}')
-        time.sleep(1.0)
-        a = truth.pose('robot1')
-        time.sleep(1.5)
-        b = truth.pose('robot1')
-        assert math.hypot(b.x - a.x, b.y - a.y) < 0.01, f'robot1 still moving after cancel: {a} -> {b}'
-        assert math.hypot(b.x - far[0], b.y - far[1]) > 0.1, 'robot1 reached the cancelled goal'
+        # It comes to rest short of the goal (the fleet planner parks a cancelled robot at its
+        # nearest own cell; a navigate server stops where it is) and stays there.
+        closest, window = math.inf, []
+        deadline = time.monotonic() + 30
+        while True:
+            p = truth.pose('robot1')
+            closest = min(closest, math.hypot(p.x - far[0], p.y - far[1]))
+            window = [(t, q) for t, q in window if time.monotonic() - t < 1.5] + [(time.monotonic(), p)]
+            if window[-1][0] - window[0][0] > 1.4 and all(
+                    math.hypot(q.x - p.x, q.y - p.y) < 0.01 for _, q in window):
+                break
+            assert time.monotonic() < deadline, f'robot1 still moving 30 s after cancel: {p}'
+            time.sleep(0.1)
+        assert closest > 0.1, f'robot1 got within {closest:.3f} m of the cancelled goal {far}'
         wait_until(lambda: (r := robot_row(page_state(driver), 'robot1')) and r['goal'] and
                    r['goal']['state'] == 'canceled', 10, 'the page showing the goal canceled')
 
