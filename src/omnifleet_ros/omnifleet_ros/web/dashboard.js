@@ -162,6 +162,7 @@
     // Robots: a disc in the robot's colour; the heading as a white tick from inside to past the rim
     // (the disc's centre stays the plain colour).
     const radius = Math.max(MIN_ROBOT_RADIUS_PX, ROBOT_RADIUS_M * view.scale);
+    const labels = [];              // boxes of the names drawn so far [x0, y0, x1, y1] (CSS px)
     for (const r of state.robots) {
       if (!r.seen) continue;
       if (r.pair && r.stale) continue;      // a pair body no longer published: undocked
@@ -183,9 +184,17 @@
       ctx.beginPath(); ctx.moveTo(cx + radius * hx, cy + radius * hy);
       ctx.lineTo(cx + 1.4 * radius * hx, cy + 1.4 * radius * hy); ctx.stroke();
       ctx.fillStyle = '#263238'; ctx.font = '12px system-ui, sans-serif'; ctx.textAlign = 'center';
+      // The name above the marker, else below it, else left out where it would cover another.
       const half = ctx.measureText(r.name).width / 2 + 2;
       const lx = Math.min(Math.max(cx, half), view.cssWidth - half);
-      ctx.fillText(r.name, lx, cy - radius > 18 ? cy - radius - 6 : cy + radius + 14);
+      for (const ly of [cy - radius - 6, cy + radius + 14]) {
+        const box = [lx - half, ly - 11, lx + half, ly + 2];
+        if (box[1] < 0 || box[3] > view.cssHeight) continue;
+        if (labels.some(b => b[0] < box[2] && box[0] < b[2] && b[1] < box[3] && box[1] < b[3])) continue;
+        labels.push(box);
+        ctx.fillText(r.name, lx, ly);
+        break;
+      }
       ctx.globalAlpha = 1;
     }
   }
@@ -216,7 +225,7 @@
       const st = text('td', r.fleet && r.goal && r.goal.state === 'active' ? 'fleet ' + r.fleet : goal,
                       r.goal ? 's-' + r.goal.state : 's-' + r.action);
       tr.append(sw, text('td', r.pair ? r.name + ' (pair)' : r.name), text('td', r.x.toFixed(2), 'num'), text('td', r.y.toFixed(2), 'num'),
-                text('td', (r.theta * 180 / Math.PI).toFixed(0), 'num'), st);
+                text('td', String(Math.round(r.theta * 180 / Math.PI) || 0), 'num'), st);
       return tr;
     }));
     const actions = document.querySelector('#actions tbody');
