@@ -242,6 +242,25 @@ def test_a_short_silence_resumes_without_re_planning():
     assert fleet.min_gap_m > 2 * FOOTPRINT_M
 
 
+def test_a_final_goal_lost_after_the_last_cell_is_sent_again():
+    start = centre(CORRIDOR, 0, 1)
+    m = mission_for(CORRIDOR, [start], [centre(CORRIDOR, 1, 1, 0.5)])
+    m.plan(0.0)
+    (cmd,) = m.step(0.1)
+    assert cmd.final
+    m.on_goal_answer(0, cmd.seq, True)
+    m.on_pose(0, centre(CORRIDOR, 1, 1))            # reached the cell, not yet the heading
+    assert m.progress(0) == (1, 1)
+    m.set_unresponsive(0, 'no navigate feedback for 1.3 s', 1.0)
+    m.set_unresponsive(0, '', 1.2)                   # a short silence: carries on
+    (again,) = m.step(1.3)
+    assert again.final and again.seq > cmd.seq and again.waypoints[-1][2] == 0.5
+    m.on_goal_answer(0, again.seq, True)
+    m.on_goal_result(0, again.seq, True)
+    m.step(1.4)
+    assert m.finished and m.error() == (MissionError.NONE, '')
+
+
 def test_planning_failure_names_the_robot():
     starts = [centre(CORRIDOR, 0, 1), centre(CORRIDOR, 6, 1)]
     m = mission_for(CORRIDOR, starts, [centre(CORRIDOR, 3, 0), centre(CORRIDOR, 3, 0)])

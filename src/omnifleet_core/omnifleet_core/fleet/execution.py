@@ -426,7 +426,7 @@ class FleetExecution:
             h = self.state.horizon(i)
             if a.dispatched >= 0 and h <= a.dispatched:
                 continue
-            if h == k0 and total > 0:
+            if h == k0 and k0 < total:
                 # Nothing released yet: at most centre the robot in its cell, once.
                 if a.dispatched < 0 and k0 == 0 and self._off_centre(i):
                     out.append(self._command(i, h, now_s))
