@@ -98,6 +98,7 @@ class _Robot:
         self.reject_pub = None
         self.server = None
         self.action_name = ''
+        self.controllers: dict = {}
 
 
 class NavigateServer(Node):
@@ -182,8 +183,12 @@ class NavigateServer(Node):
     async def _execute(self, robot: _Robot, goal_handle):
         goal = goal_handle.request
         name = goal.controller or self.default_controller
-        options = self.drive_options if name == 'tracker' else {}
-        controller = make_controller(name, self.params, **options)
+        # One controller of each kind per robot, kept across goals: the tracker's on-line drive
+        # identification (lag, dead zone, wheel gains) then carries over from goal to goal.
+        controller = robot.controllers.get(name)
+        if controller is None:
+            options = self.drive_options if name == 'tracker' else {}
+            controller = robot.controllers[name] = make_controller(name, self.params, **options)
         pose = robot.pose
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
         controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
