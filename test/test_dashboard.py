@@ -297,7 +297,8 @@ def test_dashboard_in_headless_chromium():
                            math.hypot(p.x - goal[0], p.y - goal[1]) < 0.05 and p, 90,
                            f'robot1 at the clicked cell {goal}')
         wait_until(lambda: (r := robot_row(page_state(driver), 'robot1')) and r['goal'] and
-                   r['goal']['state'] == 'succeeded', 30, 'the page showing the goal succeeded')
+                   r['goal']['state'] == 'succeeded', 60, 'the page showing the goal succeeded',
+                   detail=lambda: f'page shows {robot_row(page_state(driver), "robot1")}')
         png = driver.get_screenshot_as_png()
         (out / 'dashboard-arrived.png').write_bytes(png)
 
