@@ -83,7 +83,7 @@ def tracking_rows(seeds: int) -> list[str]:
     for label, mode in cells:
         figures = []
         for s in range(seeds):
-            if mode is None:
+            if mode is None:      # the tracker as the single robot's server runs it (defaults)
                 r = run_tracking(path, 'tracker', 'realistic', s, path_name='square_1m')
                 figures.append((r.reached, r.metrics, r.duration_s, math.nan, math.nan))
             else:
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
         'The pair\'s reference point (midway between the centres) against a single robot\'s centre. '
         'The pair\'s pose comes from the least-squares odometry of its six encoders; one tracker runs '
         'for the pair (drive lag feedforward; dead zone pre-compensated per member wheel; no per-wheel '
-        'gain adaptation), each member\'s twist is the pair twist at its offset. The fight is the '
+        'gain adaptation or drive identification, which model one robot), each member\'s twist is the pair twist at its offset. The fight is the '
         'plant\'s RMS disagreement of the six commanded wheel speeds with the rigid constraint (once '
         'per 50 ms control period; RMS and maximum over the run). Against ground truth the deviation '
         'is mostly odometry drift (wheel radius errors, slip), which six encoders average better than '

@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotProgress.msg"
   "msg/RobotOutcome.msg"
   "msg/FiducialSighting.msg"
+  "msg/LatchState.msg"
   "action/NavigateWaypoints.action"
   "action/FleetMove.action"
   "action/Dock.action"

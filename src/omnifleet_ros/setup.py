@@ -11,6 +11,7 @@ NODES = {
     'localization': 'omnifleet_ros.localization_node:main',
     'navigate_server': 'omnifleet_ros.navigate_server:main',
     'fleet_planner': 'omnifleet_ros.fleet_planner:main',
+    'dock_coordinator': 'omnifleet_ros.dock_coordinator:main',
     'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',
     'sim_mcu': 'omnifleet_ros.sim_mcu:main',

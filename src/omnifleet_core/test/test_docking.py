@@ -211,3 +211,38 @@ def test_coupled_pair_follows_the_square():
     assert run.reached
     assert run.metrics.max_deviation_m < 0.005 and run.fight_max_rad_s < 1e-6
     assert run.metrics.final_position_error_m < 0.011
+
+
+def test_a_bump_before_the_first_tick_counts_as_a_miss():
+    from omnifleet_core.docking import DockingSequence, RelativePoseReading
+    g = DockGeometry(DockMode.LATERAL)
+    reading = [RelativePoseReading(0.0, Pose2D(0.03, 0.50, 0.0))]       # 5 cm off staging
+    seq = DockingSequence(g, bumps_before=2)
+    _, status = seq.update(0.0, None, reading, False, 3, 'heading error +2.00 deg (limit 1.0 deg)')
+    assert status.retry == 1 and status.state is DockState.STAGING
+    assert 'heading error +2.00 deg' in status.misses[0]
+    unknown = DockingSequence(g)                  # baseline taken at the first tick
+    _, status = unknown.update(0.0, None, reading, False, 3, '')
+    assert status.retry == 0
+
+
+def test_a_continued_push_after_a_bump_is_the_same_bump():
+    g = DockGeometry(DockMode.LATERAL)
+    plant = FleetPlant([Pose2D(), Pose2D(0.008, 0.31, 0.0)], 'ideal')
+    latch = SimulatedLatch(plant, 0, 1, g)
+    latch.arm()
+    plant.command(1, inverse_kinematics(0.0, -0.035, 0.0))      # keeps pushing for 0.9 s
+    for _ in range(180):
+        plant.step(0.005)
+        latch.update()
+    assert latch.bumps == 1 and not latch.engaged
+    assert latch.true_errors().gap_m > -0.001                     # never pressed through
+    plant.command(1, inverse_kinematics(0.0, 0.035, 0.0))        # back off 3.5 cm ...
+    for _ in range(200):
+        plant.step(0.005)
+        latch.update()
+    plant.command(1, inverse_kinematics(0.0, -0.035, 0.0))       # ... and come again: a new bump
+    for _ in range(300):
+        plant.step(0.005)
+        latch.update()
+    assert latch.bumps == 2

@@ -13,12 +13,28 @@ Topics, per robot (relative to the robot's namespace):
   fiducials     out  omnifleet_interfaces/FiducialSighting  floor codes seen by the simulated
                                              camera, stamped at the camera frame, sent when they
                                              arrive (the profile's latency later)
+  latch         srv  std_srvs/SetBool        docking latch, as serial_bridge: true = engage (arm),
+                                             false = release
+  latch_engaged out  std_msgs/Bool           the latch sensor, as serial_bridge (each step while armed
+                                             or engaged, else at 1 Hz)
+  latch_state   out  omnifleet_interfaces/LatchState  simulation diagnostics of the latch: the robot
+                                             it faces, mode, bumps and their reasons, the pair's fight
+  dock_sensor   out  geometry_msgs/PoseStamped  while armed or engaged: the relative-pose sensor
+                                             (IR/ToF beacon pair, 20 Hz, within 0.5 m, sigma 1 mm and
+                                             0.2 deg): this robot's pose in the nearest robot's
+                                             base_link frame (frame_id names it)
+Docking in simulation: the two robots must be hosted by one mock_bridge process (one plant). An armed
+latch faces the nearest robot: LATERAL when on its +y side, LONGITUDINAL when behind it; at contact it
+engages only inside the capture envelope (omnifleet_core/docking/latch.py), otherwise the robots bump
+(this robot is pushed back 1 cm); once engaged the plant moves the pair rigidly (FleetPlant.couple).
 One process can host many robots (parameter ``robots``), stepped together by one timer, which is how
 this scales on a small machine. With ``robots`` empty it hosts one robot named by its namespace.
 
 Parameters: robots (string[]), initial_poses (double[], x, y, theta per robot, map frame),
-noise_profile, seed, publish_rate_hz, cmd_timeout_s, speed_scales (double[], live).
-The odom frame of each robot starts at its initial pose, so odom and map agree at start.
+noise_profile, seed, publish_rate_hz, cmd_timeout_s, speed_scales (double[], live),
+initial_odom_errors (double[], x, y, theta per robot: where each robot's odometry starts relative to
+its true initial pose, map frame; a robot that starts mislocalized, e.g. to produce first-stage docking
+errors). Without it the odom frame of each robot starts at its initial pose, so odom and map agree.
 """
 from __future__ import annotations
 
@@ -27,16 +43,21 @@ import time
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
+from omnifleet_interfaces.msg import LatchState
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
 
 from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
+from omnifleet_core.docking import (DockGeometry, DockMode, LatchEvent, RelativePoseSensor,
+                                    SimulatedLatch)
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
 from omnifleet_core.odometry import WheelOdometry
@@ -81,6 +102,17 @@ class _Robot:
         self.wheel_pub = node.create_publisher(JointState, f'{prefix}wheel_states', 10)
         self.imu_pub = node.create_publisher(Imu, f'{prefix}imu', 10)
         self.fiducial_pub = node.create_publisher(FiducialSightingMsg, f'{prefix}fiducials', 10)
+        self.engaged_pub = node.create_publisher(Bool, f'{prefix}latch_engaged', 10)
+        self.latch_pub = node.create_publisher(LatchState, f'{prefix}latch_state', 10)
+        self.sensor_pub = node.create_publisher(PoseStamped, f'{prefix}dock_sensor', 10)
+        # Docking latch (this robot carries it; the peer carries the receptacle and the beacon).
+        self.armed = False
+        self.latch: SimulatedLatch | None = None    # toward the robot it faces (peer, mode)
+        self.sensor: RelativePoseSensor | None = None
+        self.peer = ''
+        self.mode = 0
+        self.bumps_before = 0
+        self.last_bump_reason = ''
 
 
 class MockBridge(Node):
@@ -103,6 +135,11 @@ class MockBridge(Node):
         scales = self.declare_parameter(
             'speed_scales', Parameter.Type.DOUBLE_ARRAY,
             _descriptor('per-robot factor on the motors\' actual speed (live)')).value or []
+        odom_errors = list(self.declare_parameter(
+            'initial_odom_errors', Parameter.Type.DOUBLE_ARRAY,
+            _descriptor('x [m], y [m], theta [rad] per robot: odometry start minus true start '
+                        '(map frame); empty = none')).value or [])
+        self.seed = seed
         single = not robots
         if single:
             robots = [self.get_namespace().strip('/') or 'robot']
@@ -114,6 +151,12 @@ class MockBridge(Node):
         if not (rate > 0):
             raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
         start = [Pose2D(*poses[3 * i:3 * i + 3]) for i in range(len(robots))]
+        if odom_errors and len(odom_errors) != 3 * len(robots):
+            raise ValueError(f'initial_odom_errors: need 3 numbers (x, y, theta) per robot, '
+                             f'{3 * len(robots)} for {len(robots)} robots; got {len(odom_errors)}')
+        odom_start = [Pose2D(p.x + odom_errors[3 * i], p.y + odom_errors[3 * i + 1],
+                             p.theta + odom_errors[3 * i + 2]) if odom_errors else p
+                      for i, p in enumerate(start)]
         self.plant = FleetPlant(start, profile, seed=seed)
         # Gyro and camera; the encoder counts are read at each tick (wheel_states).
         self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0)
@@ -123,14 +166,17 @@ class MockBridge(Node):
         for i, name in enumerate(robots):
             prefix = '' if single else f'{name}/'
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
-            robot = _Robot(self, name, prefix, frame, start[i])
+            robot = _Robot(self, name, prefix, frame, odom_start[i])
             self.create_subscription(Twist, f'{prefix}cmd_vel',
                                      lambda msg, i=i: self._on_cmd_vel(i, msg), 10)
+            self.create_service(SetBool, f'{prefix}latch',
+                                lambda req, resp, i=i: self._on_latch(i, req, resp))
             self.robots.append(robot)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._apply_speed_scales(scales)
         self._last_step = time.monotonic()
         self._clock_origin_ns = self.get_clock().now().nanoseconds
+        self._last_latch_publish = -math.inf
         self.create_timer(1.0 / rate, self._tick)
         self.get_logger().info(f'simulating {len(robots)} robot(s) {robots} with noise profile '
                                f'{profile!r}, seed {seed}')
@@ -166,6 +212,123 @@ class MockBridge(Node):
         self.plant.command(index, wheels)
         robot.last_cmd_time = time.monotonic()
 
+    # Docking latch -------------------------------------------------------------------------------
+    def _on_latch(self, index: int, request, response):
+        """std_srvs/SetBool, as serial_bridge: true = engage (arm), false = release."""
+        robot = self.robots[index]
+        if request.data:
+            robot.armed = True
+            if robot.sensor is None:
+                robot.sensor = RelativePoseSensor(self.seed * 1000 + index,
+                                                  start_time_s=self.plant.time_s)
+            response.message = f'{robot.name}: latch armed'
+        else:
+            robot.armed = False
+            if robot.latch is not None:
+                robot.bumps_before += robot.latch.bumps
+                robot.latch.release()
+            robot.latch = robot.sensor = None
+            robot.peer = ''
+            self._publish_latch(index, self.get_clock().now().to_msg())
+            response.message = f'{robot.name}: latch released'
+        response.success = True
+        self.get_logger().info(response.message)
+        return response
+
+    def _candidate(self, index: int) -> tuple[int, int] | None:
+        """The robot whose docking side robot ``index`` faces, nearest first, and the dock mode:
+        LATERAL when it is on that robot's +y side, LONGITUDINAL when behind it (-x); else None."""
+        me = self.plant.true_pose(index)
+        best = None
+        for j in range(len(self.robots)):
+            if j == index:
+                continue
+            holder = self.plant.coupling_of(j)
+            if holder is not None and index not in (holder.a, holder.b):
+                continue
+            rel = me.relative_to(self.plant.true_pose(j))
+            d = math.hypot(rel.x, rel.y)
+            if best is None or d < best[0]:
+                best = (d, j, rel)
+        if best is None:
+            return None
+        _, j, rel = best
+        if rel.y > 0 and abs(rel.y) >= abs(rel.x):
+            return j, int(DockMode.LATERAL)
+        if rel.x < 0 and abs(rel.x) > abs(rel.y):
+            return j, int(DockMode.LONGITUDINAL)
+        return None
+
+    def _step_latches(self, stamp) -> None:
+        """After each plant step: contact (engage or bump) for armed latches, the relative-pose
+        sensor's readings, the latch topics."""
+        everyone = time.monotonic() - self._last_latch_publish >= 1.0
+        if everyone:
+            self._last_latch_publish = time.monotonic()
+        for i, robot in enumerate(self.robots):
+            if robot.armed and (robot.latch is None or not robot.latch.engaged):
+                candidate = self._candidate(i)
+                if candidate is None:
+                    pass
+                elif robot.latch is None or (robot.latch.a, int(robot.latch.geometry.mode)) != candidate:
+                    if robot.latch is not None:
+                        robot.bumps_before += robot.latch.bumps
+                    robot.latch = SimulatedLatch(self.plant, candidate[0], i,
+                                                 DockGeometry(DockMode(candidate[1])))
+                    robot.latch.arm()
+                    robot.bumps_logged = 0
+                    robot.peer, robot.mode = self.robots[candidate[0]].name, candidate[1]
+                if robot.latch is not None:
+                    event = robot.latch.update()
+                    if event is LatchEvent.ENGAGED:
+                        e = robot.latch.contacts[-1]
+                        self.get_logger().info(
+                            f'{robot.name}: latched to {robot.peer} (true errors: misalignment '
+                            f'{e.errors.misalignment_m * 1000:+.2f} mm, gap '
+                            f'{e.errors.gap_m * 1000:+.2f} mm, heading '
+                            f'{math.degrees(e.errors.heading_rad):+.3f} deg, closing '
+                            f'{e.closing_speed_mps:.3f} m/s)')
+                    elif event is LatchEvent.BUMPED:
+                        robot.last_bump_reason = robot.latch.contacts[-1].reason
+                        self.get_logger().warning(f'{robot.name}: bumped {robot.peer} without '
+                                                  f'latching: {robot.last_bump_reason}')
+            if robot.sensor is not None:
+                self._read_sensor(i, stamp)
+            if robot.armed or robot.latch is not None or everyone:
+                self._publish_latch(i, stamp)
+
+    def _read_sensor(self, i: int, stamp) -> None:
+        """The relative-pose sensor of robot ``i`` reads the beacon of the nearest robot in range."""
+        robot = self.robots[i]
+        me = self.plant.true_pose(i)
+        near = min((j for j in range(len(self.robots)) if j != i),
+                   key=lambda j: me.distance_to(self.plant.true_pose(j)), default=None)
+        if near is None:
+            return
+        for reading in robot.sensor.poll(self.plant.time_s, self.plant.true_pose(near), me):
+            msg = PoseStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = f'{self.robots[near].frame}base_link'
+            msg.pose.position.x = float(reading.pose.x)
+            msg.pose.position.y = float(reading.pose.y)
+            msg.pose.orientation = yaw_to_quaternion(reading.pose.theta)
+            robot.sensor_pub.publish(msg)
+
+    def _publish_latch(self, i: int, stamp) -> None:
+        robot = self.robots[i]
+        latch = robot.latch
+        engaged = latch is not None and latch.engaged
+        robot.engaged_pub.publish(Bool(data=engaged))
+        state = LatchState()
+        state.peer = robot.peer
+        state.mode = robot.mode
+        state.armed = robot.armed
+        state.engaged = engaged
+        state.bumps = robot.bumps_before + (latch.bumps if latch is not None else 0)
+        state.last_bump_reason = robot.last_bump_reason
+        state.fight_rad_s = float(self.plant.fight_rad_s(i))
+        robot.latch_pub.publish(state)
+
     def _tick(self) -> None:
         now = time.monotonic()
         dt = min(now - self._last_step, 0.2)   # a stalled process does not teleport the robots
@@ -178,6 +341,7 @@ class MockBridge(Node):
         # between stamps are the intervals the sensors measured, even when this process stalls.
         stamp = Time(nanoseconds=self._clock_origin_ns
                      + int(round(self.plant.time_s * 1e9))).to_msg()
+        self._step_latches(stamp)
         rad_per_count = 2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev
         for i, robot in enumerate(self.robots):
             counts = self.plant.encoder_counts(i)

@@ -27,6 +27,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
+from std_msgs.msg import Bool
 
 from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.geometry import Pose2D
@@ -99,6 +100,7 @@ class _Robot:
         self.server = None
         self.action_name = ''
         self.controllers: dict = {}
+        self.latched = False          # docked (its latch engaged): goals go to the pair's server
 
 
 class NavigateServer(Node):
@@ -149,6 +151,8 @@ class NavigateServer(Node):
                 GoalRejection, f'{prefix}navigate_waypoints/rejections', 10)
             self.create_subscription(Odometry, f'{prefix}{pose_topic}',
                                      lambda msg, r=robot: self._on_pose(r, msg), 10)
+            self.create_subscription(Bool, f'{prefix}latch_engaged',
+                                     lambda msg, r=robot: setattr(r, 'latched', bool(msg.data)), 10)
             robot.server = ActionServer(
                 self, NavigateWaypoints, f'{prefix}navigate_waypoints',
                 execute_callback=functools.partial(self._execute, robot),
@@ -165,6 +169,10 @@ class NavigateServer(Node):
 
     def _on_goal(self, robot: _Robot, goal) -> GoalResponse:
         reason = validate_goal(goal, self.params, self.controllers)
+        if reason is None and robot.latched:
+            reason = (f'{robot.name} is latched to another robot: send the pair\'s goals to its '
+                      f'coupled navigate_waypoints server (the Dock result\'s coupled_name), or '
+                      f'undock first')
         if reason is None and time.monotonic() - robot.pose_time > self.pose_timeout_s:
             reason = (f'no pose for {robot.name} in the last {self.pose_timeout_s} s: '
                       f'is its bridge running?')

@@ -149,19 +149,25 @@ class CoupledBody:
 
 
 class PairOdometry:
-    """The pair's pose (odom/map frame) from the six cumulative encoder counts."""
+    """The pair's pose (odom/map frame) from the six cumulative encoder counts (16-bit wrap), or,
+    with ``in_radians``, from the six cumulative wheel angles [rad] (e.g. sensor_msgs/JointState)."""
 
     def __init__(self, body: CoupledBody, pose: Pose2D,
-                 counts_a: Sequence[float], counts_b: Sequence[float]):
+                 counts_a: Sequence[float], counts_b: Sequence[float], in_radians: bool = False):
         self.body = body
         self.pose = pose
+        self.in_radians = in_radians
         self._fit = np.linalg.pinv(body.rigid_matrix())
         self._last = np.concatenate([np.asarray(counts_a, float), np.asarray(counts_b, float)])
 
     def update(self, counts_a: Sequence[float], counts_b: Sequence[float]) -> Pose2D:
         counts = np.concatenate([np.asarray(counts_a, float), np.asarray(counts_b, float)])
-        rad_per_count = 2.0 * math.pi / self.body.params.counts_per_rev
-        dphi = np.array([wrap_count_delta(c, p) for c, p in zip(counts, self._last)]) * rad_per_count
+        if self.in_radians:
+            dphi = counts - self._last
+        else:
+            rad_per_count = 2.0 * math.pi / self.body.params.counts_per_rev
+            dphi = np.array([wrap_count_delta(c, p) for c, p in zip(counts, self._last)]) \
+                * rad_per_count
         self._last = counts
         dx, dy, dth = self._fit @ (dphi * self.body.params.wheel_radius_m)
         self.pose = integrate_body_displacement(self.pose, float(dx), float(dy), float(dth))

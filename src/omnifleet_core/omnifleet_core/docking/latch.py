@@ -5,6 +5,9 @@ capture envelope: |lateral| and |longitudinal| error against the docked pose wit
 approach axis this means "within 5 mm of contact"), |heading| error within 1 deg and closing speed at
 most 0.05 m/s. At contact outside the envelope the robots bump and separate: the simulated bump
 pushes robot_b back ``bump_rebound_m`` along the approach axis (its encoders do not see the push).
+Until robot_b has backed off more than ``separation_m`` (2 cm) after a bump, further contacts are the
+same collision (robot_b still coming in before its controller reacts): pushed back again, not
+counted again.
 
 ``SimulatedLatch`` checks contact after every plant step while the latch is armed; the contact time is
 interpolated (the gap crosses zero between two steps), the closing speed is the gap's rate of change
@@ -66,12 +69,15 @@ class SimulatedLatch:
     """Robot ``b``'s latch toward robot ``a`` of a plant, for one dock mode."""
 
     def __init__(self, plant: FleetPlant, a: int, b: int, geometry: DockGeometry,
-                 envelope: CaptureEnvelope = CaptureEnvelope(), bump_rebound_m: float = 0.01):
+                 envelope: CaptureEnvelope = CaptureEnvelope(), bump_rebound_m: float = 0.01,
+                 separation_m: float = 0.02):
         self.plant = plant
         self.a, self.b = a, b
         self.geometry = geometry
         self.envelope = envelope
         self.bump_rebound_m = bump_rebound_m
+        self.separation_m = separation_m
+        self._separated = True
         self.armed = False
         self.contacts: list[ContactRecord] = []
         self._last_gap: float | None = None
@@ -106,6 +112,8 @@ class SimulatedLatch:
             return LatchEvent.NONE
         errors = self.true_errors()
         gap = errors.gap_m
+        if gap > self.separation_m:
+            self._separated = True
         last_gap, last_t = self._last_gap, self._last_t
         self._last_gap, self._last_t = gap, t
         if gap > 0 or last_gap is None:
@@ -124,8 +132,11 @@ class SimulatedLatch:
         c, s = math.cos(pa.theta), math.sin(pa.theta)
         push = self.bump_rebound_m - gap
         self.plant.nudge(self.b, push * (c * ux - s * uy), push * (s * ux + c * uy))
-        self.contacts.append(ContactRecord(t, LatchEvent.BUMPED, errors, speed, reason))
         self._last_gap = None
+        if not self._separated:
+            return LatchEvent.NONE                    # the same collision, still going on
+        self._separated = False
+        self.contacts.append(ContactRecord(t, LatchEvent.BUMPED, errors, speed, reason))
         return LatchEvent.BUMPED
 
 

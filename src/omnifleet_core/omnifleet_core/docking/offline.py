@@ -130,9 +130,10 @@ def run_coupled_path(waypoints: Sequence[Pose2D], mode: DockMode | int = DockMod
     options = {}
     if controller == 'tracker':
         # The drive's lag is the same for the pair; the dead zone is compensated per member wheel
-        # below; per-wheel gain adaptation is for a single robot's three wheels, so it is off.
+        # below; gain adaptation and drive identification model one robot's three wheels, so they
+        # are off for the pair.
         options = {'motor_time_constant_s': profile.motor_time_constant_s, 'pwm_dead_zone': 0.0,
-                   'adapt_wheel_gains': False}
+                   'adapt_wheel_gains': False, 'identify_drive': False}
     ctrl = make_controller(controller, params, **options)
     ctrl.start(list(waypoints[1:]), start, max_speed_mps, position_tolerance_m, heading_tolerance_rad)
     odom = PairOdometry(body, start, plant.encoder_counts(0), plant.encoder_counts(1))

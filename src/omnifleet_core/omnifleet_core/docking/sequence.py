@@ -99,7 +99,9 @@ class DockingSequence:
 
     def __init__(self, geometry: DockGeometry, config: SequenceConfig = SequenceConfig(),
                  aligner: AlignerConfig = AlignerConfig(), params: RobotParams = DEFAULT_ROBOT,
-                 filter_gain: float = 0.25):
+                 filter_gain: float = 0.25, bumps_before: int | None = None):
+        """``bumps_before``: the latch's bump counter before it was armed (a contact between arming
+        and the first tick then counts as a miss); None = its value at the first tick."""
         self.geometry = geometry
         self.config = config
         self.aligner = FineAligner(geometry, aligner, params)
@@ -110,7 +112,7 @@ class DockingSequence:
         self._t_start: float | None = None
         self._phase_start = 0.0
         self._settled = 0
-        self._bumps_seen: int | None = None
+        self._bumps_seen: int | None = bumps_before
         self.status = SequenceStatus(DockState.STAGING, 0, None)
 
     @property
@@ -155,7 +157,8 @@ class DockingSequence:
         if self._t_start is None:
             self._t_start = t_s
             self._phase_start = t_s
-            self._bumps_seen = bumps
+            if self._bumps_seen is None:
+                self._bumps_seen = bumps
         if odom_increment is not None:
             self.filter.predict(odom_increment)
         for r in readings:

@@ -5,10 +5,11 @@
     scripts/omnifleet launch --sim-serial [--serial-faults corrupt=0.01,drop=0.01] --robots 2
 
 Starts, for each group of robots, one ``mock_bridge`` and one ``navigate_server`` process (robots in
-their own namespaces /robot1, /robot2, ...), prints a line containing ``ready`` once every node is up
-and every robot's action server and odometry are visible over DDS, and ends every child process on
-Ctrl-C or SIGTERM. ``--group-size K`` hosts K robots per process (default: 1 up to 6 robots, then 25:
-one process per robot part does not scale past ~16 robots on two cores). ``--sim-serial`` runs each
+their own namespaces /robot1, /robot2, ...), and one ``dock_coordinator`` (/fleet/dock, /fleet/undock),
+prints a line containing ``ready`` once every node is up and every robot's action server and odometry
+are visible over DDS, and ends every child process on Ctrl-C or SIGTERM. ``--group-size K`` hosts K
+robots per process (default 25: one timer stepping many robots scales best here, and two robots can
+only dock when one simulator process hosts both). ``--sim-serial`` runs each
 robot through ``serial_bridge`` and a simulated STM32 on a pty instead (omnifleet_ros.sim_serial).
 
 The fleet: the launcher also starts one ``fleet_planner`` (``/fleet/move``) on the map (and waits
@@ -48,7 +49,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
     parser.add_argument('--seed', type=int, default=0, help='simulator seed (default 0)')
     parser.add_argument('--group-size', type=int, default=0,
-                        help='robots per process (default: 1 up to 6 robots, else 25)')
+                        help='robots per process (default 25; docking needs both robots in one)')
     parser.add_argument('--controller', default='', help='default controller of the navigate servers')
     parser.add_argument('--localization', choices=('fused', 'odom'), default='fused',
                         help='pose the navigate servers follow: fused (a localization node per group: '
@@ -85,7 +86,7 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     """ChildSpecs: (bridge, navigate server[, localization]) per group, then the fleet planner."""
     from omnifleet_core.tracking import drive_compensation_options
     from omnifleet_ros.supervisor import ChildSpec
-    size = args.group_size or (1 if len(names) <= 6 else 25)
+    size = args.group_size or 25
     specs = []
     if getattr(args, 'sim_serial', False):
         from omnifleet_ros.sim_serial import serial_robot_children
@@ -125,6 +126,15 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
         if map_path:
             fleet += ['-p', f'map:={map_path}']
         specs.append(ChildSpec('fleet_planner', fleet, f'/fleet/move for {len(names)} robot(s)'))
+    from omnifleet_core.sim.noise import load_noise_profile
+    drive = load_noise_profile(args.noise)       # the coordinator compensates the nominal drive
+    dock = [sys.executable, '-m', 'omnifleet_ros.dock_coordinator', '--ros-args',
+            '-p', f'robots:={_ros_list(names)}',
+            '-p', f'pwm_dead_zone:={float(drive.pwm_dead_zone)}',
+            '-p', f'motor_time_constant_s:={float(drive.motor_time_constant_s)}']
+    if getattr(args, 'localization', 'odom') == 'fused':
+        dock += ['-p', 'pose_topic:=localization/pose']      # staging in the map frame
+    specs.append(ChildSpec('dock_coordinator', dock, '/fleet/dock and /fleet/undock'))
     return specs
 
 

@@ -1,0 +1,690 @@
+"""dock_coordinator: docks two robots (/fleet/dock), serves the latched pair as one body, undocks them.
+
+Actions:
+  /fleet/dock    omnifleet_interfaces/action/Dock    robot_b docks to robot_a (MODE_LATERAL: beside it
+                                                      on its +y side; MODE_LONGITUDINAL: behind it)
+  /fleet/undock  omnifleet_interfaces/action/Undock  release a pair, separate, give both robots back
+  /<a>_<b>/navigate_waypoints  omnifleet_interfaces/action/NavigateWaypoints, while the pair is latched:
+                 the same interface as one robot, for the pair's reference point (midway between the
+                 centres, robot_a's heading); also publishes the pair's pose on /<a>_<b>/odom.
+A dock runs in three stages:
+  1. staging: robot_b's own navigate_waypoints server brings it to the staging pose (15 cm before
+     contact), computed from robot_a's pose on ``pose_topic`` (the coarse first stage);
+  2. the latch of robot_b is armed (/<robot_b>/latch, std_srvs/SetBool, served by its bridge:
+     serial_bridge on hardware, mock_bridge in simulation);
+  3. the fine stage (omnifleet_core/docking/sequence.py) on robot_b's wheel odometry (``odom_topic``)
+     and its relative-pose sensor (/<robot_b>/dock_sensor, readings of robot_a's beacon), publishing
+     /<robot_b>/cmd_vel at the control rate, until /<robot_b>/latch_engaged (std_msgs/Bool) is true;
+     a bump (simulation: /<robot_b>/latch_state counts them; hardware: an interlocking phase that
+     overruns) backs off to staging and retries.
+Coupled motion: one controller for the pair; the pair pose from the least-squares odometry of the six
+wheels (/<robot>/wheel_states); each member's cmd_vel is the pair twist at its own offset
+(omnifleet_core/docking/coupled.py), pre-compensated for the wheels' PWM dead zone.
+
+Goals are validated in the goal callback; the reason of a rejection is published on
+<action>/rejections (omnifleet_interfaces/GoalRejection). Parameters: see ``__init__``.
+The fleet planner (if running) must treat a pair as one agent of radius 0.30 m at /<a>_<b>/odom.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
+from omnifleet_interfaces.msg import GoalRejection, LatchState
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool
+
+from omnifleet_core.control import controller_names, make_controller
+from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
+                                    DockingSequence, DockState, PairOdometry, RelativePoseReading,
+                                    SequenceConfig, dock_mode)
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_ros.conversions import (odometry_to_pose, pose_to_waypoint, quaternion_to_yaw,
+                                       waypoint_to_pose)
+from omnifleet_ros.mock_bridge import fill_odometry
+from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.navigate_server import validate_goal
+from omnifleet_ros.node_runner import run_node
+
+NavResult = NavigateWaypoints.Result
+
+
+def coupled_name(robot_a: str, robot_b: str) -> str:
+    """The pair's namespace: '<robot_a>_<robot_b>'."""
+    return f'{robot_a}_{robot_b}'
+
+
+class _Member:
+    """What the coordinator knows of one robot and how it talks to it."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.pose: Pose2D | None = None
+        self.pose_time = -math.inf
+        self.wheel_angles: list[float] | None = None
+        self.latch = LatchState()                # simulation diagnostics (bumps), if published
+        self.engaged = False                     # the latch sensor
+        self.engaged_time = -math.inf
+        self.odom: Pose2D | None = None          # wheel odometry, for the fine stage's increments
+        self.odom_history: list[tuple[float, Pose2D]] = []   # (header stamp [s], odom pose)
+        self.readings: list[tuple[float, float, str, Pose2D]] = []  # (arrival, stamp, frame, pose)
+        self.busy = ''                                       # '', 'docking', or the pair's name
+        self.cmd_pub = None
+        self.nav = None
+        self.latch_client = None
+
+
+@dataclass
+class _Docking:
+    goal_handle: object
+    a: _Member
+    b: _Member
+    geometry: DockGeometry
+    stage: str = 'staging'                 # staging (navigation) -> arming -> fine
+    nav_handle: object = None
+    sequence: DockingSequence | None = None
+    future: Future = field(default_factory=Future)
+    t0: float = 0.0
+    last_odom: Pose2D | None = None
+    last_status: object = None
+
+
+@dataclass
+class _PairRun:
+    goal_handle: object
+    controller: object
+    future: Future
+    started: float
+    timeout_s: float
+    last_tick: float
+    samples: int = 0
+    max_dev: float = 0.0
+    sum_sq: float = 0.0
+    finished: bool = False
+
+
+@dataclass
+class _Pair:
+    name: str
+    a: _Member
+    b: _Member
+    geometry: DockGeometry
+    body: CoupledBody
+    odometry: PairOdometry
+    server: object = None
+    odom_pub: object = None
+    reject_pub: object = None
+    run: _PairRun | None = None
+
+
+class DockCoordinator(Node):
+    def __init__(self):
+        super().__init__('dock_coordinator')
+        self.group = ReentrantCallbackGroup()
+
+        def param(name, default, text):
+            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+
+        robots = self.declare_parameter(
+            'robots', Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description='robots to watch from the start (others on first use)')
+        ).value or []
+        self.pose_topic = param('pose_topic', 'odom', 'nav_msgs/Odometry topic of each robot\'s pose '
+                                '(staging, pair start; the frame of the navigate servers\' goals)')
+        self.odom_topic = param('odom_topic', 'odom', 'wheel odometry topic (fine-stage increments)')
+        rate = param('control_rate_hz', 20.0, 'fine alignment and coupled control rate [Hz]')
+        self.pose_timeout_s = param('pose_timeout_s', 0.5, 'a pose older than this is stale [s]')
+        self.pwm_dead_zone = param('pwm_dead_zone', 0.10,
+                                   'the drive\'s PWM dead zone, pre-compensated (0 for ideal drives)')
+        self.motor_time_constant_s = param('motor_time_constant_s', 0.07,
+                                           'the drive\'s motor lag, for the pair\'s tracker [s]')
+        self.max_retries = param('max_retries', 3, 'latch attempts after the first before failing')
+        self.staging_speed_mps = param('staging_speed_mps', 0.15, 'speed of the staging move [m/s]')
+        self.inject_miss_robots = list(self.declare_parameter(
+            'inject_miss_robots', Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description='fault injection (tests): when robot_b is one of these, '
+                                            'its first attempt aims 10 mm off the docked pose')
+        ).value or [])
+        self.controllers = controller_names()
+        self.default_controller = param('default_controller',
+                                        'tracker' if 'tracker' in self.controllers else 'seed',
+                                        'controller of the coupled pair when a goal names none')
+        self.members: dict[str, _Member] = {}
+        self.dockings: dict[str, _Docking] = {}          # by robot_b's name
+        self.pairs: dict[str, _Pair] = {}
+        for name in robots:
+            self._member(name)
+        self.dock_reject = self.create_publisher(GoalRejection, '/fleet/dock/rejections', 10)
+        self.undock_reject = self.create_publisher(GoalRejection, '/fleet/undock/rejections', 10)
+        self.dock_server = ActionServer(
+            self, Dock, '/fleet/dock', execute_callback=self._execute_dock,
+            goal_callback=self._on_dock_goal, cancel_callback=lambda _gh: CancelResponse.ACCEPT,
+            callback_group=self.group)
+        self.undock_server = ActionServer(
+            self, Undock, '/fleet/undock', execute_callback=self._execute_undock,
+            goal_callback=self._on_undock_goal, cancel_callback=lambda _gh: CancelResponse.REJECT,
+            callback_group=self.group)
+        self.create_timer(1.0 / rate, self._tick, callback_group=self.group)
+
+    # Robots --------------------------------------------------------------------------------------
+    def _member(self, name: str) -> _Member:
+        if name in self.members:
+            return self.members[name]
+        m = _Member(name)
+        g = self.group
+        self.create_subscription(Odometry, f'/{name}/{self.pose_topic}',
+                                 lambda msg, m=m: self._on_pose(m, msg), 10, callback_group=g)
+        self.create_subscription(JointState, f'/{name}/wheel_states',
+                                 lambda msg, m=m: setattr(m, 'wheel_angles', list(msg.position)),
+                                 10, callback_group=g)
+        if self.odom_topic != self.pose_topic:
+            self.create_subscription(Odometry, f'/{name}/{self.odom_topic}',
+                                     lambda msg, m=m: self._on_odom(m, msg), 10, callback_group=g)
+        self.create_subscription(LatchState, f'/{name}/latch_state',
+                                 lambda msg, m=m: setattr(m, 'latch', msg), 10, callback_group=g)
+        self.create_subscription(Bool, f'/{name}/latch_engaged',
+                                 lambda msg, m=m: self._on_engaged(m, msg), 10, callback_group=g)
+        self.create_subscription(PoseStamped, f'/{name}/dock_sensor',
+                                 lambda msg, m=m: self._on_reading(m, msg), 10, callback_group=g)
+        m.cmd_pub = self.create_publisher(Twist, f'/{name}/cmd_vel', 10)
+        m.nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints', callback_group=g)
+        m.latch_client = self.create_client(SetBool, f'/{name}/latch', callback_group=g)
+        self.members[name] = m
+        return m
+
+    def _on_pose(self, m: _Member, msg: Odometry) -> None:
+        m.pose = odometry_to_pose(msg)
+        m.pose_time = time.monotonic()
+        if self.odom_topic == self.pose_topic:
+            self._on_odom(m, msg)
+
+    def _on_odom(self, m: _Member, msg: Odometry) -> None:
+        m.odom = odometry_to_pose(msg)
+        m.odom_history.append((_stamp_s(msg.header.stamp), m.odom))
+        del m.odom_history[:-100]                 # 2 s at 50 Hz
+
+    def _on_engaged(self, m: _Member, msg: Bool) -> None:
+        m.engaged = bool(msg.data)
+        m.engaged_time = time.monotonic()
+
+    def _on_reading(self, m: _Member, msg: PoseStamped) -> None:
+        p = msg.pose
+        m.readings.append((time.monotonic(), _stamp_s(msg.header.stamp), msg.header.frame_id,
+                           Pose2D(p.position.x, p.position.y, quaternion_to_yaw(p.orientation))))
+        del m.readings[:-50]
+
+    def _fresh(self, m: _Member) -> bool:
+        return time.monotonic() - m.pose_time <= self.pose_timeout_s
+
+    # Dock ----------------------------------------------------------------------------------------
+    def _reject(self, pub, action: str, goal, reason: str) -> GoalResponse:
+        self.get_logger().warning(f'{action}: rejected a goal: {reason}')
+        pub.publish(GoalRejection(goal_sha256=goal_fingerprint(goal), action_name=action, reason=reason))
+        return GoalResponse.REJECT
+
+    def _on_dock_goal(self, goal) -> GoalResponse:
+        reason = None
+        if not goal.robot_a or not goal.robot_b:
+            reason = 'robot_a, robot_b: both robots must be named'
+        elif goal.robot_a == goal.robot_b:
+            reason = f'robot_b: {goal.robot_b!r} cannot dock to itself'
+        else:
+            try:
+                dock_mode(goal.mode)
+            except ValueError as exc:
+                reason = str(exc)
+        if reason is None:
+            for field_name in ('robot_a', 'robot_b'):
+                name = getattr(goal, field_name)
+                m = self.members.get(name)
+                if m is not None and m.busy:
+                    reason = (f'{field_name}: {name} is busy ({m.busy}); undock it or wait for its '
+                              f'dock to end')
+                    break
+        if reason is not None:
+            return self._reject(self.dock_reject, '/fleet/dock', goal, reason)
+        return GoalResponse.ACCEPT
+
+    async def _execute_dock(self, gh):
+        goal = gh.request
+        a, b = self._member(goal.robot_a), self._member(goal.robot_b)
+        if a.busy or b.busy:
+            return self._dock_result(gh, None, DockError.INVALID_GOAL,
+                                     f'{a.name if a.busy else b.name} became busy')
+        a.busy = b.busy = 'docking'
+        geometry = DockGeometry(dock_mode(goal.mode), DEFAULT_ROBOT)
+        d = _Docking(gh, a, b, geometry)
+        self.dockings[b.name] = d
+        try:
+            return await self._run_dock(d)
+        finally:
+            self.dockings.pop(b.name, None)
+            if b.busy == 'docking':
+                b.busy = ''
+            if a.busy == 'docking':
+                a.busy = ''
+
+    async def _wait(self, seconds: float) -> None:
+        """Let the executor run for ``seconds`` (a future completed by a one-shot timer)."""
+        future = Future()
+        timer = None
+
+        def done():
+            timer.cancel()
+            if not future.done():
+                future.set_result(None)
+        timer = self.create_timer(seconds, done, callback_group=self.group)
+        await future
+        self.destroy_timer(timer)
+
+    async def _run_dock(self, d: _Docking):
+        gh, a, b = d.goal_handle, d.a, d.b
+        for _ in range(30):                              # up to 3 s for first poses
+            if self._fresh(a) and self._fresh(b) and b.odom is not None \
+                    and b.nav.server_is_ready() and b.latch_client.service_is_ready():
+                break
+            await self._wait(0.1)
+        for m in (a, b):
+            if not self._fresh(m):
+                return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
+                                         f'no pose of {m.name} on /{m.name}/{self.pose_topic}')
+        if b.odom is None:
+            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
+                                     f'no odometry of {b.name} on /{b.name}/{self.odom_topic}')
+        if not b.nav.server_is_ready():
+            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
+                                     f'/{b.name}/navigate_waypoints is not available')
+        if not b.latch_client.service_is_ready():
+            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
+                                     f'/{b.name}/latch is not available (no latch on {b.name}?)')
+        # 1. Staging: the coarse approach with robot_b's own navigation.
+        self._dock_feedback(d, DockState.STAGING, 0, None)
+        staging = d.geometry.staging_pose(a.pose)
+        nav_goal = NavigateWaypoints.Goal()
+        nav_goal.waypoints = [pose_to_waypoint(staging)]
+        nav_goal.max_speed_mps = float(self.staging_speed_mps)
+        # Coarse: the fine stage servoes to staging on the relative-pose sensor anyway.
+        nav_goal.position_tolerance_m = 0.02
+        nav_goal.heading_tolerance_rad = 0.05
+        handle = await b.nav.send_goal_async(nav_goal)
+        if not handle.accepted:
+            return self._dock_result(gh, d, DockError.STAGING_FAILED,
+                                     f'{b.name} rejected the staging goal (see '
+                                     f'/{b.name}/navigate_waypoints/rejections)')
+        d.nav_handle = handle
+        response = await handle.get_result_async()
+        d.nav_handle = None
+        if gh.is_cancel_requested:
+            return self._dock_result(gh, d, DockError.CANCELED, 'canceled')
+        if response.status != GoalStatus.STATUS_SUCCEEDED:
+            near = b.pose is not None and b.pose.distance_to(staging) <= 0.10
+            if not near or response.result.error_code != NavResult.TIMEOUT:
+                return self._dock_result(gh, d, DockError.STAGING_FAILED,
+                                         f'{b.name} did not reach its staging pose: '
+                                         f'{response.result.error_msg or response.status}')
+            # Settling timed out close to staging: within the sensor's reach, the fine stage goes on.
+            self.get_logger().warning(f'{b.name}: staging move timed out '
+                                      f'{b.pose.distance_to(staging) * 1000:.0f} mm from staging; '
+                                      f'the fine stage takes over')
+        # 2. Arm the latch.
+        d.stage = 'arming'
+        bumps_before = b.latch.bumps
+        answer = await b.latch_client.call_async(SetBool.Request(data=True))
+        if not answer.success:
+            return self._dock_result(gh, d, DockError.LATCH_FAILED, answer.message)
+        # 3. Fine stage, stepped by the control timer.
+        misses = 1 if b.name in self.inject_miss_robots else 0
+        d.sequence = DockingSequence(
+            d.geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses),
+            AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT,
+            bumps_before=bumps_before)
+        b.readings.clear()
+        d.t0 = time.monotonic()
+        d.last_odom = b.odom
+        d.stage = 'fine'
+        status = await d.future
+        if status.state is DockState.COUPLED:
+            return self._couple(d, status)
+        return self._dock_result(gh, d, status.error_code, status.message, status)
+
+    def _dock_feedback(self, d: _Docking, state: DockState, retry: int, errors) -> None:
+        fb = Dock.Feedback()
+        fb.state = int(state)
+        fb.retry = retry
+        if errors is not None:
+            fb.lateral_error_m = float(errors.lateral_m)
+            fb.longitudinal_error_m = float(errors.longitudinal_m)
+            fb.heading_error_rad = float(errors.heading_rad)
+        d.goal_handle.publish_feedback(fb)
+
+    def _dock_result(self, gh, d: _Docking | None, code: int, message: str, status=None,
+                     name: str = ''):
+        result = Dock.Result()
+        result.coupled_name = name
+        result.error_code = int(code)
+        result.error_msg = message
+        if status is not None:
+            result.retries = status.retry
+            if status.errors is not None:
+                result.lateral_error_m = float(status.errors.lateral_m)
+                result.longitudinal_error_m = float(status.errors.longitudinal_m)
+                result.heading_error_rad = float(status.errors.heading_rad)
+        if d is not None and code != DockError.NONE:
+            d.b.cmd_pub.publish(Twist())
+            if d.stage in ('arming', 'fine') and d.b.latch_client.service_is_ready():
+                d.b.latch_client.call_async(SetBool.Request(data=False))
+        if code == DockError.NONE:
+            gh.succeed()
+            self.get_logger().info(f'dock {result.coupled_name}: latched')
+        elif code == DockError.CANCELED:
+            gh.canceled()
+        else:
+            gh.abort()
+            self.get_logger().warning(f'dock failed ({DockError(code).name}): {message}')
+        return result
+
+    def _dock_tick(self, d: _Docking, now: float) -> None:
+        gh, b = d.goal_handle, d.b
+        if gh.is_cancel_requested and d.stage == 'staging' and d.nav_handle is not None:
+            d.nav_handle.cancel_goal_async()
+            d.nav_handle = None
+            return
+        if d.stage != 'fine' or d.future.done():
+            return
+        if gh.is_cancel_requested:
+            b.cmd_pub.publish(Twist())
+            d.future.set_result(_ended(d, DockError.CANCELED, 'canceled'))
+            return
+        if not self._fresh(b):
+            b.cmd_pub.publish(Twist())
+            d.future.set_result(_ended(d, DockError.ROBOT_UNRESPONSIVE,
+                                       f'no pose of {b.name} for {now - b.pose_time:.2f} s'))
+            return
+        increment = b.odom.relative_to(d.last_odom)
+        d.last_odom = b.odom
+        beacon = f'{d.a.name}/base_link'
+        # A reading is robot_b's pose at its stamp: carry it forward by robot_b's odometry since then
+        # (the bridge's clock stamps both), so that late readings do not pull the estimate back.
+        readings = [RelativePoseReading(t - d.t0, p.compose(self._moved_since(b, stamp)))
+                    for t, stamp, frame, p in b.readings if frame == beacon]
+        b.readings.clear()
+        # Only a sensor state received after arming counts (an old one may predate a release).
+        engaged = b.engaged and b.engaged_time > d.t0
+        latch = b.latch
+        cmd, status = d.sequence.update(now - d.t0, increment, readings, engaged, latch.bumps,
+                                        latch.last_bump_reason)
+        previous = d.last_status
+        d.last_status = status
+        if previous is not None and status.retry > previous.retry:
+            self.get_logger().warning(f'dock {d.a.name}_{b.name}: {status.misses[-1]}; backing off '
+                                      f'to staging (retry {status.retry} of {self.max_retries})')
+        if previous is None or previous.state != status.state:
+            self.get_logger().info(f'dock {d.a.name}_{b.name}: {status.state.name.lower()}')
+        if status.done:
+            b.cmd_pub.publish(Twist())
+            d.future.set_result(status)
+            return
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = cmd.vx, cmd.vy, cmd.wz
+        b.cmd_pub.publish(twist)
+        self._dock_feedback(d, status.state, status.retry, status.errors)
+
+    @staticmethod
+    def _moved_since(m: _Member, stamp_s: float) -> Pose2D:
+        """robot ``m``'s odometry motion (in its frame at ``stamp_s``) from ``stamp_s`` until now."""
+        then = None
+        for t, pose in reversed(m.odom_history):
+            if t <= stamp_s + 1e-4:
+                then = pose
+                break
+        if then is None or m.odom is None:
+            return Pose2D()
+        return m.odom.relative_to(then)
+
+    # Coupled pair --------------------------------------------------------------------------------
+    def _couple(self, d: _Docking, status):
+        a, b = d.a, d.b
+        name = coupled_name(a.name, b.name)
+        relative = d.sequence.estimate or d.geometry.docked_offset
+        body = CoupledBody.from_relative(relative, DEFAULT_ROBOT)
+        start = body.pair_pose_from_a(a.pose)
+        angles_a = a.wheel_angles or [0.0] * 3
+        angles_b = b.wheel_angles or [0.0] * 3
+        pair = _Pair(name, a, b, d.geometry, body,
+                     PairOdometry(body, start, angles_a, angles_b, in_radians=True))
+        pair.odom_pub = self.create_publisher(Odometry, f'/{name}/odom', 10)
+        pair.reject_pub = self.create_publisher(GoalRejection,
+                                                f'/{name}/navigate_waypoints/rejections', 10)
+        pair.server = ActionServer(
+            self, NavigateWaypoints, f'/{name}/navigate_waypoints',
+            execute_callback=functools.partial(self._execute_pair, pair),
+            goal_callback=functools.partial(self._on_pair_goal, pair),
+            handle_accepted_callback=functools.partial(self._on_pair_accepted, pair),
+            cancel_callback=lambda _gh: CancelResponse.ACCEPT, callback_group=self.group)
+        self.pairs[name] = pair
+        a.busy = b.busy = name
+        result = self._dock_result(d.goal_handle, d, DockError.NONE, '', status, name)
+        self.get_logger().info(f'{name}: coupled (robot_b at {relative.x:+.4f}, {relative.y:+.4f} m, '
+                               f'{math.degrees(relative.theta):+.3f} deg from robot_a; '
+                               f'{status.retry} retries)')
+        return result
+
+    def _on_pair_goal(self, pair: _Pair, goal) -> GoalResponse:
+        reason = validate_goal(goal, DEFAULT_ROBOT, self.controllers)
+        if reason is None and not (self._fresh(pair.a) and self._fresh(pair.b)):
+            reason = f'no pose of {pair.a.name} or {pair.b.name}: are their bridges running?'
+        if reason is None:
+            return GoalResponse.ACCEPT
+        return self._reject(pair.reject_pub, f'/{pair.name}/navigate_waypoints', goal, reason)
+
+    def _on_pair_accepted(self, pair: _Pair, gh) -> None:
+        if pair.run is not None and not pair.run.finished:
+            self._finish_pair(pair, NavResult.PREEMPTED, 'preempted by a newer goal', 'abort')
+        gh.execute()
+
+    async def _execute_pair(self, pair: _Pair, gh):
+        goal = gh.request
+        name = goal.controller or self.default_controller
+        options = {}
+        if name == 'tracker':
+            options = {'motor_time_constant_s': float(self.motor_time_constant_s),
+                       'pwm_dead_zone': 0.0, 'adapt_wheel_gains': False, 'identify_drive': False}
+        controller = make_controller(name, DEFAULT_ROBOT, **options)
+        waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
+        pose = pair.odometry.pose
+        controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
+                         goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
+        length = sum(p.distance_to(q) for p, q in zip([pose] + waypoints[:-1], waypoints))
+        expected = length / goal.max_speed_mps + max(list(goal.earliest_arrival_s) or [0.0])
+        now = time.monotonic()
+        pair.run = _PairRun(gh, controller, Future(), now, 2.0 * expected + 30.0, now)
+        self.get_logger().info(f'{pair.name}: following {len(waypoints)} waypoints ({length:.2f} m) '
+                               f'with {controller.name} as one body')
+        return await pair.run.future
+
+    def _pair_tick(self, pair: _Pair, now: float) -> None:
+        if pair.a.wheel_angles is not None and pair.b.wheel_angles is not None:
+            pose = pair.odometry.update(pair.a.wheel_angles, pair.b.wheel_angles)
+            msg = Odometry()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.frame_id = 'odom'
+            msg.child_frame_id = f'{pair.name}/base_link'
+            fill_odometry(msg, pose, (0.0, 0.0, 0.0), 1e-6, 1e-6)
+            pair.odom_pub.publish(msg)
+        run = pair.run
+        if run is None or run.finished:
+            return
+        gh = run.goal_handle
+        if gh.is_cancel_requested:
+            self._finish_pair(pair, NavResult.CANCELED, 'canceled', 'canceled')
+            return
+        if not (self._fresh(pair.a) and self._fresh(pair.b)):
+            self._finish_pair(pair, NavResult.POSE_STALE, 'a member\'s pose is stale: pair stopped',
+                              'abort')
+            return
+        if now - run.started > run.timeout_s:
+            self._finish_pair(pair, NavResult.TIMEOUT, f'not arrived after {run.timeout_s:.0f} s',
+                              'abort')
+            return
+        dt = now - run.last_tick
+        run.last_tick = now
+        pose = pair.odometry.pose
+        command, status = run.controller.update(pose, now - run.started, dt)
+        run.samples += 1
+        run.max_dev = max(run.max_dev, abs(status.cross_track_error_m))
+        run.sum_sq += status.cross_track_error_m ** 2
+        if status.done:
+            self._finish_pair(pair, NavResult.NONE, '', 'succeed')
+            return
+        ta, tb = pair.body.member_commands((command.vx, command.vy, command.wz),
+                                           float(self.pwm_dead_zone))
+        for member, t in ((pair.a, ta), (pair.b, tb)):
+            twist = Twist()
+            twist.linear.x, twist.linear.y, twist.angular.z = t
+            member.cmd_pub.publish(twist)
+        fb = NavigateWaypoints.Feedback()
+        fb.current_pose = pose_to_waypoint(pose)
+        fb.current_waypoint_index = status.target_index
+        fb.cross_track_error_m = status.cross_track_error_m
+        fb.distance_remaining_m = status.distance_remaining_m
+        gh.publish_feedback(fb)
+
+    def _finish_pair(self, pair: _Pair, code: int, message: str, transition: str) -> None:
+        run = pair.run
+        run.finished = True
+        pair.a.cmd_pub.publish(Twist())
+        pair.b.cmd_pub.publish(Twist())
+        result = NavResult()
+        result.error_code = code
+        result.error_msg = message
+        result.final_pose = pose_to_waypoint(pair.odometry.pose)
+        result.max_deviation_m = run.max_dev
+        result.rmse_m = math.sqrt(run.sum_sq / run.samples) if run.samples else 0.0
+        result.duration_s = time.monotonic() - run.started
+        if run.goal_handle.is_active:
+            getattr(run.goal_handle, transition)()
+        self.get_logger().info(f'{pair.name}: goal ended: {message or "arrived"} (max deviation '
+                               f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s)')
+        if not run.future.done():
+            run.future.set_result(result)
+
+    # Undock --------------------------------------------------------------------------------------
+    def _on_undock_goal(self, goal) -> GoalResponse:
+        reason = None
+        if goal.coupled_name not in self.pairs:
+            known = ', '.join(sorted(self.pairs)) or 'none'
+            reason = f'coupled_name: no docked pair {goal.coupled_name!r} (docked pairs: {known})'
+        elif not (math.isfinite(goal.separation_m) and 0.02 <= goal.separation_m <= 1.0):
+            reason = f'separation_m: must be within [0.02, 1.0] m, got {goal.separation_m}'
+        if reason is not None:
+            return self._reject(self.undock_reject, '/fleet/undock', goal, reason)
+        return GoalResponse.ACCEPT
+
+    def _undock_feedback(self, gh, state: str, pair: _Pair) -> None:
+        fb = Undock.Feedback()
+        fb.state = state
+        if pair.a.pose is not None and pair.b.pose is not None:
+            gap = pair.a.pose.distance_to(pair.b.pose) - pair.geometry.contact_distance_m
+            fb.separation_m = float(max(0.0, gap))
+        gh.publish_feedback(fb)
+
+    async def _execute_undock(self, gh):
+        goal = gh.request
+        result = Undock.Result()
+        pair = self.pairs.get(goal.coupled_name)
+        if pair is None:
+            result.error_code, result.error_msg = Undock.Result.INVALID_GOAL, 'pair already undocked'
+            gh.abort()
+            return result
+        if pair.run is not None and not pair.run.finished:
+            self._finish_pair(pair, NavResult.PREEMPTED, 'the pair is undocking', 'abort')
+        self._undock_feedback(gh, 'releasing', pair)
+        answer = await pair.b.latch_client.call_async(SetBool.Request(data=False))
+        if not answer.success:
+            result.error_code, result.error_msg = Undock.Result.RELEASE_FAILED, answer.message
+            gh.abort()
+            return result
+        # The latch is open: the pair is no longer one body.
+        pair.server.destroy()
+        self.destroy_publisher(pair.odom_pub)
+        del self.pairs[pair.name]
+        a, b = pair.a, pair.b
+        a.busy = b.busy = 'undocking'
+        try:
+            self._undock_feedback(gh, 'separating', pair)
+            ux, uy = pair.geometry.outward
+            c, s = math.cos(a.pose.theta), math.sin(a.pose.theta)
+            sep = goal.separation_m
+            target = Pose2D(b.pose.x + sep * (c * ux - s * uy), b.pose.y + sep * (s * ux + c * uy),
+                            b.pose.theta)
+            nav_goal = NavigateWaypoints.Goal()
+            nav_goal.waypoints = [pose_to_waypoint(target)]
+            nav_goal.max_speed_mps = 0.1
+            nav_goal.position_tolerance_m = 0.01
+            nav_goal.heading_tolerance_rad = 0.05
+            for _ in range(10):       # its navigate server may not have seen the release yet
+                handle = await b.nav.send_goal_async(nav_goal)
+                if handle.accepted:
+                    break
+                await self._wait(0.2)
+            response = await handle.get_result_async() if handle.accepted else None
+            if response is None or response.status != GoalStatus.STATUS_SUCCEEDED:
+                result.error_code = Undock.Result.RELEASE_FAILED
+                result.error_msg = (f'released, but {b.name} did not separate: '
+                                    f'{response.result.error_msg if response else "goal rejected"}')
+                gh.abort()
+                return result
+            self._undock_feedback(gh, 'done', pair)
+            result.error_code = Undock.Result.NONE
+            gh.succeed()
+            self.get_logger().info(f'{pair.name}: undocked; {a.name} and {b.name} are single robots')
+            return result
+        finally:
+            a.busy = b.busy = ''
+
+    # Timer ---------------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        for d in list(self.dockings.values()):
+            self._dock_tick(d, now)
+        for pair in list(self.pairs.values()):
+            self._pair_tick(pair, now)
+
+    def shutdown_hook(self) -> None:
+        for m in self.members.values():
+            if m.busy:
+                m.cmd_pub.publish(Twist())
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def _ended(d: _Docking, code: DockError, message: str):
+    """A final sequence status for an end decided outside the sequence (cancel, stale pose)."""
+    from omnifleet_core.docking import SequenceStatus
+    status = d.last_status
+    return SequenceStatus(DockState.FAILED, status.retry if status else 0,
+                          status.errors if status else None, code, message, True)
+
+
+def main(argv=None) -> int:
+    return run_node(DockCoordinator, argv)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

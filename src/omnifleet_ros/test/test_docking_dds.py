@@ -1,0 +1,293 @@
+"""Docking over real DDS between real processes: mock_bridge (4 simulated robots, noise `realistic`),
+navigate_server, dock_coordinator. Lateral and longitudinal docks from first-stage errors near
++-10 cm / +-10 deg (each robot_b starts mislocalized, so its planned approach to staging ends off),
+a deliberate miss that retries and succeeds, the coupled pair on the 1 m square, undock, and both
+robots moving alone again. Ground truth comes from the simulator's /<robot>/ground_truth."""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+import rclpy
+from action_msgs.msg import GoalStatus
+from nav_msgs.msg import Odometry
+from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
+from omnifleet_interfaces.msg import GoalRejection, LatchState, Waypoint
+from rclpy.action import ActionClient
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+from omnifleet_core.docking import DockGeometry, DockMode
+from omnifleet_core.geometry import Pose2D
+from omnifleet_ros.conversions import odometry_to_pose
+from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
+
+pytestmark = pytest.mark.timeout(400)
+DEG = math.pi / 180
+ROBOTS = ['robot1', 'robot2', 'robot3', 'robot4']
+POSES = [(0.5, 0.5, 0.0), (0.85, 1.15, 0.3), (3.5, 0.5, 0.0), (2.7, 0.9, -0.2)]
+# robot2 and robot4 start mislocalized (odometry start minus true start), so that their approach to
+# staging ends off by about (robot_a's frame, around the staging pose): robot2 x -8 cm (across its
+# approach), y +6 cm, -8.6 deg; robot4 x -5 cm, y +8 cm (across), +8.6 deg.
+ODOM_ERRORS = [(0.0, 0.0, 0.0), (0.0543, 0.0027, 0.15), (0.0, 0.0, 0.0), (0.1012, -0.0388, -0.15)]
+
+
+def _flat(rows):
+    return '[' + ', '.join(str(float(v)) for row in rows for v in row) + ']'
+
+
+class FleetClient:
+    """Test-side node: dock/undock clients, navigate clients, ground truth and latch states."""
+
+    def __init__(self, domain_id: int):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('docking_test_client', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.dock = ActionClient(self.node, Dock, '/fleet/dock')
+        self.undock = ActionClient(self.node, Undock, '/fleet/undock')
+        self.nav = {r: ActionClient(self.node, NavigateWaypoints, f'/{r}/navigate_waypoints')
+                    for r in ROBOTS}
+        self.truth: dict[str, Pose2D] = {}
+        self.odom: dict[str, Pose2D] = {}
+        self.truth_log: dict[str, list[tuple[float, Pose2D]]] = {r: [] for r in ROBOTS}
+        self.latch: dict[str, LatchState] = {}
+        self.rejections: list[GoalRejection] = []
+        self.feedback: list = []
+        for r in ROBOTS:
+            self.node.create_subscription(Odometry, f'/{r}/ground_truth',
+                                          lambda m, r=r: self._on_truth(r, m), 50)
+            self.node.create_subscription(Odometry, f'/{r}/odom',
+                                          lambda m, r=r: self.odom.__setitem__(r, odometry_to_pose(m)),
+                                          10)
+            self.node.create_subscription(LatchState, f'/{r}/latch_state',
+                                          lambda m, r=r: self.latch.__setitem__(r, m), 10)
+        self.node.create_subscription(GoalRejection, '/fleet/dock/rejections',
+                                      self.rejections.append, 10)
+
+    def _on_truth(self, robot: str, msg: Odometry) -> None:
+        pose = odometry_to_pose(msg)
+        self.truth[robot] = pose
+        self.truth_log[robot].append((time.monotonic(), pose))
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_until(self, future, timeout_s: float):
+        end = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > end:
+                raise TimeoutError(f'no answer within {timeout_s} s')
+            self.executor.spin_once(timeout_sec=0.05)
+        return future.result()
+
+    def wait_ready(self, timeout_s: float = 60.0) -> None:
+        end = time.monotonic() + timeout_s
+        while not (self.dock.server_is_ready() and self.undock.server_is_ready()
+                   and all(c.server_is_ready() for c in self.nav.values())
+                   and len(self.truth) == len(ROBOTS)
+                   and self.node.count_publishers('/fleet/dock/rejections') > 0):
+            if time.monotonic() > end:
+                raise TimeoutError('dock coordinator or robots not ready over DDS')
+            self.executor.spin_once(timeout_sec=0.1)
+        self.spin_for(1.0)
+
+    def send(self, client, goal, timeout_s: float = 10.0):
+        end = time.monotonic() + timeout_s
+        while not client.server_is_ready():
+            if time.monotonic() > end:
+                raise TimeoutError(f'{client._action_name} not available')
+            self.executor.spin_once(timeout_sec=0.1)
+        future = client.send_goal_async(goal, feedback_callback=lambda f: self.feedback.append(
+            f.feedback))
+        return self.spin_until(future, timeout_s)
+
+    def result(self, handle, timeout_s: float):
+        return self.spin_until(handle.get_result_async(), timeout_s)
+
+    def dock_goal(self, a: str, b: str, mode: int) -> Dock.Goal:
+        return Dock.Goal(robot_a=a, robot_b=b, mode=mode)
+
+    def rejection_reason(self, goal, timeout_s: float = 3.0) -> str:
+        digest = goal_fingerprint(goal)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            for r in self.rejections:
+                if r.goal_sha256 == digest:
+                    return r.reason
+            self.executor.spin_once(timeout_sec=0.05)
+        raise TimeoutError('no rejection reason published for the goal')
+
+    def close(self) -> None:
+        for c in [self.dock, self.undock, *self.nav.values()]:
+            c.destroy()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture(scope='module')
+def fleet():
+    domain = unique_domain_id()
+    env = ros_env(domain)
+    robots = '[' + ', '.join(ROBOTS) + ']'
+    bridge = Process(node_command('mock_bridge', '-p', f'robots:={robots}',
+                                  '-p', f'initial_poses:={_flat(POSES)}',
+                                  '-p', f'initial_odom_errors:={_flat(ODOM_ERRORS)}',
+                                  '-p', 'noise_profile:=realistic', '-p', 'seed:=3'),
+                     env, 'mock_bridge')
+    server = Process(node_command('navigate_server', '-p', f'robots:={robots}',
+                                  '-p', 'drive_motor_time_constant_s:=0.07',
+                                  '-p', 'drive_pwm_dead_zone:=0.1',
+                                  # the shared test machine stalls processes for up to ~1 s
+                                  '-p', 'pose_timeout_s:=2.0'), env, 'navigate_server')
+    coordinator = Process(node_command('dock_coordinator', '-p', f'robots:={robots}',
+                                       '-p', 'inject_miss_robots:=[robot4]',
+                                       '-p', 'pose_timeout_s:=2.0'), env,
+                          'dock_coordinator')
+    client = None
+    try:
+        for p in (bridge, server, coordinator):
+            p.wait_for_line(r': ready', 60)
+        client = FleetClient(domain)
+        client.wait_ready()
+        yield client
+    finally:
+        if client is not None:
+            client.close()
+        for p in (coordinator, server, bridge):
+            p.stop()
+        print('dock_coordinator output:\n' + coordinator.output_tail(60))
+        print('mock_bridge output:\n' + bridge.output_tail(30))
+        print('navigate_server output:\n' + server.output_tail(30))
+
+
+def true_errors(fleet: FleetClient, a: str, b: str, mode: DockMode):
+    return DockGeometry(mode).errors_from_poses(fleet.truth[a], fleet.truth[b])
+
+
+def run_dock(fleet: FleetClient, a: str, b: str, mode: DockMode):
+    fleet.feedback.clear()
+    handle = fleet.send(fleet.dock, fleet.dock_goal(a, b, int(mode)))
+    assert handle.accepted
+    response = fleet.result(handle, 150)
+    feedback = list(fleet.feedback)
+    fleet.spin_for(0.5)
+    return response, feedback
+
+
+def test_bad_dock_goals_are_rejected_with_a_reason(fleet):
+    for goal, reason in [(Dock.Goal(robot_a='robot1', robot_b='robot1', mode=0), 'cannot dock to itself'),
+                         (Dock.Goal(robot_a='robot1', robot_b='robot2', mode=5), 'mode: unknown 5'),
+                         (Dock.Goal(robot_a='', robot_b='robot2', mode=0), 'both robots must be named')]:
+        handle = fleet.send(fleet.dock, goal)
+        assert not handle.accepted
+        assert reason in fleet.rejection_reason(goal)
+    handle = fleet.send(fleet.undock, Undock.Goal(coupled_name='robot7_robot8'))
+    assert not handle.accepted
+
+
+def test_lateral_dock_from_a_first_stage_error(fleet):
+    response, feedback = run_dock(fleet, 'robot1', 'robot2', DockMode.LATERAL)
+    r = response.result
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, r.error_msg
+    assert r.error_code == Dock.Result.NONE and r.coupled_name == 'robot1_robot2'
+    assert r.retries == 0
+    # The fine stage started far off: the approach left centimetres and degrees of error.
+    misalignment = max(abs(f.longitudinal_error_m) for f in feedback)
+    heading = max(abs(f.heading_error_rad) for f in feedback)
+    assert misalignment > 0.04 and heading > 5 * DEG, (misalignment, heading)
+    states = {f.state for f in feedback}
+    assert {Dock.Feedback.STATE_STAGING, Dock.Feedback.STATE_ALIGNING,
+            Dock.Feedback.STATE_INTERLOCKING} <= states
+    # Ground truth at latch: within the goal (lateral <= 2 mm, heading <= 0.5 deg).
+    e = true_errors(fleet, 'robot1', 'robot2', DockMode.LATERAL)
+    assert abs(e.misalignment_m) <= 0.002 and abs(e.heading_rad) <= 0.5 * DEG, e
+    assert abs(e.gap_m) <= 0.005, e           # contact found within a bridge step (load-dependent)
+    assert abs(r.longitudinal_error_m) <= 0.003 and abs(r.heading_error_rad) <= 0.6 * DEG
+    assert fleet.latch['robot2'].engaged and fleet.latch['robot2'].peer == 'robot1'
+
+
+def test_longitudinal_dock_misses_once_then_succeeds(fleet):
+    response, feedback = run_dock(fleet, 'robot3', 'robot4', DockMode.LONGITUDINAL)
+    r = response.result
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, r.error_msg
+    assert r.coupled_name == 'robot3_robot4'
+    assert r.retries == 1                                 # the injected miss, then success
+    assert any(f.retry == 1 and f.state == Dock.Feedback.STATE_STAGING for f in feedback)
+    assert fleet.latch['robot4'].bumps >= 1
+    assert 'lateral error' in fleet.latch['robot4'].last_bump_reason
+    assert max(abs(f.lateral_error_m) for f in feedback) > 0.04
+    e = true_errors(fleet, 'robot3', 'robot4', DockMode.LONGITUDINAL)
+    assert abs(e.misalignment_m) <= 0.002 and abs(e.heading_rad) <= 0.5 * DEG, e
+
+
+def test_coupled_pair_drives_the_square_as_one_body(fleet):
+    pair = ActionClient(fleet.node, NavigateWaypoints, '/robot1_robot2/navigate_waypoints')
+    try:
+        # The member carrying the engaged latch takes no goals of its own.
+        alone = NavigateWaypoints.Goal(waypoints=[Waypoint(x=0.5, y=1.3, theta=0.0)])
+        assert not fleet.send(fleet.nav['robot2'], alone).accepted
+        start_rel = fleet.truth['robot2'].relative_to(fleet.truth['robot1'])
+        x0, y0 = 0.5, 0.65                    # the pair's reference point, midway between the centres
+        square = [(x0, y0 + 1.0), (x0 + 1.0, y0 + 1.0), (x0 + 1.0, y0), (x0, y0)]
+        goal = NavigateWaypoints.Goal()
+        goal.waypoints = [Waypoint(x=x, y=y, theta=0.0) for x, y in square]
+        t0 = time.monotonic()
+        handle = fleet.send(pair, goal)
+        assert handle.accepted
+        response = fleet.result(handle, 120)
+        r = response.result
+        assert response.status == GoalStatus.STATUS_SUCCEEDED, r.error_msg
+        assert math.hypot(r.final_pose.x - x0, r.final_pose.y - y0) < 0.011
+        assert 0 < r.max_deviation_m < 0.02 and 15.0 < r.duration_s < 60.0
+        # Both members moved, rigidly: their true relative pose did not change.
+        log1 = [p for t, p in fleet.truth_log['robot1'] if t >= t0]
+        log2 = [p for t, p in fleet.truth_log['robot2'] if t >= t0]
+        far = max(math.hypot(p.x - x0, p.y - (y0 - 0.15)) for p in log1)
+        assert far > 1.3
+        for p1, p2 in zip(log1[::10], log2[::10]):
+            rel = p2.relative_to(p1)
+            assert math.hypot(rel.x - start_rel.x, rel.y - start_rel.y) < 0.002
+        # The members' commands agree with the rigid constraint (the bridge's fight figure).
+        assert fleet.latch['robot2'].fight_rad_s < 0.2
+        # Ground truth: the pair's reference point came back near its start (odometry drift).
+        mid = Pose2D(0.5 * (fleet.truth['robot1'].x + fleet.truth['robot2'].x),
+                     0.5 * (fleet.truth['robot1'].y + fleet.truth['robot2'].y))
+        assert math.hypot(mid.x - x0, mid.y - y0) < 0.08
+    finally:
+        pair.destroy()
+
+
+def test_undock_and_both_robots_move_alone_again(fleet):
+    for name, a, b in (('robot1_robot2', 'robot1', 'robot2'), ('robot3_robot4', 'robot3', 'robot4')):
+        before = fleet.truth[b].relative_to(fleet.truth[a])
+        handle = fleet.send(fleet.undock, Undock.Goal(coupled_name=name, separation_m=0.15))
+        assert handle.accepted
+        response = fleet.result(handle, 60)
+        assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+        fleet.spin_for(1.0)
+        assert not fleet.latch[b].engaged
+        after = fleet.truth[b].relative_to(fleet.truth[a])
+        gap = math.hypot(after.x, after.y) - math.hypot(before.x, before.y)
+        assert 0.12 < gap < 0.18, gap
+    # The pair's server is gone; each robot takes goals of its own again.
+    starts = {r: fleet.truth[r] for r in ('robot1', 'robot2')}
+    handles = {}
+    for r, (dx, dy) in (('robot1', (0.0, -0.2)), ('robot2', (0.25, 0.0))):
+        p = fleet.odom[r]                       # goals are in each robot's own odom frame
+        goal = NavigateWaypoints.Goal()
+        goal.waypoints = [Waypoint(x=p.x + dx, y=p.y + dy, theta=p.theta)]
+        handles[r] = fleet.send(fleet.nav[r], goal)
+        assert handles[r].accepted
+    for r, (dx, dy) in (('robot1', (0.0, -0.2)), ('robot2', (0.25, 0.0))):
+        response = fleet.result(handles[r], 60)
+        assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    fleet.spin_for(0.5)
+    moved1 = fleet.truth['robot1'].distance_to(starts['robot1'])
+    moved2 = fleet.truth['robot2'].distance_to(starts['robot2'])
+    assert 0.17 < moved1 < 0.23 and 0.22 < moved2 < 0.28, (moved1, moved2)
