@@ -114,6 +114,7 @@ class _PairRun:
     samples: int = 0
     max_dev: float = 0.0
     sum_sq: float = 0.0
+    max_dt: float = 0.0
     finished: bool = False
 
 
@@ -186,18 +187,20 @@ class DockCoordinator(Node):
             return self.members[name]
         m = _Member(name)
         g = self.group
+        # Depth 1 where only the latest value matters: a busy process then works on fresh data
+        # instead of a backlog (the pair's control would otherwise run on delayed poses).
         self.create_subscription(Odometry, f'/{name}/{self.pose_topic}',
-                                 lambda msg, m=m: self._on_pose(m, msg), 10, callback_group=g)
-        self.create_subscription(JointState, f'/{name}/wheel_states',
-                                 lambda msg, m=m: setattr(m, 'wheel_angles', list(msg.position)),
-                                 10, callback_group=g)
+                                 lambda msg, m=m: self._on_pose(m, msg), 1, callback_group=g)
         if self.odom_topic != self.pose_topic:
             self.create_subscription(Odometry, f'/{name}/{self.odom_topic}',
-                                     lambda msg, m=m: self._on_odom(m, msg), 10, callback_group=g)
+                                     lambda msg, m=m: self._on_odom(m, msg), 1, callback_group=g)
+        self.create_subscription(JointState, f'/{name}/wheel_states',
+                                 lambda msg, m=m: setattr(m, 'wheel_angles', list(msg.position)),
+                                 1, callback_group=g)
         self.create_subscription(LatchState, f'/{name}/latch_state',
-                                 lambda msg, m=m: setattr(m, 'latch', msg), 10, callback_group=g)
+                                 lambda msg, m=m: setattr(m, 'latch', msg), 1, callback_group=g)
         self.create_subscription(Bool, f'/{name}/latch_engaged',
-                                 lambda msg, m=m: self._on_engaged(m, msg), 10, callback_group=g)
+                                 lambda msg, m=m: self._on_engaged(m, msg), 1, callback_group=g)
         self.create_subscription(PoseStamped, f'/{name}/dock_sensor',
                                  lambda msg, m=m: self._on_reading(m, msg), 10, callback_group=g)
         m.cmd_pub = self.create_publisher(Twist, f'/{name}/cmd_vel', 10)
@@ -542,6 +545,7 @@ class DockCoordinator(Node):
             return
         dt = now - run.last_tick
         run.last_tick = now
+        run.max_dt = max(run.max_dt, dt)
         pose = pair.odometry.pose
         command, status = run.controller.update(pose, now - run.started, dt)
         run.samples += 1
@@ -578,7 +582,8 @@ class DockCoordinator(Node):
         if run.goal_handle.is_active:
             getattr(run.goal_handle, transition)()
         self.get_logger().info(f'{pair.name}: goal ended: {message or "arrived"} (max deviation '
-                               f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s)')
+                               f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s, '
+                               f'{run.samples} control ticks, longest {run.max_dt * 1000:.0f} ms)')
         if not run.future.done():
             run.future.set_result(result)
 

@@ -16,10 +16,10 @@ Topics, per robot (relative to the robot's namespace):
   latch         srv  std_srvs/SetBool        docking latch, as serial_bridge: true = engage (arm),
                                              false = release
   latch_engaged out  std_msgs/Bool           the latch sensor, as serial_bridge (each step while armed
-                                             or engaged, else at 1 Hz)
+                                             and not engaged, else on change and at 1 Hz)
   latch_state   out  omnifleet_interfaces/LatchState  simulation diagnostics of the latch: the robot
                                              it faces, mode, bumps and their reasons, the pair's fight
-  dock_sensor   out  geometry_msgs/PoseStamped  while armed or engaged: the relative-pose sensor
+  dock_sensor   out  geometry_msgs/PoseStamped  while armed, not engaged: the relative-pose sensor
                                              (IR/ToF beacon pair, 20 Hz, within 0.5 m, sigma 1 mm and
                                              0.2 deg): this robot's pose in the nearest robot's
                                              base_link frame (frame_id names it)
@@ -113,6 +113,7 @@ class _Robot:
         self.mode = 0
         self.bumps_before = 0
         self.last_bump_reason = ''
+        self.reported_engaged = False
 
 
 class MockBridge(Node):
@@ -229,6 +230,7 @@ class MockBridge(Node):
                 robot.latch.release()
             robot.latch = robot.sensor = None
             robot.peer = ''
+            robot.reported_engaged = False
             self._publish_latch(index, self.get_clock().now().to_msg())
             response.message = f'{robot.name}: latch released'
         response.success = True
@@ -292,9 +294,12 @@ class MockBridge(Node):
                         robot.last_bump_reason = robot.latch.contacts[-1].reason
                         self.get_logger().warning(f'{robot.name}: bumped {robot.peer} without '
                                                   f'latching: {robot.last_bump_reason}')
-            if robot.sensor is not None:
+            engaged = robot.latch is not None and robot.latch.engaged
+            if robot.sensor is not None and not engaged:
                 self._read_sensor(i, stamp)
-            if robot.armed or robot.latch is not None or everyone:
+            # Every step while docking; once engaged only on change and at 1 Hz.
+            if (robot.armed and not engaged) or engaged != robot.reported_engaged or everyone:
+                robot.reported_engaged = engaged
                 self._publish_latch(i, stamp)
 
     def _read_sensor(self, i: int, stamp) -> None:
