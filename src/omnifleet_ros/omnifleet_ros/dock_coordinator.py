@@ -155,6 +155,8 @@ class DockCoordinator(Node):
                                            'the drive\'s motor lag, for the pair\'s tracker [s]')
         self.max_retries = param('max_retries', 3, 'latch attempts after the first before failing')
         self.staging_speed_mps = param('staging_speed_mps', 0.15, 'speed of the staging move [m/s]')
+        self.sensor_timeout_s = param('sensor_timeout_s', 2.0,
+                                      'fail the dock when the relative-pose sensor is silent this long [s]')
         self.inject_miss_robots = list(self.declare_parameter(
             'inject_miss_robots', Parameter.Type.STRING_ARRAY,
             ParameterDescriptor(description='fault injection (tests): when robot_b is one of these, '
@@ -352,7 +354,8 @@ class DockCoordinator(Node):
         # 3. Fine stage, stepped by the control timer.
         misses = 1 if b.name in self.inject_miss_robots else 0
         d.sequence = DockingSequence(
-            d.geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses),
+            d.geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses,
+                           sensor_timeout_s=float(self.sensor_timeout_s)),
             AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT,
             bumps_before=bumps_before)
         b.readings.clear()

@@ -180,7 +180,7 @@ class DockingSequence:
         if t_s - max(last, self._t_start) > c.sensor_timeout_s:
             return self._fail(DockError.ALIGNMENT_FAILED,
                               f'relative-pose sensor: no reading for {c.sensor_timeout_s:.1f} s '
-                              f'(is robot_b within {0.5:.1f} m of robot_a and facing it?)')
+                              f'(is robot_b within the sensor\'s range of robot_a, facing it?)')
         if est is None:
             self.status = SequenceStatus(self.state, self.retry, None)
             return ControlCommand(), self.status
