@@ -95,7 +95,8 @@ def main() -> int:
     lines = [
         '## Localization: ground truth with encoder odometry vs the fused estimate',
         '',
-        f'Command: `python3 bench/localization.py{" --quick" if args.quick else ""}` '
+        f'Command: `python3 bench/localization.py{" --quick" if args.quick else ""}'
+        f'{f" --seeds {args.seeds}" if not args.quick and args.seeds != 5 else ""}` '
         f'({len(seeds)} seeds: {seeds[0]}..{seeds[-1]}; tracker controller, noise `{NOISE}`; '
         f'{wall / 60:.1f} min on {platform.machine()}, Python {platform.python_version()}).',
         '',
@@ -138,8 +139,9 @@ def main() -> int:
         'turn_translate\'s legs run along cell borders, the circle between the centres), the fused '
         'pose is encoders + gyro alone: its heading error is then set by the gyro\'s bias random '
         'walk (1e-4 rad/s/sqrt(s)), which only the slip-noisy encoder rotation can track while '
-        'driving (square, seed 1, calibrated: 9.2 mm with the walk, 2.4 mm without it), and the '
-        'mean wheel scale, which straight driving cannot reveal, comes from the calibration.',
+        'driving (with a profile variant without that walk, the calibrated square and circle '
+        'deviations drop several-fold), and the mean wheel scale, which straight driving cannot '
+        'reveal, comes from the calibration.',
     ]
     text = '\n'.join(lines)
     print(text)
