@@ -98,6 +98,7 @@ class Probe:
             self.node.create_subscription(Twist, f'/{n}/cmd_vel',
                                           lambda _m, n=n: self.cmd_times[n].append(time.monotonic()), 50)
         self.wheel_moving: list[float] = []
+        self.failures: list[str] = []
         self.node.create_subscription(JointState, '/robot1/wheel_states', self._on_wheels, 50)
         self.fleet = ActionClient(self.node, FleetMove, '/fleet/move')
         self.nav = {n: ActionClient(self.node, NavigateWaypoints, f'/{n}/navigate_waypoints')
@@ -132,9 +133,13 @@ class Probe:
         while not self.wheel_moving and time.monotonic() - t0 < 30:
             self.executor.spin_once(timeout_sec=0.005)
         first = [t for t in self.wheel_moving if t > t0]
-        response = self.wait(result, 90)
-        if response.result.error_code != 0:
-            raise RuntimeError(f'FleetMove failed: {response.result.error_msg}')
+        try:
+            response = self.wait(result, 60)
+            self.failures += [] if response.result.error_code == 0 else [response.result.error_msg[:80]]
+        except TimeoutError:
+            self.failures.append('no result within 60 s')
+            self.wait(handle.cancel_goal_async(), 10)
+            self.spin_for(3.0)
         return (first[0] - t0) if first else math.nan
 
     def close(self) -> None:
@@ -142,11 +147,11 @@ class Probe:
         rclpy.shutdown(context=self.context)
 
 
-def run_one(executor: str, n: int, window_s: float) -> dict:
+def run_one(executor: str, n: int, window_s: float, localization: str) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain, OMNIFLEET_EXECUTOR=executor)
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(n), '--noise', 'realistic',
-                                         '--localization', 'fused', '--ready-timeout', '240'),
+                                         '--localization', localization, '--ready-timeout', '240'),
                        env, 'launch')
     row = {'executor': executor, 'robots': n}
     try:
@@ -167,6 +172,7 @@ def run_one(executor: str, n: int, window_s: float) -> dict:
             for x, y in ((0.25, 0.75), (0.25, 0.25), (0.25, 0.75)):
                 lat.append(probe.fleet_move_latency(x, y))
             row['latency_s'] = lat
+            row['fleet_goal_failures'] = list(probe.failures)
             # Load: every control loop at once.
             starts = default_scenario(n).robots
             start_cpu = None
@@ -222,6 +228,8 @@ def table(rows: list[dict]) -> str:
             lines.append(f'| {r["executor"]} | {r["robots"]} | - | failed: {r["error"]} | | | | | no |')
             continue
         lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
+        if r.get('fleet_goal_failures'):
+            lat += f' ({len(r["fleet_goal_failures"])} goal(s) failed: {r["fleet_goal_failures"][0]})'
         lines.append(
             f'| {r["executor"]} | {r["robots"]} | {r["processes"]} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
@@ -235,15 +243,24 @@ def main() -> int:
     parser.add_argument('--robots', default='10,25,50', help='fleet sizes (default 10,25,50)')
     parser.add_argument('--executors', default='default,events', help='default,events')
     parser.add_argument('--window', type=float, default=15.0, help='load measurement window [s]')
+    parser.add_argument('--runs', default='',
+                        help='explicit EXECUTOR:N list instead of the cross product, e.g. default:50,events:50')
+    parser.add_argument('--localization', default='fused', choices=('fused', 'odom'),
+                        help='the launcher\'s --localization (default fused)')
     parser.add_argument('--quick', action='store_true', help='do not write bench/RESULTS.md')
     args = parser.parse_args()
     sizes = [int(s) for s in args.robots.split(',')]
+    runs = ([(r.split(':')[0], int(r.split(':')[1])) for r in args.runs.split(',')] if args.runs
+            else [(e, n) for e in args.executors.split(',') for n in sizes])
+    if args.runs:
+        sizes = sorted({n for _, n in runs})
+        args.executors = ','.join(dict.fromkeys(e for e, _ in runs))
     rows = []
-    for executor in args.executors.split(','):
-        for n in sizes:
+    for executor, n in runs:
+        if True:
             t0 = time.monotonic()
             try:
-                row = run_one(executor, n, args.window)
+                row = run_one(executor, n, args.window, args.localization)
             except (RuntimeError, TimeoutError) as exc:
                 row = {'executor': executor, 'robots': n, 'error': str(exc).splitlines()[0][:120]}
             rows.append(row)
@@ -256,15 +273,16 @@ def main() -> int:
     summary = ', '.join(f'{e}: {n or "none"} of {sizes}' for e, n in best.items())
     if not args.quick:
         from _results import write_section
-        cmd = 'python3 bench/fleet_scaling.py' + (f' --robots {args.robots}' if args.robots != '10,25,50' else '') \
-            + (f' --executors {args.executors}' if args.executors != 'default,events' else '') \
-            + (f' --window {args.window:g}' if args.window != 15.0 else '')
+        cmd = 'python3 bench/fleet_scaling.py' + (f' --runs {args.runs}' if args.runs else (
+            (f' --robots {args.robots}' if args.robots != '10,25,50' else '')
+            + (f' --executors {args.executors}' if args.executors != 'default,events' else ''))) \
+            + (f' --window {args.window:g}' if args.window != 15.0 else '') \
+            + (f' --localization {args.localization}' if args.localization != 'fused' else '')
         body = (f'## fleet_scaling\n\nCommand: `{cmd}` (from a sourced workspace, `. scripts/env.sh`), '
                 f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, on the shared 2-core machine '
                 f'(other engineers\' jobs were running: compare rows of one run).\n\n'
-                'Launcher defaults: realistic plant, fused localization, robots batched 25 per process '
-                'above 6 robots (one process per robot part up to 6); fleet planner following every '
-                'pose. Control rate and periods: cmd_vel of up to 6 sampled robots while all N robots '
+                f'Launcher: realistic plant, {args.localization} localization, robots batched 25 per '
+                'process above 6 robots (the launcher default); fleet planner following every pose. Control rate and periods: cmd_vel of up to 6 sampled robots while all N robots '
                 'drive (navigate goals to all at once). Idle loop: a plain Python 20 Hz sleep loop in '
                 'its own process during the same window. Real time: mean rate >= 19 Hz and p99 period '
                 '<= idle p99 + 25 ms. Latency: FleetMove of robot1 one cell, goal sent -> first wheel '
