@@ -19,7 +19,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from omnifleet_core.geometry import Pose2D
-from omnifleet_ros.msg_yaml import message_to_data
+from omnifleet_ros.msg_yaml import goal_fingerprint, message_to_data
 
 STATUS = {GoalStatus.STATUS_SUCCEEDED: 'succeeded', GoalStatus.STATUS_ABORTED: 'aborted',
           GoalStatus.STATUS_CANCELED: 'canceled'}
@@ -45,6 +45,8 @@ class MissionClient:
         self.executor.add_node(self.node)
         self.clients: dict[tuple[str, str], ActionClient] = {}
         self.events: list[Event] = []
+        self._rejection_subs: dict = {}
+        self._rejections: list[tuple[str, str, str]] = []
         self.log = log
 
     def _client(self, action_type, name: str) -> ActionClient:
@@ -61,18 +63,36 @@ class MissionClient:
             self.executor.spin_once(timeout_sec=0.05)
         return future.result()
 
+    def _spin_until_time(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
     def run_goal(self, action_type, name: str, goal, robot: str, kind: str, timeout_s: float,
                  on_feedback=None) -> Event:
         """Send a goal and wait for its result; returns the recorded event."""
         client = self._client(action_type, name)
         if not client.wait_for_server(timeout_sec=20.0):
             raise RuntimeError(f'{name}: action server not available')
+        digest = goal_fingerprint(goal)
+        reasons: list[str] = []
+        if name not in self._rejection_subs:
+            from omnifleet_interfaces.msg import GoalRejection
+            self._rejection_subs[name] = (self.node.create_subscription(
+                GoalRejection, f'{name}/rejections', lambda m, n=name: self._rejections.append(
+                    (n, m.goal_sha256, m.reason)), 10))
+            self._spin_until_time(0.5)
         event = Event(kind, robot, time.time_ns(), goal=message_to_data(goal))
         self.events.append(event)
         handle = self._spin_until(client.send_goal_async(goal, feedback_callback=on_feedback),
                                   20.0, f'{name} goal')
         if not handle.accepted:
+            end = time.monotonic() + 2.0
+            while time.monotonic() < end and not reasons:
+                reasons = [r for n, d, r in self._rejections if n == name and d == digest]
+                self.executor.spin_once(timeout_sec=0.05)
             event.outcome, event.end_ns = 'rejected', time.time_ns()
+            event.result = {'error_msg': reasons[0] if reasons else 'no reason published'}
             return event
         try:
             response = self._spin_until(handle.get_result_async(), timeout_s, f'{name} result')
