@@ -22,8 +22,15 @@ def test_launch_sim_serial_with_faults_drives_a_goal():
                        env, 'launch')
     try:
         launcher.wait_for_line(r'\[launch\] ready: 2 simulated robot', 120)
-        pids = [int(m) for m in re.findall(r'started \S+ pid (\d+)', launcher.output)]
-        assert len(pids) == 9, launcher.output   # per robot: sim_mcu, serial_bridge, localization, server; fleet_planner
+        started = re.findall(r'started (\S+?)(?:\[(\S+)\])? pid (\d+)', launcher.output)
+        pids = [int(pid) for _, _, pid in started]
+        kinds = sorted((kind, who) for kind, who, _ in started)
+        # one MCU and one bridge per robot (each owns a pty); localization and navigation
+        # serve both robots from one process each; one fleet planner and one dock coordinator
+        assert kinds == [('dock_coordinator', ''), ('fleet_planner', ''),
+                         ('localization', 'robot1-robot2'), ('navigate_server', 'robot1-robot2'),
+                         ('serial_bridge', 'robot1'), ('serial_bridge', 'robot2'),
+                         ('sim_mcu', 'robot1'), ('sim_mcu', 'robot2')], launcher.output
         links = re.findall(r'on (\S+robot\d\.tty)', launcher.output)
         assert len(set(links)) == 2 and all(os.path.islink(p) for p in set(links))
         goal = ('{waypoints: [{x: 1.05, y: 0.45, theta: 0.3}], max_speed_mps: 0.15, '
