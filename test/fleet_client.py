@@ -5,41 +5,30 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import FleetMove
-from omnifleet_interfaces.msg import GoalRejection, Waypoint
+from omnifleet_interfaces.msg import Waypoint
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 
 from omnifleet_ros.conversions import odometry_to_pose
-from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.ros_session import RosSession
 
 FOOTPRINT_RADIUS_M = 0.15
 
 
-class FleetClient:
+class FleetClient(RosSession):
     def __init__(self, domain_id: int, robots: list[str]):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('test_fleet_client', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__('test_fleet_client', domain_id, spin_period_s=0.02)
         self.robots = list(robots)
-        self.client = ActionClient(self.node, FleetMove, '/fleet/move')
+        self.client = self.action_client(FleetMove, '/fleet/move')
         self.truth: dict[str, object] = {}
         self.min_gap_m = math.inf
         self.min_gap_pair: tuple[str, str] | None = None
         self.feedback: list[tuple[float, object]] = []
-        self.rejections: list[GoalRejection] = []
         for name in robots:
             self.node.create_subscription(Odometry, f'/{name}/ground_truth',
                                           lambda m, n=name: self._on_truth(n, m), 20)
-        self.node.create_subscription(GoalRejection, '/fleet/move/rejections',
-                                      self.rejections.append, 10)
 
     def _on_truth(self, name: str, msg: Odometry) -> None:
         pose = odometry_to_pose(msg)
@@ -55,26 +44,12 @@ class FleetClient:
         self.min_gap_m = math.inf
         self.min_gap_pair = None
 
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def spin_until(self, future, timeout_s: float):
-        end = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > end:
-                raise TimeoutError(f'no answer within {timeout_s} s')
-            self.executor.spin_once(timeout_sec=0.02)
-        return future.result()
-
     def wait_ready(self, timeout_s: float = 60.0) -> None:
-        end = time.monotonic() + timeout_s
-        while not (self.client.server_is_ready() and len(self.truth) == len(self.robots)
-                   and self.node.count_publishers('/fleet/move/rejections') > 0):
-            if time.monotonic() > end:
-                raise TimeoutError(f'fleet not ready over DDS (truth from {sorted(self.truth)})')
-            self.executor.spin_once(timeout_sec=0.1)
+        self.spin_while_not(lambda: self.client.server_is_ready()
+                            and len(self.truth) == len(self.robots)
+                            and self.node.count_publishers('/fleet/move/rejections') > 0,
+                            timeout_s,
+                            lambda: f'fleet not ready over DDS (truth from {sorted(self.truth)})')
         self.spin_for(1.0)
 
     @staticmethod
@@ -89,20 +64,10 @@ class FleetClient:
     def send(self, goal, timeout_s: float = 20.0):
         future = self.client.send_goal_async(
             goal, feedback_callback=lambda f: self.feedback.append((time.monotonic(), f.feedback)))
-        return self.spin_until(future, timeout_s)
+        return self.spin_until(future, timeout_s, 'goal response')
 
     def result(self, handle, timeout_s: float):
-        return self.spin_until(handle.get_result_async(), timeout_s)
-
-    def rejection_reason(self, goal, timeout_s: float = 5.0) -> str:
-        digest = goal_fingerprint(goal)
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            for r in self.rejections:
-                if r.goal_sha256 == digest:
-                    return r.reason
-            self.executor.spin_once(timeout_sec=0.05)
-        raise TimeoutError('no rejection reason published for the goal')
+        return self.spin_until(handle.get_result_async(), timeout_s, 'result')
 
     def set_speed_scales(self, bridge_node: str, scales: list[float], timeout_s: float = 10.0) -> None:
         """Set a mock_bridge's live speed_scales parameter (one factor per robot it hosts)."""
@@ -112,12 +77,7 @@ class FleetClient:
         value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                                double_array_value=[float(s) for s in scales])
         request = SetParameters.Request(parameters=[ParameterMsg(name='speed_scales', value=value)])
-        response = self.spin_until(client.call_async(request), timeout_s)
+        response = self.spin_until(client.call_async(request), timeout_s, 'set_parameters')
         if not response.results[0].successful:
             raise RuntimeError(f'speed_scales refused: {response.results[0].reason}')
         self.node.destroy_client(client)
-
-    def close(self) -> None:
-        self.client.destroy()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)

@@ -9,17 +9,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import rclpy
 from action_msgs.msg import GoalStatus
 from omnifleet_interfaces.action import NavigateWaypoints
 from omnifleet_interfaces.msg import Waypoint
 from rclpy.action import ActionClient
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 
 from omnifleet_core.geometry import Pose2D
-from omnifleet_ros.msg_yaml import goal_fingerprint, message_to_data
+from omnifleet_ros.msg_yaml import message_to_data
+from omnifleet_ros.ros_session import RosSession
 
 STATUS = {GoalStatus.STATUS_SUCCEEDED: 'succeeded', GoalStatus.STATUS_ABORTED: 'aborted',
           GoalStatus.STATUS_CANCELED: 'canceled'}
@@ -36,37 +33,19 @@ class Event:
     result: dict = field(default_factory=dict)
 
 
-class MissionClient:
+class MissionClient(RosSession):
     def __init__(self, log=print):
-        self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node('omnifleet_mission', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__('omnifleet_mission', handle_signals=False)
         self.clients: dict[tuple[str, str], ActionClient] = {}
         self.events: list[Event] = []
-        self._rejection_subs: dict = {}
-        self._rejections: list[tuple[str, str, str]] = []
         self.log = log
 
     def _client(self, action_type, name: str) -> ActionClient:
         key = (action_type.__name__, name)
         if key not in self.clients:
-            self.clients[key] = ActionClient(self.node, action_type, name)
+            self.clients[key] = self.action_client(action_type, name)
+            self.spin_for(0.5)      # let the rejections subscription match before the first goal
         return self.clients[key]
-
-    def _spin_until(self, future, timeout_s: float, what: str):
-        end = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > end:
-                raise TimeoutError(f'{what}: no answer within {timeout_s:.0f} s')
-            self.executor.spin_once(timeout_sec=0.05)
-        return future.result()
-
-    def _spin_until_time(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
 
     def run_goal(self, action_type, name: str, goal, robot: str, kind: str, timeout_s: float,
                  on_feedback=None) -> Event:
@@ -74,30 +53,22 @@ class MissionClient:
         client = self._client(action_type, name)
         if not client.wait_for_server(timeout_sec=20.0):
             raise RuntimeError(f'{name}: action server not available')
-        digest = goal_fingerprint(goal)
-        reasons: list[str] = []
-        if name not in self._rejection_subs:
-            from omnifleet_interfaces.msg import GoalRejection
-            self._rejection_subs[name] = (self.node.create_subscription(
-                GoalRejection, f'{name}/rejections', lambda m, n=name: self._rejections.append(
-                    (n, m.goal_sha256, m.reason)), 10))
-            self._spin_until_time(0.5)
         event = Event(kind, robot, time.time_ns(), goal=message_to_data(goal))
         self.events.append(event)
-        handle = self._spin_until(client.send_goal_async(goal, feedback_callback=on_feedback),
-                                  20.0, f'{name} goal')
+        handle = self.spin_until(client.send_goal_async(goal, feedback_callback=on_feedback),
+                                 20.0, f'{name} goal')
         if not handle.accepted:
-            end = time.monotonic() + 2.0
-            while time.monotonic() < end and not reasons:
-                reasons = [r for n, d, r in self._rejections if n == name and d == digest]
-                self.executor.spin_once(timeout_sec=0.05)
+            try:
+                reason = self.rejection_reason(goal, 2.0)
+            except TimeoutError:
+                reason = 'no reason published'
             event.outcome, event.end_ns = 'rejected', time.time_ns()
-            event.result = {'error_msg': reasons[0] if reasons else 'no reason published'}
+            event.result = {'error_msg': reason}
             return event
         try:
-            response = self._spin_until(handle.get_result_async(), timeout_s, f'{name} result')
+            response = self.spin_until(handle.get_result_async(), timeout_s, f'{name} result')
         except TimeoutError:
-            self._spin_until(handle.cancel_goal_async(), 10.0, f'{name} cancel')
+            self.spin_until(handle.cancel_goal_async(), 10.0, f'{name} cancel')
             event.outcome, event.end_ns = 'timeout', time.time_ns()
             return event
         event.end_ns = time.time_ns()
@@ -113,12 +84,6 @@ class MissionClient:
         goal.max_speed_mps = max_speed_mps
         return self.run_goal(NavigateWaypoints, f'/{robot}/navigate_waypoints', goal, robot,
                              'navigate', timeout_s)
-
-    def close(self) -> None:
-        for client in self.clients.values():
-            client.destroy()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def _waypoints(poses: list[Pose2D]) -> list[Waypoint]:

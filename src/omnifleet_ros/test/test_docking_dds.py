@@ -9,19 +9,15 @@ import math
 import time
 
 import pytest
-import rclpy
 from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
-from omnifleet_interfaces.msg import GoalRejection, LatchState, Waypoint
-from rclpy.action import ActionClient
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from omnifleet_interfaces.msg import LatchState, Waypoint
 
 from omnifleet_core.docking import DockGeometry, DockMode
 from omnifleet_core.geometry import Pose2D
 from omnifleet_ros.conversions import odometry_to_pose
-from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.ros_session import RosSession
 from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
 
 pytestmark = pytest.mark.timeout(400)
@@ -38,25 +34,20 @@ def _flat(rows):
     return '[' + ', '.join(str(float(v)) for row in rows for v in row) + ']'
 
 
-class FleetClient:
+class FleetClient(RosSession):
     """Test-side node: dock/undock clients, navigate clients, ground truth and latch states."""
 
     def __init__(self, domain_id: int):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('docking_test_client', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.dock = ActionClient(self.node, Dock, '/fleet/dock')
-        self.undock = ActionClient(self.node, Undock, '/fleet/undock')
-        self.nav = {r: ActionClient(self.node, NavigateWaypoints, f'/{r}/navigate_waypoints')
-                    for r in ROBOTS}
+        super().__init__('docking_test_client', domain_id)
+        self.dock = self.action_client(Dock, '/fleet/dock')
+        self.undock = self.action_client(Undock, '/fleet/undock', watch_rejections=False)
+        self.nav = {r: self.action_client(NavigateWaypoints, f'/{r}/navigate_waypoints',
+                                          watch_rejections=False) for r in ROBOTS}
         self.truth: dict[str, Pose2D] = {}
         self.odom: dict[str, Pose2D] = {}
         self.truth_log: dict[str, list[tuple[float, Pose2D]]] = {r: [] for r in ROBOTS}
         self.truth_by_stamp: dict[str, dict[int, Pose2D]] = {r: {} for r in ROBOTS}
         self.latch: dict[str, LatchState] = {}
-        self.rejections: list[GoalRejection] = []
         self.feedback: list = []
         for r in ROBOTS:
             self.node.create_subscription(Odometry, f'/{r}/ground_truth',
@@ -66,8 +57,6 @@ class FleetClient:
                                           1)
             self.node.create_subscription(LatchState, f'/{r}/latch_state',
                                           lambda m, r=r: self.latch.__setitem__(r, m), 10)
-        self.node.create_subscription(GoalRejection, '/fleet/dock/rejections',
-                                      self.rejections.append, 10)
 
     def _on_truth(self, robot: str, msg: Odometry) -> None:
         pose = odometry_to_pose(msg)
@@ -76,61 +65,25 @@ class FleetClient:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.truth_by_stamp[robot][stamp] = pose
 
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def spin_until(self, future, timeout_s: float):
-        end = time.monotonic() + timeout_s
-        while not future.done():
-            if time.monotonic() > end:
-                raise TimeoutError(f'no answer within {timeout_s} s')
-            self.executor.spin_once(timeout_sec=0.05)
-        return future.result()
-
     def wait_ready(self, timeout_s: float = 60.0) -> None:
-        end = time.monotonic() + timeout_s
-        while not (self.dock.server_is_ready() and self.undock.server_is_ready()
-                   and all(c.server_is_ready() for c in self.nav.values())
-                   and len(self.truth) == len(ROBOTS)
-                   and self.node.count_publishers('/fleet/dock/rejections') > 0):
-            if time.monotonic() > end:
-                raise TimeoutError('dock coordinator or robots not ready over DDS')
-            self.executor.spin_once(timeout_sec=0.1)
+        self.spin_while_not(lambda: self.dock.server_is_ready() and self.undock.server_is_ready()
+                            and all(c.server_is_ready() for c in self.nav.values())
+                            and len(self.truth) == len(ROBOTS)
+                            and self.node.count_publishers('/fleet/dock/rejections') > 0,
+                            timeout_s, 'dock coordinator or robots not ready over DDS')
         self.spin_for(1.0)
 
     def send(self, client, goal, timeout_s: float = 10.0):
-        end = time.monotonic() + timeout_s
-        while not client.server_is_ready():
-            if time.monotonic() > end:
-                raise TimeoutError(f'{client._action_name} not available')
-            self.executor.spin_once(timeout_sec=0.1)
+        self.spin_while_not(client.server_is_ready, timeout_s, f'{client._action_name} not available')
         future = client.send_goal_async(goal, feedback_callback=lambda f: self.feedback.append(
             f.feedback))
-        return self.spin_until(future, timeout_s)
+        return self.spin_until(future, timeout_s, f'{client._action_name} goal response')
 
     def result(self, handle, timeout_s: float):
-        return self.spin_until(handle.get_result_async(), timeout_s)
+        return self.spin_until(handle.get_result_async(), timeout_s, 'result')
 
     def dock_goal(self, a: str, b: str, mode: int) -> Dock.Goal:
         return Dock.Goal(robot_a=a, robot_b=b, mode=mode)
-
-    def rejection_reason(self, goal, timeout_s: float = 3.0) -> str:
-        digest = goal_fingerprint(goal)
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            for r in self.rejections:
-                if r.goal_sha256 == digest:
-                    return r.reason
-            self.executor.spin_once(timeout_sec=0.05)
-        raise TimeoutError('no rejection reason published for the goal')
-
-    def close(self) -> None:
-        for c in [self.dock, self.undock, *self.nav.values()]:
-            c.destroy()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture(scope='module')
@@ -234,51 +187,49 @@ def test_longitudinal_dock_misses_once_then_succeeds(fleet):
 
 
 def test_coupled_pair_drives_the_square_as_one_body(fleet):
-    pair = ActionClient(fleet.node, NavigateWaypoints, '/robot1_robot2/navigate_waypoints')
-    try:
-        # The member carrying the engaged latch takes no goals of its own.
-        alone = NavigateWaypoints.Goal(waypoints=[Waypoint(x=0.5, y=1.3, theta=0.0)])
-        assert not fleet.send(fleet.nav['robot2'], alone).accepted
-        start_rel = fleet.truth['robot2'].relative_to(fleet.truth['robot1'])
-        x0, y0 = 0.5, 0.65                    # the pair's reference point, midway between the centres
-        square = [(x0, y0 + 1.0), (x0 + 1.0, y0 + 1.0), (x0 + 1.0, y0), (x0, y0)]
-        goal = NavigateWaypoints.Goal()
-        goal.waypoints = [Waypoint(x=x, y=y, theta=0.0) for x, y in square]
-        goal.max_speed_mps = 0.1
-        for r in ROBOTS:
-            fleet.truth_by_stamp[r].clear()
-        t0 = time.monotonic()
-        handle = fleet.send(pair, goal)
-        assert handle.accepted
-        fleet.feedback.clear()
-        response = fleet.result(handle, 120)
-        r = response.result
-        trace = [(round(f.current_pose.x, 3), round(f.current_pose.y, 3), round(f.current_pose.theta, 3),
-                  f.current_waypoint_index, round(f.cross_track_error_m, 3)) for f in fleet.feedback[::20]]
-        assert response.status == GoalStatus.STATUS_SUCCEEDED, (r.error_msg, trace)
-        assert math.hypot(r.final_pose.x - x0, r.final_pose.y - y0) < 0.011
-        # Offline the pair keeps within 1 mm of the path (bench/RESULTS.md, docking); over DDS on the
-        # shared 2-core test machine the coordinator's ticks stall (up to ~0.2 s at load 40) and the
-        # corners overshoot by several cm, so the bound here is loose (measured: 27-130 mm at 0.15 m/s).
-        assert 0 < r.max_deviation_m < 0.08 and 30.0 < r.duration_s < 100.0, (r.max_deviation_m, trace)
-        # Both members moved, rigidly: their true relative pose did not change.
-        log1 = [p for t, p in fleet.truth_log['robot1'] if t >= t0]
-        far = max(math.hypot(p.x - x0, p.y - (y0 - 0.15)) for p in log1)
-        assert far > 1.3
-        # Same-step samples (one bridge step stamps both members alike).
-        common = sorted(set(fleet.truth_by_stamp['robot1']) & set(fleet.truth_by_stamp['robot2']))
-        assert len(common) > 50
-        for stamp in common:
-            rel = fleet.truth_by_stamp['robot2'][stamp].relative_to(fleet.truth_by_stamp['robot1'][stamp])
-            assert math.hypot(rel.x - start_rel.x, rel.y - start_rel.y) < 0.002
-        # The members' commands agree with the rigid constraint (the bridge's fight figure).
-        assert fleet.latch['robot2'].fight_rad_s < 0.2
-        # Ground truth: the pair's reference point came back near its start (odometry drift).
-        mid = Pose2D(0.5 * (fleet.truth['robot1'].x + fleet.truth['robot2'].x),
-                     0.5 * (fleet.truth['robot1'].y + fleet.truth['robot2'].y))
-        assert math.hypot(mid.x - x0, mid.y - y0) < 0.08
-    finally:
-        pair.destroy()
+    pair = fleet.action_client(NavigateWaypoints, '/robot1_robot2/navigate_waypoints',
+                               watch_rejections=False)
+    # The member carrying the engaged latch takes no goals of its own.
+    alone = NavigateWaypoints.Goal(waypoints=[Waypoint(x=0.5, y=1.3, theta=0.0)])
+    assert not fleet.send(fleet.nav['robot2'], alone).accepted
+    start_rel = fleet.truth['robot2'].relative_to(fleet.truth['robot1'])
+    x0, y0 = 0.5, 0.65                    # the pair's reference point, midway between the centres
+    square = [(x0, y0 + 1.0), (x0 + 1.0, y0 + 1.0), (x0 + 1.0, y0), (x0, y0)]
+    goal = NavigateWaypoints.Goal()
+    goal.waypoints = [Waypoint(x=x, y=y, theta=0.0) for x, y in square]
+    goal.max_speed_mps = 0.1
+    for r in ROBOTS:
+        fleet.truth_by_stamp[r].clear()
+    t0 = time.monotonic()
+    handle = fleet.send(pair, goal)
+    assert handle.accepted
+    fleet.feedback.clear()
+    response = fleet.result(handle, 120)
+    r = response.result
+    trace = [(round(f.current_pose.x, 3), round(f.current_pose.y, 3), round(f.current_pose.theta, 3),
+              f.current_waypoint_index, round(f.cross_track_error_m, 3)) for f in fleet.feedback[::20]]
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, (r.error_msg, trace)
+    assert math.hypot(r.final_pose.x - x0, r.final_pose.y - y0) < 0.011
+    # Offline the pair keeps within 1 mm of the path (bench/RESULTS.md, docking); over DDS on the
+    # shared 2-core test machine the coordinator's ticks stall (up to ~0.2 s at load 40) and the
+    # corners overshoot by several cm, so the bound here is loose (measured: 27-130 mm at 0.15 m/s).
+    assert 0 < r.max_deviation_m < 0.08 and 30.0 < r.duration_s < 100.0, (r.max_deviation_m, trace)
+    # Both members moved, rigidly: their true relative pose did not change.
+    log1 = [p for t, p in fleet.truth_log['robot1'] if t >= t0]
+    far = max(math.hypot(p.x - x0, p.y - (y0 - 0.15)) for p in log1)
+    assert far > 1.3
+    # Same-step samples (one bridge step stamps both members alike).
+    common = sorted(set(fleet.truth_by_stamp['robot1']) & set(fleet.truth_by_stamp['robot2']))
+    assert len(common) > 50
+    for stamp in common:
+        rel = fleet.truth_by_stamp['robot2'][stamp].relative_to(fleet.truth_by_stamp['robot1'][stamp])
+        assert math.hypot(rel.x - start_rel.x, rel.y - start_rel.y) < 0.002
+    # The members' commands agree with the rigid constraint (the bridge's fight figure).
+    assert fleet.latch['robot2'].fight_rad_s < 0.2
+    # Ground truth: the pair's reference point came back near its start (odometry drift).
+    mid = Pose2D(0.5 * (fleet.truth['robot1'].x + fleet.truth['robot2'].x),
+                 0.5 * (fleet.truth['robot1'].y + fleet.truth['robot2'].y))
+    assert math.hypot(mid.x - x0, mid.y - y0) < 0.08
 
 
 def test_undock_and_both_robots_move_alone_again(fleet):

@@ -34,8 +34,9 @@ def test_navigate_on_the_fused_pose_matches_ground_truth():
         for p in procs:
             p.wait_for_line(r': ready', 60)
         client.wait_ready()
+        # Discovery of the localization node's publisher can lag on a busy machine: wait for it.
+        client.spin_while_not(lambda: fused, 30.0, 'no fused pose published')
         client.spin_for(2.0)                              # at rest: the gyro bias settles
-        assert fused, 'no fused pose published'
         cov = fused[-1].pose.covariance
         assert fused[-1].header.frame_id == 'map'
         assert 0 < cov[0] < 1e-4 and 0 < cov[35] < 1e-4 and cov[1] == cov[6]
