@@ -166,3 +166,36 @@ def test_a_sighting_older_than_max_delay_is_dropped():
     assert filt.stats.fiducials_too_old == 1 and filt.pose == before
     filt.add(FiducialSighting(filt.t_s - 0.2, 0, 0, 0.0, 0.0, 0.0))
     assert filt.stats.fiducials_accepted == 1
+
+
+def test_codes_along_a_path_are_those_the_camera_can_see():
+    from omnifleet_core.estimation import FiducialGrid
+    from omnifleet_core.paths import named_path
+    grid, view = FiducialGrid(0.5), REALISTIC.fiducial_view_radius_m
+
+    def moved(path, d):
+        return [Pose2D(p.x + d, p.y + d, p.theta) for p in named_path(path)]
+
+    # The report's square runs along cell borders, its circle between the codes: nothing to see.
+    assert grid.codes_along(named_path('square'), view) == []
+    assert grid.codes_along(named_path('circle'), view) == []
+    # Moved onto the codes: every code of the 8 m perimeter (0.5 m apart), in driving order, and
+    # the circle's four codes at 0, 90, 180 and 270 degrees.
+    square = grid.codes_along(moved('square', 0.25), view)
+    assert len(square) == 16 and square[:5] == [(0, 0), (0, 1), (0, 2), (0, 3), (0, 4)]
+    circle = sorted(grid.codes_along(moved('circle', 0.25), view))
+    assert circle == [(4, 8), (8, 4), (8, 12), (12, 8)]
+    # The view radius is the threshold: a leg 2.9 cm from a row of codes sees them, 3.1 cm not.
+    leg = [Pose2D(0.0, 0.279, 0.0), Pose2D(1.0, 0.279, 0.0)]
+    assert grid.codes_along(leg, view) == [(0, 0), (1, 0)]
+    assert grid.codes_along([Pose2D(0.0, 0.281, 0.0), Pose2D(1.0, 0.281, 0.0)], view) == []
+    # The same codes as the simulated camera names on a drive along a leg 1 cm from them.
+    plant = Plant(Pose2D(0.0, 0.26, 0.0), load_noise_profile('ideal'), 1)
+    sensors = RobotSensors(plant)
+    plant.command(inverse_kinematics(0.2, 0.0, 0.0))
+    plant.step(5.0)                     # 1 m: the ideal drive goes exactly where commanded
+    seen = {(m.col, m.row) for m in sensors.take(until_s=math.inf)
+            if isinstance(m, FiducialSighting)}
+    assert seen == set(grid.codes_along([Pose2D(0.0, 0.26, 0.0), Pose2D(1.0, 0.26, 0.0)], view))
+    with pytest.raises(ValueError, match='view_radius_m'):
+        grid.codes_along(leg, -1.0)

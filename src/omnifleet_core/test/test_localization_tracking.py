@@ -52,6 +52,23 @@ def test_track_cli_localization_flag(tmp_path):
                      '--calibration', str(wp)]) == 2
 
 
+def test_track_cli_offset_moves_the_path_onto_the_codes(tmp_path, capsys):
+    cli = pytest.importorskip('omnifleet_ros.cli')
+    wp = tmp_path / 'border.yaml'          # along a cell border: 25 cm from every code
+    wp.write_text('waypoints:\n  - {x: 0.0, y: 0.0, theta: 0}\n  - {x: 1.0, y: 0.0, theta: 0}\n')
+    recs = {}
+    for offset in ('0', '0.25'):
+        out = tmp_path / f'{offset}.json'
+        assert cli.main(['track', '--waypoints', str(wp), '--offset', offset, offset, '--seed', '1',
+                         '--json', str(out)]) == 0
+        recs[offset] = (json.loads(out.read_text()), capsys.readouterr().out)
+    assert 'codes within view of the path: 0; sightings used: 0' in recs['0'][1]
+    assert 'codes within view of the path: 3;' in recs['0.25'][1]
+    assert recs['0.25'][0]['waypoints'][0][:2] == [0.25, 0.25]
+    assert recs['0.25'][0]['truth'][0][1] == pytest.approx(0.25, abs=0.002)
+    assert cli.main(['track', '--waypoints', str(wp), '--offset', '1', 'nan']) == 2
+
+
 def test_calibrate_cli_saves_radii_and_bias_for_track(tmp_path, capsys):
     cli = pytest.importorskip('omnifleet_ros.cli')
     out = tmp_path / 'cal.yaml'

@@ -24,6 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     which.add_argument('--waypoints', metavar='FILE.yaml', type=Path,
                        help='YAML file: waypoints: [{x:, y:, theta:}, ...]; the robot starts at the '
                             'first pose')
+    parser.add_argument('--offset', nargs=2, type=float, default=(0.0, 0.0), metavar=('DX', 'DY'),
+                        help='move the path by (DX, DY) [m] in the map; 0.25 0.25 puts the report\'s '
+                             'paths on the floor codes (cell centres of the 0.5 m grid), which '
+                             'their own coordinates run between (default 0 0)')
     parser.add_argument('--controller', choices=controller_names(), default='tracker')
     parser.add_argument('--noise', choices=noise_profile_names(), default='realistic',
                         help='plant noise profile (config/noise_profiles.yaml)')
@@ -58,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     import math
     import sys
 
+    from omnifleet_core.geometry import Pose2D
     from omnifleet_core.paths import load_waypoints, named_path
     from omnifleet_core.robot import DEFAULT_ROBOT
     from omnifleet_core.tracking import run_tracking
@@ -74,6 +79,11 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f'track: {exc}', file=sys.stderr)
         return 2
+    dx, dy = args.offset
+    if not (math.isfinite(dx) and math.isfinite(dy)):
+        print(f'track: --offset must be two finite numbers [m], got {dx} {dy}', file=sys.stderr)
+        return 2
+    waypoints = [Pose2D(p.x + dx, p.y + dy, p.theta) for p in waypoints]
     source = None
     if args.localization == 'fused':
         from omnifleet_core.estimation.sim_source import FusedPoseSource, WheelCalibration
@@ -90,6 +100,15 @@ def run(args: argparse.Namespace) -> int:
                           max_speed_mps=args.max_speed, pose_source=source)
     record = result.to_json_dict()
     print(summary(record))
+    if source is not None:
+        from omnifleet_core.estimation import FiducialGrid
+        from omnifleet_core.sim import load_noise_profile
+        profile = load_noise_profile(args.noise)
+        codes = FiducialGrid(profile.fiducial_grid_m).codes_along(waypoints,
+                                                                  profile.fiducial_view_radius_m)
+        print(f'  floor codes within view of the path: {len(codes)}; sightings used: '
+              f'{source.filter.stats.fiducials_accepted}'
+              + ('' if codes else ' (encoders + gyro only: try --offset 0.25 0.25)'))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(record), encoding='utf-8')
