@@ -53,12 +53,13 @@ from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockG
                                     SequenceConfig, dock_mode)
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
-from omnifleet_ros.conversions import (odometry_to_pose, pose_to_waypoint, quaternion_to_yaw,
+from omnifleet_ros.conversions import (pose_to_waypoint, quaternion_to_yaw,
                                        waypoint_to_pose)
 from omnifleet_ros.mock_bridge import fill_odometry
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
 
 NavResult = NavigateWaypoints.Result
 
@@ -73,19 +74,39 @@ class _Member:
 
     def __init__(self, name: str):
         self.name = name
-        self.pose: Pose2D | None = None
-        self.pose_time = -math.inf
-        self.wheel_angles: list[float] | None = None
+        # High-rate inputs of every robot stay serialized until read (raw subscriptions): the
+        # coordinator follows the whole fleet but uses a robot's streams only while it docks.
+        self.pose_inbox = PoseInbox()
+        self.odom_inbox = self.pose_inbox      # a separate one when odom is not the pose topic
+        self.wheel_inbox = MessageInbox(JointState)
         self.latch = LatchState()                # simulation diagnostics (bumps), if published
         self.engaged = False                     # the latch sensor
         self.engaged_time = -math.inf
-        self.odom: Pose2D | None = None          # wheel odometry, for the fine stage's increments
-        self.odom_history: list[tuple[float, Pose2D]] = []   # (header stamp [s], odom pose)
+        self.odom_history = OdometryHistory(100)   # (header stamp [s], odom pose): 2 s at 50 Hz
         self.readings: list[tuple[float, float, str, Pose2D]] = []  # (arrival, stamp, frame, pose)
         self.busy = ''                                       # '', 'docking', or the pair's name
         self.cmd_pub = None
         self.nav = None
         self.latch_client = None
+
+    @property
+    def pose(self) -> Pose2D | None:
+        return self.pose_inbox.pose
+
+    @property
+    def pose_time(self) -> float:
+        """When the newest pose arrived [s, monotonic]."""
+        return self.pose_inbox.received_s
+
+    @property
+    def odom(self) -> Pose2D | None:
+        """Wheel odometry, for the fine stage's increments."""
+        return self.odom_inbox.pose
+
+    @property
+    def wheel_angles(self) -> list[float] | None:
+        msg = self.wheel_inbox.message
+        return list(msg.position) if msg is not None else None
 
 
 @dataclass
@@ -191,14 +212,18 @@ class DockCoordinator(Node):
         g = self.group
         # Depth 1 where only the latest value matters: a busy process then works on fresh data
         # instead of a backlog (the pair's control would otherwise run on delayed poses).
-        self.create_subscription(Odometry, f'/{name}/{self.pose_topic}',
-                                 lambda msg, m=m: self._on_pose(m, msg), 1, callback_group=g)
         if self.odom_topic != self.pose_topic:
-            self.create_subscription(Odometry, f'/{name}/{self.odom_topic}',
-                                     lambda msg, m=m: self._on_odom(m, msg), 1, callback_group=g)
-        self.create_subscription(JointState, f'/{name}/wheel_states',
-                                 lambda msg, m=m: setattr(m, 'wheel_angles', list(msg.position)),
-                                 1, callback_group=g)
+            m.odom_inbox = PoseInbox()
+            self.create_subscription(Odometry, f'/{name}/{self.pose_topic}', m.pose_inbox.on_raw,
+                                     1, callback_group=g, raw=True)
+
+        def on_odom(data: bytes, m=m) -> None:
+            m.odom_inbox.on_raw(data)
+            m.odom_history.on_raw(data)
+        self.create_subscription(Odometry, f'/{name}/{self.odom_topic}', on_odom, 1,
+                                 callback_group=g, raw=True)
+        self.create_subscription(JointState, f'/{name}/wheel_states', m.wheel_inbox.on_raw, 1,
+                                 callback_group=g, raw=True)
         self.create_subscription(LatchState, f'/{name}/latch_state',
                                  lambda msg, m=m: setattr(m, 'latch', msg), 1, callback_group=g)
         self.create_subscription(Bool, f'/{name}/latch_engaged',
@@ -210,17 +235,6 @@ class DockCoordinator(Node):
         m.latch_client = self.create_client(SetBool, f'/{name}/latch', callback_group=g)
         self.members[name] = m
         return m
-
-    def _on_pose(self, m: _Member, msg: Odometry) -> None:
-        m.pose = odometry_to_pose(msg)
-        m.pose_time = time.monotonic()
-        if self.odom_topic == self.pose_topic:
-            self._on_odom(m, msg)
-
-    def _on_odom(self, m: _Member, msg: Odometry) -> None:
-        m.odom = odometry_to_pose(msg)
-        m.odom_history.append((_stamp_s(msg.header.stamp), m.odom))
-        del m.odom_history[:-100]                 # 2 s at 50 Hz
 
     def _on_engaged(self, m: _Member, msg: Bool) -> None:
         m.engaged = bool(msg.data)
@@ -691,7 +705,7 @@ def _ended(d: _Docking, code: DockError, message: str):
 
 
 def main(argv=None) -> int:
-    return run_node(DockCoordinator, argv)
+    return run_node(DockCoordinator, argv, events=True)
 
 
 if __name__ == '__main__':

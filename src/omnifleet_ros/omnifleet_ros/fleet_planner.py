@@ -46,9 +46,10 @@ from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Algorithm, load_map
 from omnifleet_core.robot import DEFAULT_ROBOT
-from omnifleet_ros.conversions import odometry_to_pose, pose_to_waypoint, yaw_to_quaternion
+from omnifleet_ros.conversions import pose_to_waypoint, yaw_to_quaternion
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.pose_inbox import PoseInbox
 
 Result = FleetMove.Result
 NavResult = NavigateWaypoints.Result
@@ -65,12 +66,16 @@ class _Robot:
     spec: AgentSpec
     client: ActionClient
     liveness: Liveness
-    pose: Pose2D | None = None
+    inbox: PoseInbox | None = None  # the newest pose (raw subscription, decoded when read)
     path_pub: object = None
     handle: object = None           # goal handle of the last accepted navigate goal
     sent: int = 0                   # navigate goals sent (the last one's token)
     arrived_pose: Pose2D | None = None   # the navigate server's final pose of the last success
     reported: str = ''              # last liveness verdict logged
+
+    @property
+    def pose(self) -> Pose2D | None:
+        return self.inbox.pose if self.inbox is not None else None
 
 
 @dataclass
@@ -139,8 +144,9 @@ class FleetPlanner(Node):
             robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name),
                            Liveness(timeout_s=self.timeout_s))
             robot.path_pub = self.create_publisher(Path, f'/{name}/plan', 1)
-            self.create_subscription(Odometry, spec.pose_topic,
-                                     lambda msg, r=robot: self._on_pose(r, msg), 5)
+            # Every robot's 50 Hz pose: a copy and a liveness time per message, decoded when read.
+            robot.inbox = PoseInbox(on_message=robot.liveness.on_pose)
+            self.create_subscription(Odometry, spec.pose_topic, robot.inbox.on_raw, 5, raw=True)
             self.robots[name] = robot
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
@@ -162,10 +168,6 @@ class FleetPlanner(Node):
             f'{step:.2f} s per plan step')
 
     # ----- inputs --------------------------------------------------------------------------------
-    def _on_pose(self, robot: _Robot, msg: Odometry) -> None:
-        robot.pose = odometry_to_pose(msg)
-        robot.liveness.on_pose(time.monotonic())
-
     def _unresponsive(self) -> dict[str, str]:
         now = time.monotonic()
         verdicts = {n: r.liveness.check(now) for n, r in self.robots.items()}
@@ -468,7 +470,7 @@ class FleetPlanner(Node):
 
 
 def main(argv=None) -> int:
-    return run_node(FleetPlanner, argv, keep_going=True)
+    return run_node(FleetPlanner, argv, keep_going=True, events=True)
 
 
 if __name__ == '__main__':

@@ -33,7 +33,7 @@ from omnifleet_core.estimation.sim_source import WheelCalibration
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim.noise import load_noise_profile
-from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros.node_runner import run_node
 
 POSE_TOPIC = 'localization/pose'
@@ -45,13 +45,12 @@ def stamp_s(stamp) -> float:
 
 def fill_pose_covariance(msg: Odometry, P3) -> None:
     """The 6x6 pose covariance (x, y, z, roll, pitch, yaw) from the 3x3 of (x, y, yaw)."""
-    cov = [0.0] * 36
+    cov = msg.pose.covariance          # a float64[36] numpy array: filled in place
     index = (0, 1, 5)
     for a in range(3):
         for b in range(3):
             cov[6 * index[a] + index[b]] = float(P3[a][b])
     cov[14] = cov[21] = cov[28] = 1e6          # z, roll, pitch: not estimated
-    msg.pose.covariance = cov
 
 
 class _Robot:
@@ -64,6 +63,9 @@ class _Robot:
         self.last_pose_t: float | None = None
         self.last_pose = pose
         self.pub = None
+        self.msg = Odometry()          # reused for every pose (publish serializes at once)
+        self.msg.header.frame_id = 'map'
+        self.msg.child_frame_id = f'{frame}base_link'
 
 
 class LocalizationNode(Node):
@@ -150,27 +152,30 @@ class LocalizationNode(Node):
         f = robot.filter
         pose = f.pose
         t = f.t_s
-        msg = Odometry()
+        msg = robot.msg
         msg.header.stamp.sec = int(math.floor(t))
         msg.header.stamp.nanosec = int(round((t - math.floor(t)) * 1e9)) % 1_000_000_000
-        msg.header.frame_id = 'map'
-        msg.child_frame_id = f'{robot.frame}base_link'
         msg.pose.pose.position.x = pose.x
         msg.pose.pose.position.y = pose.y
-        msg.pose.pose.orientation = yaw_to_quaternion(pose.theta)
+        q = msg.pose.pose.orientation
+        q.z = math.sin(pose.theta / 2.0)
+        q.w = math.cos(pose.theta / 2.0)
         fill_pose_covariance(msg, f.pose_covariance)
+        twist = msg.twist.twist
         if robot.last_pose_t is not None and t > robot.last_pose_t:
             dt = t - robot.last_pose_t
             body = pose.relative_to(robot.last_pose)
-            msg.twist.twist.linear.x = body.x / dt
-            msg.twist.twist.linear.y = body.y / dt
-            msg.twist.twist.angular.z = body.theta / dt
+            twist.linear.x = body.x / dt
+            twist.linear.y = body.y / dt
+            twist.angular.z = body.theta / dt
+        else:
+            twist.linear.x = twist.linear.y = twist.angular.z = 0.0
         robot.last_pose, robot.last_pose_t = pose, t
         robot.pub.publish(msg)
 
 
 def main(argv=None) -> int:
-    return run_node(LocalizationNode, argv)
+    return run_node(LocalizationNode, argv, events=True)
 
 
 if __name__ == '__main__':

@@ -68,6 +68,7 @@ from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.node_runner import run_node
 
 WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
+LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
 
 
 def _descriptor(text: str) -> ParameterDescriptor:
@@ -75,17 +76,25 @@ def _descriptor(text: str) -> ParameterDescriptor:
 
 
 def fill_odometry(msg: Odometry, pose: Pose2D, twist: tuple[float, float, float],
-                  pos_var: float, yaw_var: float) -> None:
-    msg.pose.pose.position.x = float(pose.x)
-    msg.pose.pose.position.y = float(pose.y)
-    msg.pose.pose.orientation = yaw_to_quaternion(pose.theta)
-    cov = [0.0] * 36
+                  pos_var: float, yaw_var: float, stamp=None) -> None:
+    """Pose, twist and diagonal covariance (x, y and yaw; z, roll, pitch 1e6: not estimated) into
+    ``msg`` in place (a message reused tick after tick costs no construction)."""
+    if stamp is not None:
+        msg.header.stamp = stamp
+    position = msg.pose.pose.position
+    position.x = float(pose.x)
+    position.y = float(pose.y)
+    q = msg.pose.pose.orientation
+    q.x = q.y = 0.0
+    q.z = math.sin(pose.theta / 2.0)
+    q.w = math.cos(pose.theta / 2.0)
+    cov = msg.pose.covariance
     cov[0] = cov[7] = pos_var
-    cov[14] = cov[21] = cov[28] = 1e6          # z, roll, pitch: not estimated
+    cov[14] = cov[21] = cov[28] = 1e6
     cov[35] = yaw_var
-    msg.pose.covariance = cov
-    msg.twist.twist.linear.x = float(twist[0])
-    msg.twist.twist.linear.y = float(twist[1])
+    linear = msg.twist.twist.linear
+    linear.x = float(twist[0])
+    linear.y = float(twist[1])
     msg.twist.twist.angular.z = float(twist[2])
 
 
@@ -105,6 +114,25 @@ class _Robot:
         self.engaged_pub = node.create_publisher(Bool, f'{prefix}latch_engaged', 10)
         self.latch_pub = node.create_publisher(LatchState, f'{prefix}latch_state', 10)
         self.sensor_pub = node.create_publisher(PoseStamped, f'{prefix}dock_sensor', 10)
+        # Messages reused every tick (publish serializes at once), frames set here once.
+        self.odom_msg = Odometry()
+        self.odom_msg.header.frame_id = f'{frame}odom'
+        self.odom_msg.child_frame_id = f'{frame}base_link'
+        self.truth_msg = Odometry()
+        self.truth_msg.header.frame_id = 'map'
+        self.truth_msg.child_frame_id = f'{frame}base_link'
+        self.wheel_msg = JointState()
+        self.wheel_msg.name = [f'{frame}{w}' for w in WHEEL_NAMES]
+        self.imu_msg = Imu()
+        self.imu_msg.header.frame_id = f'{frame}base_link'
+        self.imu_msg.orientation_covariance[0] = -1.0              # no orientation estimate
+        self.imu_msg.linear_acceleration_covariance[0] = -1.0      # not simulated
+        # Topics nobody subscribes to are not built (checked every LISTENER_CHECK_S): in a large
+        # fleet the evaluation-only ground truth, the imu without localization, and so on.
+        self._listened: dict[int, bool] = {}
+        self._pubs = (self.odom_pub, self.truth_pub, self.wheel_pub, self.imu_pub,
+                      self.fiducial_pub)
+        self.check_listeners()
         # Docking latch (this robot carries it; the peer carries the receptacle and the beacon).
         self.armed = False
         self.latch: SimulatedLatch | None = None    # toward the robot it faces (peer, mode)
@@ -114,6 +142,13 @@ class _Robot:
         self.bumps_before = 0
         self.last_bump_reason = ''
         self.reported_engaged = False
+
+    def check_listeners(self) -> None:
+        for pub in self._pubs:
+            self._listened[id(pub)] = pub.get_subscription_count() > 0
+
+    def listened(self, pub) -> bool:
+        return self._listened[id(pub)]
 
 
 class MockBridge(Node):
@@ -178,6 +213,7 @@ class MockBridge(Node):
         self._last_step = time.monotonic()
         self._clock_origin_ns = self.get_clock().now().nanoseconds
         self._last_latch_publish = -math.inf
+        self._last_listener_check = time.monotonic()
         self.create_timer(1.0 / rate, self._tick)
         self.get_logger().info(f'simulating {len(robots)} robot(s) {robots} with noise profile '
                                f'{profile!r}, seed {seed}')
@@ -347,36 +383,34 @@ class MockBridge(Node):
         stamp = Time(nanoseconds=self._clock_origin_ns
                      + int(round(self.plant.time_s * 1e9))).to_msg()
         self._step_latches(stamp)
+        if now - self._last_listener_check >= LISTENER_CHECK_S:
+            self._last_listener_check = now
+            for robot in self.robots:
+                robot.check_listeners()
         rad_per_count = 2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev
         for i, robot in enumerate(self.robots):
-            counts = self.plant.encoder_counts(i)
+            counts = np.asarray(self.plant.encoder_counts(i), dtype=float)
             pose = robot.odometry.update(counts, dt)
-            d = robot.odometry.distance_m
-            odom = Odometry()
-            odom.header.stamp = stamp
-            odom.header.frame_id = f'{robot.frame}odom'
-            odom.child_frame_id = f'{robot.frame}base_link'
-            # Encoder-only drift: about 1 % of distance in position, 3 deg per metre in heading.
-            fill_odometry(odom, pose, robot.odometry.twist, (1e-3 + 0.01 * d) ** 2,
-                          (1e-3 + 0.05 * d) ** 2)
-            robot.odom_pub.publish(odom)
-            truth = Odometry()
-            truth.header.stamp = stamp
-            truth.header.frame_id = 'map'
-            truth.child_frame_id = f'{robot.frame}base_link'
-            fill_odometry(truth, self.plant.true_pose(i), (0.0, 0.0, 0.0), 0.0, 0.0)
-            robot.truth_pub.publish(truth)
-            js = JointState()
-            js.header.stamp = stamp
-            js.name = [f'{robot.frame}{w}' for w in WHEEL_NAMES]
-            counts = np.asarray(counts, dtype=float)
-            js.position = [float(c * rad_per_count) for c in counts]
-            if robot.last_counts is not None and dt > 0:
-                js.velocity = [float(v) for v in (counts - robot.last_counts) * rad_per_count / dt]
-            else:
-                js.velocity = [0.0, 0.0, 0.0]
+            if robot.listened(robot.odom_pub):
+                d = robot.odometry.distance_m
+                # Encoder-only drift: about 1 % of distance in position, 3 deg per metre in heading.
+                fill_odometry(robot.odom_msg, pose, robot.odometry.twist, (1e-3 + 0.01 * d) ** 2,
+                              (1e-3 + 0.05 * d) ** 2, stamp)
+                robot.odom_pub.publish(robot.odom_msg)
+            if robot.listened(robot.truth_pub):
+                fill_odometry(robot.truth_msg, self.plant.true_pose(i), (0.0, 0.0, 0.0), 0.0, 0.0,
+                              stamp)
+                robot.truth_pub.publish(robot.truth_msg)
+            if robot.listened(robot.wheel_pub):
+                js = robot.wheel_msg
+                js.header.stamp = stamp
+                js.position = (counts * rad_per_count).tolist()
+                if robot.last_counts is not None and dt > 0:
+                    js.velocity = ((counts - robot.last_counts) * (rad_per_count / dt)).tolist()
+                else:
+                    js.velocity = [0.0, 0.0, 0.0]
+                robot.wheel_pub.publish(js)
             robot.last_counts = counts
-            robot.wheel_pub.publish(js)
             self._publish_sensors(i, robot, stamp)
 
     def _publish_sensors(self, index: int, robot: _Robot, stamp) -> None:
@@ -387,24 +421,24 @@ class MockBridge(Node):
         def to_stamp(t_plant: float):
             ns = now_ns - int(round((plant_now - t_plant) * 1e9))
             return Time(nanoseconds=ns).to_msg()
+        measurements = self.sensors.take(index)        # taken in any case: the queue is drained
+        if not (robot.listened(robot.imu_pub) or robot.listened(robot.fiducial_pub)):
+            return
         angle, period, last_t = 0.0, 0.0, None
-        for m in self.sensors.take(index):
+        for m in measurements:
             if isinstance(m, GyroSample):
                 angle += m.rate_rad_s * m.period_s
                 period += m.period_s
                 last_t = m.t_s
-            elif isinstance(m, FiducialSighting):
+            elif isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
                 msg = FiducialSightingMsg(stamp=to_stamp(m.t_s), col=m.col, row=m.row,
                                           x_m=m.x_m, y_m=m.y_m, theta_rad=m.theta_rad)
                 robot.fiducial_pub.publish(msg)
-        if last_t is not None and period > 0:
-            imu = Imu()
+        if last_t is not None and period > 0 and robot.listened(robot.imu_pub):
+            imu = robot.imu_msg
             # Stamped with the tick, like wheel_states: the message stands for the interval since
             # the previous one (its samples end at most one gyro period earlier).
             imu.header.stamp = stamp
-            imu.header.frame_id = f'{robot.frame}base_link'
-            imu.orientation_covariance[0] = -1.0              # no orientation estimate
-            imu.linear_acceleration_covariance[0] = -1.0      # not simulated
             imu.angular_velocity.z = angle / period
             # White noise of a mean over `period`; the bias (turn-on, random walk) comes on top.
             imu.angular_velocity_covariance[8] = self._gyro_density ** 2 / period
@@ -416,7 +450,7 @@ class MockBridge(Node):
 
 
 def main(argv=None) -> int:
-    return run_node(MockBridge, argv)
+    return run_node(MockBridge, argv, events=True)
 
 
 if __name__ == '__main__':

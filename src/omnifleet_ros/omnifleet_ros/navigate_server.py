@@ -33,8 +33,9 @@ from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_ros.msg_yaml import goal_fingerprint
-from omnifleet_ros.conversions import odometry_to_pose, pose_to_waypoint, waypoint_to_pose
+from omnifleet_ros.conversions import pose_to_waypoint, waypoint_to_pose
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.pose_inbox import PoseInbox
 
 Result = NavigateWaypoints.Result
 
@@ -92,8 +93,7 @@ class _Run:
 class _Robot:
     def __init__(self, name: str):
         self.name = name
-        self.pose: Pose2D | None = None
-        self.pose_time = -math.inf
+        self.inbox = PoseInbox()      # the newest pose, decoded when the control loop reads it
         self.run: _Run | None = None
         self.cmd_pub = None
         self.reject_pub = None
@@ -101,6 +101,15 @@ class _Robot:
         self.action_name = ''
         self.controllers: dict = {}
         self.latched = False          # docked (its latch engaged): goals go to the pair's server
+
+    @property
+    def pose(self) -> Pose2D | None:
+        return self.inbox.pose
+
+    @property
+    def pose_time(self) -> float:
+        """When the newest pose arrived [s, monotonic]."""
+        return self.inbox.received_s
 
 
 class NavigateServer(Node):
@@ -149,8 +158,9 @@ class NavigateServer(Node):
             robot.cmd_pub = self.create_publisher(Twist, f'{prefix}cmd_vel', 10)
             robot.reject_pub = self.create_publisher(
                 GoalRejection, f'{prefix}navigate_waypoints/rejections', 10)
-            self.create_subscription(Odometry, f'{prefix}{pose_topic}',
-                                     lambda msg, r=robot: self._on_pose(r, msg), 10)
+            # Raw: a 50 Hz pose stream costs one copy per message, the pose is decoded per tick.
+            self.create_subscription(Odometry, f'{prefix}{pose_topic}', robot.inbox.on_raw, 10,
+                                     raw=True)
             self.create_subscription(Bool, f'{prefix}latch_engaged',
                                      lambda msg, r=robot: setattr(r, 'latched', bool(msg.data)), 10)
             robot.server = ActionServer(
@@ -163,10 +173,6 @@ class NavigateServer(Node):
         self.create_timer(1.0 / rate, self._tick)
 
     # Callbacks -----------------------------------------------------------------------------------
-    def _on_pose(self, robot: _Robot, msg: Odometry) -> None:
-        robot.pose = odometry_to_pose(msg)
-        robot.pose_time = time.monotonic()
-
     def _on_goal(self, robot: _Robot, goal) -> GoalResponse:
         reason = validate_goal(goal, self.params, self.controllers)
         if reason is None and robot.latched:
@@ -283,7 +289,7 @@ class NavigateServer(Node):
 
 
 def main(argv=None) -> int:
-    return run_node(NavigateServer, argv)
+    return run_node(NavigateServer, argv, events=True)
 
 
 if __name__ == '__main__':

@@ -4,10 +4,14 @@
 builds the node, prints a line ``<node name>: ready`` once its interfaces exist, spins, and on
 Ctrl-C / SIGTERM calls the node's ``shutdown_hook()`` (stop the motors) before destroying it.
 
-The executor: ``OMNIFLEET_EXECUTOR=events`` uses ``rclpy.experimental.EventsExecutor`` (about half
-the CPU per callback, see docs/ros2-from-pypi.md), driven by ``spin_once`` in a loop because its
-``spin()`` busy-loops in these wheels; anything else (the default) the SingleThreadedExecutor.
-bench/fleet_scaling.py measures both.
+The executor: a node started with ``run_node(..., events=True)`` (the fleet's high-rate nodes:
+bridges, navigate servers, localization, fleet planner, dock coordinator) spins on
+``rclpy.experimental.EventsExecutor`` where rclpy has it, driven by ``spin_once`` in a loop because its
+``spin()`` busy-loops in these wheels; others on the SingleThreadedExecutor. Measured here (50
+Odometry subscriptions, 1000 msgs/s): 142 us of CPU per message with the EventsExecutor against 281 us
+with the SingleThreadedExecutor, 39 against 177 us for raw (undeserialized) subscriptions.
+``OMNIFLEET_EXECUTOR=default`` or ``=events`` overrides the choice for every node of a process (the
+A/B switch of bench/fleet_scaling.py).
 """
 from __future__ import annotations
 
@@ -22,14 +26,22 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 
-def make_executor(keep_going: bool = False, log=None):
+def executor_kind(events: bool) -> str:
+    """'events' or 'default': the node's preference unless OMNIFLEET_EXECUTOR names one."""
+    forced = os.environ.get('OMNIFLEET_EXECUTOR', '')
+    if forced in ('events', 'default'):
+        return forced
+    return 'events' if events else 'default'
+
+
+def make_executor(keep_going: bool = False, log=None, events: bool = False):
     """(executor, spin function) for this process; see the module docstring.
 
     ``keep_going``: an exception escaping a callback is logged with ``log`` (traceback included) and
     spinning goes on, so that one bad message or a client vanishing mid-exchange does not end a node
     that supervises others (the fleet planner).
     """
-    if os.environ.get('OMNIFLEET_EXECUTOR', '') == 'events':
+    if executor_kind(events) == 'events':
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:
@@ -57,7 +69,7 @@ def _spin_loop(executor, keep_going: bool, log):
 
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None,
-             keep_going: bool = False) -> int:
+             keep_going: bool = False, events: bool = False) -> int:
     rclpy.init(args=sys.argv if argv is None else argv)
     node = None
     code = 0
@@ -68,7 +80,8 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None,
     signal.signal(signal.SIGTERM, _terminate)
     try:
         node = factory()
-        executor, spin = make_executor(keep_going, lambda text: node.get_logger().error(text))
+        executor, spin = make_executor(keep_going, lambda text: node.get_logger().error(text),
+                                       events)
         executor.add_node(node)
         print(f'{node.get_name()}: ready', flush=True)
         spin()

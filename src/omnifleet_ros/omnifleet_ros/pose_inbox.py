@@ -1,0 +1,146 @@
+"""The newest pose of a robot from a nav_msgs/Odometry topic, without per-message Python work.
+
+A node that follows many robots' 50 Hz odometry but acts on it at its own, lower rate (a 20 Hz
+control loop, a 10 Hz fleet supervisor) subscribes with ``raw=True``: each message then costs only
+the copy of its serialized bytes (:meth:`PoseInbox.on_raw`), and the pose is decoded when it is read
+(:attr:`PoseInbox.pose`), at most once per message. Measured here (bench notes in node_runner):
+deserializing an Odometry in rclpy costs about 100 us of CPU; :func:`odometry_pose_from_cdr` reads the
+stamp and planar pose straight from the CDR bytes in a few microseconds and falls back to rclpy's
+deserializer for an encoding it does not know.
+
+The subscription keeps the contract: the same topic, type and QoS as a deserializing subscriber.
+"""
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
+
+from omnifleet_core.geometry import Pose2D
+
+# RTPS encapsulation identifiers (first two bytes, big-endian) of little-endian plain CDR, and the
+# largest alignment of a double in each: classic CDR (XCDR1) aligns 8-byte types to 8, XCDR2 to 4.
+_CDR_LE = 0x0001
+_CDR2_LE = 0x0007
+_MAX_ALIGN = {_CDR_LE: 8, _CDR2_LE: 4}
+_STAMP = struct.Struct('<iI')
+_U32 = struct.Struct('<I')
+_POSE = struct.Struct('<7d')        # position x, y, z; orientation x, y, z, w
+
+
+def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def odometry_pose_from_cdr(data: bytes) -> tuple[float, Pose2D]:
+    """(header stamp [s], planar pose) of a serialized nav_msgs/Odometry (its frames' own)."""
+    if len(data) >= 4 and int.from_bytes(data[:2], 'big') in _MAX_ALIGN:
+        align8 = _MAX_ALIGN[int.from_bytes(data[:2], 'big')]
+        body = memoryview(data)[4:]
+        try:
+            sec, nanosec = _STAMP.unpack_from(body, 0)
+            offset = 8 + 4 + _U32.unpack_from(body, 8)[0]             # frame_id
+            offset += -offset % 4
+            offset += 4 + _U32.unpack_from(body, offset)[0]           # child_frame_id
+            offset += -offset % align8
+            x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(body, offset)
+        except struct.error:
+            pass                            # truncated: let rclpy say what is wrong with it
+        else:
+            return sec + nanosec * 1e-9, Pose2D(x, y, _yaw(qx, qy, qz, qw))
+    msg = deserialize_message(bytes(data), Odometry)
+    p = msg.pose.pose
+    return (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+            Pose2D(p.position.x, p.position.y, _yaw(p.orientation.x, p.orientation.y,
+                                                    p.orientation.z, p.orientation.w)))
+
+
+class PoseInbox:
+    """The latest Odometry of one topic: its bytes, when it arrived [s, monotonic], and the decoded
+    pose on demand. Pass :meth:`on_raw` as the callback of a ``raw=True`` subscription."""
+
+    __slots__ = ('_raw', '_pose', '_stamp_s', 'received_s', 'count', '_listener')
+
+    def __init__(self, on_message=None):
+        """``on_message(now_s)``: called with the arrival time of each message (e.g. liveness)."""
+        self._raw: bytes | None = None
+        self._pose: Pose2D | None = None
+        self._stamp_s = math.nan
+        self.received_s = -math.inf
+        self.count = 0
+        self._listener = on_message
+
+    def on_raw(self, data: bytes) -> None:
+        self._raw = data
+        self._pose = None
+        self.received_s = time.monotonic()
+        self.count += 1
+        if self._listener is not None:
+            self._listener(self.received_s)
+
+    def _decode(self) -> None:
+        if self._pose is None and self._raw is not None:
+            self._stamp_s, self._pose = odometry_pose_from_cdr(self._raw)
+
+    @property
+    def pose(self) -> Pose2D | None:
+        """The newest pose (in the message's frame), or None before the first message."""
+        self._decode()
+        return self._pose
+
+    @property
+    def stamp_s(self) -> float:
+        """The newest message's header stamp [s]; nan before the first message."""
+        self._decode()
+        return self._stamp_s
+
+
+class MessageInbox:
+    """The latest message of one topic, kept serialized and deserialized (by rclpy) when read, at
+    most once per message. Pass :meth:`on_raw` as the callback of a ``raw=True`` subscription."""
+
+    __slots__ = ('_type', '_raw', '_msg', 'received_s', 'count')
+
+    def __init__(self, msg_type):
+        self._type = msg_type
+        self._raw: bytes | None = None
+        self._msg = None
+        self.received_s = -math.inf
+        self.count = 0
+
+    def on_raw(self, data: bytes) -> None:
+        self._raw = data
+        self._msg = None
+        self.received_s = time.monotonic()
+        self.count += 1
+
+    @property
+    def message(self):
+        """The newest message, or None before the first one."""
+        if self._msg is None and self._raw is not None:
+            self._msg = deserialize_message(self._raw, self._type)
+        return self._msg
+
+
+class OdometryHistory:
+    """The last ``size`` Odometry messages of one topic, serialized; iterating it (newest first with
+    ``reversed``) yields (header stamp [s], planar pose), decoded as it goes."""
+
+    def __init__(self, size: int):
+        from collections import deque
+        self._raw: deque = deque(maxlen=size)
+
+    def on_raw(self, data: bytes) -> None:
+        self._raw.append(data)
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+    def __iter__(self):
+        return (odometry_pose_from_cdr(d) for d in list(self._raw))
+
+    def __reversed__(self):
+        return (odometry_pose_from_cdr(d) for d in reversed(list(self._raw)))
