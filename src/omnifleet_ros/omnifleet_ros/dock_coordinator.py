@@ -312,7 +312,9 @@ class DockCoordinator(Node):
 
     async def _run_dock(self, d: _Docking):
         gh, a, b = d.goal_handle, d.a, d.b
-        for _ in range(30):                              # up to 3 s for first poses
+        # Up to 5 s for first poses: a robot not watched from the start (parameter robots) is
+        # subscribed to on first use, and discovery over DDS takes a moment on a busy machine.
+        for _ in range(50):
             if self._fresh(a) and self._fresh(b) and b.odom is not None \
                     and b.nav.server_is_ready() and b.latch_client.service_is_ready():
                 break

@@ -28,6 +28,7 @@ import threading
 import time
 
 COMMAND = 'launch'
+DOCK_WATCH_MAX_ROBOTS = 6     # above this, the dock coordinator follows a robot from its first dock
 HELP = 'start simulated robots (mock bridge + navigate server per robot); prints "ready"'
 
 
@@ -128,10 +129,15 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
         specs.append(ChildSpec('fleet_planner', fleet, f'/fleet/move for {len(names)} robot(s)'))
     from omnifleet_core.sim.noise import load_noise_profile
     drive = load_noise_profile(args.noise)       # the coordinator compensates the nominal drive
+    # The coordinator watches the robots' 50 Hz odometry and wheel states from the start only in a
+    # small fleet; in a larger one it follows a robot from its first dock on (a few seconds of
+    # discovery then), which keeps those streams off the wire for robots that never dock.
+    watched = names if len(names) <= DOCK_WATCH_MAX_ROBOTS else []
     dock = [sys.executable, '-m', 'omnifleet_ros.dock_coordinator', '--ros-args',
-            '-p', f'robots:={_ros_list(names)}',
             '-p', f'pwm_dead_zone:={float(drive.pwm_dead_zone)}',
             '-p', f'motor_time_constant_s:={float(drive.motor_time_constant_s)}']
+    if watched:
+        dock += ['-p', f'robots:={_ros_list(watched)}']
     if getattr(args, 'localization', 'odom') == 'fused':
         dock += ['-p', 'pose_topic:=localization/pose']      # staging in the map frame
     specs.append(ChildSpec('dock_coordinator', dock, '/fleet/dock and /fleet/undock'))
