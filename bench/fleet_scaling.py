@@ -147,16 +147,28 @@ class Probe:
         rclpy.shutdown(context=self.context)
 
 
+def load_average() -> float:
+    """The machine's 1-minute load average (runnable processes; 2 = both cores busy)."""
+    return float(Path('/proc/loadavg').read_text().split()[0])
+
+
+def kind_of(child: str) -> str:
+    """'mock_bridge[robot1-robot25]' -> 'mock_bridge'."""
+    return child.split('[')[0]
+
+
 def run_one(executor: str, n: int, window_s: float, localization: str) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain, OMNIFLEET_EXECUTOR=executor)
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(n), '--noise', 'realistic',
                                          '--localization', localization, '--ready-timeout', '240'),
                        env, 'launch')
-    row = {'executor': executor, 'robots': n}
+    row = {'executor': executor, 'robots': n, 'localization': localization}
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 300)
-        pids = [int(p) for p in re.findall(r'started \S+ pid (\d+)', launcher.output)]
+        children = {m.group(1): int(m.group(2))
+                    for m in re.finditer(r'started (\S+) pid (\d+)', launcher.output)}
+        pids = list(children.values())
         row['processes'] = len(pids)
         names = [f'robot{i + 1}' for i in range(n)]
         step = max(1, n // 6)
@@ -185,16 +197,29 @@ def run_one(executor: str, n: int, window_s: float, localization: str) -> dict:
                     max_speed_mps=0.2)
                 handles.append(probe.nav[name].send_goal_async(goal))
             for h in handles:
-                probe.wait(h, 30)
+                if not probe.wait(h, 30).accepted:
+                    raise RuntimeError('a navigate goal of the load was rejected')
+            # The goals run on; the probe stops taking every robot's 20 Hz feedback (the fleet
+            # planner, which sends the navigate goals in operation, still does).
+            for client in probe.nav.values():
+                client.destroy()
             t_sent = time.monotonic()
             probe.spin_for(3.0)
             idle = subprocess.Popen([sys.executable, '-c', IDLE_LOOP, str(PERIOD_S), str(window_s)],
                                     stdout=subprocess.PIPE, text=True)
             w0 = time.monotonic()
+            row['load_start'] = load_average()
             start_cpu = cpu_seconds(pids)
+            start_kind = {c: cpu_seconds([pid]) for c, pid in children.items()}
             probe.spin_for(window_s)
             w1 = time.monotonic()
+            row['load_end'] = load_average()
             row['cpu_pct'] = 100.0 * (cpu_seconds(pids) - start_cpu) / (w1 - w0)
+            kinds: dict[str, float] = {}
+            for c, pid in children.items():
+                kinds[kind_of(c)] = kinds.get(kind_of(c), 0.0) + 100.0 * (
+                    cpu_seconds([pid]) - start_kind[c]) / (w1 - w0)
+            row['cpu_by_kind'] = kinds
             idle_out, _ = idle.communicate(timeout=window_s + 30)
             idle_periods = json.loads(idle_out)
             periods, rates = [], []
@@ -218,22 +243,27 @@ def run_one(executor: str, n: int, window_s: float, localization: str) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    head = ('| executor | robots | processes | control rate mean / min of sampled [Hz] | '
+    head = ('| executor | localization | robots | processes | load avg start / end | '
+            'control rate mean / min of sampled [Hz] | '
             'cmd_vel period p50 / p99 / max [ms] | idle loop p99 / max [ms] | CPU [% of one core] | '
-            'FleetMove -> first wheel motion, 3 goals [ms] | real time |\n'
-            '| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n')
+            'CPU by process kind [%] | FleetMove -> first wheel motion, 3 goals [ms] | real time |\n'
+            '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n')
     lines = []
     for r in rows:
         if 'error' in r:
-            lines.append(f'| {r["executor"]} | {r["robots"]} | - | failed: {r["error"]} | | | | | no |')
+            lines.append(f'| {r["executor"]} | {r.get("localization", "")} | {r["robots"]} | - | '
+                         f'failed: {r["error"]} | | | | | | | no |')
             continue
         lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
         if r.get('fleet_goal_failures'):
             lat += f' ({len(r["fleet_goal_failures"])} goal(s) failed: {r["fleet_goal_failures"][0]})'
+        kinds = ', '.join(f'{k.replace("_", " ")} {v:.0f}'
+                          for k, v in sorted(r['cpu_by_kind'].items(), key=lambda kv: -kv[1]))
         lines.append(
-            f'| {r["executor"]} | {r["robots"]} | {r["processes"]} | {r["rate_hz"]:.2f} / '
+            f'| {r["executor"]} | {r["localization"]} | {r["robots"]} | {r["processes"]} | '
+            f'{r["load_start"]:.1f} / {r["load_end"]:.1f} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
-            f'{r["idle_p99_ms"]:.1f} / {r["idle_max_ms"]:.1f} | {r["cpu_pct"]:.0f} | {lat} | '
+            f'{r["idle_p99_ms"]:.1f} / {r["idle_max_ms"]:.1f} | {r["cpu_pct"]:.0f} | {kinds} | {lat} | '
             f'{"yes" if r["real_time"] else "no"} |')
     return head + '\n'.join(lines) + '\n'
 
@@ -244,33 +274,40 @@ def main() -> int:
     parser.add_argument('--executors', default='default,events', help='default,events')
     parser.add_argument('--window', type=float, default=15.0, help='load measurement window [s]')
     parser.add_argument('--runs', default='',
-                        help='explicit EXECUTOR:N list instead of the cross product, e.g. default:50,events:50')
+                        help='explicit EXECUTOR:N[:LOCALIZATION] list instead of the cross product, '
+                             'e.g. default:50,events:50,events:25:fused')
     parser.add_argument('--localization', default='fused', choices=('fused', 'odom'),
                         help='the launcher\'s --localization (default fused)')
     parser.add_argument('--quick', action='store_true', help='do not write bench/RESULTS.md')
     args = parser.parse_args()
     sizes = [int(s) for s in args.robots.split(',')]
-    runs = ([(r.split(':')[0], int(r.split(':')[1])) for r in args.runs.split(',')] if args.runs
-            else [(e, n) for e in args.executors.split(',') for n in sizes])
+    runs = ([(r.split(':')[0], int(r.split(':')[1]),
+              r.split(':')[2] if r.count(':') >= 2 else args.localization)
+             for r in args.runs.split(',')] if args.runs
+            else [(e, n, args.localization) for e in args.executors.split(',') for n in sizes])
     if args.runs:
-        sizes = sorted({n for _, n in runs})
-        args.executors = ','.join(dict.fromkeys(e for e, _ in runs))
+        sizes = sorted({n for _, n, _ in runs})
+        args.executors = ','.join(dict.fromkeys(e for e, _, _ in runs))
     rows = []
-    for executor, n in runs:
+    for executor, n, localization in runs:
         if True:
             t0 = time.monotonic()
             try:
-                row = run_one(executor, n, args.window, args.localization)
+                row = run_one(executor, n, args.window, localization)
             except (RuntimeError, TimeoutError) as exc:
-                row = {'executor': executor, 'robots': n, 'error': str(exc).splitlines()[0][:120]}
+                row = {'executor': executor, 'robots': n, 'localization': localization,
+                       'error': str(exc).splitlines()[0][:120]}
             rows.append(row)
             print(json.dumps(row), f'({time.monotonic() - t0:.0f} s)', flush=True)
     text = table(rows)
     print(text)
     ok = [r['robots'] for r in rows if r.get('real_time')]
-    best = {e: max([r['robots'] for r in rows if r.get('real_time') and r['executor'] == e], default=0)
-            for e in args.executors.split(',')}
-    summary = ', '.join(f'{e}: {n or "none"} of {sizes}' for e, n in best.items())
+    configs = list(dict.fromkeys((e, loc) for e, _, loc in runs))
+    best = {c: max([r['robots'] for r in rows if r.get('real_time')
+                    and (r['executor'], r['localization']) == c], default=0) for c in configs}
+    summary = ', '.join(f'{e} executor with {loc} localization: {n or "none"} of '
+                        f'{sorted({m for e2, m, l2 in runs if (e2, l2) == (e, loc)})}'
+                        for (e, loc), n in best.items())
     if not args.quick:
         from _results import write_section
         cmd = 'python3 bench/fleet_scaling.py' + (f' --runs {args.runs}' if args.runs else (
@@ -279,14 +316,21 @@ def main() -> int:
             + (f' --window {args.window:g}' if args.window != 15.0 else '') \
             + (f' --localization {args.localization}' if args.localization != 'fused' else '')
         body = (f'## fleet_scaling\n\nCommand: `{cmd}` (from a sourced workspace, `. scripts/env.sh`), '
-                f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, on the shared 2-core machine '
-                f'(other engineers\' jobs were running: compare rows of one run).\n\n'
-                f'Launcher: realistic plant, {args.localization} localization, robots batched 25 per '
-                'process above 6 robots (the launcher default); fleet planner following every pose. Control rate and periods: cmd_vel of up to 6 sampled robots while all N robots '
-                'drive (navigate goals to all at once). Idle loop: a plain Python 20 Hz sleep loop in '
-                'its own process during the same window. Real time: mean rate >= 19 Hz and p99 period '
-                '<= idle p99 + 25 ms. Latency: FleetMove of robot1 one cell, goal sent -> first wheel '
-                'turning on /robot1/wheel_states (planning, dispatch, the navigate server, the bridge).'
+                f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, on the shared 2-core machine; '
+                'the load average column is the machine\'s (`/proc/loadavg`, 1 min) at the start and '
+                'end of each measurement window, other engineers\' jobs included.\n\n'
+                'Launcher: realistic plant, robots batched 25 per process (the launcher default); '
+                'the fleet planner following every pose; above 6 robots the dock coordinator '
+                'follows no robot until its first dock; ground truth published only while '
+                'subscribed (nobody here). Control rate and periods: cmd_vel of up to 6 sampled '
+                'robots while all N robots drive (navigate goals to all at once; the probe then '
+                'drops its action clients, so the navigate feedback goes to the fleet planner only, '
+                'as in operation). Idle loop: a plain Python 20 Hz sleep loop in its own process '
+                'during the same window. CPU: user+system time of the launched processes over the '
+                'window (200 % = both cores), then split by process kind. Real time: mean rate '
+                '>= 19 Hz and p99 period <= idle p99 + 25 ms. Latency: FleetMove of robot1 one cell, '
+                'goal sent -> first wheel turning on /robot1/wheel_states (planning, dispatch, the '
+                'navigate server, the bridge).'
                 f'\n\n{text}\nLargest fleet in real time: {summary}.\n')
         write_section('fleet_scaling', body)
     return 0 if ok else 1

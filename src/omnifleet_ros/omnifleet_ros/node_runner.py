@@ -5,9 +5,10 @@ builds the node, prints a line ``<node name>: ready`` once its interfaces exist,
 Ctrl-C / SIGTERM calls the node's ``shutdown_hook()`` (stop the motors) before destroying it.
 
 The executor: a node started with ``run_node(..., events=True)`` (the fleet's high-rate nodes:
-bridges, navigate servers, localization, fleet planner, dock coordinator) spins on
-``rclpy.experimental.EventsExecutor`` where rclpy has it, driven by ``spin_once`` in a loop because its
-``spin()`` busy-loops in these wheels; others on the SingleThreadedExecutor. Measured here (50
+bridges, navigate servers, localization, fleet planner, dock coordinator) spins on rclpy's
+EventsExecutor where rclpy has it, with its tasks run by omnifleet_ros.events_executor (rclpy's own
+busy-loops while a coroutine waits), driven by ``spin_once`` in a loop; others on the
+SingleThreadedExecutor. Measured here (50
 Odometry subscriptions, 1000 msgs/s): 142 us of CPU per message with the EventsExecutor against 281 us
 with the SingleThreadedExecutor, 39 against 177 us for raw (undeserialized) subscriptions.
 ``OMNIFLEET_EXECUTOR=default`` or ``=events`` overrides the choice for every node of a process (the
@@ -42,12 +43,9 @@ def make_executor(keep_going: bool = False, log=None, events: bool = False):
     that supervises others (the fleet planner).
     """
     if executor_kind(events) == 'events':
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:
-            EventsExecutor = None
-        if EventsExecutor is not None:
-            executor = EventsExecutor()
+        from omnifleet_ros.events_executor import PolledTasksEventsExecutor
+        if PolledTasksEventsExecutor is not None:
+            executor = PolledTasksEventsExecutor()
             return executor, _spin_loop(executor, keep_going, log)
     executor = SingleThreadedExecutor()
     return executor, (_spin_loop(executor, keep_going, log) if keep_going else executor.spin)
