@@ -12,6 +12,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotOutcome.msg"
   "msg/FiducialSighting.msg"
   "msg/LatchState.msg"
+  "msg/Coupling.msg"
+  "msg/Couplings.msg"
   "action/NavigateWaypoints.action"
   "action/FleetMove.action"
   "action/Dock.action"

@@ -7,6 +7,9 @@ Actions:
   /<a>_<b>/navigate_waypoints  omnifleet_interfaces/action/NavigateWaypoints, while the pair is latched:
                  the same interface as one robot, for the pair's reference point (midway between the
                  centres, robot_a's heading); also publishes the pair's pose on /<a>_<b>/odom.
+Topic /fleet/couplings (omnifleet_interfaces/Couplings, transient local): every latched pair, sent
+when one latches or is released (localization feeds a latched member the pair's rigid motion; the
+fleet planner plans a pair as one agent).
 A dock runs in three stages:
   1. staging: robot_b's own navigate_waypoints server brings it to the staging pose (15 cm before
      contact), computed from robot_a's pose on ``pose_topic`` (the coarse first stage);
@@ -36,12 +39,13 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
-from omnifleet_interfaces.msg import GoalRejection, LatchState
+from omnifleet_interfaces.msg import Coupling, Couplings, GoalRejection, LatchState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -194,6 +198,11 @@ class DockCoordinator(Node):
             self._member(name)
         self.dock_reject = self.create_publisher(GoalRejection, '/fleet/dock/rejections', 10)
         self.undock_reject = self.create_publisher(GoalRejection, '/fleet/undock/rejections', 10)
+        self.couplings_pub = self.create_publisher(
+            Couplings, '/fleet/couplings',
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       reliability=ReliabilityPolicy.RELIABLE))
+        self._publish_couplings()
         self.dock_server = ActionServer(
             self, Dock, '/fleet/dock', execute_callback=self._execute_dock,
             goal_callback=self._on_dock_goal, cancel_callback=lambda _gh: CancelResponse.ACCEPT,
@@ -499,6 +508,7 @@ class DockCoordinator(Node):
             cancel_callback=lambda _gh: CancelResponse.ACCEPT, callback_group=self.group)
         self.pairs[name] = pair
         a.busy = b.busy = name
+        self._publish_couplings()
         result = self._dock_result(d.goal_handle, d, DockError.NONE, '', status, name)
         self.get_logger().info(f'{name}: coupled (robot_b at {relative.x:+.4f}, {relative.y:+.4f} m, '
                                f'{math.degrees(relative.theta):+.3f} deg from robot_a; '
@@ -646,6 +656,7 @@ class DockCoordinator(Node):
         pair.server.destroy()
         self.destroy_publisher(pair.odom_pub)
         del self.pairs[pair.name]
+        self._publish_couplings()
         a, b = pair.a, pair.b
         a.busy = b.busy = 'undocking'
         try:
@@ -679,6 +690,16 @@ class DockCoordinator(Node):
             return result
         finally:
             a.busy = b.busy = ''
+
+    def _publish_couplings(self) -> None:
+        msg = Couplings(stamp=self.get_clock().now().to_msg())
+        for pair in self.pairs.values():
+            rel = pair.body.offset_b.relative_to(pair.body.offset_a)
+            msg.pairs.append(Coupling(name=pair.name, robot_a=pair.a.name, robot_b=pair.b.name,
+                                      b_in_a_x_m=float(rel.x), b_in_a_y_m=float(rel.y),
+                                      b_in_a_theta_rad=float(rel.theta),
+                                      footprint_radius_m=float(pair.body.footprint_radius_m)))
+        self.couplings_pub.publish(msg)
 
     # Timer ---------------------------------------------------------------------------------------
     def _tick(self) -> None:

@@ -16,6 +16,13 @@ Topics: ``/map`` (nav_msgs/OccupancyGrid, transient local), ``/<robot>/plan`` (n
 frame, stamped with the planned times), ``/fleet/markers`` (visualization_msgs/MarkerArray); in:
 ``/<robot>/<pose_topic>`` (nav_msgs/Odometry, a map-aligned frame).
 
+Coupled pairs: ``/fleet/couplings`` (omnifleet_interfaces/Couplings, from dock_coordinator) names the
+docked pairs. While latched, a pair is one agent of the fleet (AgentSpec with its members): goals name
+it (``robot1_robot2``) and go to ``/<pair>/navigate_waypoints``, its pose is ``/<pair>/odom``, it is
+planned on the cells it covers (omnifleet_core.fleet.pairs: its cell and the neighbours its members
+reach), others keep out of them; a goal naming a latched member alone is rejected with the pair's
+name. After the undock both members are single agents again.
+
 Parameters: robots (string[]), map (path; empty = the default warehouse), cell_size_m,
 pose_topic ('odom'), footprint_radius_m, algorithm, max_speed_mps, step_duration_s (0 = from the
 speed), follow_plan_timing, arrive_radius_m, unresponsive_timeout_s, rejoin_wait_s, tick_rate_hz.
@@ -30,7 +37,8 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
-from omnifleet_interfaces.msg import GoalRejection, RobotOutcome, RobotProgress, Waypoint
+from omnifleet_interfaces.msg import (Couplings, GoalRejection, RobotOutcome, RobotProgress,
+                                      Waypoint)
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.duration import Duration
@@ -40,8 +48,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from visualization_msgs.msg import Marker, MarkerArray
 
+from omnifleet_core.docking import CoupledBody
 from omnifleet_core.fleet import (AgentSpec, ExecutionParams, FleetExecution, Liveness, MissionError,
                                   check_move_request, grid_planner)
+from omnifleet_core.fleet.pairs import FootprintPlanner, PairFootprint, covered, pair_cells, pair_fits
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Algorithm, load_map
@@ -72,6 +82,8 @@ class _Robot:
     sent: int = 0                   # navigate goals sent (the last one's token)
     arrived_pose: Pose2D | None = None   # the navigate server's final pose of the last success
     reported: str = ''              # last liveness verdict logged
+    body: CoupledBody | None = None   # a coupled pair: its members' offsets
+    subscription: object = None
 
     @property
     def pose(self) -> Pose2D | None:
@@ -139,17 +151,14 @@ class FleetPlanner(Node):
         self.exec_params = ExecutionParams(step_duration_s=step, follow_plan_timing=timing,
                                            arrive_radius_m=arrive, rejoin_wait_s=rejoin)
         self.robots: dict[str, _Robot] = {}
+        self.latched_in: dict[str, str] = {}     # latched member -> its pair's agent name
+        self._couplings: Couplings | None = None
+        self.mission: _Mission | None = None
         for name in names:
-            spec = AgentSpec.robot(name, pose_topic, self.footprint_m)
-            robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name),
-                           Liveness(timeout_s=self.timeout_s))
-            robot.path_pub = self.create_publisher(Path, f'/{name}/plan', 1)
-            # Every robot's 50 Hz pose: a copy and a liveness time per message, decoded when read.
-            robot.inbox = PoseInbox(on_message=robot.liveness.on_pose)
-            self.create_subscription(Odometry, spec.pose_topic, robot.inbox.on_raw, 5, raw=True)
-            self.robots[name] = robot
+            self._add_agent(AgentSpec.robot(name, pose_topic, self.footprint_m))
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(Couplings, '/fleet/couplings', self._on_couplings, latched)
         self.map_pub = self.create_publisher(OccupancyGrid, '/map', latched)
         self.marker_pub = self.create_publisher(MarkerArray, '/fleet/markers', latched)
         self.reject_pub = self.create_publisher(GoalRejection, '/fleet/move/rejections', 10)
@@ -167,6 +176,64 @@ class FleetPlanner(Node):
             f'{self.grid.height} cells of {self.grid.cell_size_m} m), poses from {pose_topic}, '
             f'{step:.2f} s per plan step')
 
+    # ----- agents --------------------------------------------------------------------------------
+    def _add_agent(self, spec: AgentSpec, body: CoupledBody | None = None) -> _Robot:
+        robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name),
+                       Liveness(timeout_s=self.timeout_s), body=body)
+        robot.path_pub = self.create_publisher(Path, f'/{spec.name}/plan', 1)
+        # Every robot's 50 Hz pose: a copy and a liveness time per message, decoded when read.
+        robot.inbox = PoseInbox(on_message=robot.liveness.on_pose)
+        robot.subscription = self.create_subscription(Odometry, spec.pose_topic, robot.inbox.on_raw,
+                                                      5, raw=True)
+        self.robots[spec.name] = robot
+        return robot
+
+    def _on_couplings(self, msg: Couplings) -> None:
+        """Latched pairs become agents (their members are not, meanwhile); released ones go."""
+        self._couplings = msg
+        current = {c.name: c for c in msg.pairs}
+        for name in [n for n, r in self.robots.items() if r.spec.members and n not in current]:
+            if self.mission is not None and name in self.mission.index:
+                continue                       # its mission ends first (its server is gone)
+            robot = self.robots.pop(name)
+            robot.client.destroy()
+            self.destroy_subscription(robot.subscription)
+            self.destroy_publisher(robot.path_pub)
+            self.get_logger().info(f'{name}: released; {", ".join(robot.spec.members)} are single '
+                                   f'agents again')
+        for name, c in current.items():
+            if name in self.robots:
+                continue
+            body = CoupledBody.from_relative(Pose2D(c.b_in_a_x_m, c.b_in_a_y_m, c.b_in_a_theta_rad),
+                                             DEFAULT_ROBOT)
+            spec = AgentSpec(name, f'/{name}/navigate_waypoints', f'/{name}/odom',
+                             float(c.footprint_radius_m or body.footprint_radius_m),
+                             (c.robot_a, c.robot_b))
+            self._add_agent(spec, body)
+            self.get_logger().info(f'{name}: {c.robot_a} and {c.robot_b} latched; planned as one '
+                                   f'agent until they undock')
+        self.latched_in = {m: n for n, r in self.robots.items() for m in r.spec.members}
+
+    def _footprint(self, robot: _Robot, goal_theta: float | None = None) -> frozenset:
+        """Cell offsets a pair covers (at its heading now and, if given, at its goal's)."""
+        headings = [robot.pose.theta if robot.pose is not None else 0.0]
+        if goal_theta is not None:
+            headings.append(goal_theta)
+        return pair_cells([robot.body.offset_a, robot.body.offset_b], DEFAULT_ROBOT.footprint_radius_m,
+                          headings, self.grid.cell_size_m)
+
+    def _cells_of(self, robot: _Robot) -> list:
+        """The cells an agent stands in (a pair: every cell it covers)."""
+        if robot.pose is None:
+            return []
+        try:
+            cell = self.grid.world_to_cell(robot.pose.x, robot.pose.y)
+        except ValueError:
+            return []
+        if robot.body is None:
+            return [cell]
+        return [c for c in covered(cell, self._footprint(robot)) if self.grid.in_bounds(c)]
+
     # ----- inputs --------------------------------------------------------------------------------
     def _unresponsive(self) -> dict[str, str]:
         now = time.monotonic()
@@ -179,25 +246,40 @@ class FleetPlanner(Node):
                     f'or cancel it first')
         names = list(goal.robots)
         goals = [(w.x, w.y, w.theta) for w in goal.goals]
+        for i, n in enumerate(names):
+            if n in self.latched_in:
+                pair = self.latched_in[n]
+                return (f'robots[{i}]: {n} is latched in the pair {pair}: move the pair (robots: '
+                        f'[{pair}]) or undock it first')
         occupied = {}
         for n, r in self.robots.items():
-            if r.pose is not None:
-                try:
-                    occupied[self.grid.world_to_cell(r.pose.x, r.pose.y)] = n
-                except ValueError:
-                    pass
-        reason = check_move_request(names, goals, list(self.robots), self.fits,
+            if n not in self.latched_in:
+                for cell in self._cells_of(r):
+                    occupied[cell] = n
+        agents = [n for n in self.robots if n not in self.latched_in]
+        reason = check_move_request(names, goals, agents, self.fits,
                                     unresponsive=self._unresponsive(), occupied=occupied)
         if reason:
             return reason
         for i, n in enumerate(names):
-            pose = self.robots[n].pose
+            robot = self.robots[n]
+            pose = robot.pose
             try:
                 cell = self.grid.world_to_cell(pose.x, pose.y)
             except ValueError:
                 return f'robots[{i}]: {n} is at ({pose.x:.2f}, {pose.y:.2f}) m, outside the map'
             if self.fits.blocked[cell[1], cell[0]]:
                 return f'robots[{i}]: {n} stands in cell {cell}, which is an obstacle cell of the map'
+            if robot.body is not None:
+                offsets = self._footprint(robot, goals[i][2])
+                fits = pair_fits(self.grid, offsets)
+                goal_cell = self.grid.world_to_cell(goals[i][0], goals[i][1])
+                for what, c in (('stands in', cell), ('is sent to', goal_cell)):
+                    if fits.blocked[c[1], c[0]]:
+                        cells = sorted(covered(c, offsets))
+                        return (f'robots[{i}]: the pair {n} {what} cell {c}, where it does not fit '
+                                f'(it covers {cells} there; a pair travels along aisles of its long '
+                                f'axis)')
         if goal.algorithm and goal.algorithm not in [a.value for a in Algorithm]:
             return (f'algorithm: unknown {goal.algorithm!r}; known: '
                     f'{", ".join(a.value for a in Algorithm)}')
@@ -219,15 +301,18 @@ class FleetPlanner(Node):
         goal = goal_handle.request
         names = list(goal.robots)
         now = time.monotonic()
-        planner = grid_planner(self.fits, goal.algorithm or self.default_algorithm,
-                               goal.planning_time_limit_s)
+        algorithm = goal.algorithm or self.default_algorithm
+        limit = goal.planning_time_limit_s
+        planner = grid_planner(self.fits, algorithm, limit)
+        pairs = [PairFootprint(n, self._footprint(self.robots[n], w.theta))
+                 for n, w in zip(names, goal.goals) if self.robots[n].body is not None]
+        if pairs:
+            planner = FootprintPlanner(self.fits, self.grid,
+                                       lambda g: grid_planner(g, algorithm, limit), pairs)
         static = []
         for n, r in self.robots.items():
-            if n not in names and r.pose is not None:
-                try:
-                    static.append(self.grid.world_to_cell(r.pose.x, r.pose.y))
-                except ValueError:
-                    pass
+            if n not in names and n not in self.latched_in:
+                static += self._cells_of(r)
         execution = FleetExecution(self.fits, names, [Pose2D(w.x, w.y, w.theta) for w in goal.goals],
                                    [self.robots[n].pose for n in names], planner, self.exec_params,
                                    static_blocked=static)
@@ -404,6 +489,8 @@ class FleetPlanner(Node):
         else:
             self.get_logger().warning(f'fleet goal ended after {took:.1f} s: {message}')
         self.mission = None
+        if self._couplings is not None:      # a pair released during the mission goes now
+            self._on_couplings(self._couplings)
         mission.future.set_result(result)
 
     # ----- visualisation -------------------------------------------------------------------------

@@ -14,18 +14,29 @@ of the messages are the filter's clock. A wheel reading waits (up to ``gyro_wait
 message covering its time so that both describe the same interval. Parameters: robots (string[]),
 initial_poses (double[], x, y, theta per robot, map frame), noise_profile, calibration_file,
 gyro_wait_s. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
+
+Latched pairs: ``/fleet/couplings`` (omnifleet_interfaces/Couplings, from dock_coordinator) names the
+docked pairs. While a robot is latched its own wheels do not tell how it moves (wheels that disagree
+with the pair's one rigid motion slip against the latch; followed, they turned the fused heading of
+the demo's robot1 by 30 deg in a 4 m carry), so its filter is fed instead the increments of the
+pair's least-squares rigid motion of all six wheels (omnifleet_core.docking.LatchedMemberWheels; the
+peer's ``/<peer>/wheel_states`` is followed for it), with its own gyro and fiducials as always.
 """
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from nav_msgs.msg import Odometry
+from omnifleet_interfaces.msg import Couplings
 from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
+from omnifleet_core.docking import CoupledBody, LatchedMemberWheels
 from omnifleet_core.estimation import (EncoderSample, FiducialSighting, LocalizationFilter,
                                        config_for_profile)
 from omnifleet_core.estimation.ordering import MeasurementOrderer, counts_from_wheel_angles
@@ -37,6 +48,10 @@ from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros.node_runner import run_node
 
 POSE_TOPIC = 'localization/pose'
+COUPLINGS_TOPIC = '/fleet/couplings'
+# The couplings are state: a late joiner gets the last message (dock_coordinator publishes likewise).
+COUPLINGS_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                           reliability=ReliabilityPolicy.RELIABLE)
 
 
 def stamp_s(stamp) -> float:
@@ -66,6 +81,13 @@ class _Robot:
         self.msg = Odometry()          # reused for every pose (publish serializes at once)
         self.msg.header.frame_id = 'map'
         self.msg.child_frame_id = f'{frame}base_link'
+        self.raw_angles: np.ndarray | None = None   # last wheel_states positions [rad]
+        self.fed_angles: np.ndarray | None = None   # what the filter was fed (cumulative) [rad]
+        # While latched: the pair, this robot's rigid-motion wheels and the peer it is latched to.
+        self.pair = ''
+        self.peer = ''
+        self.latched: LatchedMemberWheels | None = None
+        self.primed = False
 
 
 class LocalizationNode(Node):
@@ -119,6 +141,10 @@ class LocalizationNode(Node):
             self.create_subscription(FiducialSightingMsg, f'{prefix}fiducials',
                                      lambda m, r=robot: self._on_fiducial(r, m), 200)
             self.robots.append(robot)
+        self.by_name = {r.name: r for r in self.robots}
+        self.wheel_angles: dict[str, np.ndarray] = {}      # latest of each robot (own and peers)
+        self._peer_subscriptions: dict[str, object] = {}
+        self.create_subscription(Couplings, COUPLINGS_TOPIC, self._on_couplings, COUPLINGS_QOS)
         self.get_logger().info(f'localizing {len(robots)} robot(s) {robots} (filter model '
                                f'{profile!r}{", calibration " + calibration_file if calibration_file else ""})')
 
@@ -128,9 +154,60 @@ class LocalizationNode(Node):
             self.get_logger().warning(f'{robot.name}: dropped a wheel_states message without 3 '
                                       f'finite positions', throttle_duration_sec=1.0)
             return
+        angles = np.array(msg.position, dtype=float)
+        self.wheel_angles[robot.name] = angles
+        if robot.raw_angles is None:
+            robot.fed_angles = angles.copy()
+        else:
+            peer = self.wheel_angles.get(robot.peer) if robot.latched is not None else None
+            if peer is not None:
+                if not robot.primed:             # the rigid motion starts at the previous reading
+                    robot.latched.increment(robot.raw_angles, peer)
+                    robot.primed = True
+                robot.fed_angles = robot.fed_angles + robot.latched.increment(angles, peer)
+            else:
+                if robot.latched is not None:
+                    self.get_logger().warning(f'{robot.name}: latched to {robot.peer}, but no '
+                                              f'/{robot.peer}/wheel_states yet: own wheels used',
+                                              throttle_duration_sec=1.0)
+                robot.fed_angles = robot.fed_angles + (angles - robot.raw_angles)
+        robot.raw_angles = angles
         robot.orderer.add_encoders(stamp_s(msg.header.stamp),
-                                   counts_from_wheel_angles(msg.position, DEFAULT_ROBOT.counts_per_rev))
+                                   counts_from_wheel_angles(robot.fed_angles,
+                                                            DEFAULT_ROBOT.counts_per_rev))
         self._feed(robot)
+
+    def _on_peer_wheels(self, name: str, msg: JointState) -> None:
+        if len(msg.position) == 3 and all(math.isfinite(a) for a in msg.position):
+            self.wheel_angles[name] = np.array(msg.position, dtype=float)
+
+    def _on_couplings(self, msg: Couplings) -> None:
+        """Switch each robot of this node to (or back from) the rigid motion of its pair."""
+        membership = {}
+        for c in msg.pairs:
+            body = CoupledBody.from_relative(Pose2D(c.b_in_a_x_m, c.b_in_a_y_m, c.b_in_a_theta_rad),
+                                             DEFAULT_ROBOT)
+            membership[c.robot_a] = (c.name, 0, c.robot_b, body)
+            membership[c.robot_b] = (c.name, 1, c.robot_a, body)
+        for robot in self.robots:
+            entry = membership.get(robot.name)
+            if entry is None:
+                if robot.latched is not None:
+                    self.get_logger().info(f'{robot.name}: released from {robot.pair}; localized on '
+                                           f'its own wheels again')
+                robot.latched, robot.pair, robot.peer, robot.primed = None, '', '', False
+                continue
+            pair, member, peer, body = entry
+            if robot.pair == pair:
+                continue
+            robot.latched = LatchedMemberWheels(body, member)
+            robot.pair, robot.peer, robot.primed = pair, peer, False
+            if peer not in self.by_name and peer not in self._peer_subscriptions:
+                self._peer_subscriptions[peer] = self.create_subscription(
+                    JointState, f'/{peer}/wheel_states',
+                    lambda m, n=peer: self._on_peer_wheels(n, m), 10)
+            self.get_logger().info(f'{robot.name}: latched in {pair}; localized on the pair\'s '
+                                   f'rigid motion (its wheels and {peer}\'s)')
 
     def _on_imu(self, robot: _Robot, msg: Imu) -> None:
         robot.orderer.add_gyro(stamp_s(msg.header.stamp), msg.angular_velocity.z)

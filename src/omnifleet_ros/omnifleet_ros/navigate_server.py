@@ -21,11 +21,12 @@ import rclpy
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import NavigateWaypoints
-from omnifleet_interfaces.msg import GoalRejection
+from omnifleet_interfaces.msg import Couplings, GoalRejection
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from std_msgs.msg import Bool
 
@@ -101,6 +102,7 @@ class _Robot:
         self.action_name = ''
         self.controllers: dict = {}
         self.latched = False          # docked (its latch engaged): goals go to the pair's server
+        self.pair = ''                # the latched pair it is a member of (/fleet/couplings)
 
     @property
     def pose(self) -> Pose2D | None:
@@ -170,15 +172,29 @@ class NavigateServer(Node):
                 handle_accepted_callback=lambda gh, r=robot: self._on_accepted(r, gh),
                 cancel_callback=lambda _gh: CancelResponse.ACCEPT)
             self.robots.append(robot)
+        # A pair's robot_a carries no latch sensor: it learns that it is latched from the couplings.
+        self.create_subscription(
+            Couplings, '/fleet/couplings', self._on_couplings,
+            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       reliability=ReliabilityPolicy.RELIABLE))
         self.create_timer(1.0 / rate, self._tick)
 
     # Callbacks -----------------------------------------------------------------------------------
+    def _on_couplings(self, msg: Couplings) -> None:
+        members = {m: c.name for c in msg.pairs for m in (c.robot_a, c.robot_b)}
+        for robot in self.robots:
+            robot.pair = members.get(robot.name, '')
+            if robot.pair and robot.run is not None and not robot.run.finished:
+                self._finish(robot, Result.PREEMPTED, f'latched in {robot.pair}: robot stopped',
+                             'abort')
+
     def _on_goal(self, robot: _Robot, goal) -> GoalResponse:
         reason = validate_goal(goal, self.params, self.controllers)
-        if reason is None and robot.latched:
-            reason = (f'{robot.name} is latched to another robot: send the pair\'s goals to its '
-                      f'coupled navigate_waypoints server (the Dock result\'s coupled_name), or '
-                      f'undock first')
+        if reason is None and (robot.latched or robot.pair):
+            pair = f'/{robot.pair}/navigate_waypoints' if robot.pair else (
+                'the coupled navigate_waypoints server (the Dock result\'s coupled_name)')
+            reason = (f'{robot.name} is latched to another robot: send the pair\'s goals to '
+                      f'{pair}, or undock first')
         if reason is None and time.monotonic() - robot.pose_time > self.pose_timeout_s:
             reason = (f'no pose for {robot.name} in the last {self.pose_timeout_s} s: '
                       f'is its bridge running?')

@@ -1,7 +1,8 @@
 """Docking (pure Python): geometry, the relative-pose sensor, soft alignment, the latch, the retry
 sequence and the coupled pair's kinematics. See each module's docstring."""
 from omnifleet_core.docking.alignment import AlignerConfig, FineAligner, RelativePoseFilter
-from omnifleet_core.docking.coupled import CoupledBody, PairOdometry, dead_zone_inverse, member_twist
+from omnifleet_core.docking.coupled import (CoupledBody, LatchedMemberWheels, PairOdometry,
+                                           dead_zone_inverse, member_twist)
 from omnifleet_core.docking.geometry import DockErrors, DockGeometry, DockMode, dock_mode
 from omnifleet_core.docking.latch import CaptureEnvelope, ContactRecord, LatchEvent, SimulatedLatch
 from omnifleet_core.docking.sensor import (RelativePoseReading, RelativePoseSensor,
@@ -9,7 +10,8 @@ from omnifleet_core.docking.sensor import (RelativePoseReading, RelativePoseSens
 from omnifleet_core.docking.sequence import (DockError, DockingSequence, DockState, SequenceConfig,
                                              SequenceStatus)
 
-__all__ = ['AlignerConfig', 'FineAligner', 'RelativePoseFilter', 'CoupledBody', 'PairOdometry',
+__all__ = ['AlignerConfig', 'FineAligner', 'RelativePoseFilter', 'CoupledBody', 'LatchedMemberWheels',
+           'PairOdometry',
            'dead_zone_inverse', 'member_twist', 'DockErrors', 'DockGeometry', 'DockMode', 'dock_mode',
            'CaptureEnvelope', 'ContactRecord', 'LatchEvent', 'SimulatedLatch', 'RelativePoseReading',
            'RelativePoseSensor', 'RelativePoseSensorConfig', 'DockError', 'DockingSequence',

@@ -11,6 +11,11 @@ fight (``rigid_residual_rad_s`` is 0 up to rounding).
 
 ``PairOdometry`` estimates the pair's pose from all six encoder increments: the least-squares rigid
 displacement of the pair (the same fit the simulator uses for the motion).
+
+``LatchedMemberWheels`` gives a latched member's localization the wheel increments that describe how
+the member really moved: while latched, its own three wheels do not (wheels whose speeds disagree
+with the one rigid motion, e.g. through the motors' gain errors, slip against the latch), so their
+increments are replaced by their projection, with the peer's, onto the pair's rigid motions.
 """
 from __future__ import annotations
 
@@ -138,6 +143,13 @@ class CoupledBody:
         fitted = rigid @ (np.linalg.pinv(rigid) @ w)
         return float(np.sqrt(np.mean((w - fitted) ** 2)))
 
+    def rigid_projector(self) -> np.ndarray:
+        """(6, 6): the orthogonal projection of six wheel increments (robot_a's three, then
+        robot_b's) onto the increments of rigid motions of the pair (the least-squares fit the
+        simulator and ``PairOdometry`` use)."""
+        rigid = self.rigid_matrix()
+        return rigid @ np.linalg.pinv(rigid)
+
     def rigid_matrix(self) -> np.ndarray:
         """(6, 3): rim speeds [m/s] of the six wheels per pair twist."""
         m = wheel_matrix(self.params.wheel_base_m)
@@ -172,3 +184,37 @@ class PairOdometry:
         dx, dy, dth = self._fit @ (dphi * self.body.params.wheel_radius_m)
         self.pose = integrate_body_displacement(self.pose, float(dx), float(dy), float(dth))
         return self.pose
+
+
+class LatchedMemberWheels:
+    """The wheel increments [rad] a latched member would show had it rolled without slip along the
+    pair's least-squares rigid motion of all six wheels: what its single-robot localization filter
+    should be fed while latched (its own increments include the slip of wheels fighting the latch).
+
+    ``member`` is 0 for robot_a, 1 for robot_b. ``increment`` takes both members' cumulative wheel
+    angles [rad] and returns this member's increment since the previous call; the first call only
+    sets the baseline (zero increment). A peer reading that has not changed since the last call
+    contributes nothing now and its full increment later, so nothing is lost when the two members'
+    readings arrive out of step.
+    """
+
+    def __init__(self, body: CoupledBody, member: int):
+        if member not in (0, 1):
+            raise ValueError(f'member: 0 (robot_a) or 1 (robot_b), got {member!r}')
+        self.member = member
+        self._rows = body.rigid_projector()[3 * member:3 * member + 3]
+        self._last_own: np.ndarray | None = None
+        self._last_peer: np.ndarray | None = None
+
+    def increment(self, own_angles_rad: Sequence[float], peer_angles_rad: Sequence[float]) -> np.ndarray:
+        own = np.asarray(own_angles_rad, dtype=float)
+        peer = np.asarray(peer_angles_rad, dtype=float)
+        if own.shape != (3,) or peer.shape != (3,):
+            raise ValueError(f'wheel angles: need 3 per member, got {own.shape} and {peer.shape}')
+        if self._last_own is None:
+            self._last_own, self._last_peer = own, peer
+            return np.zeros(3)
+        d_own, d_peer = own - self._last_own, peer - self._last_peer
+        self._last_own, self._last_peer = own, peer
+        six = np.concatenate([d_own, d_peer] if self.member == 0 else [d_peer, d_own])
+        return self._rows @ six

@@ -182,7 +182,7 @@ class FleetExecution:
         starts = [self.grid.world_to_cell(a.pose.x, a.pose.y) for a in self.agents]
         goals = [self.goal_cell(i) for i in range(len(self.agents))]
         try:
-            paths = self.planner(starts, goals, set(self.static_blocked))
+            paths = self._call_planner(range(len(self.agents)), starts, goals, set(self.static_blocked))
         except PlanningError as exc:
             who = f'{self.agents[exc.robot].name}: ' if exc.robot is not None else ''
             self.planning_error = f'{who}{exc.problem.value}: {exc.detail}'
@@ -193,6 +193,14 @@ class FleetExecution:
             return self.planning_error
         self._install(paths, now_s)
         return ''
+
+    def _call_planner(self, indices, starts, goals, blocked) -> list[list[Cell]]:
+        # A planner that plans agents differently (e.g. coupled pairs, fleet/pairs.py) learns
+        # which agents it is given.
+        bind = getattr(self.planner, 'bind_agents', None)
+        if bind is not None:
+            bind([self.agents[i].name for i in indices])
+        return self.planner(starts, goals, blocked)
 
     def _install(self, paths: list[list[Cell]], now_s: float) -> None:
         self.paths = [list(p) for p in paths]
@@ -241,8 +249,9 @@ class FleetExecution:
         new_paths = {i: [self.state.cell(i)] for i in range(len(self.agents))}
         while movers:
             try:
-                paths = self.planner([starts[i] for i in movers], [self.goal_cell(i) for i in movers],
-                                     blocked - {starts[i] for i in movers})
+                paths = self._call_planner(movers, [starts[i] for i in movers],
+                                           [self.goal_cell(i) for i in movers],
+                                           blocked - {starts[i] for i in movers})
             except PlanningError as exc:
                 if exc.robot is None:
                     for i in movers:

@@ -1,0 +1,195 @@
+"""A docked pair in the fleet, over real DDS: `omnifleet launch --sim` (realistic noise, fused
+localization, fleet planner, dock coordinator) with three robots on the default warehouse map.
+
+robot2 docks to robot1 laterally; while latched, neither member takes goals of its own (its navigate
+server and /fleet/move say why), and /fleet/move plans the pair as one agent with the cells it covers:
+the pair carries down its aisle while robot3 crosses that aisle elsewhere. After the undock, each
+member's fused pose (localization/pose) agrees with the simulator's ground truth, and both are
+single agents of the fleet again. Ground truth is the simulator's /<robot>/ground_truth.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+import yaml
+from action_msgs.msg import GoalStatus
+from nav_msgs.msg import Odometry
+from omnifleet_interfaces.action import Dock, FleetMove, NavigateWaypoints, Undock
+from omnifleet_interfaces.msg import GoalRejection, Waypoint
+
+from omnifleet_core.fleet.scenario import DEFAULT_MAP
+from omnifleet_core.geometry import Pose2D
+from omnifleet_ros.conversions import odometry_to_pose
+from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
+from fleet_client import FleetClient
+
+pytestmark = pytest.mark.timeout(600)
+DEG = math.pi / 180
+ROBOTS = ['robot1', 'robot2', 'robot3']
+PAIR = 'robot1_robot2'
+# robot1 stands in the aisle of row 4 facing -y, so robot2 (docking on its +y side) ends on its +x
+# side: the pair's long axis runs along the aisle.
+STARTS = {'robot1': (2.75, 2.25, -math.pi / 2), 'robot2': (3.75, 2.25, -math.pi / 2),
+          'robot3': (0.25, 1.25, 0.0)}
+
+
+class PairClient(FleetClient):
+    """FleetClient plus docking, navigate clients, fused poses and every rejection topic."""
+
+    def __init__(self, domain_id: int):
+        super().__init__(domain_id, ROBOTS)
+        from rclpy.action import ActionClient
+        self.dock = ActionClient(self.node, Dock, '/fleet/dock')
+        self.undock = ActionClient(self.node, Undock, '/fleet/undock')
+        self.nav = {r: ActionClient(self.node, NavigateWaypoints, f'/{r}/navigate_waypoints')
+                    for r in ROBOTS}
+        self.fused: dict[str, list[tuple[int, Pose2D]]] = {r: [] for r in ROBOTS}
+        self.truth_log: dict[str, list[tuple[int, Pose2D]]] = {r: [] for r in ROBOTS}
+        self.nav_rejections: list[GoalRejection] = []
+        for r in ROBOTS:
+            self.node.create_subscription(Odometry, f'/{r}/localization/pose',
+                                          lambda m, r=r: self._log(self.fused[r], m), 50)
+            self.node.create_subscription(Odometry, f'/{r}/ground_truth',
+                                          lambda m, r=r: self._log(self.truth_log[r], m), 50)
+            self.node.create_subscription(GoalRejection, f'/{r}/navigate_waypoints/rejections',
+                                          self.nav_rejections.append, 10)
+
+    @staticmethod
+    def _log(log: list, msg: Odometry) -> None:
+        log.append((msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                    odometry_to_pose(msg)))
+        del log[:-2000]
+
+    def send_and_wait(self, client, goal, timeout_s: float):
+        handle = self.spin_until(client.send_goal_async(goal), 20.0)
+        if not handle.accepted:
+            return handle, None
+        return handle, self.spin_until(handle.get_result_async(), timeout_s)
+
+    def rejection(self, log: list, goal, timeout_s: float = 3.0) -> str:
+        from omnifleet_ros.msg_yaml import goal_fingerprint
+        digest = goal_fingerprint(goal)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            for r in log:
+                if r.goal_sha256 == digest:
+                    return r.reason
+            self.executor.spin_once(timeout_sec=0.05)
+        raise TimeoutError('no rejection reason published for the goal')
+
+    def fused_vs_truth(self, robot: str) -> tuple[float, float]:
+        """(position [m], heading [rad]) error of the latest fused pose against the ground truth of
+        the same simulator step (both are stamped on the bridge's plant clock)."""
+        truth = dict(self.truth_log[robot])
+        for stamp, pose in reversed(self.fused[robot]):
+            if stamp in truth:
+                t = truth[stamp]
+                return (math.hypot(pose.x - t.x, pose.y - t.y),
+                        abs(math.remainder(pose.theta - t.theta, 2 * math.pi)))
+        raise AssertionError(f'{robot}: no fused pose with a ground-truth sample of the same stamp')
+
+
+def fleet_goal(goals: dict[str, tuple[float, float, float]]) -> FleetMove.Goal:
+    goal = FleetMove.Goal()
+    goal.robots = list(goals)
+    goal.goals = [Waypoint(x=x, y=y, theta=t) for x, y, t in goals.values()]
+    return goal
+
+
+@pytest.fixture(scope='module')
+def fleet(tmp_path_factory):
+    domain = unique_domain_id()
+    scenario = tmp_path_factory.mktemp('pair') / 'scenario.yaml'
+    scenario.write_text(yaml.safe_dump({
+        'map': str(DEFAULT_MAP), 'cell_size_m': 0.5,
+        'robots': [{'name': n, 'start': {'x': x, 'y': y, 'theta': t}} for n, (x, y, t) in STARTS.items()]}))
+    launcher = Process(omnifleet_command('launch', '--sim', '--scenario', str(scenario),
+                                         '--noise', 'realistic', '--seed', '1'),
+                       ros_env(domain), 'launch')
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: ', 180)
+        client = PairClient(domain)
+        client.wait_ready()
+        yield client
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(150))
+
+
+def test_dock_then_latched_members_take_no_goals_of_their_own(fleet):
+    handle, response = fleet.send_and_wait(fleet.dock, Dock.Goal(robot_a='robot1', robot_b='robot2',
+                                                                 mode=Dock.Goal.MODE_LATERAL), 240)
+    assert handle.accepted
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    assert response.result.coupled_name == PAIR
+    fleet.spin_for(1.0)
+    # Both members' own servers refuse (robot1 carries no latch: it learns it from /fleet/couplings).
+    for r in ('robot1', 'robot2'):
+        p = STARTS[r]
+        goal = NavigateWaypoints.Goal(waypoints=[Waypoint(x=p[0], y=p[1] + 0.1, theta=p[2])])
+        handle, _ = fleet.send_and_wait(fleet.nav[r], goal, 5)
+        assert not handle.accepted, r
+        assert 'latched' in fleet.rejection(fleet.nav_rejections, goal), r
+    # The fleet: a member alone is refused with the pair's name.
+    goal = fleet_goal({'robot1': (0.25, 2.25, 0.0)})
+    handle, _ = fleet.send_and_wait(fleet.client, goal, 5)
+    assert not handle.accepted
+    reason = fleet.rejection(fleet.rejections, goal)
+    assert 'robot1' in reason and PAIR in reason, reason
+    # A single robot sent into a cell the standing pair covers is refused too.
+    goal = fleet_goal({'robot3': (3.25, 2.25, 0.0)})
+    handle, _ = fleet.send_and_wait(fleet.client, goal, 5)
+    assert not handle.accepted
+    assert PAIR in fleet.rejection(fleet.rejections, goal)
+
+
+def test_fleet_moves_the_pair_as_one_agent_and_robot3_around_it(fleet):
+    fleet.reset_gap()
+    # The pair down its aisle (row 4, 3 m); robot3 from row 2 to row 6 across row 4 at column 0,
+    # outside the pair's way (row 4, columns 4-12).
+    goal = fleet_goal({PAIR: (5.75, 2.25, -math.pi / 2), 'robot3': (0.25, 3.25, 0.0)})
+    handle, response = fleet.send_and_wait(fleet.client, goal, 240)
+    assert handle.accepted, fleet.rejection(fleet.rejections, goal)
+    r = response.result
+    assert response.status == GoalStatus.STATUS_SUCCEEDED and r.error_code == 0, r.error_msg
+    names = {o.name: o for o in r.outcomes}
+    assert set(names) == {PAIR, 'robot3'}
+    # The pair's reference point (midway between the members' true centres) is at its goal.
+    t1, t2 = fleet.truth['robot1'], fleet.truth['robot2']
+    mid = ((t1.x + t2.x) / 2, (t1.y + t2.y) / 2)
+    assert math.hypot(mid[0] - 5.75, mid[1] - 2.25) < 0.08, mid
+    assert math.hypot(t1.x - t2.x, t1.y - t2.y) == pytest.approx(0.30, abs=0.01)
+    # Nobody came closer than two footprints (robot3 never neared the pair).
+    assert fleet.min_gap_m > 0.45 or fleet.min_gap_pair == ('robot1', 'robot2') \
+        or fleet.min_gap_pair == ('robot2', 'robot1'), (fleet.min_gap_m, fleet.min_gap_pair)
+
+
+def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_again(fleet):
+    handle, response = fleet.send_and_wait(fleet.undock, Undock.Goal(coupled_name=PAIR,
+                                                                     separation_m=0.15), 120)
+    assert handle.accepted
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    fleet.spin_for(1.0)
+    # The members moved 3 m latched (and robot2 0.15 m away): their fused poses stay on the truth.
+    # Before the fix the filters followed each member's own wheels, which slip against the latch,
+    # and robot1's heading turned 30 deg in the demo's 4 m carry. Bound: the fused pose's accuracy
+    # after a few metres of single-robot driving (bench/RESULTS.md, localization: a few cm; the
+    # members crossed codes of row 4 on the way), with margin for the shared machine's lag.
+    for r in ('robot1', 'robot2'):
+        pos, yaw = fleet.fused_vs_truth(r)
+        print(f'{r}: fused pose vs truth after the carry: {pos * 1000:.1f} mm, '
+              f'{math.degrees(yaw):.2f} deg')
+        assert pos < 0.03 and yaw < 1.5 * DEG, (r, pos, math.degrees(yaw))
+    # Both are single agents again: the fleet moves them apart along the aisle.
+    goal = fleet_goal({'robot1': (4.25, 2.25, -math.pi / 2), 'robot2': (7.25, 2.25, -math.pi / 2)})
+    handle, response = fleet.send_and_wait(fleet.client, goal, 180)
+    assert handle.accepted, fleet.rejection(fleet.rejections, goal)
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    for r, x in (('robot1', 4.25), ('robot2', 7.25)):
+        t = fleet.truth[r]
+        assert math.hypot(t.x - x, t.y - 2.25) < 0.08, (r, t)
