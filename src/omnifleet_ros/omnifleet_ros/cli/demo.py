@@ -145,14 +145,8 @@ def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
             ok &= event.outcome == 'succeeded'
         _say('fleet: every robot back to its start cell')
         progress.last.clear()
-        for attempt in range(3):
-            event = client.fleet_move({n: pose(p) for n, p in STARTS.items()},
-                                      on_feedback=progress.fleet)
-            if event.outcome != 'rejected':
-                break
-            # Right after an undock the fleet may still be taking the robots back: say why, retry.
-            _say(f'fleet: {_outcome(event)}; retrying in 3 s')
-            time.sleep(3.0)
+        event = client.fleet_move({n: pose(p) for n, p in STARTS.items()},
+                                  on_feedback=progress.fleet)
         _record(mission, event, 'bag_warehouse', 'return')
         _say(f'fleet: {_outcome(event)}')
         ok &= event.outcome == 'succeeded'
