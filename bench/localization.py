@@ -20,7 +20,7 @@ goals (<= 10 mm, then <= 5 mm); then the estimator's diagnostics (heading error 
 NEES, gyro-bias and radius-scale errors against the truth). Also: the calibration's radius and bias
 errors. Results go to bench/RESULTS.md, section ``localization``.
 
-    python3 bench/localization.py --seeds 3 --jobs 2    # about 15 min on the 2-core machine
+    python3 bench/localization.py --seeds 5 --jobs 2    # about 7 min on the 2-core machine
     python3 bench/localization.py --quick               # 1 seed, no RESULTS.md update
 """
 from __future__ import annotations
