@@ -66,6 +66,7 @@ from omnifleet_core.sim import FleetPlant
 from omnifleet_core.sim.sensors import FleetSensors
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.odometry_cdr import OdometryWriter
 
 WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
@@ -114,13 +115,10 @@ class _Robot:
         self.engaged_pub = node.create_publisher(Bool, f'{prefix}latch_engaged', 10)
         self.latch_pub = node.create_publisher(LatchState, f'{prefix}latch_state', 10)
         self.sensor_pub = node.create_publisher(PoseStamped, f'{prefix}dock_sensor', 10)
-        # Messages reused every tick (publish serializes at once), frames set here once.
-        self.odom_msg = Odometry()
-        self.odom_msg.header.frame_id = f'{frame}odom'
-        self.odom_msg.child_frame_id = f'{frame}base_link'
-        self.truth_msg = Odometry()
-        self.truth_msg.header.frame_id = 'map'
-        self.truth_msg.child_frame_id = f'{frame}base_link'
+        # Odometry written straight as CDR bytes (odometry_cdr: a fraction of rclpy's cost), the
+        # other messages reused every tick (publish serializes at once), frames set here once.
+        self.odom_writer = OdometryWriter(f'{frame}odom', f'{frame}base_link')
+        self.truth_writer = OdometryWriter('map', f'{frame}base_link')
         self.wheel_msg = JointState()
         self.wheel_msg.name = [f'{frame}{w}' for w in WHEEL_NAMES]
         self.imu_msg = Imu()
@@ -393,14 +391,16 @@ class MockBridge(Node):
             pose = robot.odometry.update(counts, dt)
             if robot.listened(robot.odom_pub):
                 d = robot.odometry.distance_m
+                vx, vy, wz = robot.odometry.twist
                 # Encoder-only drift: about 1 % of distance in position, 3 deg per metre in heading.
-                fill_odometry(robot.odom_msg, pose, robot.odometry.twist, (1e-3 + 0.01 * d) ** 2,
-                              (1e-3 + 0.05 * d) ** 2, stamp)
-                robot.odom_pub.publish(robot.odom_msg)
+                robot.odom_pub.publish(robot.odom_writer.serialize(
+                    stamp.sec, stamp.nanosec, float(pose.x), float(pose.y), float(pose.theta),
+                    float(vx), float(vy), float(wz), (1e-3 + 0.01 * d) ** 2, (1e-3 + 0.05 * d) ** 2))
             if robot.listened(robot.truth_pub):
-                fill_odometry(robot.truth_msg, self.plant.true_pose(i), (0.0, 0.0, 0.0), 0.0, 0.0,
-                              stamp)
-                robot.truth_pub.publish(robot.truth_msg)
+                truth = self.plant.true_pose(i)
+                robot.truth_pub.publish(robot.truth_writer.serialize(
+                    stamp.sec, stamp.nanosec, float(truth.x), float(truth.y), float(truth.theta),
+                    0.0, 0.0, 0.0, 0.0, 0.0))
             if robot.listened(robot.wheel_pub):
                 js = robot.wheel_msg
                 js.header.stamp = stamp
