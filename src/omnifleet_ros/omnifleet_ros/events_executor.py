@@ -13,9 +13,18 @@ action waitables) and runs the tasks itself: ``create_task`` queues the task; :m
 most every ``poll_s`` (5 ms). A coroutine therefore continues at most about ``poll_s`` after what it
 awaits completes (spin_once wakes at least every ``poll_s`` too), at the cost of one generator step
 per waiting task per poll.
+
+Second, the C++ executor runs every action event (a feedback message, a goal status, a goal request)
+through ``asyncio.run(waitable.execute(data))``: a new asyncio event loop per message, 180 us of CPU
+each (measured), which for a fleet planner taking 50 robots' 20 Hz navigate feedback is a fifth of a
+core. Those ``execute`` coroutines never suspend (they cannot: the executor is blocked inside the
+call), so the executor here is built with :func:`run_to_completion` in place of ``asyncio.run`` (the
+C++ constructor looks the function up once; ``asyncio.run`` itself is restored at once), which steps
+the coroutine to its end in under 1 us.
 """
 from __future__ import annotations
 
+import asyncio
 import faulthandler
 import time
 
@@ -34,6 +43,17 @@ def events_executor_available() -> bool:
     return _Base is not None
 
 
+def run_to_completion(coroutine):
+    """Run a coroutine that does not suspend and return its value (see the module docstring)."""
+    try:
+        coroutine.send(None)
+    except StopIteration as stop:
+        return stop.value
+    coroutine.close()
+    raise RuntimeError('an action waitable\'s execute() suspended; it must run to completion '
+                       'inside the executor\'s callback')
+
+
 if _Base is not None:
     class PolledTasksEventsExecutor(_Base):
         """The EventsExecutor whose tasks are run by :meth:`run_tasks` instead of busy re-posting."""
@@ -41,7 +61,11 @@ if _Base is not None:
         def __init__(self, context=None, poll_s: float = POLL_S):
             import rclpy
             context = context if context is not None else rclpy.get_default_context()
-            super().__init__(context)
+            original, asyncio.run = asyncio.run, run_to_completion
+            try:
+                super().__init__(context)          # captures asyncio.run: ours
+            finally:
+                asyncio.run = original
             faulthandler.enable()           # as rclpy.experimental.EventsExecutor does
             context.on_shutdown(self.wake)
             self.poll_s = poll_s

@@ -84,3 +84,56 @@ def test_subscriptions_run_and_a_failing_task_raises_in_the_loop(node_and_execut
     with pytest.raises(ValueError, match='boom'):
         spin_for(executor, 0.2)
     assert executor.pending_tasks == 0
+
+
+def test_action_goals_feedback_and_results_go_through_without_asyncio(node_and_executor):
+    """A goal, its feedback and its result between an action server and client on this executor
+    (their waitables' execute() run by run_to_completion), and asyncio.run left as it was."""
+    import asyncio
+
+    from omnifleet_interfaces.action import NavigateWaypoints
+    from rclpy.action import ActionClient, ActionServer
+
+    from omnifleet_ros import events_executor
+    assert asyncio.run is not events_executor.run_to_completion
+    node, executor = node_and_executor
+
+    async def execute(goal_handle):
+        for i in range(3):
+            fb = NavigateWaypoints.Feedback()
+            fb.current_waypoint_index = i
+            goal_handle.publish_feedback(fb)
+            wait = Future()
+
+            def wake(wait=wait):
+                if not wait.done():
+                    wait.set_result(None)
+            timer = node.create_timer(0.05, lambda: wake())
+            await wait
+            node.destroy_timer(timer)
+        goal_handle.succeed()
+        return NavigateWaypoints.Result(duration_s=1.5)
+
+    ActionServer(node, NavigateWaypoints, 'nav', execute_callback=execute)
+    client = ActionClient(node, NavigateWaypoints, 'nav')
+    end = time.monotonic() + 10.0
+    while not client.server_is_ready() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    feedback = []
+    sent = client.send_goal_async(NavigateWaypoints.Goal(),
+                                  feedback_callback=lambda m: feedback.append(m.feedback))
+    result = None
+    while time.monotonic() < end and result is None:
+        executor.spin_once(timeout_sec=0.05)
+        if sent.done() and sent.result().accepted:
+            future = sent.result().get_result_async()
+            while not future.done() and time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+            result = future.result() if future.done() else None
+    assert result is not None, 'no result within 10 s'
+    assert result.result.duration_s == 1.5
+    assert [f.current_waypoint_index for f in feedback] == [0, 1, 2]
+    with pytest.raises(RuntimeError, match='suspended'):
+        async def suspends():
+            await Future()
+        events_executor.run_to_completion(suspends())
