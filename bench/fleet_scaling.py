@@ -157,13 +157,15 @@ def kind_of(child: str) -> str:
     return child.split('[')[0]
 
 
-def run_one(executor: str, n: int, window_s: float, localization: str) -> dict:
+def run_one(executor: str, n: int, window_s: float, localization: str,
+            bridge_hz: float = 50.0) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain, OMNIFLEET_EXECUTOR=executor)
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(n), '--noise', 'realistic',
-                                         '--localization', localization, '--ready-timeout', '240'),
+                                         '--localization', localization, '--ready-timeout', '240',
+                                         '--bridge-rate', f'{bridge_hz:g}'),
                        env, 'launch')
-    row = {'executor': executor, 'robots': n, 'localization': localization}
+    row = {'executor': executor, 'robots': n, 'localization': localization, 'bridge_hz': bridge_hz}
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 300)
         children = {m.group(1): int(m.group(2))
@@ -243,15 +245,17 @@ def run_one(executor: str, n: int, window_s: float, localization: str) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    head = ('| executor | localization | robots | processes | load avg start / end | '
+    head = ('| executor | localization | bridge rate [Hz] | robots | processes | '
+            'load avg start / end | '
             'control rate mean / min of sampled [Hz] | '
             'cmd_vel period p50 / p99 / max [ms] | idle loop p99 / max [ms] | CPU [% of one core] | '
             'CPU by process kind [%] | FleetMove -> first wheel motion, 3 goals [ms] | real time |\n'
-            '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n')
+            '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n')
     lines = []
     for r in rows:
         if 'error' in r:
-            lines.append(f'| {r["executor"]} | {r.get("localization", "")} | {r["robots"]} | - | '
+            lines.append(f'| {r["executor"]} | {r.get("localization", "")} | '
+                         f'{r.get("bridge_hz", 50):g} | {r["robots"]} | - | '
                          f'failed: {r["error"]} | | | | | | | no |')
             continue
         lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
@@ -260,7 +264,8 @@ def table(rows: list[dict]) -> str:
         kinds = ', '.join(f'{k.replace("_", " ")} {v:.0f}'
                           for k, v in sorted(r['cpu_by_kind'].items(), key=lambda kv: -kv[1]))
         lines.append(
-            f'| {r["executor"]} | {r["localization"]} | {r["robots"]} | {r["processes"]} | '
+            f'| {r["executor"]} | {r["localization"]} | {r["bridge_hz"]:g} | {r["robots"]} | '
+            f'{r["processes"]} | '
             f'{r["load_start"]:.1f} / {r["load_end"]:.1f} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
             f'{r["idle_p99_ms"]:.1f} / {r["idle_max_ms"]:.1f} | {r["cpu_pct"]:.0f} | {kinds} | {lat} | '
@@ -274,40 +279,45 @@ def main() -> int:
     parser.add_argument('--executors', default='default,events', help='default,events')
     parser.add_argument('--window', type=float, default=15.0, help='load measurement window [s]')
     parser.add_argument('--runs', default='',
-                        help='explicit EXECUTOR:N[:LOCALIZATION] list instead of the cross product, '
-                             'e.g. default:50,events:50,events:25:fused')
+                        help='explicit EXECUTOR:N[:LOCALIZATION[:BRIDGE_HZ]] list instead of the '
+                             'cross product, e.g. default:50,events:50,events:25:fused,events:50:odom:25')
     parser.add_argument('--localization', default='fused', choices=('fused', 'odom'),
                         help='the launcher\'s --localization (default fused)')
     parser.add_argument('--quick', action='store_true', help='do not write bench/RESULTS.md')
     args = parser.parse_args()
     sizes = [int(s) for s in args.robots.split(',')]
-    runs = ([(r.split(':')[0], int(r.split(':')[1]),
-              r.split(':')[2] if r.count(':') >= 2 else args.localization)
-             for r in args.runs.split(',')] if args.runs
-            else [(e, n, args.localization) for e in args.executors.split(',') for n in sizes])
+    def parse_run(spec: str):
+        parts = spec.split(':')
+        return (parts[0], int(parts[1]), parts[2] if len(parts) > 2 else args.localization,
+                float(parts[3]) if len(parts) > 3 else 50.0)
+    runs4 = ([parse_run(r) for r in args.runs.split(',')] if args.runs
+             else [(e, n, args.localization, 50.0) for e in args.executors.split(',') for n in sizes])
+    runs = [(e, n, loc) for e, n, loc, _ in runs4]
     if args.runs:
         sizes = sorted({n for _, n, _ in runs})
         args.executors = ','.join(dict.fromkeys(e for e, _, _ in runs))
     rows = []
-    for executor, n, localization in runs:
+    for executor, n, localization, bridge_hz in runs4:
         if True:
             t0 = time.monotonic()
             try:
-                row = run_one(executor, n, args.window, localization)
+                row = run_one(executor, n, args.window, localization, bridge_hz)
             except (RuntimeError, TimeoutError) as exc:
                 row = {'executor': executor, 'robots': n, 'localization': localization,
-                       'error': str(exc).splitlines()[0][:120]}
+                       'bridge_hz': bridge_hz, 'error': str(exc).splitlines()[0][:120]}
             rows.append(row)
             print(json.dumps(row), f'({time.monotonic() - t0:.0f} s)', flush=True)
     text = table(rows)
     print(text)
     ok = [r['robots'] for r in rows if r.get('real_time')]
-    configs = list(dict.fromkeys((e, loc) for e, _, loc in runs))
+    configs = list(dict.fromkeys((e, loc, hz) for e, _, loc, hz in runs4))
     best = {c: max([r['robots'] for r in rows if r.get('real_time')
-                    and (r['executor'], r['localization']) == c], default=0) for c in configs}
-    summary = ', '.join(f'{e} executor with {loc} localization: {n or "none"} of '
-                        f'{sorted({m for e2, m, l2 in runs if (e2, l2) == (e, loc)})}'
-                        for (e, loc), n in best.items())
+                    and (r['executor'], r['localization'], r['bridge_hz']) == c], default=0)
+            for c in configs}
+    summary = '; '.join(f'{e} executor, {loc} localization, bridges at {hz:g} Hz: '
+                        f'{n or "none"} of '
+                        f'{sorted({m for e2, m, l2, h2 in runs4 if (e2, l2, h2) == (e, loc, hz)})}'
+                        for (e, loc, hz), n in best.items())
     if not args.quick:
         from _results import write_section
         cmd = 'python3 bench/fleet_scaling.py' + (f' --runs {args.runs}' if args.runs else (

@@ -11,6 +11,13 @@ state, progress and pose; the result gives error_code / error_msg and each robot
 pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s`` (1.2 s)
 is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
 comes back.
+Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge or localization)
+and, while it has a goal, its navigate feedback (20 Hz); the verdict is taken at every supervision
+tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most timeout + one tick
+(1.3 s) after its last message, which leaves 0.7 s of the 2 s goal for delays of a busy machine. The
+poses are taken undeserialized (omnifleet_ros.pose_inbox) so that following 50 robots stays cheap and
+the supervision tick is not held up. Measured kill -> report (test_fleet_ros): 1.21 s and 1.26 s at
+load averages 25 and 10.
 
 Topics: ``/map`` (nav_msgs/OccupancyGrid, transient local), ``/<robot>/plan`` (nav_msgs/Path, map
 frame, stamped with the planned times), ``/fleet/markers`` (visualization_msgs/MarkerArray); in:
