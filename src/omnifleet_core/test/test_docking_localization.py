@@ -35,6 +35,8 @@ def test_the_projection_keeps_rigid_increments_and_removes_the_fight():
     fight = np.concatenate([move[:3], np.zeros(3)])
     a = LatchedMemberWheels(body, 0)
     a.increment(np.zeros(3), np.zeros(3))
+    with pytest.raises(ValueError, match='own_scale'):
+        LatchedMemberWheels(body, 0, own_scale=(1.0, 0.0, 1.0))
     got = a.increment(fight[:3], fight[3:])
     assert np.linalg.norm(got) < np.linalg.norm(move[:3])
     assert got == pytest.approx((body.rigid_projector() @ fight)[:3], abs=1e-12)
@@ -59,7 +61,8 @@ def _drive_latched_pair(project: bool, seed: int = 1):
     filters = [LocalizationFilter(p, 0.0, config, radius_scale=tuple(scales[i]),
                                   radius_scale_sigma=(0.001,) * 3) for i, p in enumerate(poses)]
     orderers = [MeasurementOrderer(0.2), MeasurementOrderer(0.2)]
-    latched = [LatchedMemberWheels(body, 0), LatchedMemberWheels(body, 1)]
+    latched = [LatchedMemberWheels(body, 0, scales[0], scales[1]),
+               LatchedMemberWheels(body, 1, scales[1], scales[0])]
     fed = [plant.wheel_angle[i].copy() for i in range(2)]
     plant.couple(0, 1)
     worst_pos = worst_yaw = 0.0
@@ -103,7 +106,8 @@ def test_latched_members_localize_on_the_pairs_rigid_motion():
     # filters turn away from the truth: the demo's robot1 turned 30 deg in a 4 m carry.
     # Measured (seed 1): 4.6 deg, 79 mm; seeds 1-6: 1.3-4.6 deg, 54-79 mm.
     assert own_yaw > 2 * DEG and own_pos > 0.04, (own_pos, own_yaw)
-    # On the pair's rigid motion: single-robot odometry accuracy (radius errors up to 1 %, slip)
-    # over 2.4 m without fiducials, the heading held by the gyro. Measured (seed 1): 6.9 mm, 0.32 deg;
-    # seeds 1-6: 7-16 mm, 0.3-1.0 deg.
-    assert rigid_pos < 0.03 and rigid_yaw < 1.5 * DEG, (rigid_pos, rigid_yaw)
+    # On the pair's rigid motion fitted to the six wheels' ground displacements (radius scales
+    # known): slip and quantization only, over 2.4 m without fiducials, the heading held by the
+    # gyro. Measured (seed 1): 4.7 mm, 0.23 deg; seeds 1-6: 2.6-7.7 mm, 0.11-0.36 deg (with
+    # nominal radii in the fit instead: 7-16 mm, 0.3-1.0 deg).
+    assert rigid_pos < 0.015 and rigid_yaw < 0.75 * DEG, (rigid_pos, rigid_yaw)

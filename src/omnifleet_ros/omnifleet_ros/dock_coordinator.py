@@ -537,7 +537,7 @@ class DockCoordinator(Node):
                        'pwm_dead_zone': 0.0, 'adapt_wheel_gains': False, 'identify_drive': False}
         controller = make_controller(name, DEFAULT_ROBOT, **options)
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
-        pose = pair.odometry.pose
+        pose = self._pair_pose(pair)
         controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
                          goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
         length = sum(p.distance_to(q) for p, q in zip([pose] + waypoints[:-1], waypoints))
@@ -548,14 +548,22 @@ class DockCoordinator(Node):
                                f'with {controller.name} as one body')
         return await pair.run.future
 
+    def _pair_pose(self, pair: _Pair) -> Pose2D:
+        """The pair's pose: from its members' fused map poses when ``pose_topic`` is a fused pose
+        (they hold gyro and fiducials; the six-wheel odometry alone drifts about 1 % of the
+        distance, 28 mm in the demo's 4 m carry), else the six-wheel odometry."""
+        if self.pose_topic != self.odom_topic and pair.a.pose is not None and pair.b.pose is not None:
+            return pair.body.pair_pose(pair.a.pose, pair.b.pose)
+        return pair.odometry.pose
+
     def _pair_tick(self, pair: _Pair, now: float) -> None:
         if pair.a.wheel_angles is not None and pair.b.wheel_angles is not None:
-            pose = pair.odometry.update(pair.a.wheel_angles, pair.b.wheel_angles)
+            pair.odometry.update(pair.a.wheel_angles, pair.b.wheel_angles)
             msg = Odometry()
             msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = 'odom'
+            msg.header.frame_id = 'map' if self.pose_topic != self.odom_topic else 'odom'
             msg.child_frame_id = f'{pair.name}/base_link'
-            fill_odometry(msg, pose, (0.0, 0.0, 0.0), 1e-6, 1e-6)
+            fill_odometry(msg, self._pair_pose(pair), (0.0, 0.0, 0.0), 1e-6, 1e-6)
             pair.odom_pub.publish(msg)
         run = pair.run
         if run is None or run.finished:
@@ -575,7 +583,7 @@ class DockCoordinator(Node):
         dt = now - run.last_tick
         run.last_tick = now
         run.max_dt = max(run.max_dt, dt)
-        pose = pair.odometry.pose
+        pose = self._pair_pose(pair)
         command, status = run.controller.update(pose, now - run.started, dt)
         run.samples += 1
         run.max_dev = max(run.max_dev, abs(status.cross_track_error_m))
@@ -604,7 +612,7 @@ class DockCoordinator(Node):
         result = NavResult()
         result.error_code = code
         result.error_msg = message
-        result.final_pose = pose_to_waypoint(pair.odometry.pose)
+        result.final_pose = pose_to_waypoint(self._pair_pose(pair))
         result.max_deviation_m = run.max_dev
         result.rmse_m = math.sqrt(run.sum_sq / run.samples) if run.samples else 0.0
         result.duration_s = time.monotonic() - run.started

@@ -200,7 +200,11 @@ class LocalizationNode(Node):
             pair, member, peer, body = entry
             if robot.pair == pair:
                 continue
-            robot.latched = LatchedMemberWheels(body, member)
+            # Wheel radius scales as the filters know them at latch (the peer's, if localized here),
+            # held while latched: the fit is then on ground displacements, as the motion is.
+            own_scale = robot.filter.radius_scale
+            peer_scale = self.by_name[peer].filter.radius_scale if peer in self.by_name else (1.0,) * 3
+            robot.latched = LatchedMemberWheels(body, member, own_scale, peer_scale)
             robot.pair, robot.peer, robot.primed = pair, peer, False
             if peer not in self.by_name and peer not in self._peer_subscriptions:
                 self._peer_subscriptions[peer] = self.create_subscription(

@@ -191,18 +191,31 @@ class LatchedMemberWheels:
     pair's least-squares rigid motion of all six wheels: what its single-robot localization filter
     should be fed while latched (its own increments include the slip of wheels fighting the latch).
 
-    ``member`` is 0 for robot_a, 1 for robot_b. ``increment`` takes both members' cumulative wheel
-    angles [rad] and returns this member's increment since the previous call; the first call only
-    sets the baseline (zero increment). A peer reading that has not changed since the last call
-    contributes nothing now and its full increment later, so nothing is lost when the two members'
-    readings arrive out of step.
+    ``member`` is 0 for robot_a, 1 for robot_b. ``own_scale`` and ``peer_scale`` are the members'
+    wheel radius scale factors (true / nominal radius, e.g. each one's localization estimate at
+    latch): the fit is made on the wheels' ground displacements, as the plant's motion is, and the
+    increment returned is in this member's nominal-radius wheel angles (a filter that multiplies by
+    ``own_scale`` gets the fitted ground displacement back). Unscaled, radius errors of 1 % turn the
+    fitted pair by 1-2 deg in a 4 m carry.
+    ``increment`` takes both members' cumulative wheel angles [rad] and returns this member's
+    increment since the previous call; the first call only sets the baseline (zero increment). A
+    peer reading that has not changed since the last call contributes nothing now and its full
+    increment later, so nothing is lost when the two members' readings arrive out of step.
     """
 
-    def __init__(self, body: CoupledBody, member: int):
+    def __init__(self, body: CoupledBody, member: int, own_scale: Sequence[float] = (1.0, 1.0, 1.0),
+                 peer_scale: Sequence[float] = (1.0, 1.0, 1.0)):
         if member not in (0, 1):
             raise ValueError(f'member: 0 (robot_a) or 1 (robot_b), got {member!r}')
+        own = np.asarray(own_scale, dtype=float)
+        peer = np.asarray(peer_scale, dtype=float)
+        for name, v in (('own_scale', own), ('peer_scale', peer)):
+            if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.all(v > 0):
+                raise ValueError(f'{name}: need 3 positive radius scale factors, got {v!r}')
         self.member = member
         self._rows = body.rigid_projector()[3 * member:3 * member + 3]
+        self._own_scale = own
+        self._scales = np.concatenate([own, peer] if member == 0 else [peer, own])
         self._last_own: np.ndarray | None = None
         self._last_peer: np.ndarray | None = None
 
@@ -217,4 +230,4 @@ class LatchedMemberWheels:
         d_own, d_peer = own - self._last_own, peer - self._last_peer
         self._last_own, self._last_peer = own, peer
         six = np.concatenate([d_own, d_peer] if self.member == 0 else [d_peer, d_own])
-        return self._rows @ six
+        return (self._rows @ (six * self._scales)) / self._own_scale
