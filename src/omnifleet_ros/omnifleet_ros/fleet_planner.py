@@ -90,11 +90,19 @@ class _Robot:
     arrived_pose: Pose2D | None = None   # the navigate server's final pose of the last success
     reported: str = ''              # last liveness verdict logged
     body: CoupledBody | None = None   # a coupled pair: its members' offsets
+    members: tuple = ()             # a coupled pair: its members' _Robot entries (a, b)
     subscription: object = None
 
     @property
     def pose(self) -> Pose2D | None:
-        return self.inbox.pose if self.inbox is not None else None
+        pose = self.inbox.pose if self.inbox is not None else None
+        if pose is None and self.members:
+            # A pair whose own pose stream is not discovered yet (it was created at the latch):
+            # the pose its members' poses imply.
+            a, b = self.members[0].pose, self.members[1].pose
+            if a is not None and b is not None:
+                return self.body.pair_pose(a, b)
+        return pose
 
 
 @dataclass
@@ -216,7 +224,9 @@ class FleetPlanner(Node):
             spec = AgentSpec(name, f'/{name}/navigate_waypoints', f'/{name}/odom',
                              float(c.footprint_radius_m or body.footprint_radius_m),
                              (c.robot_a, c.robot_b))
-            self._add_agent(spec, body)
+            pair = self._add_agent(spec, body)
+            if c.robot_a in self.robots and c.robot_b in self.robots:
+                pair.members = (self.robots[c.robot_a], self.robots[c.robot_b])
             self.get_logger().info(f'{name}: {c.robot_a} and {c.robot_b} latched; planned as one '
                                    f'agent until they undock')
         self.latched_in = {m: n for n, r in self.robots.items() for m in r.spec.members}
@@ -242,7 +252,17 @@ class FleetPlanner(Node):
         return [c for c in covered(cell, self._footprint(robot)) if self.grid.in_bounds(c)]
 
     # ----- inputs --------------------------------------------------------------------------------
+    def _pair_heartbeats(self) -> None:
+        """Until a new pair's own pose stream arrives (DDS discovers it a moment after the latch),
+        its members' pose streams stand for it."""
+        for r in self.robots.values():
+            if r.members and r.inbox.count == 0:
+                last = min(m.inbox.received_s for m in r.members)
+                if last > r.liveness.last_pose_s:
+                    r.liveness.on_pose(last)
+
     def _unresponsive(self) -> dict[str, str]:
+        self._pair_heartbeats()
         now = time.monotonic()
         verdicts = {n: r.liveness.check(now) for n, r in self.robots.items()}
         return {n: why for n, why in verdicts.items() if why}
@@ -351,6 +371,7 @@ class FleetPlanner(Node):
             # yet taken, so silence now says nothing about the robots. Judge again shortly.
             self._grace_until = now + 0.3
         self._last_tick = now
+        self._pair_heartbeats()
         mission = self.mission
         changed = False
         for name, robot in self.robots.items():
