@@ -86,8 +86,12 @@ def records_from_run(run_dir: str | Path) -> list[dict]:
         # The pose the robot followed: the fused estimate when localization ran, else odometry.
         estimate = streams.get(f'/{robot}/localization/pose') or streams.get(f'/{robot}/odom', [])
         odom = _window(estimate, event['start_ns'], event['end_ns'])
-        truth = _window(streams.get(f'/{robot}/ground_truth', []), event['start_ns'], event['end_ns'])
-        wheels = _window(streams.get(f'/{robot}/wheel_states', []), event['start_ns'], event['end_ns'])
+        truth_stream = streams.get(f'/{robot}/ground_truth') or _pair_truth(streams, robot, mission)
+        truth = _window(truth_stream, event['start_ns'], event['end_ns'])
+        # A coupled pair has no wheels of its own: robot_a's three.
+        members = _pair_members(robot, mission)
+        wheel_topic = f'/{members[0]}/wheel_states' if members else f'/{robot}/wheel_states'
+        wheels = _window(streams.get(wheel_topic, []), event['start_ns'], event['end_ns'])
         if not odom:
             continue
         t0 = odom[0][0]
@@ -107,13 +111,41 @@ def records_from_run(run_dir: str | Path) -> list[dict]:
         record['odom_max_deviation_m'], record['odom_rmse_m'] = cross_track_figures(record['odom'], wps)
         if truth:
             record['max_deviation_m'], record['rmse_m'] = cross_track_figures(record['truth'], wps)
-        else:   # a coupled pair has no ground-truth topic of its own
+        else:   # no ground truth recorded (e.g. hardware)
             record['max_deviation_m'] = record['rmse_m'] = None
         last = truth[-1] if truth else odom[-1]
         record['final_position_error_m'] = math.hypot(last[1] - goal_wps[-1].x,
                                                       last[2] - goal_wps[-1].y)
         records.append(record)
     return records
+
+
+def _pair_members(name: str, mission: dict) -> tuple[str, str] | None:
+    """(robot_a, robot_b) of the coupled pair ``name`` docked in the run, or None."""
+    for event in mission.get('events', []):
+        if event.get('kind') == 'dock' and (event.get('result') or {}).get('coupled_name') == name:
+            return event['goal'].get('robot_a'), event['goal'].get('robot_b')
+    return None
+
+
+def _pair_truth(streams: dict, name: str, mission: dict) -> list:
+    """A coupled pair's ground truth from its members' (the pair's reference point is midway between
+    their centres, its heading robot_a's): [t_ns, x, y, theta] per robot_a sample; [] if the run
+    docked no pair of that name or its members have no ground truth."""
+    import bisect
+    members = _pair_members(name, mission)
+    if members is None:
+        return []
+    truth_a = streams.get(f'/{members[0]}/ground_truth', [])
+    truth_b = streams.get(f'/{members[1]}/ground_truth', [])
+    if not truth_a or not truth_b:
+        return []
+    times_b = [r[0] for r in truth_b]
+    out = []
+    for t, x, y, theta in truth_a:
+        j = min(bisect.bisect_left(times_b, t), len(truth_b) - 1)
+        out.append([t, 0.5 * (x + truth_b[j][1]), 0.5 * (y + truth_b[j][2]), theta])
+    return out
 
 
 def fmt_cm(value_m) -> str:

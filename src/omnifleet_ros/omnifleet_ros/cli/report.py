@@ -1,6 +1,6 @@
 """omnifleet report: turn recorded runs into report.md with the report's figures and Table 5.1.
 
-    scripts/omnifleet report RUN_DIR            # a run of scripts/demo (mission.json + bag/)
+    scripts/omnifleet report RUN_DIR            # a run of scripts/demo (mission.json + its bags)
     scripts/omnifleet report A.json B.json -o OUT_DIR   # records of `omnifleet track --json`
 """
 from __future__ import annotations
@@ -25,10 +25,13 @@ def run(args) -> int:
     for item in args.inputs:
         path = Path(item)
         if path.is_dir():
-            if not (path / 'mission.json').exists() or not (path / 'bag').exists():
-                print(f'{path}: not a run directory (needs mission.json and bag/)', file=sys.stderr)
+            mission = (json.loads((path / 'mission.json').read_text())
+                       if (path / 'mission.json').exists() else None)
+            bags = {e.get('bag', 'bag') for e in (mission or {}).get('events', [])} or {'bag'}
+            if mission is None or not all((path / b).is_dir() for b in bags):
+                print(f'{path}: not a run directory (needs mission.json and the bags it names: '
+                      f'{", ".join(sorted(bags))})', file=sys.stderr)
                 return 2
-            mission = json.loads((path / 'mission.json').read_text())
             records += records_from_run(path)
             out = out or str(path)
         elif path.suffix == '.json' and path.exists():
