@@ -26,7 +26,7 @@ wheels (/<robot>/wheel_states); each member's cmd_vel is the pair twist at its o
 
 Goals are validated in the goal callback; the reason of a rejection is published on
 <action>/rejections (omnifleet_interfaces/GoalRejection). Parameters: see ``__init__``.
-The fleet planner (if running) must treat a pair as one agent of radius 0.30 m at /<a>_<b>/odom.
+The fleet planner (if running) plans a latched pair as one agent (it follows /fleet/couplings).
 """
 from __future__ import annotations
 
