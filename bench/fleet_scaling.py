@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT / 'bench'))
 import rclpy  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints  # noqa: E402
-from omnifleet_interfaces.msg import Waypoint  # noqa: E402
+from omnifleet_interfaces.msg import GoalRejection, Waypoint  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -101,6 +101,9 @@ class Probe:
         self.failures: list[str] = []
         self.node.create_subscription(JointState, '/robot1/wheel_states', self._on_wheels, 50)
         self.fleet = ActionClient(self.node, FleetMove, '/fleet/move')
+        self.rejections: list = []
+        self.node.create_subscription(GoalRejection, '/fleet/move/rejections',
+                                      self.rejections.append, 10)
         self.nav = {n: ActionClient(self.node, NavigateWaypoints, f'/{n}/navigate_waypoints')
                     for n in names}
 
@@ -125,10 +128,20 @@ class Probe:
         goal = FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=x, y=y, theta=0.0)])
         self.spin_for(1.0)            # the robot is at rest: no wheel motion
         self.wheel_moving.clear()
-        t0 = time.monotonic()
-        handle = self.wait(self.fleet.send_goal_async(goal), 30)
-        if not handle.accepted:
-            raise RuntimeError('FleetMove goal rejected')
+        # Right after start-up the fleet planner may not have every robot's first (fused) pose yet
+        # and refuses the goal with a reason: try again for up to 20 s, then say why.
+        end = time.monotonic() + 20.0
+        while True:
+            self.rejections.clear()
+            t0 = time.monotonic()
+            handle = self.wait(self.fleet.send_goal_async(goal), 30)
+            if handle.accepted:
+                break
+            self.spin_for(0.5)
+            if time.monotonic() > end:
+                reason = self.rejections[-1].reason if self.rejections else 'no reason published'
+                raise RuntimeError(f'FleetMove goal rejected: {reason}')
+            self.spin_for(1.5)
         result = handle.get_result_async()
         while not self.wheel_moving and time.monotonic() - t0 < 30:
             self.executor.spin_once(timeout_sec=0.005)
