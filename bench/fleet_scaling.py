@@ -140,7 +140,9 @@ class Probe:
             self.spin_for(0.5)
             if time.monotonic() > end:
                 reason = self.rejections[-1].reason if self.rejections else 'no reason published'
-                raise RuntimeError(f'FleetMove goal rejected: {reason}')
+                counts = {t: self.node.count_publishers(t) for t in
+                          ('/robot1/odom', '/robot1/localization/pose', '/fleet/move/_action/status')}
+                raise RuntimeError(f'FleetMove goal rejected: {reason} (publishers: {counts})')
             self.spin_for(1.5)
         result = handle.get_result_async()
         while not self.wheel_moving and time.monotonic() - t0 < 30:
