@@ -1,12 +1,17 @@
 """Helpers for tests that run real ROS 2 processes: isolated DDS domains and processes ended by pid.
 
-Importable without rclpy. Every test gets its own ROS_DOMAIN_ID (from a per-run pool seeded by the
-pid, so parallel or leftover runs do not cross-talk) and discovery limited to this machine.
+Importable without rclpy. Every test gets its own ROS_DOMAIN_ID and discovery limited to this machine.
+A domain is claimed with an exclusive lock on a file in the temporary directory, so that test runs in
+parallel on one machine (several checkouts, CI beside a developer) never share one: a shared domain
+would mix two runs' robot1 topics.
 """
 from __future__ import annotations
 
+import collections
+import fcntl
 import itertools
 import os
+import tempfile
 import re
 import signal
 import subprocess
@@ -16,11 +21,30 @@ import time
 from pathlib import Path
 
 _DOMAIN_COUNTER = itertools.count()
+_DOMAIN_POOL = range(1, 201)          # ROS 2 domain ids that are safe on Linux go to 232
+# Locks of the last domains handed out, held while their tests may still run (a module-scoped
+# fixture keeps its domain for the whole module); older ones are released for reuse.
+_HELD_DOMAINS: collections.deque = collections.deque()
+_HELD_MAX = 16
 
 
 def unique_domain_id() -> int:
-    """A ROS_DOMAIN_ID in 1..200 unlikely to be used by another test of this or another run."""
-    return 1 + (os.getpid() * 7 + next(_DOMAIN_COUNTER)) % 200
+    """A ROS_DOMAIN_ID in 1..200 that no other test process on this machine holds right now."""
+    start = (os.getpid() * 7 + next(_DOMAIN_COUNTER)) % len(_DOMAIN_POOL)
+    for k in range(len(_DOMAIN_POOL)):
+        domain = _DOMAIN_POOL[(start + k) % len(_DOMAIN_POOL)]
+        lock = open(Path(tempfile.gettempdir()) / f'omnifleet-ros-domain-{domain}.lock', 'a')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _HELD_DOMAINS.append(lock)
+        while len(_HELD_DOMAINS) > _HELD_MAX:
+            _HELD_DOMAINS.popleft().close()
+        return domain
+    raise RuntimeError(f'every ROS domain id in {_DOMAIN_POOL.start}..{_DOMAIN_POOL.stop - 1} is held '
+                       'by another test process on this machine')
 
 
 def ros_env(domain_id: int, **extra: str) -> dict:
