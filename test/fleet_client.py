@@ -8,8 +8,6 @@ import time
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import FleetMove
 from omnifleet_interfaces.msg import Waypoint
-from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
 
 from omnifleet_ros.conversions import odometry_to_pose
 from omnifleet_ros.ros_session import RosSession
@@ -69,15 +67,3 @@ class FleetClient(RosSession):
     def result(self, handle, timeout_s: float):
         return self.spin_until(handle.get_result_async(), timeout_s, 'result')
 
-    def set_speed_scales(self, bridge_node: str, scales: list[float], timeout_s: float = 10.0) -> None:
-        """Set a mock_bridge's live speed_scales parameter (one factor per robot it hosts)."""
-        client = self.node.create_client(SetParameters, f'/{bridge_node}/set_parameters')
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            raise TimeoutError(f'/{bridge_node}/set_parameters not available')
-        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-                               double_array_value=[float(s) for s in scales])
-        request = SetParameters.Request(parameters=[ParameterMsg(name='speed_scales', value=value)])
-        response = self.spin_until(client.call_async(request), timeout_s, 'set_parameters')
-        if not response.results[0].successful:
-            raise RuntimeError(f'speed_scales refused: {response.results[0].reason}')
-        self.node.destroy_client(client)

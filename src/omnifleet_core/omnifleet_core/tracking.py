@@ -29,11 +29,11 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
-from omnifleet_core.control.base import WaypointController, make_controller, signed_cross_track
+from omnifleet_core.control.base import (WaypointController, goal_time_limit_s, make_controller,
+                                         signed_cross_track)
 from omnifleet_core.geometry import Pose2D, wrap_angle
 from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
 from omnifleet_core.odometry import WheelOdometry
-from omnifleet_core.paths import path_length_m
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.sim.noise import NoiseProfile, load_noise_profile
 from omnifleet_core.sim.plant import Plant
@@ -161,12 +161,6 @@ def compute_metrics(samples: Sequence[TrackingSample], waypoints: Sequence[Pose2
         final_heading_error_rad=abs(wrap_angle(goal.theta - end.theta)))
 
 
-def default_timeout_s(waypoints: Sequence[Pose2D], max_speed_mps: float) -> float:
-    """Generous time limit [s]: three times the path at full speed, a turn budget, plus 20 s."""
-    turning = sum(abs(wrap_angle(b.theta - a.theta)) for a, b in zip(waypoints, waypoints[1:]))
-    return 3.0 * path_length_m(list(waypoints)) / max_speed_mps + 3.0 * turning + 20.0
-
-
 def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointController = 'seed',
                  noise: str | NoiseProfile = 'ideal', seed: int = 0,
                  params: RobotParams = DEFAULT_ROBOT, *, path_name: str = 'waypoints',
@@ -196,7 +190,7 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
     if not 0 <= period_jitter_s < period:
         raise ValueError(f'period_jitter_s must be in [0, {period}), got {period_jitter_s}')
     jitter = np.random.default_rng([seed, 1])
-    limit = default_timeout_s(waypoints, max_speed_mps) if timeout_s is None else timeout_s
+    limit = goal_time_limit_s(waypoints, max_speed_mps) if timeout_s is None else timeout_s
     start = waypoints[0]
     plant = Plant(start, profile, seed, params)
     odom = OdometryPoseSource(params)

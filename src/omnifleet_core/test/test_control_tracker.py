@@ -156,3 +156,57 @@ def test_identified_drive_is_kept_across_goals():
     identified = (ctrl.drive.tau_s, ctrl.drive.dead_zone)
     ctrl.start([Pose2D(1.0, 0.0)], Pose2D())
     assert (ctrl.drive.tau_s, ctrl.drive.dead_zone) == identified == (0.07, 0.10)
+
+
+def drive_goals(ctrl, plant: Plant, goals, rng, limit_s: float = 20.0) -> list[float | None]:
+    """Drive ``plant`` (odometry = truth: the ideal profile) through ``goals`` with one controller, as
+    the navigate server does (20 Hz +- 20 ms jitter); each goal's time to done [s], None if not done."""
+    pose = plant.true_pose()
+    times = []
+    for goal in goals:
+        ctrl.start([goal], pose, 0.25, 0.01, 0.02)
+        t, dt, done_at = 0.0, 0.05, None
+        while t < limit_s:
+            pose = plant.true_pose()
+            cmd, status = ctrl.update(pose, t, dt)
+            if status.done:
+                done_at = t
+                break
+            plant.command(inverse_kinematics(cmd.vx, cmd.vy, cmd.wz))
+            dt = 0.05 + rng.uniform(-0.02, 0.02)
+            plant.step(dt)
+            t += dt
+        times.append(done_at)
+    return times
+
+
+# Cell to cell in a 0.5 m grid, turning a quarter each time: the fleet planner's step goals.
+HOPS = [Pose2D(0.25 + 0.5 * (k % 3), 0.25 + 0.5 * (k // 3 % 2), (k % 2) * math.pi / 2)
+        for k in range(1, 13)]
+
+
+@pytest.mark.parametrize('scale', [0.3, 0.5, 1.4])
+def test_a_slow_or_fast_drive_is_identified_as_a_gain_and_every_goal_finishes(scale):
+    # A robot whose wheels all run at `scale` of their nominal speed (a weak battery): the
+    # identifier must see a gain, not a dead zone (a dead-zone model on a drive without one makes
+    # the robot hunt around its goal), and every goal must end.
+    plant = Plant(Pose2D(0.25, 0.25, 0.0), 'ideal')
+    plant.fleet.speed_scale[:] = scale
+    ctrl = make_controller('tracker', **drive_compensation_options('ideal'))
+    times = drive_goals(ctrl, plant, HOPS, np.random.default_rng(0))
+    assert None not in times, times
+    assert ctrl.drive.dead_zone == 0.0
+    np.testing.assert_allclose(ctrl.gains, scale, rtol=0.03)
+
+
+def test_a_wrong_drive_model_still_arrives_and_stops():
+    # Told a 25 % dead zone the drive does not have, and kept from identifying the real one: the
+    # corrections overshoot near the goal, so inside the tolerances the tracker must stop trying.
+    plant = Plant(Pose2D(0.25, 0.25, 0.0), 'ideal')
+    ctrl = make_controller('tracker', motor_time_constant_s=0.0, pwm_dead_zone=0.25,
+                           identify_drive=False)
+    times = drive_goals(ctrl, plant, HOPS[:6], np.random.default_rng(1))
+    assert None not in times, times
+    truth = plant.true_pose()
+    assert truth.distance_to(HOPS[5]) < 0.01
+    np.testing.assert_allclose(plant.wheel_speeds, 0.0, atol=1e-6)

@@ -52,6 +52,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from omnifleet_core.control import controller_names, make_controller
+from omnifleet_core.control.base import describe_miss, goal_time_limit_s
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
                                     DockingSequence, DockState, PairOdometry, RelativePoseReading,
                                     SequenceConfig, dock_mode)
@@ -141,6 +142,7 @@ class _PairRun:
     sum_sq: float = 0.0
     max_dt: float = 0.0
     finished: bool = False
+    final: Pose2D | None = None
 
 
 @dataclass
@@ -541,9 +543,9 @@ class DockCoordinator(Node):
         controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
                          goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
         length = sum(p.distance_to(q) for p, q in zip([pose] + waypoints[:-1], waypoints))
-        expected = length / goal.max_speed_mps + max(list(goal.earliest_arrival_s) or [0.0])
+        timeout = goal_time_limit_s([pose] + waypoints, goal.max_speed_mps, goal.earliest_arrival_s)
         now = time.monotonic()
-        pair.run = _PairRun(gh, controller, Future(), now, 2.0 * expected + 30.0, now)
+        pair.run = _PairRun(gh, controller, Future(), now, timeout, now, final=waypoints[-1])
         self.get_logger().info(f'{pair.name}: following {len(waypoints)} waypoints ({length:.2f} m) '
                                f'with {controller.name} as one body')
         return await pair.run.future
@@ -577,8 +579,10 @@ class DockCoordinator(Node):
                               'abort')
             return
         if now - run.started > run.timeout_s:
-            self._finish_pair(pair, NavResult.TIMEOUT, f'not arrived after {run.timeout_s:.0f} s',
-                              'abort')
+            self._finish_pair(pair, NavResult.TIMEOUT,
+                              f'not arrived after {run.timeout_s:.0f} s '
+                              f'({describe_miss(self._pair_pose(pair), run.final)}): '
+                              'pair stopped', 'abort')
             return
         dt = now - run.last_tick
         run.last_tick = now

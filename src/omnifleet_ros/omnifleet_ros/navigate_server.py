@@ -17,7 +17,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import rclpy
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import NavigateWaypoints
@@ -31,6 +30,7 @@ from rclpy.task import Future
 from std_msgs.msg import Bool
 
 from omnifleet_core.control import controller_names, make_controller
+from omnifleet_core.control.base import describe_miss, goal_time_limit_s
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_ros.msg_yaml import goal_fingerprint
@@ -89,6 +89,7 @@ class _Run:
     sum_sq: float = 0.0
     last_status: object = None
     finished: bool = field(default=False)
+    final: Pose2D | None = None
 
 
 class _Robot:
@@ -224,9 +225,9 @@ class NavigateServer(Node):
         controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
                          goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
         length = sum(a.distance_to(b) for a, b in zip([pose] + waypoints[:-1], waypoints))
-        expected = length / goal.max_speed_mps + max(list(goal.earliest_arrival_s) or [0.0])
+        timeout = goal_time_limit_s([pose] + waypoints, goal.max_speed_mps, goal.earliest_arrival_s)
         now = time.monotonic()
-        run = _Run(goal_handle, controller, Future(), now, 2.0 * expected + 20.0, now)
+        run = _Run(goal_handle, controller, Future(), now, timeout, now, final=waypoints[-1])
         robot.run = run
         self.get_logger().info(f'{robot.name}: following {len(waypoints)} waypoints '
                                f'({length:.2f} m) with {controller.name}')
@@ -250,7 +251,8 @@ class NavigateServer(Node):
                 continue
             if now - run.started > run.timeout_s:
                 self._finish(robot, Result.TIMEOUT,
-                             f'not arrived after {run.timeout_s:.0f} s: robot stopped', 'abort')
+                             f'not arrived after {run.timeout_s:.0f} s '
+                             f'({describe_miss(robot.pose, run.final)}): robot stopped', 'abort')
                 continue
             dt = now - run.last_tick
             run.last_tick = now

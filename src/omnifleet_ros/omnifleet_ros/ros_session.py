@@ -8,6 +8,8 @@ from typing import Callable
 
 import rclpy
 from omnifleet_interfaces.msg import GoalRejection
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -92,6 +94,20 @@ class RosSession:
             if time.monotonic() > end:
                 raise TimeoutError('no rejection reason published for the goal')
             self.executor.spin_once(timeout_sec=self.spin_period_s)
+
+    def set_speed_scales(self, bridge_node: str, scales: list[float], timeout_s: float = 10.0) -> None:
+        """Set a mock_bridge's live speed_scales parameter (one factor per robot it hosts: the
+        simulated wheels run at that fraction of their speed)."""
+        client = self.node.create_client(SetParameters, f'/{bridge_node}/set_parameters')
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise TimeoutError(f'/{bridge_node}/set_parameters not available')
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                               double_array_value=[float(s) for s in scales])
+        request = SetParameters.Request(parameters=[ParameterMsg(name='speed_scales', value=value)])
+        response = self.spin_until(client.call_async(request), timeout_s, 'set_parameters')
+        if not response.results[0].successful:
+            raise RuntimeError(f'speed_scales refused: {response.results[0].reason}')
+        self.node.destroy_client(client)
 
     def close(self) -> None:
         """Destroy the action clients and the node, and shut the context down."""

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import time
 
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import NavigateWaypoints
 from omnifleet_interfaces.msg import Waypoint
@@ -22,6 +23,8 @@ class RobotClient(RosSession):
         self.node.create_subscription(Odometry, f'/{robot}/ground_truth',
                                       lambda m: self.truth.append((time.monotonic(),
                                                                    odometry_to_pose(m))), 50)
+        self.cmd_vel: list[Twist] = []
+        self.node.create_subscription(Twist, f'/{robot}/cmd_vel', self.cmd_vel.append, 50)
 
     def wait_ready(self, timeout_s: float = 30.0) -> None:
         self.spin_while_not(lambda: self.client.server_is_ready() and self.truth
@@ -45,6 +48,12 @@ class RobotClient(RosSession):
 
     def result(self, handle, timeout_s: float):
         return self.spin_until(handle.get_result_async(), timeout_s, 'result')
+
+    def last_cmd_vel_is_zero(self) -> bool:
+        """The last body twist sent to the robot (after a moment's spin for it to arrive) is zero."""
+        self.spin_for(0.3)
+        t = self.cmd_vel[-1] if self.cmd_vel else None
+        return t is not None and (t.linear.x, t.linear.y, t.angular.z) == (0.0, 0.0, 0.0)
 
     def speed_since(self, t0: float) -> float:
         """Largest ground-truth speed [m/s] between successive samples after monotonic time t0."""

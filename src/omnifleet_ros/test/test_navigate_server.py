@@ -5,7 +5,6 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
@@ -101,6 +100,26 @@ def test_new_goal_preempts_the_running_one(robot):
     r2 = client.result(second, 60)
     assert r2.status == GoalStatus.STATUS_SUCCEEDED
     assert math.hypot(r2.result.final_pose.x - 0.5, r2.result.final_pose.y - 0.5) < 0.011
+
+
+def test_a_robot_that_cannot_move_times_out_stopped_and_says_how_far_it_was(robot):
+    client, _, _ = robot
+    client.set_speed_scales('robot1/mock_bridge', [0.0])      # the wheels no longer turn
+    try:
+        start = client.truth[-1][1]
+        goal = client.goal([(start.x + 0.1, start.y, 0.0)])
+        handle = client.send(goal)
+        assert handle.accepted
+        # The limit: 3 x 0.1 m at 0.2 m/s, plus 20 s.
+        response = client.result(handle, 40)
+        r = response.result
+        assert response.status == GoalStatus.STATUS_ABORTED
+        assert r.error_code == Result.TIMEOUT
+        assert 'not arrived after 22 s (100.0 mm and 0.0 deg from the last waypoint)' in r.error_msg
+        assert 21.0 < r.duration_s < 25.0
+        assert client.last_cmd_vel_is_zero()
+    finally:
+        client.set_speed_scales('robot1/mock_bridge', [1.0])
 
 
 @pytest.mark.parametrize('points, fields, reason', [

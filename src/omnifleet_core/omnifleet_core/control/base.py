@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from omnifleet_core.geometry import Pose2D
+from omnifleet_core.geometry import Pose2D, wrap_angle
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 
 
@@ -54,6 +54,22 @@ def signed_cross_track(pose: Pose2D, a: Pose2D, b: Pose2D) -> float:
     dist = math.hypot(px - t * dx, py - t * dy)
     side = dx * py - dy * px
     return dist if side >= 0 else -dist
+
+
+def goal_time_limit_s(poses: Sequence[Pose2D], max_speed_mps: float,
+                      earliest_arrival_s: Sequence[float] = ()) -> float:
+    """Generous time limit [s] of a run through ``poses`` (start pose first): three times the path at
+    ``max_speed_mps``, 3 s per radian of turning, plus 20 s, counted from the last earliest arrival
+    [s]: only a robot that cannot get there runs out of it (a slow one, turning in place, has time)."""
+    length = sum(a.distance_to(b) for a, b in zip(poses, poses[1:]))
+    turning = sum(abs(wrap_angle(b.theta - a.theta)) for a, b in zip(poses, poses[1:]))
+    return 3.0 * length / max_speed_mps + 3.0 * turning + 20.0 + max(list(earliest_arrival_s) or [0.0])
+
+
+def describe_miss(pose: Pose2D, goal: Pose2D) -> str:
+    """How far ``pose`` is from ``goal`` (position [mm], heading [deg]), for a timeout's message."""
+    heading = math.degrees(abs(wrap_angle(goal.theta - pose.theta)))
+    return f'{pose.distance_to(goal) * 1000:.1f} mm and {heading:.1f} deg from the last waypoint'
 
 
 class WaypointController(ABC):

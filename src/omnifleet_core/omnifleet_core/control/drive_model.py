@@ -18,6 +18,9 @@ import numpy as np
 
 DEFAULT_TAUS_S = (0.0, 0.02, 0.04, 0.055, 0.07, 0.085, 0.1, 0.13, 0.16, 0.2)
 DEFAULT_ZONES = (0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.25)
+# Range of the per-wheel gain estimates: a wheel at a quarter of its nominal speed (a weak battery, a
+# dragging load) is still a gain, not a dead zone; below that the drive is failing.
+GAIN_RANGE = (0.25, 1.5)
 
 
 class DriveIdentifier:
@@ -60,7 +63,7 @@ class DriveIdentifier:
 
     @property
     def gains(self) -> np.ndarray:
-        return np.clip(self.num[self.best] / self.den[self.best], 0.67, 1.5)
+        return np.clip(self.num[self.best] / self.den[self.best], *GAIN_RANGE)
 
     def assume_at_rest(self) -> None:
         """The wheels are (now) standing still: a new run starts."""
@@ -82,7 +85,7 @@ class DriveIdentifier:
         if measured_rad is None:
             return
         measured = np.asarray(measured_rad, dtype=float)[None, :]
-        gains = np.clip(self.num / self.den, 0.67, 1.5)
+        gains = np.clip(self.num / self.den, *GAIN_RANGE)
         residual = measured - gains * predicted
         # A re-localised pose (a jump) is no measurement of the wheels.
         best_pred = predicted[self.best]

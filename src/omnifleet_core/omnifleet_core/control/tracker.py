@@ -28,8 +28,9 @@ Each 50 ms tick, with the measured pose (x, y, theta) and dt:
      on the path instead of leaving it.
 The target index advances when the robot passes the end of its segment (or is nearer the next segment
 once the reference is on it). Done: the reference rests on the last waypoint, the robot is within the
-position and heading tolerances and it has stopped (pose change below ``stopped_speed_mps``), and it is
-within ``settle_m`` of the goal or has had ``settle_time_s`` to get there.
+position and heading tolerances, and it is within ``settle_m`` of the goal or has had ``settle_time_s``
+to get there: from then on the command is zero, and the goal is done once the robot has stopped (pose
+change below ``stopped_speed_mps``).
 """
 from __future__ import annotations
 
@@ -251,13 +252,14 @@ class TrackerController(WaypointController):
         linear = scale * wa + b_scale * wb
         error_m = pose.distance_to(self.waypoints[-1])
         settled = error_m < self.settle_m or t_s - (self._finished_at_s or t_s) >= self.settle_time_s
-        done = (self.ref.finished and error_m < self.position_tolerance_m and settled
-                and abs(wrap_angle(self.waypoints[-1].theta - pose.theta)) < self.heading_tolerance_rad
-                and not moving)
-        if done:
+        arrived = (self.ref.finished and error_m < self.position_tolerance_m and settled
+                   and abs(wrap_angle(self.waypoints[-1].theta - pose.theta)) < self.heading_tolerance_rad)
+        if arrived:
+            # Within tolerance and out of settling time: stop, and finish once stopped. Corrections
+            # here through a wrong drive model could keep the robot hunting around the goal forever.
             self.index = len(self.waypoints) - 1
             self._last_sent = np.zeros(3)
-            return ControlCommand(), self.status(pose, True)
+            return ControlCommand(), self.status(pose, not moving)
         wheels = self._dead_zone_command(linear)
         self._last_sent = wheels
         vx, vy, wz = forward_kinematics(wheels, self.params)
