@@ -29,7 +29,6 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
-import rclpy
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints

@@ -52,7 +52,6 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from omnifleet_core.control import controller_names, make_controller
-from omnifleet_core.control.base import describe_miss, goal_time_limit_s
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
                                     DockingSequence, DockState, PairOdometry, RelativePoseReading,
                                     SequenceConfig, dock_mode)
@@ -65,6 +64,7 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
+from omnifleet_ros.waypoint_run import WaypointRun
 
 NavResult = NavigateWaypoints.Result
 
@@ -130,22 +130,6 @@ class _Docking:
 
 
 @dataclass
-class _PairRun:
-    goal_handle: object
-    controller: object
-    future: Future
-    started: float
-    timeout_s: float
-    last_tick: float
-    samples: int = 0
-    max_dev: float = 0.0
-    sum_sq: float = 0.0
-    max_dt: float = 0.0
-    finished: bool = False
-    final: Pose2D | None = None
-
-
-@dataclass
 class _Pair:
     name: str
     a: _Member
@@ -156,7 +140,7 @@ class _Pair:
     server: object = None
     odom_pub: object = None
     reject_pub: object = None
-    run: _PairRun | None = None
+    run: WaypointRun | None = None
 
 
 class DockCoordinator(Node):
@@ -540,12 +524,7 @@ class DockCoordinator(Node):
         controller = make_controller(name, DEFAULT_ROBOT, **options)
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
         pose = self._pair_pose(pair)
-        controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
-                         goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
-        length = sum(p.distance_to(q) for p, q in zip([pose] + waypoints[:-1], waypoints))
-        timeout = goal_time_limit_s([pose] + waypoints, goal.max_speed_mps, goal.earliest_arrival_s)
-        now = time.monotonic()
-        pair.run = _PairRun(gh, controller, Future(), now, timeout, now, final=waypoints[-1])
+        pair.run, length = WaypointRun.start(gh, controller, goal, pose, waypoints)
         self.get_logger().info(f'{pair.name}: following {len(waypoints)} waypoints ({length:.2f} m) '
                                f'with {controller.name} as one body')
         return await pair.run.future
@@ -578,20 +557,12 @@ class DockCoordinator(Node):
             self._finish_pair(pair, NavResult.POSE_STALE, 'a member\'s pose is stale: pair stopped',
                               'abort')
             return
-        if now - run.started > run.timeout_s:
-            self._finish_pair(pair, NavResult.TIMEOUT,
-                              f'not arrived after {run.timeout_s:.0f} s '
-                              f'({describe_miss(self._pair_pose(pair), run.final)}): '
-                              'pair stopped', 'abort')
+        late = run.timed_out(now, self._pair_pose(pair))
+        if late:
+            self._finish_pair(pair, NavResult.TIMEOUT, f'{late}: pair stopped', 'abort')
             return
-        dt = now - run.last_tick
-        run.last_tick = now
-        run.max_dt = max(run.max_dt, dt)
         pose = self._pair_pose(pair)
-        command, status = run.controller.update(pose, now - run.started, dt)
-        run.samples += 1
-        run.max_dev = max(run.max_dev, abs(status.cross_track_error_m))
-        run.sum_sq += status.cross_track_error_m ** 2
+        command, status = run.step(pose, now)
         if status.done:
             self._finish_pair(pair, NavResult.NONE, '', 'succeed')
             return
@@ -601,32 +572,17 @@ class DockCoordinator(Node):
             twist = Twist()
             twist.linear.x, twist.linear.y, twist.angular.z = t
             member.cmd_pub.publish(twist)
-        fb = NavigateWaypoints.Feedback()
-        fb.current_pose = pose_to_waypoint(pose)
-        fb.current_waypoint_index = status.target_index
-        fb.cross_track_error_m = status.cross_track_error_m
-        fb.distance_remaining_m = status.distance_remaining_m
-        gh.publish_feedback(fb)
+        gh.publish_feedback(run.feedback(pose, status))
 
     def _finish_pair(self, pair: _Pair, code: int, message: str, transition: str) -> None:
         run = pair.run
-        run.finished = True
         pair.a.cmd_pub.publish(Twist())
         pair.b.cmd_pub.publish(Twist())
-        result = NavResult()
-        result.error_code = code
-        result.error_msg = message
-        result.final_pose = pose_to_waypoint(self._pair_pose(pair))
-        result.max_deviation_m = run.max_dev
-        result.rmse_m = math.sqrt(run.sum_sq / run.samples) if run.samples else 0.0
-        result.duration_s = time.monotonic() - run.started
-        if run.goal_handle.is_active:
-            getattr(run.goal_handle, transition)()
+        result = run.result(code, message, self._pair_pose(pair))
         self.get_logger().info(f'{pair.name}: goal ended: {message or "arrived"} (max deviation '
                                f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s, '
                                f'{run.samples} control ticks, longest {run.max_dt * 1000:.0f} ms)')
-        if not run.future.done():
-            run.future.set_result(result)
+        run.end(transition, result)
 
     # Undock --------------------------------------------------------------------------------------
     def _on_undock_goal(self, goal) -> GoalResponse:

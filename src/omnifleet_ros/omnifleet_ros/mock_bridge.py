@@ -42,7 +42,6 @@ import math
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.msg import LatchState

@@ -15,7 +15,6 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass, field
 
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
@@ -26,17 +25,16 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from std_msgs.msg import Bool
 
 from omnifleet_core.control import controller_names, make_controller
-from omnifleet_core.control.base import describe_miss, goal_time_limit_s
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_ros.msg_yaml import goal_fingerprint
-from omnifleet_ros.conversions import pose_to_waypoint, waypoint_to_pose
+from omnifleet_ros.conversions import waypoint_to_pose
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
+from omnifleet_ros.waypoint_run import WaypointRun
 
 Result = NavigateWaypoints.Result
 
@@ -76,27 +74,11 @@ def validate_goal(goal, params: RobotParams, controllers: list[str]) -> str | No
     return None
 
 
-@dataclass
-class _Run:
-    goal_handle: object
-    controller: object
-    future: Future
-    started: float
-    timeout_s: float
-    last_tick: float
-    samples: int = 0
-    max_dev: float = 0.0
-    sum_sq: float = 0.0
-    last_status: object = None
-    finished: bool = field(default=False)
-    final: Pose2D | None = None
-
-
 class _Robot:
     def __init__(self, name: str):
         self.name = name
         self.inbox = PoseInbox()      # the newest pose, decoded when the control loop reads it
-        self.run: _Run | None = None
+        self.run: WaypointRun | None = None
         self.cmd_pub = None
         self.reject_pub = None
         self.server = None
@@ -222,12 +204,7 @@ class NavigateServer(Node):
             controller = robot.controllers[name] = make_controller(name, self.params, **options)
         pose = robot.pose
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
-        controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
-                         goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
-        length = sum(a.distance_to(b) for a, b in zip([pose] + waypoints[:-1], waypoints))
-        timeout = goal_time_limit_s([pose] + waypoints, goal.max_speed_mps, goal.earliest_arrival_s)
-        now = time.monotonic()
-        run = _Run(goal_handle, controller, Future(), now, timeout, now, final=waypoints[-1])
+        run, length = WaypointRun.start(goal_handle, controller, goal, pose, waypoints)
         robot.run = run
         self.get_logger().info(f'{robot.name}: following {len(waypoints)} waypoints '
                                f'({length:.2f} m) with {controller.name}')
@@ -249,46 +226,23 @@ class NavigateServer(Node):
                              f'no pose for {now - robot.pose_time:.2f} s (limit '
                              f'{self.pose_timeout_s} s): robot stopped', 'abort')
                 continue
-            if now - run.started > run.timeout_s:
-                self._finish(robot, Result.TIMEOUT,
-                             f'not arrived after {run.timeout_s:.0f} s '
-                             f'({describe_miss(robot.pose, run.final)}): robot stopped', 'abort')
+            late = run.timed_out(now, robot.pose)
+            if late:
+                self._finish(robot, Result.TIMEOUT, f'{late}: robot stopped', 'abort')
                 continue
-            dt = now - run.last_tick
-            run.last_tick = now
-            command, status = run.controller.update(robot.pose, now - run.started, dt)
-            run.last_status = status
-            run.samples += 1
-            run.max_dev = max(run.max_dev, abs(status.cross_track_error_m))
-            run.sum_sq += status.cross_track_error_m ** 2
+            command, status = run.step(robot.pose, now)
             if status.done:
                 self._finish(robot, Result.NONE, '', 'succeed')
                 continue
             twist = Twist()
             twist.linear.x, twist.linear.y, twist.angular.z = command.vx, command.vy, command.wz
             robot.cmd_pub.publish(twist)
-            fb = NavigateWaypoints.Feedback()
-            fb.current_pose = pose_to_waypoint(robot.pose)
-            fb.current_waypoint_index = status.target_index
-            fb.cross_track_error_m = status.cross_track_error_m
-            fb.distance_remaining_m = status.distance_remaining_m
-            gh.publish_feedback(fb)
+            gh.publish_feedback(run.feedback(robot.pose, status))
 
     def _finish(self, robot: _Robot, code: int, message: str, transition: str) -> None:
         run = robot.run
-        run.finished = True
         robot.cmd_pub.publish(Twist())
-        result = Result()
-        result.error_code = code
-        result.error_msg = message
-        if robot.pose is not None:
-            result.final_pose = pose_to_waypoint(robot.pose)
-        result.max_deviation_m = run.max_dev
-        result.rmse_m = math.sqrt(run.sum_sq / run.samples) if run.samples else 0.0
-        result.duration_s = time.monotonic() - run.started
-        gh = run.goal_handle
-        if gh.is_active:
-            getattr(gh, transition)()
+        result = run.result(code, message, robot.pose)
         summary = (f'{robot.name}: goal ended: {message or "arrived"} (max deviation '
                    f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s)')
         # rclpy forbids one logging call site with two severities: two call sites.
@@ -296,8 +250,7 @@ class NavigateServer(Node):
             self.get_logger().info(summary)
         else:
             self.get_logger().warning(summary)
-        if not run.future.done():
-            run.future.set_result(result)
+        run.end(transition, result)
 
     def shutdown_hook(self) -> None:
         for robot in self.robots:

@@ -1,0 +1,95 @@
+"""One running navigate_waypoints goal: its controller, timing and tracking figures.
+
+Shared by the robots' navigate server and the dock coordinator's server for a latched pair, which
+serve the same action: both step the controller at their control rate, report the same feedback
+and fill the same result figures.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+from omnifleet_interfaces.action import NavigateWaypoints
+from rclpy.task import Future
+
+from omnifleet_core.control.base import describe_miss, goal_time_limit_s
+from omnifleet_core.geometry import Pose2D
+from omnifleet_ros.conversions import pose_to_waypoint
+
+
+@dataclass
+class WaypointRun:
+    goal_handle: object
+    controller: object          # a started omnifleet_core controller
+    future: Future              # set to the Result when the run ends
+    started: float              # time.monotonic() at the start [s]
+    timeout_s: float
+    last_tick: float
+    samples: int = 0
+    max_dev: float = 0.0        # largest |cross-track error| seen [m]
+    sum_sq: float = 0.0         # sum of squared cross-track errors [m^2]
+    max_dt: float = 0.0         # longest control period seen [s]
+    finished: bool = False
+
+    final: Pose2D | None = None  # the goal's last waypoint
+
+    @classmethod
+    def start(cls, goal_handle, controller, goal, pose: Pose2D,
+              waypoints: list[Pose2D]) -> tuple['WaypointRun', float]:
+        """Start ``controller`` on ``goal`` from ``pose``; returns the run and the path length [m].
+        The run times out after ``goal_time_limit_s`` of the path (three times it at the goal's
+        speed, the turns, 20 s, after the last earliest arrival)."""
+        controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
+                         goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
+        length = sum(a.distance_to(b) for a, b in zip([pose] + waypoints[:-1], waypoints))
+        limit = goal_time_limit_s([pose] + waypoints, goal.max_speed_mps, goal.earliest_arrival_s)
+        now = time.monotonic()
+        return cls(goal_handle, controller, Future(), now, limit, now, final=waypoints[-1]), length
+
+    def timed_out(self, now: float, pose: Pose2D) -> str:
+        """'' while within the time limit; else the timeout's message (how far ``pose`` is)."""
+        if now - self.started <= self.timeout_s:
+            return ''
+        return f'not arrived after {self.timeout_s:.0f} s ({describe_miss(pose, self.final)})'
+
+    def step(self, pose: Pose2D, now: float):
+        """One control period at monotonic time ``now``: (command, status) of the controller,
+        with the period and the cross-track error recorded."""
+        dt = now - self.last_tick
+        self.last_tick = now
+        self.max_dt = max(self.max_dt, dt)
+        command, status = self.controller.update(pose, now - self.started, dt)
+        self.samples += 1
+        self.max_dev = max(self.max_dev, abs(status.cross_track_error_m))
+        self.sum_sq += status.cross_track_error_m ** 2
+        return command, status
+
+    @staticmethod
+    def feedback(pose: Pose2D, status) -> NavigateWaypoints.Feedback:
+        fb = NavigateWaypoints.Feedback()
+        fb.current_pose = pose_to_waypoint(pose)
+        fb.current_waypoint_index = status.target_index
+        fb.cross_track_error_m = status.cross_track_error_m
+        fb.distance_remaining_m = status.distance_remaining_m
+        return fb
+
+    def result(self, code: int, message: str, final_pose: Pose2D | None) -> NavigateWaypoints.Result:
+        """Mark the run finished and build its result (figures over the whole run)."""
+        self.finished = True
+        result = NavigateWaypoints.Result()
+        result.error_code = code
+        result.error_msg = message
+        if final_pose is not None:
+            result.final_pose = pose_to_waypoint(final_pose)
+        result.max_deviation_m = self.max_dev
+        result.rmse_m = math.sqrt(self.sum_sq / self.samples) if self.samples else 0.0
+        result.duration_s = time.monotonic() - self.started
+        return result
+
+    def end(self, transition: str, result) -> None:
+        """Move the goal to its terminal state (``succeed``/``abort``/``canceled``), answer it."""
+        if self.goal_handle.is_active:
+            getattr(self.goal_handle, transition)()
+        if not self.future.done():
+            self.future.set_result(result)
