@@ -199,3 +199,43 @@ def test_codes_along_a_path_are_those_the_camera_can_see():
     assert seen == set(grid.codes_along([Pose2D(0.0, 0.26, 0.0), Pose2D(1.0, 0.26, 0.0)], view))
     with pytest.raises(ValueError, match='view_radius_m'):
         grid.codes_along(leg, -1.0)
+
+
+def along_row(plant, sensors, filt, duration_s, tick_s=0.05):
+    """Drive +x at 0.1 m/s along the row of codes at y = 0.25, steered on the true pose."""
+    for _ in range(int(round(duration_s / tick_s))):
+        t = plant.true_pose()
+        drive(plant, sensors, filt, (0.1, -2.0 * (t.y - 0.25), -2.0 * t.theta), tick_s, tick_s)
+
+
+def test_a_lost_filter_relocalizes_from_two_codes_that_agree():
+    # The filter starts 0.1 rad off in heading and sure of it (sigma 1 mrad): every sighting fails
+    # the gate. Two codes that agree on the motion between them show it is lost: it resets to them.
+    start = Pose2D(0.25, 0.25, 0.0)
+    plant = Plant(start, REALISTIC, 3)
+    sensors = RobotSensors(plant)
+    filt = LocalizationFilter(Pose2D(0.25, 0.25, 0.1), plant.time_s, config_for_profile(REALISTIC),
+                              counts=tuple(plant.encoder_counts()))
+    drive(plant, sensors, filt, (0, 0, 0), 1.0)
+    assert filt.stats.fiducials_rejected > 0 and filt.stats.relocalizations == 0
+    along_row(plant, sensors, filt, 9.0)                         # over the code at x = 0.75
+    drive(plant, sensors, filt, (0, 0, 0), 0.5)
+    assert filt.stats.relocalizations == 1
+    truth = plant.true_pose()
+    assert filt.pose.distance_to(truth) < 0.003
+    assert abs(filt.pose.theta - truth.theta) < 0.005
+    accepted = filt.stats.fiducials_accepted
+    assert accepted > 0                                          # the codes count again
+    along_row(plant, sensors, filt, 9.0)                         # and the one at x = 1.25
+    assert filt.stats.fiducials_accepted > accepted and filt.stats.relocalizations == 1
+
+
+def test_one_misplaced_code_seen_again_and_again_does_not_move_the_filter():
+    plant, sensors, filt = make(start=Pose2D(0.25, 0.25, 0.0), seed=1)
+    drive(plant, sensors, filt, (0, 0, 0), 1.0, skip_fiducials=True)
+    before = filt.pose
+    for k in range(20):                          # the code (0, 0) printed 5 cm off, seen at rest
+        filt.add(FiducialSighting(filt.t_s, 0, 0, -0.05, 0.0, 0.0))
+        drive(plant, sensors, filt, (0, 0, 0), 0.05, skip_fiducials=True)
+    assert filt.stats.fiducials_rejected == 20 and filt.stats.relocalizations == 0
+    assert filt.pose.distance_to(before) < 1e-4

@@ -224,8 +224,20 @@ class LocalizationNode(Node):
 
     # Processing ----------------------------------------------------------------------------------
     def _feed(self, robot: _Robot) -> None:
+        f = robot.filter
         for m in robot.orderer.ready():
-            robot.filter.add(m)
+            if isinstance(m, FiducialSighting):
+                resets, before = f.stats.relocalizations, f.pose
+                f.add(m)
+                if f.stats.relocalizations > resets:
+                    after = f.pose
+                    turn = math.degrees(abs(math.remainder(after.theta - before.theta, 2 * math.pi)))
+                    self.get_logger().warning(
+                        f'{robot.name}: lost, re-localized on code ({m.col}, {m.row}) and an earlier '
+                        f'one that agrees with it: the estimate moved {before.distance_to(after) * 1000:.0f} '
+                        f'mm and {turn:.1f} deg')
+                continue
+            f.add(m)
             if isinstance(m, EncoderSample):
                 self._publish(robot)
 

@@ -89,17 +89,26 @@ class LocalizationConfig:
     max_delay_s: float = 0.5
     # A gyro interval not covered by samples is bridged with the last rate, with this uncertainty.
     gyro_gap_rate_sigma_rad_s: float = 0.05
+    # Re-localization: two gated-out sightings of different codes, at most relocalize_window_s
+    # apart, that agree with each other on the motion between them (within relocalize_position_m
+    # plus relocalize_position_per_m of the distance, and relocalize_heading_rad) show that the
+    # filter is lost, not the codes: the pose is reset to the newer one.
+    relocalize_window_s: float = 10.0
+    relocalize_position_m: float = 0.02
+    relocalize_position_per_m: float = 0.02
+    relocalize_heading_rad: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ('slip_variance_rate_s', 'gyro_noise_density_rad_s_sqrt_hz',
                      'gyro_bias_random_walk_rad_s_sqrt_s', 'radius_scale_random_walk_per_sqrt_s',
-                     'gyro_gap_rate_sigma_rad_s'):
+                     'gyro_gap_rate_sigma_rad_s', 'relocalize_position_per_m'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f'LocalizationConfig.{name} must be finite and >= 0, got {value!r}')
         for name in ('position_sigma_m', 'heading_sigma_rad', 'gyro_bias_sigma_rad_s',
                      'radius_scale_sigma', 'fiducial_grid_m', 'fiducial_position_sigma_m',
-                     'fiducial_yaw_sigma_rad', 'gate_chi2', 'history_s', 'max_delay_s'):
+                     'fiducial_yaw_sigma_rad', 'gate_chi2', 'history_s', 'max_delay_s',
+                     'relocalize_window_s', 'relocalize_position_m', 'relocalize_heading_rad'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'LocalizationConfig.{name} must be finite and > 0, got {value!r}')
@@ -114,6 +123,7 @@ class LocalizationStats:
     fiducials_accepted: int = 0
     fiducials_rejected: int = 0       # failed the gate
     fiducials_too_old: int = 0        # older than the history buffer
+    relocalizations: int = 0          # pose reset from sightings that agreed with each other
 
 
 @dataclass
@@ -133,6 +143,17 @@ class _Epoch:
     dphi_reg: np.ndarray              # wheel increments for the radius-scale Jacobian [rad]
     creep_var: np.ndarray             # variance of a still wheel's sub-count motion [rad^2]
     sightings: list[_Sighting] = field(default_factory=list)
+    reset: Pose2D | None = None       # re-localized here: the pose is set to this after propagation
+
+
+@dataclass(frozen=True)
+class _Rejected:
+    """A gated-out sighting: the pose it implies and the filter's pose, both at its frame time."""
+
+    t_s: float
+    code: tuple[int, int]
+    implied: Pose2D
+    estimate: Pose2D
 
 
 def _arc(d: np.ndarray) -> tuple[float, float, float, float]:
@@ -190,6 +211,7 @@ class LocalizationFilter:
             self._readings.append((t_s, self._counts))
         self._gyro: list[GyroSample] = []
         self._pending: list[FiducialSighting] = []
+        self._rejected: deque[_Rejected] = deque(maxlen=16)
         self.stats = LocalizationStats()
         self._R_fid = np.diag([config.fiducial_position_sigma_m ** 2,
                                config.fiducial_position_sigma_m ** 2,
@@ -473,13 +495,54 @@ class LocalizationFilter:
         x, P, ok = self._fiducial_update(e.x, e.P, f, shift)
         if not ok:
             self.stats.fiducials_rejected += 1
+            self._on_rejected(j, f, shift)
             return
+        self._rejected.clear()
         self.stats.fiducials_accepted += 1
         e.x, e.P = x, P
         e.sightings.append(_Sighting(f, shift))
         # The later epochs are propagated again when next needed (one pass for a burst of late
         # sightings, not one per sighting).
         self._valid_upto = min(self._valid_upto, j)
+
+    def _on_rejected(self, j: int, f: FiducialSighting, shift: np.ndarray) -> None:
+        """Keep a gated-out sighting; re-localize at epoch ``j`` if an earlier one of another code
+        agrees with it on the motion between them (a lone wrong code cannot confirm itself)."""
+        cfg = self.config
+        x = self._epochs[j].x
+        estimate = Pose2D(float(x[IX] + shift[0]), float(x[IY] + shift[1]),
+                          wrap_angle(float(x[ITH] + shift[2])))
+        implied = self.grid.code_pose(f.col, f.row).compose(Pose2D(f.x_m, f.y_m, f.theta_rad))
+        new = _Rejected(f.t_s, (f.col, f.row), implied, estimate)
+        for old in reversed(self._rejected):
+            if old.code == new.code or new.t_s - old.t_s > cfg.relocalize_window_s:
+                continue
+            seen = new.implied.relative_to(old.implied)          # the motion the codes saw
+            moved = new.estimate.relative_to(old.estimate)       # the motion the filter saw
+            distance = math.hypot(moved.x, moved.y)
+            if (math.hypot(seen.x - moved.x, seen.y - moved.y)
+                    <= cfg.relocalize_position_m + cfg.relocalize_position_per_m * distance
+                    and abs(wrap_angle(seen.theta - moved.theta)) <= cfg.relocalize_heading_rad):
+                back = Pose2D(implied.x - float(shift[0]), implied.y - float(shift[1]),
+                              wrap_angle(implied.theta - float(shift[2])))
+                self._epochs[j].reset = back
+                self._epochs[j].x, self._epochs[j].P = self._reset(x, self._epochs[j].P, back)
+                self._valid_upto = min(self._valid_upto, j)
+                self.stats.relocalizations += 1
+                self._rejected.clear()
+                return
+        self._rejected.append(new)
+
+    def _reset(self, x: np.ndarray, P: np.ndarray, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
+        """The state with its pose set to ``pose``: uncorrelated with the rest, with a sigma of
+        twice a sighting's (bias, radius scales and their covariance are kept)."""
+        x1 = x.copy()
+        x1[IX], x1[IY], x1[ITH] = pose.x, pose.y, pose.theta
+        P1 = P.copy()
+        P1[:3, :] = 0.0
+        P1[:, :3] = 0.0
+        P1[:3, :3] = 4.0 * self._R_fid
+        return x1, P1
 
     def _repropagate(self, upto: int | None = None) -> None:
         """Bring epochs (valid_upto, upto] up to date from their stored inputs and sightings."""
@@ -489,6 +552,8 @@ class LocalizationFilter:
             prev, cur = epochs[i - 1], epochs[i]
             x, P = self._propagate(prev.x, prev.P, cur.dn, cur.dt_s, cur.gyro, cur.dphi_reg,
                                    cur.creep_var)
+            if cur.reset is not None:
+                x, P = self._reset(x, P, cur.reset)
             for sg in cur.sightings:
                 x, P, _ = self._fiducial_update(x, P, sg.sighting, sg.shift)
             cur.x, cur.P = x, P
