@@ -126,6 +126,7 @@ def run_one(case: tuple[str, str, str], seed: int, calibration: WheelCalibration
     out = {'max': run.metrics.max_deviation_m, 'rmse': run.metrics.rmse_m, 'reached': run.reached,
            'est_err': max(s.estimate.distance_to(s.truth) for s in run.samples),
            'fiducials': source.filter.stats.fiducials_accepted if source else 0,
+           'relocalizations': source.filter.stats.relocalizations if source else 0,
            'seen': source.seen if source else 0}
     if source is not None:
         d = np.array(source.rows)
@@ -267,7 +268,10 @@ def main() -> int:
         f'perfect calibration; {worst_of(codeless) * mm:.1f} mm over all fused modes there). The same '
         f'paths placed on the codes: worst {worst_of(on_codes) * mm:.1f} mm over their fused modes '
         f'({worst_of([c for c in on_codes if c[2] == "fused+cal"]) * mm:.1f} mm calibrated). See '
-        'docs/localization.md, "What limits the accuracy".',
+        'docs/localization.md, "What limits the accuracy". Re-localizations (a lost filter reset '
+        'on two codes that agree): '
+        f'{sum(r["relocalizations"] for c in cases for r in results[c].values())} over the '
+        f'{sum(len(results[c]) for c in cases)} runs.',
     ]
     text = '\n'.join(lines)
     print(text)
