@@ -12,6 +12,7 @@ event and ends by writing ``runs/<timestamp>/report.md`` and printing its path.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -86,11 +87,28 @@ def _outcome(event) -> str:
     return text
 
 
+@contextlib.contextmanager
+def _launched(argv: list[str], domain: int, ready_s: float, make_client):
+    """``omnifleet launch <argv>`` in ``domain``, up and ready within ``ready_s`` [s], and a client
+    from ``make_client()``: yields (launcher, client); both are ended on the way out."""
+    from omnifleet_ros.testing import Process, omnifleet_command, ros_env
+
+    launcher = Process(omnifleet_command(*argv), ros_env(domain), 'launch')
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready', ready_s)
+        client = make_client()
+        yield launcher, client
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+
+
 def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
     from omnifleet_core.fleet.scenario import DEFAULT_MAP
     from omnifleet_core.geometry import Pose2D
     from omnifleet_ros.mission import FleetMissionClient
-    from omnifleet_ros.testing import Process, omnifleet_command, ros_env
     import yaml
 
     scenario = run_dir / 'scenario.yaml'
@@ -102,68 +120,61 @@ def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
             '--seed', str(args.seed), '--record', str(run_dir / 'bag_warehouse')]
     if args.dashboard is not None:
         argv += ['--dashboard', str(args.dashboard)]
-    launcher = Process(omnifleet_command(*argv), ros_env(domain), 'launch')
     ok = True
-    client = None
     progress = _Progress()
     try:
-        launcher.wait_for_line(r'\[launch\] ready', 180)
-        _say(f'warehouse up: {", ".join(STARTS)} on {DEFAULT_MAP.name} (fleet planner, docking)')
-        client = FleetMissionClient()
-        pose = lambda t: Pose2D(*t)  # noqa: E731
-        _say('fleet: dispatching every robot to its pick-up cell')
-        event = client.fleet_move({n: pose(p) for n, p in PICKUPS.items()},
-                                  on_feedback=progress.fleet)
-        _record(mission, event, 'bag_warehouse', 'to pick-up')
-        _say(f'fleet: {_outcome(event)}')
-        ok &= event.outcome == 'succeeded'
-        for robot_a, robot_b, lateral, drop in CARRIES:
-            mode = 'laterally' if lateral else 'longitudinally'
-            _say(f'dock: {robot_b} docks to {robot_a} {mode}')
-            event = client.dock(robot_a, robot_b, lateral, on_feedback=progress.dock)
-            _record(mission, event, 'bag_warehouse', f'dock {"lateral" if lateral else "longitudinal"}')
-            result = event.result or {}
-            if event.outcome != 'succeeded':
-                _say(f'dock: {_outcome(event)}')
-                ok = False
-                continue
-            pair = result['coupled_name']
-            _say(f'dock: {pair} coupled after {result["retries"]} retries: lateral '
-                 f'{result["lateral_error_m"] * 1000:.2f} mm, longitudinal '
-                 f'{result["longitudinal_error_m"] * 1000:.2f} mm, heading '
-                 f'{math.degrees(result["heading_error_rad"]):.2f} deg')
-            _say(f'{pair}: carrying the load to the drop-off at ({drop[0]:.2f}, {drop[1]:.2f})')
-            event = client.navigate(pair, [pose(drop)], controller='tracker', max_speed_mps=0.1)
-            _record(mission, event, 'bag_warehouse', f'carry {pair}')
-            result = event.result or {}
-            _say(f'{pair}: {_outcome(event)} (max deviation '
-                 f'{result.get("max_deviation_m", float("nan")) * 1000:.1f} mm)')
+        with _launched(argv, domain, 180, FleetMissionClient) as (launcher, client):
+            _say(f'warehouse up: {", ".join(STARTS)} on {DEFAULT_MAP.name} (fleet planner, docking)')
+            pose = lambda t: Pose2D(*t)  # noqa: E731
+            _say('fleet: dispatching every robot to its pick-up cell')
+            event = client.fleet_move({n: pose(p) for n, p in PICKUPS.items()},
+                                      on_feedback=progress.fleet)
+            _record(mission, event, 'bag_warehouse', 'to pick-up')
+            _say(f'fleet: {_outcome(event)}')
             ok &= event.outcome == 'succeeded'
-            event = client.undock(pair)
-            _record(mission, event, 'bag_warehouse', f'undock {pair}')
-            _say(f'undock {pair}: {_outcome(event)}')
+            for robot_a, robot_b, lateral, drop in CARRIES:
+                mode = 'laterally' if lateral else 'longitudinally'
+                _say(f'dock: {robot_b} docks to {robot_a} {mode}')
+                event = client.dock(robot_a, robot_b, lateral, on_feedback=progress.dock)
+                _record(mission, event, 'bag_warehouse', f'dock {"lateral" if lateral else "longitudinal"}')
+                result = event.result or {}
+                if event.outcome != 'succeeded':
+                    _say(f'dock: {_outcome(event)}')
+                    ok = False
+                    continue
+                pair = result['coupled_name']
+                _say(f'dock: {pair} coupled after {result["retries"]} retries: lateral '
+                     f'{result["lateral_error_m"] * 1000:.2f} mm, longitudinal '
+                     f'{result["longitudinal_error_m"] * 1000:.2f} mm, heading '
+                     f'{math.degrees(result["heading_error_rad"]):.2f} deg')
+                _say(f'{pair}: carrying the load to the drop-off at ({drop[0]:.2f}, {drop[1]:.2f})')
+                event = client.navigate(pair, [pose(drop)], controller='tracker', max_speed_mps=0.1)
+                _record(mission, event, 'bag_warehouse', f'carry {pair}')
+                result = event.result or {}
+                _say(f'{pair}: {_outcome(event)} (max deviation '
+                     f'{result.get("max_deviation_m", float("nan")) * 1000:.1f} mm)')
+                ok &= event.outcome == 'succeeded'
+                event = client.undock(pair)
+                _record(mission, event, 'bag_warehouse', f'undock {pair}')
+                _say(f'undock {pair}: {_outcome(event)}')
+                ok &= event.outcome == 'succeeded'
+            _say('fleet: every robot back to its start cell')
+            progress.last.clear()
+            event = client.fleet_move({n: pose(p) for n, p in STARTS.items()},
+                                      on_feedback=progress.fleet)
+            _record(mission, event, 'bag_warehouse', 'return')
+            _say(f'fleet: {_outcome(event)}')
             ok &= event.outcome == 'succeeded'
-        _say('fleet: every robot back to its start cell')
-        progress.last.clear()
-        event = client.fleet_move({n: pose(p) for n, p in STARTS.items()},
-                                  on_feedback=progress.fleet)
-        _record(mission, event, 'bag_warehouse', 'return')
-        _say(f'fleet: {_outcome(event)}')
-        ok &= event.outcome == 'succeeded'
-        if args.dashboard is not None:
-            _say(f'dashboard on http://127.0.0.1:{args.dashboard}/ : Ctrl-C to end')
-            try:
-                while launcher.proc.poll() is None:
-                    time.sleep(0.5)
-            except KeyboardInterrupt:
-                pass
+            if args.dashboard is not None:
+                _say(f'dashboard on http://127.0.0.1:{args.dashboard}/ : Ctrl-C to end')
+                try:
+                    while launcher.proc.poll() is None:
+                        time.sleep(0.5)
+                except KeyboardInterrupt:
+                    pass
     except (RuntimeError, TimeoutError) as exc:
         _say(f'error: {exc}')
         ok = False
-    finally:
-        if client is not None:
-            client.close()
-        launcher.stop(timeout_s=10)
     return ok
 
 
@@ -171,36 +182,27 @@ def run_square(run_dir: Path, args, domain: int, mission: dict) -> bool:
     from omnifleet_core.geometry import Pose2D
     from omnifleet_core.paths import square_path
     from omnifleet_ros.mission import MissionClient
-    from omnifleet_ros.testing import Process, omnifleet_command, ros_env
 
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--no-fleet',
-                                         '--noise', args.noise, '--seed', str(args.seed),
-                                         '--record', str(run_dir / 'bag_square')),
-                       ros_env(domain), 'launch')
+    argv = ['launch', '--sim', '--robots', '1', '--no-fleet', '--noise', args.noise,
+            '--seed', str(args.seed), '--record', str(run_dir / 'bag_square')]
     ok = True
-    client = None
     try:
-        launcher.wait_for_line(r'\[launch\] ready', 120)
-        client = MissionClient()
-        start = Pose2D(0.25, 0.25, 0.0)
-        square = [Pose2D(start.x + p.x, start.y + p.y, p.theta) for p in square_path()[1:]]
-        for controller in ('seed', 'tracker'):
-            _say(f'robot1: the report\'s 2 m square with the {controller} controller')
-            event = client.navigate('robot1', square, controller=controller)
-            event.goal['controller'] = controller
-            _record(mission, event, 'bag_square', 'square')
-            result = event.result or {}
-            _say(f'robot1: {_outcome(event)} in {(event.end_ns - event.start_ns) * 1e-9:.1f} s, '
-                 f'max deviation {result.get("max_deviation_m", float("nan")) * 1000:.1f} mm '
-                 f'(as the robot measures it)')
-            ok &= event.outcome == 'succeeded'
+        with _launched(argv, domain, 120, MissionClient) as (_, client):
+            start = Pose2D(0.25, 0.25, 0.0)
+            square = [Pose2D(start.x + p.x, start.y + p.y, p.theta) for p in square_path()[1:]]
+            for controller in ('seed', 'tracker'):
+                _say(f'robot1: the report\'s 2 m square with the {controller} controller')
+                event = client.navigate('robot1', square, controller=controller)
+                event.goal['controller'] = controller
+                _record(mission, event, 'bag_square', 'square')
+                result = event.result or {}
+                _say(f'robot1: {_outcome(event)} in {(event.end_ns - event.start_ns) * 1e-9:.1f} s, '
+                     f'max deviation {result.get("max_deviation_m", float("nan")) * 1000:.1f} mm '
+                     f'(as the robot measures it)')
+                ok &= event.outcome == 'succeeded'
     except (RuntimeError, TimeoutError) as exc:
         _say(f'error: {exc}')
         ok = False
-    finally:
-        if client is not None:
-            client.close()
-        launcher.stop(timeout_s=10)
     return ok
 
 
