@@ -32,7 +32,6 @@ from omnifleet_interfaces.msg import Couplings
 from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
@@ -45,6 +44,7 @@ from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim.noise import load_noise_profile
 from omnifleet_ros.conversions import frame_prefix
+from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros.node_runner import run_node
 
 POSE_TOPIC = 'localization/pose'
@@ -93,14 +93,9 @@ class _Robot:
 class LocalizationNode(Node):
     def __init__(self):
         super().__init__('localization')
-        robots = self.declare_parameter(
-            'robots', Parameter.Type.STRING_ARRAY,
-            ParameterDescriptor(description='robots localized here; empty = this namespace')
-        ).value or []
-        poses = list(self.declare_parameter(
-            'initial_poses', Parameter.Type.DOUBLE_ARRAY,
-            ParameterDescriptor(description='start pose x [m], y [m], theta [rad] per robot, map '
-                                            'frame')).value or [])
+        robots, single = declare_robots(self, 'robots localized here; empty = this namespace')
+        start_poses = declare_initial_poses(
+            self, robots, 'start pose x [m], y [m], theta [rad] per robot, map frame')
         profile = self.declare_parameter(
             'noise_profile', 'realistic',
             ParameterDescriptor(description='noise profile whose sensor figures the filter assumes')
@@ -112,14 +107,6 @@ class LocalizationNode(Node):
         self.gyro_wait_s = self.declare_parameter(
             'gyro_wait_s', 0.2,
             ParameterDescriptor(description='longest wait of a wheel reading for its gyro [s]')).value
-        single = not robots
-        if single:
-            robots = [self.get_namespace().strip('/') or 'robot']
-        if not poses:
-            poses = [0.0] * (3 * len(robots))
-        if len(poses) != 3 * len(robots):
-            raise ValueError(f'initial_poses: need 3 numbers (x, y, theta) per robot, '
-                             f'{3 * len(robots)} for {len(robots)} robots; got {len(poses)}')
         config = config_for_profile(load_noise_profile(profile), DEFAULT_ROBOT)
         options = {}
         if calibration_file:
@@ -129,7 +116,7 @@ class LocalizationNode(Node):
         for i, name in enumerate(robots):
             prefix = '' if single else f'{name}/'
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
-            start = Pose2D(*poses[3 * i:3 * i + 3])
+            start = start_poses[i]
             # The clock starts with the first wheel reading (counts=None: it is the baseline).
             robot = _Robot(name, frame, start, LocalizationFilter(start, 0.0, config, **options),
                            self.gyro_wait_s)

@@ -64,6 +64,7 @@ from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim import FleetPlant
 from omnifleet_core.sim.sensors import FleetSensors
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
 
@@ -151,13 +152,10 @@ class _Robot:
 class MockBridge(Node):
     def __init__(self):
         super().__init__('mock_bridge')
-        robots = self.declare_parameter(
-            'robots', Parameter.Type.STRING_ARRAY,
-            _descriptor('robot names hosted by this process; empty = one robot, this namespace')
-        ).value or []
-        poses = list(self.declare_parameter(
-            'initial_poses', Parameter.Type.DOUBLE_ARRAY,
-            _descriptor('x [m], y [m], theta [rad] per robot in the map frame')).value or [])
+        robots, single = declare_robots(
+            self, 'robot names hosted by this process; empty = one robot, this namespace')
+        start = declare_initial_poses(self, robots,
+                                      'x [m], y [m], theta [rad] per robot in the map frame')
         profile = self.declare_parameter('noise_profile', 'realistic',
                                          _descriptor('plant noise profile (ideal, realistic)')).value
         seed = self.declare_parameter('seed', 0, _descriptor('simulator random seed')).value
@@ -173,17 +171,8 @@ class MockBridge(Node):
             _descriptor('x [m], y [m], theta [rad] per robot: odometry start minus true start '
                         '(map frame); empty = none')).value or [])
         self.seed = seed
-        single = not robots
-        if single:
-            robots = [self.get_namespace().strip('/') or 'robot']
-        if not poses:
-            poses = [0.0] * (3 * len(robots))
-        if len(poses) != 3 * len(robots):
-            raise ValueError(f'initial_poses: need 3 numbers (x, y, theta) per robot, '
-                             f'{3 * len(robots)} for {len(robots)} robots; got {len(poses)}')
         if not (rate > 0):
             raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
-        start = [Pose2D(*poses[3 * i:3 * i + 3]) for i in range(len(robots))]
         if odom_errors and len(odom_errors) != 3 * len(robots):
             raise ValueError(f'initial_odom_errors: need 3 numbers (x, y, theta) per robot, '
                              f'{3 * len(robots)} for {len(robots)} robots; got {len(odom_errors)}')

@@ -23,13 +23,13 @@ from omnifleet_interfaces.msg import Couplings, GoalRejection
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
 from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+from omnifleet_ros.hosted_robots import declare_robots
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.conversions import waypoint_to_pose
 from omnifleet_ros.node_runner import run_node
@@ -100,10 +100,7 @@ class _Robot:
 class NavigateServer(Node):
     def __init__(self):
         super().__init__('navigate_server')
-        robots = self.declare_parameter(
-            'robots', Parameter.Type.STRING_ARRAY,
-            ParameterDescriptor(description='robots served by this process; empty = this namespace')
-        ).value or []
+        robots, single = declare_robots(self, 'robots served by this process; empty = this namespace')
         pose_topic = self.declare_parameter(
             'pose_topic', 'odom',
             ParameterDescriptor(description='nav_msgs/Odometry topic the controller follows')).value
@@ -132,9 +129,6 @@ class NavigateServer(Node):
             ParameterDescriptor(description='stop and abort when the pose is older than this [s]')
         ).value
         self.params = DEFAULT_ROBOT
-        single = not robots
-        if single:
-            robots = [self.get_namespace().strip('/') or 'robot']
         self.robots: list[_Robot] = []
         for name in robots:
             prefix = '' if single else f'{name}/'
