@@ -231,6 +231,20 @@ def test_stale_link_commands_zero_with_brake_and_holds_odometry():
     assert link.state is LinkState.OK and link.pose != pose
 
 
+def test_a_hello_ack_between_states_is_no_missing_frame():
+    # The MCU numbers all its frames with one counter: a HELLO_ACK (a retried HELLO answered twice,
+    # on a busy host) takes a seq between two STATE frames. Only a real gap counts.
+    from omnifleet_core.protocol import HelloAckFrame, encode_frame
+    link = HostLink()
+    _ack_hello(link, 0.0)
+    link.on_bytes(_state(1, 0, (0, 0, 0)), 0.0)
+    link.on_bytes(encode_frame(HelloAckFrame(2, 0, 0x100, 1)), 0.005)
+    link.on_bytes(_state(3, 10_000, (0, 0, 0)), 0.01)
+    assert link.stats.state_frames_missed == 0
+    link.on_bytes(_state(5, 30_000, (0, 0, 0)), 0.03)          # seq 4 lost
+    assert link.stats.state_frames_missed == 1
+
+
 def test_hello_retry_fast_then_slow():
     link = HostLink(HostLinkConfig(hello_retry_s=0.1, hello_fast_tries=3, hello_slow_retry_s=1.0))
     link.on_open(0.0)

@@ -82,7 +82,9 @@ class LinkStats:
     frames_bad: int = 0
     bad_by_reason: Counter = field(default_factory=Counter)
     state_frames: int = 0
-    state_frames_missed: int = 0     # sequence gaps: frames lost or corrupted on the way
+    # Gaps in the MCU's one sequence (it numbers HELLO_ACKs and STATEs alike): frames lost or
+    # corrupted on the way.
+    state_frames_missed: int = 0
     commands_sent: int = 0
     hellos_sent: int = 0
     hellos_acked: int = 0
@@ -169,6 +171,7 @@ class HostLink:
         self.firmware_version: int | None = None
         self.device_id: int | None = None
         self.last_state: StateFrame | None = None
+        self._rx_seq: int | None = None      # seq of the last frame from the MCU, of any type
         self.last_state_host_s: float | None = None
         self._hello_seq: int | None = None
         self._hello_sent_s = -math.inf
@@ -212,6 +215,8 @@ class HostLink:
         self.stats.bytes_in += len(data)
         updates = []
         for frame in self.decoder.feed(data):
+            if isinstance(frame, (HelloAckFrame, StateFrame)):
+                self._count_gap(frame.seq)
             if isinstance(frame, HelloAckFrame):
                 self._on_ack(frame)
             elif isinstance(frame, StateFrame):
@@ -222,6 +227,15 @@ class HostLink:
         self.stats.frames_ok, self.stats.frames_bad = c.frames_ok, c.frames_bad
         self.stats.bad_by_reason = c.bad_by_reason
         return updates
+
+    def _count_gap(self, seq: int) -> None:
+        """Count the frames missing between the last MCU frame and this one (a jump back is a
+        reboot, not a loss)."""
+        if self._rx_seq is not None:
+            gap = seq_distance(seq, self._rx_seq)
+            if 1 < gap < SEQ_MODULUS // 2:
+                self.stats.state_frames_missed += gap - 1
+        self._rx_seq = seq
 
     def _on_ack(self, ack: HelloAckFrame) -> None:
         if self._hello_seq is None or ack.acked_seq != self._hello_seq or self.state is not LinkState.HANDSHAKE:
@@ -239,9 +253,6 @@ class HostLink:
         prev = self.last_state
         rebooted = False
         if prev is not None:
-            gap = seq_distance(s.seq, prev.seq)
-            if 1 < gap < SEQ_MODULUS // 2:
-                self.stats.state_frames_missed += gap - 1
             went_back = _int32_delta(s.mcu_time_us, prev.mcu_time_us) < 0
             lost_config = self.mcu_configured_seen and not (s.status & StatusFlags.CONFIGURED)
             rebooted = went_back or lost_config
