@@ -224,3 +224,22 @@ def test_corridor_crossings_and_a_junction_from_a_scenario_file(tmp_path):
         client.close()
         launcher.stop(timeout_s=10)
         print('launcher output:\n' + launcher.output_tail(80))
+
+
+def test_a_fleet_goal_sent_the_moment_the_launcher_is_ready_is_accepted():
+    # The demo's first step: a FleetMove as soon as the launcher prints ready (fused localization,
+    # whose pose starts later than odometry). Every robot must then have a pose at the planner.
+    domain = unique_domain_id()
+    launcher, _ = launch_fleet(domain, '--robots', '2', '--noise', 'ideal')
+    client = FleetClient(domain, ['robot1', 'robot2'])
+    try:
+        client.spin_while_not(client.client.server_is_ready, 30, '/fleet/move not visible')
+        goal = client.goal(['robot1'], [cell(0, 2)])
+        handle = client.send(goal)
+        assert handle.accepted, client.rejection_reason(goal)
+        response = client.result(handle, 120)
+        assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    finally:
+        client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(60))

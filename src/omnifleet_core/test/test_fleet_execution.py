@@ -319,6 +319,16 @@ def test_liveness_detects_silence_and_recovery():
     live.on_goal_sent(6.2)
     live.on_pose(7.8)
     assert 'not answered' in live.check(7.8)
+    starting = Liveness(timeout_s=1.5, recovery_s=1.0)
+    assert starting.check(0.0) == 'no pose received yet'
+    starting.server_ready = False
+    starting.on_pose(0.1)
+    assert starting.check(0.1) == 'its navigate_waypoints server is not visible'
+    starting.server_ready = True
+    assert starting.check(0.15) == ''          # the first pose ever: responsive at once
+    assert starting.check(1.9).startswith('no pose for 1.8')
+    starting.on_pose(2.0)
+    assert starting.check(2.0) != ''           # after a silence: the recovery time applies
     live2 = Liveness()
     live2.on_pose(0.0)
     live2.on_goal_sent(0.0)

@@ -58,6 +58,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from omnifleet_core.docking import CoupledBody
 from omnifleet_core.fleet import (AgentSpec, ExecutionParams, FleetExecution, Liveness, MissionError,
                                   check_move_request, grid_planner)
+from omnifleet_core.fleet.liveness import NEVER_HEARD
 from omnifleet_core.fleet.pairs import FootprintPlanner, PairFootprint, covered, pair_cells, pair_fits
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
@@ -264,6 +265,9 @@ class FleetPlanner(Node):
     def _unresponsive(self) -> dict[str, str]:
         self._pair_heartbeats()
         now = time.monotonic()
+        for r in self.robots.values():
+            if not r.liveness.responsive:       # judged on this moment's view, not the last tick's
+                r.liveness.server_ready = r.client.server_is_ready()
         verdicts = {n: r.liveness.check(now) for n, r in self.robots.items()}
         return {n: why for n, why in verdicts.items() if why}
 
@@ -382,7 +386,7 @@ class FleetPlanner(Node):
             if bool(reason) != bool(robot.reported):
                 if reason and not math.isinf(live.last_pose_s):
                     self.get_logger().warning(f'{name} unresponsive: {reason}')
-                elif not reason and robot.reported != 'no pose received yet':
+                elif not reason and robot.reported != NEVER_HEARD:
                     self.get_logger().info(f'{name} responsive again')
                 robot.reported = reason
             if mission is not None and name in mission.index:

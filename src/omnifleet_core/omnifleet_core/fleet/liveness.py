@@ -3,7 +3,8 @@
 A robot is unresponsive when no pose arrived for longer than ``timeout_s``, or while one of its
 navigate goals runs, no feedback arrived for longer than ``timeout_s``, or a goal sent to it was not
 answered (accepted or rejected) within ``timeout_s``. It is responsive again once poses have been
-fresh for ``recovery_s`` and its action server is visible.
+fresh for ``recovery_s`` and its action server is visible; a robot never heard from before is
+responsive with its first pose (the hysteresis is for robots that fell silent, not for start-up).
 """
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import math
 from dataclasses import dataclass
 
 DEFAULT_TIMEOUT_S = 1.5
+NEVER_HEARD = 'no pose received yet'
+NO_SERVER = 'its navigate_waypoints server is not visible'
 
 
 @dataclass
@@ -26,6 +29,7 @@ class Liveness:
     goal_sent_s: float | None = None
     server_ready: bool = True
     unresponsive_reason: str = ''
+    ever_responsive: bool = False
 
     def __post_init__(self) -> None:
         if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
@@ -59,7 +63,7 @@ class Liveness:
         reason = ''
         pose_age = now_s - self.last_pose_s
         if pose_age > self.timeout_s:
-            reason = ('no pose received yet' if math.isinf(pose_age)
+            reason = (NEVER_HEARD if math.isinf(pose_age)
                       else f'no pose for {pose_age:.1f} s')
         elif not self.unresponsive_reason:
             if self.goal_sent_s is not None and now_s - self.goal_sent_s > self.timeout_s:
@@ -69,9 +73,15 @@ class Liveness:
         if reason:
             self.unresponsive_reason = reason
         elif self.unresponsive_reason:
-            # Back only once the pose has been fresh for a while and the server is visible again.
-            if now_s - self.first_fresh_pose_s >= self.recovery_s and self.server_ready:
+            # Back only once the pose has been fresh for a while (at start-up: at once) and the
+            # server is visible.
+            settled = not self.ever_responsive or now_s - self.first_fresh_pose_s >= self.recovery_s
+            if settled and not self.server_ready:
+                self.unresponsive_reason = NO_SERVER
+            elif settled:
                 self.unresponsive_reason = ''
                 self.goal_active = False
                 self.goal_sent_s = None
+        if not self.unresponsive_reason:
+            self.ever_responsive = True
         return self.unresponsive_reason

@@ -132,7 +132,11 @@ def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
             _record(mission, event, 'bag_warehouse', 'to pick-up')
             _say(f'fleet: {_outcome(event)}')
             ok &= event.outcome == 'succeeded'
-            for robot_a, robot_b, lateral, drop in CARRIES:
+            # The carries drive straight down the pick-up aisles: only from the pick-up cells.
+            carries = CARRIES if event.outcome == 'succeeded' else []
+            if not carries:
+                _say('fleet: the robots are not at their pick-up cells: no docking or carrying')
+            for robot_a, robot_b, lateral, drop in carries:
                 mode = 'laterally' if lateral else 'longitudinally'
                 _say(f'dock: {robot_b} docks to {robot_a} {mode}')
                 event = client.dock(robot_a, robot_b, lateral, on_feedback=progress.dock)

@@ -144,9 +144,12 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     return specs
 
 
-def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = False) -> list[str]:
-    """Wait until every robot's action server and odometry (and with ``fleet`` the /fleet/move
-    server) are visible; returns the missing ones."""
+def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = False,
+                             followed: str = 'odom') -> list[str]:
+    """Wait until every robot's action server is visible and its odometry and the pose topic the
+    navigate servers and the fleet follow (``followed``: 'odom' or 'localization/pose') publish
+    (and with ``fleet`` the /fleet/move server is visible); returns what is missing. A goal sent
+    once the launcher says ready then finds every robot with a pose."""
     import rclpy
     from nav_msgs.msg import Odometry
     from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
@@ -157,15 +160,19 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('omnifleet_launch_probe')
     try:
-        seen = set()
+        topics = sorted({'odom', followed})
+        seen: set[tuple[str, str]] = set()
         for name in names:
-            node.create_subscription(Odometry, f'/{name}/odom', lambda _m, n=name: seen.add(n), 1)
+            for topic in topics:
+                node.create_subscription(Odometry, f'/{name}/{topic}',
+                                         lambda _m, key=(name, topic): seen.add(key), 1)
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
         fleet_client = ActionClient(node, FleetMove, '/fleet/move') if fleet else None
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
-            missing = [n for n in names if n not in seen or not clients[n].server_is_ready()]
+            missing = [f'/{n}/{t}' for n in names for t in topics if (n, t) not in seen]
+            missing += [f'/{n}/navigate_waypoints' for n in names if not clients[n].server_is_ready()]
             if fleet_client is not None and not fleet_client.server_is_ready():
                 missing.append('/fleet/move')
             if not missing:
@@ -216,7 +223,8 @@ def run(args) -> int:
                                               '-p', f'pose_topic:={pose_topic(args)}'],
                                 'web dashboard'))
         sup.wait_ready(args.ready_timeout)
-        missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet)
+        missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet,
+                                           followed=pose_topic(args))
         if missing:
             sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
                     f'{", ".join(missing)}')
