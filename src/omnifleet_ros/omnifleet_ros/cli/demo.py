@@ -6,7 +6,8 @@ Phase 1, the warehouse mission, on the default warehouse map (0.5 m cells) with 
   3. robot4 docks to robot3 longitudinally; the pair carries 3 m down its aisle; undock;
   4. the fleet planner brings all four back to their start cells.
 Phase 2, the paper's experiment: one robot drives the report's 2 m square with the report's
-go-to-pose controller (`seed`) and with ours (`tracker`), for Table 5.1.
+go-to-pose controller (`seed`) and with ours (`tracker`), each on a freshly launched robot of the
+same seed, for Table 5.1.
 Every topic is recorded to rosbag2 MCAP files in the run directory; the demo prints one line per
 event and ends by writing ``runs/<timestamp>/report.md`` and printing its path.
 """
@@ -183,30 +184,34 @@ def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
 
 
 def run_square(run_dir: Path, args, domain: int, mission: dict) -> bool:
+    """The report's 2 m square once per controller, each on a freshly launched robot of the same
+    seed (the same simulated robot, localized afresh on its start code), as the paper ran each
+    experiment from its start: the second run does not inherit the first one's drift."""
     from omnifleet_core.geometry import Pose2D
     from omnifleet_core.paths import square_path
     from omnifleet_ros.mission import MissionClient
 
-    argv = ['launch', '--sim', '--robots', '1', '--no-fleet', '--noise', args.noise,
-            '--seed', str(args.seed), '--record', str(run_dir / 'bag_square')]
+    start = Pose2D(0.25, 0.25, 0.0)
+    square = [Pose2D(start.x + p.x, start.y + p.y, p.theta) for p in square_path()[1:]]
     ok = True
-    try:
-        with _launched(argv, domain, 120, MissionClient) as (_, client):
-            start = Pose2D(0.25, 0.25, 0.0)
-            square = [Pose2D(start.x + p.x, start.y + p.y, p.theta) for p in square_path()[1:]]
-            for controller in ('seed', 'tracker'):
+    for controller in ('seed', 'tracker'):
+        bag = f'bag_square_{controller}'
+        argv = ['launch', '--sim', '--robots', '1', '--no-fleet', '--noise', args.noise,
+                '--seed', str(args.seed), '--record', str(run_dir / bag)]
+        try:
+            with _launched(argv, domain, 120, MissionClient) as (_, client):
                 _say(f'robot1: the report\'s 2 m square with the {controller} controller')
                 event = client.navigate('robot1', square, controller=controller)
                 event.goal['controller'] = controller
-                _record(mission, event, 'bag_square', 'square')
+                _record(mission, event, bag, 'square')
                 result = event.result or {}
                 _say(f'robot1: {_outcome(event)} in {(event.end_ns - event.start_ns) * 1e-9:.1f} s, '
                      f'max deviation {result.get("max_deviation_m", float("nan")) * 1000:.1f} mm '
                      f'(as the robot measures it)')
                 ok &= event.outcome == 'succeeded'
-    except (RuntimeError, TimeoutError) as exc:
-        _say(f'error: {exc}')
-        ok = False
+        except (RuntimeError, TimeoutError) as exc:
+            _say(f'error: {exc}')
+            ok = False
     return ok
 
 
