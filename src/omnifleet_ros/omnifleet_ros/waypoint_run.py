@@ -15,6 +15,7 @@ from rclpy.task import Future
 
 from omnifleet_core.control.base import describe_miss, goal_time_limit_s
 from omnifleet_core.geometry import Pose2D
+from omnifleet_core.paths import path_length_m
 from omnifleet_ros.conversions import pose_to_waypoint
 
 
@@ -42,10 +43,11 @@ class WaypointRun:
         speed, the turns, 20 s, after the last earliest arrival)."""
         controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
                          goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
-        length = sum(a.distance_to(b) for a, b in zip([pose] + waypoints[:-1], waypoints))
-        limit = goal_time_limit_s([pose] + waypoints, goal.max_speed_mps, goal.earliest_arrival_s)
+        path = [pose] + waypoints
+        limit = goal_time_limit_s(path, goal.max_speed_mps, goal.earliest_arrival_s)
         now = time.monotonic()
-        return cls(goal_handle, controller, Future(), now, limit, now, final=waypoints[-1]), length
+        return (cls(goal_handle, controller, Future(), now, limit, now, final=waypoints[-1]),
+                path_length_m(path))
 
     def timed_out(self, now: float, pose: Pose2D) -> str:
         """'' while within the time limit; else the timeout's message (how far ``pose`` is)."""

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 from omnifleet_core.geometry import Pose2D, wrap_angle
+from omnifleet_core.paths import path_length_m
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 
 
@@ -61,7 +62,7 @@ def goal_time_limit_s(poses: Sequence[Pose2D], max_speed_mps: float,
     """Generous time limit [s] of a run through ``poses`` (start pose first): three times the path at
     ``max_speed_mps``, 3 s per radian of turning, plus 20 s, counted from the last earliest arrival
     [s]: only a robot that cannot get there runs out of it (a slow one, turning in place, has time)."""
-    length = sum(a.distance_to(b) for a, b in zip(poses, poses[1:]))
+    length = path_length_m(list(poses))
     turning = sum(abs(wrap_angle(b.theta - a.theta)) for a, b in zip(poses, poses[1:]))
     return 3.0 * length / max_speed_mps + 3.0 * turning + 20.0 + max(list(earliest_arrival_s) or [0.0])
 
