@@ -262,13 +262,19 @@ class FleetPlanner(Node):
                 if last > r.liveness.last_pose_s:
                     r.liveness.on_pose(last)
 
+    @staticmethod
+    def _verdict(robot: _Robot, now: float) -> str:
+        """The robot's liveness verdict now ('' = responsive); an unresponsive one's server
+        visibility is looked at now, not taken from an earlier look."""
+        live = robot.liveness
+        if not live.responsive:
+            live.server_ready = robot.client.server_is_ready()
+        return live.check(now)
+
     def _unresponsive(self) -> dict[str, str]:
         self._pair_heartbeats()
         now = time.monotonic()
-        for r in self.robots.values():
-            if not r.liveness.responsive:       # judged on this moment's view, not the last tick's
-                r.liveness.server_ready = r.client.server_is_ready()
-        verdicts = {n: r.liveness.check(now) for n, r in self.robots.items()}
+        verdicts = {n: self._verdict(r, now) for n, r in self.robots.items()}
         return {n: why for n, why in verdicts.items() if why}
 
     def _check_goal(self, goal) -> str | None:
@@ -380,9 +386,7 @@ class FleetPlanner(Node):
         changed = False
         for name, robot in self.robots.items():
             live = robot.liveness
-            if not live.responsive:
-                live.server_ready = robot.client.server_is_ready()
-            reason = live.unresponsive_reason if now < self._grace_until else live.check(now)
+            reason = live.unresponsive_reason if now < self._grace_until else self._verdict(robot, now)
             if bool(reason) != bool(robot.reported):
                 if reason and not math.isinf(live.last_pose_s):
                     self.get_logger().warning(f'{name} unresponsive: {reason}')
