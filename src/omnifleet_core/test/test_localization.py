@@ -221,6 +221,8 @@ def test_a_lost_filter_relocalizes_from_two_codes_that_agree():
     along_row(plant, sensors, filt, 9.0)                         # over the code at x = 0.75
     drive(plant, sensors, filt, (0, 0, 0), 0.5)
     assert filt.stats.relocalizations == 1
+    code, moved_m, turned_rad = filt.last_relocalization
+    assert code == (1, 0) and moved_m > 0.0 and turned_rad == pytest.approx(0.1, abs=0.02)
     truth = plant.true_pose()
     assert filt.pose.distance_to(truth) < 0.003
     assert abs(filt.pose.theta - truth.theta) < 0.005

@@ -213,18 +213,14 @@ class LocalizationNode(Node):
     def _feed(self, robot: _Robot) -> None:
         f = robot.filter
         for m in robot.orderer.ready():
-            if isinstance(m, FiducialSighting):
-                resets, before = f.stats.relocalizations, f.pose
-                f.add(m)
-                if f.stats.relocalizations > resets:
-                    after = f.pose
-                    turn = math.degrees(abs(math.remainder(after.theta - before.theta, 2 * math.pi)))
-                    self.get_logger().warning(
-                        f'{robot.name}: lost, re-localized on code ({m.col}, {m.row}) and an earlier '
-                        f'one that agrees with it: the estimate moved {before.distance_to(after) * 1000:.0f} '
-                        f'mm and {turn:.1f} deg')
-                continue
+            resets = f.stats.relocalizations
             f.add(m)
+            if f.stats.relocalizations > resets:
+                (col, row), moved_m, turned_rad = f.last_relocalization
+                self.get_logger().warning(
+                    f'{robot.name}: lost, re-localized on code ({col}, {row}) and an earlier one '
+                    f'that agrees with it: the estimate moved {moved_m * 1000:.0f} mm and '
+                    f'{math.degrees(turned_rad):.1f} deg')
             if isinstance(m, EncoderSample):
                 self._publish(robot)
 

@@ -212,6 +212,9 @@ class LocalizationFilter:
         self._gyro: list[GyroSample] = []
         self._pending: list[FiducialSighting] = []
         self._rejected: deque[_Rejected] = deque(maxlen=16)
+        # The latest re-localization: (code (col, row), how far [m] and by how much [rad] the pose
+        # estimate at that sighting's time was moved).
+        self.last_relocalization: tuple[tuple[int, int], float, float] | None = None
         self.stats = LocalizationStats()
         self._R_fid = np.diag([config.fiducial_position_sigma_m ** 2,
                                config.fiducial_position_sigma_m ** 2,
@@ -529,6 +532,8 @@ class LocalizationFilter:
                 self._epochs[j].x, self._epochs[j].P = self._reset(x, self._epochs[j].P, back)
                 self._valid_upto = min(self._valid_upto, j)
                 self.stats.relocalizations += 1
+                self.last_relocalization = (new.code, estimate.distance_to(implied),
+                                            abs(wrap_angle(implied.theta - estimate.theta)))
                 self._rejected.clear()
                 return
         self._rejected.append(new)
