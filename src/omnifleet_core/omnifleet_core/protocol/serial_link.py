@@ -144,6 +144,10 @@ class LinkDriver:
             before = self.link.state
             if not self.transport.is_open:
                 now = self.clock()
+                if self.link.state is not LinkState.DISCONNECTED:
+                    # Closed by a failed write, not seen by a read: the link must still hear it.
+                    with self.lock:
+                        self.link.on_close(now)
                 if self.transport.try_open(now):
                     with self.lock:
                         self._write(self.link.on_open(now), now)
