@@ -14,7 +14,7 @@ from omnifleet_core.kinematics import inverse_kinematics
 from omnifleet_core.protocol import CommandFrame, StateFrame, StatusFlags, StreamDecoder, decode_block
 from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkState
 from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
-from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu
+from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu, frame_fate
 
 TWIST = (0.15, 0.05, 0.4)       # vx [m/s], vy [m/s], wz [rad/s]
 
@@ -84,13 +84,20 @@ class Run:
 
 
 def test_corruption_drops_garbage_each_way(tmp_path):
-    with Run(tmp_path, LinkFaults(corrupt=0.01, drop=0.01, garbage=2.0), seed=11) as run:
+    faults, seed = LinkFaults(corrupt=0.01, drop=0.01, garbage=2.0), 7
+    # Each frame's fate comes from the seed and its index, not from timing: with this seed the MCU
+    # drops its 28th frame to the host and the host's 33rd frame to it, both well inside the run
+    # (about 400 frames out and 80 in).
+    first_drop = {d: next(k for k in range(1000) if frame_fate(seed, d, k, faults).drop) for d in ('in', 'out')}
+    assert first_drop['out'] < 60 and first_drop['in'] < 40, first_drop
+    with Run(tmp_path, faults, seed=seed) as run:
         run.drive(4.0)
         run.settle()
         stats, mcu = run.driver.link.stats, run.mcu.stats
     run.assert_no_forged_command()
+    assert mcu.frames_in_raw > first_drop['in'] and mcu.frames_out > first_drop['out'], mcu
     assert mcu.garbage_bursts >= 2 and stats.frames_bad >= 2, (mcu, stats)
-    assert mcu.frames_out_dropped + mcu.frames_in_dropped >= 1
+    assert mcu.frames_out_dropped >= 1 and mcu.frames_in_dropped >= 1, mcu
     assert stats.state_frames_missed >= 1
     # Odometry from cumulative counts: lost frames lose nothing.
     assert run.odometry_error_m() < 0.003 and run.heading_error_rad() < 0.01

@@ -9,7 +9,7 @@ import serial
 
 from omnifleet_core.protocol import (CommandFrame, FrameType, HelloAckFrame, HelloFrame, HelloResult,
                                      StateFrame, StatusFlags, StreamDecoder, encode_frame)
-from omnifleet_core.sim.mcu import CommandWatchdog, LinkFaults, SimulatedMcu, WatchdogState
+from omnifleet_core.sim.mcu import CommandWatchdog, LinkFaults, SimulatedMcu, WatchdogState, frame_fate
 
 
 def _exchange(port, frames, seconds, until=None):
@@ -96,3 +96,18 @@ def test_fault_spec_parsing():
         LinkFaults.parse('noise=1')
     with pytest.raises(ValueError, match='not a number'):
         LinkFaults.parse('drop=lots')
+
+
+def test_a_frames_fate_depends_on_the_seed_and_its_index_only():
+    faults = LinkFaults(corrupt=0.05, drop=0.1)
+    fates = [frame_fate(3, 'out', k, faults) for k in range(4000)]
+    again = [frame_fate(3, 'out', k, faults) for k in reversed(range(4000))][::-1]
+    assert [(f.drop, f.corrupt) for f in fates] == [(f.drop, f.corrupt) for f in again]
+    drops = sum(f.drop for f in fates) / len(fates)
+    corrupts = sum(f.corrupt for f in fates) / len(fates)
+    assert 0.08 < drops < 0.12 and 0.035 < corrupts < 0.065, (drops, corrupts)
+    other = [frame_fate(3, 'in', k, faults).drop for k in range(4000)]
+    assert other != [f.drop for f in fates]     # the two directions draw independently
+    none = LinkFaults()
+    assert not any(frame_fate(3, 'in', k, none).drop or frame_fate(3, 'in', k, none).corrupt
+                   for k in range(1000))

@@ -156,7 +156,10 @@ class SimulatedMcu:
         self.plant = plant if plant is not None else Plant(Pose2D(), 'ideal', seed=seed, params=params)
         self.params = params
         self.faults = faults or LinkFaults()
-        self.rng = random.Random(seed)
+        self.seed = seed
+        self._garbage_rng = random.Random(f'{seed}/garbage')
+        self._next_garbage_s: float | None = None
+        self._out_index = 0                      # frames the MCU tried to send, for their fates
         self.link_path = link_path
         self.latch_sensor = latch_sensor
         self.record_events = record_events
@@ -377,12 +380,13 @@ class SimulatedMcu:
         for frame in self._genuine_decoder.feed(block):
             if isinstance(frame, CommandFrame) and self.record_events:
                 self.genuine.add(dataclasses.astuple(frame))
-        if self.rng.random() < self.faults.drop:
+        fate = frame_fate(self.seed, 'in', self.stats.frames_in_raw - 1, self.faults)
+        if fate.drop:
             self.stats.frames_in_dropped += 1
             return
-        if len(block) > 1 and self.rng.random() < self.faults.corrupt:
+        if len(block) > 1 and fate.corrupt:
             self.stats.frames_in_corrupted += 1
-            block = _corrupt(block, self.rng)
+            block = _corrupt(block, fate.rng)
         for frame in self.decoder.feed(block):
             self._handle(frame, now)
 
@@ -450,10 +454,17 @@ class SimulatedMcu:
                 self._gyro_samples.clear()
             self._next_state_s = max(self._next_state_s + STATE_PERIOD_S, now)
             self._send(self._state_frame(now), now)
-        if self.faults.garbage > 0 and self.rng.random() < self.faults.garbage * dt:
-            self.stats.garbage_bursts += 1
-            n = self.rng.randint(1, self.faults.garbage_max_bytes)
-            self._write(bytes(self.rng.randrange(256) for _ in range(n)), now)
+        if self.faults.garbage > 0:
+            # Bursts at Poisson arrival times drawn from their own stream: the same seed gives the
+            # same bursts at the same times after boot, however often the loop polls.
+            rng = self._garbage_rng
+            if self._next_garbage_s is None:
+                self._next_garbage_s = self.boot_s + rng.expovariate(self.faults.garbage)
+            while now >= self._next_garbage_s:
+                self._next_garbage_s += rng.expovariate(self.faults.garbage)
+                self.stats.garbage_bursts += 1
+                n = rng.randint(1, self.faults.garbage_max_bytes)
+                self._write(bytes(rng.randrange(256) for _ in range(n)), now)
 
     def _state_frame(self, now: float) -> StateFrame:
         counts = self.counts()
@@ -487,12 +498,14 @@ class SimulatedMcu:
 
     def _send(self, frame: Frame, now: float) -> None:
         wire = encode_frame(frame)
-        if self.rng.random() < self.faults.drop:
+        fate = frame_fate(self.seed, 'out', self._out_index, self.faults)
+        self._out_index += 1
+        if fate.drop:
             self.stats.frames_out_dropped += 1
             return
-        if self.rng.random() < self.faults.corrupt:
+        if fate.corrupt:
             self.stats.frames_out_corrupted += 1
-            wire = _corrupt(wire, self.rng)
+            wire = _corrupt(wire, fate.rng)
         self.stats.frames_out += 1
         self._write(wire, now)
 
@@ -503,6 +516,24 @@ class SimulatedMcu:
             self.stats.bytes_out += os.write(self._master, data)
         except (BlockingIOError, InterruptedError, OSError):
             pass        # nobody reading (buffer full) or the port is gone: the bytes are lost
+
+
+@dataclass
+class FrameFate:
+    """What the simulated link does to one frame: drop it, corrupt it (with ``rng``), or neither."""
+
+    drop: bool
+    corrupt: bool
+    rng: random.Random
+
+
+def frame_fate(seed: int, direction: str, index: int, faults: LinkFaults) -> FrameFate:
+    """The fate of frame number ``index`` (0-based) in ``direction`` ('in' toward the MCU, 'out' toward
+    the host), decided by the seed and the index alone, so that a run's faults do not depend on timing."""
+    rng = random.Random(f'{seed}/{direction}/{index}')
+    drop = rng.random() < faults.drop
+    corrupt = rng.random() < faults.corrupt
+    return FrameFate(drop, corrupt, rng)
 
 
 def _corrupt(wire: bytes, rng: random.Random) -> bytes:
