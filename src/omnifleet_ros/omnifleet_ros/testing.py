@@ -62,11 +62,12 @@ class Process:
     """A child process whose output is collected line by line; ended by its pid (process group)."""
 
     def __init__(self, args: list[str], env: dict | None = None, name: str | None = None,
-                 cwd: str | Path | None = None):
+                 cwd: str | Path | None = None, stdin: bool = False):
         self.name = name or Path(args[0]).name
         self.lines: list[str] = []
         self._cond = threading.Condition()
         self.proc = subprocess.Popen(args, env=env, cwd=cwd, stdout=subprocess.PIPE,
+                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
                                      stderr=subprocess.STDOUT, text=True, bufsize=1,
                                      start_new_session=True)
         self.pid = self.proc.pid
@@ -108,6 +109,13 @@ class Process:
                     raise TimeoutError(f'{self.name} (pid {self.pid}) did not print /{pattern}/ '
                                        f'within {timeout_s} s:\n{self.output_tail()}')
                 self._cond.wait(min(remaining, 0.2))
+
+    def send(self, text: str) -> None:
+        """Write ``text`` to the process's stdin (started with ``stdin=True``)."""
+        if self.proc.stdin is None:
+            raise RuntimeError(f'{self.name} was started without stdin=True')
+        self.proc.stdin.write(text)
+        self.proc.stdin.flush()
 
     def output_tail(self, n: int = 60) -> str:
         with self._cond:
