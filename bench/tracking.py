@@ -5,8 +5,9 @@
 Writes the `tracking` section of bench/RESULTS.md: cross-track deviation (max and RMSE) against
 odometry (what the paper measured) and against ground truth, completion time, the paper's Table 5.1
 beside it, the issue's acceptance checks (tracker <= 3 mm on every path, >= 3x smaller than seed on the
-same runs, completion within 10 % of seed's), the paths nobody tuned for, and the tracker's sensitivity
-to a drive that differs from the nominal model it was given.
+same runs, completion within 10 % of seed's), the same on ground truth with fused localization (the
+report paths on the floor codes: the controllers' real accuracy), the paths nobody tuned for, and the
+tracker's sensitivity to a drive that differs from the nominal model it was given.
 """
 from __future__ import annotations
 
@@ -21,6 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _results import write_section  # noqa: E402
 
+from omnifleet_core.estimation.sim_source import FusedPoseSource  # noqa: E402
+from omnifleet_core.geometry import Pose2D  # noqa: E402
 from omnifleet_core.paths import (PAPER_MAX_DEVIATION_M, PAPER_RMSE_M, REPORT_PATHS,  # noqa: E402
                                   UNTUNED_PATHS, named_path)
 from omnifleet_core.sim.noise import load_noise_profile  # noqa: E402
@@ -81,6 +84,42 @@ def table(grid, paths, paper: bool) -> tuple[str, list[str]]:
     return '\n'.join(rows), checks
 
 
+def on_codes(path: str) -> list[Pose2D]:
+    """A report path moved by (0.25, 0.25) m: its corners on floor-code cell centres."""
+    return [Pose2D(p.x + 0.25, p.y + 0.25, p.theta) for p in named_path(path)]
+
+
+def fused_grid(paths, seeds):
+    """{(path, controller): [TrackingRun per seed]}, each controller following the fused estimate."""
+    return {(p, c): [run_tracking(on_codes(p), c, 'realistic', s, path_name=p,
+                                  pose_source=FusedPoseSource()) for s in seeds]
+            for p in paths for c in CONTROLLERS}
+
+
+def fused_table(grid, paths) -> tuple[str, list[str]]:
+    """Ground truth with fused localization: the controllers' real accuracy, and its checks."""
+    rows = ['| path | controller | reached | truth max dev [mm] mean / worst | truth RMSE [mm] mean | '
+            'truth final position error [mm] mean / worst | time [s] mean |', '|' + '---|' * 7]
+    checks = []
+    for p in paths:
+        for c in CONTROLLERS:
+            runs = grid[(p, c)]
+            tm, tw = stat(runs, 'max_deviation_m')
+            trm, _ = stat(runs, 'rmse_m')
+            fm, fw = stat(runs, 'final_position_error_m')
+            rows.append(f'| {p} | {c} | {sum(r.reached for r in runs)}/{len(runs)} | {mm(tm)} / {mm(tw)} '
+                        f'| {mm(trm)} | {mm(fm)} / {mm(fw)} | '
+                        f'{statistics.mean(r.duration_s for r in runs):.1f} |')
+        seed_runs, ours = grid[(p, 'seed')], grid[(p, 'tracker')]
+        ratios = [s.metrics.max_deviation_m / t.metrics.max_deviation_m for s, t in zip(seed_runs, ours)]
+        worst = max(t.metrics.max_deviation_m for t in ours)
+        final = max(t.metrics.final_position_error_m for t in ours)
+        ok = worst <= 0.003 and min(ratios) >= 3 and final <= 0.010 and all(t.reached for t in ours)
+        checks.append(f'| {p} | {mm(worst)} | {min(ratios):.1f}x (median {statistics.median(ratios):.1f}x) '
+                      f'| {mm(final)} | {"pass" if ok else "FAIL"} |')
+    return '\n'.join(rows), checks
+
+
 def sensitivity(seeds) -> str:
     """Tracker with the nominal drive model (lag 70 ms, dead zone 10 %) on plants that differ."""
     real = load_noise_profile('realistic')
@@ -117,26 +156,35 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--seeds', type=int, default=10, help='plant seeds per cell (default 10)')
     parser.add_argument('--sensitivity-seeds', type=int, default=3)
+    parser.add_argument('--fused-seeds', type=int, default=3,
+                        help='seeds per cell of the fused-localization ground-truth table (default 3)')
     parser.add_argument('--no-write', action='store_true', help='print only')
     args = parser.parse_args(argv)
-    if args.seeds < 1:
-        parser.error('--seeds must be >= 1')
+    if args.seeds < 1 or args.fused_seeds < 1:
+        parser.error('--seeds and --fused-seeds must be >= 1')
     seeds = list(range(args.seeds))
     started = time.time()
     report = run_grid(REPORT_PATHS, seeds)
     untuned = run_grid(UNTUNED_PATHS, seeds)
     ideal = run_grid(REPORT_PATHS, [0], noise='ideal')
+    fused_seeds = list(range(args.fused_seeds))
+    fused = fused_grid(REPORT_PATHS, fused_seeds)
     sens = sensitivity(list(range(args.sensitivity_seeds)))
     elapsed = time.time() - started
 
     t_report, c_report = table(report, REPORT_PATHS, paper=True)
     t_untuned, c_untuned = table(untuned, UNTUNED_PATHS, paper=False)
     t_ideal, _ = table(ideal, REPORT_PATHS, paper=False)
+    t_fused, c_fused = fused_table(fused, REPORT_PATHS)
+    fused_head = ('| path | tracker worst truth max dev [mm] (goal <= 3) | seed / tracker on the same run, '
+                  'worst (goal >= 3x) | tracker worst truth final error [mm] (goal <= 10) | |\n'
+                  '|---|---|---|---|---|')
     check_head = ('| path | tracker worst odom max dev [mm] (goal <= 3) | seed / tracker on the same '
                   'run, worst (goal >= 3x) | tracker / seed time, worst (goal <= 1.10) | |\n'
                   '|---|---|---|---|---|')
     command = 'python3 bench/tracking.py' + (f' --seeds {args.seeds}' if args.seeds != 10 else '') + (
-        f' --sensitivity-seeds {args.sensitivity_seeds}' if args.sensitivity_seeds != 3 else '')
+        f' --sensitivity-seeds {args.sensitivity_seeds}' if args.sensitivity_seeds != 3 else '') + (
+        f' --fused-seeds {args.fused_seeds}' if args.fused_seeds != 3 else '')
     md = f"""## tracking
 
 Command: `. scripts/env.sh && {command}` ({elapsed:.0f} s wall on the project machine).
@@ -160,7 +208,22 @@ Acceptance (issue 3), per path over all seeds:
 
 Ground-truth figures are dominated by odometry drift: a 1 % wheel radius error turns the heading by up
 to ~0.5 rad over the 14 m straight line, which neither controller can see with encoders only (the
-localization issue attacks that). Against odometry both controllers see the same robot.
+next table has the fused localization). Against odometry both controllers see the same robot.
+
+### Report paths on the floor codes, fused localization: ground truth
+
+The controllers' real accuracy. Each follows the fused estimate (encoders, gyro, floor codes:
+omnifleet_core/estimation, as `omnifleet track --localization fused`) instead of wheel odometry;
+the report paths are moved by (0.25, 0.25) m so that their corners lie on code cell centres. Every
+figure is ground truth: cross-track deviation, and the final position against the last waypoint
+(the controller stops on its estimate within 10 mm). Seeds {fused_seeds[0]}..{fused_seeds[-1]}, noise `realistic`.
+
+{t_fused}
+
+Acceptance on ground truth, per path over these seeds:
+
+{fused_head}
+{chr(10).join(c_fused)}
 
 ### Paths nobody tuned the tracker for, noise `realistic`
 
@@ -194,7 +257,7 @@ plant's lag and dead zone on line (control/drive_model.py); off, it keeps the mo
     print(md)
     if not args.no_write:
         write_section('tracking', md)
-    failed = [c for c in c_report + c_untuned if 'FAIL' in c]
+    failed = [c for c in c_report + c_untuned + c_fused if 'FAIL' in c]
     return 1 if failed else 0
 
 

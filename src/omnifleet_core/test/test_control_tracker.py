@@ -6,6 +6,7 @@ import pytest
 
 from omnifleet_core.control import make_controller
 from omnifleet_core.control.profile import PathProfile, ReferenceState
+from omnifleet_core.estimation.sim_source import FusedPoseSource
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics
 from omnifleet_core.paths import REPORT_PATHS, UNTUNED_PATHS, named_path
@@ -31,11 +32,27 @@ def test_tracker_keeps_accuracy_on_untuned_paths_realistic(path):
 
 
 def test_tracker_beats_seed_on_square_realistic():
+    # In the odometry frame, as the paper measured (the controller's own estimate).
     wps = named_path('square')
     seed = run_tracking(wps, 'seed', 'realistic', seed=2)
     ours = run_tracking(wps, 'tracker', 'realistic', seed=2)
     assert ours.reached and seed.reached
     assert ours.metrics.odom_max_deviation_m * 3 < seed.metrics.odom_max_deviation_m
+    assert ours.duration_s < 1.1 * seed.duration_s
+
+
+def test_tracker_beats_seed_on_ground_truth_with_fused_localization():
+    # The controller's real accuracy: ground truth, each controller following the fused estimate
+    # (encoders, gyro, floor codes) on the report's square moved onto the codes (cell centres).
+    wps = [Pose2D(p.x + 0.25, p.y + 0.25, p.theta) for p in named_path('square')]
+    seed = run_tracking(wps, 'seed', 'realistic', seed=2, pose_source=FusedPoseSource())
+    ours = run_tracking(wps, 'tracker', 'realistic', seed=2, pose_source=FusedPoseSource())
+    assert ours.reached and seed.reached
+    assert ours.metrics.max_deviation_m * 3 < seed.metrics.max_deviation_m, (
+        ours.metrics.max_deviation_m, seed.metrics.max_deviation_m)
+    assert ours.metrics.max_deviation_m < 3e-3, ours.metrics
+    # "Reached" is the controller's verdict on its estimate; the truth must be at the goal too.
+    assert ours.metrics.final_position_error_m < 0.005, ours.metrics
     assert ours.duration_s < 1.1 * seed.duration_s
 
 
