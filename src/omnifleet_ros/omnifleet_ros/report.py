@@ -218,6 +218,28 @@ def _truth_at(samples: list, t_ns: int):
     return best or (samples[0] if samples else None)
 
 
+# robot_b's ground truth at the end of a dock counts as docked within these (the docking goal).
+DOCKED_MISALIGNMENT_M = 0.002
+DOCKED_HEADING_RAD = math.radians(0.5)
+DOCKED_GAP_M = 0.005
+
+
+def docked_on_truth(streams: dict, event: dict) -> str:
+    """'yes' when the ground truth at the end of the dock ``event`` has robot_b at its docked pose
+    beside robot_a (across the approach axis <= 2 mm, heading <= 0.5 deg, <= 5 mm from contact),
+    'no' when it has not (whatever the dock's result said), '-' without ground truth."""
+    from omnifleet_core.docking import DockGeometry
+    goal = event['goal']
+    ta = _truth_at(streams.get(f"/{goal['robot_a']}/ground_truth", []), event.get('end_ns', 0))
+    tb = _truth_at(streams.get(f"/{goal['robot_b']}/ground_truth", []), event.get('end_ns', 0))
+    if not ta or not tb:
+        return '-'
+    e = DockGeometry(goal['mode']).errors_from_poses(Pose2D(*ta[1:]), Pose2D(*tb[1:]))
+    ok = (abs(e.misalignment_m) <= DOCKED_MISALIGNMENT_M and abs(e.heading_rad) <= DOCKED_HEADING_RAD
+          and abs(e.gap_m) <= DOCKED_GAP_M)
+    return 'yes' if ok else 'no'
+
+
 def warehouse_sections(run_dir: str | Path, mission: dict, bag: str = 'bag_warehouse') -> list[str]:
     """Markdown sections for a fleet run: plans and trajectories on the map, fleet moves, docking,
     and the closest approach between robots (ground truth)."""
@@ -254,10 +276,13 @@ def warehouse_sections(run_dir: str | Path, mission: dict, bag: str = 'bag_wareh
         from omnifleet_core.docking import DockGeometry
         parts += ['### Docking', '', 'Errors of robot_b against its docked pose relative to robot_a at '
                   'latch: as the coordinator measured them (relative-pose sensor) and from the '
-                  'simulator\'s ground truth.', '',
+                  'simulator\'s ground truth. "Docked on truth": robot_b\'s true pose at the end is '
+                  'its docked pose (across the axis <= 2 mm, heading <= 0.5 deg, <= 5 mm from '
+                  'contact), whatever the outcome says.', '',
                   '| mode | pair | outcome | retries | time (s) | lateral (mm) | longitudinal (mm) | '
-                  'heading (deg) | truth lateral (mm) | truth longitudinal (mm) | truth heading (deg) |',
-                  '|' + '---|' * 11]
+                  'heading (deg) | truth lateral (mm) | truth longitudinal (mm) | truth heading (deg) | '
+                  'docked on truth |',
+                  '|' + '---|' * 12]
         for e in docks:
             a, b = e['goal']['robot_a'], e['goal']['robot_b']
             mode = 'lateral' if e['goal']['mode'] == 0 else 'longitudinal'
@@ -276,7 +301,8 @@ def warehouse_sections(run_dir: str | Path, mission: dict, bag: str = 'bag_wareh
             parts.append(f"| {mode} | {a}+{b} | {e['outcome']} | {r.get('retries', '-')} | "
                          f"{duration:.1f} | {r.get('lateral_error_m', 0) * 1000:.2f} | "
                          f"{r.get('longitudinal_error_m', 0) * 1000:.2f} | "
-                         f"{math.degrees(r.get('heading_error_rad', 0)):.2f} | {truth_cols} |")
+                         f"{math.degrees(r.get('heading_error_rad', 0)):.2f} | {truth_cols} | "
+                         f"{docked_on_truth(streams, e)} |")
         parts.append('')
     gap, pair = _closest_approach(streams, robots, events)
     if gap is not None:
