@@ -111,3 +111,21 @@ def test_a_frames_fate_depends_on_the_seed_and_its_index_only():
     none = LinkFaults()
     assert not any(frame_fate(3, 'in', k, none).drop or frame_fate(3, 'in', k, none).corrupt
                    for k in range(1000))
+
+
+@pytest.mark.parametrize('switch', [None, 'open', 'closed'])
+def test_latch_engaged_is_the_switch_never_the_actuator(tmp_path, switch):
+    """ENGAGE switches the actuator on; ENGAGED is reported only when a latch switch is fitted and
+    closed (an absent switch reads open, as the board's pulled-up input does)."""
+    from omnifleet_core.protocol import LatchCommand, LatchState
+    sensor = None if switch is None else (lambda: switch == 'closed')
+    with SimulatedMcu(link_path=str(tmp_path / 'tty'), seed=2, latch_sensor=sensor) as mcu:
+        with serial.Serial(mcu.port, 115200, timeout=0.01) as port:
+            hello = HelloFrame(1, 1e-4, 1e-3, 0.0, 1 / 7260, 6000.0, command_timeout_ms=100)
+            _exchange(port, [hello], 0, until=_has_ack)
+            engage = CommandFrame(2, (0, 0, 0), latch=LatchCommand.ENGAGE)
+            out = _exchange(port, [engage], 0, until=lambda o: _last_state(
+                o, lambda s: s.last_command_seq == 2 and s.latch & LatchState.ACTUATOR_ON))
+            last = _last_state(out, lambda s: s.last_command_seq == 2)
+            assert last is not None and last.latch & LatchState.ACTUATOR_ON and mcu.latch_actuator_on
+            assert bool(last.latch & LatchState.ENGAGED) is (switch == 'closed'), (switch, last.latch)

@@ -20,6 +20,8 @@ A dock runs in three stages:
      /<robot_b>/cmd_vel at the control rate, until /<robot_b>/latch_engaged (std_msgs/Bool) is true;
      a bump (simulation: /<robot_b>/latch_state counts them; hardware: an interlocking phase that
      overruns) backs off to staging and retries.
+  A dock whose robot_b has no dock_sensor or no latch_engaged publisher is aborted (INVALID_GOAL,
+  the missing sensor named) before stage 1: no robot moves.
 Coupled motion: one controller for the pair; the pair pose from the least-squares odometry of the six
 wheels (/<robot>/wheel_states); each member's cmd_vel is the pair twist at its own offset
 (omnifleet_core/docking/coupled.py), pre-compensated for the wheels' PWM dead zone.
@@ -241,6 +243,14 @@ class DockCoordinator(Node):
                            Pose2D(p.position.x, p.position.y, quaternion_to_yaw(p.orientation))))
         del m.readings[:-50]
 
+    def _missing_sensor(self, m: _Member) -> str | None:
+        """Why ``m`` cannot dock for want of a docking sensor, or None: the fine stage needs its
+        relative-pose sensor (dock_sensor) and its latch sensor (latch_engaged) to be published."""
+        for topic, what in (('dock_sensor', 'relative-pose sensor'), ('latch_engaged', 'latch sensor')):
+            if self.count_publishers(f'/{m.name}/{topic}') == 0:
+                return f'{m.name} has no {what} (nothing publishes /{m.name}/{topic})'
+        return None
+
     def _fresh(self, m: _Member) -> bool:
         return time.monotonic() - m.pose_time <= self.pose_timeout_s
 
@@ -311,9 +321,16 @@ class DockCoordinator(Node):
         # subscribed to on first use, and discovery over DDS takes a moment on a busy machine.
         for _ in range(50):
             if self._fresh(a) and self._fresh(b) and b.odom is not None \
-                    and b.nav.server_is_ready() and b.latch_client.service_is_ready():
+                    and b.nav.server_is_ready() and b.latch_client.service_is_ready() \
+                    and self._missing_sensor(b) is None:
                 break
             await self._wait(0.1)
+        # Before anything moves: without its relative-pose sensor or its latch switch robot_b could
+        # neither align nor know it latched (a latch that "engages" unsensed is a false success).
+        missing = self._missing_sensor(b)
+        if missing is not None:
+            return self._dock_result(gh, d, DockError.INVALID_GOAL,
+                                     f'{missing}: cannot dock; no robot was moved')
         for m in (a, b):
             if not self._fresh(m):
                 return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,

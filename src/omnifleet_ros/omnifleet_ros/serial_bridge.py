@@ -11,14 +11,18 @@ namespace):
 All three are stamped with the time the MCU took the readings (its clock mapped to the host's).
   diagnostics   out  diagnostic_msgs/DiagnosticArray   link state and statistics, 1 Hz and on change
   latch         srv  std_srvs/SetBool             docking latch: true = engage, false = release
-  latch_engaged out  std_msgs/Bool                the latch sensor, on change and at 1 Hz
+  latch_engaged out  std_msgs/Bool                the latch switch as the MCU reads it (STATE latch bit
+                                                  ENGAGED, never the actuator's state), on change and at
+                                                  1 Hz; not advertised when latch_sensor is false
 
 Link behaviour (omnifleet_core.protocol.host_link): bad frames are dropped and counted, never acted on;
 no valid STATE frame for stale_after_s -> link STALE (diagnostics ERROR), zero commands with brake,
 odometry held; a vanished port is reopened every 0.5 s; an MCU reboot re-baselines the counts.
 
 Parameters: port (use the /dev/serial/by-id/ path), baud, initial_pose (x, y, theta in the odom
-frame), wheel_radius_m, wheel_base_m, cmd_timeout_s, stale_after_s, odom_rate_hz, and what the HELLO
+frame), wheel_radius_m, wheel_base_m, cmd_timeout_s, stale_after_s, odom_rate_hz, latch_sensor (false
+when the robot has no latch switch wired: then nothing is published on latch_engaged, so that a dock
+coordinator sees the sensor is missing instead of a switch that never closes), and what the HELLO
 sends the MCU: pid_kp, pid_ki, pid_kd, mcu_command_timeout_ms.
 """
 from __future__ import annotations
@@ -82,6 +86,9 @@ class SerialBridge(Node):
         kd = self.declare_parameter('pid_kd', defaults.kd, _describe('wheel PID: duty per count/s^2')).value
         timeout_ms = self.declare_parameter('mcu_command_timeout_ms', defaults.command_timeout_ms,
                                             _describe('the MCU brakes without a command this long [ms]')).value
+        has_latch_sensor = self.declare_parameter(
+            'latch_sensor', True, _describe('a latch switch is wired to the MCU (false: none; '
+                                            'latch_engaged is then not published)')).value
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f'initial_pose: need 3 finite numbers (x, y, theta), got {pose}')
         if not rate > 0:
@@ -92,7 +99,7 @@ class SerialBridge(Node):
         self.wheel_pub = self.create_publisher(JointState, 'wheel_states', 10)
         self.imu_pub = self.create_publisher(Imu, 'imu', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.latch_pub = self.create_publisher(Bool, 'latch_engaged', 10)
+        self.latch_pub = self.create_publisher(Bool, 'latch_engaged', 10) if has_latch_sensor else None
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.create_service(SetBool, 'latch', self._on_latch)
         self._latch_engaged: bool | None = None
@@ -141,9 +148,9 @@ class SerialBridge(Node):
             return response
         self.driver.set_latch(LatchCommand.ENGAGE if request.data else LatchCommand.RELEASE)
         response.success = True
-        response.message = (f'latch {"engage" if request.data else "release"} commanded; sensed '
-                            f'{"engaged" if self._latch_engaged else "not engaged"} so far '
-                            f'(see latch_engaged)')
+        sensed = ('no latch sensor' if self.latch_pub is None else
+                  f'sensed {"engaged" if self._latch_engaged else "not engaged"} so far (see latch_engaged)')
+        response.message = f'latch {"engage" if request.data else "release"} commanded; {sensed}'
         return response
 
     def _watch_cmd_vel(self) -> None:
@@ -154,8 +161,8 @@ class SerialBridge(Node):
     # STATE frames -> odom, wheel_states, imu (called on the link thread) -------------------------
     def _on_update(self, u: OdometryUpdate) -> None:
         try:
-            engaged = bool(u.state.latch & LatchState.ENGAGED)
-            if engaged != self._latch_engaged:
+            engaged = bool(u.state.latch & LatchState.ENGAGED)     # the switch, not ACTUATOR_ON
+            if self.latch_pub is not None and engaged != self._latch_engaged:
                 self._latch_engaged = engaged
                 self.latch_pub.publish(Bool(data=engaged))
             self._publish_update(u)
@@ -227,7 +234,7 @@ class SerialBridge(Node):
             self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        if self._latch_engaged is not None:
+        if self.latch_pub is not None and self._latch_engaged is not None:
             self.latch_pub.publish(Bool(data=self._latch_engaged))
         with self.driver.lock:
             link = self.driver.link

@@ -1,7 +1,8 @@
 """The launcher's ``--sim-serial`` robots: per robot a ``sim_mcu`` (the plant behind a simulated STM32
 on a pty) and a ``serial_bridge`` on that pty, instead of ``mock_bridge``. The topics above the bridge
 are the same (cmd_vel, odom, wheel_states; ground_truth from sim_mcu), so navigate_server and the fleet
-are unchanged. ``--serial-faults`` is the LinkFaults spec, e.g. ``corrupt=0.01,drop=0.01,garbage=0.5``.
+are unchanged. These robots have no docking sensors (no latch switch on the simulated MCU, no
+dock_sensor): the dock coordinator refuses to dock them, saying so. ``--serial-faults`` is the LinkFaults spec, e.g. ``corrupt=0.01,drop=0.01,garbage=0.5``.
 """
 from __future__ import annotations
 
@@ -40,6 +41,9 @@ def serial_robot_children(names: list[str], poses: dict, args) -> list:
         specs.append(ChildSpec(
             f'serial_bridge[{name}]',
             [sys.executable, '-m', 'omnifleet_ros.serial_bridge', '--ros-args', '-r', f'__ns:=/{name}',
-             '-p', f'port:={link}', '-p', f'initial_pose:={pose}'],
+             '-p', f'port:={link}', '-p', f'initial_pose:={pose}',
+             # The simulated MCU has no latch switch (and no node publishes dock_sensor): the
+             # bridge does not claim a latch sensor, and a dock is refused for want of sensors.
+             '-p', 'latch_sensor:=false'],
             f'serial bridge of {name}'))
     return specs

@@ -68,8 +68,10 @@ class Bridge:
 @pytest.mark.timeout(120)
 def test_serial_bridge_drives_and_reports_the_link(tmp_path):
     domain = _domain_id()
+    switch_closed = threading.Event()      # the latch switch wired to the simulated MCU
     mcu = SimulatedMcu(faults=LinkFaults(corrupt=0.01, drop=0.01), seed=7,
-                       link_path=str(tmp_path / 'usb-omnifleet-mcu')).start()
+                       link_path=str(tmp_path / 'usb-omnifleet-mcu'),
+                       latch_sensor=switch_closed.is_set).start()
     bridge = Bridge(mcu.port, domain)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -137,15 +139,24 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         stale = [t for t, lvl, _ in levels if lvl == DiagnosticStatus.ERROR]
         assert stale and stale[0] < 0.4, levels       # during the 0.4 s outage
         assert levels[-1][1] == DiagnosticStatus.OK, levels
-        # The docking latch: commanded through the service, sensed on latch_engaged.
+        # The docking latch: commanded through the service; latch_engaged is the switch, not the
+        # actuator: armed with the switch open it stays false, it turns true when the switch closes.
         assert latch and latch[-1] is False
         assert latch_srv.wait_for_service(timeout_sec=10)
         future = latch_srv.call_async(SetBool.Request(data=True))
         end = time.monotonic() + 5
-        while time.monotonic() < end and not (future.done() and latch and latch[-1]):
+        while time.monotonic() < end and not (future.done() and mcu.latch_actuator_on):
             executor.spin_once(timeout_sec=0.05)
         assert future.done() and future.result().success, future.result()
-        assert latch[-1] is True and mcu.latch_actuator_on
+        assert mcu.latch_actuator_on
+        seen = len(latch)
+        spin_for(1.2)                     # latch_engaged is republished at 1 Hz
+        assert len(latch) > seen and not any(latch), latch
+        switch_closed.set()
+        end = time.monotonic() + 5
+        while time.monotonic() < end and not latch[-1]:
+            executor.spin_once(timeout_sec=0.05)
+        assert latch[-1] is True
         values = {kv.key: kv.value for kv in diags[-1][1].values}
         assert int(values['stale_events']) >= 1 and int(values['frames_ok']) > 100
         assert values['state'] == 'ok' and values['firmware_version'] == '1.0'

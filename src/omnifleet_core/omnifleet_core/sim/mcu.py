@@ -6,6 +6,10 @@ serial port and runs unchanged. Differences from the hardware, on purpose: the w
 simulated (the plant's motor model takes the target as its command, as ``mock_bridge`` does), braking and
 coasting both command zero speed, and the pty has no baud-rate limit.
 
+The latch: ENGAGE/RELEASE switch the actuator (LatchState.ACTUATOR_ON); LatchState.ENGAGED is the latch
+switch, ``latch_sensor()`` when one is given, else never set (no switch fitted reads open, as on the
+board): an armed actuator alone never reports the latch engaged.
+
 Fault injection (``LinkFaults``): per frame and per direction a ``corrupt`` probability (one byte
 flipped) and a ``drop`` probability; random ``garbage`` bursts toward the host; and the actions
 ``outage(s)`` (the link carries nothing), ``vanish(s)`` (the port disappears, then comes back under the
@@ -482,7 +486,9 @@ class SimulatedMcu:
         w0 = self.params.no_load_speed_rad_s
         duties = tuple(int(round(max(-1.0, min(1.0, w / w0)) * DUTY_SCALE)) if running else 0
                        for w in self.plant.fleet.commanded[0])
-        sensed = self.latch_sensor() if self.latch_sensor else self.latch_actuator_on
+        # The latch input is a switch (firmware: PB4, pulled up, closed by the engaged latch): with
+        # no switch fitted it reads open. The actuator's own state is never taken for the sensor.
+        sensed = bool(self.latch_sensor()) if self.latch_sensor is not None else False
         latch = (LatchState.ENGAGED if sensed else 0) | (LatchState.ACTUATOR_ON if self.latch_actuator_on else 0)
         mcu_us = int((now - self.boot_s) * 1e6) & 0xFFFFFFFF
         wrap = lambda c: (c + 2**31) % 2**32 - 2**31  # noqa: E731  (int32 wrap like the firmware)
