@@ -3,15 +3,26 @@ and the report built from it (Table 5.1 row and the four figures)."""
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import pytest
 from rosbags.rosbag2 import Reader
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
 
 from omnifleet_core.geometry import Pose2D
 from omnifleet_ros.mission import MissionClient
 from omnifleet_ros.report import records_from_run, write_report
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
+
+
+def _to_segment(p, a, b) -> float:
+    """Distance [m] from point ``p`` to the segment ``a``-``b`` (2-tuples)."""
+    ax, ay = b[0] - a[0], b[1] - a[1]
+    length2 = ax * ax + ay * ay
+    u = 0.0 if length2 == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / length2))
+    return math.hypot(p[0] - a[0] - u * ax, p[1] - a[1] - u * ay)
 
 
 @pytest.mark.timeout(240)
@@ -41,6 +52,26 @@ def test_record_a_goal_and_report_it(tmp_path, monkeypatch):
         topics = {c.topic: c.msgcount for c in reader.connections}
     assert topics['/robot1/odom'] > 100 and topics['/robot1/ground_truth'] > 100
     assert topics['/robot1/cmd_vel'] > 50
+    # Judged on the bag's ground truth, read here on its own (not through report.py): at the end of
+    # the goal the robot is at its last waypoint (position tolerance 10 mm on the fused estimate),
+    # and on the way it never left the L-path (start, two legs) by more than 20 mm.
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == '/robot1/ground_truth']
+        truth = [(t, reader.deserialize(raw, c.msgtype).pose.pose.position)
+                 for c, t, raw in reader.messages(connections=conns)]
+    before = [(t, p) for t, p in truth if t <= event.start_ns]
+    during = [p for t, p in truth if event.start_ns <= t <= event.end_ns]
+    assert before and len(during) > 20, (len(before), len(during))
+    start = before[-1][1]
+    corners = [(start.x, start.y), (0.75, 0.25), (0.75, 0.75)]
+    end = during[-1]
+    final_error = math.hypot(end.x - 0.75, end.y - 0.75)
+    off_path = max(min(_to_segment((q.x, q.y), corners[i], corners[i + 1]) for i in range(2))
+                   for q in during)
+    print(f'\nground truth in the bag: final error {final_error * 1000:.1f} mm, '
+          f'max off the L-path {off_path * 1000:.1f} mm')
+    assert final_error < 0.015, (end.x, end.y)
+    assert off_path < 0.02, off_path
     mission = {'started': 'test', 'noise': 'realistic', 'seed': 0, 'events': events}
     (tmp_path / 'mission.json').write_text(json.dumps(mission))
     records = records_from_run(tmp_path)
