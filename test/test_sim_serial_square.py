@@ -63,12 +63,24 @@ def _run(mode: list[str]) -> dict:
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         node.destroy_node()
-        return {'code': code, 'out': out, 'truth': truth[-1] if truth else None, 'duration': duration,
+        return {'code': code, 'out': out, 'truth': truth[-1] if truth else None, 'track': truth,
+                'duration': duration,
                 'diag': diags[-1] if diags else {}, 'log': launcher.output_tail(40)}
     finally:
         if ctx.ok():
             rclpy.shutdown(context=ctx)
         launcher.stop(timeout_s=10)
+
+
+def _off_square(track: list[Pose2D]) -> float:
+    """The farthest the true track came from the square's four sides [m]."""
+    corners = [(X0, Y0), (X0 + 1, Y0), (X0 + 1, Y0 + 1), (X0, Y0 + 1), (X0, Y0)]
+
+    def to_side(p, a, b):
+        ax, ay = b[0] - a[0], b[1] - a[1]
+        u = max(0.0, min(1.0, ((p.x - a[0]) * ax + (p.y - a[1]) * ay) / (ax * ax + ay * ay)))
+        return math.hypot(p.x - a[0] - u * ax, p.y - a[1] - u * ay)
+    return max(min(to_side(p, corners[i], corners[i + 1]) for i in range(4)) for p in track)
 
 
 def _error(pose: Pose2D) -> tuple[float, float]:
@@ -94,7 +106,18 @@ def test_square_through_sim_serial_matches_mock_bridge():
     print(f'\nsquare via --sim-serial (1 % corruption; host dropped {diag["frames_bad"]} bad frames, '
           f'MCU {diag["mcu_bad_frames"]}): final position error {serial_pos * 1000:.1f} mm, heading '
           f'{math.degrees(serial_yaw):.2f} deg, {serial["duration"]:.1f} s; via --sim (mock_bridge): '
-          f'{mock_pos * 1000:.1f} mm, {math.degrees(mock_yaw):.2f} deg, {mock["duration"]:.1f} s')
+          f'{mock_pos * 1000:.1f} mm, {math.degrees(mock_yaw):.2f} deg, {mock["duration"]:.1f} s; '
+          f'farthest off the square on truth {_off_square(serial["track"]) * 1000:.1f} / '
+          f'{_off_square(mock["track"]) * 1000:.1f} mm')
+    # On ground truth, each run on its own: the robot drove the square and ended at its goal, within
+    # what wheel odometry alone allows (about 1.5 % of the 4 m; the offline loop on the same plant
+    # seeds ends 28-58 mm off), and its heading within 1 deg; a bridge that drops or distorts
+    # commands, or a bridge odometry that turns wrongly, ends far outside.
+    for name, run in (('--sim-serial', serial), ('--sim', mock)):
+        pos, yaw = _error(run['truth'])
+        off = _off_square(run['track'])
+        assert len(run['track']) > 100 and off < 0.08, (name, off)
+        assert pos < 0.08 and yaw < math.radians(1.0), (name, pos, math.degrees(yaw))
     # Same accuracy: the same plant and odometry; allow 1 cm / 1 deg of difference.
     assert serial_pos <= mock_pos + 0.01, (serial_pos, mock_pos)
     assert serial_yaw <= mock_yaw + math.radians(1.0), (serial_yaw, mock_yaw)
