@@ -23,6 +23,7 @@ class FleetClient(RosSession):
         self.truth: dict[str, object] = {}
         self.min_gap_m = math.inf
         self.min_gap_pair: tuple[str, str] | None = None
+        self.min_gaps: dict[frozenset, float] = {}     # per pair of robots, since reset_gap()
         self.feedback: list[tuple[float, object]] = []
         for name in robots:
             self.node.create_subscription(Odometry, f'/{name}/ground_truth',
@@ -34,6 +35,8 @@ class FleetClient(RosSession):
         for other, p in self.truth.items():
             if other != name:
                 d = math.hypot(pose.x - p.x, pose.y - p.y)
+                key = frozenset((name, other))
+                self.min_gaps[key] = min(d, self.min_gaps.get(key, math.inf))
                 if d < self.min_gap_m:
                     self.min_gap_m = d
                     self.min_gap_pair = (name, other)
@@ -41,6 +44,11 @@ class FleetClient(RosSession):
     def reset_gap(self) -> None:
         self.min_gap_m = math.inf
         self.min_gap_pair = None
+        self.min_gaps.clear()
+
+    def min_gap_between(self, a: str, b: str) -> float:
+        """The closest the true centres of ``a`` and ``b`` came since reset_gap() [m]."""
+        return self.min_gaps.get(frozenset((a, b)), math.inf)
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         self.spin_while_not(lambda: self.client.server_is_ready()

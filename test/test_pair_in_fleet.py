@@ -19,6 +19,7 @@ from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, FleetMove, NavigateWaypoints, Undock
 from omnifleet_interfaces.msg import GoalRejection, Waypoint
 
+from omnifleet_core.docking import DockGeometry, DockMode
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
 from omnifleet_ros.conversions import odometry_to_pose
@@ -128,6 +129,11 @@ def test_dock_then_latched_members_take_no_goals_of_their_own(fleet):
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
     assert response.result.coupled_name == PAIR
     fleet.spin_for(1.0)
+    # Judged on ground truth, not on the result: robot2 is at its docked pose beside robot1 (lateral
+    # within the goal's 2 mm, heading within the latch's 1 deg, contact within a bridge step).
+    e = DockGeometry(DockMode.LATERAL).errors_from_poses(fleet.truth['robot1'], fleet.truth['robot2'])
+    assert abs(e.misalignment_m) <= 0.002 and abs(e.heading_rad) <= 1.0 * DEG, e
+    assert abs(e.gap_m) <= 0.005, e
     # Both members' own servers refuse (robot1 carries no latch: it learns it from /fleet/couplings).
     for r in ('robot1', 'robot2'):
         p = STARTS[r]
@@ -164,9 +170,12 @@ def test_fleet_moves_the_pair_as_one_agent_and_robot3_around_it(fleet):
     mid = ((t1.x + t2.x) / 2, (t1.y + t2.y) / 2)
     assert math.hypot(mid[0] - 5.75, mid[1] - 2.25) < 0.08, mid
     assert math.hypot(t1.x - t2.x, t1.y - t2.y) == pytest.approx(0.30, abs=0.01)
-    # Nobody came closer than two footprints (robot3 never neared the pair).
-    assert fleet.min_gap_m > 0.45 or fleet.min_gap_pair == ('robot1', 'robot2') \
-        or fleet.min_gap_pair == ('robot2', 'robot1'), (fleet.min_gap_m, fleet.min_gap_pair)
+    # robot3 never neared the pair: on ground truth it kept more than a cell (0.5 m, less 5 cm of
+    # tracking) from each member, centre to centre (the latched members are 0.30 m apart, which
+    # says nothing of robot3).
+    gaps = {m: fleet.min_gap_between('robot3', m) for m in ('robot1', 'robot2')}
+    assert all(math.isfinite(g) for g in gaps.values()), gaps
+    assert min(gaps.values()) > 0.45, gaps
 
 
 def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_again(fleet):
