@@ -15,9 +15,8 @@ import math
 from pathlib import Path
 from typing import Callable
 
-import yaml
-
 from omnifleet_core.geometry import Pose2D
+from omnifleet_core.yaml_io import safe_load
 
 CM = 0.01
 
@@ -124,7 +123,7 @@ def waypoints_from_data(data: object, source: str = 'waypoints') -> list[Pose2D]
 def load_waypoints(path: str | Path) -> list[Pose2D]:
     """Read a YAML waypoint file (see the module docstring)."""
     with open(path, encoding='utf-8') as f:
-        data = yaml.safe_load(f)
+        data = safe_load(f)
     return waypoints_from_data(data, str(path))
 
 

@@ -10,14 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from omnifleet_core.estimation.ekf import (LocalizationConfig, LocalizationFilter,
                                            config_for_profile)
 from omnifleet_core.estimation.measurements import FiducialSighting
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.sim.plant import Plant
 from omnifleet_core.sim.sensors import RobotSensors
+from omnifleet_core.yaml_io import safe_load
 
 
 @dataclass(frozen=True)
@@ -30,7 +29,7 @@ class WheelCalibration:
 
     @classmethod
     def load(cls, path: Path) -> 'WheelCalibration':
-        data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+        data = safe_load(Path(path).read_text(encoding='utf-8'))
         try:
             scale = tuple(float(v) for v in data['radius_scale'])
             sigma = tuple(float(v) for v in data['radius_scale_sigma'])

@@ -10,6 +10,7 @@ import re
 from dataclasses import dataclass
 
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.validation import MAX_NAME_LENGTH, shown
 
 _NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 
@@ -17,7 +18,10 @@ _NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*')
 def check_name(name: str, what: str = 'robot name') -> str:
     """``name`` if it is a valid ROS name component (letters, digits, _; starts with a letter)."""
     if not isinstance(name, str) or not _NAME.fullmatch(name):
-        raise ValueError(f'{what} {name!r}: use letters, digits and _ only, starting with a letter')
+        raise ValueError(f'{what} {shown(name)}: use letters, digits and _ only, starting with a letter')
+    if len(name) > MAX_NAME_LENGTH:
+        raise ValueError(f'{what} {shown(name)}: {len(name)} characters is longer than the limit of '
+                         f'{MAX_NAME_LENGTH}')
     return name
 
 

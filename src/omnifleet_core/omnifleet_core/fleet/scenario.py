@@ -23,12 +23,16 @@ import yaml
 
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import DEFAULT_CELL_SIZE_M, Grid, MapFormatError, load_map
+from omnifleet_core.validation import MAX_HEADING_RAD, check_number
+from omnifleet_core.yaml_io import safe_load
 
 from .agents import check_name
 
 MAPS_DIR = Path(__file__).resolve().parent.parent / 'maps'
 DEFAULT_MAP = MAPS_DIR / 'warehouse.map'
 DEFAULT_START_ROWS = (0, 12, 6, 2, 10, 4, 8)
+MAX_ROBOTS = 1000          # robots in one scenario
+MAX_CELL_SIZE_M = 10.0
 
 
 class ScenarioError(ValueError):
@@ -76,7 +80,7 @@ def load_fleet_scenario(path: str | Path) -> FleetScenario:
     """Read and check a scenario file (see the module docstring)."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+        data = safe_load(path.read_text(encoding='utf-8'))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ScenarioError(f'{path}: cannot read the scenario: {exc}') from None
     if not isinstance(data, dict):
@@ -90,8 +94,9 @@ def load_fleet_scenario(path: str | Path) -> FleetScenario:
     if not map_path.is_absolute():
         map_path = (path.parent / map_path).resolve()
     cell = _number(data.get('cell_size_m', DEFAULT_CELL_SIZE_M), f'{path}: cell_size_m')
-    if cell <= 0:
-        raise ScenarioError(f'{path}: cell_size_m: must be > 0 m, got {cell}')
+    reason = check_number(cell, 'cell_size_m', 0.0, MAX_CELL_SIZE_M, 'm', low_open=True)
+    if reason:
+        raise ScenarioError(f'{path}: {reason}')
     try:
         grid = load_map(map_path, cell_size_m=cell)
     except (MapFormatError, OSError, ValueError) as exc:
@@ -99,6 +104,9 @@ def load_fleet_scenario(path: str | Path) -> FleetScenario:
     entries = data.get('robots')
     if not isinstance(entries, list) or not entries:
         raise ScenarioError(f'{path}: robots: expected a non-empty list of {{name, start}}')
+    if len(entries) > MAX_ROBOTS:
+        raise ScenarioError(f'{path}: robots: {len(entries)} robots is more than the limit of '
+                            f'{MAX_ROBOTS}')
     robots: dict[str, Pose2D] = {}
     for i, entry in enumerate(entries):
         where = f'{path}: robots[{i}]'
@@ -113,9 +121,13 @@ def load_fleet_scenario(path: str | Path) -> FleetScenario:
         start = entry.get('start')
         if not isinstance(start, dict) or set(start) - {'x', 'y', 'theta'} or not {'x', 'y'} <= set(start):
             raise ScenarioError(f'{where}.start: expected {{x: m, y: m, theta: rad}}, got {start!r}')
+        theta = _number(start.get('theta', 0.0), f'{where}.start.theta')
+        reason = check_number(theta, f'{where}.start.theta', -MAX_HEADING_RAD, MAX_HEADING_RAD,
+                              'rad', 'two turns either way')
+        if reason:
+            raise ScenarioError(reason)
         robots[name] = Pose2D(_number(start['x'], f'{where}.start.x'),
-                              _number(start['y'], f'{where}.start.y'),
-                              _number(start.get('theta', 0.0), f'{where}.start.theta'))
+                              _number(start['y'], f'{where}.start.y'), theta)
     check_starts(grid, robots, f'{path}: robots')
     return FleetScenario(map_path, cell, robots, grid)
 

@@ -134,6 +134,11 @@ class Grid:
     def world_to_cell(self, x_m: float, y_m: float) -> Cell:
         """The cell containing the map-frame point (x_m, y_m) [m]; ValueError if outside the map."""
         s = self.cell_size_m
+        width, height = self.width * s, self.height * s
+        # Compared before the cell arithmetic: floor(x / s) of a huge finite x overflows.
+        if not (0.0 <= x_m < width and 0.0 <= y_m < height):
+            raise ValueError(f'point ({x_m:.3f}, {y_m:.3f}) m is outside the map '
+                             f'({width:.3f} x {height:.3f} m)')
         col, row = math.floor(x_m / s), math.floor(y_m / s)
         if not self.in_bounds((col, row)):
             raise ValueError(f'point ({x_m:.3f}, {y_m:.3f}) m is outside the map '
@@ -299,9 +304,11 @@ def load_nav2_map(yaml_path: str | Path) -> Grid:
     """
     import yaml
 
+    from omnifleet_core.yaml_io import safe_load
+
     yaml_path = Path(yaml_path)
     try:
-        meta = yaml.safe_load(yaml_path.read_text(encoding='utf-8'))
+        meta = safe_load(yaml_path.read_text(encoding='utf-8'))
     except (OSError, yaml.YAMLError) as exc:
         raise MapFormatError(f'{yaml_path}: cannot read map yaml ({exc})') from None
     if not isinstance(meta, dict):
