@@ -39,6 +39,8 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_action_status_default)
 
+from omnifleet_core.fleet.requests import check_dashboard_command
+from omnifleet_core.validation import require_parameters
 from omnifleet_ros.conversions import odometry_to_pose, quaternion_to_yaw
 from omnifleet_ros.dashboard_http import DashboardHttpServer
 from omnifleet_ros.msg_yaml import goal_fingerprint
@@ -58,6 +60,10 @@ STATUS_NAMES = {GoalStatus.STATUS_UNKNOWN: 'unknown', GoalStatus.STATUS_ACCEPTED
 PALETTE = ['#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b', '#e377c2', '#17becf',
            '#bcbd22', '#7f7f7f']
 PAIR_COLOUR = '#455a64'
+# Where the dashboard's numeric parameters are correct: (low, high, unit[, low excluded]).
+PARAMETER_RANGES = {'port': (0, 65535, ''), 'update_rate_hz': (0.0, 50.0, 'Hz', True),
+                    'grid_cell_m': (0.0, 10.0, 'm', True), 'stale_after_s': (0.0, 600.0, 's', True),
+                    'discovery_period_s': (0.0, 60.0, 's', True)}
 MAX_PATH_POINTS = 400
 STATUS_SUFFIX = '/_action/status'
 
@@ -149,6 +155,9 @@ class Dashboard(Node):
         self.max_speed_mps = param('max_speed_mps', 0.2, 'speed of NavigateWaypoints goals [m/s]')
         self.stale_after_s = param('stale_after_s', 2.0, 'a robot with no pose this long is stale [s]')
         discovery_s = param('discovery_period_s', 1.0, 'how often to look for new topics [s]')
+        require_parameters({'port': port, 'update_rate_hz': rate, 'grid_cell_m': self.grid_cell_m,
+                            'stale_after_s': self.stale_after_s, 'discovery_period_s': discovery_s},
+                           PARAMETER_RANGES)
         if not (self.grid_cell_m > 0 and math.isfinite(self.grid_cell_m)):
             raise ValueError(f'grid_cell_m: must be > 0, got {self.grid_cell_m}')
         if not (0 < self.max_speed_mps <= 1.0):
@@ -178,7 +187,8 @@ class Dashboard(Node):
         self._discover()
         self._refresh()
         self.server = DashboardHttpServer(host, port, web_directory(), lambda: self._snapshot,
-                                          self._map_data, self._submit, rate)
+                                          self._map_data, self._submit, rate,
+                                          check=self._check_command)
         self.server.start()
         self.create_timer(discovery_s, self._discover)
         self.create_timer(1.0 / max(rate, 10.0), self._tick)
@@ -292,6 +302,14 @@ class Dashboard(Node):
         self.rejections[msg.goal_sha256] = msg.reason
 
     # ----- commands from the page (queued by the HTTP threads, run here in the executor) ----------
+    def _check_command(self, kind: str, body: dict) -> str | None:
+        """The reason a page command is malformed or out of range (HTTP 400), or None; run in the
+        HTTP thread on copies of the robots and the map's box."""
+        m = self._map
+        box = None if m is None else (m['origin'][0], m['origin'][1], m['width'] * m['resolution'],
+                                      m['height'] * m['resolution'])
+        return check_dashboard_command(kind, body, tuple(self.robots), box)
+
     def _submit(self, kind: str, body: dict) -> tuple[bool, str]:
         command = _Command(kind, body)
         self._commands.put(command)

@@ -8,10 +8,14 @@ Routes:
   GET  /events            server-sent events: one ``state`` event with the JSON state every period
   POST /api/goal          {"robot": NAME, "x": m, "y": m}: send that robot there -> {"ok", "message"}
   POST /api/cancel        {"robot": NAME}: cancel the dashboard's goal of that robot -> {"ok", "message"}
+A POST whose body is not a JSON object of the right fields and ranges (``check(kind, body)`` gives
+the reason) is answered 400 with the reason, before anything is sent; one that the action server
+rejects is answered 422 with the server's reason.
 
 The ROS side hands in callables, so the server knows nothing of ROS: ``snapshot() -> dict``,
 ``map_data() -> dict``, ``command(kind, body) -> (ok, message)`` (called in the request's thread; it
-must be thread-safe and bounded in time).
+must be thread-safe and bounded in time) and optionally ``check(kind, body) -> reason or None``
+(the same rules).
 """
 from __future__ import annotations
 
@@ -24,6 +28,8 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Callable
 
+from omnifleet_core.validation import guarded
+
 MAX_BODY_BYTES = 4096
 
 
@@ -32,7 +38,8 @@ class DashboardHttpServer:
 
     def __init__(self, host: str, port: int, web_dir: Path, snapshot: Callable[[], dict],
                  map_data: Callable[[], dict], command: Callable[[str, dict], tuple[bool, str]],
-                 update_rate_hz: float = 8.0):
+                 update_rate_hz: float = 8.0,
+                 check: Callable[[str, dict], str | None] | None = None):
         if not (0 < update_rate_hz <= 50):
             raise ValueError(f'update_rate_hz: must be in (0, 50], got {update_rate_hz}')
         if not (0 <= port <= 65535):
@@ -43,6 +50,7 @@ class DashboardHttpServer:
         self.snapshot = snapshot
         self.map_data = map_data
         self.command = command
+        self.check = check
         self.period_s = 1.0 / update_rate_hz
         self.stopping = threading.Event()
         handler = type('Handler', (_Handler,), {'dashboard': self})
@@ -120,18 +128,25 @@ class _Handler(BaseHTTPRequestHandler):
             if path not in kinds:
                 self._json(HTTPStatus.NOT_FOUND, {'ok': False, 'message': f'no such command: {path}'})
                 return
-            length = int(self.headers.get('Content-Length') or 0)
+            try:
+                length = int(self.headers.get('Content-Length') or 0)
+            except ValueError:
+                length = -1
             if not (0 < length <= MAX_BODY_BYTES):
                 self._json(HTTPStatus.BAD_REQUEST,
                            {'ok': False, 'message': f'body: need 1..{MAX_BODY_BYTES} bytes of JSON'})
                 return
             try:
                 body = json.loads(self.rfile.read(length))
-            except ValueError as exc:
+            except (ValueError, RecursionError) as exc:
                 self._json(HTTPStatus.BAD_REQUEST, {'ok': False, 'message': f'body: not JSON ({exc})'})
                 return
             if not isinstance(body, dict):
                 self._json(HTTPStatus.BAD_REQUEST, {'ok': False, 'message': 'body: need a JSON object'})
+                return
+            reason = guarded(self.dashboard.check, kinds[path], body) if self.dashboard.check else None
+            if reason:
+                self._json(HTTPStatus.BAD_REQUEST, {'ok': False, 'message': reason})
                 return
             ok, message = self.dashboard.command(kinds[path], body)
             self._json(HTTPStatus.OK if ok else HTTPStatus.UNPROCESSABLE_ENTITY,

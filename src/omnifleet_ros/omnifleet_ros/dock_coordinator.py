@@ -56,7 +56,9 @@ from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockG
                                     DockingSequence, DockState, PairOdometry, RelativePoseReading,
                                     SequenceConfig, dock_mode)
 from omnifleet_core.geometry import Pose2D
+from omnifleet_core.fleet.requests import check_dock_request, check_undock_request
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import (pose_to_waypoint, quaternion_to_yaw,
                                        waypoint_to_pose)
 from omnifleet_ros.mock_bridge import fill_odometry
@@ -67,6 +69,12 @@ from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
 from omnifleet_ros.waypoint_run import WaypointRun
 
 NavResult = NavigateWaypoints.Result
+# Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
+PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
+                    'pwm_dead_zone': (0.0, 0.5, ''), 'motor_time_constant_s': (0.0, 1.0, 's'),
+                    'max_retries': (0, 100, ''),
+                    'staging_speed_mps': (0.0, DEFAULT_ROBOT.max_linear_speed_m_s, 'm/s', True),
+                    'sensor_timeout_s': (0.0, 60.0, 's', True)}
 
 
 def coupled_name(robot_a: str, robot_b: str) -> str:
@@ -173,6 +181,11 @@ class DockCoordinator(Node):
             ParameterDescriptor(description='fault injection (tests): when robot_b is one of these, '
                                             'its first attempt aims 10 mm off the docked pose')
         ).value or [])
+        require_parameters({'control_rate_hz': rate, 'pose_timeout_s': self.pose_timeout_s,
+                            'pwm_dead_zone': self.pwm_dead_zone,
+                            'motor_time_constant_s': self.motor_time_constant_s,
+                            'max_retries': self.max_retries, 'staging_speed_mps': self.staging_speed_mps,
+                            'sensor_timeout_s': self.sensor_timeout_s}, PARAMETER_RANGES)
         self.controllers = controller_names()
         self.default_controller = param('default_controller',
                                         'tracker' if 'tracker' in self.controllers else 'seed',
@@ -250,17 +263,28 @@ class DockCoordinator(Node):
         pub.publish(GoalRejection(goal_sha256=goal_fingerprint(goal), action_name=action, reason=reason))
         return GoalResponse.REJECT
 
-    def _on_dock_goal(self, goal) -> GoalResponse:
-        reason = None
-        if not goal.robot_a or not goal.robot_b:
-            reason = 'robot_a, robot_b: both robots must be named'
-        elif goal.robot_a == goal.robot_b:
-            reason = f'robot_b: {goal.robot_b!r} cannot dock to itself'
-        else:
+    def _known_robots(self) -> list[str]:
+        """The robots a dock may name: those watched from the start and any whose pose is
+        published (a robot not watched yet is subscribed to on first use)."""
+        known = set(self.members)
+        suffix = f'/{self.pose_topic}'
+        for topic, _types in self.get_topic_names_and_types():
+            name = topic[1:-len(suffix)] if topic.endswith(suffix) else ''
+            if name and '/' not in name and self.count_publishers(topic) > 0:
+                known.add(name)
+        return sorted(known)
+
+    def _check_dock_goal(self, goal) -> str | None:
+        reason = check_dock_request(goal.robot_a, goal.robot_b, self._known_robots())
+        if reason is None:
             try:
                 dock_mode(goal.mode)
             except ValueError as exc:
                 reason = str(exc)
+        return reason
+
+    def _on_dock_goal(self, goal) -> GoalResponse:
+        reason = guarded(self._check_dock_goal, goal)
         if reason is None:
             for field_name in ('robot_a', 'robot_b'):
                 name = getattr(goal, field_name)
@@ -502,7 +526,7 @@ class DockCoordinator(Node):
         return result
 
     def _on_pair_goal(self, pair: _Pair, goal) -> GoalResponse:
-        reason = validate_goal(goal, DEFAULT_ROBOT, self.controllers)
+        reason = guarded(validate_goal, goal, DEFAULT_ROBOT, self.controllers)
         if reason is None and not (self._fresh(pair.a) and self._fresh(pair.b)):
             reason = f'no pose of {pair.a.name} or {pair.b.name}: are their bridges running?'
         if reason is None:
@@ -586,12 +610,8 @@ class DockCoordinator(Node):
 
     # Undock --------------------------------------------------------------------------------------
     def _on_undock_goal(self, goal) -> GoalResponse:
-        reason = None
-        if goal.coupled_name not in self.pairs:
-            known = ', '.join(sorted(self.pairs)) or 'none'
-            reason = f'coupled_name: no docked pair {goal.coupled_name!r} (docked pairs: {known})'
-        elif not (math.isfinite(goal.separation_m) and 0.02 <= goal.separation_m <= 1.0):
-            reason = f'separation_m: must be within [0.02, 1.0] m, got {goal.separation_m}'
+        reason = guarded(check_undock_request, goal.coupled_name, goal.separation_m,
+                         list(self.pairs))
         if reason is not None:
             return self._reject(self.undock_reject, '/fleet/undock', goal, reason)
         return GoalResponse.ACCEPT

@@ -58,18 +58,25 @@ from visualization_msgs.msg import Marker, MarkerArray
 from omnifleet_core.docking import CoupledBody
 from omnifleet_core.fleet import (AgentSpec, ExecutionParams, FleetExecution, Liveness, MissionError,
                                   check_move_request, grid_planner)
+from omnifleet_core.fleet.requests import check_move_options
 from omnifleet_core.fleet.liveness import NEVER_HEARD
 from omnifleet_core.fleet.pairs import FootprintPlanner, PairFootprint, covered, pair_cells, pair_fits
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Algorithm, load_map
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import pose_to_waypoint, yaw_to_quaternion
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
 
 Result = FleetMove.Result
+# Where the planner's numeric parameters are correct: (low, high, unit[, low excluded]).
+PARAMETER_RANGES = {'cell_size_m': (0.0, 10.0, 'm', True), 'footprint_radius_m': (0.0, 5.0, 'm'),
+                    'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0, 1.0, 'm', True),
+                    'unresponsive_timeout_s': (0.0, 60.0, 's', True),
+                    'rejoin_wait_s': (0.0, 600.0, 's'), 'tick_rate_hz': (1.0, 100.0, 'Hz')}
 NavResult = NavigateWaypoints.Result
 _COLOURS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
             (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5)]
@@ -152,6 +159,10 @@ class FleetPlanner(Node):
         ).value
         rate = self.declare_parameter('tick_rate_hz', 10.0,
                                       _describe('supervision and dispatch rate [Hz]')).value
+        require_parameters({'cell_size_m': cell, 'footprint_radius_m': self.footprint_m,
+                            'step_duration_s': step, 'arrive_radius_m': arrive,
+                            'unresponsive_timeout_s': self.timeout_s, 'rejoin_wait_s': rejoin,
+                            'tick_rate_hz': rate}, PARAMETER_RANGES)
         if not names:
             raise ValueError('robots: empty; name the fleet\'s robots, e.g. -p robots:=[robot1, robot2]')
         if self.default_algorithm not in [a.value for a in Algorithm]:
@@ -283,7 +294,7 @@ class FleetPlanner(Node):
                     f'or cancel it first')
         names = list(goal.robots)
         goals = [(w.x, w.y, w.theta) for w in goal.goals]
-        for i, n in enumerate(names):
+        for i, n in enumerate(names[:len(self.robots) + 1]):
             if n in self.latched_in:
                 pair = self.latched_in[n]
                 return (f'robots[{i}]: {n} is latched in the pair {pair}: move the pair (robots: '
@@ -317,15 +328,11 @@ class FleetPlanner(Node):
                         return (f'robots[{i}]: the pair {n} {what} cell {c}, where it does not fit '
                                 f'(it covers {cells} there; a pair travels along aisles of its long '
                                 f'axis)')
-        if goal.algorithm and goal.algorithm not in [a.value for a in Algorithm]:
-            return (f'algorithm: unknown {goal.algorithm!r}; known: '
-                    f'{", ".join(a.value for a in Algorithm)}')
-        if not (goal.planning_time_limit_s > 0 and math.isfinite(goal.planning_time_limit_s)):
-            return f'planning_time_limit_s: must be > 0 s, got {goal.planning_time_limit_s}'
-        return None
+        return check_move_options(goal.algorithm, goal.planning_time_limit_s,
+                                  [a.value for a in Algorithm])
 
     def _on_goal(self, goal) -> GoalResponse:
-        reason = self._check_goal(goal)
+        reason = guarded(self._check_goal, goal)
         if reason is None:
             return GoalResponse.ACCEPT
         self.get_logger().warning(f'rejected a fleet goal: {reason}')

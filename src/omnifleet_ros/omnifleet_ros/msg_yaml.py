@@ -2,7 +2,8 @@
 does with ``rosidl_runtime_py``, which is not installable here).
 
 Unknown fields and wrong types are errors naming the field path; numbers are never silently truncated
-(a float for an integer field is an error), bools are not numbers.
+(a float for an integer field is an error), bools are not numbers. The YAML text is read with
+:func:`load_yaml`: numbers as YAML 1.2 and ROS users write them (``1e9`` is a number).
 """
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import importlib
 import json
 import math
 import re
+
+from omnifleet_core.yaml_io import safe_load
 
 _INT_TYPES = {'int8', 'uint8', 'int16', 'uint16', 'int32', 'uint32', 'int64', 'uint64', 'byte', 'char',
               'octet'}
@@ -23,6 +26,12 @@ _INT_RANGES = {'int8': (-2**7, 2**7 - 1), 'uint8': (0, 2**8 - 1), 'int16': (-2**
 
 class FieldError(ValueError):
     """A message field could not be filled: says which and why."""
+
+
+def load_yaml(text: str):
+    """The data of a YAML (flow) text such as a goal, with ``1e9`` a number (YAML 1.2), not the
+    string YAML 1.1 makes of it; yaml.YAMLError if it is not YAML."""
+    return safe_load(text)
 
 
 def import_interface(type_name: str):

@@ -29,6 +29,7 @@ from std_msgs.msg import Bool
 from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+from omnifleet_core.validation import check_navigate_goal, guarded, require_parameters
 from omnifleet_ros.hosted_robots import declare_robots
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.conversions import waypoint_to_pose
@@ -37,41 +38,23 @@ from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.waypoint_run import WaypointRun
 
 Result = NavigateWaypoints.Result
+# Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
+PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
+                    'drive_motor_time_constant_s': (0.0, 1.0, 's'), 'drive_pwm_dead_zone': (0.0, 0.5, '')}
 
 
 def validate_goal(goal, params: RobotParams, controllers: list[str]) -> str | None:
-    """The reason a NavigateWaypoints goal is invalid, naming the field, or None when it is valid."""
-    n = len(goal.waypoints)
-    if n == 0:
-        return 'waypoints: empty; give at least one waypoint'
-    if n > NavigateWaypoints.Goal.MAX_WAYPOINTS:
-        return (f'waypoints: {n} waypoints is more than the limit of '
-                f'{NavigateWaypoints.Goal.MAX_WAYPOINTS}; split the path into several goals')
-    for i, w in enumerate(goal.waypoints):
-        for name in ('x', 'y', 'theta'):
-            value = getattr(w, name)
-            if not math.isfinite(value):
-                return f'waypoints[{i}].{name}: not a finite number ({value})'
-    limit = params.max_linear_speed_m_s
-    if not math.isfinite(goal.max_speed_mps) or goal.max_speed_mps <= 0:
-        return f'max_speed_mps: must be > 0 and finite, got {goal.max_speed_mps}'
-    if goal.max_speed_mps > limit + 1e-9:
-        return (f'max_speed_mps: {goal.max_speed_mps:.3f} m/s is above what the wheels allow in '
-                f'every direction ({limit:.3f} m/s)')
-    for name in ('position_tolerance_m', 'heading_tolerance_rad'):
-        value = getattr(goal, name)
-        if not math.isfinite(value) or value <= 0:
-            return f'{name}: must be > 0 and finite, got {value}'
-    if goal.controller and goal.controller not in controllers:
-        return f'controller: unknown {goal.controller!r}; known: {", ".join(controllers)}'
-    times = list(goal.earliest_arrival_s)
-    if times:
-        if len(times) != n:
-            return f'earliest_arrival_s: need one per waypoint ({n}) or none, got {len(times)}'
-        for i, t in enumerate(times):
-            if not math.isfinite(t) or t < 0:
-                return f'earliest_arrival_s[{i}]: must be a finite time >= 0, got {t}'
-    return None
+    """The reason a NavigateWaypoints goal is invalid, naming the field and its range, or None when
+    it is valid (omnifleet_core.validation.check_navigate_goal: inside the workspace, below what the
+    wheels allow, finite, sane sizes)."""
+    if len(goal.waypoints) > NavigateWaypoints.Goal.MAX_WAYPOINTS:   # before touching them all
+        waypoints = goal.waypoints
+    else:
+        waypoints = [(w.x, w.y, w.theta) for w in goal.waypoints]
+    return check_navigate_goal(waypoints, goal.max_speed_mps, goal.position_tolerance_m,
+                               goal.heading_tolerance_rad, goal.controller, goal.earliest_arrival_s,
+                               params.max_linear_speed_m_s, controllers,
+                               NavigateWaypoints.Goal.MAX_WAYPOINTS)
 
 
 class _Robot:
@@ -128,6 +111,9 @@ class NavigateServer(Node):
             'pose_timeout_s', 0.5,
             ParameterDescriptor(description='stop and abort when the pose is older than this [s]')
         ).value
+        require_parameters({'control_rate_hz': rate, 'pose_timeout_s': self.pose_timeout_s,
+                            **{f'drive_{k}': v for k, v in self.drive_options.items()}},
+                           PARAMETER_RANGES)
         self.params = DEFAULT_ROBOT
         self.robots: list[_Robot] = []
         for name in robots:
@@ -166,7 +152,7 @@ class NavigateServer(Node):
                              'abort')
 
     def _on_goal(self, robot: _Robot, goal) -> GoalResponse:
-        reason = validate_goal(goal, self.params, self.controllers)
+        reason = guarded(validate_goal, goal, self.params, self.controllers)
         if reason is None and (robot.latched or robot.pair):
             pair = f'/{robot.pair}/navigate_waypoints' if robot.pair else (
                 'the coupled navigate_waypoints server (the Dock result\'s coupled_name)')

@@ -125,3 +125,32 @@ def test_helpers():
     assert robot_colour('robot1') != robot_colour('robot2')
     assert robot_colour('robot1') == robot_colour('robot1') == '#1f77b4'
     assert robot_colour('robot1_robot2') == robot_colour('robot1_robot2')
+
+
+def test_out_of_range_commands_are_400_with_the_reason_and_never_sent():
+    from omnifleet_core.fleet.requests import check_dashboard_command
+    commands = []
+    srv = DashboardHttpServer(
+        '127.0.0.1', 0, web_directory(), dict, dict,
+        lambda kind, body: (commands.append((kind, body)) or True, 'sent'),
+        check=lambda kind, body: check_dashboard_command(kind, body, ['robot1', 'robot2'],
+                                                         (0.0, 0.0, 12.5, 6.5)))
+    srv.start()
+    try:
+        for body, reason in [
+                ('{"robot":"robot2","x":1e308,"y":0.25}',
+                 'goal: (1e+308, 0.25) m is outside the map (12.5 x 6.5 m)'),
+                ('{"robot":"robot2","x":1e999,"y":0.25}', 'goal.x: not a finite number (inf)'),
+                ('{"robot":"robot2","x":NaN,"y":0.25}', 'goal.x: not a finite number (nan)'),
+                ('{"robot":"robot2","x":"1","y":0.25}', "goal.x: expected a number, got '1'"),
+                ('{"robot":"robot9","x":1,"y":0.25}', "robot: unknown 'robot9'"),
+                ('{"robot":"' + 'r' * 3000 + '"}', 'robot: 3000 characters is longer'),
+                ('[' * 2000 + ']' * 2000, 'body: not JSON')]:
+            status, _, answer = request(srv, 'POST', '/api/goal', body)
+            assert status == 400 and json.loads(answer)['message'].startswith(reason), answer
+        status, _, _ = request(srv, 'POST', '/api/goal', '{}', {'Content-Length': 'many'})
+        assert status == 400
+        status, _, answer = request(srv, 'POST', '/api/goal', '{"robot":"robot2","x":1.25,"y":0.25}')
+        assert status == 200 and commands == [('goal', {'robot': 'robot2', 'x': 1.25, 'y': 0.25})]
+    finally:
+        srv.stop()

@@ -36,10 +36,10 @@ def _dump(data) -> str:
 
 def run(args) -> int:
     from omnifleet_ros.msg_yaml import (FieldError, fill_message, goal_fingerprint,
-                                       import_interface, message_to_data)
+                                       import_interface, load_yaml, message_to_data)
     try:
         action_type = import_interface(args.action_type)
-        data = yaml.safe_load(args.goal)
+        data = load_yaml(args.goal)
         goal = fill_message(action_type.Goal(), data if data is not None else {})
     except yaml.YAMLError as exc:
         print(f'The goal is not valid YAML: {exc}', file=sys.stderr)
