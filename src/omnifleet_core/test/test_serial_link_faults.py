@@ -303,3 +303,24 @@ def test_mcu_clock_maps_readings_to_host_time():
         if k > 100:
             worst = max(worst, abs(mapped - true_host))
     assert worst < 0.0015, worst    # within 1.5 ms of when the readings were taken
+
+
+def test_counts_faster_than_the_wheels_can_turn_are_not_motion():
+    # A CRC-valid STATE frame whose counts jumped by half the int32 range in 10 ms (a corrupted
+    # frame that passed the CRC, an encoder counter glitch): without a bound it would be 134,000
+    # odometry pieces and a pose kilometres away. It is counted and re-baselined; the pose holds.
+    link = HostLink()
+    _ack_hello(link, 0.0)
+    link.on_bytes(_state(0, 0, (0, 0, 0)), 0.0)
+    link.on_bytes(_state(1, 10_000, (30, -15, -15)), 0.01)
+    pose = link.pose
+    t0 = time.perf_counter()
+    link.on_bytes(_state(2, 20_000, (2**31 - 1, -2**31, 5)), 0.02)
+    assert time.perf_counter() - t0 < 1.0            # it took 20 s on a loaded machine
+    assert link.pose == pose and link.stats.implausible_states == 1
+    # Motion resumes from the new baseline.
+    link.on_bytes(_state(3, 30_000, (2**31 - 1 + 0, -2**31 + 30, 5 - 15)), 0.03)
+    assert link.stats.implausible_states == 1 and link.pose != pose
+    assert link.pose.distance_to(pose) < 0.01
+    # The bound follows the MCU time a frame covers: 1 s allows what the wheels turn in 1 s.
+    assert link.max_count_delta(1.0) > 4 * 11.5 * 3960 / (2 * math.pi)

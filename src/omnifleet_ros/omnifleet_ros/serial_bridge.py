@@ -243,6 +243,7 @@ class SerialBridge(Node):
                 'mcu_reboots': s.mcu_reboots, 'stale_events': s.stale_events,
                 'port_opens': s.port_opens, 'port_losses': s.port_losses,
                 'mcu_bad_frames': s.mcu_bad_frames, 'mcu_watchdog_faults': s.mcu_watchdog_faults,
+                'implausible_states': s.implausible_states,
                 'bytes_in': s.bytes_in, 'bytes_out': s.bytes_out, 'bad_cmd_vel': self.bad_cmd_vel,
                 'firmware_version': '' if link.firmware_version is None else
                 f'{link.firmware_version >> 8}.{link.firmware_version & 0xFF}',

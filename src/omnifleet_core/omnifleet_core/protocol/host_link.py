@@ -95,6 +95,9 @@ class LinkStats:
     port_losses: int = 0
     mcu_bad_frames: int = 0          # as reported by the MCU (its count of bad frames from us)
     mcu_watchdog_faults: int = 0     # STATE frames that arrived with CMD_TIMEOUT newly set
+    # STATE frames whose counts changed faster than the wheels can turn: not integrated (the counts
+    # are re-baselined there, the pose kept)
+    implausible_states: int = 0
 
 
 @dataclass(frozen=True)
@@ -292,6 +295,15 @@ class HostLink:
             return
         deltas = [_int32_delta(c, p) for c, p in zip(counts, self._raw_counts)]
         self._raw_counts = list(counts)
+        limit = self.max_count_delta(dt_s)
+        if max(abs(d) for d in deltas) > limit:
+            # Faster than the wheels can turn (a CRC-valid frame with corrupted counts, or an MCU
+            # counter glitch): not motion. Re-baseline on these counts; the pose stays.
+            self.stats.implausible_states += 1
+            self._odom_counts = [float(c) for c in counts]
+            self.odometry.reset(self.odometry.pose, self._odom_counts)
+            self._wheel_speed = (0.0, 0.0, 0.0)
+            return
         pieces = max(1, math.ceil(max(abs(d) for d in deltas) / _ODOM_PIECE))
         twist_sum = [0.0, 0.0, 0.0]
         for k in range(pieces):
@@ -304,6 +316,14 @@ class HostLink:
             self._wheel_speed = tuple(d * rad_per_count / dt_s for d in deltas)
         for i, d in enumerate(deltas):
             self._wheel_angle[i] += d * rad_per_count
+
+    def max_count_delta(self, dt_s: float) -> float:
+        """The largest count change a wheel can make in ``dt_s`` of MCU time: four times its
+        no-load speed (a wheel driven from outside, e.g. the robot pushed, with margin), plus 100
+        counts of slack; a frame's dt is the MCU's own clock, so a long gap allows the motion it
+        covers."""
+        speed = 4.0 * self.config.params.no_load_speed_rad_s * self.config.counts_per_rad
+        return speed * max(dt_s, self.config.command_period_s) + 100.0
 
     # Output ------------------------------------------------------------------------------------
     def set_wheel_speeds(self, wheel_speeds_rad_s: Sequence[float], now_s: float,
