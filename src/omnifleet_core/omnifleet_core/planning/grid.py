@@ -25,7 +25,8 @@ Cell = tuple[int, int]
 """A grid cell ``(col, row)`` = ``(x, y)``; (0, 0) is the first cell of the first row in the file."""
 
 DEFAULT_CELL_SIZE_M = 0.5
-MOVINGAI_PASSABLE = frozenset('.GS')
+MOVINGAI_PASSABLE = frozenset('.GSE')
+"""Free terrain: ground, swamp, and 'E' (the emitter cells of the League of Robot Runners maps)."""
 MOVINGAI_BLOCKED = frozenset('@OTW')
 
 
