@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment  # imported here: not inside the first timed step
 
 from .distance import DistanceCache
 from .grid import Cell, Grid
@@ -150,8 +151,6 @@ class FreeAllocator(Allocator):
         return self._pool
 
     def _assign(self, step: int, free: list[int], positions: list[Cell]) -> None:
-        from scipy.optimize import linear_sum_assignment
-
         pool = self.visible()
         if not pool:
             return

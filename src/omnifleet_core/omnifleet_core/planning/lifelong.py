@@ -105,6 +105,22 @@ def check_instance(grid: Grid, starts: list[Cell], tasks: list[Cell]) -> None:
 
 
 # ----- the step planner ------------------------------------------------------------------------------
+class _LifelongPIBT(_PIBT):
+    """LaCAM's PIBT with the swap manoeuvre switched off where its premise (distinct goals) fails: around
+    an idle agent (no goal to return to) and between two agents heading for the same cell (two tasks on
+    one cell). There, backing off to let the other pass would only send the two back and forth."""
+
+    idle: list[bool] = []
+
+    def _swap_partner(self, i: int, here: int, best: int, q_to) -> int:
+        if self.idle[i]:
+            return -1
+        j = self.occ_now[best]
+        if j >= 0 and (self.idle[j] or self.goals[j] == self.goals[i]):
+            return -1
+        return super()._swap_partner(i, here, best, q_to)
+
+
 class LifelongPlanner:
     """One-step PIBT for agents whose goals may change at any step (see the module docstring).
 
@@ -117,7 +133,7 @@ class LifelongPlanner:
         if self.cache.grid is not grid:
             raise ValueError('cache: made for another grid object')
         self._rng = random.Random(seed)
-        self._pibt = _PIBT(grid.neighbour_table(), [], (), grid.width * grid.height, self._rng)
+        self._pibt = _LifelongPIBT(grid.neighbour_table(), [], (), grid.width * grid.height, self._rng)
         self._goals: list[int | None] = []
         self._age: list[int] = []
         self._tie: list[float] = []
@@ -167,6 +183,7 @@ class LifelongPlanner:
         pibt = self._pibt
         pibt.dists = dists
         pibt.goals = tuple(targets)
+        pibt.idle = [gi is None for gi in goal_idx]
         q_to = pibt.step(q_from, order, ())
         if q_to is None:
             q_to = q_from  # PIBT could not complete the step: everyone waits (never seen so far)
