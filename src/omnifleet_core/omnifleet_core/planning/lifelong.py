@@ -2,8 +2,11 @@
 
 Rolling-horizon planning one step at a time with PIBT (Okumura et al., "Priority Inheritance with
 Backtracking for Iterative Multi-agent Path Finding", AIJ 2022; the core of the League of Robot Runners
-2023 winning entries), with the swap manoeuvre of the LaCAM planner (:mod:`.lacam`, whose PIBT this
-reuses). Every step each agent moves to a 4-neighbour or waits; no two agents share a cell or swap.
+2023 winning entries), the PIBT of the LaCAM planner (:mod:`.lacam`) without its swap manoeuvre: that
+manoeuvre assumes fixed, distinct goals; with goals that change, idle agents and two tasks on one cell it
+sent groups of agents back and forth in the one-cell aisles (measured: warehouse_small, 200 agents, 1000
+steps, fixed: 3657 tasks with it, 3957 without; on the test warehouse, agents stuck for 100 steps with
+it, none without). Every step each agent moves to a 4-neighbour or waits; no two agents share a cell or swap.
 Priority of an agent = steps since it got its current goal (+ a fraction for its distance to the goal):
 the agent waiting longest wins conflicts, and because a winner always gets its preferred cell (pushed
 agents make room recursively) no agent waits for ever in practice. An idle agent (no task) has the
@@ -105,22 +108,6 @@ def check_instance(grid: Grid, starts: list[Cell], tasks: list[Cell]) -> None:
 
 
 # ----- the step planner ------------------------------------------------------------------------------
-class _LifelongPIBT(_PIBT):
-    """LaCAM's PIBT with the swap manoeuvre switched off where its premise (distinct goals) fails: around
-    an idle agent (no goal to return to) and between two agents heading for the same cell (two tasks on
-    one cell). There, backing off to let the other pass would only send the two back and forth."""
-
-    idle: list[bool] = []
-
-    def _swap_partner(self, i: int, here: int, best: int, q_to) -> int:
-        if self.idle[i]:
-            return -1
-        j = self.occ_now[best]
-        if j >= 0 and (self.idle[j] or self.goals[j] == self.goals[i]):
-            return -1
-        return super()._swap_partner(i, here, best, q_to)
-
-
 class LifelongPlanner:
     """One-step PIBT for agents whose goals may change at any step (see the module docstring).
 
@@ -133,7 +120,8 @@ class LifelongPlanner:
         if self.cache.grid is not grid:
             raise ValueError('cache: made for another grid object')
         self._rng = random.Random(seed)
-        self._pibt = _LifelongPIBT(grid.neighbour_table(), [], (), grid.width * grid.height, self._rng)
+        self._pibt = _PIBT(grid.neighbour_table(), [], (), grid.width * grid.height, self._rng)
+        self._pibt.use_swap = False  # see the module docstring
         self._goals: list[int | None] = []
         self._age: list[int] = []
         self._tie: list[float] = []
@@ -183,7 +171,6 @@ class LifelongPlanner:
         pibt = self._pibt
         pibt.dists = dists
         pibt.goals = tuple(targets)
-        pibt.idle = [gi is None for gi in goal_idx]
         q_to = pibt.step(q_from, order, ())
         if q_to is None:
             q_to = q_from  # PIBT could not complete the step: everyone waits (never seen so far)
