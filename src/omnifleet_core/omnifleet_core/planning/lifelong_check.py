@@ -15,7 +15,8 @@ Rules checked (League of Robot Runners 2023, 4-connected, see ``omnifleet lifelo
   agent); an agent without a task gets the next one at the step it completes its task (the step after,
   if it completed it at the very step it got it) while tasks remain;
 - ``free``: a task committed at step s was among the first ``reveal`` tasks (file order) not committed
-  before step s.
+  before step s;
+- rule None: no allocation rule is checked (e.g. the benchmark's one-batch-at-a-time baseline).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ def lifelong_violations(blocked, starts, tasks, doc: dict, rule: str, reveal: in
     """Human-readable violations (empty if the run is valid), at most ``limit``.
 
     ``blocked``: bool array ``[row, col]``; ``starts``: the team's start cells ``(x, y)``; ``tasks``: all
-    task cells ``(x, y)`` in file order; ``doc``: the run's JSON document; ``rule``: 'fixed' or 'free'.
+    task cells ``(x, y)`` in file order; ``doc``: the run's JSON document; ``rule``: 'fixed', 'free' or None.
     """
     out: list[str] = []
 
@@ -151,8 +152,8 @@ def _check_assignments(starts, tasks, doc, rule, reveal, cells, steps, bad) -> N
         _check_fixed(n, tasks, entries, per_agent, steps, bad)
     elif rule == 'free':
         _check_free(tasks, entries, reveal, bad)
-    else:
-        bad(f'rule {rule!r}: unknown (fixed or free)')
+    elif rule is not None:
+        bad(f'rule {rule!r}: unknown (fixed, free, or None for no allocation rule)')
 
 
 def _check_fixed(n, tasks, entries, per_agent, steps, bad) -> None:
