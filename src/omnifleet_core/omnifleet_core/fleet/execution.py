@@ -570,7 +570,7 @@ def grid_planner(grid: Grid, algorithm: str = 'auto', time_limit_s: float = 5.0,
             g = Grid(mask, cell_size_m=grid.cell_size_m, name=grid.name)
         deadline = time.monotonic() + time_limit_s
         attempts = [(algorithm, seed)] + [(a, seed + k) for k in range(1, 50) for a in ('sipp', 'lacam')]
-        message = ''
+        message, cyclic = '', False
         for algo, s in attempts:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -581,6 +581,8 @@ def grid_planner(grid: Grid, algorithm: str = 'auto', time_limit_s: float = 5.0,
                 continue
             if DependencyGraph.from_paths(result.paths).find_cycle() is None:
                 return result.paths
+            cyclic = True
+        if cyclic:      # the better reason, even when a later attempt ran out of time
             message = 'every plan found has robots rotating in a closed loop (a dependency cycle)'
         raise RuntimeError(message or f'no plan found within {time_limit_s:g} s')
 
