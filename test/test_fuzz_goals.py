@@ -1,0 +1,223 @@
+"""Fuzz: generated goals (extreme floats, NaN, huge lists, odd strings, unknown robots) to every
+action server of one launched simulated fleet over DDS and to its dashboard over HTTP. Every goal
+is answered within a timeout (accepted, then canceled at once, or rejected with a non-empty
+published reason; the dashboard answers 200, 400 or 422 with a message), and every node the
+launcher started is alive at the end.
+
+Hypothesis runs derandomized (the same goals every run) in batches of goals sent at once.
+``OMNIFLEET_FUZZ_SCALE`` multiplies the number of examples (bench/fuzz_goals.py runs a larger
+suite); ``OMNIFLEET_FUZZ_COUNTS=FILE`` writes the counts as JSON.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+from hypothesis import HealthCheck, Phase, given, settings, strategies as st
+from omnifleet_interfaces.action import Dock, FleetMove, NavigateWaypoints, Undock
+from omnifleet_interfaces.msg import Waypoint
+
+from omnifleet_ros.testing import unique_domain_id
+from goal_probe import (ROBOTS, GoalProbe, dead_nodes, free_port, launch_fleet, post,
+                        wait_for_dashboard)
+
+SCALE = float(os.environ.get('OMNIFLEET_FUZZ_SCALE', '1'))
+# Goals per generated example, sent at once: at most 10, the depth of an action server's goal
+# service queue (KEEP_LAST 10: more requests in flight to a busy server are dropped by DDS, their
+# clients never answered); the dashboard takes 5 at once (its HTTP server's listen backlog).
+BATCH = 10
+HTTP_AT_ONCE = 5
+pytestmark = pytest.mark.timeout(int(300 + 200 * SCALE))
+COUNTS: Counter = Counter()              # goals per server and outcome, over the module
+
+
+def examples(n: int) -> settings:
+    return settings(max_examples=max(1, int(n * SCALE)), deadline=None, derandomize=True,
+                    database=None, phases=[Phase.explicit, Phase.generate],  # no shrinking over DDS
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                           HealthCheck.filter_too_much,
+                                           HealthCheck.large_base_example])
+
+
+# ----- strategies --------------------------------------------------------------------------------
+floats = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True),
+    st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, sys.float_info.max, -0.0,
+                     5e-324, 1e9, -1e-9]),
+    st.floats(-1.0, 13.0))                # inside or near the map
+# ROS strings travel as C strings (no NUL) of UTF-8 (no lone surrogates).
+odd_text = st.one_of(
+    st.text(st.characters(blacklist_characters='\x00', blacklist_categories=('Cs',)), max_size=40),
+    st.sampled_from(['', 'robot1', 'robot2', 'robot9', 'robot1_robot2', 'seed', 'tracker', 'auto',
+                     'prioritized', '../robot1', 'robot1/../x', ' robot1', 'ROBOT1', '%s%n',
+                     'ü' * 30, '\u202e', 'r' * 70, 'r' * 5000]))
+robot_names = st.one_of(st.sampled_from(ROBOTS + ['robot9']), odd_text)
+
+
+def weighted(*choices):
+    """One of the strategies, each with its weight: ``weighted((9, a), (1, b))``."""
+    table = [strategy for weight, strategy in choices for _ in range(weight)]
+    return st.integers(0, len(table) - 1).flatmap(lambda i: table[i])
+
+
+def waypoint_lists(max_normal: int = 4):
+    """Mostly short lists of any floats; 1 in 20 beyond the limit of 2000 waypoints."""
+    return weighted(
+        (19, st.lists(st.builds(Waypoint, x=floats, y=floats, theta=floats), max_size=max_normal)),
+        (1, st.sampled_from([2001, 3000]).map(lambda n: [Waypoint(x=0.75, y=0.25)] * n)))
+
+
+# Goals the servers accept, so that accepting and canceling at once is exercised too: a turn on
+# the robot's own start cell (robot1 at x = 0.25 m, robot2 at 0.75 m on the top aisle), so that
+# canceled goals never add up to a drift.
+HOME = {'robot1': (0.25, 0.25), 'robot2': (0.75, 0.25)}
+
+
+def turn_at_home(robot: str):
+    x, y = HOME[robot]
+    return st.builds(Waypoint, x=st.just(x), y=st.just(y), theta=st.floats(-3.0, 3.0))
+
+
+def navigate_goals(robot: str):
+    return weighted(
+        (9, st.builds(
+            NavigateWaypoints.Goal, waypoints=waypoint_lists(), max_speed_mps=floats,
+            position_tolerance_m=st.one_of(floats, st.just(0.01)),
+            heading_tolerance_rad=st.one_of(floats, st.just(0.02)), controller=odd_text,
+            earliest_arrival_s=st.one_of(st.just([]), st.lists(floats, max_size=5)))),
+        (1, st.builds(NavigateWaypoints.Goal, waypoints=st.lists(turn_at_home(robot), min_size=1,
+                                                                 max_size=1))))
+
+
+fleet_goals = weighted(
+    (9, st.builds(
+        FleetMove.Goal,
+        robots=weighted((9, st.lists(robot_names, max_size=4)),
+                        (1, st.integers(3, 400).map(lambda n: [f'robot{i}' for i in range(n)]))),
+        goals=waypoint_lists(), algorithm=odd_text, planning_time_limit_s=floats)),
+    (1, st.builds(FleetMove.Goal, robots=st.just(['robot1']),
+                  goals=st.lists(turn_at_home('robot1'), min_size=1, max_size=1))))
+dock_goals = st.builds(Dock.Goal, robot_a=robot_names, robot_b=robot_names,
+                       mode=st.integers(0, 255))
+undock_goals = st.builds(Undock.Goal, coupled_name=st.one_of(robot_names, st.just('robot1_robot2')),
+                         separation_m=floats)
+json_values = st.recursive(
+    st.one_of(st.none(), st.booleans(), floats, st.integers(-10**30, 10**30), odd_text),
+    lambda inner: st.one_of(st.lists(inner, max_size=3), st.dictionaries(odd_text, inner, max_size=3)),
+    max_leaves=5)
+dashboard_bodies = st.one_of(
+    st.fixed_dictionaries({'robot': robot_names, 'x': st.one_of(floats, json_values),
+                           'y': st.one_of(floats, json_values)}),
+    st.sampled_from(ROBOTS).map(lambda r: {'robot': r, 'x': HOME[r][0], 'y': HOME[r][1]}),
+    json_values)
+
+
+def to_json(body) -> str:
+    """JSON text (Python's json writes NaN and Infinity, which its parser, the dashboard's, reads)."""
+    return json.dumps(body)
+
+
+# ----- the fleet -------------------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def fleet():
+    domain, port = unique_domain_id(), free_port()
+    launcher, pids = launch_fleet(domain, port, robots=len(ROBOTS))
+    probe = GoalProbe(domain)
+    try:
+        probe.wait_ready()
+        wait_for_dashboard(port, ROBOTS)
+        COUNTS['start'] = time.monotonic()
+        yield probe, launcher, pids, port
+    finally:
+        probe.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(60))
+
+
+def run_batch(probe: GoalProbe, action: str, goals: list) -> None:
+    for answer in probe.answer_all(action, goals):
+        COUNTS['goals'] += 1
+        COUNTS[f'{action} accepted' if answer.accepted else f'{action} rejected'] += 1
+        if not answer.accepted:
+            assert answer.reason.strip(), f'{action}: rejected without a reason'
+            assert len(answer.reason) <= 400, answer.reason
+
+
+@pytest.mark.parametrize('robot', ROBOTS)
+def test_navigate_servers(fleet, robot):
+    probe = fleet[0]
+
+    @examples(30)
+    @given(st.lists(navigate_goals(robot), min_size=BATCH, max_size=BATCH))
+    def run(goals):
+        run_batch(probe, f'/{robot}/navigate_waypoints', goals)
+    run()
+
+
+def test_fleet_move(fleet):
+    probe = fleet[0]
+
+    @examples(40)
+    @given(st.lists(fleet_goals, min_size=BATCH, max_size=BATCH))
+    def run(goals):
+        run_batch(probe, '/fleet/move', goals)
+    run()
+
+
+def test_dock_and_undock(fleet):
+    probe = fleet[0]
+
+    @examples(30)
+    @given(st.lists(dock_goals, min_size=BATCH, max_size=BATCH),
+           st.lists(undock_goals, min_size=BATCH // 2, max_size=BATCH // 2))
+    def run(docks, undocks):
+        run_batch(probe, '/fleet/dock', docks)
+        run_batch(probe, '/fleet/undock', undocks)
+    run()
+
+
+def test_dashboard(fleet):
+    port = fleet[3]
+    pool = ThreadPoolExecutor(HTTP_AT_ONCE)
+
+    def one(body):
+        status, answer = post(port, '/api/goal', to_json(body))
+        if status == 200:                  # sent and accepted: cancel it at once
+            post(port, '/api/cancel', json.dumps({'robot': body['robot']}))
+        return status, answer
+
+    @examples(60)
+    @given(st.lists(dashboard_bodies, min_size=BATCH, max_size=BATCH))
+    def run(bodies):
+        for status, answer in pool.map(one, bodies):
+            COUNTS['goals'] += 1
+            COUNTS[f'dashboard {status}'] += 1
+            assert status in (200, 400, 422), (status, answer)
+            message = answer.get('message', '')
+            assert message.strip() and 'no answer from the action server' not in message, answer
+    try:
+        run()
+    finally:
+        pool.shutdown()
+
+
+def test_every_node_is_alive_and_every_goal_was_answered(fleet):
+    probe, launcher, pids, _ = fleet
+    assert not dead_nodes(launcher, pids), dead_nodes(launcher, pids)
+    # Each server still answers.
+    assert not probe.answer('/fleet/move', FleetMove.Goal()).accepted
+    assert not probe.answer('/robot1/navigate_waypoints', NavigateWaypoints.Goal()).accepted
+    assert not probe.answer('/fleet/dock', Dock.Goal()).accepted
+    COUNTS['seconds'] = round(time.monotonic() - COUNTS.pop('start'), 1)
+    print(f'fuzz counts: {dict(COUNTS)}')
+    path = os.environ.get('OMNIFLEET_FUZZ_COUNTS')
+    if path:
+        with open(path, 'w', encoding='utf-8') as f:
+            json.dump(dict(COUNTS), f, indent=1, sort_keys=True)
+    assert COUNTS['goals'] >= int(2000 * min(SCALE, 1.0)), dict(COUNTS)
