@@ -48,6 +48,12 @@ MovingAI maps, the yaml resolution for Nav2 maps); ``cell_to_world``, ``world_to
 Checking: :func:`check_plan` / :func:`plan_violations` (:mod:`.validate`) validate any plan
 independently of the planners. Pictures: :func:`omnifleet_core.planning.figure.plot_plan`.
 Benchmark: ``bench/mapf.py`` (results in bench/RESULTS.md, section mapf).
+
+Lifelong planning (agents get a new errand as they reach the old one): :mod:`.lifelong`
+(``LifelongPlanner.step(positions, goals, deadline) -> next cells``, one-step PIBT; ``run_lifelong`` for
+League of Robot Runners instances), :mod:`.allocation` (``fixed`` and ``free`` task assignment),
+:mod:`.lifelong_check` (independent validator of a run). Command line ``omnifleet lifelong``, benchmark
+``bench/lifelong.py`` (section lifelong).
 """
 from .api import DEFAULT_ALGORITHM, Algorithm, PlanResult, plan_paths, trim_path
 from .astar import astar, manhattan

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from .allocation import Allocator, Assignment, make_allocator
+from .allocation import Assignment, make_allocator
 from .clock import now, use_clock
 from .distance import DistanceCache, connected_components
 from .grid import Cell, Grid, MapFormatError
@@ -247,8 +247,7 @@ PREFETCH_BUDGET = 20_000_000
 
 def run_lifelong(grid: Grid, starts: list[Cell], tasks: list[Cell], steps: int, assignment: str = 'fixed',
                  reveal: int | None = None, step_time_limit_s: float = 1.0, seed: int = 0,
-                 clock: Callable[[], float] | None = None,
-                 progress: Callable[[int, Allocator], None] | None = None) -> LifelongResult:
+                 clock: Callable[[], float] | None = None) -> LifelongResult:
     """Play ``steps`` steps of the lifelong instance (agents at ``starts``, errands ``tasks`` in order).
 
     Each step: the allocator completes and hands out tasks, :class:`LifelongPlanner` plans the step;
@@ -296,8 +295,6 @@ def run_lifelong(grid: Grid, starts: list[Cell], tasks: list[Cell], steps: int, 
             positions = moves
             for path, p in zip(paths, positions):
                 path.append(p)
-            if progress is not None:
-                progress(step, allocator)
         allocator.complete(steps, positions)
     return LifelongResult(steps, allocator.rule.value, reveal, step_time_limit_s, paths, allocator.assignments,
                           times, timeouts, preprocessing, len(tasks))
