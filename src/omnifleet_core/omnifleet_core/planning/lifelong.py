@@ -4,13 +4,15 @@ Rolling-horizon planning one step at a time with PIBT (Okumura et al., "Priority
 Backtracking for Iterative Multi-agent Path Finding", AIJ 2022; the core of the League of Robot Runners
 2023 winning entries), the PIBT of the LaCAM planner (:mod:`.lacam`) without its swap manoeuvre: that
 manoeuvre assumes fixed, distinct goals; with goals that change, idle agents and two tasks on one cell it
-sent groups of agents back and forth in the one-cell aisles (measured: warehouse_small, 200 agents, 1000
-steps, fixed: 3657 tasks with it, 3957 without; on the test warehouse, agents stuck for 100 steps with
-it, none without). Every step each agent moves to a 4-neighbour or waits; no two agents share a cell or swap.
-Priority of an agent = steps since it got its current goal (+ a fraction for its distance to the goal):
-the agent waiting longest wins conflicts, and because a winner always gets its preferred cell (pushed
-agents make room recursively) no agent waits for ever in practice. An idle agent (no task) has the
-lowest priority and only moves to make room.
+sent groups of agents back and forth in the one-cell aisles (measured with ``run_lifelong`` and
+``_PIBT.use_swap`` on and off: warehouse_small, 200 agents, 1000 steps, fixed: 3657 tasks with it, 3957
+without; on the tests' small warehouse, 25 agents, free: an agent stuck for over 100 steps with it, none
+without). Every step each agent moves to a 4-neighbour or waits; no two agents share a cell or swap.
+Priority of an agent = steps since it got its current goal (+ a fraction for its distance to the goal,
+fixed with the goal): the agent waiting longest wins conflicts; PIBT gives the highest-priority agent its
+preferred cell (the agents in the way are pushed recursively), and a waiting agent's priority grows
+until it is that agent, so none waits for ever in practice. An idle agent (no task) has the lowest
+priority and only moves to make room.
 
 For the ROS fleet (one call per step, any goals at any time)::
 
