@@ -5,7 +5,8 @@ robot2 docks to robot1 laterally; while latched, neither member takes goals of i
 server and /fleet/move say why), and /fleet/move plans the pair as one agent with the cells it covers:
 the pair carries down its aisle while robot3 crosses that aisle elsewhere. After the undock, each
 member's fused pose (localization/pose) agrees with the simulator's ground truth, and both are
-single agents of the fleet again. Ground truth is the simulator's /<robot>/ground_truth.
+single agents of the fleet again. Ground truth is the simulator's /<robot>/ground_truth. Throughout, a
+CommanderWatch fails on two nodes driving one robot's cmd_vel at once (omnifleet_ros.commander_watch).
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
 from omnifleet_ros.conversions import odometry_to_pose
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
+from omnifleet_ros.commander_watch import CommanderWatch
 from fleet_client import FleetClient
 
 pytestmark = pytest.mark.timeout(600)
@@ -56,6 +58,7 @@ class PairClient(FleetClient):
                                           lambda m, r=r: self._log(self.truth_log[r], m), 50)
             self.node.create_subscription(GoalRejection, f'/{r}/navigate_waypoints/rejections',
                                           self.nav_rejections.append, 10)
+        self.commanders = CommanderWatch(self.node, ROBOTS)
 
     @staticmethod
     def _log(log: list, msg: Odometry) -> None:
@@ -152,6 +155,10 @@ def test_dock_then_latched_members_take_no_goals_of_their_own(fleet):
     handle, _ = fleet.send_and_wait(fleet.client, goal, 5)
     assert not handle.accepted
     assert PAIR in fleet.rejection(fleet.rejections, goal)
+    # Staging (robot2's navigate server), the fine stage and the latch (the dock coordinator): one
+    # commander at a time.
+    assert set(fleet.commanders.movers('robot2')) == {'/navigate_server_0', '/dock_coordinator'}
+    fleet.commanders.check()
 
 
 def test_fleet_moves_the_pair_as_one_agent_and_robot3_around_it(fleet):
@@ -176,6 +183,7 @@ def test_fleet_moves_the_pair_as_one_agent_and_robot3_around_it(fleet):
     gaps = {m: fleet.min_gap_between('robot3', m) for m in ('robot1', 'robot2')}
     assert all(math.isfinite(g) for g in gaps.values()), gaps
     assert min(gaps.values()) > 0.45, gaps
+    fleet.commanders.check()
 
 
 def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_again(fleet):
@@ -202,3 +210,4 @@ def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_ag
     for r, x in (('robot1', 4.25), ('robot2', 7.25)):
         t = fleet.truth[r]
         assert math.hypot(t.x - x, t.y - 2.25) < 0.08, (r, t)
+    fleet.commanders.check()

@@ -29,6 +29,13 @@ wheels (/<robot>/wheel_states); each member's cmd_vel is the pair twist at its o
 Goals are validated in the goal callback; the reason of a rejection is published on
 <action>/rejections (omnifleet_interfaces/GoalRejection). Parameters: see ``__init__``.
 The fleet planner (if running) plans a latched pair as one agent (it follows /fleet/couplings).
+
+One commander per robot (docs/commanders.md): before it moves them, the coordinator claims both robots
+from the fleet planner (/fleet/claim, omnifleet_interfaces/ClaimRobots: docking, then coupled; at an
+undock, undocking) and gives them back (idle) when the dock fails, is canceled or the undock ends; a
+dock for a robot the fleet is moving is rejected with the fleet's reason (/fleet/robot_modes). Its
+navigate goals (staging, separation) carry ``commander: dock_coordinator``. Without a fleet planner
+(parameter require_fleet false and no /fleet/claim server) it docks without claims.
 """
 from __future__ import annotations
 
@@ -41,7 +48,8 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
-from omnifleet_interfaces.msg import Coupling, Couplings, GoalRejection, LatchState
+from omnifleet_interfaces.msg import Coupling, Couplings, GoalRejection, LatchState, RobotModes
+from omnifleet_interfaces.srv import ClaimRobots
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -57,6 +65,7 @@ from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
                                     DockingSequence, DockState, PairOdometry, RelativePoseReading,
                                     SequenceConfig, dock_mode)
+from omnifleet_core.fleet.modes import DOCKER, Mode
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.fleet.requests import check_dock_request, check_undock_request
 from omnifleet_core.robot import DEFAULT_ROBOT
@@ -68,6 +77,8 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
+from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, goal_id_hex,
+                                       modes_from_msg)
 from omnifleet_ros.waypoint_run import WaypointRun
 
 NavResult = NavigateWaypoints.Result
@@ -188,6 +199,8 @@ class DockCoordinator(Node):
                             'motor_time_constant_s': self.motor_time_constant_s,
                             'max_retries': self.max_retries, 'staging_speed_mps': self.staging_speed_mps,
                             'sensor_timeout_s': self.sensor_timeout_s}, PARAMETER_RANGES)
+        self.require_fleet = param('require_fleet', False,
+                                   'a fleet planner is configured: dock only with its /fleet/claim')
         self.controllers = controller_names()
         self.default_controller = param('default_controller',
                                         'tracker' if 'tracker' in self.controllers else 'seed',
@@ -204,6 +217,11 @@ class DockCoordinator(Node):
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                        reliability=ReliabilityPolicy.RELIABLE))
         self._publish_couplings()
+        self.modes = {}                                  # robot -> RobotMode (/fleet/robot_modes)
+        self.create_subscription(RobotModes, MODES_TOPIC,
+                                 lambda msg: setattr(self, 'modes', modes_from_msg(msg)), MODES_QOS,
+                                 callback_group=self.group)
+        self.claim_client = self.create_client(ClaimRobots, CLAIM_SERVICE, callback_group=self.group)
         self.dock_server = ActionServer(
             self, Dock, '/fleet/dock', execute_callback=self._execute_dock,
             goal_callback=self._on_dock_goal, cancel_callback=lambda _gh: CancelResponse.ACCEPT,
@@ -303,6 +321,14 @@ class DockCoordinator(Node):
                     reason = (f'{field_name}: {name} is busy ({m.busy}); undock it or wait for its '
                               f'dock to end')
                     break
+                # What the fleet says (the claim in execute decides; this answers at once).
+                if self.modes and self.count_publishers(MODES_TOPIC) > 0:
+                    mode = self.modes.get(name)
+                    refused = (f'{name} is not a robot of the fleet ({", ".join(self.modes)})'
+                               if mode is None else mode.refuses(DOCKER))
+                    if refused:
+                        reason = f'{field_name}: {refused}'
+                        break
         if reason is not None:
             return self._reject(self.dock_reject, '/fleet/dock', goal, reason)
         return GoalResponse.ACCEPT
@@ -316,8 +342,14 @@ class DockCoordinator(Node):
         a.busy = b.busy = 'docking'
         geometry = DockGeometry(dock_mode(goal.mode), DEFAULT_ROBOT)
         d = _Docking(gh, a, b, geometry)
-        self.dockings[b.name] = d
+        goal_id = goal_id_hex(gh)
+        claimed = False
         try:
+            refused = await self._claim([a.name, b.name], Mode.DOCKING, goal_id, [b.name, a.name])
+            if refused:
+                return self._dock_result(gh, None, DockError.INVALID_GOAL, refused)
+            claimed = True
+            self.dockings[b.name] = d
             return await self._run_dock(d)
         finally:
             self.dockings.pop(b.name, None)
@@ -325,6 +357,38 @@ class DockCoordinator(Node):
                 b.busy = ''
             if a.busy == 'docking':
                 a.busy = ''
+                if claimed:              # not coupled: both robots go back to the fleet
+                    await self._claim([a.name, b.name], Mode.IDLE, goal_id)
+
+    async def _claim(self, robots: list[str], mode: Mode, goal_id: str, partners=(),
+                     pair: str = '') -> str | None:
+        """Claim ``robots`` from the fleet planner into ``mode`` (idle: give them back); the
+        fleet's reason when it refuses, else None. Without a fleet planner (require_fleet false and
+        no /fleet/claim server): None."""
+        if not self.claim_client.service_is_ready():
+            if not self.require_fleet:
+                return None
+            for _ in range(20):           # discovery of a (re)started fleet planner
+                await self._wait(0.1)
+                if self.claim_client.service_is_ready():
+                    break
+            else:
+                return (f'the fleet planner ({CLAIM_SERVICE}) is not available: the fleet decides '
+                        f'who commands {" and ".join(robots)}')
+        request = ClaimRobots.Request(commander=DOCKER, robots=list(robots), mode=Mode(mode).value,
+                                      goal_id=goal_id, partners=list(partners), pair=pair)
+        future = self.claim_client.call_async(request)
+        for _ in range(100):
+            if future.done():
+                break
+            await self._wait(0.05)
+        if not future.done():
+            return f'the fleet planner did not answer the {Mode(mode).value} claim within 5 s'
+        answer = future.result()
+        if not answer.accepted:
+            self.get_logger().warning(f'claim of {", ".join(robots)} as {Mode(mode).value} '
+                                      f'refused: {answer.reason}')
+        return None if answer.accepted else answer.reason
 
     async def _wait(self, seconds: float) -> None:
         """Let the executor run for ``seconds`` (a future completed by a one-shot timer)."""
@@ -377,6 +441,7 @@ class DockCoordinator(Node):
         # Coarse: the fine stage servoes to staging on the relative-pose sensor anyway.
         nav_goal.position_tolerance_m = 0.02
         nav_goal.heading_tolerance_rad = 0.05
+        nav_goal.commander = DOCKER
         handle = await b.nav.send_goal_async(nav_goal)
         if not handle.accepted:
             return self._dock_result(gh, d, DockError.STAGING_FAILED,
@@ -416,6 +481,11 @@ class DockCoordinator(Node):
         d.stage = 'fine'
         status = await d.future
         if status.state is DockState.COUPLED:
+            name = coupled_name(a.name, b.name)
+            refused = await self._claim([a.name, b.name], Mode.COUPLED, goal_id_hex(gh),
+                                        [b.name, a.name], name)
+            if refused:                   # latched all the same: the couplings tell the fleet
+                self.get_logger().warning(f'{name}: the fleet refused the coupled mode: {refused}')
             return self._couple(d, status)
         return self._dock_result(gh, d, status.error_code, status.message, status)
 
@@ -649,6 +719,23 @@ class DockCoordinator(Node):
             result.error_code, result.error_msg = Undock.Result.INVALID_GOAL, 'pair already undocked'
             gh.abort()
             return result
+        a, b = pair.a, pair.b
+        goal_id = goal_id_hex(gh)
+        refused = await self._claim([a.name, b.name], Mode.UNDOCKING, goal_id, [b.name, a.name])
+        if refused:
+            result.error_code, result.error_msg = Undock.Result.RELEASE_FAILED, refused
+            gh.abort()
+            return result
+        try:
+            return await self._undock(gh, goal, pair, result)
+        finally:
+            if pair.name in self.pairs:       # the latch did not open: still coupled
+                await self._claim([a.name, b.name], Mode.COUPLED, goal_id, [b.name, a.name],
+                                  pair.name)
+            else:
+                await self._claim([a.name, b.name], Mode.IDLE, goal_id)
+
+    async def _undock(self, gh, goal, pair: _Pair, result):
         if pair.run is not None and not pair.run.finished:
             self._finish_pair(pair, NavResult.PREEMPTED, 'the pair is undocking', 'abort')
         self._undock_feedback(gh, 'releasing', pair)
@@ -676,6 +763,7 @@ class DockCoordinator(Node):
             nav_goal.max_speed_mps = 0.1
             nav_goal.position_tolerance_m = 0.01
             nav_goal.heading_tolerance_rad = 0.05
+            nav_goal.commander = DOCKER
             for _ in range(10):       # its navigate server may not have seen the release yet
                 handle = await b.nav.send_goal_async(nav_goal)
                 if handle.accepted:

@@ -30,6 +30,14 @@ planned on the cells it covers (omnifleet_core.fleet.pairs: its cell and the nei
 reach), others keep out of them; a goal naming a latched member alone is rejected with the pair's
 name. After the undock both members are single agents again.
 
+Robot modes (omnifleet_core.fleet.modes; docs/commanders.md): this node holds every robot's mode and
+owner and publishes them on ``/fleet/robot_modes`` (omnifleet_interfaces/RobotModes, transient local)
+at every change. A FleetMove claims its robots (moving, owned by the fleet planner) and releases them
+when it ends; a FleetMove naming a robot that another commander owns (docking, coupled, undocking)
+is rejected with the mode as the reason. The dock coordinator claims and releases the robots it docks
+through ``/fleet/claim`` (omnifleet_interfaces/ClaimRobots). The fleet's navigate goals carry
+``commander: fleet_planner``, so that each navigate server accepts only its robot's owner.
+
 Parameters: robots (string[]), map (path; empty = the default warehouse), cell_size_m,
 pose_topic ('odom'), footprint_radius_m, algorithm, max_speed_mps, step_duration_s (0 = from the
 speed), follow_plan_timing, arrive_radius_m, unresponsive_timeout_s, rejoin_wait_s, tick_rate_hz.
@@ -44,8 +52,9 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
-from omnifleet_interfaces.msg import (Couplings, GoalRejection, RobotOutcome, RobotProgress,
-                                      Waypoint)
+from omnifleet_interfaces.msg import (Couplings, GoalRejection, RobotModes, RobotOutcome,
+                                      RobotProgress, Waypoint)
+from omnifleet_interfaces.srv import ClaimRobots
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.duration import Duration
@@ -60,6 +69,7 @@ from omnifleet_core.fleet import (AgentSpec, ExecutionParams, FleetExecution, Li
                                   check_move_request, grid_planner)
 from omnifleet_core.fleet.requests import check_move_options
 from omnifleet_core.fleet.liveness import NEVER_HEARD
+from omnifleet_core.fleet.modes import DOCKER, FLEET, Mode, ModeBoard, ModeError
 from omnifleet_core.fleet.pairs import FootprintPlanner, PairFootprint, covered, pair_cells, pair_fits
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
@@ -70,6 +80,8 @@ from omnifleet_ros.conversions import pose_to_waypoint, yaw_to_quaternion
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
+from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, goal_id_hex,
+                                       modes_msg)
 
 Result = FleetMove.Result
 # Where the planner's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -122,6 +134,8 @@ class _Mission:
     index: dict = field(default_factory=dict)   # robot name -> agent index
     started: float = 0.0
     ticks: int = 0
+    goal_id: str = ''                           # the FleetMove's goal id (its robots' modes)
+    claimed: list = field(default_factory=list)  # the robots it claimed (moving)
 
 
 class FleetPlanner(Node):
@@ -183,6 +197,11 @@ class FleetPlanner(Node):
         self.mission: _Mission | None = None
         for name in names:
             self._add_agent(AgentSpec.robot(name, pose_topic, self.footprint_m))
+        self.modes = ModeBoard(names)
+        self._modes_published = -1
+        self.modes_pub = self.create_publisher(RobotModes, MODES_TOPIC, MODES_QOS)
+        self._publish_modes()
+        self.create_service(ClaimRobots, CLAIM_SERVICE, self._on_claim)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(Couplings, '/fleet/couplings', self._on_couplings, latched)
@@ -242,6 +261,48 @@ class FleetPlanner(Node):
             self.get_logger().info(f'{name}: {c.robot_a} and {c.robot_b} latched; planned as one '
                                    f'agent until they undock')
         self.latched_in = {m: n for n, r in self.robots.items() for m in r.spec.members}
+        for c in msg.pairs:      # members this node has not seen dock (it restarted): coupled
+            members = [c.robot_a, c.robot_b]
+            if all(self.modes.get(m) is not None and not self.modes[m].owner for m in members):
+                self.modes.adopt(members, DOCKER, Mode.COUPLED,
+                                 partner={c.robot_a: c.robot_b, c.robot_b: c.robot_a}, pair=c.name)
+        self._publish_modes()
+
+    # ----- robot modes ---------------------------------------------------------------------------
+    def _publish_modes(self) -> None:
+        if self.modes.version != self._modes_published:
+            self._modes_published = self.modes.version
+            self.modes_pub.publish(modes_msg(self.modes, self.get_clock().now().to_msg()))
+
+    def _on_claim(self, request, response):
+        """/fleet/claim: another commander (the dock coordinator) claims, changes or releases."""
+        robots = list(request.robots)
+        partners = list(request.partners)
+        try:
+            if not request.commander or request.commander == FLEET:
+                raise ModeError(f'commander: {request.commander!r} cannot claim through '
+                                f'{CLAIM_SERVICE}')
+            if request.mode == Mode.IDLE.value:
+                self.modes.release(robots, request.commander, request.goal_id)
+            else:
+                if partners and len(partners) != len(robots):
+                    raise ModeError(f'partners: {len(partners)} for {len(robots)} robot(s); one '
+                                    f'per robot or none')
+                mode = Mode(request.mode) if request.mode in [m.value for m in Mode] else None
+                if mode is None:
+                    raise ModeError(f'mode: unknown {request.mode!r}; known: '
+                                    f'{", ".join(m.value for m in Mode)}')
+                self.modes.claim(robots, request.commander, mode, request.goal_id,
+                                 partner=dict(zip(robots, partners)), pair=request.pair)
+            response.accepted, response.reason = True, ''
+            self.get_logger().info(f'{request.commander}: {", ".join(robots)} '
+                                   f'{request.mode}' + (f' ({request.pair})' if request.pair else ''))
+        except ModeError as exc:
+            response.accepted, response.reason = False, str(exc)
+            self.get_logger().warning(f'{request.commander}: claim of {", ".join(robots)} as '
+                                      f'{request.mode} refused: {exc}')
+        self._publish_modes()
+        return response
 
     def _footprint(self, robot: _Robot, goal_theta: float | None = None) -> frozenset:
         """Cell offsets a pair covers (at its heading now and, if given, at its goal's)."""
@@ -299,6 +360,9 @@ class FleetPlanner(Node):
                 pair = self.latched_in[n]
                 return (f'robots[{i}]: {n} is latched in the pair {pair}: move the pair (robots: '
                         f'[{pair}]) or undock it first')
+            refused = self.modes.refuses(n, FLEET) if self.modes.get(n) is not None else None
+            if refused:
+                return f'robots[{i}]: {refused}'
         occupied = {}
         for n, r in self.robots.items():
             if n not in self.latched_in:
@@ -344,6 +408,16 @@ class FleetPlanner(Node):
     async def _execute(self, goal_handle):
         goal = goal_handle.request
         names = list(goal.robots)
+        goal_id = goal_id_hex(goal_handle)
+        claimed = [n for n in names if self.modes.get(n) is not None]
+        try:       # a dock may have claimed one since the goal was accepted
+            if claimed:
+                self.modes.claim(claimed, FLEET, Mode.MOVING, goal_id)
+        except ModeError as exc:
+            self.get_logger().warning(f'fleet goal refused: {exc}')
+            goal_handle.abort()
+            return Result(error_code=Result.INVALID_GOAL, error_msg=f'robots: {exc}')
+        self._publish_modes()
         now = time.monotonic()
         algorithm = goal.algorithm or self.default_algorithm
         limit = goal.planning_time_limit_s
@@ -361,7 +435,7 @@ class FleetPlanner(Node):
                                    [self.robots[n].pose for n in names], planner, self.exec_params,
                                    static_blocked=static)
         mission = _Mission(goal_handle, execution, names, index={n: i for i, n in enumerate(names)},
-                           started=now)
+                           started=now, goal_id=goal_id, claimed=claimed)
         for n in names:
             self.robots[n].arrived_pose = None
         self.mission = mission
@@ -400,6 +474,8 @@ class FleetPlanner(Node):
                 elif not reason and robot.reported != NEVER_HEARD:
                     self.get_logger().info(f'{name} responsive again')
                 robot.reported = reason
+            if self.modes.get(name) is not None:
+                self.modes.set_responsive(name, reason)
             if mission is not None and name in mission.index:
                 i = mission.index[name]
                 if bool(reason) != mission.execution.agents[i].lost:
@@ -407,6 +483,7 @@ class FleetPlanner(Node):
                 mission.execution.set_unresponsive(i, reason, now)
                 if robot.pose is not None:
                     mission.execution.on_pose(i, robot.pose)
+        self._publish_modes()
         if mission is None or mission.execution.finished:
             return
         if mission.goal_handle.is_cancel_requested:
@@ -440,6 +517,7 @@ class FleetPlanner(Node):
                               for x, y, t in cmd.waypoints]
             goal.earliest_arrival_s = [float(t) for t in cmd.earliest_arrival_s]
             goal.max_speed_mps = float(self.max_speed_mps)
+            goal.commander = FLEET
             robot.sent += 1
             token = robot.sent
             robot.liveness.on_goal_sent(now)
@@ -532,6 +610,12 @@ class FleetPlanner(Node):
         else:
             self.get_logger().warning(f'fleet goal ended after {took:.1f} s: {message}')
         self.mission = None
+        try:
+            if mission.claimed:
+                self.modes.release(mission.claimed, FLEET, mission.goal_id)
+        except ModeError as exc:               # (a robot claimed again since: not this goal's)
+            self.get_logger().warning(f'releasing {", ".join(mission.claimed)}: {exc}')
+        self._publish_modes()
         if self._couplings is not None:      # a pair released during the mission goes now
             self._on_couplings(self._couplings)
         mission.future.set_result(result)

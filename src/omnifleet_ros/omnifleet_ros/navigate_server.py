@@ -9,6 +9,12 @@ callback; a rejected goal's reason is published on ``navigate_waypoints/rejectio
 the running one (which ends aborted with error_code PREEMPTED); cancel stops the robot; a pose older
 than pose_timeout_s stops the robot and aborts the goal (POSE_STALE). One process can host many
 robots (parameter ``robots``), all stepped by one timer.
+
+One commander per robot: while the fleet planner publishes the robots' modes (``/fleet/robot_modes``,
+see docs/commanders.md), a goal whose ``commander`` is not the owner of its robot's mode is rejected
+with the mode as the reason (e.g. a user's direct goal while the fleet moves the robot or while it
+docks), and a running goal of a commander that lost the robot is stopped (PREEMPTED). An idle robot,
+or any robot while no fleet planner publishes the modes, takes goals from anyone.
 """
 from __future__ import annotations
 
@@ -19,7 +25,7 @@ import time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import NavigateWaypoints
-from omnifleet_interfaces.msg import Couplings, GoalRejection
+from omnifleet_interfaces.msg import Couplings, GoalRejection, RobotModes
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
@@ -35,6 +41,7 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.conversions import waypoint_to_pose
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
+from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
 from omnifleet_ros.waypoint_run import WaypointRun
 
 Result = NavigateWaypoints.Result
@@ -69,6 +76,8 @@ class _Robot:
         self.controllers: dict = {}
         self.latched = False          # docked (its latch engaged): goals go to the pair's server
         self.pair = ''                # the latched pair it is a member of (/fleet/couplings)
+        self.mode = None              # its RobotMode from /fleet/robot_modes (None: not published)
+        self.commander = ''           # the commander of the running goal
 
     @property
     def pose(self) -> Pose2D | None:
@@ -140,6 +149,7 @@ class NavigateServer(Node):
             Couplings, '/fleet/couplings', self._on_couplings,
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                        reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(RobotModes, MODES_TOPIC, self._on_modes, MODES_QOS)
         self.create_timer(1.0 / rate, self._tick)
 
     # Callbacks -----------------------------------------------------------------------------------
@@ -151,6 +161,23 @@ class NavigateServer(Node):
                 self._finish(robot, Result.PREEMPTED, f'latched in {robot.pair}: robot stopped',
                              'abort')
 
+    def _on_modes(self, msg: RobotModes) -> None:
+        modes = modes_from_msg(msg)
+        for robot in self.robots:
+            robot.mode = modes.get(robot.name)
+            run = robot.run
+            if robot.mode is not None and run is not None and not run.finished:
+                refused = robot.mode.refuses(robot.commander)
+                if refused:
+                    self._finish(robot, Result.PREEMPTED, f'preempted: {refused}', 'abort')
+
+    def _refused_by_mode(self, robot: _Robot, commander: str) -> str | None:
+        """Why the robot's mode refuses ``commander``, or None; no fleet planner publishing the modes
+        (a single-robot launch, or the planner is gone): None, as without a fleet."""
+        if robot.mode is None or self.count_publishers(MODES_TOPIC) == 0:
+            return None
+        return robot.mode.refuses(commander)
+
     def _on_goal(self, robot: _Robot, goal) -> GoalResponse:
         reason = guarded(validate_goal, goal, self.params, self.controllers)
         if reason is None and (robot.latched or robot.pair):
@@ -158,6 +185,8 @@ class NavigateServer(Node):
                 'the coupled navigate_waypoints server (the Dock result\'s coupled_name)')
             reason = (f'{robot.name} is latched to another robot: send the pair\'s goals to '
                       f'{pair}, or undock first')
+        if reason is None:
+            reason = self._refused_by_mode(robot, goal.commander)
         if reason is None and time.monotonic() - robot.pose_time > self.pose_timeout_s:
             reason = (f'no pose for {robot.name} in the last {self.pose_timeout_s} s: '
                       f'is its bridge running?')
@@ -186,6 +215,7 @@ class NavigateServer(Node):
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
         run, length = WaypointRun.start(goal_handle, controller, goal, pose, waypoints)
         robot.run = run
+        robot.commander = goal.commander
         self.get_logger().info(f'{robot.name}: following {len(waypoints)} waypoints '
                                f'({length:.2f} m) with {controller.name}')
         return await run.future

@@ -2,7 +2,8 @@
 navigate_server, dock_coordinator. Lateral and longitudinal docks from first-stage errors near
 +-10 cm / +-10 deg (each robot_b starts mislocalized, so its planned approach to staging ends off),
 a deliberate miss that retries and succeeds, the coupled pair on the 1 m square, undock, and both
-robots moving alone again. Ground truth comes from the simulator's /<robot>/ground_truth."""
+robots moving alone again. Ground truth comes from the simulator's /<robot>/ground_truth. Each dock
+and the whole module: never two nodes driving one robot's cmd_vel at once (CommanderWatch)."""
 from __future__ import annotations
 
 import math
@@ -16,6 +17,7 @@ from omnifleet_interfaces.msg import LatchState, Waypoint
 
 from omnifleet_core.docking import DockGeometry, DockMode
 from omnifleet_core.geometry import Pose2D
+from omnifleet_ros.commander_watch import CommanderWatch
 from omnifleet_ros.conversions import odometry_to_pose
 from omnifleet_ros.ros_session import RosSession
 from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
@@ -57,6 +59,7 @@ class FleetClient(RosSession):
                                           1)
             self.node.create_subscription(LatchState, f'/{r}/latch_state',
                                           lambda m, r=r: self.latch.__setitem__(r, m), 10)
+        self.commanders = CommanderWatch(self.node, ROBOTS)
 
     def _on_truth(self, robot: str, msg: Odometry) -> None:
         pose = odometry_to_pose(msg)
@@ -115,6 +118,7 @@ def fleet():
         client = FleetClient(domain)
         client.wait_ready()
         yield client
+        client.commanders.check()
     finally:
         if client is not None:
             client.close()
@@ -136,6 +140,9 @@ def run_dock(fleet: FleetClient, a: str, b: str, mode: DockMode):
     response = fleet.result(handle, 150)
     feedback = list(fleet.feedback)
     fleet.spin_for(0.5)
+    # staging by robot_b's navigate server, the fine stage by the coordinator: never both at once
+    assert set(fleet.commanders.movers(b)) <= {'/navigate_server', '/dock_coordinator'}
+    fleet.commanders.check()
     return response, feedback
 
 

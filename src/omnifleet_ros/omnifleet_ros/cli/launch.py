@@ -138,6 +138,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
             '-p', f'motor_time_constant_s:={float(drive.motor_time_constant_s)}']
     if watched:
         dock += ['-p', f'robots:={_ros_list(watched)}']
+    if not getattr(args, 'no_fleet', False):
+        dock += ['-p', 'require_fleet:=true']        # it claims the robots it docks from the fleet
     if getattr(args, 'localization', 'odom') == 'fused':
         dock += ['-p', 'pose_topic:=localization/pose']      # staging in the map frame
     specs.append(ChildSpec('dock_coordinator', dock, '/fleet/dock and /fleet/undock'))
