@@ -11,11 +11,17 @@ Discovered by topic type (every ``discovery_period_s``), so it needs no list of 
   any nav_msgs/Path topic      a planned path (map frame), drawn in its robot's colour
   any .../_action/status       action_msgs/GoalStatusArray: each action's latest goal state
   /<robot>/latch_state         omnifleet_interfaces/LatchState (when the interface has it): pairs
+  /fleet/robot_modes           omnifleet_interfaces/RobotModes: each robot's mode (who commands it)
 In: /map (nav_msgs/OccupancyGrid, transient local); without a map the page draws a plain grid of
 ``grid_cell_m`` cells around the robots.
-Out (on the page's buttons): a FleetMove goal on /fleet/move for the chosen robot when that server is
-up, else a NavigateWaypoints goal on /<robot>/navigate_waypoints (one waypoint: the clicked cell's
-centre, the robot's current heading); "cancel" cancels the dashboard's own goal for that robot.
+Out (on the page's buttons): the fleet always decides. With a fleet (parameter ``fleet``, true by
+default; the launcher sets it false with ``--no-fleet``) a goal goes only as a FleetMove on
+/fleet/move (a docked pair by its pair name too), and while the fleet planner is down the dashboard
+refuses it with that reason, never sending it to the robot directly. Without a fleet it is checked on
+the map of parameter ``map`` (the FleetMove checks, then an A* path along the free cells around the
+other robots; omnifleet_core.fleet.route) and sent as a NavigateWaypoints goal with the path's corners
+as waypoints (heading: the robot's current one); without a map it is refused. "cancel" cancels the
+dashboard's own goal for that robot.
 Poses are map frame [m, rad]; the simulator's odom frame starts at the robot's map pose.
 """
 from __future__ import annotations
@@ -32,7 +38,7 @@ from pathlib import Path as FsPath
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
-from omnifleet_interfaces.msg import GoalRejection, Waypoint
+from omnifleet_interfaces.msg import GoalRejection, RobotModes, Waypoint
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient
 from rclpy.node import Node
@@ -41,10 +47,14 @@ from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
 
 from omnifleet_core.fleet.requests import check_dashboard_command
 from omnifleet_core.validation import require_parameters
+from omnifleet_core.fleet.route import RouteError, single_robot_route
+from omnifleet_core.planning import load_map
+from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_ros.conversions import odometry_to_pose, quaternion_to_yaw
 from omnifleet_ros.dashboard_http import DashboardHttpServer
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
 
 try:  # the docking interfaces; without them the dashboard shows no pairs
     from omnifleet_interfaces.msg import LatchState
@@ -158,6 +168,11 @@ class Dashboard(Node):
         require_parameters({'port': port, 'update_rate_hz': rate, 'grid_cell_m': self.grid_cell_m,
                             'stale_after_s': self.stale_after_s, 'discovery_period_s': discovery_s},
                            PARAMETER_RANGES)
+        self.fleet = param('fleet', True, 'a fleet planner decides every goal (/fleet/move); false '
+                           '= no fleet: goals are checked and routed on the map parameter')
+        map_path = param('map', '', 'without a fleet: the map goals are checked and routed on '
+                         '(MovingAI .map or Nav2 .yaml)')
+        cell = param('cell_size_m', 0.5, 'cell size of a .map [m]')
         if not (self.grid_cell_m > 0 and math.isfinite(self.grid_cell_m)):
             raise ValueError(f'grid_cell_m: must be > 0, got {self.grid_cell_m}')
         if not (0 < self.max_speed_mps <= 1.0):
@@ -165,6 +180,9 @@ class Dashboard(Node):
         if not discovery_s > 0:
             raise ValueError(f'discovery_period_s: must be > 0, got {discovery_s}')
 
+        # Without a fleet: the cells a robot fits in, for the dashboard's own map check.
+        self.fits = (load_map(map_path, cell_size_m=cell).inflated(DEFAULT_ROBOT.footprint_radius_m)
+                     if map_path and not self.fleet else None)
         self.robots: dict[str, RobotView] = {}
         self.paths: dict[str, list[tuple[float, float]]] = {}
         self.actions: dict[str, ActionView] = {}
@@ -182,6 +200,9 @@ class Dashboard(Node):
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(OccupancyGrid, '/map', self._on_map, latched)
+        self.modes: dict = {}                                 # robot -> RobotMode (the fleet's)
+        self.create_subscription(RobotModes, MODES_TOPIC,
+                                 lambda msg: setattr(self, 'modes', modes_from_msg(msg)), MODES_QOS)
         self._fleet_client = self._client(FleetMove, FLEET_ACTION)
         self._rejection_topic(FLEET_ACTION)
         self._discover()
@@ -350,20 +371,36 @@ class Dashboard(Node):
     def _send(self, name: str, x: float, y: float, finish) -> None:
         robot = self.robots[name]
         target = Waypoint(x=x, y=y, theta=float(robot.theta))
-        own = self._client(NavigateWaypoints, f'/{name}/navigate_waypoints')
-        # A docked pair goes through its own server (the dock coordinator's); robots through the fleet.
-        if self._fleet_client.server_is_ready() and not (self.pair_members(name)
-                                                          and own.server_is_ready()):
+        if self.fleet:
+            # The fleet decides (a docked pair too, by its pair name): never around it.
             action, client = FLEET_ACTION, self._fleet_client
+            if not client.server_is_ready():
+                finish(False, f'{name}: refused: the fleet planner ({FLEET_ACTION}) is not '
+                              f'available, and goals go only through it (it checks them on the map '
+                              f'and against the other robots); start it and send again')
+                return
             goal = FleetMove.Goal(robots=[name], goals=[target])
         else:
             action = f'/{name}/navigate_waypoints'
             client = self._client(NavigateWaypoints, action)
             self._rejection_topic(action)
-            if not client.server_is_ready():
-                finish(False, f'{name}: neither {FLEET_ACTION} nor {action} is available')
+            if self.fits is None:
+                finish(False, f'{name}: refused: no fleet and no map (parameter map) to check the '
+                              f'goal against')
                 return
-            goal = NavigateWaypoints.Goal(waypoints=[target], max_speed_mps=float(self.max_speed_mps))
+            try:
+                points = single_robot_route(self.fits, name, (robot.x, robot.y),
+                                            (x, y, target.theta), self._occupied(name))
+            except RouteError as exc:
+                finish(False, f'{name}: refused: {exc}')
+                return
+            if not client.server_is_ready():
+                finish(False, f'{name}: {action} is not available')
+                return
+            goal = NavigateWaypoints.Goal(
+                waypoints=[Waypoint(x=float(px), y=float(py), theta=target.theta)
+                           for px, py in points],
+                max_speed_mps=float(self.max_speed_mps))
         old = self.goals.get(name)
         record = DashboardGoal(name, action, (x, y), goal_fingerprint(goal))
         self.goals[name] = record
@@ -384,6 +421,17 @@ class Dashboard(Node):
         future.add_done_callback(on_response)
         if old is not None and old.state == 'active' and old.action != action and old.handle:
             old.handle.cancel_goal_async()      # the robot's previous dashboard goal on another server
+
+    def _occupied(self, name: str) -> dict:
+        """cell -> robot, of the other robots seen on the map (obstacles of a fleet-less route)."""
+        out = {}
+        for other, r in self.robots.items():
+            if other != name and math.isfinite(r.last_seen) and self.pair_members(other) is None:
+                try:
+                    out[self.fits.world_to_cell(r.x, r.y)] = other
+                except ValueError:
+                    pass
+        return out
 
     def _on_result(self, record: DashboardGoal, future) -> None:
         response = future.result()
@@ -438,6 +486,8 @@ class Dashboard(Node):
                 'stale': now - r.last_seen > self.stale_after_s,
                 'action': action.status if action else '',
                 'fleet': self.fleet_feedback.get(name, ''),
+                'mode': self.modes[name].mode.value if name in self.modes else '',
+                'mode_text': self.modes[name].describe() if name in self.modes else '',
                 'goal': None if goal is None else {
                     'action': goal.action, 'state': goal.state, 'message': goal.message,
                     'x': goal.target[0], 'y': goal.target[1]},

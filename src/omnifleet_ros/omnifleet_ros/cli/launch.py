@@ -222,7 +222,11 @@ def run(args) -> int:
             sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
                                               '--ros-args', '-p', f'port:={args.dashboard}',
                                               '-p', f'host:={args.dashboard_host}',
-                                              '-p', f'pose_topic:={pose_topic(args)}'],
+                                              '-p', f'pose_topic:={pose_topic(args)}',
+                                              # goals through the fleet, else checked on the map
+                                              '-p', f'fleet:={str(not args.no_fleet).lower()}',
+                                              '-p', f'map:={scenario.map_path}',
+                                              '-p', f'cell_size_m:={float(scenario.cell_size_m)}'],
                                 'web dashboard'))
         sup.wait_ready(args.ready_timeout)
         missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet,

@@ -222,7 +222,9 @@
       const dot = text('span', '', 'swatch'); dot.style.background = r.colour; sw.append(dot);
       const note = r.goal && r.goal.message && r.goal.message !== r.goal.state ? ': ' + r.goal.message : '';
       const goal = r.goal ? r.goal.state + note : (r.action || '-');
-      const st = text('td', r.fleet && r.goal && r.goal.state === 'active' ? 'fleet ' + r.fleet : goal,
+      const shown = r.fleet && r.goal && r.goal.state === 'active' ? 'fleet ' + r.fleet : goal;
+      // The robot's mode from the fleet (who commands it), when it is not idle.
+      const st = text('td', r.mode && r.mode !== 'idle' ? r.mode_text + ' | ' + shown : shown,
                       r.goal ? 's-' + r.goal.state : 's-' + r.action);
       tr.append(sw, text('td', r.pair ? r.name + ' (pair)' : r.name), text('td', r.x.toFixed(2), 'num'), text('td', r.y.toFixed(2), 'num'),
                 text('td', String(Math.round(r.theta * 180 / Math.PI) || 0), 'num'), st);
