@@ -81,6 +81,14 @@ def wait_goal_message(port: int, robot: str, text: str, timeout_s: float = 10.0)
         time.sleep(0.2)
 
 
+def wait_action(port: int, action: str, timeout_s: float = 30.0) -> None:
+    """Until the dashboard lists ``action`` (it discovered its server's status topic)."""
+    deadline = time.monotonic() + timeout_s
+    while action not in [a['name'] for a in http(port, '/api/state').get('actions', [])]:
+        assert time.monotonic() < deadline, f'the dashboard never saw {action}'
+        time.sleep(0.2)
+
+
 def test_with_a_fleet_configured_the_dashboard_refuses_while_the_fleet_planner_is_down():
     domain = unique_domain_id()
     env = ros_env(domain)
@@ -97,10 +105,14 @@ def test_with_a_fleet_configured_the_dashboard_refuses_while_the_fleet_planner_i
         procs[2].wait_for_line(r'dashboard: serving', 60)
         wait_seen(port, ['robot1', 'robot2'])
         truth = Truth(domain, ['robot1'])
-        # The fleet planner is down: refused with the reason, the robot is not sent anywhere.
-        answer = http(port, '/api/goal', {'robot': 'robot1', 'x': 1.25, 'y': 0.75})
-        assert not answer['ok'], answer
-        assert 'the fleet planner (/fleet/move) is not available' in answer['message'], answer
+        # The fleet planner is down: refused with the reason, the robot is not sent anywhere; again
+        # once the dashboard sees robot1's own navigate server (it never goes around the fleet).
+        for attempt in range(2):
+            answer = http(port, '/api/goal', {'robot': 'robot1', 'x': 1.25, 'y': 0.75})
+            assert not answer['ok'], answer
+            assert 'the fleet planner (/fleet/move) is not available' in answer['message'], answer
+            wait_action(port, '/robot1/navigate_waypoints')
+        assert 'following' not in procs[1].output, procs[1].output_tail(10)
         # With the fleet planner up, the same dashboard sends through it (which checks the map:
         # that cell is a rack) and a free cell's goal is driven to.
         procs.append(Process(node_command('fleet_planner', '-p', f'robots:={robots}'), env,

@@ -67,6 +67,7 @@ class PairClient(FleetClient):
         del log[:-2000]
 
     def send_and_wait(self, client, goal, timeout_s: float):
+        self.spin_while_not(client.server_is_ready, 30, f'{client._action_name} not available')
         handle = self.spin_until(client.send_goal_async(goal), 20.0)
         if not handle.accepted:
             return handle, None

@@ -34,6 +34,7 @@ class CommanderWatch:
         self.hold_s = hold_s
         self.events: dict[str, list[_Event]] = {r: [] for r in robots}
         self.names: dict[bytes, str] = {}           # publisher gid -> node name
+        self._asked: set[bytes] = set()
         for r in robots:
             node.create_subscription(Twist, f'/{r}/cmd_vel',
                                      lambda msg, info, r=r: self._on_cmd(r, msg, info), 100)
@@ -42,7 +43,8 @@ class CommanderWatch:
         gid = self._gid(info)
         moving = any(abs(v) > 1e-9 for v in (msg.linear.x, msg.linear.y, msg.angular.z))
         self.events[robot].append(_Event(int(info['source_timestamp']), gid, moving))
-        if gid not in self.names:
+        if gid not in self._asked:          # a new publisher: look its node up once
+            self._asked.add(gid)
             self._learn_names(robot)
 
     @staticmethod
