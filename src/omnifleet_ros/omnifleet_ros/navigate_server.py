@@ -35,7 +35,7 @@ from std_msgs.msg import Bool
 from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
-from omnifleet_core.validation import check_navigate_goal, guarded, require_parameters
+from omnifleet_core.validation import check_name, check_navigate_goal, guarded, require_parameters
 from omnifleet_ros.hosted_robots import declare_robots
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.conversions import waypoint_to_pose
@@ -185,6 +185,8 @@ class NavigateServer(Node):
                 'the coupled navigate_waypoints server (the Dock result\'s coupled_name)')
             reason = (f'{robot.name} is latched to another robot: send the pair\'s goals to '
                       f'{pair}, or undock first')
+        if reason is None and goal.commander:     # '' = a user; else a node's name
+            reason = check_name(goal.commander, 'commander')
         if reason is None:
             reason = self._refused_by_mode(robot, goal.commander)
         if reason is None and time.monotonic() - robot.pose_time > self.pose_timeout_s:
