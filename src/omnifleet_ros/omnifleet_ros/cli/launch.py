@@ -138,6 +138,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
             '-p', f'motor_time_constant_s:={float(drive.motor_time_constant_s)}']
     if watched:
         dock += ['-p', f'robots:={_ros_list(watched)}']
+    if not getattr(args, 'no_fleet', False):
+        dock += ['-p', 'require_fleet:=true']        # it claims the robots it docks from the fleet
     if getattr(args, 'localization', 'odom') == 'fused':
         dock += ['-p', 'pose_topic:=localization/pose']      # staging in the map frame
     specs.append(ChildSpec('dock_coordinator', dock, '/fleet/dock and /fleet/undock'))
@@ -220,7 +222,11 @@ def run(args) -> int:
             sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
                                               '--ros-args', '-p', f'port:={args.dashboard}',
                                               '-p', f'host:={args.dashboard_host}',
-                                              '-p', f'pose_topic:={pose_topic(args)}'],
+                                              '-p', f'pose_topic:={pose_topic(args)}',
+                                              # goals through the fleet, else checked on the map
+                                              '-p', f'fleet:={str(not args.no_fleet).lower()}',
+                                              '-p', f'map:={scenario.map_path}',
+                                              '-p', f'cell_size_m:={float(scenario.cell_size_m)}'],
                                 'web dashboard'))
         sup.wait_ready(args.ready_timeout)
         missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet,
