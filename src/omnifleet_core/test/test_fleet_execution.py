@@ -360,3 +360,83 @@ def test_scenario_files(tmp_path):
     assert len(default_scenario(50).robots) == 50
     with pytest.raises(ScenarioError, match='room for 175'):
         default_scenario(176)
+
+
+def test_a_goal_preempted_by_another_client_fails_the_robot_with_the_reason():
+    """No stuck state: the fleet's current goal ended PREEMPTED (not by the fleet, whose newer goals
+    make the older ones stale): the robot fails with the reason, the mission ends."""
+    start = centre(CORRIDOR, 0, 1)
+    m = mission_for(CORRIDOR, [start], [centre(CORRIDOR, 3, 1)])
+    m.plan(0.0)
+    (cmd,) = m.step(0.1)
+    m.on_goal_answer(0, cmd.seq, True)
+    m.on_goal_result(0, cmd.seq, False, 'preempted by a newer goal', preempted=True)
+    for k in range(5):
+        assert m.step(0.2 + 0.1 * k) == []          # not re-sent: the fleet does not fight it
+    assert m.finished
+    code, message = m.error()
+    assert code == MissionError.ROBOT_FAILED
+    assert 'robot1 failed: its navigate goal was preempted by another client' in message
+    assert 'preempted by a newer goal' in message
+
+
+def test_a_stale_preemption_of_an_older_goal_is_ignored():
+    start = centre(CORRIDOR, 0, 1)
+    m = mission_for(CORRIDOR, [start], [centre(CORRIDOR, 3, 1)])
+    m.plan(0.0)
+    (cmd,) = m.step(0.1)
+    m.on_goal_answer(0, cmd.seq, True)
+    m.set_unresponsive(0, 'no navigate feedback for 1.3 s', 1.0)
+    m.set_unresponsive(0, '', 1.2)
+    (again,) = m.step(1.3)                            # the fleet's own newer goal
+    m.on_goal_result(0, cmd.seq, False, 'preempted by a newer goal', preempted=True)
+    assert not m.finished and m.agent_state(0) is AgentState.MOVING
+
+
+def test_a_goal_failed_for_want_of_a_pose_waits_for_one_without_failing():
+    """A paused bridge: POSE_STALE aborts and 'no pose' rejections do not use up the retries; the
+    goal is sent again once the robot is heard, and the mission still succeeds."""
+    start = centre(CORRIDOR, 0, 1)
+    m = mission_for(CORRIDOR, [start], [centre(CORRIDOR, 2, 1)])
+    m.plan(0.0)
+    (cmd,) = m.step(0.1)
+    m.on_goal_answer(0, cmd.seq, True)
+    m.on_goal_result(0, cmd.seq, False, 'no pose for 0.51 s', transient=True)
+    t = 0.2
+    for _ in range(10):                               # silent: nothing is sent meanwhile
+        assert m.step(t) == []
+        t += 0.1
+    for _ in range(ExecutionParams().max_goal_retries + 3):
+        m.on_fresh_pose(0)
+        (cmd,) = m.step(t)
+        m.on_goal_answer(0, cmd.seq, False, 'no pose', transient=True)
+        assert m.step(t + 0.05) == []
+        t += 0.1
+    assert not m.finished and m.agent_state(0) is not AgentState.FAILED
+    m.on_fresh_pose(0)
+    fleet = KinematicFleet(m, [start])
+    fleet.t = t
+    fleet.run()
+    assert m.error() == (MissionError.NONE, '')
+
+
+def test_a_mission_waits_for_a_lost_robot_that_is_heard_again():
+    """Every robot lost (one paused bridge): the mission does not end rejoin_wait_s later while the
+    robot is heard again (recovering); it ends once it stays silent."""
+    start = centre(CORRIDOR, 0, 1)
+    m = mission_for(CORRIDOR, [start], [centre(CORRIDOR, 2, 1)],
+                    ExecutionParams(follow_plan_timing=False, rejoin_wait_s=1.0))
+    m.plan(0.0)
+    m.step(0.1)
+    m.set_unresponsive(0, 'no pose for 1.3 s', 1.0)
+    t = 1.0
+    while t < 5.0:
+        m.set_unresponsive(0, 'no pose for 1.3 s', t, recovering=t > 1.5)
+        m.step(t)
+        t += 0.1
+    assert not m.finished
+    while t < 6.5 and not m.finished:
+        m.set_unresponsive(0, 'no pose for 1.3 s', t, recovering=False)
+        m.step(t)
+        t += 0.1
+    assert m.finished and m.error()[0] == MissionError.ROBOT_UNRESPONSIVE

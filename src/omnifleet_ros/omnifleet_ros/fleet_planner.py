@@ -11,6 +11,15 @@ state, progress and pose; the result gives error_code / error_msg and each robot
 pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s`` (1.2 s)
 is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
 comes back.
+No stuck state: a navigate goal of the fleet that ends without its say is acted on: preempted by
+another client, the robot fails with the reason (the fleet does not fight the other commander; the
+others are re-planned around it); aborted, it is re-sent (up to max_goal_retries) and then fails;
+aborted or rejected for want of a pose (POSE_STALE, or rejected while this node hears no pose of
+the robot either: a paused bridge or localization), it is sent again once the robot's pose comes
+back, without counting as a failure, and a silence past the timeout makes the robot unresponsive
+(held, as above); a server that died or restarted mid-goal stops its feedback: unresponsive,
+then re-sent once its server is visible again. A mission does not end while an unresponsive robot
+is heard again (its verdict is about to clear).
 Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge or localization)
 and, while it has a goal, its navigate feedback (20 Hz); the verdict is taken at every supervision
 tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most timeout + one tick
@@ -77,6 +86,7 @@ PARAMETER_RANGES = {'cell_size_m': (0.0, 10.0, 'm', True), 'footprint_radius_m':
                     'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0, 1.0, 'm', True),
                     'unresponsive_timeout_s': (0.0, 60.0, 's', True),
                     'rejoin_wait_s': (0.0, 600.0, 's'), 'tick_rate_hz': (1.0, 100.0, 'Hz')}
+POSE_STALE_S = 0.25     # a goal rejected while this node's newest pose is older: for want of a pose
 NavResult = NavigateWaypoints.Result
 _COLOURS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
             (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5)]
@@ -100,6 +110,7 @@ class _Robot:
     body: CoupledBody | None = None   # a coupled pair: its members' offsets
     members: tuple = ()             # a coupled pair: its members' _Robot entries (a, b)
     subscription: object = None
+    awaiting_since: float = 0.0     # its goal failed for want of a pose at this time (0: it did not)
 
     @property
     def pose(self) -> Pose2D | None:
@@ -404,7 +415,11 @@ class FleetPlanner(Node):
                 i = mission.index[name]
                 if bool(reason) != mission.execution.agents[i].lost:
                     changed = True
-                mission.execution.set_unresponsive(i, reason, now)
+                heard = now - live.last_pose_s <= self.timeout_s and live.server_ready
+                mission.execution.set_unresponsive(i, reason, now, recovering=heard)
+                if robot.awaiting_since and robot.inbox.received_s > robot.awaiting_since:
+                    robot.awaiting_since = 0.0
+                    mission.execution.on_fresh_pose(i)
                 if robot.pose is not None:
                     mission.execution.on_pose(i, robot.pose)
         if mission is None or mission.execution.finished:
@@ -456,10 +471,18 @@ class FleetPlanner(Node):
             if not mission.execution.finished:
                 mission.execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
             return
+        now = time.monotonic()
         if token == robot.sent:
-            robot.liveness.on_goal_answered(handle.accepted, time.monotonic())
+            robot.liveness.on_goal_answered(handle.accepted, now)
         if not mission.execution.finished:
-            mission.execution.on_goal_answer(i, seq, handle.accepted, 'rejected by the navigate server')
+            unheard = now - robot.inbox.received_s > POSE_STALE_S
+            if not handle.accepted and unheard:
+                robot.awaiting_since = now
+            mission.execution.on_goal_answer(
+                i, seq, handle.accepted,
+                f'rejected by the navigate server (no pose of {robot.spec.name} heard for '
+                f'{now - robot.inbox.received_s:.2f} s)' if unheard
+                else 'rejected by the navigate server', transient=unheard)
         if handle.accepted:
             robot.handle = handle
             handle.get_result_async().add_done_callback(
@@ -477,6 +500,12 @@ class FleetPlanner(Node):
         if succeeded:
             p = result.final_pose
             robot.arrived_pose = Pose2D(p.x, p.y, p.theta)
+        if result.error_code == NavResult.POSE_STALE and seq == mission.execution.agents[i].seq:
+            robot.awaiting_since = time.monotonic()
+        elif (result.error_code == NavResult.PREEMPTED and seq == mission.execution.agents[i].seq
+                and token == robot.sent):
+            self.get_logger().warning(f'{robot.spec.name}: its navigate goal was preempted by '
+                                      f'another client: {result.error_msg}')
         mission.execution.on_goal_result(i, seq, result.error_code == NavResult.NONE and
                                          response.status == GoalStatus.STATUS_SUCCEEDED,
                                          result.error_msg,

@@ -13,7 +13,14 @@ wheel radius scales may start from ``calibration_file`` (``omnifleet calibrate``
 of the messages are the filter's clock. A wheel reading waits (up to ``gyro_wait_s``) for the gyro
 message covering its time so that both describe the same interval. Parameters: robots (string[]),
 initial_poses (double[], x, y, theta per robot, map frame), noise_profile, calibration_file,
-gyro_wait_s. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
+gyro_wait_s, state_file. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
+
+Restarts: with ``state_file`` (the launcher gives one) the node writes, every STATE_PERIOD_S, each
+robot's estimate with the encoder counts it was taken at (and the gyro bias and wheel radius
+scales); a node started with an existing file starts each filter there, baselined on those counts,
+so the first wheel reading after the restart carries the motion made while it was down (the
+robot's encoders kept counting): the estimate goes on from where the robot is, not from
+initial_poses. The fused covariance starts over at the filter's initial one.
 
 Latched pairs: ``/fleet/couplings`` (omnifleet_interfaces/Couplings, from dock_coordinator) names the
 docked pairs. While a robot is latched its own wheels do not tell how it moves (wheels that disagree
@@ -25,6 +32,7 @@ peer's ``/<peer>/wheel_states`` is followed for it), with its own gyro and fiduc
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -43,11 +51,15 @@ from omnifleet_core.estimation.sim_source import WheelCalibration
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim.noise import load_noise_profile
+from omnifleet_core.state_file import read_state, write_state
 from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros.node_runner import run_node
 
 POSE_TOPIC = 'localization/pose'
+STATE_PERIOD_S = 0.1        # how often the state file is written [s]
+STATE_FIELDS = {'pose': 3, 't_s': 1, 'counts': 3, 'raw_minus_fed': 3, 'gyro_bias_rad_s': 1,
+                'radius_scale': 3}
 COUPLINGS_TOPIC = '/fleet/couplings'
 # The couplings are state: a late joiner gets the last message (dock_coordinator publishes likewise).
 COUPLINGS_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -88,6 +100,7 @@ class _Robot:
         self.peer = ''
         self.latched: LatchedMemberWheels | None = None
         self.primed = False
+        self.saved: dict | None = None     # the newest estimate with its counts, for the state file
 
 
 class LocalizationNode(Node):
@@ -107,6 +120,12 @@ class LocalizationNode(Node):
         self.gyro_wait_s = self.declare_parameter(
             'gyro_wait_s', 0.2,
             ParameterDescriptor(description='longest wait of a wheel reading for its gyro [s]')).value
+        self.state_file = self.declare_parameter(
+            'state_file', '',
+            ParameterDescriptor(description='estimates kept for a restart (read at start when it '
+                                            'exists, written every 0.1 s); empty = none')).value
+        saved = read_state(self.state_file, robots, STATE_FIELDS) if self.state_file else None
+        self._last_save = -math.inf
         config = config_for_profile(load_noise_profile(profile), DEFAULT_ROBOT)
         options = {}
         if calibration_file:
@@ -117,9 +136,22 @@ class LocalizationNode(Node):
             prefix = '' if single else f'{name}/'
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
             start = start_poses[i]
-            # The clock starts with the first wheel reading (counts=None: it is the baseline).
-            robot = _Robot(name, frame, start, LocalizationFilter(start, 0.0, config, **options),
-                           self.gyro_wait_s)
+            if saved is None:
+                # The clock starts with the first wheel reading (counts=None: it is the baseline).
+                filt = LocalizationFilter(start, 0.0, config, **options)
+            else:
+                st = saved[name]
+                start = Pose2D(*st['pose'])
+                filt = LocalizationFilter(start, st['t_s'][0], config, counts=tuple(st['counts']),
+                                          **{**options, 'radius_scale': tuple(st['radius_scale'])},
+                                          gyro_bias_rad_s=st['gyro_bias_rad_s'][0])
+            robot = _Robot(name, frame, start, filt, self.gyro_wait_s)
+            if saved is not None:
+                # The filter's counts baseline, as the wheel angles they came from.
+                fed = np.array(saved[name]['counts'], dtype=float) * (
+                    2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev)
+                robot.fed_angles = fed
+                robot.raw_angles = fed + np.array(saved[name]['raw_minus_fed'], dtype=float)
             robot.pub = self.create_publisher(Odometry, f'{prefix}{POSE_TOPIC}', 10)
             self.create_subscription(JointState, f'{prefix}wheel_states',
                                      lambda m, r=robot: self._on_wheels(r, m), 200)
@@ -134,6 +166,11 @@ class LocalizationNode(Node):
         self.create_subscription(Couplings, COUPLINGS_TOPIC, self._on_couplings, COUPLINGS_QOS)
         self.get_logger().info(f'localizing {len(robots)} robot(s) {robots} (filter model '
                                f'{profile!r}{", calibration " + calibration_file if calibration_file else ""})')
+        if saved is not None:
+            self.get_logger().warning(
+                f'resumed from {self.state_file}: '
+                + ', '.join(f'{r.name} at ({r.filter.pose.x:.3f}, {r.filter.pose.y:.3f}, '
+                            f'{r.filter.pose.theta:.3f})' for r in self.robots))
 
     # Callbacks -----------------------------------------------------------------------------------
     def _on_wheels(self, robot: _Robot, msg: JointState) -> None:
@@ -223,6 +260,17 @@ class LocalizationNode(Node):
                     f'{math.degrees(turned_rad):.1f} deg')
             if isinstance(m, EncoderSample):
                 self._publish(robot)
+                if self.state_file:
+                    robot.saved = {
+                        'pose': [f.pose.x, f.pose.y, f.pose.theta], 't_s': [float(m.t_s)],
+                        'counts': [float(c) for c in m.counts],
+                        'raw_minus_fed': [float(v) for v in robot.raw_angles - robot.fed_angles],
+                        'gyro_bias_rad_s': [f.gyro_bias_rad_s],
+                        'radius_scale': [float(k) for k in f.radius_scale]}
+        if self.state_file and time.monotonic() - self._last_save >= STATE_PERIOD_S \
+                and all(r.saved is not None for r in self.robots):
+            self._last_save = time.monotonic()
+            write_state(self.state_file, {'robots': {r.name: r.saved for r in self.robots}})
 
     def _publish(self, robot: _Robot) -> None:
         f = robot.filter

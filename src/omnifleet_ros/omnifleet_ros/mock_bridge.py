@@ -35,6 +35,13 @@ noise_profile, seed, publish_rate_hz, cmd_timeout_s, speed_scales (double[], liv
 initial_odom_errors (double[], x, y, theta per robot: where each robot's odometry starts relative to
 its true initial pose, map frame; a robot that starts mislocalized, e.g. to produce first-stage docking
 errors). Without it the odom frame of each robot starts at its initial pose, so odom and map agree.
+
+state_file (path; empty = none): the simulated world outlives this process, as the physical robots
+outlive a crashed bridge. Every tick writes each robot's true pose, wheel angles (the encoders'
+cumulative counts) and odometry pose to it (atomically, omnifleet_core.state_file); a bridge started
+with an existing file takes them from it instead of initial_poses (the launcher's restart): the
+robots stand where they were when it died, wheels at rest, odometry and encoder counts going on
+without a jump. Not kept: latches (a restarted bridge has every latch released), noise states.
 """
 from __future__ import annotations
 
@@ -63,6 +70,7 @@ from omnifleet_core.odometry import WheelOdometry
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim import FleetPlant
 from omnifleet_core.sim.sensors import FleetSensors
+from omnifleet_core.state_file import read_state, write_state
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros.node_runner import run_node
@@ -170,6 +178,11 @@ class MockBridge(Node):
             'initial_odom_errors', Parameter.Type.DOUBLE_ARRAY,
             _descriptor('x [m], y [m], theta [rad] per robot: odometry start minus true start '
                         '(map frame); empty = none')).value or [])
+        self.state_file = self.declare_parameter(
+            'state_file', '', _descriptor('the world state file (true poses, wheel angles, odometry; '
+                                          'read at start when it exists, written every tick)')).value
+        saved = read_state(self.state_file, robots, {'truth': 3, 'wheel_angles': 3, 'odom': 3}) \
+            if self.state_file else None
         self.seed = seed
         if not (rate > 0):
             raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
@@ -179,7 +192,13 @@ class MockBridge(Node):
         odom_start = [Pose2D(p.x + odom_errors[3 * i], p.y + odom_errors[3 * i + 1],
                              p.theta + odom_errors[3 * i + 2]) if odom_errors else p
                       for i, p in enumerate(start)]
+        if saved is not None:
+            start = [Pose2D(*saved[n]['truth']) for n in robots]
+            odom_start = [Pose2D(*saved[n]['odom']) for n in robots]
         self.plant = FleetPlant(start, profile, seed=seed)
+        if saved is not None:
+            for i, n in enumerate(robots):
+                self.plant.wheel_angle[i] = saved[n]['wheel_angles']
         # Gyro and camera; the encoder counts are read at each tick (wheel_states).
         self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0)
         p = self.plant.profile
@@ -203,6 +222,10 @@ class MockBridge(Node):
         self.create_timer(1.0 / rate, self._tick)
         self.get_logger().info(f'simulating {len(robots)} robot(s) {robots} with noise profile '
                                f'{profile!r}, seed {seed}')
+        if saved is not None:
+            self.get_logger().warning(
+                f'resumed the world of {self.state_file}: '
+                + ', '.join(f'{n} at ({p.x:.3f}, {p.y:.3f}, {p.theta:.3f})' for n, p in zip(robots, start)))
 
     def _apply_speed_scales(self, scales) -> None:
         scales = list(scales)
@@ -400,6 +423,18 @@ class MockBridge(Node):
                 robot.wheel_pub.publish(js)
             robot.last_counts = counts
             self._publish_sensors(i, robot, stamp)
+        if self.state_file:
+            self._save_state()
+
+    def _save_state(self) -> None:
+        robots = {}
+        for i, robot in enumerate(self.robots):
+            truth, odom = self.plant.true_pose(i), robot.odometry.pose
+            robots[robot.name] = {
+                'truth': [float(truth.x), float(truth.y), float(truth.theta)],
+                'wheel_angles': [float(a) for a in self.plant.wheel_angle[i]],
+                'odom': [float(odom.x), float(odom.y), float(odom.theta)]}
+        write_state(self.state_file, {'robots': robots})
 
     def _publish_sensors(self, index: int, robot: _Robot, stamp) -> None:
         """The gyro and camera measurements of this tick, stamped on the ROS clock."""

@@ -1,7 +1,14 @@
-"""Starting, watching and ending a set of child processes (the launcher's engine; no rclpy).
+"""Starting, watching, restarting and ending a set of child processes (the launcher's engine; no
+rclpy).
 
 Each child runs in its own process group; its output lines are echoed with a ``[name]`` prefix.
-``stop_all`` ends every child by its pid: SIGINT, then SIGTERM, then SIGKILL after grace periods.
+Once :meth:`Supervisor.arm` was called (the launcher does at ``ready``), a child that exits is
+started again with the same argv, like ``respawn=True`` with ``respawn_delay`` in ROS 2 launch:
+:class:`RestartPolicy` sets the delays (doubling from ``delay_s`` up to ``max_delay_s``; a child
+that ran ``stable_s`` starts over at ``delay_s``) and the limit (at most ``max_restarts`` within
+``window_s``, then it stays down). Every death is logged with its exit code or signal, every restart
+with the new pid. ``stop_all`` ends every child by its pid (no restart then): SIGINT, then SIGTERM,
+then SIGKILL after grace periods.
 """
 from __future__ import annotations
 
@@ -12,6 +19,67 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class RestartPolicy:
+    """When a dead child is started again (all times in seconds)."""
+
+    respawn: bool = True
+    delay_s: float = 0.5           # delay before the first restart
+    backoff: float = 2.0           # each further restart in a row waits this much longer
+    max_delay_s: float = 8.0
+    max_restarts: int = 5          # at most this many restarts within window_s ...
+    window_s: float = 60.0         # ... then the child stays down
+    stable_s: float = 30.0         # a child that ran this long starts over at delay_s
+
+    def __post_init__(self) -> None:
+        for name in ('delay_s', 'max_delay_s', 'window_s', 'stable_s'):
+            value = getattr(self, name)
+            if not (value >= 0 and value < float('inf')):
+                raise ValueError(f'{name}: must be a finite number >= 0 s, got {value}')
+        if not self.backoff >= 1.0:
+            raise ValueError(f'backoff: must be >= 1, got {self.backoff}')
+        if self.max_restarts < 0:
+            raise ValueError(f'max_restarts: must be >= 0, got {self.max_restarts}')
+
+
+class RestartTracker:
+    """One child's restart history under a :class:`RestartPolicy` (pure: times are given)."""
+
+    def __init__(self, policy: RestartPolicy):
+        self.policy = policy
+        self.restarts: list[float] = []    # times of the restarts decided within the window
+        self.streak = 0                    # restarts in a row without a stable run between
+        self.total = 0
+
+    def on_exit(self, started_s: float, now_s: float) -> tuple[float | None, str]:
+        """The child started at ``started_s`` exited at ``now_s``: (delay before its restart [s],
+        '') or (None, why it is not restarted)."""
+        p = self.policy
+        if not p.respawn:
+            return None, 'respawn is off'
+        self.restarts = [t for t in self.restarts if now_s - t < p.window_s]
+        if len(self.restarts) >= p.max_restarts:
+            return None, (f'it was restarted {len(self.restarts)} times within {p.window_s:g} s '
+                          f'(limit {p.max_restarts})')
+        if now_s - started_s >= p.stable_s:
+            self.streak = 0
+        delay = min(p.max_delay_s, p.delay_s * p.backoff ** self.streak)
+        self.streak += 1
+        self.total += 1
+        self.restarts.append(now_s)
+        return delay, ''
+
+
+def describe_exit(code: int) -> str:
+    """'exited with code 1' or 'killed by SIGKILL' (Popen's negative return codes are signals)."""
+    if code < 0:
+        try:
+            return f'killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'killed by signal {-code}'
+    return f'exited with code {code}'
 
 
 @dataclass
@@ -30,6 +98,10 @@ class Child:
     proc: subprocess.Popen
     ready: threading.Event = field(default_factory=threading.Event)
     tail: list[str] = field(default_factory=list)
+    started_s: float = field(default_factory=time.monotonic)
+    tracker: RestartTracker | None = None
+    restarting: bool = False         # dead, and a restart is pending
+    gave_up: str = ''                # why it stays down
 
     @property
     def pid(self) -> int:
@@ -37,29 +109,39 @@ class Child:
 
 
 class Supervisor:
-    def __init__(self, echo: bool = True, out=sys.stdout):
+    def __init__(self, echo: bool = True, out=sys.stdout, policy: RestartPolicy = RestartPolicy()):
         self.children: list[Child] = []
         self.echo = echo
         self.out = out
+        self.policy = policy
         self._lock = threading.Lock()
+        self._armed = False
+        self._stopping = threading.Event()
 
     def say(self, text: str) -> None:
         with self._lock:
             print(text, file=self.out, flush=True)
 
-    def start(self, spec: ChildSpec) -> Child:
-        proc = subprocess.Popen(spec.argv, env=spec.env, stdout=subprocess.PIPE,
+    def _popen(self, spec: ChildSpec) -> subprocess.Popen:
+        return subprocess.Popen(spec.argv, env=spec.env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True, bufsize=1,
                                 start_new_session=True)
-        child = Child(spec, proc)
+
+    def start(self, spec: ChildSpec) -> Child:
+        child = Child(spec, self._popen(spec), tracker=RestartTracker(self.policy))
         self.children.append(child)
-        threading.Thread(target=self._pump, args=(child,), daemon=True).start()
-        self.say(f'[launch] started {spec.name} pid {proc.pid}' + (f' ({spec.what})' if spec.what else ''))
+        threading.Thread(target=self._watch, args=(child,), daemon=True).start()
+        self.say(f'[launch] started {spec.name} pid {child.pid}' + (f' ({spec.what})' if spec.what else ''))
         return child
 
-    def _pump(self, child: Child) -> None:
-        assert child.proc.stdout is not None
-        for line in child.proc.stdout:
+    def arm(self) -> None:
+        """From now on a child that exits is restarted (under the policy)."""
+        self._armed = True
+
+    def _pump(self, child: Child) -> int:
+        proc = child.proc
+        assert proc.stdout is not None
+        for line in proc.stdout:
             line = line.rstrip('\n')
             child.tail.append(line)
             del child.tail[:-40]
@@ -67,8 +149,46 @@ class Supervisor:
                 child.ready.set()
             if self.echo:
                 self.say(f'[{child.spec.name}] {line}')
-        code = child.proc.wait()
-        self.say(f'[launch] {child.spec.name} (pid {child.pid}) exited with code {code}')
+        return proc.wait()
+
+    def _watch(self, child: Child) -> None:
+        while True:
+            code = self._pump(child)
+            why = describe_exit(code)
+            if self._stopping.is_set():
+                self.say(f'[launch] {child.spec.name} (pid {child.pid}) {why}')
+                return
+            if not self._armed:
+                self.say(f'[launch] {child.spec.name} (pid {child.pid}) {why}')
+                child.gave_up = 'it died during start-up'
+                return
+            delay, reason = child.tracker.on_exit(child.started_s, time.monotonic())
+            if delay is None:
+                child.gave_up = reason
+                self.say(f'[launch] {child.spec.name} (pid {child.pid}) {why}; not restarted: '
+                         f'{reason}')
+                return
+            child.restarting = True
+            self.say(f'[launch] {child.spec.name} (pid {child.pid}) {why}; restarting it in '
+                     f'{delay:.1f} s (restart {child.tracker.total})')
+            if self._stopping.wait(delay):
+                child.restarting = False
+                return
+            with self._lock:
+                if self._stopping.is_set():
+                    child.restarting = False
+                    return
+                child.ready.clear()
+                child.proc = self._popen(child.spec)
+                child.started_s = time.monotonic()
+                child.restarting = False
+            self.say(f'[launch] restarted {child.spec.name} pid {child.pid} '
+                     f'(restart {child.tracker.total})')
+
+    def all_down(self) -> bool:
+        """Every child has exited and none will be restarted."""
+        return all(c.proc.poll() is not None and not c.restarting and (c.gave_up or not self._armed)
+                   for c in self.children)
 
     def wait_ready(self, timeout_s: float) -> None:
         """Wait for every child's ``ready`` line; raise naming the first that died or is late."""
@@ -84,6 +204,8 @@ class Supervisor:
                                        + '\n'.join(child.tail))
 
     def stop_all(self, grace_s: float = 5.0) -> None:
+        with self._lock:
+            self._stopping.set()
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             alive = [c for c in self.children if c.proc.poll() is None]
             if not alive:

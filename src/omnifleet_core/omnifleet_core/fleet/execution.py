@@ -132,6 +132,8 @@ class _Agent:
     seq_final: dict = field(default_factory=dict)
     goal_running: bool = False    # a goal was sent and has not ended
     retries: int = 0
+    awaiting_pose: bool = False   # its goal failed for want of a pose: re-sent once one arrives
+    recovering: bool = False      # lost, but heard again (its verdict may clear soon)
 
     @property
     def lost(self) -> bool:
@@ -300,22 +302,39 @@ class FleetExecution:
         if k > self.state.completed[i]:
             self.state.complete(i, k)
 
-    def on_goal_answer(self, i: int, seq: int, accepted: bool, reason: str = '') -> None:
+    def on_goal_answer(self, i: int, seq: int, accepted: bool, reason: str = '',
+                       transient: bool = False) -> None:
+        """``transient``: rejected while the robot is not heard (its server has no fresh pose
+        either): not counted against ``max_goal_retries``; sent again once :meth:`on_fresh_pose`."""
         a = self.agents[i]
         if seq != a.seq:
             return
         if accepted:
             a.goal_running = True
+        elif transient:
+            self._await_pose(a)
         else:
             self._goal_failed(a, f'navigate goal rejected: {reason or "no reason given"}')
+
+    def _await_pose(self, a: _Agent) -> None:
+        a.goal_running = False
+        a.awaiting_pose = True
+        a.dispatched = -1 if a.dispatched >= 0 else a.dispatched
+
+    def on_fresh_pose(self, i: int) -> None:
+        """A pose of agent i arrived after its goal failed for want of one: send it again."""
+        self.agents[i].awaiting_pose = False
 
     def on_goal_result(self, i: int, seq: int, succeeded: bool, message: str = '',
                        preempted: bool = False, transient: bool = False) -> None:
         """A navigate goal ended. Results of goals older than the last one sent are ignored.
 
         ``transient``: it failed for a reason that passes (the server saw a stale pose for a moment):
-        it is sent again without counting against ``max_goal_retries`` (a robot that stays silent
-        is caught by the liveness check instead)."""
+        it is sent again, once :meth:`on_fresh_pose` says the robot is heard again, without counting
+        against ``max_goal_retries`` (a robot that stays silent is caught by the liveness check).
+        ``preempted``: the current goal was preempted, which the fleet did not do (its own newer
+        goals make the older ones stale): someone else commands the robot, the fleet does not
+        fight it and fails the agent with the reason."""
         a = self.agents[i]
         if seq != a.seq:
             return
@@ -328,8 +347,11 @@ class FleetExecution:
                 a.arrived = True
             a.retries = 0
         elif transient:
-            a.dispatched = -1 if a.dispatched >= 0 else a.dispatched
-        elif not preempted:
+            self._await_pose(a)
+        elif preempted:
+            a.failed_reason = (f'its navigate goal was preempted by another client '
+                               f'({message or "no reason given"})')
+        else:
             self._goal_failed(a, f'navigate goal failed: {message or "no reason given"}')
 
     def _goal_failed(self, a: _Agent, why: str) -> None:
@@ -340,9 +362,11 @@ class FleetExecution:
         else:
             a.dispatched = -1 if a.dispatched >= 0 else a.dispatched   # re-send at the next step
 
-    def set_unresponsive(self, i: int, reason: str, now_s: float) -> None:
-        """Liveness verdict for agent i: '' = responsive."""
+    def set_unresponsive(self, i: int, reason: str, now_s: float, recovering: bool = False) -> None:
+        """Liveness verdict for agent i: '' = responsive. ``recovering``: unresponsive, but heard
+        again (fresh poses): the mission does not end while it waits for such an agent."""
         a = self.agents[i]
+        a.recovering = bool(reason) and recovering
         if reason and not a.lost:
             a.lost_reason = reason
             a.lost_since_s = now_s
@@ -351,6 +375,7 @@ class FleetExecution:
         elif not reason and a.lost:
             a.lost_reason = ''
             a.lost_since_s = math.nan
+            a.awaiting_pose = False
             if a.arrived or a.failed_reason:
                 return
             if a.lost_replans == self.replans and self._where_the_graph_has_it(i):
@@ -421,6 +446,8 @@ class FleetExecution:
             if self._settled_since_s is None:
                 self._settled_since_s = now_s
             lost = any(a.lost for a in self.agents)
+            if any(a.lost and a.recovering for a in self.agents):
+                self._settled_since_s = now_s     # one is heard again: wait for its verdict
             if not lost or now_s - self._settled_since_s >= self.params.rejoin_wait_s:
                 self.finished = True
                 return []
@@ -428,7 +455,7 @@ class FleetExecution:
             self._settled_since_s = None
         out = []
         for i, a in enumerate(self.agents):
-            if a.settled or a.rejoin_pending:
+            if a.settled or a.rejoin_pending or a.awaiting_pose:
                 continue
             total = len(self.graph.actions[i])
             k0 = self.state.completed[i]

@@ -18,12 +18,23 @@ as the navigate servers (``--localization``). Robots come from ``--scenario FILE
 start poses; see omnifleet_core.fleet.scenario) or ``--robots N`` on the default warehouse map
 (robot1 at (0.25, 0.25), then along +x on the top aisle's free cells, then the other aisles).
 The launcher prints each child's pid (``started NAME pid N``).
+
+Supervision: once ready, a node process that dies is started again (omnifleet_ros.supervisor:
+0.5 s, then 1, 2, 4, 8 s for deaths in a row, at most 5 restarts in 60 s), each death logged with its
+exit code or signal and each restart with the new pid (``restarted NAME pid N``); ``--no-respawn``
+leaves a dead node dead. A restarted node takes its state from the topics: the navigate server and
+the fleet planner from the robots' poses; the simulator and the localization from their state files
+(in a temporary directory of the launch, removed at its end): the simulated world's true poses
+(the robots stand where they were, wheels at rest), and the localization's map-from-odometry
+correction, which it applies to the robot's current odometry.
 """
 from __future__ import annotations
 
 import math
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 
@@ -62,6 +73,8 @@ def add_arguments(parser) -> None:
                         help='also serve the web dashboard on PORT (default 8080) and print its URL')
     parser.add_argument('--dashboard-host', default='127.0.0.1',
                         help='dashboard address (default 127.0.0.1; 0.0.0.0 = every interface)')
+    parser.add_argument('--no-respawn', action='store_true',
+                        help='do not restart a node that dies (default: restart it, with back-off)')
     parser.add_argument('--ready-timeout', type=float, default=60.0,
                         help='seconds to wait for every node (default 60)')
 
@@ -83,8 +96,10 @@ def pose_topic(args) -> str:
     return 'localization/pose' if getattr(args, 'localization', 'odom') == 'fused' else 'odom'
 
 
-def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 0.5):
-    """ChildSpecs: (bridge, navigate server[, localization]) per group, then the fleet planner."""
+def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 0.5,
+                   state_dir: str = ''):
+    """ChildSpecs: (bridge, navigate server[, localization]) per group, then the fleet planner.
+    With ``state_dir`` the bridges and localization nodes keep their state files there."""
     from omnifleet_core.tracking import drive_compensation_options
     from omnifleet_ros.supervisor import ChildSpec
     size = args.group_size or 25
@@ -102,7 +117,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                  '-r', f'__node:=mock_bridge_{g}', '-p', f'robots:={_ros_list(members)}',
                  '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
                  '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}',
-                 '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}'],
+                 '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}']
+                + (['-p', f'state_file:={state_dir}/mock_bridge_{g}.json'] if state_dir else []),
                 f'simulated robots {", ".join(members)}'))
         nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
@@ -113,7 +129,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                 f'localization[{tag}]',
                 [sys.executable, '-m', 'omnifleet_ros.localization_node', '--ros-args',
                  '-r', f'__node:=localization_{g}', '-p', f'robots:={_ros_list(members)}',
-                 '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}'],
+                 '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}']
+                + (['-p', f'state_file:={state_dir}/localization_{g}.json'] if state_dir else []),
                 f'fused pose of {", ".join(members)}'))
             nav += ['-p', 'pose_topic:=localization/pose']
         if args.controller:
@@ -185,7 +202,7 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
 
 def run(args) -> int:
     from omnifleet_core.fleet import ScenarioError, default_scenario, load_fleet_scenario
-    from omnifleet_ros.supervisor import ChildSpec, Supervisor
+    from omnifleet_ros.supervisor import ChildSpec, RestartPolicy, Supervisor
     if not math.isfinite(args.bridge_rate) or args.bridge_rate <= 0:
         print('--bridge-rate: must be > 0 Hz', file=sys.stderr)
         return 2
@@ -200,7 +217,8 @@ def run(args) -> int:
         return 2
     names = scenario.robot_names()
     poses = {n: (p.x, p.y, p.theta) for n, p in scenario.robots.items()}
-    sup = Supervisor()
+    sup = Supervisor(policy=RestartPolicy(respawn=not args.no_respawn))
+    state_dir = tempfile.mkdtemp(prefix='omnifleet-launch-state-')
     stop = threading.Event()
 
     def on_signal(_signum, _frame):
@@ -209,7 +227,8 @@ def run(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        for spec in build_children(names, poses, args, str(scenario.map_path), scenario.cell_size_m):
+        for spec in build_children(names, poses, args, str(scenario.map_path), scenario.cell_size_m,
+                                   state_dir):
             sup.start(spec)
         if args.record:
             # Every topic (robots, fleet map and plans, docking, localization): an empty list.
@@ -233,11 +252,12 @@ def run(args) -> int:
             host = 'localhost' if args.dashboard_host == '127.0.0.1' else args.dashboard_host
             sup.say(f'[launch] dashboard: http://{host}:{args.dashboard}/')
         fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
+        sup.arm()
         sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
                 f'(ROS_DOMAIN_ID={__import__("os").environ.get("ROS_DOMAIN_ID", "0")})')
         while not stop.wait(0.2):
-            if all(c.proc.poll() is not None for c in sup.children):
-                sup.say('[launch] every child process has exited')
+            if sup.all_down():
+                sup.say('[launch] every child process has exited (and none is restarted)')
                 return 1
         sup.say('[launch] stopping')
         return 0
@@ -246,3 +266,4 @@ def run(args) -> int:
         return 1
     finally:
         sup.stop_all()
+        shutil.rmtree(state_dir, ignore_errors=True)

@@ -2,10 +2,18 @@
 ``ros2 action send_goal ACTION TYPE 'YAML' [--feedback]``.
 
 Exit codes: 0 the goal succeeded (status SUCCEEDED and error_code 0), 1 it was rejected, aborted,
-canceled or failed, 2 bad arguments (unknown type, a goal field that does not fit), 3 no server.
+canceled or failed, 2 bad arguments (unknown type, a goal field that does not fit), 3 no server (not
+found, or it vanished while the goal ran: see below), 130 / 143 interrupted by SIGINT / SIGTERM (the
+goal is canceled first, as ``ros2 action send_goal`` does on Ctrl-C, and its end is printed).
+
+A server that vanishes mid-goal: while no feedback has come for SILENT_S, the result is asked
+again every SILENT_S; a server that answers that it does not know the goal (it was restarted) or
+that is no longer visible over DDS ends the wait with the reason (exit 3), instead of waiting for
+ever.
 """
 from __future__ import annotations
 
+import signal
 import sys
 import time
 
@@ -15,6 +23,7 @@ COMMAND = 'send-goal'
 HELP = "send an action goal, e.g. send-goal /robot1/navigate_waypoints " \
        "omnifleet_interfaces/action/NavigateWaypoints '{waypoints: [{x: 1.0, y: 0.0, theta: 0.0}]}'"
 
+SILENT_S = 3.0          # no feedback for this long: ask the server about the goal [s]
 STATUS_NAMES = {0: 'UNKNOWN', 1: 'ACCEPTED', 2: 'EXECUTING', 3: 'CANCELING', 4: 'SUCCEEDED',
                 5: 'CANCELED', 6: 'ABORTED'}
 
@@ -55,10 +64,22 @@ def run(args) -> int:
     from rclpy.action import ActionClient
     from omnifleet_interfaces.msg import GoalRejection
 
-    rclpy.init()
+    from action_msgs.msg import GoalStatus
+
+    interrupted = []
+
+    def on_signal(signum, _frame):
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     node = rclpy.create_node('omnifleet_send_goal')
     client = ActionClient(node, action_type, args.action_name)
     goal_handle = None
+    future = None
     try:
         digest = goal_fingerprint(goal)
         rejections: list[str] = []
@@ -75,7 +96,10 @@ def run(args) -> int:
                 f'{args.action_name.rstrip("/")}/rejections') == 0:
             rclpy.spin_once(node, timeout_sec=0.05)
 
+        last_heard = [time.monotonic()]
+
         def on_feedback(msg):
+            last_heard[0] = time.monotonic()
             if args.feedback:
                 print('Feedback:\n' + '\n'.join('  ' + line for line in
                                                 _dump(message_to_data(msg.feedback)).splitlines()),
@@ -96,8 +120,33 @@ def run(args) -> int:
         print(f'Goal accepted with ID: {bytes(goal_handle.goal_id.uuid).hex()}', flush=True)
         result_future = goal_handle.get_result_async()
         start = time.monotonic()
+        last_heard[0] = start
+        asked = start
+        probes = []
         while not result_future.done():
             rclpy.spin_once(node, timeout_sec=0.1)
+            now = time.monotonic()
+            lost = ''
+            for probe in [p for p in probes if p.done()]:
+                probes.remove(probe)
+                if probe.result().status == GoalStatus.STATUS_UNKNOWN:
+                    lost = 'it answers that it does not know the goal (the server was restarted?)'
+                else:
+                    result_future = probe       # the goal's end, answered to the probe
+            if result_future.done():
+                break
+            if not lost and now - last_heard[0] > SILENT_S and now - asked > SILENT_S:
+                asked = now
+                if not client.server_is_ready():
+                    lost = 'it is no longer visible over DDS'
+                else:
+                    probes.append(goal_handle.get_result_async())
+            if lost:
+                print(f'Action server {args.action_name} lost the goal: no feedback for '
+                      f'{now - last_heard[0]:.1f} s and {lost}; the result is unknown',
+                      file=sys.stderr, flush=True)
+                goal_handle = None
+                return 3
             if args.timeout and time.monotonic() - start > args.timeout:
                 print(f'No result after {args.timeout} s: canceling the goal', flush=True)
                 cancel = goal_handle.cancel_goal_async()
@@ -116,11 +165,26 @@ def run(args) -> int:
         goal_handle = None
         return 0 if ok else 1
     except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)      # the cancel is not interrupted in turn
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        what = signal.Signals(interrupted[0]).name if interrupted else 'SIGINT'
+        if goal_handle is None and future is not None:
+            # Interrupted while the goal was on its way: its answer decides what to cancel.
+            rclpy.spin_until_future_complete(node, future, timeout_sec=3.0)
+            if future.done():
+                goal_handle = future.result()
         if goal_handle is not None and goal_handle.accepted:
-            print('Canceling the goal', flush=True)
+            print(f'{what}: canceling the goal', flush=True)
             cancel = goal_handle.cancel_goal_async()
             rclpy.spin_until_future_complete(node, cancel, timeout_sec=3.0)
-        return 130
+            result_future = goal_handle.get_result_async()
+            rclpy.spin_until_future_complete(node, result_future, timeout_sec=5.0)
+            if result_future.done():
+                status = STATUS_NAMES.get(result_future.result().status, '?')
+                print(f'Goal finished with status: {status}', flush=True)
+            else:
+                print('No answer to the cancel within 5 s', file=sys.stderr, flush=True)
+        return 128 + (interrupted[0] if interrupted else signal.SIGINT)
     finally:
         client.destroy()
         node.destroy_node()
