@@ -111,6 +111,7 @@ def run(args) -> int:
         rclpy.spin_until_future_complete(node, future)
         goal_handle = future.result()
         if not goal_handle.accepted:
+            future = None
             deadline = time.monotonic() + 1.5
             while not rejections and time.monotonic() < deadline:
                 rclpy.spin_once(node, timeout_sec=0.05)
@@ -145,7 +146,7 @@ def run(args) -> int:
                 print(f'Action server {args.action_name} lost the goal: no feedback for '
                       f'{now - last_heard[0]:.1f} s and {lost}; the result is unknown',
                       file=sys.stderr, flush=True)
-                goal_handle = None
+                goal_handle = future = None
                 return 3
             if args.timeout and time.monotonic() - start > args.timeout:
                 print(f'No result after {args.timeout} s: canceling the goal', flush=True)
@@ -162,7 +163,7 @@ def run(args) -> int:
         status = STATUS_NAMES.get(response.status, str(response.status))
         print(f'Goal finished with status: {status}', flush=True)
         ok = status == 'SUCCEEDED' and int(result.get('error_code', 0) or 0) == 0
-        goal_handle = None
+        goal_handle = future = None
         return 0 if ok else 1
     except KeyboardInterrupt:
         signal.signal(signal.SIGINT, signal.SIG_IGN)      # the cancel is not interrupted in turn

@@ -1,0 +1,130 @@
+"""Helpers of the supervision tests: the launcher's current pid of a node (restarts included),
+waiting for a restart, a FleetMove sent until the (possibly restarted) fleet takes it, and checks
+on the simulator's ground truth (never on what the system says of itself)."""
+from __future__ import annotations
+
+import math
+import re
+import time
+
+from action_msgs.msg import GoalStatus
+
+from fleet_client import FOOTPRINT_RADIUS_M, FleetClient
+from omnifleet_ros.testing import Process
+
+COLLISION_M = 2 * FOOTPRINT_RADIUS_M
+
+
+def cell(c: int, r: int, theta: float = 0.0) -> tuple[float, float, float]:
+    return ((c + 0.5) * 0.5, (r + 0.5) * 0.5, theta)
+
+
+def current_pid(launcher: Process, name: str) -> int:
+    """The pid the launcher last started ``name`` with (``started``/``restarted NAME pid N``)."""
+    found = re.findall(rf'(?:started|restarted) {re.escape(name)} pid (\d+)', launcher.output)
+    assert found, f'the launcher never started {name}'
+    return int(found[-1])
+
+
+def spin_until_line(client: FleetClient, launcher: Process, pattern: str, since: int,
+                    timeout_s: float) -> re.Match:
+    """Spin the client (its ground-truth watch goes on) until a launcher line after ``since``
+    matches ``pattern``."""
+    regex = re.compile(pattern)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for line in launcher.lines[since:]:
+            m = regex.search(line)
+            if m:
+                return m
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'no /{pattern}/ within {timeout_s} s:\n{launcher.output_tail(60)}')
+        client.spin_for(0.1)
+
+
+def wait_restarted(client: FleetClient, launcher: Process, name: str, since: int,
+                   timeout_s: float = 60.0) -> int:
+    """Wait for the launcher's ``restarted NAME pid N`` after output line ``since``, then for the
+    restarted node's ``ready`` line; returns the new pid."""
+    m = spin_until_line(client, launcher, rf'\[launch\] restarted {re.escape(name)} pid (\d+)',
+                        since, timeout_s)
+    spin_until_line(client, launcher, rf'^\[{re.escape(name)}\] .*: ready$', since, timeout_s)
+    return int(m.group(1))
+
+
+class TruthSteps:
+    """The largest distance between consecutive ground-truth messages of each robot: a world
+    that did not survive a simulator restart shows as a jump (a tick moves a robot 5 mm)."""
+
+    def __init__(self, client: FleetClient):
+        from nav_msgs.msg import Odometry
+        self.last: dict = {}
+        self.max_step_m = 0.0
+        self.where = None
+        for name in client.robots:
+            client.node.create_subscription(Odometry, f'/{name}/ground_truth',
+                                            lambda m, n=name: self._on(n, m), 100)
+
+    def _on(self, name: str, msg) -> None:
+        p = msg.pose.pose.position
+        if name in self.last:
+            step = math.hypot(p.x - self.last[name][0], p.y - self.last[name][1])
+            if step > self.max_step_m:
+                self.max_step_m, self.where = step, (name, self.last[name], (p.x, p.y))
+        self.last[name] = (p.x, p.y)
+
+
+def wait_still(client: FleetClient, timeout_s: float = 40.0, window_s: float = 1.0,
+               tolerance_m: float = 0.003) -> dict:
+    """Wait until no robot's ground truth moves more than ``tolerance_m`` over ``window_s``."""
+    deadline = time.monotonic() + timeout_s
+    before = dict(client.truth)
+    while time.monotonic() < deadline:
+        client.spin_for(window_s)
+        now = dict(client.truth)
+        if all(math.hypot(now[n].x - before[n].x, now[n].y - before[n].y) < tolerance_m
+               for n in client.robots):
+            return now
+        before = now
+    raise AssertionError(f'the robots did not come to rest within {timeout_s} s: {client.truth}')
+
+
+def wait_moving(client: FleetClient, start: dict, distance_m: float = 0.08,
+                timeout_s: float = 30.0) -> None:
+    """Wait until some robot's ground truth is ``distance_m`` from where it was in ``start``."""
+    client.spin_while_not(
+        lambda: any(math.hypot(client.truth[n].x - start[n].x, client.truth[n].y - start[n].y)
+                    > distance_m for n in client.robots), timeout_s, 'no robot started moving')
+
+
+def send_until_accepted(client: FleetClient, goal, timeout_s: float = 40.0):
+    """The goal, sent again (after 1 s) while the fleet rejects it (a restarted node is not yet
+    heard, or a robot not yet responsive again); the accepted handle."""
+    deadline = time.monotonic() + timeout_s
+    reasons = []
+    while True:
+        client.rejections.clear()
+        try:
+            handle = client.send(goal, timeout_s=10.0)
+        except TimeoutError as exc:      # a restarted planner not yet matched
+            reasons.append(str(exc))
+            handle = None
+        if handle is not None and handle.accepted:
+            return handle
+        if handle is not None:
+            try:
+                reasons.append(client.rejection_reason(goal, timeout_s=2.0))
+            except TimeoutError:
+                reasons.append('(no reason published)')
+        if time.monotonic() > deadline:
+            raise AssertionError(f'the fleet did not take the goal within {timeout_s} s: {reasons}')
+        client.spin_for(1.0)
+
+
+def assert_at_goals(client: FleetClient, response, goal, tolerance_m: float = 0.02) -> None:
+    """The FleetMove succeeded and every robot's true position is within ``tolerance_m``."""
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    client.spin_for(0.3)
+    for name, g in zip(goal.robots, goal.goals):
+        truth = client.truth[name]
+        assert math.hypot(truth.x - g.x, truth.y - g.y) < tolerance_m, (name, truth, g)
