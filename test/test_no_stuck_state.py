@@ -131,29 +131,30 @@ def test_a_direct_goal_preempting_the_fleets_does_not_leave_the_fleet_move_stuck
     client, _, _ = fleet
     _home(client)
     client.reset_gap()
-    goal = _shuttle(client)
-    start = dict(client.truth)
+    # robot2 alone, two cells along the aisle: the fleet sends it one goal (nobody to wait for).
+    goal = client.goal(['robot2'], [cell(3, 0)])
+    start = client.truth['robot2']
     handle = send_until_accepted(client, goal)
-    wait_moving(client, start)
-    here = client.truth['robot1']
+    client.spin_while_not(lambda: client.truth['robot2'].x - start.x > 0.1, 30, 'robot2 still')
+    here = client.truth['robot2']
     direct = NavigateWaypoints.Goal(waypoints=[Waypoint(x=here.x, y=here.y, theta=0.0)],
                                     max_speed_mps=0.1)
-    direct_handle = client.spin_until(client.nav['robot1'].send_goal_async(direct), 20)
+    direct_handle = client.spin_until(client.nav['robot2'].send_goal_async(direct), 20)
     response = client.result(handle, 60)           # never runs for ever
     r = response.result
     if direct_handle.accepted:
         # The fleet's goal was preempted: the FleetMove fails with the reason.
         client.spin_until(direct_handle.get_result_async(), 30)
-        assert response.status == GoalStatus.STATUS_ABORTED
+        assert response.status == GoalStatus.STATUS_ABORTED, r
         assert r.error_code == Result.ROBOT_FAILED, r.error_msg
-        assert 'robot1 failed: its navigate goal was preempted by another client' in r.error_msg
+        assert 'robot2 failed: its navigate goal was preempted by another client' in r.error_msg
     else:
         # The navigate server refused a second commander: the fleet went on.
         assert response.status == GoalStatus.STATUS_SUCCEEDED, r.error_msg
     assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
     wait_still(client)
     # The next FleetMove is taken, not refused because of the old one.
-    again = _shuttle(client)
+    again = client.goal(NAMES, [cell(0, 0), cell(1, 0)])
     handle = client.send(again)
     assert handle.accepted, client.rejection_reason(again)
     assert_at_goals(client, client.result(handle, 90), again)

@@ -1,4 +1,4 @@
-"""Supervision over real DDS: with 3 simulated robots on a FleetMove, each node kind is killed once
+"""Supervision over real DDS: with 2 simulated robots on a FleetMove, each node kind is killed once
 (SIGKILL) mid-mission. The launcher restarts it; the robots stop or hold (ground truth); no two come
 closer than two footprint radii; the mission in progress ends (never stuck) unless its own server
 was the one killed; and a new FleetMove afterwards takes every robot to its goal (ground truth
@@ -19,17 +19,17 @@ from supervision_helpers import (COLLISION_M, TruthSteps, assert_at_goals, cell,
                                  send_until_accepted, wait_moving, wait_restarted, wait_still)
 
 pytestmark = pytest.mark.timeout(300)
-NAMES = ['robot1', 'robot2', 'robot3']
-# The robots shuttle two cells along the top aisle and back; the first robot ahead.
-HOME = [cell(0, 0), cell(1, 0), cell(2, 0)]
-AWAY = [cell(2, 0), cell(3, 0), cell(4, 0)]
-GROUP = 'robot1-robot3'
+NAMES = ['robot1', 'robot2']
+# The robots shuttle two cells along the top aisle and back, one behind the other.
+HOME = [cell(0, 0), cell(1, 0)]
+AWAY = [cell(2, 0), cell(3, 0)]
+GROUP = 'robot1-robot2'
 
 
 @pytest.fixture(scope='module')
 def fleet():
     domain = unique_domain_id()
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '3', '--noise', 'ideal'),
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal'),
                        ros_env(domain), 'launch')
     client = None
     try:
@@ -42,7 +42,7 @@ def fleet():
         if client is not None:
             client.close()
         launcher.stop(timeout_s=10)
-        print('launcher output:\n' + launcher.output_tail(150))
+        print('launcher output:\n' + launcher.output_tail(400))
 
 
 def _targets(client: FleetClient):

@@ -22,15 +22,16 @@ The launcher prints each child's pid (``started NAME pid N``).
 Supervision: once ready, a node process that dies is started again (omnifleet_ros.supervisor:
 0.5 s, then 1, 2, 4, 8 s for deaths in a row, at most 5 restarts in 60 s), each death logged with its
 exit code or signal and each restart with the new pid (``restarted NAME pid N``); ``--no-respawn``
-leaves a dead node dead. A restarted node takes its state from the topics: the navigate server and
-the fleet planner from the robots' poses; the simulator and the localization from their state files
-(in a temporary directory of the launch, removed at its end): the simulated world's true poses
-(the robots stand where they were, wheels at rest), and the localization's map-from-odometry
-correction, which it applies to the robot's current odometry.
+leaves a dead node dead. A restarted node takes its state up again: the navigate server and the
+fleet planner from the robots' topics; the simulator and the localization from their state files
+(in a temporary directory of the launch, in /dev/shm where it exists, removed at its end): the
+simulated world's true poses and encoder counts (the robots stand where they were, wheels at rest),
+and the localization's estimate with the encoder counts it was taken at.
 """
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import signal
 import sys
@@ -218,7 +219,10 @@ def run(args) -> int:
     names = scenario.robot_names()
     poses = {n: (p.x, p.y, p.theta) for n, p in scenario.robots.items()}
     sup = Supervisor(policy=RestartPolicy(respawn=not args.no_respawn))
-    state_dir = tempfile.mkdtemp(prefix='omnifleet-launch-state-')
+    # The state files in memory where there is a tmpfs (a write costs 0.17 ms of CPU there, 0.42 ms
+    # on this machine's /tmp disk), written at every simulator tick.
+    shm = '/dev/shm' if os.path.isdir('/dev/shm') and os.access('/dev/shm', os.W_OK) else None
+    state_dir = tempfile.mkdtemp(prefix='omnifleet-launch-state-', dir=shm)
     stop = threading.Event()
 
     def on_signal(_signum, _frame):
@@ -254,7 +258,7 @@ def run(args) -> int:
         fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
         sup.arm()
         sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
-                f'(ROS_DOMAIN_ID={__import__("os").environ.get("ROS_DOMAIN_ID", "0")})')
+                f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})')
         while not stop.wait(0.2):
             if sup.all_down():
                 sup.say('[launch] every child process has exited (and none is restarted)')
