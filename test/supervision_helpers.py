@@ -54,16 +54,22 @@ def wait_restarted(client: FleetClient, launcher: Process, name: str, since: int
 
 class TruthSteps:
     """The largest distance between consecutive ground-truth messages of each robot: a world
-    that did not survive a simulator restart shows as a jump (a tick moves a robot 5 mm)."""
+    that did not survive a simulator restart shows as a jump. A tick moves a robot 5 mm; a
+    simulator stalled by a busy machine steps at most 0.2 s at once (5 cm at 0.25 m/s)."""
+
+    LIMIT_M = 0.08
 
     def __init__(self, client: FleetClient):
         from nav_msgs.msg import Odometry
         self.last: dict = {}
-        self.max_step_m = 0.0
-        self.where = None
+        self.reset()
         for name in client.robots:
             client.node.create_subscription(Odometry, f'/{name}/ground_truth',
                                             lambda m, n=name: self._on(n, m), 100)
+
+    def reset(self) -> None:
+        self.max_step_m = 0.0
+        self.where = None
 
     def _on(self, name: str, msg) -> None:
         p = msg.pose.pose.position

@@ -2,7 +2,8 @@
 (SIGKILL) mid-mission. The launcher restarts it; the robots stop or hold (ground truth); no two come
 closer than two footprint radii; the mission in progress ends (never stuck) unless its own server
 was the one killed; and a new FleetMove afterwards takes every robot to its goal (ground truth
-within 2 cm). One launched fleet for the module (ideal plant, fused localization)."""
+within 2 cm). One launched fleet (ideal plant, odometry poses) for the bridge, navigate server,
+fleet planner and dock coordinator; one robot on fused localization for the localization node."""
 from __future__ import annotations
 
 import math
@@ -29,8 +30,8 @@ GROUP = 'robot1-robot2'
 @pytest.fixture(scope='module')
 def fleet():
     domain = unique_domain_id()
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal'),
-                       ros_env(domain), 'launch')
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal',
+                                         '--localization', 'odom'), ros_env(domain), 'launch')
     client = None
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 150)
@@ -45,27 +46,33 @@ def fleet():
         print('launcher output:\n' + launcher.output_tail(400))
 
 
-def _targets(client: FleetClient):
-    """The configuration the robots are not in (they start at HOME)."""
+def _targets(client: FleetClient, home=HOME, away=AWAY):
+    """The configuration the robots are not in (they start at home)."""
     r1 = client.truth['robot1']
-    near_home = math.hypot(r1.x - HOME[0][0], r1.y - HOME[0][1]) < 0.25
-    return AWAY if near_home else HOME
+    near_home = math.hypot(r1.x - home[0][0], r1.y - home[0][1]) < 0.25
+    return away if near_home else home
 
 
 @pytest.mark.parametrize('node, mission_ends', [
     ('dock_coordinator', True),
     (f'navigate_server[{GROUP}]', True),
-    (f'localization[{GROUP}]', True),
     (f'mock_bridge[{GROUP}]', True),
     ('fleet_planner', False),          # its FleetMove dies with it
 ])
 def test_a_node_killed_mid_mission_is_restarted_and_the_fleet_goes_on(fleet, node, mission_ends):
     client, launcher = fleet
+    _kill_mid_mission(client, launcher, node, mission_ends)
+
+
+def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY):
+    names = client.robots
     client.reset_gap()
+    client.steps.reset()
     start = dict(client.truth)
-    goal = client.goal(NAMES, _targets(client))
+    goal = client.goal(names, _targets(client, home, away))
     handle = send_until_accepted(client, goal)
-    wait_moving(client, start)
+    # Far enough that a simulator restarted at the launch's poses would show as a jump.
+    wait_moving(client, start, distance_m=0.2 if node.startswith('mock_bridge') else 0.08)
     since = len(launcher.lines)
     pid = current_pid(launcher, node)
     os.kill(pid, signal.SIGKILL)
@@ -86,11 +93,36 @@ def test_a_node_killed_mid_mission_is_restarted_and_the_fleet_goes_on(fleet, nod
         outcome = 'lost with the planner'
     wait_still(client)
     # A new FleetMove from wherever they stand succeeds.
-    again = client.goal(NAMES, _targets(client))
+    again = client.goal(names, _targets(client, home, away))
     handle = send_until_accepted(client, again)
     assert_at_goals(client, client.result(handle, 120), again)
     assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
     # The simulated world outlived a simulator restart: no robot jumped between two true poses.
-    assert client.steps.max_step_m < 0.03, client.steps.where
+    assert client.steps.max_step_m < client.steps.LIMIT_M, (client.steps.max_step_m,
+                                                            client.steps.where)
     print(f'{node}: restarted (pid {new_pid}) and ready {restarted_s:.1f} s after the kill; the '
           f'mission in progress: {outcome}; closest approach {client.min_gap_m:.3f} m')
+
+
+def test_a_localization_killed_mid_mission_resumes_where_the_robot_is():
+    """Fused localization (one robot, ideal plant): killed mid-move, the robot stops (its pose
+    stream ends), the restarted node's estimate starts from its state file plus the motion since,
+    not from the launch's initial pose, and the next FleetMove succeeds on ground truth."""
+    domain = unique_domain_id()
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', 'ideal'),
+                       ros_env(domain), 'launch')
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: ', 150)
+        client = FleetClient(domain, ['robot1'])
+        client.wait_ready()
+        client.steps = TruthSteps(client)
+        _kill_mid_mission(client, launcher, 'localization[robot1]', True, home=[cell(0, 0)],
+                          away=[cell(0, 2)])
+        resumed = launcher.wait_for_line(r'resumed from .*robot1 at \((\S+), (\S+),', 5)
+        print(f'the restarted localization resumed at ({resumed.group(1)}, {resumed.group(2)})')
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(150))
