@@ -1,0 +1,128 @@
+"""Supervision over real DDS: with 2 simulated robots on a FleetMove, each node kind is killed once
+(SIGKILL) mid-mission. The launcher restarts it; the robots stop or hold (ground truth); no two come
+closer than two footprint radii; the mission in progress ends (never stuck) unless its own server
+was the one killed; and a new FleetMove afterwards takes every robot to its goal (ground truth
+within 2 cm). One launched fleet (ideal plant, odometry poses) for the bridge, navigate server,
+fleet planner and dock coordinator; one robot on fused localization for the localization node."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+
+import pytest
+from action_msgs.msg import GoalStatus
+
+from fleet_client import FleetClient
+from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
+from supervision_helpers import (COLLISION_M, TruthSteps, assert_at_goals, cell, current_pid,
+                                 send_until_accepted, wait_moving, wait_restarted, wait_still)
+
+pytestmark = pytest.mark.timeout(300)
+NAMES = ['robot1', 'robot2']
+# The robots shuttle two cells along the top aisle and back, one behind the other.
+HOME = [cell(0, 0), cell(1, 0)]
+AWAY = [cell(2, 0), cell(3, 0)]
+GROUP = 'robot1-robot2'
+
+
+@pytest.fixture(scope='module')
+def fleet():
+    domain = unique_domain_id()
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal',
+                                         '--localization', 'odom'), ros_env(domain), 'launch')
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: ', 150)
+        client = FleetClient(domain, NAMES)
+        client.wait_ready()
+        client.steps = TruthSteps(client)
+        yield client, launcher
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(400))
+
+
+def _targets(client: FleetClient, home=HOME, away=AWAY):
+    """The configuration the robots are not in (they start at home)."""
+    r1 = client.truth['robot1']
+    near_home = math.hypot(r1.x - home[0][0], r1.y - home[0][1]) < 0.25
+    return away if near_home else home
+
+
+@pytest.mark.parametrize('node, mission_ends', [
+    ('dock_coordinator', True),
+    (f'navigate_server[{GROUP}]', True),
+    (f'mock_bridge[{GROUP}]', True),
+    ('fleet_planner', False),          # its FleetMove dies with it
+])
+def test_a_node_killed_mid_mission_is_restarted_and_the_fleet_goes_on(fleet, node, mission_ends):
+    client, launcher = fleet
+    _kill_mid_mission(client, launcher, node, mission_ends)
+
+
+def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY):
+    names = client.robots
+    client.reset_gap()
+    client.steps.reset()
+    start = dict(client.truth)
+    goal = client.goal(names, _targets(client, home, away))
+    handle = send_until_accepted(client, goal)
+    # Far enough that a simulator restarted at the launch's poses would show as a jump.
+    wait_moving(client, start, distance_m=0.2 if node.startswith('mock_bridge') else 0.08)
+    since = len(launcher.lines)
+    pid = current_pid(launcher, node)
+    os.kill(pid, signal.SIGKILL)
+    killed = time.monotonic()
+    new_pid = wait_restarted(client, launcher, node, since)
+    restarted_s = time.monotonic() - killed
+    assert new_pid != pid
+    assert f'{node} (pid {pid}) killed by SIGKILL; restarting it' in launcher.output
+    if mission_ends:
+        # The mission in progress ends (arrived, or failed / unresponsive with the reason).
+        response = client.result(handle, 90)
+        r = response.result
+        assert response.status in (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED), r
+        if response.status == GoalStatus.STATUS_ABORTED:
+            assert r.error_msg, 'aborted without a reason'
+        outcome = r.error_msg or 'succeeded'
+    else:
+        outcome = 'lost with the planner'
+    wait_still(client)
+    # A new FleetMove from wherever they stand succeeds.
+    again = client.goal(names, _targets(client, home, away))
+    handle = send_until_accepted(client, again)
+    assert_at_goals(client, client.result(handle, 120), again)
+    assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
+    # The simulated world outlived a simulator restart: no robot jumped between two true poses.
+    assert client.steps.max_step_m < client.steps.LIMIT_M, (client.steps.max_step_m,
+                                                            client.steps.where)
+    print(f'{node}: restarted (pid {new_pid}) and ready {restarted_s:.1f} s after the kill; the '
+          f'mission in progress: {outcome}; closest approach {client.min_gap_m:.3f} m')
+
+
+def test_a_localization_killed_mid_mission_resumes_where_the_robot_is():
+    """Fused localization (one robot, ideal plant): killed mid-move, the robot stops (its pose
+    stream ends), the restarted node's estimate starts from its state file plus the motion since,
+    not from the launch's initial pose, and the next FleetMove succeeds on ground truth."""
+    domain = unique_domain_id()
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', 'ideal'),
+                       ros_env(domain), 'launch')
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: ', 150)
+        client = FleetClient(domain, ['robot1'])
+        client.wait_ready()
+        client.steps = TruthSteps(client)
+        _kill_mid_mission(client, launcher, 'localization[robot1]', True, home=[cell(0, 0)],
+                          away=[cell(0, 2)])
+        resumed = launcher.wait_for_line(r'resumed from .*robot1 at \((\S+), (\S+),', 5)
+        print(f'the restarted localization resumed at ({resumed.group(1)}, {resumed.group(2)})')
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(150))
