@@ -44,8 +44,10 @@ def _run(mode: list[str]) -> dict:
         truth: list[Pose2D] = []
         diags: list[dict] = []
         node.create_subscription(Odometry, '/robot1/ground_truth', lambda m: truth.append(odometry_to_pose(m)), 10)
-        node.create_subscription(DiagnosticArray, '/robot1/diagnostics',
-                                 lambda m: diags.append({kv.key: kv.value for kv in m.status[0].values}), 10)
+        node.create_subscription(DiagnosticArray, '/diagnostics',
+                                 lambda m: diags.extend({kv.key: kv.value for kv in s.values}
+                                                        for s in m.status
+                                                        if s.name == 'robot1/serial_bridge: link'), 10)
         from rclpy.executors import SingleThreadedExecutor
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)

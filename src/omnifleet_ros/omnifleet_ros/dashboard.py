@@ -11,6 +11,8 @@ Discovered by topic type (every ``discovery_period_s``), so it needs no list of 
   any nav_msgs/Path topic      a planned path (map frame), drawn in its robot's colour
   any .../_action/status       action_msgs/GoalStatusArray: each action's latest goal state
   /<robot>/latch_state         omnifleet_interfaces/LatchState (when the interface has it): pairs
+  /diagnostics                 diagnostic_msgs/DiagnosticArray: each robot's worst level (OK, WARN,
+                               ERROR; STALE when a status is not refreshed for diagnostics_stale_s)
 In: /map (nav_msgs/OccupancyGrid, transient local); without a map the page draws a plain grid of
 ``grid_cell_m`` cells around the robots.
 Out (on the page's buttons): a FleetMove goal on /fleet/move for the chosen robot when that server is
@@ -30,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 from action_msgs.msg import GoalStatus, GoalStatusArray
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
 from omnifleet_interfaces.msg import GoalRejection, Waypoint
@@ -43,6 +46,8 @@ from omnifleet_core.fleet.requests import check_dashboard_command
 from omnifleet_core.validation import require_parameters
 from omnifleet_ros.conversions import odometry_to_pose, quaternion_to_yaw
 from omnifleet_ros.dashboard_http import DashboardHttpServer
+from omnifleet_ros.diagnostics import TOPIC as DIAGNOSTICS_TOPIC
+from omnifleet_ros.diagnostics import worst_by_robot
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 
@@ -158,6 +163,8 @@ class Dashboard(Node):
         require_parameters({'port': port, 'update_rate_hz': rate, 'grid_cell_m': self.grid_cell_m,
                             'stale_after_s': self.stale_after_s, 'discovery_period_s': discovery_s},
                            PARAMETER_RANGES)
+        self.diagnostics_stale_s = param('diagnostics_stale_s', 3.0,
+                                         'a diagnostic status not refreshed this long is STALE [s]')
         if not (self.grid_cell_m > 0 and math.isfinite(self.grid_cell_m)):
             raise ValueError(f'grid_cell_m: must be > 0, got {self.grid_cell_m}')
         if not (0 < self.max_speed_mps <= 1.0):
@@ -178,10 +185,12 @@ class Dashboard(Node):
         self._map: dict | None = None
         self._map_version = 0
         self._snapshot: dict = {}
+        self.diagnostics: dict[str, tuple[float, object]] = {}  # status name -> (arrival, status)
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(OccupancyGrid, '/map', self._on_map, latched)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50)
         self._fleet_client = self._client(FleetMove, FLEET_ACTION)
         self._rejection_topic(FLEET_ACTION)
         self._discover()
@@ -256,6 +265,11 @@ class Dashboard(Node):
                      'origin': [info.origin.position.x, info.origin.position.y,
                                 quaternion_to_yaw(info.origin.orientation)],
                      'cells': cells}
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        now = time.monotonic()
+        for status in msg.status:
+            self.diagnostics[status.name] = (now, status)
 
     def _on_pose(self, name: str, msg: Odometry, primary: bool) -> None:
         """A pose from ``pose_topic`` (primary) or from ``odom``, used while the primary is silent."""
@@ -427,6 +441,7 @@ class Dashboard(Node):
         for record in self.goals.values():
             if record.state == 'rejected' and not record.message:
                 record.message = self.rejections.get(record.fingerprint, '')
+        health = worst_by_robot(self.diagnostics.values(), now, self.diagnostics_stale_s)
         robots = []
         for name in sorted(self.robots):
             r = self.robots[name]
@@ -438,6 +453,7 @@ class Dashboard(Node):
                 'stale': now - r.last_seen > self.stale_after_s,
                 'action': action.status if action else '',
                 'fleet': self.fleet_feedback.get(name, ''),
+                'diagnostics': health.get(name),
                 'goal': None if goal is None else {
                     'action': goal.action, 'state': goal.state, 'message': goal.message,
                     'x': goal.target[0], 'y': goal.target[1]},
@@ -457,7 +473,7 @@ class Dashboard(Node):
         self._snapshot = {
             'time': time.time(), 'map_version': self._map_version, 'grid_cell_m': self.grid_cell_m,
             'fleet': self._fleet_client.server_is_ready(),
-            'robots': robots, 'pairs': pairs,
+            'robots': robots, 'pairs': pairs, 'fleet_diagnostics': health.get(''),
             'paths': [{'topic': t, 'robot': robot_of(t), 'points': [[round(x, 3), round(y, 3)]
                                                                      for x, y in pts]}
                       for t, pts in sorted(self.paths.items()) if pts],

@@ -26,6 +26,11 @@ Coupled motion: one controller for the pair; the pair pose from the least-square
 wheels (/<robot>/wheel_states); each member's cmd_vel is the pair twist at its own offset
 (omnifleet_core/docking/coupled.py), pre-compensated for the wheels' PWM dead zone.
 
+TF: while latched, the pair's frame ``<a>_<b>/base_link`` (its reference point, robot_a's heading)
+hangs from ``<robot_a>/base_link`` on /tf, stamped with robot_a's odometry (one TFMessage per control
+tick for every pair). /diagnostics (1 Hz): each dock's stage and retries, each pair's member poses,
+the last failed dock.
+
 Goals are validated in the goal callback; the reason of a rejection is published on
 <action>/rejections (omnifleet_interfaces/GoalRejection). Parameters: see ``__init__``.
 The fleet planner (if running) plans a latched pair as one agent (it follows /fleet/couplings).
@@ -52,6 +57,7 @@ from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
+from tf2_msgs.msg import TFMessage
 
 from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
@@ -60,14 +66,17 @@ from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockG
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.fleet.requests import check_dock_request, check_undock_request
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.description import planar_transform
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import (pose_to_waypoint, quaternion_to_yaw,
                                        waypoint_to_pose)
+from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.mock_bridge import fill_odometry
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
+from omnifleet_ros.tf_publishing import TF_QOS, TF_TOPIC, seconds_to_stamp, transform_stamped
 from omnifleet_ros.waypoint_run import WaypointRun
 
 NavResult = NavigateWaypoints.Result
@@ -213,6 +222,9 @@ class DockCoordinator(Node):
             goal_callback=self._on_undock_goal, cancel_callback=lambda _gh: CancelResponse.REJECT,
             callback_group=self.group)
         self.create_timer(1.0 / rate, self._tick, callback_group=self.group)
+        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
+        self.last_failure = ''
+        self.diagnostics = Diagnostics(self, self._statuses, callback_group=self.group)
 
     # Robots --------------------------------------------------------------------------------------
     def _member(self, name: str) -> _Member:
@@ -445,6 +457,8 @@ class DockCoordinator(Node):
             d.b.cmd_pub.publish(Twist())
             if d.stage in ('arming', 'fine') and d.b.latch_client.service_is_ready():
                 d.b.latch_client.call_async(SetBool.Request(data=False))
+        if code not in (DockError.NONE, DockError.CANCELED) and d is not None:
+            self.last_failure = f'{d.a.name}_{d.b.name}: {DockError(code).name}: {message}'
         if code == DockError.NONE:
             gh.succeed()
             self.get_logger().info(f'dock {result.coupled_name}: latched')
@@ -713,6 +727,48 @@ class DockCoordinator(Node):
             self._dock_tick(d, now)
         for pair in list(self.pairs.values()):
             self._pair_tick(pair, now)
+        self._publish_pair_frames()
+
+    def _publish_pair_frames(self) -> None:
+        frames = TFMessage()
+        for pair in self.pairs.values():
+            if pair.a.odom is None:
+                continue
+            offset = pair.body.pair_pose_from_a(Pose2D())      # the pair's frame in robot_a's
+            sec, nanosec = seconds_to_stamp(pair.a.odom_inbox.stamp_s)
+            frames.transforms.append(transform_stamped(
+                f'{pair.a.name}/base_link', f'{pair.name}/base_link', sec, nanosec,
+                planar_transform(offset.x, offset.y, offset.theta)))
+        if frames.transforms:
+            self.tf_pub.publish(frames)
+
+    def _statuses(self):
+        out = []
+        for d in self.dockings.values():
+            retry = d.last_status.retry if d.last_status is not None else 0
+            values = {'robot_a': d.a.name, 'stage': d.stage, 'retry': retry}
+            if not (self._fresh(d.a) and self._fresh(d.b)):
+                level, text = ERROR, f'docking to {d.a.name} ({d.stage}): a pose is stale'
+            elif retry:
+                level, text = WARN, f'docking to {d.a.name} ({d.stage}), retry {retry}'
+            else:
+                level, text = OK, f'docking to {d.a.name} ({d.stage})'
+            out.append(status(self, 'dock_coordinator', 'dock', level, text, d.b.name, values))
+        for pair in self.pairs.values():
+            fresh = self._fresh(pair.a) and self._fresh(pair.b)
+            goal = 'active' if pair.run is not None and not pair.run.finished else 'idle'
+            out.append(status(self, 'dock_coordinator', 'pair', OK if fresh else ERROR,
+                              f'latched, goal {goal}' if fresh else 'a member\'s pose is stale',
+                              pair.name, {'robot_a': pair.a.name, 'robot_b': pair.b.name,
+                                          'goal': goal}))
+        values = {'docking': ', '.join(f'{d.b.name}->{d.a.name}: {d.stage}'
+                                       for d in self.dockings.values()) or 'none',
+                  'pairs': ', '.join(self.pairs) or 'none',
+                  'last_failure': self.last_failure or 'none'}
+        level, text = (WARN, f'last dock failed: {self.last_failure}') if self.last_failure else (
+            OK, f'{len(self.dockings)} docking, {len(self.pairs)} latched')
+        out.append(status(self, 'dock_coordinator', 'docks', level, text, '', values))
+        return out
 
     def shutdown_hook(self) -> None:
         for m in self.members.values():

@@ -21,7 +21,8 @@ load averages 25 and 10.
 
 Topics: ``/map`` (nav_msgs/OccupancyGrid, transient local), ``/<robot>/plan`` (nav_msgs/Path, map
 frame, stamped with the planned times), ``/fleet/markers`` (visualization_msgs/MarkerArray); in:
-``/<robot>/<pose_topic>`` (nav_msgs/Odometry, a map-aligned frame).
+``/<robot>/<pose_topic>`` (nav_msgs/Odometry, a map-aligned frame). ``/diagnostics`` (1 Hz, and at
+once when a verdict changes): each robot's liveness (ERROR while unresponsive) and the mission.
 
 Coupled pairs: ``/fleet/couplings`` (omnifleet_interfaces/Couplings, from dock_coordinator) names the
 docked pairs. While latched, a pair is one agent of the fleet (AgentSpec with its members): goals name
@@ -67,6 +68,7 @@ from omnifleet_core.planning import Algorithm, load_map
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import pose_to_waypoint, yaw_to_quaternion
+from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
@@ -198,6 +200,7 @@ class FleetPlanner(Node):
                                    cancel_callback=lambda _gh: CancelResponse.ACCEPT)
         self._publish_map()
         self.create_timer(1.0 / rate, self._tick)
+        self.diagnostics = Diagnostics(self, self._statuses)
         self.get_logger().info(
             f'fleet of {len(names)} robot(s) on {self.grid.name} ({self.grid.width} x '
             f'{self.grid.height} cells of {self.grid.cell_size_m} m), poses from {pose_topic}, '
@@ -391,10 +394,12 @@ class FleetPlanner(Node):
         self._pair_heartbeats()
         mission = self.mission
         changed = False
+        verdict_changed = False
         for name, robot in self.robots.items():
             live = robot.liveness
             reason = live.unresponsive_reason if now < self._grace_until else self._verdict(robot, now)
             if bool(reason) != bool(robot.reported):
+                verdict_changed = True
                 if reason and not math.isinf(live.last_pose_s):
                     self.get_logger().warning(f'{name} unresponsive: {reason}')
                 elif not reason and robot.reported != NEVER_HEARD:
@@ -407,6 +412,8 @@ class FleetPlanner(Node):
                 mission.execution.set_unresponsive(i, reason, now)
                 if robot.pose is not None:
                     mission.execution.on_pose(i, robot.pose)
+        if verdict_changed:
+            self.diagnostics.publish()
         if mission is None or mission.execution.finished:
             return
         if mission.goal_handle.is_cancel_requested:
@@ -424,6 +431,33 @@ class FleetPlanner(Node):
             self._publish_feedback(mission)
         if mission.execution.finished:
             self._finish(mission)
+
+    def _statuses(self):
+        now = time.monotonic()
+        out = []
+        for name, robot in self.robots.items():
+            age = now - robot.liveness.last_pose_s
+            values = {'pose_age_s': f'{age:.2f}' if math.isfinite(age) else 'never',
+                      'unresponsive_timeout_s': self.timeout_s,
+                      'navigate_goals_sent': robot.sent}
+            if robot.reported:
+                out.append(status(self, 'fleet_planner', 'liveness', ERROR,
+                                  f'unresponsive: {robot.reported}', name, values))
+            else:
+                out.append(status(self, 'fleet_planner', 'liveness', OK, 'responsive', name, values))
+        mission = self.mission
+        lost = [n for n, r in self.robots.items() if r.reported]
+        values = {'unresponsive': ', '.join(lost) or 'none', 'robots': len(self.robots)}
+        if mission is not None and not mission.execution.finished:
+            values.update(mission_robots=', '.join(mission.names), replans=mission.execution.replans,
+                          mission_s=f'{now - mission.started:.1f}')
+            level = WARN if any(n in mission.index for n in lost) else OK
+            text = f'mission of {len(mission.names)} robot(s) active' + (
+                f'; unresponsive: {", ".join(lost)}' if level == WARN else '')
+        else:
+            level, text = (WARN, f'idle; unresponsive: {", ".join(lost)}') if lost else (OK, 'idle')
+        out.append(status(self, 'fleet_planner', 'mission', level, text, '', values))
+        return out
 
     def _lost_names(self, mission: _Mission) -> str:
         return ', '.join(a.name for a in mission.execution.agents if a.lost)

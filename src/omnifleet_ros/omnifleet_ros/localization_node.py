@@ -7,6 +7,11 @@ Topics, per robot (relative to the robot's namespace):
   localization/pose  out  nav_msgs/Odometry        fused pose, frame ``map``, child
                                                    ``<robot>/base_link``, with the filter's pose
                                                    covariance (x, y, yaw); twist from the encoders
+  odom               in   nav_msgs/Odometry        the bridge's wheel odometry (for map -> odom)
+And for all its robots together: /tf (20 Hz, one tf2_msgs/TFMessage): map -> <robot>/odom, the
+correction that composed with the bridge's odom -> base_link gives the fused pose, stamped with the
+fused pose's stamp (the odometry of that same stamp); /diagnostics (1 Hz, and at once when a robot's
+wheel_states stop or return): the filter's health, uncertainty and last re-localization.
 The filter is omnifleet_core.estimation.LocalizationFilter; its noise model comes from the noise
 profile named by ``noise_profile`` (the realistic one holds the sensors' datasheet figures) and the
 wheel radius scales may start from ``calibration_file`` (``omnifleet calibrate`` output). Timestamps
@@ -25,6 +30,8 @@ peer's ``/<peer>/wheel_states`` is followed for it), with its own gyro and fiduc
 from __future__ import annotations
 
 import math
+import time
+from collections import deque
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -34,6 +41,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
+from tf2_msgs.msg import TFMessage
 
 from omnifleet_core.docking import CoupledBody, LatchedMemberWheels
 from omnifleet_core.estimation import (EncoderSample, FiducialSighting, LocalizationFilter,
@@ -43,12 +51,21 @@ from omnifleet_core.estimation.sim_source import WheelCalibration
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim.noise import load_noise_profile
+from omnifleet_core.description import planar_transform
 from omnifleet_ros.conversions import frame_prefix
+from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.pose_inbox import odometry_pose_from_cdr
+from omnifleet_ros.tf_publishing import (LISTENER_CHECK_S, TF_QOS, TF_TOPIC, TransformsWriter,
+                                         correction, seconds_to_stamp)
 
 POSE_TOPIC = 'localization/pose'
 COUPLINGS_TOPIC = '/fleet/couplings'
+TF_RATE_HZ = 20.0
+WHEELS_TIMEOUT_S = 0.5      # no wheel_states for longer: the robot is not localized (ERROR)
+UNCERTAIN_SIGMA_M = 0.05    # position sigma above this: WARN
+RECENT_RELOCALIZATION_S = 10.0
 # The couplings are state: a late joiner gets the last message (dock_coordinator publishes likewise).
 COUPLINGS_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                            reliability=ReliabilityPolicy.RELIABLE)
@@ -88,6 +105,15 @@ class _Robot:
         self.peer = ''
         self.latched: LatchedMemberWheels | None = None
         self.primed = False
+        # map -> odom: the bridge's odometry (serialized) and the latest fused poses, matched by stamp.
+        self.odom_raw: deque = deque(maxlen=50)    # serialized, decoded at the TF tick
+        self.odom_at: dict[float, Pose2D] = {}      # header stamp [s] -> odometry pose
+        self.odom_order: deque = deque()
+        self.fused: deque = deque(maxlen=20)     # (t [s], (sec, nanosec), pose)
+        self.tf_stamp = None                     # stamp of the last map -> odom sent
+        self.wheels_received = -math.inf         # monotonic time of the last wheel_states
+        self.wheels_stale = True
+        self.relocalized_at = -math.inf          # monotonic time of the last re-localization
 
 
 class LocalizationNode(Node):
@@ -127,11 +153,21 @@ class LocalizationNode(Node):
                                      200)
             self.create_subscription(FiducialSightingMsg, f'{prefix}fiducials',
                                      lambda m, r=robot: self._on_fiducial(r, m), 200)
+            self.create_subscription(Odometry, f'{prefix}odom',
+                                     lambda data, r=robot: r.odom_raw.append(data), 50, raw=True)
             self.robots.append(robot)
         self.by_name = {r.name: r for r in self.robots}
         self.wheel_angles: dict[str, np.ndarray] = {}      # latest of each robot (own and peers)
         self._peer_subscriptions: dict[str, object] = {}
         self.create_subscription(Couplings, COUPLINGS_TOPIC, self._on_couplings, COUPLINGS_QOS)
+        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
+        self._tf_writers: dict[tuple, TransformsWriter] = {}
+        self._tf_listened, self._tf_checked, self._tf_sent = False, -math.inf, -math.inf
+        # TF and the 1 Hz diagnostics go out from the pose path (_publish): under a flood of
+        # measurements this executor runs timers late, so a timer only watches for wheel_states
+        # that stop (then nothing else competes with it).
+        self.diagnostics = Diagnostics(self, self._statuses)
+        self.create_timer(0.1, self._watch_wheels)
         self.get_logger().info(f'localizing {len(robots)} robot(s) {robots} (filter model '
                                f'{profile!r}{", calibration " + calibration_file if calibration_file else ""})')
 
@@ -143,6 +179,7 @@ class LocalizationNode(Node):
             return
         angles = np.array(msg.position, dtype=float)
         self.wheel_angles[robot.name] = angles
+        robot.wheels_received = time.monotonic()
         if robot.raw_angles is None:
             robot.fed_angles = angles.copy()
         else:
@@ -216,6 +253,7 @@ class LocalizationNode(Node):
             resets = f.stats.relocalizations
             f.add(m)
             if f.stats.relocalizations > resets:
+                robot.relocalized_at = time.monotonic()
                 (col, row), moved_m, turned_rad = f.last_relocalization
                 self.get_logger().warning(
                     f'{robot.name}: lost, re-localized on code ({col}, {row}) and an earlier one '
@@ -229,8 +267,9 @@ class LocalizationNode(Node):
         pose = f.pose
         t = f.t_s
         msg = robot.msg
-        msg.header.stamp.sec = int(math.floor(t))
-        msg.header.stamp.nanosec = int(round((t - math.floor(t)) * 1e9)) % 1_000_000_000
+        stamp = seconds_to_stamp(t)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+        robot.fused.append((t, stamp, pose))
         msg.pose.pose.position.x = pose.x
         msg.pose.pose.position.y = pose.y
         q = msg.pose.pose.orientation
@@ -248,6 +287,96 @@ class LocalizationNode(Node):
             twist.linear.x = twist.linear.y = twist.angular.z = 0.0
         robot.last_pose, robot.last_pose_t = pose, t
         robot.pub.publish(msg)
+        now = time.monotonic()
+        if now - self._tf_sent >= 1.0 / TF_RATE_HZ:
+            self._tf_sent = now
+            self._publish_tf(now)
+        self.diagnostics.maybe_publish()
+
+    # map -> odom and diagnostics -----------------------------------------------------------------
+    @staticmethod
+    def _correction(robot: _Robot):
+        """(stamp, map -> odom) of the newest fused pose whose odometry (same stamp: the bridge
+        stamps odom and wheel_states alike) is here; each odometry message is decoded once."""
+        while robot.odom_raw:
+            t, pose = odometry_pose_from_cdr(robot.odom_raw.popleft())
+            robot.odom_at[t] = pose
+            robot.odom_order.append(t)
+            if len(robot.odom_order) > 50:      # 1 s at 50 Hz: more than the gyro wait
+                robot.odom_at.pop(robot.odom_order.popleft(), None)
+        for t, stamp, fused in reversed(robot.fused):
+            if stamp == robot.tf_stamp:
+                return None                    # nothing newer than what was sent
+            odom = robot.odom_at.get(t)
+            if odom is not None:
+                return stamp, correction(fused, odom)
+        return None
+
+    def _watch_wheels(self) -> None:
+        now = time.monotonic()
+        changed = False
+        for robot in self.robots:
+            stale = now - robot.wheels_received > WHEELS_TIMEOUT_S
+            changed |= stale != robot.wheels_stale
+            robot.wheels_stale = stale
+        if changed:
+            self.diagnostics.publish()
+
+    def _publish_tf(self, now: float) -> None:
+        """One TFMessage: map -> odom of every robot with a newer fused pose."""
+        if now - self._tf_checked >= LISTENER_CHECK_S:
+            self._tf_checked = now
+            self._tf_listened = self.tf_pub.get_subscription_count() > 0
+        if not self._tf_listened:
+            return
+        keys, stamps, transforms = [], [], []
+        for k, robot in enumerate(self.robots):
+            found = self._correction(robot)
+            if found is None:
+                continue
+            robot.tf_stamp, c = found
+            keys.append(k)
+            stamps.append(found[0])
+            transforms.append(planar_transform(c.x, c.y, c.theta))
+        if not keys:
+            return
+        key = tuple(keys)
+        writer = self._tf_writers.get(key)
+        if writer is None:
+            writer = self._tf_writers[key] = TransformsWriter(
+                [('map', f'{self.robots[k].frame}odom') for k in key])
+        self.tf_pub.publish(writer.serialize(stamps, transforms))
+
+    def _statuses(self):
+        now = time.monotonic()
+        out = []
+        for robot in self.robots:
+            f = robot.filter
+            P = f.pose_covariance
+            sigma_m = math.sqrt(max(0.0, float(P[0][0]) + float(P[1][1])))
+            last = f.last_relocalization
+            values = {'relocalizations': f.stats.relocalizations,
+                      'last_relocalization': (f'code ({last[0][0]}, {last[0][1]}), moved '
+                                              f'{last[1] * 1000:.0f} mm, '
+                                              f'{math.degrees(last[2]):.1f} deg') if last else 'none',
+                      'sigma_xy_mm': f'{sigma_m * 1000:.1f}',
+                      'sigma_yaw_deg': f'{math.degrees(math.sqrt(max(0.0, float(P[2][2])))):.2f}',
+                      'fiducials_accepted': f.stats.fiducials_accepted,
+                      'fiducials_rejected': f.stats.fiducials_rejected,
+                      'wheel_states_age_s': f'{now - robot.wheels_received:.2f}',
+                      'latched_in': robot.pair or 'none'}
+            if robot.wheels_stale:
+                level, text = ERROR, (f'no wheel_states for {now - robot.wheels_received:.1f} s: '
+                                      f'not localized' if robot.raw_angles is not None
+                                      else 'no wheel_states yet')
+            elif sigma_m > UNCERTAIN_SIGMA_M:
+                level, text = WARN, f'uncertain: position sigma {sigma_m * 1000:.0f} mm'
+            elif now - robot.relocalized_at < RECENT_RELOCALIZATION_S:
+                level, text = WARN, f're-localized {now - robot.relocalized_at:.0f} s ago'
+            else:
+                level, text = OK, 'localized'
+            out.append(status(self, 'localization', 'filter', level, text, robot.name, values))
+        return out
 
 
 def main(argv=None) -> int:

@@ -23,6 +23,10 @@ Topics, per robot (relative to the robot's namespace):
                                              (IR/ToF beacon pair, 20 Hz, within 0.5 m, sigma 1 mm and
                                              0.2 deg): this robot's pose in the nearest robot's
                                              base_link frame (frame_id names it)
+  robot_description out std_msgs/String (latched) the robot's URDF (omnifleet_core.description)
+And for all hosted robots together: /tf (one tf2_msgs/TFMessage per step: each robot's
+<robot>/odom -> <robot>/base_link from its odometry and its wheel joints, stamped like odom),
+/tf_static (the sensor and latch links), /diagnostics (1 Hz: steps, dropped commands, latch).
 Docking in simulation: the two robots must be hosted by one mock_bridge process (one plant). An armed
 latch faces the nearest robot: LATERAL when on its +y side, LONGITUDINAL when behind it; at contact it
 engages only inside the capture envelope (omnifleet_core/docking/latch.py), otherwise the robots bump
@@ -64,9 +68,11 @@ from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim import FleetPlant
 from omnifleet_core.sim.sensors import FleetSensors
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.diagnostics import OK, WARN, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
+from omnifleet_ros.tf_publishing import RobotFrames
 
 WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
@@ -107,6 +113,7 @@ class _Robot:
         self.last_cmd_time = -math.inf
         self.last_counts: np.ndarray | None = None
         self.bad_commands = 0
+        self.bad_commands_reported = 0
         self.odom_pub = node.create_publisher(Odometry, f'{prefix}odom', 10)
         self.truth_pub = node.create_publisher(Odometry, f'{prefix}ground_truth', 10)
         self.wheel_pub = node.create_publisher(JointState, f'{prefix}wheel_states', 10)
@@ -185,15 +192,20 @@ class MockBridge(Node):
         p = self.plant.profile
         self._gyro_density = p.gyro_noise_density_rad_s_sqrt_hz
         self.robots: list[_Robot] = []
+        prefixes = []
         for i, name in enumerate(robots):
             prefix = '' if single else f'{name}/'
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
+            prefixes.append((frame, prefix))
             robot = _Robot(self, name, prefix, frame, odom_start[i])
             self.create_subscription(Twist, f'{prefix}cmd_vel',
                                      lambda msg, i=i: self._on_cmd_vel(i, msg), 10)
             self.create_service(SetBool, f'{prefix}latch',
                                 lambda req, resp, i=i: self._on_latch(i, req, resp))
             self.robots.append(robot)
+        self.frames = RobotFrames(self, prefixes, DEFAULT_ROBOT)
+        self.steps = 0
+        self.diagnostics = Diagnostics(self, self._statuses)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._apply_speed_scales(scales)
         self._last_step = time.monotonic()
@@ -374,9 +386,13 @@ class MockBridge(Node):
             for robot in self.robots:
                 robot.check_listeners()
         rad_per_count = 2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev
+        self.steps += 1
+        poses, angles = [], []
         for i, robot in enumerate(self.robots):
             counts = np.asarray(self.plant.encoder_counts(i), dtype=float)
             pose = robot.odometry.update(counts, dt)
+            poses.append(pose)
+            angles.append(counts * rad_per_count)
             if robot.listened(robot.odom_pub):
                 d = robot.odometry.distance_m
                 vx, vy, wz = robot.odometry.twist
@@ -400,6 +416,25 @@ class MockBridge(Node):
                 robot.wheel_pub.publish(js)
             robot.last_counts = counts
             self._publish_sensors(i, robot, stamp)
+        self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
+
+    def _statuses(self):
+        """Per robot: OK while stepping; WARN when it dropped a non-finite cmd_vel since the last."""
+        now = time.monotonic()
+        out = []
+        for robot in self.robots:
+            dropped = robot.bad_commands - robot.bad_commands_reported
+            robot.bad_commands_reported = robot.bad_commands
+            latch = robot.latch
+            level, text = (WARN, f'dropped {dropped} non-finite cmd_vel') if dropped else (
+                OK, 'simulating')
+            out.append(status(self, 'mock_bridge', 'simulator', level, text, robot.name, {
+                'steps': self.steps, 'bad_cmd_vel': robot.bad_commands,
+                'cmd_vel_age_s': f'{now - robot.last_cmd_time:.2f}',
+                'latch_armed': robot.armed,
+                'latch_engaged': latch is not None and latch.engaged,
+                'latch_bumps': robot.bumps_before + (latch.bumps if latch is not None else 0)}))
+        return out
 
     def _publish_sensors(self, index: int, robot: _Robot, stamp) -> None:
         """The gyro and camera measurements of this tick, stamped on the ROS clock."""

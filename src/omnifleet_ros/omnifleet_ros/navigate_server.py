@@ -8,7 +8,9 @@ callback; a rejected goal's reason is published on ``navigate_waypoints/rejectio
 (omnifleet_interfaces/GoalRejection) because a ROS 2 goal response carries none. A new goal preempts
 the running one (which ends aborted with error_code PREEMPTED); cancel stops the robot; a pose older
 than pose_timeout_s stops the robot and aborts the goal (POSE_STALE). One process can host many
-robots (parameter ``robots``), all stepped by one timer.
+robots (parameter ``robots``), all stepped by one timer. Diagnostics on /diagnostics (1 Hz, and at
+once when a robot's pose goes stale or returns): per robot the goal state and the pose's age (ERROR
+while the pose is stale, WARN after a goal that failed).
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ from omnifleet_core.validation import check_navigate_goal, guarded, require_para
 from omnifleet_ros.hosted_robots import declare_robots
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.conversions import waypoint_to_pose
+from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.waypoint_run import WaypointRun
@@ -69,6 +72,9 @@ class _Robot:
         self.controllers: dict = {}
         self.latched = False          # docked (its latch engaged): goals go to the pair's server
         self.pair = ''                # the latched pair it is a member of (/fleet/couplings)
+        self.pose_stale = True        # as last reported on /diagnostics
+        self.last_outcome = ''        # how the last goal ended ('' = none yet)
+        self.last_failed = False
 
     @property
     def pose(self) -> Pose2D | None:
@@ -141,6 +147,7 @@ class NavigateServer(Node):
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                        reliability=ReliabilityPolicy.RELIABLE))
         self.create_timer(1.0 / rate, self._tick)
+        self.diagnostics = Diagnostics(self, self._statuses)
 
     # Callbacks -----------------------------------------------------------------------------------
     def _on_couplings(self, msg: Couplings) -> None:
@@ -193,6 +200,13 @@ class NavigateServer(Node):
     # Control loop --------------------------------------------------------------------------------
     def _tick(self) -> None:
         now = time.monotonic()
+        changed = False
+        for robot in self.robots:
+            stale = now - robot.pose_time > self.pose_timeout_s
+            changed |= stale != robot.pose_stale
+            robot.pose_stale = stale
+        if changed:
+            self.diagnostics.publish()
         for robot in self.robots:
             run = robot.run
             if run is None or run.finished:
@@ -230,7 +244,29 @@ class NavigateServer(Node):
             self.get_logger().info(summary)
         else:
             self.get_logger().warning(summary)
+        robot.last_outcome = message or 'arrived'
+        robot.last_failed = code not in (Result.NONE, Result.CANCELED, Result.PREEMPTED)
         run.end(transition, result)
+
+    def _statuses(self):
+        now = time.monotonic()
+        out = []
+        for robot in self.robots:
+            run = robot.run
+            age = now - robot.pose_time
+            goal = 'active' if run is not None and not run.finished else 'idle'
+            values = {'goal': goal, 'last_outcome': robot.last_outcome or 'none',
+                      'pose_age_s': f'{age:.2f}' if math.isfinite(age) else 'never',
+                      'pose_timeout_s': self.pose_timeout_s, 'latched_in': robot.pair or 'none'}
+            if age > self.pose_timeout_s:
+                level, text = ERROR, ('no pose yet' if not math.isfinite(age) else
+                                      f'pose stale ({age:.1f} s): goals refused')
+            elif robot.last_failed:
+                level, text = WARN, f'{goal}; last goal failed: {robot.last_outcome}'
+            else:
+                level, text = OK, goal
+            out.append(status(self, 'navigate_server', 'goal', level, text, robot.name, values))
+        return out
 
     def shutdown_hook(self) -> None:
         for robot in self.robots:

@@ -9,7 +9,10 @@ namespace):
   imu           out  sensor_msgs/Imu              gyro yaw rate [rad/s]: the mean since the last message
                                                   (no orientation, no acceleration)
 All three are stamped with the time the MCU took the readings (its clock mapped to the host's).
-  diagnostics   out  diagnostic_msgs/DiagnosticArray   link state and statistics, 1 Hz and on change
+  robot_description out std_msgs/String (latched)     the robot's URDF (omnifleet_core.description)
+  /diagnostics  out  diagnostic_msgs/DiagnosticArray   link state and statistics, 1 Hz and on change
+  /tf, /tf_static out tf2_msgs/TFMessage          <ns>/odom -> <ns>/base_link and the wheel joints
+                                                  (stamped like odom); the sensor and latch links
   latch         srv  std_srvs/SetBool             docking latch: true = engage, false = release
   latch_engaged out  std_msgs/Bool                the latch switch as the MCU reads it (STATE latch bit
                                                   ENGAGED, never the actuator's state), on change and at
@@ -32,7 +35,7 @@ import threading
 import time
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -49,7 +52,9 @@ from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkStat
 from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
 from omnifleet_core.robot import RobotParams
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.diagnostics import Diagnostics, status
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.tf_publishing import RobotFrames
 
 WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
 _LEVEL = {LinkState.OK: DiagnosticStatus.OK, LinkState.HANDSHAKE: DiagnosticStatus.WARN,
@@ -98,7 +103,7 @@ class SerialBridge(Node):
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.wheel_pub = self.create_publisher(JointState, 'wheel_states', 10)
         self.imu_pub = self.create_publisher(Imu, 'imu', 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.frames = RobotFrames(self, [(self.frame, '')], self.params)
         self.latch_pub = self.create_publisher(Bool, 'latch_engaged', 10) if has_latch_sensor else None
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
         self.create_service(SetBool, 'latch', self._on_latch)
@@ -121,7 +126,7 @@ class SerialBridge(Node):
                                  on_state=self._on_state)
         self.port = port
         self.create_timer(0.1, self._watch_cmd_vel)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.diagnostics = Diagnostics(self, self._statuses)
         self.create_timer(0.02, self._diagnostics_on_change)
         self.driver.start()
         self.get_logger().info(f'serial bridge on {port} at {baud} baud')
@@ -207,6 +212,7 @@ class SerialBridge(Node):
         js.position = [float(a) for a in u.wheel_angles_rad]
         js.velocity = [float(w) for w in u.wheel_speeds_rad_s]
         self.wheel_pub.publish(js)
+        self.frames.publish(stamp.sec, stamp.nanosec, [u.pose], [u.wheel_angles_rad])
         imu = Imu()
         imu.header.stamp = stamp
         imu.header.frame_id = f'{self.frame}base_link'
@@ -231,9 +237,9 @@ class SerialBridge(Node):
     def _diagnostics_on_change(self) -> None:
         if self._state_changed.is_set():
             self._state_changed.clear()
-            self._publish_diagnostics()
+            self.diagnostics.publish()
 
-    def _publish_diagnostics(self) -> None:
+    def _statuses(self) -> list[DiagnosticStatus]:
         if self.latch_pub is not None and self._latch_engaged is not None:
             self.latch_pub.publish(Bool(data=self._latch_engaged))
         with self.driver.lock:
@@ -257,18 +263,11 @@ class SerialBridge(Node):
                 'device_id': '' if link.device_id is None else f'0x{link.device_id:08x}',
                 'last_error': self.driver.transport.last_error,
             }
-        status = DiagnosticStatus()
-        status.level = _LEVEL[state]
-        status.name = f'{self.get_namespace().rstrip("/")}/serial_bridge: link'
-        status.hardware_id = values['device_id'] or self.port
-        status.message = {LinkState.OK: 'link OK', LinkState.HANDSHAKE: 'waiting for HELLO_ACK',
-                          LinkState.STALE: 'link stale: no valid state frame, motors commanded zero',
-                          LinkState.DISCONNECTED: 'serial port not open'}[state]
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [status]
-        self.diag_pub.publish(msg)
+        message = {LinkState.OK: 'link OK', LinkState.HANDSHAKE: 'waiting for HELLO_ACK',
+                   LinkState.STALE: 'link stale: no valid state frame, motors commanded zero',
+                   LinkState.DISCONNECTED: 'serial port not open'}[state]
+        robot = self.get_namespace().strip('/') or 'robot'
+        return [status(self, 'serial_bridge', 'link', _LEVEL[state], message, robot, values)]
 
     def shutdown_hook(self) -> None:
         """Stop the wheels, then the link (the MCU's watchdog would brake anyway)."""

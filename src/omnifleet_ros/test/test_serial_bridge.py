@@ -86,8 +86,9 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
     node.create_subscription(Odometry, '/robot1/odom', odoms.append, 50)
     node.create_subscription(JointState, '/robot1/wheel_states', wheels.append, 50)
     node.create_subscription(Imu, '/robot1/imu', imus.append, 50)
-    node.create_subscription(DiagnosticArray, '/robot1/diagnostics',
-                             lambda m: diags.append((time.monotonic(), m.status[0])), 50)
+    node.create_subscription(DiagnosticArray, '/diagnostics',
+                             lambda m: diags.extend((time.monotonic(), s) for s in m.status
+                                                    if s.name == 'robot1/serial_bridge: link'), 50)
     latch: list[bool] = []
     node.create_subscription(Bool, '/robot1/latch_engaged', lambda m: latch.append(m.data), 10)
     latch_srv = node.create_client(SetBool, '/robot1/latch')

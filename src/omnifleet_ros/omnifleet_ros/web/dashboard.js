@@ -214,6 +214,12 @@
       if (names.includes(current)) robotSelect.value = current;
     }
     sendButton.disabled = !(selectedCell && robotSelect.value);
+    // The worst /diagnostics level of the robot, its status named in the tooltip.
+    const health = d => {
+      const td = text('td', d ? d.level : '-', d ? 'h-' + d.level : '');
+      if (d) td.title = d.name + ': ' + d.message;
+      return td;
+    };
     const body = document.querySelector('#robots tbody');
     body.replaceChildren(...state.robots.map(r => {
       const tr = document.createElement('tr');
@@ -225,7 +231,8 @@
       const st = text('td', r.fleet && r.goal && r.goal.state === 'active' ? 'fleet ' + r.fleet : goal,
                       r.goal ? 's-' + r.goal.state : 's-' + r.action);
       tr.append(sw, text('td', r.pair ? r.name + ' (pair)' : r.name), text('td', r.x.toFixed(2), 'num'), text('td', r.y.toFixed(2), 'num'),
-                text('td', String(Math.round(r.theta * 180 / Math.PI) || 0), 'num'), st);
+                text('td', String(Math.round(r.theta * 180 / Math.PI) || 0), 'num'), st,
+                health(r.diagnostics));
       return tr;
     }));
     const actions = document.querySelector('#actions tbody');
