@@ -80,8 +80,12 @@ def run():
         session.node.create_subscription(
             DiagnosticArray, '/diagnostics',
             lambda m: seen.extend((time.monotonic(), s) for s in m.status), 200)
-        session.spin_while_not(lambda: bool(seen), 30, 'a first /diagnostics message')
-        first = seen[0][0]
+        # Once every node's /diagnostics publisher is discovered, each must be heard within 2 s.
+        session.spin_while_not(lambda: session.node.count_publishers('/diagnostics') >= len(NODES),
+                               60, lambda: f'{len(NODES)} /diagnostics publishers (found '
+                                           f'{session.node.count_publishers("/diagnostics")})')
+        seen.clear()
+        first = time.monotonic()
 
         def nodes_heard() -> set:
             return {kv.value for _, s in seen for kv in s.values if kv.key == 'node'}
@@ -132,6 +136,8 @@ def test_every_node_publishes_diagnostics_within_2_s(run):
 
 
 def test_killing_a_bridge_turns_its_robot_to_error_within_2_s(run):
+    print(f'kill -> ERROR on /diagnostics {run["error_after_s"]:.2f} s ({run["error_status"]}); '
+          f'on the dashboard {run.get("dashboard_after_s", float("nan")):.2f} s')
     assert run['error_after_s'] < 2.0, (run['error_after_s'], run['error_status'])
     assert 'dashboard_after_s' in run, f'dashboard never showed robot2 at ERROR: {run["dashboard"]}'
     assert run['dashboard_after_s'] < 2.0, run['dashboard_after_s']
