@@ -168,6 +168,23 @@ def test_the_bag_holds_tf_descriptions_and_diagnostics(run):
         assert f'<joint name="{r}/wheel1" type="continuous">' in urdf[f'/{r}/robot_description']
 
 
+def test_the_foxglove_layout_names_topics_of_the_bag(run):
+    """Every topic of robot1, robot2 and the fleet that the layout draws is one the bag has."""
+    from rosbags.highlevel import AnyReader
+    layout = json.loads((Path(__file__).resolve().parents[1] / 'docs' / 'foxglove'
+                         / 'omnifleet-layout.json').read_text())
+    panels = layout['configById']
+    named = set(panels['3D!omnifleet_map']['topics'])
+    named |= {p['value'].split('.')[0] for p in panels['Plot!omnifleet_wheels']['paths']}
+    named |= {panels['DiagnosticSummary!omnifleet']['topicToRender'],
+              panels['RawMessages!omnifleet_couplings']['topicPath']}
+    with AnyReader([run['bag']]) as reader:
+        topics = {c.topic for c in reader.connections}
+    ours = {t for t in named if not t.startswith(('/robot3/', '/robot4/'))}
+    assert ours - topics == set(), f'the layout names topics the bag lacks: {sorted(ours - topics)}'
+    assert {'/map', '/robot1/robot_description', '/robot1/wheel_states', '/diagnostics'} <= ours
+
+
 def test_replay_republishes_the_bag_on_another_domain(run):
     domain = unique_domain_id()
     env = ros_env(domain)
