@@ -61,6 +61,7 @@ from std_srvs.srv import SetBool
 from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
 from omnifleet_core.docking import (DockGeometry, DockMode, LatchEvent, RelativePoseSensor,
                                     SimulatedLatch)
+from omnifleet_core.description import WHEEL_NAMES    # the URDF's wheel joints
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
 from omnifleet_core.odometry import WheelOdometry
@@ -74,7 +75,6 @@ from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.tf_publishing import RobotFrames
 
-WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
 
 

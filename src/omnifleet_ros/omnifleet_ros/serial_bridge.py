@@ -45,6 +45,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
+from omnifleet_core.description import WHEEL_NAMES    # the URDF's wheel joints
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics
 from omnifleet_core.protocol import LatchCommand, LatchState
@@ -56,7 +57,6 @@ from omnifleet_ros.diagnostics import Diagnostics, status
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.tf_publishing import RobotFrames
 
-WHEEL_NAMES = ('wheel1', 'wheel2', 'wheel3')
 _LEVEL = {LinkState.OK: DiagnosticStatus.OK, LinkState.HANDSHAKE: DiagnosticStatus.WARN,
           LinkState.STALE: DiagnosticStatus.ERROR, LinkState.DISCONNECTED: DiagnosticStatus.ERROR}
 

@@ -13,6 +13,7 @@ from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
 from omnifleet_interfaces.msg import LatchState, Waypoint
+from tf2_msgs.msg import TFMessage
 
 from omnifleet_core.docking import DockGeometry, DockMode
 from omnifleet_core.geometry import Pose2D
@@ -49,6 +50,8 @@ class FleetClient(RosSession):
         self.truth_by_stamp: dict[str, dict[int, Pose2D]] = {r: {} for r in ROBOTS}
         self.latch: dict[str, LatchState] = {}
         self.feedback: list = []
+        self.pair_frames: list = []                 # /tf: <a>/base_link -> <pair>/base_link
+        self.base_stamps: set[int] = set()          # /tf: stamps of robot1's odom -> base_link
         for r in ROBOTS:
             self.node.create_subscription(Odometry, f'/{r}/ground_truth',
                                           lambda m, r=r: self._on_truth(r, m), 5)
@@ -57,6 +60,14 @@ class FleetClient(RosSession):
                                           1)
             self.node.create_subscription(LatchState, f'/{r}/latch_state',
                                           lambda m, r=r: self.latch.__setitem__(r, m), 10)
+
+    def _on_tf(self, msg: TFMessage) -> None:
+        for t in msg.transforms:
+            stamp = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
+            if t.child_frame_id == 'robot1/base_link':
+                self.base_stamps.add(stamp)
+            elif t.child_frame_id.endswith('_robot2/base_link'):
+                self.pair_frames.append((time.monotonic(), stamp, t))
 
     def _on_truth(self, robot: str, msg: Odometry) -> None:
         pose = odometry_to_pose(msg)
@@ -170,6 +181,30 @@ def test_lateral_dock_from_a_first_stage_error(fleet):
     assert abs(e.gap_m) <= 0.005, e           # contact found within a bridge step (load-dependent)
     assert abs(r.longitudinal_error_m) <= 0.003 and abs(r.heading_error_rad) <= 1.0 * DEG
     assert fleet.latch['robot2'].engaged and fleet.latch['robot2'].peer == 'robot1'
+
+
+def test_the_latched_pair_has_its_frame_on_tf(fleet):
+    """While latched, robot1_robot2/base_link hangs from robot1/base_link at the pair's reference
+    point (midway between the centres: robot2 is on robot1's +y side, 0.30 m off), stamped like
+    robot1's odometry."""
+    # Subscribed here only: /tf is a heavy stream for the other tests' client.
+    subscription = fleet.node.create_subscription(TFMessage, '/tf', fleet._on_tf, 100)
+
+    def stamped_like_odometry() -> bool:
+        # Within 10 us (the stamp goes through a float of seconds: about 0.2 us at today's epoch).
+        stamps = sorted(fleet.base_stamps)
+        return any(stamps and min(abs(s - b) for b in stamps[-100:]) < 10_000
+                   for _, s, _ in fleet.pair_frames[-20:])
+    try:
+        fleet.spin_while_not(lambda: len(fleet.pair_frames) >= 5 and stamped_like_odometry(), 15,
+                             lambda: f'the pair\'s frame on /tf, stamped like robot1\'s odometry '
+                                     f'({len(fleet.pair_frames)} pair frames)')
+    finally:
+        fleet.node.destroy_subscription(subscription)
+    _, _, t = fleet.pair_frames[-1]
+    assert (t.header.frame_id, t.child_frame_id) == ('robot1/base_link', 'robot1_robot2/base_link')
+    tr, q = t.transform.translation, t.transform.rotation
+    assert abs(tr.x) < 0.01 and abs(tr.y - 0.15) < 0.01 and abs(2 * math.atan2(q.z, q.w)) < 0.02
 
 
 def test_longitudinal_dock_misses_once_then_succeeds(fleet):
