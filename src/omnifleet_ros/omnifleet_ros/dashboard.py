@@ -12,6 +12,8 @@ Discovered by topic type (every ``discovery_period_s``), so it needs no list of 
   any .../_action/status       action_msgs/GoalStatusArray: each action's latest goal state
   /<robot>/latch_state         omnifleet_interfaces/LatchState (when the interface has it): pairs
   /fleet/robot_modes           omnifleet_interfaces/RobotModes: each robot's mode (who commands it)
+  /diagnostics                 diagnostic_msgs/DiagnosticArray: each robot's worst level (OK, WARN,
+                               ERROR; STALE when a status is not refreshed for diagnostics_stale_s)
 In: /map (nav_msgs/OccupancyGrid, transient local); without a map the page draws a plain grid of
 ``grid_cell_m`` cells around the robots.
 Out (on the page's buttons): the fleet always decides. With a fleet (parameter ``fleet``, true by
@@ -36,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 from action_msgs.msg import GoalStatus, GoalStatusArray
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
 from omnifleet_interfaces.msg import GoalRejection, RobotModes, Waypoint
@@ -52,6 +55,8 @@ from omnifleet_core.planning import load_map
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_ros.conversions import odometry_to_pose, quaternion_to_yaw
 from omnifleet_ros.dashboard_http import DashboardHttpServer
+from omnifleet_ros.diagnostics import TOPIC as DIAGNOSTICS_TOPIC
+from omnifleet_ros.diagnostics import worst_by_robot
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
@@ -173,6 +178,8 @@ class Dashboard(Node):
         map_path = param('map', '', 'without a fleet: the map goals are checked and routed on '
                          '(MovingAI .map or Nav2 .yaml)')
         cell = param('cell_size_m', 0.5, 'cell size of a .map [m]')
+        self.diagnostics_stale_s = param('diagnostics_stale_s', 3.0,
+                                         'a diagnostic status not refreshed this long is STALE [s]')
         if not (self.grid_cell_m > 0 and math.isfinite(self.grid_cell_m)):
             raise ValueError(f'grid_cell_m: must be > 0, got {self.grid_cell_m}')
         if not (0 < self.max_speed_mps <= 1.0):
@@ -196,6 +203,7 @@ class Dashboard(Node):
         self._map: dict | None = None
         self._map_version = 0
         self._snapshot: dict = {}
+        self.diagnostics: dict[str, tuple[float, object]] = {}  # status name -> (arrival, status)
 
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=ReliabilityPolicy.RELIABLE)
@@ -203,6 +211,7 @@ class Dashboard(Node):
         self.modes: dict = {}                                 # robot -> RobotMode (the fleet's)
         self.create_subscription(RobotModes, MODES_TOPIC,
                                  lambda msg: setattr(self, 'modes', modes_from_msg(msg)), MODES_QOS)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50)
         self._fleet_client = self._client(FleetMove, FLEET_ACTION)
         self._rejection_topic(FLEET_ACTION)
         self._discover()
@@ -277,6 +286,11 @@ class Dashboard(Node):
                      'origin': [info.origin.position.x, info.origin.position.y,
                                 quaternion_to_yaw(info.origin.orientation)],
                      'cells': cells}
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        now = time.monotonic()
+        for status in msg.status:
+            self.diagnostics[status.name] = (now, status)
 
     def _on_pose(self, name: str, msg: Odometry, primary: bool) -> None:
         """A pose from ``pose_topic`` (primary) or from ``odom``, used while the primary is silent."""
@@ -475,6 +489,7 @@ class Dashboard(Node):
         for record in self.goals.values():
             if record.state == 'rejected' and not record.message:
                 record.message = self.rejections.get(record.fingerprint, '')
+        health = worst_by_robot(self.diagnostics.values(), now, self.diagnostics_stale_s)
         robots = []
         for name in sorted(self.robots):
             r = self.robots[name]
@@ -488,6 +503,7 @@ class Dashboard(Node):
                 'fleet': self.fleet_feedback.get(name, ''),
                 'mode': self.modes[name].mode.value if name in self.modes else '',
                 'mode_text': self.modes[name].describe() if name in self.modes else '',
+                'diagnostics': health.get(name),
                 'goal': None if goal is None else {
                     'action': goal.action, 'state': goal.state, 'message': goal.message,
                     'x': goal.target[0], 'y': goal.target[1]},
@@ -507,7 +523,7 @@ class Dashboard(Node):
         self._snapshot = {
             'time': time.time(), 'map_version': self._map_version, 'grid_cell_m': self.grid_cell_m,
             'fleet': self._fleet_client.server_is_ready(),
-            'robots': robots, 'pairs': pairs,
+            'robots': robots, 'pairs': pairs, 'fleet_diagnostics': health.get(''),
             'paths': [{'topic': t, 'robot': robot_of(t), 'points': [[round(x, 3), round(y, 3)]
                                                                      for x, y in pts]}
                       for t, pts in sorted(self.paths.items()) if pts],

@@ -15,6 +15,10 @@ see docs/commanders.md), a goal whose ``commander`` is not the owner of its robo
 with the mode as the reason (e.g. a user's direct goal while the fleet moves the robot or while it
 docks), and a running goal of a commander that lost the robot is stopped (PREEMPTED). An idle robot,
 or any robot while no fleet planner publishes the modes, takes goals from anyone.
+
+Diagnostics on /diagnostics (1 Hz, and at
+once when a robot's pose goes stale or returns): per robot the goal state and the pose's age (ERROR
+while the pose is stale, WARN after a goal that failed).
 """
 from __future__ import annotations
 
@@ -39,6 +43,7 @@ from omnifleet_core.validation import check_name, check_navigate_goal, guarded, 
 from omnifleet_ros.hosted_robots import declare_robots
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.conversions import waypoint_to_pose
+from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
@@ -78,6 +83,9 @@ class _Robot:
         self.pair = ''                # the latched pair it is a member of (/fleet/couplings)
         self.mode = None              # its RobotMode from /fleet/robot_modes (None: not published)
         self.commander = ''           # the commander of the running goal
+        self.pose_stale = True        # as last reported on /diagnostics
+        self.last_outcome = ''        # how the last goal ended ('' = none yet)
+        self.last_failed = False
 
     @property
     def pose(self) -> Pose2D | None:
@@ -151,6 +159,7 @@ class NavigateServer(Node):
                        reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(RobotModes, MODES_TOPIC, self._on_modes, MODES_QOS)
         self.create_timer(1.0 / rate, self._tick)
+        self.diagnostics = Diagnostics(self, self._statuses)
 
     # Callbacks -----------------------------------------------------------------------------------
     def _on_couplings(self, msg: Couplings) -> None:
@@ -225,6 +234,13 @@ class NavigateServer(Node):
     # Control loop --------------------------------------------------------------------------------
     def _tick(self) -> None:
         now = time.monotonic()
+        changed = False
+        for robot in self.robots:
+            stale = now - robot.pose_time > self.pose_timeout_s
+            changed |= stale != robot.pose_stale
+            robot.pose_stale = stale
+        if changed:
+            self.diagnostics.publish()
         for robot in self.robots:
             run = robot.run
             if run is None or run.finished:
@@ -262,7 +278,29 @@ class NavigateServer(Node):
             self.get_logger().info(summary)
         else:
             self.get_logger().warning(summary)
+        robot.last_outcome = message or 'arrived'
+        robot.last_failed = code not in (Result.NONE, Result.CANCELED, Result.PREEMPTED)
         run.end(transition, result)
+
+    def _statuses(self):
+        now = time.monotonic()
+        out = []
+        for robot in self.robots:
+            run = robot.run
+            age = now - robot.pose_time
+            goal = 'active' if run is not None and not run.finished else 'idle'
+            values = {'goal': goal, 'last_outcome': robot.last_outcome or 'none',
+                      'pose_age_s': f'{age:.2f}' if math.isfinite(age) else 'never',
+                      'pose_timeout_s': self.pose_timeout_s, 'latched_in': robot.pair or 'none'}
+            if age > self.pose_timeout_s:
+                level, text = ERROR, ('no pose yet' if not math.isfinite(age) else
+                                      f'pose stale ({age:.1f} s): goals refused')
+            elif robot.last_failed:
+                level, text = WARN, f'{goal}; last goal failed: {robot.last_outcome}'
+            else:
+                level, text = OK, goal
+            out.append(status(self, 'navigate_server', 'goal', level, text, robot.name, values))
+        return out
 
     def shutdown_hook(self) -> None:
         for robot in self.robots:
