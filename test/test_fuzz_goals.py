@@ -4,7 +4,9 @@ is answered within a timeout (accepted, then canceled at once, or rejected with 
 published reason; the dashboard answers 200, 400 or 422 with a message), and every node the
 launcher started is alive at the end.
 
-Hypothesis runs derandomized (the same goals every run) in batches of goals sent at once.
+Hypothesis runs derandomized (the same goals every run), without shrinking, in batches of goals
+sent at once. Goals a robot's server would accept (it has no map) are sent to the robot's own cell,
+so that the accepted-and-canceled ones never add up to a drift into a rack or the other robot.
 ``OMNIFLEET_FUZZ_SCALE`` multiplies the number of examples (bench/fuzz_goals.py runs a larger
 suite); ``OMNIFLEET_FUZZ_COUNTS=FILE`` writes the counts as JSON.
 """
@@ -23,14 +25,18 @@ from hypothesis import HealthCheck, Phase, given, settings, strategies as st
 from omnifleet_interfaces.action import Dock, FleetMove, NavigateWaypoints, Undock
 from omnifleet_interfaces.msg import Waypoint
 
+from omnifleet_core.control import controller_names
+from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.validation import check_navigate_goal
 from omnifleet_ros.testing import unique_domain_id
 from goal_probe import (ROBOTS, GoalProbe, dead_nodes, free_port, launch_fleet, post,
                         wait_for_dashboard)
 
 SCALE = float(os.environ.get('OMNIFLEET_FUZZ_SCALE', '1'))
 # Goals per generated example, sent at once: at most 10, the depth of an action server's goal
-# service queue (KEEP_LAST 10: more requests in flight to a busy server are dropped by DDS, their
-# clients never answered); the dashboard takes 5 at once (its HTTP server's listen backlog).
+# service queue (rclpy's default services QoS, KEEP_LAST 10; with 15 in flight at once, 4 went
+# unanswered by a busy navigate server); the dashboard takes 5 at once (its HTTP server's listen
+# backlog: more connections at once were reset).
 BATCH = 10
 HTTP_AT_ONCE = 5
 pytestmark = pytest.mark.timeout(int(300 + 200 * SCALE))
@@ -84,13 +90,30 @@ def turn_at_home(robot: str):
     return st.builds(Waypoint, x=st.just(x), y=st.just(y), theta=st.floats(-3.0, 3.0))
 
 
+def at_home(goal: NavigateWaypoints.Goal, robot: str) -> NavigateWaypoints.Goal:
+    """A generated goal that the server's rules accept (a robot's server has no map: it would
+    drive off anywhere until canceled) goes to the robot's own cell instead, with its other
+    fields; the hostile ones are sent as generated."""
+    if len(goal.waypoints) > NavigateWaypoints.Goal.MAX_WAYPOINTS:
+        return goal
+    points = [(w.x, w.y, w.theta) for w in goal.waypoints]
+    if check_navigate_goal(
+            points, goal.max_speed_mps, goal.position_tolerance_m, goal.heading_tolerance_rad,
+            goal.controller, goal.earliest_arrival_s, DEFAULT_ROBOT.max_linear_speed_m_s,
+            controller_names(), NavigateWaypoints.Goal.MAX_WAYPOINTS) is None:
+        x, y = HOME[robot]
+        goal.waypoints = [Waypoint(x=x, y=y, theta=w.theta) for w in goal.waypoints]
+    return goal
+
+
 def navigate_goals(robot: str):
     return weighted(
         (9, st.builds(
             NavigateWaypoints.Goal, waypoints=waypoint_lists(), max_speed_mps=floats,
             position_tolerance_m=st.one_of(floats, st.just(0.01)),
             heading_tolerance_rad=st.one_of(floats, st.just(0.02)), controller=odd_text,
-            earliest_arrival_s=st.one_of(st.just([]), st.lists(floats, max_size=5)))),
+            earliest_arrival_s=st.one_of(st.just([]), st.lists(floats, max_size=5))
+        ).map(lambda g: at_home(g, robot))),
         (1, st.builds(NavigateWaypoints.Goal, waypoints=st.lists(turn_at_home(robot), min_size=1,
                                                                  max_size=1))))
 
