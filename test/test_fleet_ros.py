@@ -49,7 +49,9 @@ def warehouse():
     domain = unique_domain_id()
     names = [f'robot{i}' for i in range(1, 7)]
     # Ideal plant: odometry is the truth, so every ground-truth figure here is the fleet's doing.
-    launcher, pids = launch_fleet(domain, '--robots', '6', '--noise', 'ideal', '--localization', 'odom')
+    # --no-respawn: test_killing_a_robot_mid_mission wants its robot to stay dead.
+    launcher, pids = launch_fleet(domain, '--robots', '6', '--noise', 'ideal', '--localization', 'odom',
+                                  '--no-respawn')
     client = FleetClient(domain, names)
     try:
         client.wait_ready()
