@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from omnifleet_core.fleet.modes import DOCKER, FLEET, Mode, ModeBoard, ModeError, RobotMode
@@ -70,6 +70,14 @@ def test_moving_for_the_fleet_a_newer_goal_of_the_owner_and_releases():
     assert board['robot1'].mode is Mode.IDLE
 
 
+def test_another_commander_cannot_take_a_held_robot_even_into_the_same_mode():
+    board = ModeBoard(ROBOTS)
+    board.claim(['robot1'], FLEET, Mode.MOVING, GOAL)
+    with pytest.raises(ModeError, match='only the fleet_planner commands it now'):
+        board.claim(['robot1'], 'someone', Mode.MOVING, 'ee' * 16)
+    assert board['robot1'].owner == FLEET and board['robot1'].goal_id == GOAL
+
+
 def test_claims_are_all_or_nothing_and_checked():
     board = ModeBoard(ROBOTS)
     board.claim(['robot2'], FLEET, Mode.MOVING, GOAL)
@@ -133,17 +141,24 @@ def test_release_all_of_an_owner():
 # ----- random sequences: never two owners ----------------------------------------------------------
 COMMANDERS = [FLEET, DOCKER, '', 'someone']
 _ops = st.one_of(
-    st.tuples(st.just('claim'), st.lists(st.sampled_from(ROBOTS + ['robot9']), min_size=0, max_size=3),
-              st.sampled_from(COMMANDERS), st.sampled_from(list(Mode)),
+    st.tuples(st.just('claim'),
+              st.one_of(st.lists(st.sampled_from(ROBOTS[:2]), min_size=1, max_size=2, unique=True),
+                        st.lists(st.sampled_from(ROBOTS + ['robot9']), max_size=3)),
+              st.sampled_from(COMMANDERS),
+              st.sampled_from([Mode.MOVING, Mode.MOVING, Mode.DOCKING, Mode.COUPLED, Mode.UNDOCKING,
+                               Mode.CARRYING, Mode.IDLE]),
               st.sampled_from(['', 'g1', 'g2']), st.booleans()),
-    st.tuples(st.just('release'), st.lists(st.sampled_from(ROBOTS), min_size=1, max_size=3),
+    st.tuples(st.just('release'), st.lists(st.sampled_from(ROBOTS[:2]), min_size=1, max_size=2,
+                                           unique=True),
               st.sampled_from(COMMANDERS), st.sampled_from(['', 'g1', 'g2'])),
     st.tuples(st.just('alive'), st.sampled_from(ROBOTS), st.sampled_from(['', 'silent'])),
     st.tuples(st.just('release_all'), st.sampled_from(COMMANDERS)),
 )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None)
+@example([('claim', ['robot1'], FLEET, Mode.MOVING, 'g1', False),
+          ('claim', ['robot1'], 'someone', Mode.MOVING, 'g2', False)])
 @given(st.lists(_ops, max_size=40))
 def test_random_claims_and_releases_never_give_a_robot_two_owners(ops):
     board = ModeBoard(ROBOTS)
