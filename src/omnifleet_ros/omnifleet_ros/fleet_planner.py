@@ -211,6 +211,8 @@ class FleetPlanner(Node):
         for name in names:
             self._add_agent(AgentSpec.robot(name, pose_topic, self.footprint_m))
         self.modes = ModeBoard(names)
+        for name in names:                  # not heard yet: unresponsive until its first pose
+            self.modes.set_responsive(name, NEVER_HEARD)
         self._modes_published = -1
         self.modes_pub = self.create_publisher(RobotModes, MODES_TOPIC, MODES_QOS)
         self._publish_modes()
