@@ -64,7 +64,8 @@ def test_a_node_killed_mid_mission_is_restarted_and_the_fleet_goes_on(fleet, nod
     _kill_mid_mission(client, launcher, node, mission_ends)
 
 
-def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY):
+def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY,
+                      pose_topic=''):
     names = client.robots
     client.reset_gap()
     client.steps.reset()
@@ -81,6 +82,16 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
     restarted_s = time.monotonic() - killed
     assert new_pid != pid
     assert f'{node} (pid {pid}) killed by SIGKILL; restarting it' in launcher.output
+    if pose_topic:
+        # The restarted node's pose stream flows again before the fleet is judged on it.
+        from nav_msgs.msg import Odometry
+        heard = {n: 0 for n in names}
+        for n in names:
+            client.node.create_subscription(
+                Odometry, f'/{n}/{pose_topic}',
+                lambda _m, n=n: heard.__setitem__(n, heard[n] + 1), 10)
+        client.spin_while_not(lambda: all(c >= 25 for c in heard.values()), 60,
+                              f'no {pose_topic} after the restart: {heard}')
     if mission_ends:
         # The mission in progress ends (arrived, or failed / unresponsive with the reason).
         response = client.result(handle, 90)
@@ -118,7 +129,7 @@ def test_a_localization_killed_mid_mission_resumes_where_the_robot_is():
         client.wait_ready()
         client.steps = TruthSteps(client)
         _kill_mid_mission(client, launcher, 'localization[robot1]', True, home=[cell(0, 0)],
-                          away=[cell(0, 2)])
+                          away=[cell(0, 2)], pose_topic='localization/pose')
         resumed = launcher.wait_for_line(r'resumed from .*robot1 at \((\S+), (\S+),', 5)
         print(f'the restarted localization resumed at ({resumed.group(1)}, {resumed.group(2)})')
     finally:
