@@ -19,10 +19,12 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import DEFAULT_CELL_SIZE_M, Grid, MapFormatError, load_map
+from omnifleet_core.planning.grid import format_movingai_map
 from omnifleet_core.validation import MAX_HEADING_RAD, check_number
 from omnifleet_core.yaml_io import safe_load
 
@@ -153,3 +155,23 @@ def default_scenario(count: int, names: list[str] | None = None) -> FleetScenari
         x, y = grid.cell_to_world(cell)
         robots[name] = Pose2D(x, y, 0.0)
     return FleetScenario(DEFAULT_MAP, DEFAULT_CELL_SIZE_M, robots, grid)
+
+
+def write_open_floor_scenario(directory: str | Path, robots: dict[str, Pose2D],
+                              cells: tuple[int, int] = (10, 10),
+                              cell_size_m: float = DEFAULT_CELL_SIZE_M) -> Path:
+    """Write an open floor (``cells`` = (width, height) free cells of ``cell_size_m``, no racks: the
+    report's experiments, e.g. its 2 m square from (0.25, 0.25)) and a scenario of ``robots`` on it
+    to ``directory`` (open_floor.map, open_floor.yaml); returns the scenario's path."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    width, height = cells
+    grid = Grid(np.zeros((height, width), dtype=bool), cell_size_m=cell_size_m, name='open_floor')
+    check_starts(grid, robots)
+    (directory / 'open_floor.map').write_text(format_movingai_map(grid))
+    scenario = directory / 'open_floor.yaml'
+    scenario.write_text(yaml.safe_dump({
+        'map': 'open_floor.map', 'cell_size_m': float(cell_size_m),
+        'robots': [{'name': n, 'start': {'x': float(p.x), 'y': float(p.y), 'theta': float(p.theta)}}
+                   for n, p in robots.items()]}, sort_keys=False))
+    return scenario

@@ -42,6 +42,7 @@ from omnifleet_core.protocol import (DUTY_SCALE, CommandFrame, Frame, FrameType,
                                      StatusFlags, StreamDecoder, encode_frame, seq_newer)
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
+from omnifleet_core.sim.contacts import CollisionMonitor
 from omnifleet_core.sim.plant import Plant
 from omnifleet_core.sim.sensors import FleetSensors
 
@@ -156,7 +157,8 @@ class SimulatedMcu:
 
     def __init__(self, plant: Plant | None = None, faults: LinkFaults | None = None, seed: int = 0,
                  link_path: str | None = None, params: RobotParams = DEFAULT_ROBOT,
-                 latch_sensor: Callable[[], bool] | None = None, record_events: bool = True):
+                 latch_sensor: Callable[[], bool] | None = None, record_events: bool = True,
+                 contacts: CollisionMonitor | None = None):
         self.plant = plant if plant is not None else Plant(Pose2D(), 'ideal', seed=seed, params=params)
         self.params = params
         self.faults = faults or LinkFaults()
@@ -167,6 +169,9 @@ class SimulatedMcu:
         self.link_path = link_path
         self.latch_sensor = latch_sensor
         self.record_events = record_events
+        # The robot against the map (sim/contacts.py): its collisions since take_collisions().
+        self.contacts = contacts
+        self._collisions: list = []
         self.device_id = 0x51000000 | (seed & 0xFFFFFF)
         self.stats = McuStats()
         self.events: list[McuEvent] = []
@@ -303,6 +308,12 @@ class SimulatedMcu:
             out, self._fiducials = self._fiducials, []
             return out, self.plant.time_s
 
+    def take_collisions(self) -> list:
+        """The collisions (sim/contacts.py) since the last call."""
+        with self._lock:
+            out, self._collisions = self._collisions, []
+            return out
+
     def events_of(self, kind: str) -> list[McuEvent]:
         return [e for e in self.events if e.kind == kind]
 
@@ -435,7 +446,10 @@ class SimulatedMcu:
             return
         scale = 1.0 / self._counts_per_rad
         limit = self.params.max_wheel_speed_rad_s
-        self.plant.command([max(-limit, min(limit, t * scale)) for t in cmd.targets_counts_s])
+        wheels = [max(-limit, min(limit, t * scale)) for t in cmd.targets_counts_s]
+        if self.contacts is not None:
+            wheels = self.contacts.gate(0, wheels)   # not into the rack it touches
+        self.plant.command(wheels)
         self.mode = 'run'
 
     def _advance(self, now: float) -> None:
@@ -444,8 +458,11 @@ class SimulatedMcu:
             self._drive(now)
             # The plant follows the MCU's clock exactly (no cap): a thread starved by a busy machine
             # must not make the counts and the gyro describe less time than the frames' timestamps.
+            before = self.contacts.snapshot() if self.contacts is not None else None
             self.plant.step(min(dt, 1.0))
             self._last_step_s = now
+            if before is not None:
+                self._collisions += self.contacts.after_step(before)
             for m in self._sensors.take(0):
                 if isinstance(m, GyroSample):
                     self._gyro_samples.append((m.rate_rad_s, m.period_s))

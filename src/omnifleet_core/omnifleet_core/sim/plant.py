@@ -20,7 +20,9 @@ wheel speeds disagree with the rigid constraint: the RMS over the six wheels of 
 speeds the commands ask of the motors (through the nominal PWM dead zone, so that a dead-zone
 pre-compensation is not counted as a fight) that no rigid motion of the pair can produce [rad/s]
 (0 when the commands agree).
-``nudge`` moves a robot without turning its wheels (the simulated bump of a missed latch).
+``nudge`` moves a robot without turning its wheels (the simulated bump of a missed latch); ``place``
+puts one (and its latched partner) at a pose and ``halt`` stalls its motors (a contact,
+sim/contacts.py).
 """
 from __future__ import annotations
 
@@ -166,6 +168,33 @@ class FleetPlant:
             raise ValueError(f'nudge: robot {index} is latched; release it first')
         self.x[index] += dx_m
         self.y[index] += dy_m
+
+    def place(self, index: int, pose: Pose2D) -> None:
+        """Put robot ``index`` at ``pose`` (map frame) without turning its wheels (a contact cut the
+        step short); its latched partner, if any, moves with it at its frozen offset."""
+        cp = self.coupling_of(index)
+        if cp is not None and index == cp.b:
+            # robot_a from robot_b: pose_a = pose_b composed with the inverse of the offset.
+            inverse = Pose2D().relative_to(cp.offset)
+            self.place(cp.a, pose.compose(inverse))
+            return
+        dtheta = (pose.theta - self.theta[index] + math.pi) % (2.0 * math.pi) - math.pi
+        self.x[index], self.y[index] = pose.x, pose.y
+        self.theta[index] = (pose.theta + math.pi) % (2.0 * math.pi) - math.pi
+        self.yaw_unwrapped_rad[index] += dtheta
+        if cp is not None:
+            bx, by, byaw = self._follower(cp, self.x[cp.a], self.y[cp.a], self.yaw_unwrapped_rad[cp.a])
+            dtheta_b = byaw - self.yaw_unwrapped_rad[cp.b]
+            self.x[cp.b], self.y[cp.b], self.yaw_unwrapped_rad[cp.b] = bx, by, byaw
+            self.theta[cp.b] = (self.theta[cp.b] + dtheta_b + math.pi) % (2.0 * math.pi) - math.pi
+
+    def halt(self, index: int) -> None:
+        """Stall robot ``index``'s motors (and its latched partner's): commanded and actual wheel
+        speeds zero at once (it hit something)."""
+        cp = self.coupling_of(index)
+        for i in ((cp.a, cp.b) if cp is not None else (index,)):
+            self.commanded[i] = 0.0
+            self.wheel_speed[i] = 0.0
 
     # Inputs -------------------------------------------------------------------------------------
     def command(self, index: int, wheel_speeds_rad_s: Sequence[float]) -> None:
