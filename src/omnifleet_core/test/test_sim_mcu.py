@@ -129,3 +129,37 @@ def test_latch_engaged_is_the_switch_never_the_actuator(tmp_path, switch):
             last = _last_state(out, lambda s: s.last_command_seq == 2)
             assert last is not None and last.latch & LatchState.ACTUATOR_ON and mcu.latch_actuator_on
             assert bool(last.latch & LatchState.ENGAGED) is (switch == 'closed'), (switch, last.latch)
+
+
+def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
+    # The --sim-serial path: the MCU's plant against the map (sim/contacts.py). robot at (0.75, 0.25)
+    # facing +y, driven forward into rack cell (1, 1) of the warehouse (y from 0.5).
+    import math
+
+    from omnifleet_core.fleet.scenario import DEFAULT_MAP
+    from omnifleet_core.geometry import Pose2D
+    from omnifleet_core.kinematics import inverse_kinematics
+    from omnifleet_core.planning.grid import load_map
+    from omnifleet_core.sim.contacts import CollisionMonitor, ContactKind
+    from omnifleet_core.sim.plant import Plant
+
+    plant = Plant(Pose2D(0.75, 0.25, math.pi / 2))
+    monitor = CollisionMonitor(plant.fleet, load_map(DEFAULT_MAP))
+    counts_per_rad = 3960 / (2 * math.pi)
+    targets = tuple(int(w * counts_per_rad) for w in inverse_kinematics(0.2, 0.0, 0.0))
+    with SimulatedMcu(plant, link_path=str(tmp_path / 'tty'), seed=1, contacts=monitor) as mcu:
+        with serial.Serial(mcu.port, 115200, timeout=0.01) as port:
+            good = HelloFrame(1, 1e-4, 1e-3, 0.0, 1 / 7260, 6000.0, command_timeout_ms=200)
+            _exchange(port, [good], 0, until=_has_ack)
+            # Keep commanding it forward until 1 s after the contact (it must stay at the rack).
+            end, hit_s, seq = time.monotonic() + 30.0, None, 2
+            while time.monotonic() < end and (hit_s is None or time.monotonic() < hit_s + 1.0):
+                _exchange(port, [CommandFrame(seq, targets)], 0.05)
+                seq += 1
+                if hit_s is None and monitor.collisions:
+                    hit_s = time.monotonic()
+            [hit] = mcu.take_collisions()
+            with mcu.lock:
+                pose = plant.true_pose()
+    assert hit.kind is ContactKind.OBSTACLE and hit.cell == (1, 1)
+    assert abs(pose.y - 0.35) < 1e-6 and abs(pose.x - 0.75) < 1e-6, pose
