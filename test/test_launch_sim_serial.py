@@ -27,7 +27,9 @@ from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_do
 
 pytestmark = pytest.mark.timeout(300)
 ROBOTS = ('robot1', 'robot2')
-GOAL = Pose2D(1.05, 0.45, 0.3)
+# Along the top aisle, clear of the racks below it (the simulated robots collide with them: at
+# y = 0.45 robot2's footprint would reach 10 cm into rack cell (2, 1)).
+GOAL = Pose2D(1.05, 0.3, 0.3)
 
 
 class TruthClient(RosSession):

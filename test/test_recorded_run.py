@@ -1,5 +1,5 @@
 """A recorded ROS run: launcher with --record, a goal over DDS, a rosbag2 MCAP that rosbags reads,
-and the report built from it (Table 5.1 row and the four figures)."""
+and the report built from it (Table 5.1 row and the four figures, no collision)."""
 from __future__ import annotations
 
 import json
@@ -11,9 +11,10 @@ from rosbags.rosbag2 import Reader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from omnifleet_core.fleet.scenario import write_open_floor_scenario
 from omnifleet_core.geometry import Pose2D
 from omnifleet_ros.mission import MissionClient
-from omnifleet_ros.report import records_from_run, write_report
+from omnifleet_ros.report import collision_sections, records_from_run, write_report
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
 
 
@@ -31,8 +32,10 @@ def test_record_a_goal_and_report_it(tmp_path, monkeypatch):
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     bag = tmp_path / 'bag'
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', 'realistic',
-                                         '--record', str(bag)), ros_env(domain), 'launch')
+    # On an open floor: the L-path's corner (0.75, 0.75) is a rack cell of the warehouse.
+    scenario = write_open_floor_scenario(tmp_path / 'floor', {'robot1': Pose2D(0.25, 0.25, 0.0)})
+    launcher = Process(omnifleet_command('launch', '--sim', '--scenario', str(scenario), '--noise',
+                                         'realistic', '--record', str(bag)), ros_env(domain), 'launch')
     events = []
     try:
         launcher.wait_for_line(r'\[launch\] ready', 120)
@@ -48,6 +51,7 @@ def test_record_a_goal_and_report_it(tmp_path, monkeypatch):
     finally:
         assert launcher.stop(timeout_s=10) == 0
     assert 'recorder: wrote' in launcher.output
+    assert '[launch] stopping: 0 collision(s) in simulation' in launcher.output
     with Reader(bag) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}
     assert topics['/robot1/odom'] > 100 and topics['/robot1/ground_truth'] > 100
@@ -86,7 +90,9 @@ def test_record_a_goal_and_report_it(tmp_path, monkeypatch):
     # Tracking quality is the benchmark's business (sub-mm on a quiet machine); stalled ticks on a
     # loaded CI machine were measured to give up to 34 mm here, so this only catches gross failures.
     assert r['odom_max_deviation_m'] < 0.06
-    report = write_report(tmp_path, records, mission)
+    collisions_md, collisions = collision_sections(tmp_path, ['bag'], events)
+    assert collisions == [] and '**0 collision(s)**' in '\n'.join(collisions_md)
+    report = write_report(tmp_path, records, mission, extra_sections=collisions_md)
     text = report.read_text()
     assert '| L-path | tracker | robot1 | yes |' in text
     assert len(list((tmp_path / 'figures').glob('*.png'))) == 4

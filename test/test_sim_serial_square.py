@@ -18,11 +18,13 @@ rclpy = pytest.importorskip('rclpy')
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 
+from omnifleet_core.fleet.scenario import write_open_floor_scenario  # noqa: E402
 from omnifleet_core.geometry import Pose2D  # noqa: E402
 from omnifleet_ros.conversions import odometry_to_pose  # noqa: E402
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
 
-# The launcher starts robot1 at (0.25, 0.25, 0); a 1 m square from there, back to the start.
+# robot1 starts at (0.25, 0.25, 0) on an open floor (the square would cross the warehouse's racks);
+# a 1 m square from there, back to the start.
 X0, Y0 = 0.25, 0.25
 SQUARE = ('{waypoints: ['
           f'{{x: {X0 + 1}, y: {Y0}, theta: 0.0}}, {{x: {X0 + 1}, y: {Y0 + 1}, theta: 0.0}}, '
@@ -31,10 +33,10 @@ SQUARE = ('{waypoints: ['
 GOAL_END = Pose2D(X0, Y0, 0.0)
 
 
-def _run(mode: list[str]) -> dict:
+def _run(mode: list[str], scenario) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain)
-    launcher = Process(omnifleet_command('launch', *mode, '--robots', '1', '--noise', 'realistic',
+    launcher = Process(omnifleet_command('launch', *mode, '--scenario', str(scenario), '--noise', 'realistic',
                                          '--seed', '0', '--localization', 'odom'), env, 'launch')
     ctx = rclpy.Context()
     try:
@@ -89,8 +91,9 @@ def _error(pose: Pose2D) -> tuple[float, float]:
 
 
 @pytest.mark.timeout(600)
-def test_square_through_sim_serial_matches_mock_bridge():
-    serial = _run(['--sim-serial', '--serial-faults', 'corrupt=0.01'])
+def test_square_through_sim_serial_matches_mock_bridge(tmp_path):
+    scenario = write_open_floor_scenario(tmp_path, {'robot1': Pose2D(X0, Y0, 0.0)})
+    serial = _run(['--sim-serial', '--serial-faults', 'corrupt=0.01'], scenario)
     assert serial['code'] == 0, f'square through --sim-serial failed:\n{serial["out"]}\n{serial["log"]}'
     assert serial['truth'] is not None, 'no ground_truth from sim_mcu'
     diag = serial['diag']
@@ -100,7 +103,7 @@ def test_square_through_sim_serial_matches_mock_bridge():
     assert int(diag['mcu_reboots']) == 0 and diag['state'] == 'ok', diag
     serial_pos, serial_yaw = _error(serial['truth'])
 
-    mock = _run(['--sim'])
+    mock = _run(['--sim'], scenario)
     assert mock['code'] == 0, f'square through --sim failed:\n{mock["out"]}\n{mock["log"]}'
     mock_pos, mock_yaw = _error(mock['truth'])
     print(f'\nsquare via --sim-serial (1 % corruption; host dropped {diag["frames_bad"]} bad frames, '

@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotMode.msg"
   "msg/RobotModes.msg"
   "srv/ClaimRobots.srv"
+  "msg/Collision.msg"
   "action/NavigateWaypoints.action"
   "action/FleetMove.action"
   "action/Dock.action"

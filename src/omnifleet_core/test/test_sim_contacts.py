@@ -182,7 +182,8 @@ def test_a_latched_pair_is_excepted_until_its_members_have_separated():
     monitor = CollisionMonitor(plant)
     drive(plant, monitor, 0, (0.1, 0.0, 0.0), 0.5)                # the pair moves, pressed 2 mm
     plant.uncouple(0)
-    drive(plant, monitor, 1, (0.0, 0.1, 0.0), 0.5)                # robot_b leaves: 5 cm
+    drive(plant, monitor, 1, (0.0, -0.05, 0.0), 0.04)             # released, pressed 2 mm more
+    drive(plant, monitor, 1, (0.0, 0.1, 0.0), 0.6)                # robot_b leaves: 5 cm
     assert monitor.collisions == []
     drive(plant, monitor, 1, (0.0, -0.1, 0.0), 1.5)               # and comes back: a collision
     assert [c.kind for c in monitor.collisions] == [ContactKind.ROBOT]

@@ -30,8 +30,18 @@ engages only inside the capture envelope (omnifleet_core/docking/latch.py), othe
 One process can host many robots (parameter ``robots``), stepped together by one timer, which is how
 this scales on a small machine. With ``robots`` empty it hosts one robot named by its namespace.
 
-Parameters: robots (string[]), initial_poses (double[], x, y, theta per robot, map frame),
-noise_profile, seed, publish_rate_hz, cmd_timeout_s, speed_scales (double[], live),
+Collisions (omnifleet_core/sim/contacts.py): after every plant step (and the latches' update) the
+robots' footprints are checked against the blocked cells and the edge of ``map`` (the fleet planner's
+map file; without it, robots against each other only) and against each other. A contact that begins
+is published on /sim/collisions (omnifleet_interfaces/Collision, transient local) and logged as a
+warning ``collision: robot2 ran into blocked cell (1, 1) at (...) m, closing at ... m/s; robot2
+stopped``; the robots involved stop where their footprints first touched, their motors stall, and a
+cmd_vel that would push further into the contact is not obeyed (wheels held at zero) while one that
+moves away is. A latched pair is no collision; a missed dock (the latch's bump) is one, of kind
+DOCKING, answered by the latch's rebound.
+
+Parameters: robots (string[]), initial_poses (double[], x, y, theta per robot, map frame), map
+(file; '' = none), cell_size_m (of a .map file, 0.5), noise_profile, seed, publish_rate_hz, cmd_timeout_s, speed_scales (double[], live),
 initial_odom_errors (double[], x, y, theta per robot: where each robot's odometry starts relative to
 its true initial pose, map frame; a robot that starts mislocalized, e.g. to produce first-stage docking
 errors). Without it the odom frame of each robot starts at its initial pose, so odom and map agree.
@@ -71,6 +81,8 @@ from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.sim import FleetPlant
 from omnifleet_core.sim.sensors import FleetSensors
 from omnifleet_core.state_file import read_state, write_state
+from omnifleet_core.sim.contacts import CollisionMonitor
+from omnifleet_ros.collisions import CollisionReporter, declare_map
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros.node_runner import run_node
@@ -199,6 +211,9 @@ class MockBridge(Node):
         if saved is not None:
             for i, n in enumerate(robots):
                 self.plant.wheel_angle[i] = saved[n]['wheel_angles']
+        self.contacts = CollisionMonitor(self.plant, declare_map(self))
+        self.collisions = CollisionReporter(self, robots)
+        self._bumps: list = []          # the latches' bumps of this step, for the monitor
         # Gyro and camera; the encoder counts are read at each tick (wheel_states).
         self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0)
         p = self.plant.profile
@@ -255,7 +270,7 @@ class MockBridge(Node):
                                       throttle_duration_sec=1.0)
             return
         wheels = saturate_wheel_speeds(inverse_kinematics(*v, DEFAULT_ROBOT), params=DEFAULT_ROBOT)
-        self.plant.command(index, wheels)
+        self.plant.command(index, self.contacts.gate(index, wheels))
         robot.last_cmd_time = time.monotonic()
 
     # Docking latch -------------------------------------------------------------------------------
@@ -337,6 +352,7 @@ class MockBridge(Node):
                             f'{e.closing_speed_mps:.3f} m/s)')
                     elif event is LatchEvent.BUMPED:
                         robot.last_bump_reason = robot.latch.contacts[-1].reason
+                        self._bumps.append((robot.latch.a, i, robot.latch.contacts[-1]))
                         self.get_logger().warning(f'{robot.name}: bumped {robot.peer} without '
                                                   f'latching: {robot.last_bump_reason}')
             engaged = robot.latch is not None and robot.latch.engaged
@@ -386,12 +402,17 @@ class MockBridge(Node):
         for i, robot in enumerate(self.robots):
             if now - robot.last_cmd_time > self.cmd_timeout_s:
                 self.plant.stop(i)
+        before = self.contacts.snapshot()
         self.plant.step(dt)
         # Stamps on the simulated robot's clock (its plant time from a fixed origin), so intervals
         # between stamps are the intervals the sensors measured, even when this process stalls.
         stamp = Time(nanoseconds=self._clock_origin_ns
                      + int(round(self.plant.time_s * 1e9))).to_msg()
         self._step_latches(stamp)
+        bumps, self._bumps = self._bumps, []
+        for collision in self.contacts.after_step(before, bumps):
+            self.collisions.report(collision, Time(nanoseconds=self._clock_origin_ns + int(
+                round(collision.t_s * 1e9))).to_msg())
         if now - self._last_listener_check >= LISTENER_CHECK_S:
             self._last_listener_check = now
             for robot in self.robots:

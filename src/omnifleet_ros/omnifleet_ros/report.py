@@ -5,7 +5,9 @@ outcomes, ``bag/`` a rosbag2 MCAP recording of every robot's odom, ground_truth 
 and/or JSON records of ``omnifleet track --json``. Each navigate goal becomes one tracking record (the
 same dictionary ``track --json`` writes: truth, odom, wheel_speeds, waypoints), cut out of the bag by
 the goal's start and end time, so recorded and offline runs are measured and drawn by the same code.
-No rclpy: bags are read with ``rosbags``.
+No rclpy: bags are read with ``rosbags``. Collisions: every bag's /sim/collisions (the simulator's
+contact events, omnifleet_core/sim/contacts.py) are counted and listed beside two ground-truth
+checks, the closest approach of two robots and of a robot to a blocked cell or the map's edge.
 """
 from __future__ import annotations
 
@@ -29,13 +31,28 @@ def _yaw(q) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
+COLLISION_TYPE = 'omnifleet_interfaces/msg/Collision'
+COLLISION_KINDS = {0: 'blocked cell', 1: 'map edge', 2: 'robot', 3: 'docking bump'}
+_BAGS: dict[tuple[str, float], dict] = {}
+
+
 def read_bag(bag_dir: str | Path) -> dict:
-    """Per topic, the samples: odometry as [t_ns, x, y, theta], joint states as [t_ns, v1, v2, v3]."""
+    """Per topic, the samples: odometry as [t_ns, x, y, theta], joint states as [t_ns, v1, v2, v3],
+    collisions as [t_ns, {kind, robot, other, col, row, x, y, speed, description}]. A bag is read once
+    per process (cached by path and modification time)."""
+    key = (str(Path(bag_dir).resolve()), Path(bag_dir).stat().st_mtime)
+    if key not in _BAGS:
+        _BAGS.clear()
+        _BAGS[key] = _read_bag(bag_dir)
+    return _BAGS[key]
+
+
+def _read_bag(bag_dir: str | Path) -> dict:
     streams: dict[str, list] = {}
     with AnyReader([Path(bag_dir)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         wanted = [c for c in reader.connections if c.msgtype in (
             'nav_msgs/msg/Odometry', 'sensor_msgs/msg/JointState', 'nav_msgs/msg/Path',
-            'nav_msgs/msg/OccupancyGrid')]
+            'nav_msgs/msg/OccupancyGrid', COLLISION_TYPE)]
         for connection, t_ns, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, connection.msgtype)
             if connection.msgtype == 'nav_msgs/msg/Odometry':
@@ -45,6 +62,11 @@ def read_bag(bag_dir: str | Path) -> dict:
                 sample = [t_ns, *[float(v) for v in msg.velocity[:3]]]
             elif connection.msgtype == 'nav_msgs/msg/Path':
                 sample = [t_ns, [(ps.pose.position.x, ps.pose.position.y) for ps in msg.poses]]
+            elif connection.msgtype == COLLISION_TYPE:
+                sample = [t_ns, {'kind': int(msg.kind), 'robot': msg.robot, 'other': msg.other,
+                                 'col': int(msg.col), 'row': int(msg.row), 'x': float(msg.x_m),
+                                 'y': float(msg.y_m), 'speed': float(msg.relative_speed_mps),
+                                 'description': msg.description}]
             else:
                 info = msg.info
                 sample = [t_ns, {'width': info.width, 'height': info.height,
@@ -353,6 +375,72 @@ def _closest_approach(streams: dict, robots: list[str], events: list[dict]):
                 if best is None or m < best:
                     best, best_pair = m, (a, b)
     return best, best_pair
+
+
+def _map_of(streams: dict):
+    """The last /map of the bag as a Grid, or None."""
+    from omnifleet_core.planning.grid import Grid
+    grids = streams.get('/map')
+    if not grids:
+        return None
+    info = grids[-1][1]
+    return Grid.from_occupancy(info['width'], info['height'], info['data'], info['resolution'])
+
+
+def _closest_to_map(streams: dict, robots: list[str]):
+    """(gap [m], robot): the smallest gap between a robot's footprint and a blocked cell or the map's
+    edge over its ground truth (negative: overlap), or (None, None) without a /map."""
+    from omnifleet_core.robot import DEFAULT_ROBOT
+    from omnifleet_core.sim.contacts import map_clearance
+    grid = _map_of(streams)
+    best, who = None, None
+    for robot in robots if grid is not None else []:
+        truth = streams.get(f'/{robot}/ground_truth', [])
+        if truth:
+            gap = float(map_clearance(grid, [t[1] for t in truth], [t[2] for t in truth],
+                                      DEFAULT_ROBOT.footprint_radius_m, horizon_m=1.0).min())
+            if best is None or gap < best:
+                best, who = gap, robot
+    return best, who
+
+
+def collision_sections(run_dir: str | Path, bags: list[str],
+                       events: list[dict] = ()) -> tuple[list[str], list[dict]]:
+    """Markdown of the run's collisions (each bag's /sim/collisions) and the ground-truth checks;
+    and the collisions (dicts with the bag name and the time from the bag's start [s])."""
+    run_dir = Path(run_dir)
+    found, checks = [], []
+    for bag in bags:
+        if not (run_dir / bag).exists():
+            continue
+        streams = read_bag(run_dir / bag)
+        starts = [v[0][0] for v in streams.values() if v]
+        t0 = min(starts) if starts else 0
+        for t_ns, c in streams.get('/sim/collisions', []):
+            found.append(dict(c, bag=bag, t_s=(t_ns - t0) * 1e-9))
+        robots = sorted({t.split('/')[1] for t in streams if t.endswith('/ground_truth')})
+        gap, pair = _closest_approach(streams, robots, [e for e in events if e.get('bag') == bag])
+        if gap is not None:
+            checks.append(f'{bag}: closest approach of two robots not docked to each other '
+                          f'{gap * 1000:.0f} mm ({pair[0]} and {pair[1]}; they touch at 300 mm)')
+        clearance, robot = _closest_to_map(streams, robots)
+        if clearance is not None:
+            checks.append(f'{bag}: closest approach of a robot\'s footprint to a blocked cell or the '
+                          f'map\'s edge {clearance * 1000:.0f} mm ({robot}; 0 = touching)')
+    parts = ['## Collisions', '',
+             f'**{len(found)} collision(s)** in simulation: the simulator\'s contact events '
+             '(/sim/collisions: a robot\'s footprint against a blocked cell, the map\'s edge or '
+             'another robot; a latched pair excepted, a missed dock counted).', '']
+    if found:
+        parts += ['| bag | time (s) | kind | what | closing speed (m/s) |', '|---|---|---|---|---|']
+        for c in found:
+            parts.append(f"| {c['bag']} | {c['t_s']:.1f} | {COLLISION_KINDS.get(c['kind'], c['kind'])} "
+                         f"| {c['description']} | {c['speed']:.3f} |")
+        parts.append('')
+    if checks:
+        parts += ['Ground truth (the robots\' true poses, sampled as recorded):', '']
+        parts += [f'- {line}' for line in checks] + ['']
+    return parts, found
 
 
 def _warehouse_figure(streams: dict, robots: list[str], path: Path) -> Path | None:

@@ -8,8 +8,14 @@ the pure simulator cannot publish (relative to the robot's namespace):
   fiducials     out  omnifleet_interfaces/FiducialSighting  floor codes seen by the simulated camera
                                          (not the MCU's: on a robot a camera node publishes them),
                                          stamped at the camera frame, as mock_bridge does
+  /sim/collisions out omnifleet_interfaces/Collision  the robot's contacts with the blocked cells
+                                         and the edge of ``map`` (omnifleet_core/sim/contacts.py, as
+                                         mock_bridge: logged, the robot stopped at first touch, motion
+                                         into the rack not obeyed). One process simulates one robot:
+                                         robots against each other are not seen on this path.
 Parameters: link (path of the symlink to create), faults (e.g. "corrupt=0.01,drop=0.01,garbage=0.5",
-see LinkFaults), noise_profile, seed, initial_pose (x, y, theta in the map frame).
+see LinkFaults), noise_profile, seed, initial_pose (x, y, theta in the map frame), map (file; '' =
+none), cell_size_m (of a .map file).
 """
 from __future__ import annotations
 
@@ -23,7 +29,9 @@ from rclpy.node import Node
 
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu
+from omnifleet_core.sim.contacts import CollisionMonitor
 from omnifleet_core.sim.plant import Plant
+from omnifleet_ros.collisions import CollisionReporter, declare_map
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.node_runner import run_node
 
@@ -47,9 +55,13 @@ class SimMcuNode(Node):
         if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
             raise ValueError(f'initial_pose: need 3 finite numbers (x, y, theta), got {pose}')
         faults = LinkFaults.parse(spec)
+        grid = declare_map(self)
         self.plant = Plant(Pose2D(*pose), profile, seed=seed)
-        self.mcu = SimulatedMcu(self.plant, faults, seed=seed, link_path=link, record_events=False)
+        contacts = CollisionMonitor(self.plant.fleet, grid) if grid is not None else None
+        self.mcu = SimulatedMcu(self.plant, faults, seed=seed, link_path=link, record_events=False,
+                                contacts=contacts)
         self.frame = frame_prefix(self.get_namespace())
+        self.collisions = CollisionReporter(self, [self.get_namespace().strip('/') or 'robot'])
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
         self.fiducial_pub = self.create_publisher(FiducialSightingMsg, 'fiducials', 10)
         self.mcu.collect_fiducials = True
@@ -71,6 +83,9 @@ class SimMcuNode(Node):
         self.truth_pub.publish(msg)
         sightings, plant_now = self.mcu.take_fiducials()
         now = self.get_clock().now()
+        for c in self.mcu.take_collisions():
+            self.collisions.report(c, (now - Duration(nanoseconds=int(max(0.0, plant_now - c.t_s)
+                                                                      * 1e9))).to_msg())
         for m in sightings:
             stamp = (now - Duration(nanoseconds=int(max(0.0, plant_now - m.t_s) * 1e9))).to_msg()
             self.fiducial_pub.publish(FiducialSightingMsg(stamp=stamp, col=m.col, row=m.row, x_m=m.x_m,

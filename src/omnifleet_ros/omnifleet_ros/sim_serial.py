@@ -19,8 +19,10 @@ def _ros_list(values) -> str:
     return '[' + ', '.join(str(v) for v in values) + ']'
 
 
-def serial_robot_children(names: list[str], poses: dict, args) -> list:
-    """ChildSpecs for ``sim_mcu`` + ``serial_bridge`` of every robot (one pair per robot)."""
+def serial_robot_children(names: list[str], poses: dict, args, map_path: str = '',
+                          cell_size_m: float = 0.5) -> list:
+    """ChildSpecs for ``sim_mcu`` + ``serial_bridge`` of every robot (one pair per robot); each
+    simulated robot collides with the blocked cells and the edge of ``map_path`` (if given)."""
     from omnifleet_ros.supervisor import ChildSpec
     faults = getattr(args, 'serial_faults', '') or ''
     LinkFaults.parse(faults)        # a bad spec fails here, naming the key, before anything starts
@@ -33,6 +35,8 @@ def serial_robot_children(names: list[str], poses: dict, args) -> list:
         argv = [sys.executable, '-m', 'omnifleet_ros.sim_mcu', '--ros-args', '-r', f'__ns:=/{name}',
                 '-p', f'link:={link}', '-p', f'noise_profile:={args.noise}',
                 '-p', f'seed:={args.seed + i}', '-p', f'initial_pose:={pose}']
+        if map_path:
+            argv += ['-p', f'map:={map_path}', '-p', f'cell_size_m:={float(cell_size_m)}']
         if faults:                  # an empty `-p faults:=` is not a valid ROS argument
             argv += ['-p', f'faults:={faults}']
         specs.append(ChildSpec(

@@ -1,7 +1,8 @@
 """Starting, watching, restarting and ending a set of child processes (the launcher's engine; no
 rclpy).
 
-Each child runs in its own process group; its output lines are echoed with a ``[name]`` prefix.
+Each child runs in its own process group; its output lines are echoed with a ``[name]`` prefix,
+and the simulators' collision lines (omnifleet_core/sim/contacts.py) are counted (``collisions``).
 Once :meth:`Supervisor.arm` was called (the launcher does at ``ready``), a child that exits is
 started again with the same argv, like ``respawn=True`` with ``respawn_delay`` in ROS 2 launch:
 :class:`RestartPolicy` sets the delays (doubling from ``delay_s`` up to ``max_delay_s``; a child
@@ -19,6 +20,8 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
+
+from omnifleet_core.sim.contacts import parse_collision_line
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,7 @@ class Supervisor:
         self._lock = threading.Lock()
         self._armed = False
         self._stopping = threading.Event()
+        self.collisions = 0             # collision lines the children printed
 
     def say(self, text: str) -> None:
         with self._lock:
@@ -147,6 +151,9 @@ class Supervisor:
             del child.tail[:-40]
             if line.endswith(': ready'):
                 child.ready.set()
+            elif parse_collision_line(line):
+                with self._lock:
+                    self.collisions += 1
             if self.echo:
                 self.say(f'[{child.spec.name}] {line}')
         return proc.wait()

@@ -1,6 +1,8 @@
 """Helpers for tests that run real ROS 2 processes: isolated DDS domains and processes ended by pid.
 
 Importable without rclpy. Every test gets its own ROS_DOMAIN_ID and discovery limited to this machine.
+Every ``Process`` is also watched for the simulators' collision lines (``new_collision_lines``; the
+pytest plugin omnifleet_ros.pytest_collisions fails a test on any it did not expect).
 A domain is claimed with an exclusive lock on a file in the temporary directory, so that test runs in
 parallel on one machine (several checkouts, CI beside a developer) never share one: a shared domain
 would mix two runs' robot1 topics.
@@ -20,12 +22,17 @@ import threading
 import time
 from pathlib import Path
 
+from omnifleet_core.sim.contacts import parse_collision_line
+
 _DOMAIN_COUNTER = itertools.count()
 _DOMAIN_POOL = range(1, 201)          # ROS 2 domain ids that are safe on Linux go to 232
 # Locks of the last domains handed out, held while their tests may still run (a module-scoped
 # fixture keeps its domain for the whole module); older ones are released for reuse.
 _HELD_DOMAINS: collections.deque = collections.deque()
 _HELD_MAX = 16
+# Every Process of this interpreter not yet fully checked for collisions (dropped once it has ended
+# and its last lines were checked).
+_PROCESSES: list = []
 
 
 def unique_domain_id() -> int:
@@ -71,6 +78,8 @@ class Process:
                                      stderr=subprocess.STDOUT, text=True, bufsize=1,
                                      start_new_session=True)
         self.pid = self.proc.pid
+        self.collision_cursor = 0           # lines before it were checked for collisions
+        _PROCESSES.append(self)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
@@ -145,6 +154,21 @@ class Process:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def new_collision_lines() -> list[str]:
+    """The collision lines (omnifleet_core.sim.contacts: ``collision: robot2 ran into ...``) that any
+    Process printed since the last call (a launcher echoes its simulators' lines)."""
+    found = []
+    for process in list(_PROCESSES):
+        ended = process.proc.poll() is not None and not process._reader.is_alive()
+        with process._cond:
+            lines = process.lines[process.collision_cursor:]
+            process.collision_cursor = len(process.lines)
+        found += [f'{process.name}: {line}' for line in lines if parse_collision_line(line)]
+        if ended:
+            _PROCESSES.remove(process)
+    return found
 
 
 def omnifleet_command(*args: str) -> list[str]:

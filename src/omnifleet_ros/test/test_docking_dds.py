@@ -179,6 +179,8 @@ def test_lateral_dock_from_a_first_stage_error(fleet):
     assert fleet.latch['robot2'].engaged and fleet.latch['robot2'].peer == 'robot1'
 
 
+# The injected miss is a bump outside the capture envelope: a collision, of kind docking.
+@pytest.mark.expected_collisions(r'robot4 bumped robot3 while docking')
 def test_longitudinal_dock_misses_once_then_succeeds(fleet):
     response, feedback = run_dock(fleet, 'robot3', 'robot4', DockMode.LONGITUDINAL)
     r = response.result

@@ -7,7 +7,9 @@ Phase 1, the warehouse mission, on the default warehouse map (0.5 m cells) with 
   4. the fleet planner brings all four back to their start cells.
 Phase 2, the paper's experiment: one robot drives the report's 2 m square with the report's
 go-to-pose controller (`seed`) and with ours (`tracker`), each on a freshly launched robot of the
-same seed, for Table 5.1.
+same seed on an open floor (the square would cross the warehouse's racks), for Table 5.1.
+The simulator's collisions (/sim/collisions in every bag) are counted in the report and printed at
+the end; any collision fails the demo.
 Every topic is recorded to rosbag2 MCAP files in the run directory; the demo prints one line per
 event and ends by writing ``runs/<timestamp>/report.md`` and printing its path.
 """
@@ -187,16 +189,19 @@ def run_square(run_dir: Path, args, domain: int, mission: dict) -> bool:
     """The report's 2 m square once per controller, each on a freshly launched robot of the same
     seed (the same simulated robot, localized afresh on its start code), as the paper ran each
     experiment from its start: the second run does not inherit the first one's drift."""
+    from omnifleet_core.fleet.scenario import write_open_floor_scenario
     from omnifleet_core.geometry import Pose2D
     from omnifleet_core.paths import square_path
     from omnifleet_ros.mission import MissionClient
 
     start = Pose2D(0.25, 0.25, 0.0)
     square = [Pose2D(start.x + p.x, start.y + p.y, p.theta) for p in square_path()[1:]]
+    # On an open floor, as the paper's experiment: the 2 m square would cross the warehouse's racks.
+    floor = write_open_floor_scenario(run_dir / 'open_floor', {'robot1': start})
     ok = True
     for controller in ('seed', 'tracker'):
         bag = f'bag_square_{controller}'
-        argv = ['launch', '--sim', '--robots', '1', '--no-fleet', '--noise', args.noise,
+        argv = ['launch', '--sim', '--scenario', str(floor), '--no-fleet', '--noise', args.noise,
                 '--seed', str(args.seed), '--record', str(run_dir / bag)]
         try:
             with _launched(argv, domain, 120, MissionClient) as (_, client):
@@ -216,7 +221,8 @@ def run_square(run_dir: Path, args, domain: int, mission: dict) -> bool:
 
 
 def run(args) -> int:
-    from omnifleet_ros.report import records_from_run, warehouse_sections, write_report
+    from omnifleet_ros.report import (collision_sections, records_from_run, warehouse_sections,
+                                      write_report)
 
     started = time.time()
     root = Path(os.environ.get('OMNIFLEET_ROOT', '.'))
@@ -235,8 +241,14 @@ def run(args) -> int:
         ok &= run_square(run_dir, args, domain, mission)
     mission['wall_time_s'] = time.time() - started
     (run_dir / 'mission.json').write_text(json.dumps(mission, indent=1))
+    bags = sorted({e['bag'] for e in mission['events']})
+    collisions_md, collisions = collision_sections(run_dir, bags, mission['events'])
     report = write_report(run_dir, records_from_run(run_dir), mission,
-                          extra_sections=warehouse_sections(run_dir, mission))
+                          extra_sections=warehouse_sections(run_dir, mission) + collisions_md)
+    for c in collisions:
+        _say(f'collision ({c["bag"]}, {c["t_s"]:.1f} s): {c["description"]}')
+    _say(f'collisions in simulation: {len(collisions)}')
+    ok &= not collisions
     _say(f'finished in {mission["wall_time_s"]:.0f} s: {"all steps succeeded" if ok else "some steps FAILED"}')
     _say(f'report: {report}')
     print(report)

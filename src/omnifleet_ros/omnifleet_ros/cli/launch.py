@@ -27,6 +27,10 @@ fleet planner from the robots' topics; the simulator and the localization from t
 (in a temporary directory of the launch, in /dev/shm where it exists, removed at its end): the
 simulated world's true poses and encoder counts (the robots stand where they were, wheels at rest),
 and the localization's estimate with the encoder counts it was taken at.
+
+Collisions: the simulators collide robots with the map's blocked cells and edge (the same map file
+the fleet planner gets, also with ``--no-fleet``) and with each other; each collision is logged and published on /sim/collisions, and the launcher
+says how many there were when it stops (``[launch] stopping: N collision(s) in simulation``).
 """
 from __future__ import annotations
 
@@ -107,7 +111,7 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     specs = []
     if getattr(args, 'sim_serial', False):
         from omnifleet_ros.sim_serial import serial_robot_children
-        specs += serial_robot_children(names, poses, args)
+        specs += serial_robot_children(names, poses, args, map_path, cell_size_m)
     for g, members in enumerate(groups(names, size)):
         flat = [c for name in members for c in poses[name]]
         tag = members[0] if len(members) == 1 else f'{members[0]}-{members[-1]}'
@@ -119,7 +123,9 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                  '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
                  '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}',
                  '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}']
-                + (['-p', f'state_file:={state_dir}/mock_bridge_{g}.json'] if state_dir else []),
+                + (['-p', f'state_file:={state_dir}/mock_bridge_{g}.json'] if state_dir else [])
+                + (['-p', f'map:={map_path}', '-p', f'cell_size_m:={float(cell_size_m)}']
+                   if map_path else []),
                 f'simulated robots {", ".join(members)}'))
         nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
@@ -269,7 +275,7 @@ def run(args) -> int:
             if sup.all_down():
                 sup.say('[launch] every child process has exited (and none is restarted)')
                 return 1
-        sup.say('[launch] stopping')
+        sup.say(f'[launch] stopping: {sup.collisions} collision(s) in simulation')
         return 0
     except (RuntimeError, TimeoutError, ValueError) as exc:
         sup.say(f'[launch] error: {exc}')

@@ -20,7 +20,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from omnifleet_ros.report import records_from_run, warehouse_sections, write_report
+    from omnifleet_ros.report import (collision_sections, records_from_run, warehouse_sections,
+                                      write_report)
     records, mission, out = [], None, args.output
     for item in args.inputs:
         path = Path(item)
@@ -43,6 +44,13 @@ def run(args) -> int:
         print('-o/--output: needed when the inputs are JSON files', file=sys.stderr)
         return 2
     extra = warehouse_sections(out, mission) if mission else []
+    collisions = []
+    if mission:
+        bags = sorted({e.get('bag', 'bag') for e in mission.get('events', [])})
+        parts, collisions = collision_sections(out, bags, mission.get('events', []))
+        extra += parts
     report = write_report(out, records, mission, extra_sections=extra)
+    if mission:
+        print(f'collisions in simulation: {len(collisions)}')
     print(f'report: {report}')
     return 0
