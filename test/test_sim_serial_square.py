@@ -36,8 +36,8 @@ GOAL_END = Pose2D(X0, Y0, 0.0)
 def _run(mode: list[str], scenario) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain)
-    launcher = Process(omnifleet_command('launch', *mode, '--scenario', str(scenario), '--noise', 'realistic',
-                                         '--seed', '0', '--localization', 'odom'), env, 'launch')
+    launcher = Process(omnifleet_command('launch', *mode, '--scenario', str(scenario), '--noise',
+                                         'realistic', '--seed', '0', '--localization', 'odom'), env, 'launch')
     ctx = rclpy.Context()
     try:
         launcher.wait_for_line(r'\[launch\] ready: 1 simulated robot', 120)
