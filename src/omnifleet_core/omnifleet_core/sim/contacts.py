@@ -87,15 +87,29 @@ def map_contacts(grid: Grid, x: Sequence[float], y: Sequence[float], radius_m: f
     ok = np.isfinite(xs) & np.isfinite(ys)
     if not ok.any():
         return []
-    idx = np.nonzero(ok)[0]
-    xs, ys = xs[idx], ys[idx]
     s = grid.cell_size_m
     reach = radius_m + max(0.0, margin_m)
+    # Quick reject: the cells under each disc's bounding box (reach about it); only discs whose box
+    # meets a blocked or outside cell are looked at closely.
+    lo_c, hi_c = np.floor((xs - reach) / s), np.floor((xs + reach) / s)
+    lo_r, hi_r = np.floor((ys - reach) / s), np.floor((ys + reach) / s)
+    near = ok & ~((lo_c >= 0) & (hi_c < grid.width) & (lo_r >= 0) & (hi_r < grid.height))
+    inner = ok & ~near
+    if inner.any():
+        free = _free_boxes(grid)
+        i = np.nonzero(inner)[0]
+        c0, r0 = lo_c[i].astype(np.int64), lo_r[i].astype(np.int64)
+        c1, r1 = hi_c[i].astype(np.int64) + 1, hi_r[i].astype(np.int64) + 1
+        blocked_count = free[r1, c1] - free[r0, c1] - free[r1, c0] + free[r0, c0]
+        near[i[blocked_count > 0]] = True
+    idx = np.nonzero(near)[0]
+    if idx.size == 0:
+        return []
+    xs, ys = xs[idx], ys[idx]
     k = max(1, int(math.ceil(reach / s)))
-    span = np.arange(-k, k + 1)
-    dc, dr = np.meshgrid(span, span)
-    col = np.floor(xs / s).astype(np.int64)[:, None] + dc.ravel()[None]      # (n, m)
-    row = np.floor(ys / s).astype(np.int64)[:, None] + dr.ravel()[None]
+    dc, dr = _offsets(k)
+    col = np.floor(xs / s).astype(np.int64)[:, None] + dc[None]      # (n, m)
+    row = np.floor(ys / s).astype(np.int64)[:, None] + dr[None]
     inside = (col >= 0) & (col < grid.width) & (row >= 0) & (row < grid.height)
     blocked = np.ones(col.shape, dtype=bool)
     blocked[inside] = grid.blocked[row[inside], col[inside]]
@@ -117,6 +131,28 @@ def map_contacts(grid: Grid, x: Sequence[float], y: Sequence[float], radius_m: f
                            int(idx[i]), None, (int(col[i, j]), int(row[i, j])), float(depth[i, j]),
                            (cx, cy), normal))
     return out
+
+
+def _offsets(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column and row offsets of the (2k + 1)^2 cells about a cell (cached)."""
+    if k not in _OFFSETS:
+        span = np.arange(-k, k + 1)
+        dc, dr = np.meshgrid(span, span)
+        _OFFSETS[k] = (dc.ravel(), dr.ravel())
+    return _OFFSETS[k]
+
+
+_OFFSETS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _free_boxes(grid: Grid) -> np.ndarray:
+    """Summed-area table of the grid's blocked cells ((h + 1, w + 1); cached on the grid)."""
+    table = getattr(grid, '_blocked_sums', None)
+    if table is None or table.shape != (grid.height + 1, grid.width + 1):
+        table = np.zeros((grid.height + 1, grid.width + 1), dtype=np.int64)
+        table[1:, 1:] = np.cumsum(np.cumsum(grid.blocked, axis=0), axis=1)
+        object.__setattr__(grid, '_blocked_sums', table)
+    return table
 
 
 def map_clearance(grid: Grid, x: Sequence[float], y: Sequence[float], radius_m: float,
@@ -270,9 +306,10 @@ class CollisionMonitor:
         excepted = coupled | self._released
         dt = p.time_s - before.t_s
         post = (p.x.copy(), p.y.copy(), p.theta.copy())
+        at_post = self.contacts(post[0], post[1], excepted=excepted)
         # Overlaps that already existed before the step may stay (they must not get deeper).
         baseline = {self._cell_key(c): c.depth_m
-                    for c in self.contacts(before.x, before.y, excepted=excepted)}
+                    for c in self.contacts(before.x, before.y, excepted=excepted)} if at_post else {}
         fraction = np.ones(p.n)
 
         def poses(f):
@@ -287,7 +324,7 @@ class CollisionMonitor:
                     out.append(c)
             return out
 
-        first = blocking(fraction)
+        first = blocking(fraction) if at_post else []
         found = list(first)
         for _ in range(p.n + 1 if first else 0):
             current = blocking(fraction)
