@@ -214,6 +214,8 @@ def test_the_latched_pair_has_its_frame_on_tf(fleet):
     assert abs(tr.x) < 0.01 and abs(tr.y - 0.15) < 0.01 and abs(2 * math.atan2(q.z, q.w)) < 0.02
 
 
+# The injected miss is a bump outside the capture envelope: a collision, of kind docking.
+@pytest.mark.expected_collisions(r'robot4 bumped robot3 while docking')
 def test_longitudinal_dock_misses_once_then_succeeds(fleet):
     response, feedback = run_dock(fleet, 'robot3', 'robot4', DockMode.LONGITUDINAL)
     r = response.result
