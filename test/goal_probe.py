@@ -16,6 +16,7 @@ from omnifleet_interfaces.action import Dock, FleetMove, NavigateWaypoints, Undo
 from omnifleet_interfaces.msg import GoalRejection
 
 from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.qos import EVENT_DEPTH
 from omnifleet_ros.ros_session import RosSession
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env
 
@@ -70,7 +71,7 @@ class GoalProbe(RosSession):
         for name in self.types:
             self.node.create_subscription(
                 GoalRejection, f'{name}/rejections',
-                lambda m: self.reasons.setdefault((m.action_name, m.goal_sha256), m.reason), 50)
+                lambda m: self.reasons.setdefault((m.action_name, m.goal_sha256), m.reason), EVENT_DEPTH)
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
         def ready():

@@ -89,6 +89,7 @@ from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, go
                                        modes_from_msg)
 from omnifleet_ros.tf_publishing import TF_QOS, TF_TOPIC, seconds_to_stamp, transform_stamped
 from omnifleet_ros.waypoint_run import WaypointRun
+from omnifleet_ros.qos import ACTION_CLIENT_QOS, ACTION_SERVER_QOS, EVENT_DEPTH
 
 NavResult = NavigateWaypoints.Result
 # Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -219,8 +220,8 @@ class DockCoordinator(Node):
         self.pairs: dict[str, _Pair] = {}
         for name in robots:
             self._member(name)
-        self.dock_reject = self.create_publisher(GoalRejection, '/fleet/dock/rejections', 10)
-        self.undock_reject = self.create_publisher(GoalRejection, '/fleet/undock/rejections', 10)
+        self.dock_reject = self.create_publisher(GoalRejection, '/fleet/dock/rejections', EVENT_DEPTH)
+        self.undock_reject = self.create_publisher(GoalRejection, '/fleet/undock/rejections', EVENT_DEPTH)
         self.couplings_pub = self.create_publisher(
             Couplings, '/fleet/couplings',
             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -234,11 +235,11 @@ class DockCoordinator(Node):
         self.dock_server = ActionServer(
             self, Dock, '/fleet/dock', execute_callback=self._execute_dock,
             goal_callback=self._on_dock_goal, cancel_callback=lambda _gh: CancelResponse.ACCEPT,
-            callback_group=self.group)
+            callback_group=self.group, **ACTION_SERVER_QOS)
         self.undock_server = ActionServer(
             self, Undock, '/fleet/undock', execute_callback=self._execute_undock,
             goal_callback=self._on_undock_goal, cancel_callback=lambda _gh: CancelResponse.REJECT,
-            callback_group=self.group)
+            callback_group=self.group, **ACTION_SERVER_QOS)
         self.create_timer(1.0 / rate, self._tick, callback_group=self.group)
         self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
         self.last_failure = ''
@@ -271,7 +272,8 @@ class DockCoordinator(Node):
         self.create_subscription(PoseStamped, f'/{name}/dock_sensor',
                                  lambda msg, m=m: self._on_reading(m, msg), 10, callback_group=g)
         m.cmd_pub = self.create_publisher(Twist, f'/{name}/cmd_vel', 10)
-        m.nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints', callback_group=g)
+        m.nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints', callback_group=g,
+                             **ACTION_CLIENT_QOS)
         m.latch_client = self.create_client(SetBool, f'/{name}/latch', callback_group=g)
         self.members[name] = m
         return m
@@ -610,13 +612,14 @@ class DockCoordinator(Node):
                      PairOdometry(body, start, angles_a, angles_b, in_radians=True))
         pair.odom_pub = self.create_publisher(Odometry, f'/{name}/odom', 10)
         pair.reject_pub = self.create_publisher(GoalRejection,
-                                                f'/{name}/navigate_waypoints/rejections', 10)
+                                                f'/{name}/navigate_waypoints/rejections', EVENT_DEPTH)
         pair.server = ActionServer(
             self, NavigateWaypoints, f'/{name}/navigate_waypoints',
             execute_callback=functools.partial(self._execute_pair, pair),
             goal_callback=functools.partial(self._on_pair_goal, pair),
             handle_accepted_callback=functools.partial(self._on_pair_accepted, pair),
-            cancel_callback=lambda _gh: CancelResponse.ACCEPT, callback_group=self.group)
+            cancel_callback=lambda _gh: CancelResponse.ACCEPT, callback_group=self.group,
+            **ACTION_SERVER_QOS)
         self.pairs[name] = pair
         a.busy = b.busy = name
         self._publish_couplings()

@@ -48,6 +48,7 @@ from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
 from omnifleet_ros.waypoint_run import WaypointRun
+from omnifleet_ros.qos import ACTION_SERVER_QOS, EVENT_DEPTH
 
 Result = NavigateWaypoints.Result
 # Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -139,7 +140,7 @@ class NavigateServer(Node):
             robot.action_name = f'{self.get_namespace().rstrip("/")}/{prefix}navigate_waypoints'
             robot.cmd_pub = self.create_publisher(Twist, f'{prefix}cmd_vel', 10)
             robot.reject_pub = self.create_publisher(
-                GoalRejection, f'{prefix}navigate_waypoints/rejections', 10)
+                GoalRejection, f'{prefix}navigate_waypoints/rejections', EVENT_DEPTH)
             # Raw: a 50 Hz pose stream costs one copy per message, the pose is decoded per tick.
             self.create_subscription(Odometry, f'{prefix}{pose_topic}', robot.inbox.on_raw, 10,
                                      raw=True)
@@ -150,7 +151,7 @@ class NavigateServer(Node):
                 execute_callback=functools.partial(self._execute, robot),
                 goal_callback=lambda goal, r=robot: self._on_goal(r, goal),
                 handle_accepted_callback=lambda gh, r=robot: self._on_accepted(r, gh),
-                cancel_callback=lambda _gh: CancelResponse.ACCEPT)
+                cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_SERVER_QOS)
             self.robots.append(robot)
         # A pair's robot_a carries no latch sensor: it learns that it is latched from the couplings.
         self.create_subscription(

@@ -16,6 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.qos import ACTION_CLIENT_QOS, EVENT_DEPTH
 
 
 class RosSession:
@@ -43,7 +44,7 @@ class RosSession:
     def action_client(self, action_type, name: str, watch_rejections: bool = True) -> ActionClient:
         """An action client on this session's node (destroyed by ``close``); by default also
         collects the server's published rejection reasons."""
-        client = ActionClient(self.node, action_type, name)
+        client = ActionClient(self.node, action_type, name, **ACTION_CLIENT_QOS)
         self._action_clients.append(client)
         if watch_rejections:
             self.watch_rejections(name)
@@ -81,7 +82,7 @@ class RosSession:
         if action_name not in self._rejection_topics:
             self._rejection_topics.add(action_name)
             self.node.create_subscription(GoalRejection, f'{action_name}/rejections',
-                                          self.rejections.append, 10)
+                                          self.rejections.append, EVENT_DEPTH)
 
     def rejection_reason(self, goal, timeout_s: float = 5.0, action_name: str | None = None) -> str:
         """The published reason for rejecting ``goal`` (matched by its fingerprint)."""

@@ -19,6 +19,8 @@ import time
 
 import yaml
 
+from omnifleet_ros.qos import ACTION_CLIENT_QOS
+
 COMMAND = 'send-goal'
 HELP = "send an action goal, e.g. send-goal /robot1/navigate_waypoints " \
        "omnifleet_interfaces/action/NavigateWaypoints '{waypoints: [{x: 1.0, y: 0.0, theta: 0.0}]}'"
@@ -77,7 +79,7 @@ def run(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     node = rclpy.create_node('omnifleet_send_goal')
-    client = ActionClient(node, action_type, args.action_name)
+    client = ActionClient(node, action_type, args.action_name, **ACTION_CLIENT_QOS)
     goal_handle = None
     future = None
     try:
