@@ -1,6 +1,8 @@
 # omnifleet STM32F103C8 motor-controller firmware.
 #   make            cross-build build/firmware.elf/.bin/.hex with arm-none-eabi-gcc and print its size
 #   make test       build and run the host unit tests of the logic (src/logic) with the machine's gcc
+#   make host-lib   build/host/libomnifleet_logic.so: the logic for the host (the simulated MCU loads it);
+#                   DEFINES=-DCMD_WATCHDOG_TIMEOUT_MS=300 BUILD=build/wd300 builds a variant elsewhere
 #   make flash      write build/firmware.bin with st-flash (ST-Link); see README.md for stm32flash
 #   make clean
 CROSS ?= arm-none-eabi-
@@ -22,8 +24,13 @@ ARM_LDFLAGS = -T stm32f103c8.ld -nostartfiles --specs=nano.specs --specs=nosys.s
               -Wl,-Map=$(BUILD)/firmware.map
 HOST_FLAGS = -std=c11 -O1 -g -Wall -Wextra -Werror -Isrc/logic $(HOST_SANITIZE)
 HOST_SANITIZE ?= -fsanitize=address,undefined -fno-sanitize-recover=all
+DEFINES ?=
+# The host library: the same logic sources, position-independent, no sanitizer (it is loaded into
+# Python), plus host/host_access.c (sizes and field readers for a foreign caller).
+HOST_LIB = $(BUILD)/host/libomnifleet_logic.so
+HOST_LIB_FLAGS = -std=c11 -O2 -g -Wall -Wextra -Werror -fPIC -shared -Isrc/logic $(DEFINES)
 
-.PHONY: all test flash clean size
+.PHONY: all test flash clean size host-lib
 
 all: $(BUILD)/firmware.bin $(BUILD)/firmware.hex size
 
@@ -47,6 +54,12 @@ size: $(BUILD)/firmware.elf
 $(BUILD)/host/tests: $(LOGIC_SRC) test/test_main.c $(wildcard src/logic/*.h) Makefile
 	@mkdir -p $(BUILD)/host
 	$(HOSTCC) $(HOST_FLAGS) $(LOGIC_SRC) test/test_main.c -lm -o $@
+
+$(HOST_LIB): $(LOGIC_SRC) host/host_access.c $(wildcard src/logic/*.h) Makefile
+	@mkdir -p $(BUILD)/host
+	$(HOSTCC) $(HOST_LIB_FLAGS) $(LOGIC_SRC) host/host_access.c -lm -o $@
+
+host-lib: $(HOST_LIB)
 
 test: $(BUILD)/host/tests
 	./$(BUILD)/host/tests test/vectors.txt

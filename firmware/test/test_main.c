@@ -436,6 +436,26 @@ static void test_controller(void)
     CHECK(dec.bad_by_reason[OF_BAD_TYPE] == 1, "wrong-direction frame not counted");
 }
 
+/* A HELLO may shorten the command watchdog but never lengthen it past the build's bound. */
+static void test_watchdog_bound(void)
+{
+    of_controller_t c;
+    uint16_t raw[3] = {0, 0, 0};
+    of_ctrl_init(&c, 1u, raw, false);
+    of_frame_t h, reply;
+    memset(&h, 0, sizeof h);
+    h.type = OF_HELLO;
+    of_default_params(&h.u.hello);
+    CHECK(h.u.hello.command_timeout_ms == CMD_WATCHDOG_TIMEOUT_MS, "default timeout %u", h.u.hello.command_timeout_ms);
+    h.u.hello.command_timeout_ms = 1000;
+    CHECK(of_ctrl_on_frame(&c, &h, 0, &reply) && reply.u.ack.result == 0, "HELLO of 1000 ms refused");
+    CHECK(c.wd.timeout_us == CMD_WATCHDOG_TIMEOUT_MS * 1000u, "1000 ms asked: timeout %u us", (unsigned)c.wd.timeout_us);
+    h.u.hello.command_timeout_ms = 50;
+    h.seq = 1;
+    CHECK(of_ctrl_on_frame(&c, &h, 0, &reply) && c.wd.timeout_us == 50000u, "50 ms asked: timeout %u us",
+          (unsigned)c.wd.timeout_us);
+}
+
 int main(int argc, char **argv)
 {
     const char *vectors = argc > 1 ? argv[1] : "test/vectors.txt";
@@ -446,6 +466,7 @@ int main(int argc, char **argv)
     test_pid();
     test_cmd_watchdog();
     test_controller();
+    test_watchdog_bound();
     printf("%d passed, %d failed\n", passed, failed);
     return failed == 0 ? 0 : 1;
 }

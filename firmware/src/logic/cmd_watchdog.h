@@ -6,6 +6,12 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+/* The longest command-watchdog timeout this build allows [ms]. A HELLO may ask for a shorter one
+ * (down to 10 ms), never a longer one: the host can tighten the watchdog, not loosen it. */
+#ifndef CMD_WATCHDOG_TIMEOUT_MS
+#define CMD_WATCHDOG_TIMEOUT_MS 100u
+#endif
+
 typedef enum {
     OF_WD_IDLE = 0,     /* no command since (re)configuration: motors off, no fault */
     OF_WD_ACTIVE,       /* commands arriving in time */

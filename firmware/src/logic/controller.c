@@ -11,7 +11,7 @@ void of_default_params(of_hello_t *p)
     p->ki = 2.0e-3f;
     p->kd = 0.0f;
     p->max_speed_counts_s = 6171.0f;
-    p->command_timeout_ms = 100;
+    p->command_timeout_ms = CMD_WATCHDOG_TIMEOUT_MS;
     p->flags = 0;
 }
 
@@ -32,7 +32,11 @@ static void apply_params(of_controller_t *c)
     for (int i = 0; i < 3; i++) {
         of_pid_init(&c->pid[i], c->params.kp, c->params.ki, c->params.kd, c->params.feedforward, 1.0f);
     }
-    of_wd_init(&c->wd, (uint32_t)c->params.command_timeout_ms * 1000u);
+    uint32_t timeout_ms = c->params.command_timeout_ms;
+    if (timeout_ms > CMD_WATCHDOG_TIMEOUT_MS) {
+        timeout_ms = CMD_WATCHDOG_TIMEOUT_MS;   /* the build's bound wins over the host's wish */
+    }
+    of_wd_init(&c->wd, timeout_ms * 1000u);
 }
 
 void of_ctrl_init(of_controller_t *c, uint32_t device_id, const uint16_t raw_counts[3], bool reset_by_iwdg)

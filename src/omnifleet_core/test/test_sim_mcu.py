@@ -9,7 +9,7 @@ import serial
 
 from omnifleet_core.protocol import (CommandFrame, FrameType, HelloAckFrame, HelloFrame, HelloResult,
                                      StateFrame, StatusFlags, StreamDecoder, encode_frame)
-from omnifleet_core.sim.mcu import CommandWatchdog, LinkFaults, SimulatedMcu, WatchdogState, frame_fate
+from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu, frame_fate
 
 
 def _exchange(port, frames, seconds, until=None):
@@ -56,11 +56,11 @@ def test_handshake_gating_and_reboot(tmp_path):
             out = _exchange(port, [good, *cmds], 0, until=_has_ack)
             acks = [f for f in out if isinstance(f, HelloAckFrame)]
             assert acks[0].result is HelloResult.OK and acks[0].acked_seq == 3
-            out = _exchange(port, [CommandFrame(7, (2000, 2000, 2000))], 0,
-                            until=lambda o: _last_state(o, lambda s: s.last_command_seq == 7 and min(s.counts) > 100))
-            last = _last_state(out)
+            driving = lambda s: s.last_command_seq == 7 and min(s.counts) > 30 and s.status & StatusFlags.ENABLED  # noqa: E731
+            out = _exchange(port, [CommandFrame(7, (2000, 2000, 2000))], 0, until=lambda o: _last_state(o, driving))
+            last = _last_state(out, driving)
             assert last.status & StatusFlags.ENABLED and last.last_command_seq == 7
-            assert all(c > 100 for c in last.counts)
+            assert all(c > 30 for c in last.counts) and all(d > 0 for d in last.duties)
             # A replayed (old) command is ignored.
             before, seen = len(mcu.applied), mcu.stats.frames_in_raw
             _exchange(port, [CommandFrame(5, (9, 9, 9))], 0, until=lambda _o: mcu.stats.frames_in_raw > seen)
@@ -69,21 +69,15 @@ def test_handshake_gating_and_reboot(tmp_path):
             out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.status & StatusFlags.CMD_TIMEOUT))
             last = _last_state(out)
             assert last.status & StatusFlags.CMD_TIMEOUT and last.status & StatusFlags.BRAKING
-            mcu.reboot()
-            out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.mcu_time_us < 1_000_000))
+            # The braked motors run down (the motor model's lag) before the reset, so that its counts
+            # restart at exactly zero.
+            out = _exchange(port, [], 0, until=lambda o: max(abs(w) for w in mcu.plant.wheel_speeds) < 1e-4)
+            t_before = _last_state(out).mcu_time_us
+            mcu.reboot()        # the clock restarts: the first STATE with an earlier time is after it
+            out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.mcu_time_us < t_before))
             last = _last_state(out)
             assert not last.status & StatusFlags.CONFIGURED and last.counts == (0, 0, 0)
             assert last.seq < 10
-
-
-def test_watchdog_port_matches_the_firmware_rules():
-    wd = CommandWatchdog(0.1)
-    assert wd.poll(0.0) is WatchdogState.IDLE
-    assert wd.accept(65535, 0.0) and wd.accept(0, 0.05)       # sequence wrap is newer
-    assert wd.poll(0.149) is WatchdogState.ACTIVE
-    assert wd.poll(0.151) is WatchdogState.TIMEOUT
-    assert not wd.accept(0, 0.2) and wd.poll(0.2) is WatchdogState.TIMEOUT
-    assert wd.accept(1, 0.2) and wd.poll(0.2) is WatchdogState.ACTIVE
 
 
 def test_fault_spec_parsing():

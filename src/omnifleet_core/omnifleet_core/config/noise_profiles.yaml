@@ -21,6 +21,10 @@ ideal:
   fiducial_yaw_sigma_rad: 0.0                  # Gaussian noise on the reported yaw
   fiducial_latency_s: 0.0                      # a sighting arrives this long after its frame
   fiducial_dropout: 0.0                        # probability that a sighting is missed
+# The ideal drive with the nominal motor's lag (the realistic profile's 70 ms): what a wheel PID can
+# control. The simulated MCU (sim/mcu.py), which runs the firmware's PID, uses it by default.
+ideal_motor:
+  motor_time_constant_s: 0.070
 realistic:
   motor_time_constant_s: 0.070
   pwm_dead_zone: 0.10

@@ -1,20 +1,34 @@
-"""A simulated STM32 motor controller on a pseudo-terminal, backed by the plant simulator.
+"""A simulated STM32 motor controller on a pseudo-terminal, running the firmware's own logic.
 
-It speaks the protocol of docs/protocol.md exactly like firmware/ does (HELLO/HELLO_ACK, COMMAND in,
-STATE out at 100 Hz, the same command watchdog), so the real ``serial_bridge`` opens its pty like a
-serial port and runs unchanged. Differences from the hardware, on purpose: the wheel-speed PID is not
-simulated (the plant's motor model takes the target as its command, as ``mock_bridge`` does), braking and
-coasting both command zero speed, and the pty has no baud-rate limit.
+Everything the board's logic does is the C of ``firmware/src/logic/``, loaded from its host build
+(``sim/firmware_logic.py``; ``make -C firmware host-lib``): frame decoding and encoding, HELLO
+validation, the controller state machine, the command watchdog at 1 kHz, the 16-bit counter extension,
+the per-wheel PID at 100 Hz on the simulated encoder counts, and the STATE frame with its status bits.
+This module is only what ``firmware/src/hw/`` is on the board: the UART bytes to and from the pty, the
+motors and encoders (the plant, driven by the PID's duty), the gyro, the latch sensor input, the reset
+(power-on or IWDG), and the main loop's timing, on the simulation clock: the MCU clock is the time since
+boot, the logic is polled at every millisecond and stepped every 10 ms of it, so the board's periods
+hold however the thread is scheduled (a starved thread catches up in order). So the real
+``serial_bridge`` opens the pty like a serial port and runs against the firmware it will run against
+on the robot. On purpose unlike the board: braking and coasting both put zero duty on the motor model
+(a first-order lag, see plant.py), and the pty carries bytes at once unless ``uart_pacing`` is set
+(then each byte takes the 86.8 us of 115200 8N1 each way, through a 256-byte transmit queue that drops
+a frame which does not fit, like board_uart_write).
 
-The latch: ENGAGE/RELEASE switch the actuator (LatchState.ACTUATOR_ON); LatchState.ENGAGED is the latch
-switch, ``latch_sensor()`` when one is given, else never set (no switch fitted reads open, as on the
-board): an armed actuator alone never reports the latch engaged.
+The latch: ENGAGE/RELEASE switch the actuator (LatchState.ACTUATOR_ON, the firmware's output);
+LatchState.ENGAGED is the latch switch, ``latch_sensor()`` when one is given, else never set (no switch
+fitted reads open, as on the board): an armed actuator alone never reports the latch engaged.
+
+The wheel PID needs a motor with lag to control: a plant whose noise profile has no motor time
+constant (``ideal``) is refused; ``ideal_motor`` is the ideal drive with the nominal motor lag.
 
 Fault injection (``LinkFaults``): per frame and per direction a ``corrupt`` probability (one byte
 flipped) and a ``drop`` probability; random ``garbage`` bursts toward the host; and the actions
 ``outage(s)`` (the link carries nothing), ``vanish(s)`` (the port disappears, then comes back under the
-same path, like a USB adapter re-plugged) and ``reboot()`` (counts, clock and sequence restart,
-unconfigured). They can also be scheduled from the spec string, e.g.
+same path, like a USB adapter re-plugged), ``reboot()`` (a reset: counts, clock and sequence restart,
+unconfigured) and ``hang()`` (the main loop stops: outputs frozen, nothing sent, until the independent
+watchdog resets the MCU about 100 ms later and its STATE frames report RESET_IWDG). They can also be
+scheduled from the spec string, e.g.
 ``corrupt=0.01,drop=0.01,garbage=0.5,outage_at=5,outage_s=0.2,reboot_at=8,vanish_at=12,vanish_s=2``.
 
 Run one on its own: ``python -m omnifleet_core.sim.mcu --link /tmp/robot1.tty --faults corrupt=0.01``.
@@ -22,8 +36,8 @@ Run one on its own: ``python -m omnifleet_core.sim.mcu --link /tmp/robot1.tty --
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
-import enum
 import math
 import os
 import random
@@ -37,18 +51,23 @@ from dataclasses import dataclass
 from typing import Callable
 
 from omnifleet_core.geometry import Pose2D
-from omnifleet_core.protocol import (DUTY_SCALE, CommandFrame, Frame, FrameType, HelloAckFrame,
-                                     HelloFrame, HelloResult, LatchCommand, LatchState, StateFrame,
-                                     StatusFlags, StreamDecoder, encode_frame, seq_newer)
+from omnifleet_core.protocol import CommandFrame, FrameType, LatchCommand, StreamDecoder
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
+from omnifleet_core.sim import firmware_logic
+from omnifleet_core.sim.firmware_logic import DRIVE_RUN, FRAME_COMMAND, FRAME_HELLO, WD_TIMEOUT, FirmwareBoard
 from omnifleet_core.sim.contacts import CollisionMonitor
 from omnifleet_core.sim.plant import Plant
 from omnifleet_core.sim.sensors import FleetSensors
 
-FIRMWARE_VERSION = 0x0100
-STATE_PERIOD_S = 0.010
-POLL_PERIOD_S = 0.002      # the watchdog's resolution in the simulation
+# The board's periods (firmware/src/hw/main.c, board.c), on the MCU clock [us].
+TICK_US = 1000              # SysTick: the command watchdog and drive mode
+CONTROL_PERIOD_US = 10000   # 100 Hz: encoders, PIDs, gyro, STATE frame
+IWDG_TIMEOUT_US = 100000    # the independent watchdog (board_iwdg_start)
+UART_BYTE_US = 10 / 115200 * 1e6    # 8N1: 10 bit times per byte
+UART_TX_QUEUE = 255         # board_uart_write's ring holds TX_SIZE - 1 bytes
+LOOP_WAIT_S = 0.002         # how long the simulation thread waits for pty bytes between steps
+MAX_STEP_US = 50000         # the most MCU time one wake-up simulates (see _advance)
 
 
 @dataclass
@@ -91,40 +110,6 @@ class LinkFaults:
         return cls(**values)
 
 
-class WatchdogState(enum.Enum):
-    IDLE = 'idle'
-    ACTIVE = 'active'
-    TIMEOUT = 'timeout'
-
-
-class CommandWatchdog:
-    """The firmware's command watchdog (firmware/src/logic/cmd_watchdog.c) in Python."""
-
-    def __init__(self, timeout_s: float = 0.1):
-        self.timeout_s = timeout_s
-        self.timeouts = 0
-        self.reset()
-
-    def reset(self) -> None:
-        self.state = WatchdogState.IDLE
-        self.last_seq: int | None = None
-        self.last_command_s = 0.0
-
-    def accept(self, seq: int, now_s: float) -> bool:
-        if self.last_seq is not None and not seq_newer(seq, self.last_seq):
-            return False
-        self.last_seq = seq
-        self.last_command_s = now_s
-        self.state = WatchdogState.ACTIVE
-        return True
-
-    def poll(self, now_s: float) -> WatchdogState:
-        if self.state is WatchdogState.ACTIVE and now_s - self.last_command_s >= self.timeout_s:
-            self.state = WatchdogState.TIMEOUT
-            self.timeouts += 1
-        return self.state
-
-
 @dataclass(frozen=True)
 class WatchdogFire:
     since_command_s: float      # time from the last accepted command to the watchdog firing
@@ -158,13 +143,21 @@ class SimulatedMcu:
     def __init__(self, plant: Plant | None = None, faults: LinkFaults | None = None, seed: int = 0,
                  link_path: str | None = None, params: RobotParams = DEFAULT_ROBOT,
                  latch_sensor: Callable[[], bool] | None = None, record_events: bool = True,
+                 firmware: str | os.PathLike | None = None, uart_pacing: bool = False,
                  contacts: CollisionMonitor | None = None):
-        self.plant = plant if plant is not None else Plant(Pose2D(), 'ideal', seed=seed, params=params)
+        self.plant = plant if plant is not None else Plant(Pose2D(), 'ideal_motor', seed=seed, params=params)
+        if self.plant.profile.motor_time_constant_s <= 0:
+            raise ValueError(f'SimulatedMcu: noise profile {self.plant.profile.name!r} has no motor lag '
+                             f'(motor_time_constant_s 0): the firmware\'s wheel PID cannot control a motor '
+                             f'that follows its duty at once; use e.g. \'ideal_motor\' or \'realistic\'')
         self.params = params
         self.faults = faults or LinkFaults()
         self.seed = seed
+        self.firmware = firmware_logic.library_path(firmware)
+        firmware_logic.load_library(self.firmware)      # fail here, clearly, if it is not built
+        self.uart_pacing = uart_pacing
         self._garbage_rng = random.Random(f'{seed}/garbage')
-        self._next_garbage_s: float | None = None
+        self._next_garbage_us: float | None = None
         self._out_index = 0                      # frames the MCU tried to send, for their fates
         self.link_path = link_path
         self.latch_sensor = latch_sensor
@@ -173,10 +166,12 @@ class SimulatedMcu:
         self.contacts = contacts
         self._collisions: list = []
         self.device_id = 0x51000000 | (seed & 0xFFFFFF)
+        self.gyro_ok = True                      # False: the gyro does not answer (GYRO_FAULT)
         self.stats = McuStats()
         self.events: list[McuEvent] = []
-        self.applied: list[CommandFrame] = []    # every COMMAND the MCU acted on
-        self.applied_s: list[float] = []         # and when (time.monotonic())
+        self.applied: list[CommandFrame] = []    # every COMMAND the firmware acted on
+        self.applied_s: list[float] = []         # and when (time.monotonic(), mapped from the MCU clock)
+        self.applied_us: list[int] = []          # and when on the MCU clock (us since its boot)
         self.genuine: set[tuple] = set()         # every COMMAND the host really sent (pre-fault)
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
@@ -185,9 +180,9 @@ class SimulatedMcu:
         self._slave: int | None = None
         self._slave_name = ''
         self._outage_until = 0.0
-        self._last_poll_s = time.monotonic()
+        self._last_wake_s = time.monotonic()
         self._vanished_until: float | None = None
-        self._counts_per_rad = params.counts_per_rev / (2.0 * math.pi)
+        self._hung_until_us: int | None = None
         # The gyro as the plant's sensor model has it (bias, noise per the noise profile).
         self._sensors = FleetSensors(self.plant.fleet, seed=seed, encoder_rate_hz=0.0)
         self._gyro_samples: list[tuple[float, float]] = []     # (rate [rad/s], period [s])
@@ -196,7 +191,7 @@ class SimulatedMcu:
         # only when collect_fiducials is set; take them with take_fiducials().
         self.collect_fiducials = False
         self._fiducials: list[FiducialSighting] = []
-        self._boot(time.monotonic())
+        self._boot(time.monotonic(), by_iwdg=False)
 
     # Lifecycle -----------------------------------------------------------------------------------
     @property
@@ -218,7 +213,6 @@ class SimulatedMcu:
         self._open_pty()
         self._running = True
         self._started_s = time.monotonic()
-        self._last_step_s = self._started_s
         self._thread = threading.Thread(target=self._run, name='simulated-mcu', daemon=True)
         self._thread.start()
         return self
@@ -275,32 +269,61 @@ class SimulatedMcu:
             self._vanished_until = time.monotonic() + duration_s
             self._event('vanish', duration_s)
 
-    def reboot(self) -> None:
-        """Reset the MCU: counts, clock and sequence restart; it must be configured again."""
+    def reboot(self, by_iwdg: bool = False) -> None:
+        """Reset the MCU: counts, clock and sequence restart; it must be configured again. ``by_iwdg``:
+        the reset flags say the independent watchdog did it (STATE reports RESET_IWDG)."""
         with self._lock:
-            self._boot(time.monotonic())
+            self._advance(time.monotonic())
+            self._boot(time.monotonic(), by_iwdg)
 
-    def _boot(self, now: float) -> None:
+    def hang(self) -> None:
+        """Stop the main loop (a firmware hang): the pins keep their last outputs, nothing is read or
+        sent, the independent watchdog is no longer kicked and resets the MCU ``IWDG_TIMEOUT_US`` later."""
+        with self._lock:
+            self._advance(time.monotonic())
+            self._hung_until_us = self._clock_us + IWDG_TIMEOUT_US
+            self._event('hang')
+
+    def _boot(self, now: float, by_iwdg: bool) -> None:
         self.boot_s = now
-        self.configured = False
-        self.watchdog = CommandWatchdog(0.1)
-        self.command: CommandFrame | None = None
-        self.tx_seq = 0
-        self.decoder = StreamDecoder(accept=[FrameType.HELLO, FrameType.COMMAND])
+        self._offset_s = now                     # time.monotonic() at MCU time 0 (see _advance)
+        self._clock_us = 0                       # the MCU clock: us since boot (as far as simulated)
+        self._plant_us = 0                       # the plant has been stepped up to this MCU time
+        self._next_tick_us = TICK_US
+        self._last_control_us = 0
+        self._hung_until_us = None
+        self._rx: collections.deque[tuple[float, bytes]] = collections.deque()   # (due us, bytes)
+        self._tx: collections.deque[tuple[float, bytes]] = collections.deque()
+        self._tx_line_free_us = 0.0
+        self._next_garbage_us = None
         self._genuine_decoder = StreamDecoder(accept=[FrameType.HELLO, FrameType.COMMAND])
-        self.latch_actuator_on = False
         self._count_base = self._plant_counts()
-        self._next_state_s = now
-        self.mode = 'stop'
-        self.plant.stop()
-        self._event('boot')
+        self.board = FirmwareBoard(self.device_id, self._raw_counts(), by_iwdg, self.firmware)
+        self._outputs = self.board.outputs()
+        self._wd_state = self.board.watchdog().state
+        self._apply_outputs()
+        self._event('boot', 'iwdg' if by_iwdg else 'power-on')
 
     # Introspection for tests ---------------------------------------------------------------------
     def counts(self) -> tuple[int, int, int]:
-        """The cumulative counts the MCU reports now (since its last boot)."""
+        """The cumulative encoder counts since the last boot (what the firmware extends)."""
         with self._lock:
             c = self._plant_counts()
             return tuple(int(a - b) for a, b in zip(c, self._count_base))
+
+    @property
+    def configured(self) -> bool:
+        return self.board.configured
+
+    @property
+    def latch_actuator_on(self) -> bool:
+        """The latch actuator output (PB3) as the firmware drives it."""
+        return self._outputs[2]
+
+    @property
+    def mode(self) -> str:
+        """The drive mode the firmware puts on the motor driver: 'coast', 'run' or 'brake'."""
+        return ('coast', 'run', 'brake')[self._outputs[0]]
 
     def take_fiducials(self) -> tuple[list[FiducialSighting], float]:
         """The camera sightings since the last call (times on the plant clock) and the plant time now."""
@@ -317,14 +340,64 @@ class SimulatedMcu:
     def events_of(self, kind: str) -> list[McuEvent]:
         return [e for e in self.events if e.kind == kind]
 
-    # The loop ------------------------------------------------------------------------------------
+    # The hardware around the logic ---------------------------------------------------------------
     def _plant_counts(self) -> list[int]:
         return [int(math.floor(float(c))) for c in self.plant.encoder_counts()]
 
-    def _event(self, kind: str, detail: object = None) -> None:
-        if self.record_events:
-            self.events.append(McuEvent(time.monotonic(), kind, detail))
+    def _raw_counts(self) -> tuple[int, int, int]:
+        """The three 16-bit timer counters (TIM2/3/4 in encoder mode)."""
+        return tuple((a - b) & 0xFFFF for a, b in zip(self._plant_counts(), self._count_base))
 
+    def _plant_to(self, t_us: int) -> None:
+        """Step the plant (with the outputs on the pins now) up to MCU time ``t_us``."""
+        dt = (t_us - self._plant_us) * 1e-6
+        if dt <= 0:
+            return
+        before = self.contacts.snapshot() if self.contacts is not None else None
+        self.plant.step(dt)
+        self._plant_us = t_us
+        if before is not None:
+            self._collisions += self.contacts.after_step(before)
+        for m in self._sensors.take(0):
+            if isinstance(m, GyroSample):
+                self._gyro_samples.append((m.rate_rad_s, m.period_s))
+            elif isinstance(m, FiducialSighting) and self.collect_fiducials:
+                self._fiducials.append(m)
+
+    def _apply_outputs(self) -> None:
+        """board_apply_outputs: the duty to the motor model (zero unless running), the latch pin."""
+        mode, duty, _ = self._outputs
+        duty = duty if mode == DRIVE_RUN else (0.0, 0.0, 0.0)
+        if self.contacts is not None:   # not into the rack it touches (the duty as the speed it asks)
+            w0 = self.params.no_load_speed_rad_s
+            duty = [w / w0 for w in self.contacts.gate(0, [d * w0 for d in duty])]
+        self.plant.drive(duty)
+
+    def _outputs_changed(self, t_us: int) -> None:
+        out = self.board.outputs()
+        if out != self._outputs:
+            self._plant_to(t_us)         # the old outputs held until now
+            self._outputs = out
+            self._apply_outputs()
+
+    def _gyro_mrad_s(self) -> int:
+        if self._gyro_samples:          # the mean rate since the last STATE frame
+            angle = sum(rate * period for rate, period in self._gyro_samples)
+            self._gyro_rad_s = angle / sum(period for _, period in self._gyro_samples)
+            self._gyro_samples.clear()
+        return int(round(self._gyro_rad_s * 1000))
+
+    def _latch_sensed(self) -> bool:
+        # The latch input is a switch (firmware: PB4, pulled up, closed by the engaged latch): with
+        # no switch fitted it reads open. The actuator's own state is never taken for the sensor.
+        return bool(self.latch_sensor()) if self.latch_sensor is not None else False
+
+    def _event(self, kind: str, detail: object = None, t_us: float | None = None) -> None:
+        if self.record_events:
+            t = time.monotonic() if t_us is None else self._monotonic(t_us)
+            self.events.append(McuEvent(t, kind, detail))
+
+    # The main loop -------------------------------------------------------------------------------
     def _run(self) -> None:
         while self._running:
             now = time.monotonic()
@@ -337,12 +410,11 @@ class SimulatedMcu:
                         self._event('reappear')
                     else:
                         self._advance(now)
-                        wait = POLL_PERIOD_S
-                        self._sleep(wait)
+                        self._sleep(LOOP_WAIT_S)
                         continue
                 master = self._master
             try:
-                readable, _, _ = select.select([master], [], [], POLL_PERIOD_S)
+                readable, _, _ = select.select([master], [], [], LOOP_WAIT_S)
             except (OSError, ValueError):
                 readable = []
             now = time.monotonic()
@@ -369,6 +441,12 @@ class SimulatedMcu:
             f.vanish_at = None
             self.vanish(f.vanish_s)
 
+    def _mcu_us(self, now: float) -> int:
+        return int((now - self._offset_s) * 1e6)
+
+    def _monotonic(self, t_us: float) -> float:
+        return self._offset_s + t_us * 1e-6
+
     def _read(self, now: float) -> None:
         try:
             data = os.read(self._master, 4096)
@@ -379,18 +457,30 @@ class SimulatedMcu:
         self.stats.bytes_in += len(data)
         if now < self._outage_until:
             return
+        # Frame by frame through the fault injection (the board sees what the faulty line carries).
+        blocks = []
         start = 0
         while True:
             end = data.find(0, start)
             if end < 0:
                 self._in_block += data[start:]
-                return
+                break
             block = bytes(self._in_block) + data[start:end + 1]
             self._in_block.clear()
             start = end + 1
-            self._receive_block(block, now)
+            block = self._line_in(block)
+            if block:
+                blocks.append(block)
+        # When the bytes came in is known only to within the thread's sleep (a few ms; on a loaded
+        # machine, a starved thread, much longer): the frames are spread over it, so that a host that
+        # wrote every 20 ms is seen writing every 20 ms, not in one burst after a silence the board's
+        # watchdog would have stopped the motors for.
+        span = min(max(self._mcu_us(now) - self._clock_us, 0), MAX_STEP_US)
+        for i, block in enumerate(blocks):
+            self._rx.append((self._clock_us + span * (i + 1) / len(blocks), block))
 
-    def _receive_block(self, block: bytes, now: float) -> None:
+    def _line_in(self, block: bytes) -> bytes:
+        """One block from the host through the simulated line: dropped, corrupted or intact."""
         self.stats.frames_in_raw += 1
         for frame in self._genuine_decoder.feed(block):
             if isinstance(frame, CommandFrame) and self.record_events:
@@ -398,129 +488,97 @@ class SimulatedMcu:
         fate = frame_fate(self.seed, 'in', self.stats.frames_in_raw - 1, self.faults)
         if fate.drop:
             self.stats.frames_in_dropped += 1
-            return
+            return b''
         if len(block) > 1 and fate.corrupt:
             self.stats.frames_in_corrupted += 1
             block = _corrupt(block, fate.rng)
-        for frame in self.decoder.feed(block):
-            self._handle(frame, now)
-
-    def _handle(self, frame: Frame, now: float) -> None:
-        if isinstance(frame, HelloFrame):
-            ok = _hello_valid(frame)
-            if ok:
-                self.configured = True
-                self.watchdog = CommandWatchdog(frame.command_timeout_ms / 1000.0)
-                self.command = None
-                self.plant.stop()
-            self._event('hello', ok)
-            self._send(HelloAckFrame(self._next_seq(), frame.seq, FIRMWARE_VERSION, self.device_id,
-                                     HelloResult.OK if ok else HelloResult.REJECTED), now)
-        elif isinstance(frame, CommandFrame):
-            if not self.configured or not self.watchdog.accept(frame.seq, now):
-                return
-            self.command = frame
-            if self.record_events:
-                self.applied.append(frame)
-                self.applied_s.append(now)
-            self.stats.commands_applied += 1
-            if frame.latch is LatchCommand.ENGAGE:
-                self.latch_actuator_on = True
-            elif frame.latch is LatchCommand.RELEASE:
-                self.latch_actuator_on = False
-            self._drive(now)
-
-    def _drive(self, now: float) -> None:
-        before = self.watchdog.state
-        state = self.watchdog.poll(now)
-        poll_gap = now - self._last_poll_s
-        self._last_poll_s = now
-        if state is WatchdogState.TIMEOUT and before is not WatchdogState.TIMEOUT:
-            # When it fired, and how long the simulation had not polled before (a busy machine).
-            self._event('watchdog_timeout', WatchdogFire(now - self.watchdog.last_command_s, poll_gap))
-        cmd = self.command
-        if (not self.configured or state is not WatchdogState.ACTIVE or cmd is None or cmd.brake
-                or not cmd.enable):
-            self.plant.stop()
-            self.mode = 'stop'
-            return
-        scale = 1.0 / self._counts_per_rad
-        limit = self.params.max_wheel_speed_rad_s
-        wheels = [max(-limit, min(limit, t * scale)) for t in cmd.targets_counts_s]
-        if self.contacts is not None:
-            wheels = self.contacts.gate(0, wheels)   # not into the rack it touches
-        self.plant.command(wheels)
-        self.mode = 'run'
+        return block
 
     def _advance(self, now: float) -> None:
-        dt = now - self._last_step_s
-        if dt > 0:
-            self._drive(now)
-            # The plant follows the MCU's clock exactly (no cap): a thread starved by a busy machine
-            # must not make the counts and the gyro describe less time than the frames' timestamps.
-            before = self.contacts.snapshot() if self.contacts is not None else None
-            self.plant.step(min(dt, 1.0))
-            self._last_step_s = now
-            if before is not None:
-                self._collisions += self.contacts.after_step(before)
-            for m in self._sensors.take(0):
-                if isinstance(m, GyroSample):
-                    self._gyro_samples.append((m.rate_rad_s, m.period_s))
-                elif isinstance(m, FiducialSighting) and self.collect_fiducials:
-                    self._fiducials.append(m)
-        if now >= self._next_state_s:
-            if self._gyro_samples:      # the mean rate since the last STATE frame
-                angle = sum(rate * period for rate, period in self._gyro_samples)
-                self._gyro_rad_s = angle / sum(period for _, period in self._gyro_samples)
-                self._gyro_samples.clear()
-            self._next_state_s = max(self._next_state_s + STATE_PERIOD_S, now)
-            self._send(self._state_frame(now), now)
-        if self.faults.garbage > 0:
-            # Bursts at Poisson arrival times drawn from their own stream: the same seed gives the
-            # same bursts at the same times after boot, however often the loop polls.
-            rng = self._garbage_rng
-            if self._next_garbage_s is None:
-                self._next_garbage_s = self.boot_s + rng.expovariate(self.faults.garbage)
-            while now >= self._next_garbage_s:
-                self._next_garbage_s += rng.expovariate(self.faults.garbage)
-                self.stats.garbage_bursts += 1
-                n = rng.randint(1, self.faults.garbage_max_bytes)
-                self._write(bytes(rng.randrange(256) for _ in range(n)), now)
+        """Run the board up to ``now``: received bytes, 1 kHz ticks and 100 Hz control steps in MCU
+        time order, then the transmit line and the garbage injection."""
+        gap_s = now - self._last_wake_s
+        self._last_wake_s = now
+        target = self._mcu_us(now)
+        if target - self._clock_us > MAX_STEP_US:
+            # The thread was starved (a loaded machine): what the host sent meanwhile sat in the pty,
+            # and simulating the whole gap would run the board blind, its watchdog braking for a
+            # silence that was the simulation's own. The MCU clock falls behind real time instead.
+            self._offset_s += (target - self._clock_us - MAX_STEP_US) * 1e-6
+            target = self._clock_us + MAX_STEP_US
+        while True:
+            rx_due = self._rx_due()
+            t = min(self._next_tick_us, rx_due)
+            if t > target:
+                break
+            self._clock_us = int(t)
+            if self._hung_until_us is not None:
+                if t >= self._hung_until_us:
+                    self._plant_to(self._hung_until_us)
+                    self._boot(self._monotonic(self._hung_until_us), by_iwdg=True)
+                    return self._advance(now)
+                self._rx.clear()                 # a hung loop reads nothing (the DMA ring overruns)
+                self._next_tick_us += TICK_US
+                continue
+            if rx_due <= self._next_tick_us:
+                self._receive(self._rx.popleft()[1], int(rx_due))
+            else:
+                self._tick(self._next_tick_us, gap_s)
+                self._next_tick_us += TICK_US
+        self._clock_us = max(self._clock_us, target)
+        # The plant is stepped at each control step and output change (100 Hz): enough for the
+        # encoders and the truth (at most 10 ms behind), and a fifth of the cost of every wake-up.
+        self._flush_tx(target)
+        self._garbage(target)
 
-    def _state_frame(self, now: float) -> StateFrame:
-        counts = self.counts()
-        wd = self.watchdog.state
-        running = self.mode == 'run'
-        status = StatusFlags(0)
-        if running:
-            status |= StatusFlags.ENABLED
-        if self.configured:
-            status |= StatusFlags.CONFIGURED
-        if wd is WatchdogState.TIMEOUT:
-            status |= StatusFlags.CMD_TIMEOUT
-        if self.configured and not running and (wd is WatchdogState.TIMEOUT or (self.command and self.command.brake)):
-            status |= StatusFlags.BRAKING
-        w0 = self.params.no_load_speed_rad_s
-        duties = tuple(int(round(max(-1.0, min(1.0, w / w0)) * DUTY_SCALE)) if running else 0
-                       for w in self.plant.fleet.commanded[0])
-        # The latch input is a switch (firmware: PB4, pulled up, closed by the engaged latch): with
-        # no switch fitted it reads open. The actuator's own state is never taken for the sensor.
-        sensed = bool(self.latch_sensor()) if self.latch_sensor is not None else False
-        latch = (LatchState.ENGAGED if sensed else 0) | (LatchState.ACTUATOR_ON if self.latch_actuator_on else 0)
-        mcu_us = int((now - self.boot_s) * 1e6) & 0xFFFFFFFF
-        wrap = lambda c: (c + 2**31) % 2**32 - 2**31  # noqa: E731  (int32 wrap like the firmware)
-        return StateFrame(self._next_seq(), mcu_us, tuple(wrap(c) for c in counts), duties,
-                          max(-32768, min(32767, int(round(self._gyro_rad_s * 1000)))),
-                          self.watchdog.last_seq or 0, int(status), self.decoder.counters.frames_bad & 0xFFFF,
-                          int(latch))
+    def _rx_due(self) -> float:
+        if not self._rx:
+            return math.inf
+        due, block = self._rx[0]
+        if not self.uart_pacing:
+            return due
+        # 115200 8N1: the byte is in the board's buffer when its stop bit ends.
+        return max(due, self._clock_us) + UART_BYTE_US
 
-    def _next_seq(self) -> int:
-        seq = self.tx_seq
-        self.tx_seq = (self.tx_seq + 1) & 0xFFFF
-        return seq
+    def _receive(self, data: bytes, t_us: int) -> None:
+        if self.uart_pacing and len(data) > 1:
+            self._rx.appendleft((t_us, data[1:]))        # the rest follows byte by byte
+            data = data[:1]
+        for r in self.board.receive(data, t_us):
+            if r.reply is not None:
+                self._send(r.reply, t_us)
+            if r.type == FRAME_HELLO:
+                self._event('hello', r.hello_ok, t_us)
+                self._wd_state = self.board.watchdog().state
+            elif r.type == FRAME_COMMAND and r.applied:
+                self.stats.commands_applied += 1
+                if self.record_events:
+                    targets, enable, brake, latch = self.board.command()
+                    self.applied.append(CommandFrame(r.seq, targets, enable, brake, LatchCommand(latch)))
+                    self.applied_s.append(self._monotonic(t_us))
+                    self.applied_us.append(t_us)
+        self._outputs_changed(t_us)
 
-    def _send(self, frame: Frame, now: float) -> None:
-        wire = encode_frame(frame)
+    def _tick(self, t_us: int, gap_s: float) -> None:
+        """One SysTick of main.c: the watchdog poll, and every 10 ms the control step and STATE."""
+        mode, wd_state = self.board.poll(t_us)
+        if wd_state == WD_TIMEOUT and self._wd_state != WD_TIMEOUT:
+            # When it fired (MCU time), and how long the simulation thread had slept (a busy machine).
+            wd = self.board.watchdog()
+            self._event('watchdog_timeout',
+                        WatchdogFire(((t_us - wd.last_command_us) & 0xFFFFFFFF) * 1e-6, gap_s), t_us)
+        self._wd_state = wd_state
+        if t_us - self._last_control_us >= CONTROL_PERIOD_US:
+            self._last_control_us = t_us
+            self._plant_to(t_us)
+            self.board.tick(t_us, self._raw_counts())
+            wire = self.board.state_frame(t_us, self._gyro_mrad_s(), self.gyro_ok, self._latch_sensed())
+            self._send(wire, t_us)
+            self._outputs_changed(t_us)     # new duties
+        elif mode != self._outputs[0]:
+            self._outputs_changed(t_us)     # the watchdog braked
+
+    def _send(self, wire: bytes, t_us: float) -> None:
         fate = frame_fate(self.seed, 'out', self._out_index, self.faults)
         self._out_index += 1
         if fate.drop:
@@ -529,8 +587,39 @@ class SimulatedMcu:
         if fate.corrupt:
             self.stats.frames_out_corrupted += 1
             wire = _corrupt(wire, fate.rng)
-        self.stats.frames_out += 1
-        self._write(wire, now)
+        if self.uart_pacing:
+            queued = sum(len(b) for _, b in self._tx)
+            if queued + len(wire) > UART_TX_QUEUE:
+                return                  # board_uart_write: a frame that does not fit is dropped
+            start = max(t_us, self._tx_line_free_us)
+            for k, byte in enumerate(wire):
+                self._tx.append((start + (k + 1) * UART_BYTE_US, bytes([byte])))
+            self._tx_line_free_us = start + len(wire) * UART_BYTE_US
+            self.stats.frames_out += 1
+        else:
+            self.stats.frames_out += 1
+            self._write(wire, time.monotonic())     # at once: a thread catching up answers early
+
+    def _flush_tx(self, t_us: float) -> None:
+        out = bytearray()
+        while self._tx and self._tx[0][0] <= t_us:
+            out += self._tx.popleft()[1]
+        if out:
+            self._write(bytes(out), time.monotonic())
+
+    def _garbage(self, t_us: int) -> None:
+        if self.faults.garbage <= 0:
+            return
+        # Bursts at Poisson arrival times drawn from their own stream: the same seed gives the same
+        # bursts at the same times after boot, however often the loop polls.
+        rng = self._garbage_rng
+        if self._next_garbage_us is None:
+            self._next_garbage_us = rng.expovariate(self.faults.garbage) * 1e6
+        while t_us >= self._next_garbage_us:
+            self._next_garbage_us += rng.expovariate(self.faults.garbage) * 1e6
+            self.stats.garbage_bursts += 1
+            n = rng.randint(1, self.faults.garbage_max_bytes)
+            self._write(bytes(rng.randrange(256) for _ in range(n)), time.monotonic())
 
     def _write(self, data: bytes, now: float) -> None:
         if self._master is None or now < self._outage_until:
@@ -567,17 +656,11 @@ def _corrupt(wire: bytes, rng: random.Random) -> bytes:
     return bytes(data)
 
 
-def _hello_valid(h: HelloFrame) -> bool:
-    gains = (h.kp, h.ki, h.kd, h.feedforward)
-    return (all(math.isfinite(g) and g >= 0 for g in gains) and math.isfinite(h.max_speed_counts_s)
-            and 0 < h.max_speed_counts_s <= 32767 and 10 <= h.command_timeout_ms <= 1000)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description='Run a simulated STM32 motor controller on a pty.')
     parser.add_argument('--link', help='create this symlink to the pty (a stable port path)')
     parser.add_argument('--faults', default='', help='fault spec, e.g. corrupt=0.01,drop=0.01,garbage=0.5')
-    parser.add_argument('--profile', default='ideal', help='plant noise profile')
+    parser.add_argument('--profile', default='ideal_motor', help='plant noise profile (needs a motor lag)')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--x', type=float, default=0.0, help='initial x [m] (map frame)')
     parser.add_argument('--y', type=float, default=0.0, help='initial y [m]')

@@ -1,4 +1,4 @@
-"""The plant simulator: true robot motion from commanded wheel speeds, integrated at 1 kHz.
+"""The plant simulator: true robot motion from commanded wheel speeds (or PWM duties), at 1 kHz.
 
 Per wheel i, each step of dt (1 ms):
   * duty d = clip(w_cmd / w_no_load, -1, 1); a PWM dead zone z gives a steady-state speed
@@ -208,6 +208,15 @@ class FleetPlant:
         """Command zero speed on all three wheels of robot ``index``."""
         self.commanded[index] = 0.0
 
+    def drive(self, index: int, duties: Sequence[float]) -> None:
+        """Set robot ``index``'s PWM duties in [-1, 1] (what a motor controller puts on the driver),
+        held until the next call. The motor model is duty-driven: this is ``command`` with the speeds
+        duty x no-load speed."""
+        d = np.asarray(duties, dtype=float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(np.abs(d) > 1.0):
+            raise ValueError(f'duties must be 3 finite numbers in [-1, 1], got {duties!r}')
+        self.commanded[index] = d * self.params.no_load_speed_rad_s
+
     # Dynamics -----------------------------------------------------------------------------------
     def _steady_state(self) -> np.ndarray:
         p = self.profile
@@ -363,6 +372,9 @@ class Plant:
 
     def stop(self) -> None:
         self.fleet.stop(0)
+
+    def drive(self, duties: Sequence[float]) -> None:
+        self.fleet.drive(0, duties)
 
     def _driven_speeds(self) -> np.ndarray:
         """(n, 3) the speeds [rad/s] the commands ask of nominal motors (through the PWM dead zone,
