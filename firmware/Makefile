@@ -3,6 +3,8 @@
 #   make test       build and run the host unit tests of the logic (src/logic) with the machine's gcc
 #   make host-lib   build/host/libomnifleet_logic.so: the logic for the host (the simulated MCU loads it);
 #                   DEFINES=-DCMD_WATCHDOG_TIMEOUT_MS=300 BUILD=build/wd300 builds a variant elsewhere
+#   make fuzz       build/host/fuzz: the logic under AddressSanitizer + UBSan against generated inputs
+#                   (make test runs FUZZ_INPUTS of them and replays test/corpus/)
 #   make flash      write build/firmware.bin with st-flash (ST-Link); see README.md for stm32flash
 #   make clean
 CROSS ?= arm-none-eabi-
@@ -30,7 +32,10 @@ DEFINES ?=
 HOST_LIB = $(BUILD)/host/libomnifleet_logic.so
 HOST_LIB_FLAGS = -std=c11 -O2 -g -Wall -Wextra -Werror -fPIC -shared -Isrc/logic $(DEFINES)
 
-.PHONY: all test flash clean size host-lib
+FUZZ_INPUTS ?= 20000
+CORPUS = $(wildcard test/corpus/*.bin)
+
+.PHONY: all test flash clean size host-lib fuzz
 
 all: $(BUILD)/firmware.bin $(BUILD)/firmware.hex size
 
@@ -61,8 +66,16 @@ $(HOST_LIB): $(LOGIC_SRC) host/host_access.c $(wildcard src/logic/*.h) Makefile
 
 host-lib: $(HOST_LIB)
 
-test: $(BUILD)/host/tests
-	./$(BUILD)/host/tests test/vectors.txt
+$(BUILD)/host/fuzz: $(LOGIC_SRC) test/fuzz.c $(wildcard src/logic/*.h) Makefile
+	@mkdir -p $(BUILD)/host
+	$(HOSTCC) $(HOST_FLAGS) $(DEFINES) $(LOGIC_SRC) test/fuzz.c -lm -o $@
+
+fuzz: $(BUILD)/host/fuzz
+
+test: $(BUILD)/host/tests $(BUILD)/host/fuzz
+	$(abspath $(BUILD))/host/tests test/vectors.txt
+	$(abspath $(BUILD))/host/fuzz -n $(FUZZ_INPUTS) -s 1
+	$(if $(CORPUS),$(abspath $(BUILD))/host/fuzz $(CORPUS))
 
 flash: $(BUILD)/firmware.bin
 	st-flash --reset write $< 0x08000000

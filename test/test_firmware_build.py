@@ -27,3 +27,16 @@ def test_firmware_cross_builds_and_fits(tmp_path):
     sp, reset = int.from_bytes(image[0:4], 'little'), int.from_bytes(image[4:8], 'little')
     assert sp == 0x20005000 and 0x08000000 < reset < 0x08010000 and reset & 1
     assert len(image) == flash
+
+
+@pytest.mark.timeout(300)
+def test_firmware_host_tests_fuzz_smoke_and_corpus(tmp_path):
+    """`make test`: the logic's unit tests, a short fuzz run (ASan + UBSan) and the regression corpus."""
+    out = subprocess.run(['make', '-s', '-C', str(FIRMWARE), 'test', f'BUILD={tmp_path}', 'FUZZ_INPUTS=3000'],
+                         capture_output=True, text=True, timeout=280)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert re.search(r'\d+ passed, 0 failed', out.stdout), out.stdout
+    runs = re.findall(r'inputs (\d+) seconds [\d.]+ per_second \d+ findings (\d+)', out.stdout)
+    corpus = sorted((FIRMWARE / 'test' / 'corpus').glob('*.bin'))
+    assert [int(n) for n, _ in runs] == [3000, len(corpus)] and all(f == '0' for _, f in runs), out.stdout
+    assert 'runtime error' not in out.stderr and 'Sanitizer' not in out.stderr, out.stderr

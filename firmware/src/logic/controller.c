@@ -15,14 +15,15 @@ void of_default_params(of_hello_t *p)
     p->flags = 0;
 }
 
-static bool finite_nonneg(float v)
+/* A gain in [0, OF_MAX_GAIN]: larger ones overflow the PID's float terms (inf - inf = NaN duty). */
+static bool gain_ok(float v)
 {
-    return isfinite(v) && v >= 0.0f;
+    return isfinite(v) && v >= 0.0f && v <= OF_MAX_GAIN;
 }
 
 bool of_params_valid(const of_hello_t *p)
 {
-    return finite_nonneg(p->kp) && finite_nonneg(p->ki) && finite_nonneg(p->kd) && finite_nonneg(p->feedforward)
+    return gain_ok(p->kp) && gain_ok(p->ki) && gain_ok(p->kd) && gain_ok(p->feedforward)
            && isfinite(p->max_speed_counts_s) && p->max_speed_counts_s > 0.0f && p->max_speed_counts_s <= 32767.0f
            && p->command_timeout_ms >= 10u && p->command_timeout_ms <= 1000u;
 }

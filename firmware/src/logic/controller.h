@@ -13,6 +13,7 @@
 #include "wheel_counter.h"
 
 #define OF_FIRMWARE_VERSION 0x0100u    /* 1.0 */
+#define OF_MAX_GAIN 1000.0f             /* the largest kp, ki, kd or feedforward a HELLO may set */
 
 typedef enum {
     OF_DRIVE_COAST = 0,     /* PWM off */
