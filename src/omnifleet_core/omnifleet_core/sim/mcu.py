@@ -312,6 +312,11 @@ class SimulatedMcu:
             return tuple(int(a - b) for a, b in zip(c, self._count_base))
 
     @property
+    def mcu_time_us(self) -> int:
+        """The MCU clock (us since the last boot) as far as the simulation has run it."""
+        return self._clock_us
+
+    @property
     def configured(self) -> bool:
         return self.board.configured
 
