@@ -63,3 +63,20 @@ int ofh_poll(of_controller_t *c, uint32_t now_us)
     of_ctrl_poll(c, now_us);
     return (int)c->out.mode | ((int)c->wd.state << 2);
 }
+
+/* The board's 1 kHz SysTick polls between two other events, in one call: of_ctrl_poll at first_us,
+ * first_us + 1000, ... while at most n polls, stopping after the first that changes the drive mode
+ * or the watchdog state (the caller then reacts). Returns how many polls ran; *bits as ofh_poll's. */
+uint32_t ofh_poll_ms(of_controller_t *c, uint32_t first_us, uint32_t n, int *bits)
+{
+    int before = (int)c->out.mode | ((int)c->wd.state << 2);
+    *bits = before;
+    for (uint32_t k = 0; k < n; k++) {
+        of_ctrl_poll(c, first_us + k * 1000u);
+        *bits = (int)c->out.mode | ((int)c->wd.state << 2);
+        if (*bits != before) {
+            return k + 1u;
+        }
+    }
+    return n;
+}

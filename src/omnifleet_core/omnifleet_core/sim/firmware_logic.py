@@ -67,6 +67,7 @@ def _load(path: Path) -> ctypes.PyDLL:
         'ofh_decoder_frames_bad': ([c_p], u32),
         'ofh_decoder_frames_ok': ([c_p], u32),
         'ofh_poll': ([c_p, u32], ctypes.c_int),
+        'ofh_poll_ms': ([c_p, u32, u32, i_p], u32),
         'of_ctrl_init': ([c_p, u32, ctypes.POINTER(u16), ctypes.c_bool], None),
         'of_decoder_init': ([c_p, ctypes.c_int], None),
         'of_decoder_push': ([c_p, u8, c_p], ctypes.c_bool),
@@ -164,6 +165,12 @@ class FirmwareBoard:
         state) after it."""
         bits = self.lib.ofh_poll(self._ctrl, now_us & 0xFFFFFFFF)
         return bits & 3, bits >> 2
+
+    def poll_ms(self, first_us: int, n: int) -> tuple[int, int, int]:
+        """Up to ``n`` 1 kHz polls from ``first_us`` (1 ms apart), stopping after the first that changes
+        the drive mode or the watchdog state: (polls run, drive mode, watchdog state)."""
+        done = self.lib.ofh_poll_ms(self._ctrl, first_us & 0xFFFFFFFF, n, ctypes.byref(self._int))
+        return int(done), self._int.value & 3, self._int.value >> 2
 
     def tick(self, now_us: int, raw_counts: tuple[int, int, int]) -> None:
         """The 100 Hz control step on the raw 16-bit encoder counters."""

@@ -527,6 +527,17 @@ class SimulatedMcu:
                 continue
             if rx_due <= self._next_tick_us:
                 self._receive(self._rx.popleft()[1], int(rx_due))
+                continue
+            # The plain 1 kHz polls before the next control step or received byte run in one call.
+            control_us = self._last_control_us + CONTROL_PERIOD_US
+            last_us = min(control_us - TICK_US, rx_due - 1, target)   # (a byte due at a poll's time: first)
+            n = int((last_us - self._next_tick_us) // TICK_US) + 1 if last_us >= self._next_tick_us else 0
+            if n > 0:
+                done, mode, wd_state = self.board.poll_ms(self._next_tick_us, n)
+                t_us = self._next_tick_us + (done - 1) * TICK_US
+                self._next_tick_us += done * TICK_US
+                self._clock_us = t_us
+                self._after_poll(t_us, mode, wd_state, gap_s)
             else:
                 self._tick(self._next_tick_us, gap_s)
                 self._next_tick_us += TICK_US
@@ -567,21 +578,29 @@ class SimulatedMcu:
     def _tick(self, t_us: int, gap_s: float) -> None:
         """One SysTick of main.c: the watchdog poll, and every 10 ms the control step and STATE."""
         mode, wd_state = self.board.poll(t_us)
+        if t_us - self._last_control_us < CONTROL_PERIOD_US:
+            self._after_poll(t_us, mode, wd_state, gap_s)
+            return
+        self._watchdog_event(t_us, wd_state, gap_s)
+        self._last_control_us = t_us
+        self._plant_to(t_us)
+        self.board.tick(t_us, self._raw_counts())
+        wire = self.board.state_frame(t_us, self._gyro_mrad_s(), self.gyro_ok, self._latch_sensed())
+        self._send(wire, t_us)
+        self._outputs_changed(t_us)     # new duties
+
+    def _after_poll(self, t_us: int, mode: int, wd_state: int, gap_s: float) -> None:
+        self._watchdog_event(t_us, wd_state, gap_s)
+        if mode != self._outputs[0]:
+            self._outputs_changed(t_us)     # the watchdog braked
+
+    def _watchdog_event(self, t_us: int, wd_state: int, gap_s: float) -> None:
         if wd_state == WD_TIMEOUT and self._wd_state != WD_TIMEOUT:
             # When it fired (MCU time), and how long the simulation thread had slept (a busy machine).
             wd = self.board.watchdog()
-            self._event('watchdog_timeout',
-                        WatchdogFire(((t_us - wd.last_command_us) & 0xFFFFFFFF) * 1e-6, gap_s), t_us)
+            self._event('watchdog_timeout', WatchdogFire(((t_us - wd.last_command_us) & 0xFFFFFFFF) / 1e6, gap_s),
+                        t_us)
         self._wd_state = wd_state
-        if t_us - self._last_control_us >= CONTROL_PERIOD_US:
-            self._last_control_us = t_us
-            self._plant_to(t_us)
-            self.board.tick(t_us, self._raw_counts())
-            wire = self.board.state_frame(t_us, self._gyro_mrad_s(), self.gyro_ok, self._latch_sensed())
-            self._send(wire, t_us)
-            self._outputs_changed(t_us)     # new duties
-        elif mode != self._outputs[0]:
-            self._outputs_changed(t_us)     # the watchdog braked
 
     def _send(self, wire: bytes, t_us: float) -> None:
         fate = frame_fate(self.seed, 'out', self._out_index, self.faults)
