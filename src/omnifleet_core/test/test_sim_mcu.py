@@ -9,7 +9,7 @@ import serial
 
 from omnifleet_core.protocol import (CommandFrame, FrameType, HelloAckFrame, HelloFrame, HelloResult,
                                      StateFrame, StatusFlags, StreamDecoder, encode_frame)
-from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu, frame_fate
+from omnifleet_core.sim.mcu import UART_BYTE_US, LinkFaults, SimulatedMcu, frame_fate
 
 
 def _exchange(port, frames, seconds, until=None):
@@ -157,3 +157,24 @@ def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
                 pose = plant.true_pose()
     assert hit.kind is ContactKind.OBSTACLE and hit.cell == (1, 1)
     assert abs(pose.y - 0.35) < 1e-6 and abs(pose.x - 0.75) < 1e-6, pose
+
+
+def test_uart_pacing_sends_at_115200_baud_through_a_256_byte_queue(tmp_path):
+    mcu = SimulatedMcu(seed=2, uart_pacing=True)
+    mcu._open_pty()         # no simulation thread: the line is driven by hand on the MCU clock
+    try:
+        fd = os.open(mcu.pty_name, os.O_RDONLY | os.O_NONBLOCK)
+        frame = bytes(range(1, 39)) + b'\x00'           # a STATE frame's 39 wire bytes
+        mcu._send(frame, 1000)
+        mcu._flush_tx(1000 + 5 * UART_BYTE_US + 1)      # 10 bit times per byte (86.8 us): 5 bytes are out
+        assert os.read(fd, 100) == frame[:5]
+        for k in range(5):                              # 6 frames fit (234 bytes), the 7th would not
+            mcu._send(frame, 1000)
+        assert mcu.stats.frames_out == 6
+        mcu._send(frame, 1000)
+        assert mcu.stats.frames_out == 6, 'a frame that does not fit the queue must be dropped'
+        mcu._flush_tx(1000 + 6 * 39 * UART_BYTE_US + 1)
+        assert os.read(fd, 1000) == frame[5:] + frame * 5
+        os.close(fd)
+    finally:
+        mcu._close_pty()
