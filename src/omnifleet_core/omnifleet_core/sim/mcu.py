@@ -67,7 +67,7 @@ IWDG_TIMEOUT_US = 100000    # the independent watchdog (board_iwdg_start)
 UART_BYTE_US = 10 / 115200 * 1e6    # 8N1: 10 bit times per byte
 UART_TX_QUEUE = 255         # board_uart_write's ring holds TX_SIZE - 1 bytes
 LOOP_WAIT_S = 0.002         # how long the simulation thread waits for pty bytes between steps
-MAX_STEP_US = 50000         # the most MCU time one wake-up simulates (see _advance)
+MAX_STEP_US = 250_000        # the most MCU time one wake-up simulates (see _advance)
 
 
 @dataclass
@@ -506,9 +506,9 @@ class SimulatedMcu:
         self._last_wake_s = now
         target = self._mcu_us(now)
         if target - self._clock_us > MAX_STEP_US:
-            # The thread was starved (a loaded machine): what the host sent meanwhile sat in the pty,
-            # and simulating the whole gap would run the board blind, its watchdog braking for a
-            # silence that was the simulation's own. The MCU clock falls behind real time instead.
+            # The thread was stopped (a suspended process, a very loaded machine): the MCU clock falls
+            # behind real time rather than catching up on a long gap in one go. (Shorter gaps are
+            # simulated; what the host sent meanwhile is spread over them: see _read.)
             self._offset_s += (target - self._clock_us - MAX_STEP_US) * 1e-6
             target = self._clock_us + MAX_STEP_US
         while True:
