@@ -53,12 +53,13 @@ class Run:
             time.sleep(0.05)
 
     def settle(self) -> None:
-        """Command zero and wait until the wheels (the PID against the motors' lag) are at rest and
-        the host has the frame that says so (bounded: a loaded machine runs the MCU clock slow)."""
+        """Command zero and wait until the wheels (the PID against the motors' lag) are at rest, but
+        for the PID's hunt of about a count per step, and the host has the frame that says so
+        (bounded: a loaded machine runs the MCU clock slow)."""
         self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
         time.sleep(0.3)
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and max(abs(w) for w in self.mcu.plant.wheel_speeds) > 1e-3:
+        while time.monotonic() < deadline and max(abs(w) for w in self.mcu.plant.wheel_speeds) > 0.05:
             self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
             time.sleep(0.05)
         time.sleep(0.1)

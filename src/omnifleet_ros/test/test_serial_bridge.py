@@ -128,11 +128,13 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         yaw = 2 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w) - 0.5
         assert yaw == pytest.approx(true.theta - start_true.theta, abs=0.01)
         assert mcu.applied[-1].targets_counts_s == (0, 0, 0) and not mcu.applied[-1].brake
-        # The firmware's PID brings the wheels to rest against the motors' lag.
+        # The firmware's PID brings the wheels to rest against the motors' lag; at a zero target it
+        # hunts by about a count per control step (the quantized speed it measures): 0.05 rad/s is
+        # 1.5 mm/s at the rim.
         deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and max(abs(w) for w in mcu.plant.wheel_speeds) >= 1e-3:
+        while time.monotonic() < deadline and max(abs(w) for w in mcu.plant.wheel_speeds) >= 0.05:
             spin_for(0.05)
-        assert max(abs(w) for w in mcu.plant.wheel_speeds) < 1e-3, mcu.plant.wheel_speeds
+        assert max(abs(w) for w in mcu.plant.wheel_speeds) < 0.05, mcu.plant.wheel_speeds
         assert wheels and [n for n in wheels[-1].name] == ['robot1/wheel1', 'robot1/wheel2', 'robot1/wheel3']
         assert imus and any(abs(m.angular_velocity.z - 0.3) < 0.02 for m in imus)
 
