@@ -137,7 +137,7 @@ def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
     from omnifleet_core.sim.contacts import CollisionMonitor, ContactKind
     from omnifleet_core.sim.plant import Plant
 
-    plant = Plant(Pose2D(0.75, 0.25, math.pi / 2))
+    plant = Plant(Pose2D(0.75, 0.25, math.pi / 2), 'ideal_motor')      # the firmware's PID needs a motor lag
     monitor = CollisionMonitor(plant.fleet, load_map(DEFAULT_MAP))
     counts_per_rad = 3960 / (2 * math.pi)
     targets = tuple(int(w * counts_per_rad) for w in inverse_kinematics(0.2, 0.0, 0.0))
@@ -156,7 +156,8 @@ def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
             with mcu.lock:
                 pose = plant.true_pose()
     assert hit.kind is ContactKind.OBSTACLE and hit.cell == (1, 1)
-    assert abs(pose.y - 0.35) < 1e-6 and abs(pose.x - 0.75) < 1e-6, pose
+    # (x: the wheel PIDs' transients against the motor lag steer it by a fraction of a millimetre)
+    assert abs(pose.y - 0.35) < 1e-6 and abs(pose.x - 0.75) < 1e-3, pose
 
 
 def test_uart_pacing_sends_at_115200_baud_through_a_256_byte_queue(tmp_path):
