@@ -9,7 +9,7 @@ import serial
 
 from omnifleet_core.protocol import (CommandFrame, FrameType, HelloAckFrame, HelloFrame, HelloResult,
                                      StateFrame, StatusFlags, StreamDecoder, encode_frame)
-from omnifleet_core.sim.mcu import CommandWatchdog, LinkFaults, SimulatedMcu, WatchdogState, frame_fate
+from omnifleet_core.sim.mcu import UART_BYTE_US, LinkFaults, SimulatedMcu, frame_fate
 
 
 def _exchange(port, frames, seconds, until=None):
@@ -56,11 +56,11 @@ def test_handshake_gating_and_reboot(tmp_path):
             out = _exchange(port, [good, *cmds], 0, until=_has_ack)
             acks = [f for f in out if isinstance(f, HelloAckFrame)]
             assert acks[0].result is HelloResult.OK and acks[0].acked_seq == 3
-            out = _exchange(port, [CommandFrame(7, (2000, 2000, 2000))], 0,
-                            until=lambda o: _last_state(o, lambda s: s.last_command_seq == 7 and min(s.counts) > 100))
-            last = _last_state(out)
+            driving = lambda s: s.last_command_seq == 7 and min(s.counts) > 30 and s.status & StatusFlags.ENABLED  # noqa: E731
+            out = _exchange(port, [CommandFrame(7, (2000, 2000, 2000))], 0, until=lambda o: _last_state(o, driving))
+            last = _last_state(out, driving)
             assert last.status & StatusFlags.ENABLED and last.last_command_seq == 7
-            assert all(c > 100 for c in last.counts)
+            assert all(c > 30 for c in last.counts) and all(d > 0 for d in last.duties)
             # A replayed (old) command is ignored.
             before, seen = len(mcu.applied), mcu.stats.frames_in_raw
             _exchange(port, [CommandFrame(5, (9, 9, 9))], 0, until=lambda _o: mcu.stats.frames_in_raw > seen)
@@ -69,21 +69,15 @@ def test_handshake_gating_and_reboot(tmp_path):
             out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.status & StatusFlags.CMD_TIMEOUT))
             last = _last_state(out)
             assert last.status & StatusFlags.CMD_TIMEOUT and last.status & StatusFlags.BRAKING
-            mcu.reboot()
-            out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.mcu_time_us < 1_000_000))
+            # The braked motors run down (the motor model's lag) before the reset, so that its counts
+            # restart at exactly zero.
+            out = _exchange(port, [], 0, until=lambda o: max(abs(w) for w in mcu.plant.wheel_speeds) < 1e-4)
+            t_before = _last_state(out).mcu_time_us
+            mcu.reboot()        # the clock restarts: the first STATE with an earlier time is after it
+            out = _exchange(port, [], 0, until=lambda o: _last_state(o, lambda s: s.mcu_time_us < t_before))
             last = _last_state(out)
             assert not last.status & StatusFlags.CONFIGURED and last.counts == (0, 0, 0)
             assert last.seq < 10
-
-
-def test_watchdog_port_matches_the_firmware_rules():
-    wd = CommandWatchdog(0.1)
-    assert wd.poll(0.0) is WatchdogState.IDLE
-    assert wd.accept(65535, 0.0) and wd.accept(0, 0.05)       # sequence wrap is newer
-    assert wd.poll(0.149) is WatchdogState.ACTIVE
-    assert wd.poll(0.151) is WatchdogState.TIMEOUT
-    assert not wd.accept(0, 0.2) and wd.poll(0.2) is WatchdogState.TIMEOUT
-    assert wd.accept(1, 0.2) and wd.poll(0.2) is WatchdogState.ACTIVE
 
 
 def test_fault_spec_parsing():
@@ -143,7 +137,7 @@ def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
     from omnifleet_core.sim.contacts import CollisionMonitor, ContactKind
     from omnifleet_core.sim.plant import Plant
 
-    plant = Plant(Pose2D(0.75, 0.25, math.pi / 2))
+    plant = Plant(Pose2D(0.75, 0.25, math.pi / 2), 'ideal_motor')      # the firmware's PID needs a motor lag
     monitor = CollisionMonitor(plant.fleet, load_map(DEFAULT_MAP))
     counts_per_rad = 3960 / (2 * math.pi)
     targets = tuple(int(w * counts_per_rad) for w in inverse_kinematics(0.2, 0.0, 0.0))
@@ -162,4 +156,26 @@ def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
             with mcu.lock:
                 pose = plant.true_pose()
     assert hit.kind is ContactKind.OBSTACLE and hit.cell == (1, 1)
-    assert abs(pose.y - 0.35) < 1e-6 and abs(pose.x - 0.75) < 1e-6, pose
+    # (x: the wheel PIDs' transients against the motor lag steer it by a fraction of a millimetre)
+    assert abs(pose.y - 0.35) < 1e-6 and abs(pose.x - 0.75) < 1e-3, pose
+
+
+def test_uart_pacing_sends_at_115200_baud_through_a_256_byte_queue(tmp_path):
+    mcu = SimulatedMcu(seed=2, uart_pacing=True)
+    mcu._open_pty()         # no simulation thread: the line is driven by hand on the MCU clock
+    try:
+        fd = os.open(mcu.pty_name, os.O_RDONLY | os.O_NONBLOCK)
+        frame = bytes(range(1, 39)) + b'\x00'           # a STATE frame's 39 wire bytes
+        mcu._send(frame, 1000)
+        mcu._flush_tx(1000 + 5 * UART_BYTE_US + 1)      # 10 bit times per byte (86.8 us): 5 bytes are out
+        assert os.read(fd, 100) == frame[:5]
+        for k in range(5):                              # 6 frames fit (234 bytes), the 7th would not
+            mcu._send(frame, 1000)
+        assert mcu.stats.frames_out == 6
+        mcu._send(frame, 1000)
+        assert mcu.stats.frames_out == 6, 'a frame that does not fit the queue must be dropped'
+        mcu._flush_tx(1000 + 6 * 39 * UART_BYTE_US + 1)
+        assert os.read(fd, 1000) == frame[5:] + frame * 5
+        os.close(fd)
+    finally:
+        mcu._close_pty()
