@@ -3,6 +3,7 @@ waiting for a restart, a FleetMove sent until the (possibly restarted) fleet tak
 on the simulator's ground truth (never on what the system says of itself)."""
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import time
@@ -10,9 +11,31 @@ import time
 from action_msgs.msg import GoalStatus
 
 from fleet_client import FOOTPRINT_RADIUS_M, FleetClient
-from omnifleet_ros.testing import Process
+from omnifleet_ros.testing import Process, omnifleet_command, ros_env
 
 COLLISION_M = 2 * FOOTPRINT_RADIUS_M
+
+
+@contextlib.contextmanager
+def launched_two_robots(domain: int, tail_lines: int, prepare=None):
+    """Two ideal robots on odometry poses, launched; yields (client, launcher) once the fleet is
+    ready over DDS (``prepare(client)`` runs before that wait); ends both, printing the launcher's
+    last ``tail_lines`` lines."""
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal',
+                                         '--localization', 'odom'), ros_env(domain), 'launch')
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: ', 150)
+        client = FleetClient(domain, ['robot1', 'robot2'])
+        if prepare is not None:
+            prepare(client)
+        client.wait_ready()
+        yield client, launcher
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(tail_lines))
 
 
 def cell(c: int, r: int, theta: float = 0.0) -> tuple[float, float, float]:

@@ -18,7 +18,7 @@ from omnifleet_interfaces.msg import Waypoint
 from fleet_client import FleetClient
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
 from supervision_helpers import (COLLISION_M, assert_at_goals, cell, current_pid, send_until_accepted,
-                                 wait_moving, wait_restarted, wait_still)
+                                 wait_moving, wait_restarted, wait_still, launched_two_robots)
 
 pytestmark = pytest.mark.timeout(240)
 NAMES = ['robot1', 'robot2']
@@ -27,22 +27,12 @@ Result = FleetMove.Result
 
 @pytest.fixture(scope='module')
 def fleet():
-    domain = unique_domain_id()
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal',
-                                         '--localization', 'odom'), ros_env(domain), 'launch')
-    client = None
-    try:
-        launcher.wait_for_line(r'\[launch\] ready: ', 150)
-        client = FleetClient(domain, NAMES)
+    def add_navigate_clients(client):
         client.nav = {n: client.action_client(NavigateWaypoints, f'/{n}/navigate_waypoints')
                       for n in NAMES}
-        client.wait_ready()
+    domain = unique_domain_id()
+    with launched_two_robots(domain, 150, add_navigate_clients) as (client, launcher):
         yield client, launcher, domain
-    finally:
-        if client is not None:
-            client.close()
-        launcher.stop(timeout_s=10)
-        print('launcher output:\n' + launcher.output_tail(150))
 
 
 def _shuttle(client: FleetClient):

@@ -17,7 +17,8 @@ from action_msgs.msg import GoalStatus
 from fleet_client import FleetClient
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
 from supervision_helpers import (COLLISION_M, TruthSteps, assert_at_goals, cell, current_pid,
-                                 send_until_accepted, wait_moving, wait_restarted, wait_still)
+                                 send_until_accepted, wait_moving, wait_restarted, wait_still,
+                                 launched_two_robots)
 
 pytestmark = pytest.mark.timeout(300)
 NAMES = ['robot1', 'robot2']
@@ -29,21 +30,9 @@ GROUP = 'robot1-robot2'
 
 @pytest.fixture(scope='module')
 def fleet():
-    domain = unique_domain_id()
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal',
-                                         '--localization', 'odom'), ros_env(domain), 'launch')
-    client = None
-    try:
-        launcher.wait_for_line(r'\[launch\] ready: ', 150)
-        client = FleetClient(domain, NAMES)
-        client.wait_ready()
+    with launched_two_robots(unique_domain_id(), 400) as (client, launcher):
         client.steps = TruthSteps(client)
         yield client, launcher
-    finally:
-        if client is not None:
-            client.close()
-        launcher.stop(timeout_s=10)
-        print('launcher output:\n' + launcher.output_tail(400))
 
 
 def _targets(client: FleetClient, home=HOME, away=AWAY):

@@ -182,17 +182,24 @@ class Switch:
             return 0.0
         return max(0.0, rng.gauss(p.delay_s, p.jitter_s) if p.jitter_s > 0 else p.delay_s)
 
+    @staticmethod
+    def _cut_off(port: _Port, multicast: bool) -> bool:
+        """The port's link passes nothing (blackout) or no multicast: counted, and True."""
+        if port.profile.blackout:
+            port.counters.blacked_out += 1
+            return True
+        if multicast and not port.profile.multicast:
+            port.counters.multicast_blocked += 1
+            return True
+        return False
+
     def receive(self, src: _Port, frame: bytes, now: float) -> None:
         """A frame from ``src``'s host: impair its uplink, forward, impair each downlink, hold or write."""
         if len(frame) < 14:
             return
         src.counters.frames_up += 1
-        if src.profile.blackout:
-            src.counters.blacked_out += 1
-            return
         multicast = is_ipv4_multicast(frame)
-        if multicast and not src.profile.multicast:
-            src.counters.multicast_blocked += 1
+        if self._cut_off(src, multicast):
             return
         if src.up.drops():
             src.counters.lost_up += 1
@@ -206,11 +213,7 @@ class Switch:
                 [p for p in self.ports.values() if p is not src]
         up_delay = self._delay(src, src.up.rng)
         for dst in targets:
-            if dst.profile.blackout:
-                dst.counters.blacked_out += 1
-                continue
-            if multicast and not dst.profile.multicast:
-                dst.counters.multicast_blocked += 1
+            if self._cut_off(dst, multicast):
                 continue
             if dst.down.drops():
                 dst.counters.lost_down += 1
