@@ -60,7 +60,7 @@ from omnifleet_ros.diagnostics import worst_by_robot
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
-from omnifleet_ros.qos import ACTION_CLIENT_QOS, EVENT_DEPTH
+from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 
 try:  # the docking interfaces; without them the dashboard shows no pairs
     from omnifleet_interfaces.msg import LatchState
@@ -263,7 +263,7 @@ class Dashboard(Node):
 
     def _client(self, action_type, name: str) -> ActionClient:
         if name not in self._action_clients:
-            self._action_clients[name] = ActionClient(self, action_type, name, **ACTION_CLIENT_QOS)
+            self._action_clients[name] = ActionClient(self, action_type, name, **ACTION_QOS)
         return self._action_clients[name]
 
     def _rejection_topic(self, action: str) -> None:

@@ -89,7 +89,7 @@ from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, go
                                        modes_from_msg)
 from omnifleet_ros.tf_publishing import TF_QOS, TF_TOPIC, seconds_to_stamp, transform_stamped
 from omnifleet_ros.waypoint_run import WaypointRun
-from omnifleet_ros.qos import ACTION_CLIENT_QOS, ACTION_SERVER_QOS, EVENT_DEPTH
+from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 
 NavResult = NavigateWaypoints.Result
 # Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -235,11 +235,11 @@ class DockCoordinator(Node):
         self.dock_server = ActionServer(
             self, Dock, '/fleet/dock', execute_callback=self._execute_dock,
             goal_callback=self._on_dock_goal, cancel_callback=lambda _gh: CancelResponse.ACCEPT,
-            callback_group=self.group, **ACTION_SERVER_QOS)
+            callback_group=self.group, **ACTION_QOS)
         self.undock_server = ActionServer(
             self, Undock, '/fleet/undock', execute_callback=self._execute_undock,
             goal_callback=self._on_undock_goal, cancel_callback=lambda _gh: CancelResponse.REJECT,
-            callback_group=self.group, **ACTION_SERVER_QOS)
+            callback_group=self.group, **ACTION_QOS)
         self.create_timer(1.0 / rate, self._tick, callback_group=self.group)
         self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
         self.last_failure = ''
@@ -273,7 +273,7 @@ class DockCoordinator(Node):
                                  lambda msg, m=m: self._on_reading(m, msg), 10, callback_group=g)
         m.cmd_pub = self.create_publisher(Twist, f'/{name}/cmd_vel', 10)
         m.nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints', callback_group=g,
-                             **ACTION_CLIENT_QOS)
+                             **ACTION_QOS)
         m.latch_client = self.create_client(SetBool, f'/{name}/latch', callback_group=g)
         self.members[name] = m
         return m
@@ -619,7 +619,7 @@ class DockCoordinator(Node):
             goal_callback=functools.partial(self._on_pair_goal, pair),
             handle_accepted_callback=functools.partial(self._on_pair_accepted, pair),
             cancel_callback=lambda _gh: CancelResponse.ACCEPT, callback_group=self.group,
-            **ACTION_SERVER_QOS)
+            **ACTION_QOS)
         self.pairs[name] = pair
         a.busy = b.busy = name
         self._publish_couplings()

@@ -93,7 +93,7 @@ from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, goal_id_hex,
                                        modes_msg)
-from omnifleet_ros.qos import ACTION_CLIENT_QOS, ACTION_SERVER_QOS, EVENT_DEPTH
+from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 
 Result = FleetMove.Result
 # Where the planner's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -230,7 +230,7 @@ class FleetPlanner(Node):
         self.server = ActionServer(self, FleetMove, '/fleet/move', execute_callback=self._execute,
                                    goal_callback=self._on_goal,
                                    handle_accepted_callback=lambda gh: gh.execute(),
-                                   cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_SERVER_QOS)
+                                   cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_QOS)
         self._publish_map()
         self.create_timer(1.0 / rate, self._tick)
         self.diagnostics = Diagnostics(self, self._statuses)
@@ -241,7 +241,7 @@ class FleetPlanner(Node):
 
     # ----- agents --------------------------------------------------------------------------------
     def _add_agent(self, spec: AgentSpec, body: CoupledBody | None = None) -> _Robot:
-        robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name, **ACTION_CLIENT_QOS),
+        robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name, **ACTION_QOS),
                        Liveness(timeout_s=self.timeout_s), body=body)
         robot.path_pub = self.create_publisher(Path, f'/{spec.name}/plan', 1)
         # Every robot's 50 Hz pose: a copy and a liveness time per message, decoded when read.

@@ -48,7 +48,7 @@ from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
 from omnifleet_ros.waypoint_run import WaypointRun
-from omnifleet_ros.qos import ACTION_SERVER_QOS, EVENT_DEPTH
+from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 
 Result = NavigateWaypoints.Result
 # Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -151,7 +151,7 @@ class NavigateServer(Node):
                 execute_callback=functools.partial(self._execute, robot),
                 goal_callback=lambda goal, r=robot: self._on_goal(r, goal),
                 handle_accepted_callback=lambda gh, r=robot: self._on_accepted(r, gh),
-                cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_SERVER_QOS)
+                cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_QOS)
             self.robots.append(robot)
         # A pair's robot_a carries no latch sensor: it learns that it is latched from the couplings.
         self.create_subscription(

@@ -18,9 +18,7 @@ EVENT_DEPTH = 1000       # rejections: one per rejected goal
 _SERVICE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=ACTION_SERVICE_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
-#: Keyword arguments of rclpy.action.ActionServer for every omnifleet action server.
-ACTION_SERVER_QOS = dict(goal_service_qos_profile=_SERVICE, result_service_qos_profile=_SERVICE,
-                         cancel_service_qos_profile=_SERVICE)
-#: Keyword arguments of rclpy.action.ActionClient for every omnifleet action client.
-ACTION_CLIENT_QOS = dict(goal_service_qos_profile=_SERVICE, result_service_qos_profile=_SERVICE,
-                         cancel_service_qos_profile=_SERVICE)
+#: Keyword arguments of rclpy.action.ActionServer and ActionClient for every omnifleet action (the
+#: three services' QoS; both ends name them alike).
+ACTION_QOS = dict(goal_service_qos_profile=_SERVICE, result_service_qos_profile=_SERVICE,
+                  cancel_service_qos_profile=_SERVICE)

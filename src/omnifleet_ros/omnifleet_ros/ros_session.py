@@ -16,7 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from omnifleet_ros.msg_yaml import goal_fingerprint
-from omnifleet_ros.qos import ACTION_CLIENT_QOS, EVENT_DEPTH
+from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 
 
 class RosSession:
@@ -44,7 +44,7 @@ class RosSession:
     def action_client(self, action_type, name: str, watch_rejections: bool = True) -> ActionClient:
         """An action client on this session's node (destroyed by ``close``); by default also
         collects the server's published rejection reasons."""
-        client = ActionClient(self.node, action_type, name, **ACTION_CLIENT_QOS)
+        client = ActionClient(self.node, action_type, name, **ACTION_QOS)
         self._action_clients.append(client)
         if watch_rejections:
             self.watch_rejections(name)

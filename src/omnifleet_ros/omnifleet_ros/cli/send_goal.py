@@ -19,7 +19,7 @@ import time
 
 import yaml
 
-from omnifleet_ros.qos import ACTION_CLIENT_QOS
+from omnifleet_ros.qos import ACTION_QOS
 
 COMMAND = 'send-goal'
 HELP = "send an action goal, e.g. send-goal /robot1/navigate_waypoints " \
@@ -79,7 +79,7 @@ def run(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     node = rclpy.create_node('omnifleet_send_goal')
-    client = ActionClient(node, action_type, args.action_name, **ACTION_CLIENT_QOS)
+    client = ActionClient(node, action_type, args.action_name, **ACTION_QOS)
     goal_handle = None
     future = None
     try:
