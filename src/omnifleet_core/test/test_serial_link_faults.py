@@ -14,7 +14,7 @@ from omnifleet_core.kinematics import inverse_kinematics
 from omnifleet_core.protocol import CommandFrame, StateFrame, StatusFlags, StreamDecoder, decode_block
 from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkState
 from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
-from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu, frame_fate
+from omnifleet_core.sim.mcu import TICK_US, LinkFaults, SimulatedMcu, frame_fate
 
 TWIST = (0.15, 0.05, 0.4)       # vx [m/s], vy [m/s], wz [rad/s]
 
@@ -137,11 +137,11 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     timeouts = [e for e in run.mcu.events_of('watchdog_timeout') if e.time_s >= start]
     assert timeouts, 'the MCU watchdog did not fire during the outage'
     # The link went quiet at `start`; the last command came up to 20 ms before, so the 100 ms watchdog
-    # stops the motors 80-100 ms after `start`. The simulated MCU is a thread on a shared machine: it
-    # must fire at its first poll after the 100 ms (the exact 1 kHz timing is checked on the C
-    # watchdog in firmware/test), and on an idle machine that poll comes within 2 ms.
+    # stops the motors 80-101 ms after `start`. The simulated MCU runs in its own clock: the watchdog
+    # is polled at each 1 kHz SysTick, so it fires at the first tick at or after 100 ms, less than one
+    # tick late (the C watchdog's timing itself is checked in firmware/test).
     fire = timeouts[0].detail
-    assert fire.since_command_s >= 0.1 and fire.since_command_s - fire.poll_gap_s < 0.1, fire
+    assert 0.1 <= fire.since_command_s < 0.1 + TICK_US * 1e-6, fire
     assert timeouts[0].time_s - start <= 0.1 + fire.poll_gap_s + 0.005, (timeouts[0].time_s - start, fire)
     stale_at = run.time_of(LinkState.STALE, start)
     assert stale_at is not None and stale_at - start <= 0.3, stale_at and stale_at - start
