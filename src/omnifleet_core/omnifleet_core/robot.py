@@ -26,6 +26,12 @@ class RobotParams:
     control_period_s: float = 0.05
     # Radius of the robot's round footprint, for collision checks and planning clearance.
     footprint_radius_m: float = 0.15
+    # The wheel drive the host sees through the firmware's wheel-speed PID: a first-order lag [s] and a
+    # dead zone (fraction of the no-load speed), the closed loop on the nominal motor identified by
+    # bench/drive_identification.py (section drive_identification of bench/RESULTS.md). The tracker
+    # compensates these on hardware; the simulator's open-loop noise profiles have their own.
+    drive_lag_s: float = 0.045
+    drive_dead_zone: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ('wheel_radius_m', 'wheel_base_m', 'no_load_speed_rad_s', 'control_period_s',
@@ -33,6 +39,10 @@ class RobotParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f'RobotParams.{name} must be a positive finite number, got {value!r}')
+        if not (math.isfinite(self.drive_lag_s) and 0 <= self.drive_lag_s < 1):
+            raise ValueError(f'RobotParams.drive_lag_s must be in [0, 1) s, got {self.drive_lag_s!r}')
+        if not (math.isfinite(self.drive_dead_zone) and 0 <= self.drive_dead_zone < 1):
+            raise ValueError(f'RobotParams.drive_dead_zone must be in [0, 1), got {self.drive_dead_zone!r}')
         if not 0 < self.speed_margin <= 1:
             raise ValueError(f'RobotParams.speed_margin must be in (0, 1], got {self.speed_margin!r}')
 

@@ -77,6 +77,13 @@ def drive_compensation_options(profile: NoiseProfile | str) -> dict:
             'pwm_dead_zone': profile.pwm_dead_zone}
 
 
+def closed_loop_drive_options(params: RobotParams = DEFAULT_ROBOT) -> dict:
+    """The tracker's drive-model options for a robot whose MCU closes the wheel-speed loop (the
+    firmware's PID: the hardware, and ``--sim-serial``): the robot's identified closed-loop lag and
+    dead zone, in the keys of ``drive_compensation_options``."""
+    return {'motor_time_constant_s': params.drive_lag_s, 'pwm_dead_zone': params.drive_dead_zone}
+
+
 def controller_options_for(controller: str, profile: NoiseProfile | str) -> dict:
     """Options that tell controller ``controller`` the drive's nominal model: the tracker takes the
     profile's motor lag and dead zone (it identifies the actual ones on line), the seed nothing.
@@ -147,6 +154,20 @@ def cross_track_errors(poses: Sequence[Pose2D], target_indices: Sequence[int],
         i = min(max(i, 0), len(waypoints) - 2)
         out[k] = abs(signed_cross_track(pose, waypoints[i], waypoints[i + 1]))
     return out
+
+
+def farthest_from_path(track: Sequence[Pose2D], vertices: Sequence[Pose2D]) -> float:
+    """The farthest any pose of ``track`` came from the polyline through ``vertices`` [m] (each pose's
+    distance to its nearest segment; for tracks with no target indices, e.g. recorded ground truth)."""
+    if len(vertices) < 2 or not track:
+        raise ValueError('farthest_from_path: need two vertices and a non-empty track')
+    a = np.array([[v.x, v.y] for v in vertices[:-1]])
+    d = np.array([[v.x, v.y] for v in vertices[1:]]) - a
+    length2 = np.maximum(np.sum(d * d, axis=1), 1e-18)
+    p = np.array([[q.x, q.y] for q in track])[:, None, :]
+    u = np.clip(np.sum((p - a) * d, axis=2) / length2, 0.0, 1.0)
+    gap = p - (a + u[:, :, None] * d)
+    return float(np.sqrt(np.sum(gap * gap, axis=2)).min(axis=1).max())
 
 
 def compute_metrics(samples: Sequence[TrackingSample], waypoints: Sequence[Pose2D]) -> TrackingMetrics:

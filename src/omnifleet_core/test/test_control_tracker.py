@@ -227,3 +227,14 @@ def test_a_wrong_drive_model_still_arrives_and_stops():
     truth = plant.true_pose()
     assert truth.distance_to(HOPS[5]) < 0.01
     np.testing.assert_allclose(plant.wheel_speeds, 0.0, atol=1e-6)
+
+
+def test_farthest_from_path_measures_to_the_nearest_segment():
+    from omnifleet_core.tracking import farthest_from_path
+    square = [Pose2D(0, 0), Pose2D(2, 0), Pose2D(2, 2), Pose2D(0, 2), Pose2D(0, 0)]
+    assert farthest_from_path([Pose2D(1, 0), Pose2D(2, 1.5)], square) == pytest.approx(0.0)
+    assert farthest_from_path([Pose2D(1, 0.01), Pose2D(1, 1)], square) == pytest.approx(1.0)
+    # Beyond a corner: the distance to the corner, not to the side's extension.
+    assert farthest_from_path([Pose2D(2.3, -0.4)], square) == pytest.approx(0.5)
+    with pytest.raises(ValueError):
+        farthest_from_path([], square)

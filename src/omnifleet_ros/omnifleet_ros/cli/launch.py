@@ -105,10 +105,14 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                    state_dir: str = ''):
     """ChildSpecs: (bridge, navigate server[, localization]) per group, then the fleet planner.
     With ``state_dir`` the bridges and localization nodes keep their state files there."""
-    from omnifleet_core.tracking import drive_compensation_options
+    from omnifleet_core.tracking import closed_loop_drive_options, drive_compensation_options
     from omnifleet_ros.supervisor import ChildSpec
     size = args.group_size or 25
     specs = []
+    # What the host's controllers compensate: through --sim-serial the firmware's PID closes the wheel
+    # loop (the robot's identified closed loop); the mock bridge's plant is driven open loop.
+    drive = (closed_loop_drive_options() if getattr(args, 'sim_serial', False)
+             else drive_compensation_options(args.noise))
     if getattr(args, 'sim_serial', False):
         from omnifleet_ros.sim_serial import serial_robot_children
         specs += serial_robot_children(names, poses, args, map_path, cell_size_m)
@@ -129,7 +133,7 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                 f'simulated robots {", ".join(members)}'))
         nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
-        for key, value in drive_compensation_options(args.noise).items():
+        for key, value in drive.items():
             nav += ['-p', f'drive_{key}:={float(value)}']
         if getattr(args, 'localization', 'odom') == 'fused':
             specs.append(ChildSpec(
@@ -151,15 +155,13 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
         if map_path:
             fleet += ['-p', f'map:={map_path}']
         specs.append(ChildSpec('fleet_planner', fleet, f'/fleet/move for {len(names)} robot(s)'))
-    from omnifleet_core.sim.noise import load_noise_profile
-    drive = load_noise_profile(args.noise)       # the coordinator compensates the nominal drive
     # The coordinator watches the robots' 50 Hz odometry and wheel states from the start only in a
     # small fleet; in a larger one it follows a robot from its first dock on (a few seconds of
     # discovery then), which keeps those streams off the wire for robots that never dock.
     watched = names if len(names) <= DOCK_WATCH_MAX_ROBOTS else []
     dock = [sys.executable, '-m', 'omnifleet_ros.dock_coordinator', '--ros-args',
-            '-p', f'pwm_dead_zone:={float(drive.pwm_dead_zone)}',
-            '-p', f'motor_time_constant_s:={float(drive.motor_time_constant_s)}']
+            '-p', f'pwm_dead_zone:={float(drive["pwm_dead_zone"])}',
+            '-p', f'motor_time_constant_s:={float(drive["motor_time_constant_s"])}']
     if watched:
         dock += ['-p', f'robots:={_ros_list(watched)}']
     if not getattr(args, 'no_fleet', False):
