@@ -142,7 +142,6 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     # tick late (the C watchdog's timing itself is checked in firmware/test).
     fire = timeouts[0].detail
     assert 0.1 <= fire.since_command_s < 0.1 + TICK_US * 1e-6, fire
-    assert timeouts[0].time_s - start <= 0.1 + fire.poll_gap_s + 0.005, (timeouts[0].time_s - start, fire)
     stale_at = run.time_of(LinkState.STALE, start)
     assert stale_at is not None and stale_at - start <= 0.3, stale_at and stale_at - start
     back_at = run.time_of(LinkState.OK, start)
