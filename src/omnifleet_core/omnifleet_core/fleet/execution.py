@@ -27,6 +27,7 @@ from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Grid, PlanningError
 
 from .adg import AdgState, Cell, DependencyGraph
+from .merge import MergeError, merge_plan
 
 Planner = Callable[[list[Cell], list[Cell], set[Cell]], list[list[Cell]]]
 """``planner(starts, goals, blocked_cells) -> paths``: plans agents on the fleet's grid with extra
@@ -134,6 +135,9 @@ class _Agent:
     retries: int = 0
     awaiting_pose: bool = False   # its goal failed for want of a pose: re-sent once one arrives
     recovering: bool = False      # lost, but heard again (its verdict may clear soon)
+    tag: str = ''                 # the goal it serves (several goals share one execution)
+    sent_through: int = 0         # the most actions ever sent in this plan (released to it)
+    canceled: bool = False        # its goal was canceled: it parks where it may (merge)
 
     @property
     def lost(self) -> bool:
@@ -155,7 +159,7 @@ class FleetExecution:
 
     def __init__(self, grid: Grid, names: Sequence[str], goals: Sequence[Pose2D],
                  poses: Sequence[Pose2D], planner: Planner, params: ExecutionParams = ExecutionParams(),
-                 static_blocked: Sequence[Cell] = ()):
+                 static_blocked: Sequence[Cell] = (), tag: str = ''):
         if not (len(names) == len(goals) == len(poses)) or not names:
             raise ValueError(f'names, goals, poses: need one of each per agent, got {len(names)}, '
                              f'{len(goals)}, {len(poses)}')
@@ -163,7 +167,8 @@ class FleetExecution:
         self.params = params
         self.planner = planner
         self.static_blocked = set(static_blocked)
-        self.agents = [_Agent(n, g, p, heading_rad=p.theta) for n, g, p in zip(names, goals, poses)]
+        self.agents = [_Agent(n, g, p, heading_rad=p.theta, tag=tag)
+                       for n, g, p in zip(names, goals, poses)]
         self.graph: DependencyGraph | None = None
         self.state: AdgState | None = None
         self.paths: list[list[Cell]] = []
@@ -173,6 +178,8 @@ class FleetExecution:
         self.canceled = False
         self.planning_error = ''
         self._settled_since_s: float | None = None
+        self._tag_since: dict[str, float] = {}
+        self.preempted: dict[str, list[tuple[str, str]]] = {}   # old tag -> [(name, newer tag)]
 
     # ----- planning ------------------------------------------------------------------------------
     def goal_cell(self, i: int) -> Cell:
@@ -211,8 +218,133 @@ class FleetExecution:
         self.plan_t0_s = now_s
         for a in self.agents:
             a.dispatched = -1
+            a.sent_through = 0
             if a.pose is not None:
                 a.heading_rad = a.pose.theta
+
+    def index(self, name: str) -> int | None:
+        return next((i for i, a in enumerate(self.agents) if a.name == name), None)
+
+    def merge(self, names: Sequence[str], goals: Sequence[Pose2D], poses: Sequence[Pose2D],
+              now_s: float, tag: str = '', time_limit_s: float = 2.0,
+              static_blocked: Sequence[Cell] | None = None) -> str:
+        """Add a goal while the plan runs (:mod:`.merge`): agents not in the plan are added from
+        their poses; agents in it are re-planned from their released cells and leave their earlier
+        goal (``preempted[old tag]``). Nobody else is stopped or re-planned. Returns '' or why the
+        goal could not be merged (then nothing changed)."""
+        if self.state is None or self.finished:
+            raise ValueError('merge: the execution is not running; plan a new one')
+        regoal: dict[int, Cell] = {}
+        regoal_pose: dict[int, Pose2D] = {}
+        new: list[tuple[Cell, Cell]] = []
+        added: list[_Agent] = []
+        try:
+            for n, g, p in zip(names, goals, poses):
+                cell = self.grid.world_to_cell(g.x, g.y)
+                i = self.index(n)
+                if i is None:
+                    new.append((self.grid.world_to_cell(p.x, p.y), cell))
+                    added.append(_Agent(n, g, p, heading_rad=p.theta, tag=tag))
+                else:
+                    if self.agents[i].lost or self.agents[i].rejoin_pending:
+                        return f'{n}: unresponsive; it cannot be given a new goal now'
+                    regoal[i] = cell
+                    regoal_pose[i] = g
+        except ValueError as exc:
+            return str(exc)
+        if static_blocked is not None:
+            self.static_blocked = set(static_blocked)
+        return self._merge(regoal, regoal_pose, new, added, now_s, tag, time_limit_s)
+
+    def _merge(self, regoal, regoal_pose, new, added, now_s, tag, time_limit_s) -> str:
+        step = self.params.step_duration_s
+        now_step = int(math.floor((now_s - self.plan_t0_s) / step))
+        released = [max(self.state.completed[i], a.sent_through) for i, a in enumerate(self.agents)]
+        try:
+            m = merge_plan(self.grid, self.paths, self.state.completed, released, regoal, new,
+                           now_step, self.static_blocked, time_limit_s,
+                           names=[a.name for a in self.agents] + [a.name for a in added])
+        except MergeError as exc:
+            return str(exc)
+        n_old = len(self.agents)
+        for i, a in enumerate(self.agents):
+            d = m.dropped[i]
+            if a.dispatched >= 0:
+                a.dispatched -= d
+            a.sent_through = max(a.sent_through - d, 0)
+            a.seq_through = {q: max(t - d, 0) for q, t in a.seq_through.items()}
+        for i in regoal:
+            a = self.agents[i]
+            if a.tag != tag and not a.canceled:
+                self.preempted.setdefault(a.tag, []).append((a.name, tag))
+            a.tag = tag
+            a.goal_pose = regoal_pose[i]
+            a.arrived = False
+            a.failed_reason = a.held_reason = ''
+            a.seq_final[a.seq] = False       # its running goal ends at its released cells now
+        self.agents.extend(added)
+        self.paths = m.paths
+        self.graph = DependencyGraph.from_paths(self.paths)
+        self.state = AdgState(self.graph)
+        self.state.completed = list(m.completed)
+        self.plan_t0_s += m.shift * step
+        self._settled_since_s = None
+        for a in self.agents[n_old:]:
+            a.dispatched = -1
+        return ''
+
+    def tag_agents(self, tag: str) -> list[int]:
+        return [i for i, a in enumerate(self.agents) if a.tag == tag]
+
+    def tag_done(self, tag: str, now_s: float) -> bool:
+        """Every agent of goal ``tag`` is settled (a lost one for ``rejoin_wait_s``), or the
+        execution finished."""
+        if self.finished:
+            return True
+        mine = [self.agents[i] for i in self.tag_agents(tag)]
+        if not all(a.settled for a in mine):
+            self._tag_since.pop(tag, None)
+            return False
+        if not any(a.lost for a in mine):
+            return True
+        since = self._tag_since.setdefault(tag, now_s)
+        if any(a.lost and a.recovering for a in mine):
+            self._tag_since[tag] = now_s
+            return False
+        return now_s - since >= self.params.rejoin_wait_s
+
+    def cancel_tag(self, tag: str, now_s: float) -> list[GoalCommand]:
+        """Cancel goal ``tag``. When no other goal's agent moves, as :meth:`cancel` (everyone parks
+        in one of its own cells). Else each moving agent of the goal is re-planned to stop at the
+        end of its released cells, or the nearest cell where it is out of the others' way; it is
+        reported canceled once parked (it stays the fleet's until then)."""
+        if all(a.settled for a in self.agents if a.tag != tag):
+            return self.cancel()
+        step_time = 0.5
+        for i in self.tag_agents(tag):
+            a = self.agents[i]
+            a.canceled = True
+            if a.settled:
+                continue
+            k = max(self.state.completed[i], a.sent_through)
+            acts = self.graph.actions[i]
+            stop = acts[k - 1].goal if k > 0 else self.graph.starts[i]
+            seen, frontier = {stop}, [stop]
+            candidates = []
+            while frontier and len(candidates) < 40:
+                cell = frontier.pop(0)
+                candidates.append(cell)
+                for nb in self.grid.neighbours(cell):
+                    if nb not in seen:
+                        seen.add(nb)
+                        frontier.append(nb)
+            theta = a.pose.theta if a.pose is not None else a.heading_rad
+            for cell in candidates:
+                x, y = self.grid.cell_to_world(cell)
+                if self._merge({i: cell}, {i: Pose2D(x, y, theta)}, [], [], now_s, tag,
+                               step_time) == '':
+                    break
+        return []
 
     def _replan(self, now_s: float) -> None:
         """Re-plan the agents that can still move, around the settled ones (blocked cells)."""
@@ -343,7 +475,7 @@ class FleetExecution:
             through = a.seq_through.get(seq, 0)
             if self.state is not None and through > self.state.completed[i]:
                 self.state.complete(i, through)
-            if a.seq_final.get(seq):
+            if a.seq_final.get(seq) and through >= len(self.graph.actions[i]):
                 a.arrived = True
             a.retries = 0
         elif transient:
@@ -461,7 +593,9 @@ class FleetExecution:
             k0 = self.state.completed[i]
             h = self.state.horizon(i)
             if a.dispatched >= 0 and h <= a.dispatched:
-                continue
+                if not (a.dispatched == total == k0 and not a.goal_running and not a.arrived):
+                    continue
+                # re-goaled (a merge) where it stands: its final goal is still to be sent
             if h == k0 and k0 < total:
                 # Nothing released yet: at most centre the robot in its cell, once.
                 if a.dispatched < 0 and k0 == 0 and self._off_centre(i):
@@ -502,6 +636,7 @@ class FleetExecution:
             waypoints[-1] = (x, y, a.goal_pose.theta)
         a.seq += 1
         a.dispatched = through
+        a.sent_through = max(a.sent_through, through)
         a.seq_through[a.seq] = through
         a.seq_final[a.seq] = final
         a.goal_running = True
@@ -538,10 +673,16 @@ class FleetExecution:
         k = self.state.completed[i]
         return sorted({self.agents[o].name for o, _ in self.state.blockers(i, k)})
 
-    def outcomes(self) -> list[AgentOutcome]:
+    def outcomes(self, tag: str | None = None) -> list[AgentOutcome]:
+        """Each agent's outcome (of goal ``tag`` only, if given, with the agents a newer goal took
+        over from it: CANCELED, 'NAME preempted by a newer fleet goal (fleet goal ID)')."""
         out = []
         for a in self.agents:
-            if a.arrived:
+            if tag is not None and a.tag != tag:
+                continue
+            if a.canceled and (a.arrived or self.canceled):
+                out.append(AgentOutcome(a.name, MissionError.CANCELED, 'canceled', a.pose))
+            elif a.arrived:
                 out.append(AgentOutcome(a.name, MissionError.NONE, '', a.pose))
             elif a.lost:
                 out.append(AgentOutcome(a.name, MissionError.ROBOT_UNRESPONSIVE,
@@ -556,15 +697,22 @@ class FleetExecution:
                 out.append(AgentOutcome(a.name, MissionError.CANCELED, 'canceled', a.pose))
             else:
                 out.append(AgentOutcome(a.name, MissionError.UNKNOWN, 'mission not finished', a.pose))
+        for name, newer in self.preempted.get(tag, []) if tag is not None else []:
+            a = self.agents[self.index(name)]
+            out.append(AgentOutcome(name, MissionError.CANCELED,
+                                    f'{name} preempted by a newer fleet goal (fleet goal {newer[:8]})',
+                                    a.pose))
         return out
 
-    def error(self) -> tuple[MissionError, str]:
-        """The mission's result code and message (NONE, '' when every agent arrived)."""
+    def error(self, tag: str | None = None) -> tuple[MissionError, str]:
+        """The mission's (or goal ``tag``'s) result code and message (NONE, '' when every agent
+        arrived)."""
         if self.planning_error:
             return MissionError.PLANNING_FAILED, f'planning failed: {self.planning_error}'
-        if self.canceled:
+        mine = [a for a in self.agents if tag is None or a.tag == tag]
+        if self.canceled or any(a.canceled for a in mine):
             return MissionError.CANCELED, 'canceled'
-        outs = self.outcomes()
+        outs = self.outcomes(tag)
         lost = [o for o in outs if o.error_code == MissionError.ROBOT_UNRESPONSIVE]
         if lost:
             return MissionError.ROBOT_UNRESPONSIVE, '; '.join(o.error_msg for o in lost)

@@ -61,6 +61,14 @@ class ReservationTable:
         self.park.pop(goal, None)
         cache.pop(goal, None)
 
+    def reserve(self, cell: int, times) -> None:
+        """Reserve ``cell`` at each of ``times`` (e.g. a robot's occupancy padded by a step)."""
+        times = [t for t in times if t >= 0]
+        if times:
+            self.vertex.setdefault(cell, set()).update(times)
+            self._intervals.pop(cell, None)
+            self.last_time = max(self.last_time, max(times))
+
     def vertex_free(self, cell: int, t: int) -> bool:
         """True if no planned robot is in ``cell`` at time ``t`` (moving or parked)."""
         park = self.park.get(cell)

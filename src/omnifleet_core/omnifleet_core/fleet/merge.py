@@ -1,0 +1,235 @@
+"""Goals at any time: merge new goals into a running plan (pure Python, no ROS).
+
+The fleet executes ONE plan (one action dependency graph, :mod:`.adg`) whatever the number of
+FleetMove goals. A new goal does not stop anyone: its robots are planned around the committed
+remaining paths of the robots already moving, and the merged plan becomes the new graph.
+
+* Robots already in the plan keep their paths (their *fixed* paths), unless the new goal names them.
+* A robot of the new goal that is not in the plan (idle, standing still) starts from its cell at the
+  current plan step; one that is in the plan (moving for an earlier goal, or parked after one) keeps
+  its *released* actions (those it may already be executing: up to its next unmet dependency when
+  it was last sent a goal) and is re-planned from the cell where they end (preemption).
+* Each robot to plan is planned with SIPP (:func:`planning.sipp.sipp_search`) in space-time around
+  the others: every fixed path is a reservation, padded by one step before and after each
+  occupancy (so no new dependency joins two robots moving in the same step: no rotation cycle),
+  and every cell another robot has entered or been released into is reserved from the start of
+  the new robot's search until that robot plans to leave it (so no complete or released action
+  gains a dependency on a new robot: a robot may already be driving into that cell, or, behind its
+  schedule, have passed it while the plan still has it ahead).
+* The executed history is trimmed first: every step before the earliest action that is not yet
+  complete is dropped (those actions are complete, their dependencies are met for ever).
+
+The merged plan is checked before it is used: it is a valid MAPF plan by the independent validator
+(:func:`planning.validate.plan_violations`), its dependency graph has no cycle, and every action that
+is complete or released has all its dependencies complete. Then executing it with the ADG is
+collision- and deadlock-free for any delays, across goals (docs/planning.md gives the argument).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+from omnifleet_core.planning import Grid
+from omnifleet_core.planning.distance import DistanceCache
+from omnifleet_core.planning.reservations import PlanningTimeout, ReservationTable
+from omnifleet_core.planning.sipp import paper_priority_order, sipp_search
+from omnifleet_core.planning.validate import plan_violations
+
+from .adg import Cell, DependencyGraph, MoveAction, moves_from_path
+
+
+class MergeError(RuntimeError):
+    """A goal that cannot be merged into the running plan; ``agent`` is the index (or None)."""
+
+    def __init__(self, message: str, agent: int | None = None):
+        super().__init__(message)
+        self.agent = agent
+
+
+@dataclass
+class Merged:
+    """The merged plan: ``paths`` of the existing agents (same order), then the new ones; per agent
+    the actions ``completed`` and ``released`` in the new paths; ``shift`` timesteps were trimmed
+    from the front (the plan clock moves on by shift steps); ``dropped[i]`` actions of existing
+    agent i went with them (all complete)."""
+
+    paths: list[list[Cell]]
+    completed: list[int]
+    released: list[int]
+    shift: int
+    dropped: list[int]
+
+
+def _cells(path: Sequence) -> list[Cell]:
+    return [(int(c[0]), int(c[1])) for c in path]
+
+
+def _released_times(acts: list[MoveAction], done: int, upto: int):
+    """(cell, last time) of the cells an agent entered or is released into: actions done .. upto-1,
+    each held until the agent's next action leaves it (or it arrives, for the last one)."""
+    for k in range(done, upto):
+        leave = acts[k + 1].time if k + 1 < len(acts) else acts[k].time + 1
+        yield acts[k].goal, leave
+
+
+def _reserve(table: ReservationTable, index, path: list[Cell], origin: int, park: bool) -> None:
+    """Reserve ``path`` (global timesteps) in ``table`` (timesteps from ``origin``), padded by one
+    step either side of each occupancy; parked at its last cell for ever if ``park``."""
+    if park:
+        tail = path[origin:] if len(path) > origin else [path[-1]]
+        table.add_path([index(c) for c in tail])
+    else:
+        for t in range(origin, len(path) - 1):
+            if path[t + 1] != path[t]:
+                table.edges.add((t - origin, index(path[t]), index(path[t + 1])))
+    for t in range(max(origin - 1, 0), len(path)):
+        table.reserve(index(path[t]), (t - 1 - origin, t - origin, t + 1 - origin))
+
+
+def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[int],
+               released: Sequence[int], regoal: dict[int, Cell],
+               new: Sequence[tuple[Cell, Cell]], now_step: int, static_blocked=(),
+               time_limit_s: float = 2.0, names: Sequence[str] | None = None) -> Merged:
+    """Merge goals into a running plan (see the module docstring).
+
+    Args:
+        grid: the planning grid (free cells where a robot fits).
+        paths: each existing agent's path, one cell per timestep from the plan's step 0.
+        completed, released: per existing agent, its actions complete and released (sent).
+        regoal: existing agent index -> its new goal cell (it is re-planned from its released cells).
+        new: (start cell, goal cell) of each agent to add (standing still in its start cell).
+        now_step: the plan step of now (new agents start then).
+        static_blocked: cells of robots outside the plan (obstacles for the robots planned now).
+        time_limit_s: wall-clock bound on the planning.
+        names: agent names (existing then new) for the messages.
+    Raises:
+        MergeError naming the agent when no merged plan was found.
+    """
+    deadline = time.monotonic() + time_limit_s
+    n_old = len(paths)
+    total = n_old + len(new)
+    label = (lambda i: names[i]) if names is not None else (lambda i: f'agent {i}')
+    old = [_cells(p) for p in paths]
+    acts = [moves_from_path(i, p) for i, p in enumerate(old)]
+    # 1. Trim the executed history.
+    cut = max(int(now_step), 0)
+    for i in range(n_old):
+        if completed[i] < len(acts[i]):
+            cut = min(cut, acts[i][completed[i]].time)
+    trimmed = [p[cut:] if len(p) > cut else [p[-1]] for p in old]
+    dropped = [sum(1 for a in acts[i] if a.time < cut) for i in range(n_old)]
+    comp = [completed[i] - dropped[i] for i in range(n_old)]
+    rel = [max(released[i], completed[i]) - dropped[i] for i in range(n_old)]
+    tacts = [moves_from_path(i, p) for i, p in enumerate(trimmed)]
+    now_local = max(int(now_step) - cut, 0)
+    # 2. What to plan: start cell, start time, the committed prefix, the goal.
+    todo: dict[int, tuple[Cell, int, list[Cell], Cell]] = {}
+    for i, goal in regoal.items():
+        r = rel[i]
+        if r > 0:
+            e, te = tacts[i][r - 1].goal, tacts[i][r - 1].time + 1
+        else:
+            e, te = trimmed[i][0], 0
+        prefix = (trimmed[i] + [trimmed[i][-1]] * (te + 1))[:te + 1]
+        todo[i] = (e, te, prefix, (int(goal[0]), int(goal[1])))
+    for k, (s, g) in enumerate(new):
+        s, g = (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
+        todo[n_old + k] = (s, now_local, [s] * (now_local + 1), g)
+    final: list[list[Cell] | None] = [list(p) for p in trimmed] + [None] * len(new)
+    for i in todo:
+        final[i] = None
+    # Actions each agent is released into (for the reservations): existing agents' kept actions.
+    kept = {i: tacts[i] if i not in todo else tacts[i][:rel[i]] for i in range(n_old)}
+    plan_grid = grid
+    if static_blocked:
+        mask = grid.blocked.copy()
+        for col, row in static_blocked:
+            if grid.in_bounds((col, row)):
+                mask[row, col] = True
+        for i in todo:                 # (a robot of the plan is never its own obstacle)
+            for c in (todo[i][0], todo[i][3]):
+                if grid.in_bounds(c) and not grid.blocked[c[1], c[0]] and mask[c[1], c[0]]:
+                    raise MergeError(f'{label(i)}: cell {c} is taken by a robot outside the plan', i)
+        plan_grid = Grid(mask, cell_size_m=grid.cell_size_m, name=grid.name)
+    index = plan_grid.index
+    table_nb = plan_grid.neighbour_table()
+    cache = DistanceCache(plan_grid)
+    w = plan_grid.width
+
+    def plan_one(i: int) -> list[Cell] | None:
+        start, origin, _prefix, goal = todo[i]
+        table = ReservationTable()
+        exact_at_start = False
+        for j in range(total):
+            if j == i:
+                continue
+            p = final[j]
+            if p is not None:           # fixed, or planned already: its whole path, parked
+                try:
+                    _reserve(table, index, p, origin, park=True)
+                except ValueError:
+                    raise MergeError(f'{label(i)}: two robots would end in one cell', i) from None
+                exact_at_start |= (p[origin] if origin < len(p) else p[-1]) == start
+            else:                       # not planned yet: the part it is committed to
+                _reserve(table, index, todo[j][2], origin, park=False)
+                q = todo[j][2]
+                exact_at_start |= origin < len(q) and q[origin] == start
+            if j < n_old:
+                for cell, leave in _released_times(kept[j], 0, rel[j]):
+                    table.reserve(index(cell), range(0, leave - origin + 1))
+        if exact_at_start:
+            raise MergeError(f'{label(i)}: another robot is planned in its cell {start}', i)
+        s = index(start)
+        occupied = table.vertex.get(s)
+        if occupied is not None and 0 in occupied:      # only the padding: it may leave at once
+            occupied.discard(0)
+            table._intervals.pop(s, None)
+        h = cache.to(goal)
+        found = sipp_search(table_nb, table, s, index(goal), h, deadline)
+        if found is None:
+            return None
+        return [(c % w, c // w) for c in found]
+
+    keys = list(todo)
+    order = [keys[k] for k in paper_priority_order([todo[i][0] for i in keys],
+                                                   [todo[i][3] for i in keys])]
+    failed: list[int] = []
+    for _attempt in range(2 * len(order) + 1):
+        for i in todo:
+            final[i] = None
+        failed = []
+        try:
+            for i in order:
+                path = plan_one(i)
+                if path is None:
+                    failed.append(i)
+                    break
+                final[i] = todo[i][2] + path[1:]
+        except PlanningTimeout:
+            raise MergeError(f'no merged plan within {time_limit_s:g} s') from None
+        if not failed:
+            break
+        if time.monotonic() > deadline:
+            break
+        order = failed + [i for i in order if i not in failed]
+    if failed:
+        i = failed[0]
+        raise MergeError(f'{label(i)}: no path to its goal {todo[i][3]} around the robots already '
+                         f'moving', i)
+    merged = [list(p) for p in final]
+    problems = plan_violations(grid, [p[0] for p in merged], [p[-1] for p in merged], merged, limit=3)
+    if problems:
+        raise MergeError('the merged plan is not valid: ' + '; '.join(problems))
+    graph = DependencyGraph.from_paths(merged)
+    if graph.find_cycle() is not None:
+        raise MergeError('the merged plan has robots rotating in a closed loop (a dependency cycle)')
+    done = comp + [0] * len(new)
+    sent = rel + [0] * len(new)
+    for i in range(total):
+        for k in range(sent[i]):
+            late = [(o, kk) for o, kk in graph.depends_on[i][k] if done[o] <= kk]
+            if late:
+                raise MergeError(f'{label(i)}: its action {k}, already released, would wait for '
+                                 f'{", ".join(label(o) for o, _ in late)}', i)
+    return Merged(merged, done, sent, cut, dropped)
