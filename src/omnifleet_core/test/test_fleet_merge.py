@@ -203,8 +203,29 @@ def test_a_moving_robot_is_preempted_from_its_released_cells():
     m = merge_plan(CORRIDOR, paths, completed=[1], released=[3], regoal={0: (3, 0)}, new=[],
                    now_step=1)
     p = m.paths[0]
-    assert p[:3] == [(1, 1), (2, 1), (3, 1)]            # its released cells, kept
+    assert p[:2] == [(1, 1), (2, 1)]          # the action it may be in the middle of, kept
     assert p[-1] == (3, 0) and (4, 1) not in p
+    assert m.released[0] == 1
+
+
+def test_a_preempted_robot_released_to_its_goal_turns_at_the_next_cell():
+    """robot3, released along the whole top aisle, is given a goal down a cross aisle after one
+    cell: its next navigate goal (sent at once) goes from the next cell to the new goal, not on
+    to the old one."""
+    scen = default_scenario(3)
+    g = scen.grid
+    ex = FleetExecution(g, ['robot3'], [pose(g, (10, 0))], [pose(g, (2, 0))],
+                        grid_planner(g, 'auto', 1.0), ExecutionParams(step_duration_s=2.5), tag='A')
+    assert ex.plan(0.0) == ''
+    (cmd,) = ex.step(0.0)
+    assert cmd.through == 8
+    ex.on_goal_answer(0, cmd.seq, True)
+    ex.on_pose(0, pose(g, (3, 0)))
+    assert ex.merge(['robot3'], [pose(g, (5, 2))], [pose(g, (3, 0))], 3.0, 'B') == ''
+    (cmd,) = ex.step(3.1)
+    cells = [g.world_to_cell(x, y) for x, y, _ in cmd.waypoints]
+    assert cells == [(4, 0), (5, 0), (5, 1), (5, 2)] and cmd.final
+    assert ex.outcomes('A')[0].error_msg == 'robot3 preempted by a newer fleet goal (fleet goal B)'
 
 
 def test_a_goal_that_cannot_be_merged_is_refused_with_the_robot():

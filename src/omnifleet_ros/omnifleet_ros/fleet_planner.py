@@ -150,6 +150,11 @@ class _Mission:
     ticks: int = 0
     goal_id: str = ''                           # the FleetMove's goal id (its robots' modes)
     claimed: list = field(default_factory=list)  # the robots it claimed (moving)
+    cancel_sent: bool = False
+
+    def current(self) -> list[str]:
+        """Its robots that still serve it (a newer goal may have taken some over)."""
+        return [n for n in self.names if self.execution.agents[self.index[n]].tag == self.goal_id]
 
 
 class FleetPlanner(Node):
@@ -208,7 +213,8 @@ class FleetPlanner(Node):
         self.robots: dict[str, _Robot] = {}
         self.latched_in: dict[str, str] = {}     # latched member -> its pair's agent name
         self._couplings: Couplings | None = None
-        self.mission: _Mission | None = None
+        self.execution: FleetExecution | None = None   # ONE plan for every running goal
+        self.missions: dict[str, _Mission] = {}          # goal id -> its FleetMove
         for name in names:
             self._add_agent(AgentSpec.robot(name, pose_topic, self.footprint_m))
         self.modes = ModeBoard(names)
@@ -224,7 +230,6 @@ class FleetPlanner(Node):
         self.map_pub = self.create_publisher(OccupancyGrid, '/map', latched)
         self.marker_pub = self.create_publisher(MarkerArray, '/fleet/markers', latched)
         self.reject_pub = self.create_publisher(GoalRejection, '/fleet/move/rejections', EVENT_DEPTH)
-        self.mission: _Mission | None = None
         self._last_tick = time.monotonic()
         self._grace_until = 0.0
         self.server = ActionServer(self, FleetMove, '/fleet/move', execute_callback=self._execute,
@@ -256,7 +261,7 @@ class FleetPlanner(Node):
         self._couplings = msg
         current = {c.name: c for c in msg.pairs}
         for name in [n for n, r in self.robots.items() if r.spec.members and n not in current]:
-            if self.mission is not None and name in self.mission.index:
+            if self.execution is not None and self.execution.index(name) is not None:
                 continue                       # its mission ends first (its server is gone)
             robot = self.robots.pop(name)
             robot.client.destroy()
@@ -366,11 +371,24 @@ class FleetPlanner(Node):
         verdicts = {n: self._verdict(r, now) for n, r in self.robots.items()}
         return {n: why for n, why in verdicts.items() if why}
 
+    def _running(self) -> FleetExecution | None:
+        ex = self.execution
+        return ex if ex is not None and not ex.finished else None
+
     def _check_goal(self, goal) -> str | None:
-        if self.mission is not None:
-            return (f'the fleet is running a goal for {", ".join(self.mission.names)}; wait for it '
-                    f'or cancel it first')
         names = list(goal.robots)
+        running = self._running()
+        if running is not None:
+            # Goals at any time: merged into the running plan (omnifleet_core.fleet.merge), which
+            # plans robots of one cell; a coupled pair's footprint is planned only on its own.
+            pairs = [n for n in names if n in self.robots and self.robots[n].body is not None]
+            pairs += [a.name for a in running.agents if self.robots.get(a.name) is not None
+                      and self.robots[a.name].body is not None and not a.settled]
+            if pairs:
+                busy = ', '.join(a.name for a in running.agents if not a.settled)
+                return (f'the fleet is running a goal for {busy} with the coupled pair '
+                        f'{pairs[0]}; a pair\'s goal is planned only while no other robot moves: '
+                        f'wait for it or cancel it first')
         goals = [(w.x, w.y, w.theta) for w in goal.goals]
         for i, n in enumerate(names[:len(self.robots) + 1]):
             if n in self.latched_in:
@@ -383,8 +401,13 @@ class FleetPlanner(Node):
         occupied = {}
         for n, r in self.robots.items():
             if n not in self.latched_in:
-                for cell in self._cells_of(r):
-                    occupied[cell] = n
+                i = running.index(n) if running is not None else None
+                if i is None:
+                    for cell in self._cells_of(r):
+                        occupied[cell] = n
+                elif n not in names:   # a robot of the running plan: where it will stay
+                    occupied[running.paths[i][-1]] = f'{n} (its fleet goal ends there)'
+
         agents = [n for n in self.robots if n not in self.latched_in]
         reason = check_move_request(names, goals, agents, self.fits,
                                     unresponsive=self._unresponsive(), occupied=occupied)
@@ -427,6 +450,7 @@ class FleetPlanner(Node):
         names = list(goal.robots)
         goal_id = goal_id_hex(goal_handle)
         claimed = [n for n in names if self.modes.get(n) is not None]
+        before = {n: self.modes[n] for n in claimed}
         try:       # a dock may have claimed one since the goal was accepted
             if claimed:
                 self.modes.claim(claimed, FLEET, Mode.MOVING, goal_id)
@@ -438,36 +462,63 @@ class FleetPlanner(Node):
         now = time.monotonic()
         algorithm = goal.algorithm or self.default_algorithm
         limit = goal.planning_time_limit_s
-        planner = grid_planner(self.fits, algorithm, limit)
-        pairs = [PairFootprint(n, self._footprint(self.robots[n], w.theta))
-                 for n, w in zip(names, goal.goals) if self.robots[n].body is not None]
-        if pairs:
-            planner = FootprintPlanner(self.fits, self.grid,
-                                       lambda g: grid_planner(g, algorithm, limit), pairs)
+        goals = [Pose2D(w.x, w.y, w.theta) for w in goal.goals]
+        running = self._running()
         static = []
         for n, r in self.robots.items():
-            if n not in names and n not in self.latched_in:
+            if (n not in names and n not in self.latched_in
+                    and (running is None or running.index(n) is None)):
                 static += self._cells_of(r)
-        execution = FleetExecution(self.fits, names, [Pose2D(w.x, w.y, w.theta) for w in goal.goals],
-                                   [self.robots[n].pose for n in names], planner, self.exec_params,
-                                   static_blocked=static)
-        mission = _Mission(goal_handle, execution, names, index={n: i for i, n in enumerate(names)},
+        t0 = time.perf_counter()
+        if running is not None:
+            # Merged into the running plan: the moving robots keep their paths.
+            execution = running
+            error = execution.merge(names, goals, [self.robots[n].pose for n in names], now,
+                                    goal_id, min(limit, 2.0), static_blocked=static)
+            if error:
+                for n, mode in before.items():     # give the robots back their earlier modes
+                    if mode.owner == FLEET:
+                        self.modes.claim([n], FLEET, Mode.MOVING, mode.goal_id)
+                    else:
+                        self.modes.release([n], FLEET, goal_id)
+                self._publish_modes()
+                self.get_logger().warning(f'fleet goal not merged: {error}')
+                goal_handle.abort()
+                return Result(error_code=Result.PLANNING_FAILED,
+                              error_msg=f'planning failed: {error}')
+        else:
+            planner = grid_planner(self.fits, algorithm, limit)
+            pairs = [PairFootprint(n, self._footprint(self.robots[n], w.theta))
+                     for n, w in zip(names, goal.goals) if self.robots[n].body is not None]
+            if pairs:
+                planner = FootprintPlanner(self.fits, self.grid,
+                                           lambda g: grid_planner(g, algorithm, limit), pairs)
+            execution = FleetExecution(self.fits, names, goals,
+                                       [self.robots[n].pose for n in names], planner,
+                                       self.exec_params, static_blocked=static, tag=goal_id)
+            self.execution = execution
+            error = execution.plan(time.monotonic())
+        plan_s = time.perf_counter() - t0
+        mission = _Mission(goal_handle, execution, names,
+                           index={n: execution.index(n) for n in names},
                            started=now, goal_id=goal_id, claimed=claimed)
         for n in names:
             self.robots[n].arrived_pose = None
-        self.mission = mission
-        t0 = time.perf_counter()
-        error = execution.plan(time.monotonic())
-        plan_s = time.perf_counter() - t0
+        self.missions[goal_id] = mission
         if error:
             self.get_logger().warning(f'planning failed: {error}')
         else:
+            for old_id, taken in execution.preempted.items():
+                if old_id in self.missions and any(t == goal_id for _n, t in taken):
+                    self.get_logger().info(
+                        f'fleet goal {old_id[:8]}: {", ".join(n for n, t in taken if t == goal_id)} '
+                        f'preempted by fleet goal {goal_id[:8]}')
             self.get_logger().info(
-                f'planned {len(names)} robot(s) in {plan_s * 1000:.0f} ms: makespan '
-                f'{max(len(p) - 1 for p in execution.paths)} steps, '
-                f'{execution.graph.edge_count()} dependencies')
-            self._publish_plan(mission)
-            self._dispatch(mission, time.monotonic())
+                f'{"merged" if running is not None else "planned"} {len(names)} robot(s) in '
+                f'{plan_s * 1000:.0f} ms: makespan {max(len(p) - 1 for p in execution.paths)} '
+                f'steps, {execution.graph.edge_count()} dependencies')
+            self._publish_plan()
+            self._dispatch(time.monotonic())
         if execution.finished:
             self._finish(mission)
         return await mission.future
@@ -480,7 +531,7 @@ class FleetPlanner(Node):
             self._grace_until = now + 0.3
         self._last_tick = now
         self._pair_heartbeats()
-        mission = self.mission
+        execution = self.execution
         changed = False
         verdict_changed = False
         for name, robot in self.robots.items():
@@ -495,37 +546,49 @@ class FleetPlanner(Node):
                 robot.reported = reason
             if self.modes.get(name) is not None:
                 self.modes.set_responsive(name, reason)
-            if mission is not None and name in mission.index:
-                i = mission.index[name]
-                if bool(reason) != mission.execution.agents[i].lost:
+            i = execution.index(name) if self._running() is not None else None
+            if i is not None:
+                if bool(reason) != execution.agents[i].lost:
                     changed = True
                 heard = now - live.last_pose_s <= self.timeout_s and live.server_ready
-                mission.execution.set_unresponsive(i, reason, now, recovering=heard)
+                execution.set_unresponsive(i, reason, now, recovering=heard)
                 if robot.awaiting_since and robot.inbox.received_s > robot.awaiting_since:
                     robot.awaiting_since = 0.0
-                    mission.execution.on_fresh_pose(i)
+                    execution.on_fresh_pose(i)
                 if robot.pose is not None:
-                    mission.execution.on_pose(i, robot.pose)
+                    execution.on_pose(i, robot.pose)
         self._publish_modes()
         if verdict_changed:
             self.diagnostics.publish()
-        if mission is None or mission.execution.finished:
+        if execution is None:
             return
-        if mission.goal_handle.is_cancel_requested:
-            self._send(mission, mission.execution.cancel(), now)   # park at the nearest own cell
-            self._finish(mission)
+        if execution.finished:                           # (canceled, or planning failed)
+            for mission in list(self.missions.values()):
+                self._finish(mission)
             return
-        replans = mission.execution.replans
-        self._dispatch(mission, now)
-        if mission.execution.replans != replans:
-            self.get_logger().info(f're-planned (#{mission.execution.replans}) around '
-                                   f'{self._lost_names(mission) or "nobody"}')
-            self._publish_plan(mission)
-        mission.ticks += 1
-        if changed or mission.ticks % 2 == 0:      # a robot lost or back: say so at once
-            self._publish_feedback(mission)
-        if mission.execution.finished:
-            self._finish(mission)
+        for mission in list(self.missions.values()):   # goals whose robots are all done
+            if execution.tag_done(mission.goal_id, now):
+                self._finish(mission)
+        for mission in list(self.missions.values()):
+            if mission.goal_handle.is_cancel_requested and not mission.cancel_sent:
+                mission.cancel_sent = True             # its robots park out of the others' way
+                self._send(execution.cancel_tag(mission.goal_id, now), now)
+                if execution.finished:
+                    self._finish(mission)
+        if execution.finished:
+            return
+        replans = execution.replans
+        self._dispatch(now)
+        if execution.replans != replans:
+            self.get_logger().info(f're-planned (#{execution.replans}) around '
+                                   f'{self._lost_names(execution) or "nobody"}')
+            self._publish_plan()
+        for mission in list(self.missions.values()):
+            mission.ticks += 1
+            if changed or mission.ticks % 2 == 0:      # a robot lost or back: say so at once
+                self._publish_feedback(mission)
+            if execution.finished or execution.tag_done(mission.goal_id, now):
+                self._finish(mission)
 
     def _statuses(self):
         now = time.monotonic()
@@ -540,29 +603,34 @@ class FleetPlanner(Node):
                                   f'unresponsive: {robot.reported}', name, values))
             else:
                 out.append(status(self, 'fleet_planner', 'liveness', OK, 'responsive', name, values))
-        mission = self.mission
+        execution = self._running()
         lost = [n for n, r in self.robots.items() if r.reported]
         values = {'unresponsive': ', '.join(lost) or 'none', 'robots': len(self.robots)}
-        if mission is not None and not mission.execution.finished:
-            values.update(mission_robots=', '.join(mission.names), replans=mission.execution.replans,
-                          mission_s=f'{now - mission.started:.1f}')
-            level = WARN if any(n in mission.index for n in lost) else OK
-            text = f'mission of {len(mission.names)} robot(s) active' + (
+        if execution is not None and self.missions:
+            moving = [a.name for a in execution.agents if not a.settled]
+            first = min(m.started for m in self.missions.values())
+            values.update(mission_robots=', '.join(moving), replans=execution.replans,
+                          mission_s=f'{now - first:.1f}', goals=len(self.missions))
+            level = WARN if any(execution.index(n) is not None for n in lost) else OK
+            text = f'mission of {len(moving)} robot(s) active' + (
                 f'; unresponsive: {", ".join(lost)}' if level == WARN else '')
         else:
             level, text = (WARN, f'idle; unresponsive: {", ".join(lost)}') if lost else (OK, 'idle')
         out.append(status(self, 'fleet_planner', 'mission', level, text, '', values))
         return out
 
-    def _lost_names(self, mission: _Mission) -> str:
-        return ', '.join(a.name for a in mission.execution.agents if a.lost)
+    @staticmethod
+    def _lost_names(execution: FleetExecution) -> str:
+        return ', '.join(a.name for a in execution.agents if a.lost)
 
-    def _dispatch(self, mission: _Mission, now: float) -> None:
-        self._send(mission, mission.execution.step(now), now)
+    def _dispatch(self, now: float) -> None:
+        if self.execution is not None:
+            self._send(self.execution.step(now), now)
 
-    def _send(self, mission: _Mission, commands, now: float) -> None:
+    def _send(self, commands, now: float) -> None:
+        execution = self.execution
         for cmd in commands:
-            name = mission.names[cmd.agent]
+            name = execution.agents[cmd.agent].name
             robot = self.robots[name]
             goal = NavigateWaypoints.Goal()
             goal.waypoints = [Waypoint(x=float(x), y=float(y), theta=float(t))
@@ -576,24 +644,24 @@ class FleetPlanner(Node):
             future = robot.client.send_goal_async(
                 goal, feedback_callback=lambda _fb, r=robot: r.liveness.on_feedback(time.monotonic()))
             future.add_done_callback(
-                lambda f, m=mission, i=cmd.agent, s=cmd.seq, k=token: self._on_answer(m, i, s, k, f))
+                lambda f, e=execution, i=cmd.agent, s=cmd.seq, k=token: self._on_answer(e, i, s, k, f))
 
-    def _on_answer(self, mission: _Mission, i: int, seq: int, token: int, future) -> None:
-        robot = self.robots[mission.names[i]]
+    def _on_answer(self, execution: FleetExecution, i: int, seq: int, token: int, future) -> None:
+        robot = self.robots[execution.agents[i].name]
         try:
             handle = future.result()
         except Exception as exc:  # the transport failed: treat as a rejection
-            if not mission.execution.finished:
-                mission.execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
+            if not execution.finished:
+                execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
             return
         now = time.monotonic()
         if token == robot.sent:
             robot.liveness.on_goal_answered(handle.accepted, now)
-        if not mission.execution.finished:
+        if not execution.finished:
             unheard = now - robot.inbox.received_s > POSE_STALE_S
             if not handle.accepted and unheard:
                 robot.awaiting_since = now
-            mission.execution.on_goal_answer(
+            execution.on_goal_answer(
                 i, seq, handle.accepted,
                 f'rejected by the navigate server (no pose of {robot.spec.name} heard for '
                 f'{now - robot.inbox.received_s:.2f} s)' if unheard
@@ -601,13 +669,13 @@ class FleetPlanner(Node):
         if handle.accepted:
             robot.handle = handle
             handle.get_result_async().add_done_callback(
-                lambda f, m=mission: self._on_result(m, i, seq, token, f))
+                lambda f, e=execution: self._on_result(e, i, seq, token, f))
 
-    def _on_result(self, mission: _Mission, i: int, seq: int, token: int, future) -> None:
-        robot = self.robots[mission.names[i]]
+    def _on_result(self, execution: FleetExecution, i: int, seq: int, token: int, future) -> None:
+        robot = self.robots[execution.agents[i].name]
         if token == robot.sent:
             robot.liveness.on_goal_ended()
-        if mission.execution.finished:
+        if execution.finished:
             return
         response = future.result()
         result = response.result
@@ -615,13 +683,13 @@ class FleetPlanner(Node):
         if succeeded:
             p = result.final_pose
             robot.arrived_pose = Pose2D(p.x, p.y, p.theta)
-        if result.error_code == NavResult.POSE_STALE and seq == mission.execution.agents[i].seq:
+        if result.error_code == NavResult.POSE_STALE and seq == execution.agents[i].seq:
             robot.awaiting_since = time.monotonic()
-        elif (result.error_code == NavResult.PREEMPTED and seq == mission.execution.agents[i].seq
+        elif (result.error_code == NavResult.PREEMPTED and seq == execution.agents[i].seq
                 and token == robot.sent):
             self.get_logger().warning(f'{robot.spec.name}: its navigate goal was preempted by '
                                       f'another client: {result.error_msg}')
-        mission.execution.on_goal_result(i, seq, result.error_code == NavResult.NONE and
+        execution.on_goal_result(i, seq, result.error_code == NavResult.NONE and
                                          response.status == GoalStatus.STATUS_SUCCEEDED,
                                          result.error_msg,
                                          preempted=result.error_code == NavResult.PREEMPTED,
@@ -629,7 +697,8 @@ class FleetPlanner(Node):
 
     def _progress_msgs(self, mission: _Mission) -> list[RobotProgress]:
         out = []
-        for i, name in enumerate(mission.names):
+        for name in mission.current():
+            i = mission.index[name]
             done, total = mission.execution.progress(i)
             msg = RobotProgress(name=name, state=mission.execution.agent_state(i).value,
                                 step=done, steps=total)
@@ -649,9 +718,9 @@ class FleetPlanner(Node):
         if mission.future.done():
             return
         execution = mission.execution
-        code, message = execution.error()
+        code, message = execution.error(mission.goal_id)
         result = Result(error_code=int(code), error_msg=message)
-        for o in execution.outcomes():
+        for o in execution.outcomes(mission.goal_id):
             robot = self.robots[o.name]
             # An arrived robot's final pose is the one its navigate server judged the arrival on
             # (this node's latest odometry may be a few messages behind).
@@ -675,12 +744,13 @@ class FleetPlanner(Node):
                                    f'arrived ({execution.replans} re-plans)')
         else:
             self.get_logger().warning(f'fleet goal ended after {took:.1f} s: {message}')
-        self.mission = None
-        try:
-            if mission.claimed:
-                self.modes.release(mission.claimed, FLEET, mission.goal_id)
-        except ModeError as exc:               # (a robot claimed again since: not this goal's)
-            self.get_logger().warning(f'releasing {", ".join(mission.claimed)}: {exc}')
+        self.missions.pop(mission.goal_id, None)
+        mine = [n for n in mission.claimed if self.modes[n].goal_id == mission.goal_id]
+        try:                                   # (a newer goal's robots stay its)
+            if mine:
+                self.modes.release(mine, FLEET, mission.goal_id)
+        except ModeError as exc:
+            self.get_logger().warning(f'releasing {", ".join(mine)}: {exc}')
         self._publish_modes()
         if self._couplings is not None:      # a pair released during the mission goes now
             self._on_couplings(self._couplings)
@@ -698,13 +768,16 @@ class FleetPlanner(Node):
         msg.data = self.grid.to_occupancy_data()
         self.map_pub.publish(msg)
 
-    def _publish_plan(self, mission: _Mission) -> None:
-        execution = mission.execution
+    def _publish_plan(self) -> None:
+        execution = self.execution
+        if execution is None or execution.graph is None:
+            return
         now = self.get_clock().now()
         step = self.exec_params.step_duration_s
+        ahead = execution.plan_t0_s - time.monotonic()    # the plan's step 0, from now [s]
         markers = MarkerArray()
         markers.markers.append(Marker(action=Marker.DELETEALL))
-        for i, name in enumerate(mission.names):
+        for i, name in enumerate(a.name for a in execution.agents):
             path = Path()
             path.header.frame_id = 'map'
             path.header.stamp = now.to_msg()
@@ -714,7 +787,7 @@ class FleetPlanner(Node):
                 x, y = self.grid.cell_to_world(cell)
                 ps = PoseStamped()
                 ps.header.frame_id = 'map'
-                ps.header.stamp = (now + Duration(seconds=t * step)).to_msg()
+                ps.header.stamp = (now + Duration(seconds=t * step + ahead)).to_msg()
                 ps.pose.position.x, ps.pose.position.y = x, y
                 ps.pose.orientation = yaw_to_quaternion(goal_theta if t == len(cells) - 1
                                                         else execution.agents[i].heading_rad)
@@ -738,15 +811,16 @@ class FleetPlanner(Node):
         self.marker_pub.publish(markers)
 
     def shutdown_hook(self) -> None:
-        mission = self.mission
-        if mission is None:
+        execution = self._running()
+        if execution is None:
             return
-        mission.execution.cancel()
-        for name in mission.names:           # stop every robot of the mission where it is
-            handle = self.robots[name].handle
+        execution.cancel()
+        for a in execution.agents:           # stop every robot of the plan where it is
+            handle = self.robots[a.name].handle
             if handle is not None:
                 handle.cancel_goal_async()
-        self._finish(mission)
+        for mission in list(self.missions.values()):
+            self._finish(mission)
 
 
 def main(argv=None) -> int:

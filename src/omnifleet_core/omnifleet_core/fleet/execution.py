@@ -179,6 +179,7 @@ class FleetExecution:
         self.planning_error = ''
         self._settled_since_s: float | None = None
         self._tag_since: dict[str, float] = {}
+        self._index: dict[str, int] = {}
         self.preempted: dict[str, list[tuple[str, str]]] = {}   # old tag -> [(name, newer tag)]
 
     # ----- planning ------------------------------------------------------------------------------
@@ -223,7 +224,10 @@ class FleetExecution:
                 a.heading_rad = a.pose.theta
 
     def index(self, name: str) -> int | None:
-        return next((i for i, a in enumerate(self.agents) if a.name == name), None)
+        """The agent index of ``name`` (agents are only ever appended), or None."""
+        if len(self._index) != len(self.agents):
+            self._index = {a.name: i for i, a in enumerate(self.agents)}
+        return self._index.get(name)
 
     def merge(self, names: Sequence[str], goals: Sequence[Pose2D], poses: Sequence[Pose2D],
               now_s: float, tag: str = '', time_limit_s: float = 2.0,
@@ -278,6 +282,9 @@ class FleetExecution:
             if a.tag != tag and not a.canceled:
                 self.preempted.setdefault(a.tag, []).append((a.name, tag))
             a.tag = tag
+            a.sent_through = m.released[i]
+            if a.dispatched > m.released[i]:
+                a.dispatched = m.released[i]     # its newer navigate goal goes out at the next step
             a.goal_pose = regoal_pose[i]
             a.arrived = False
             a.failed_reason = a.held_reason = ''

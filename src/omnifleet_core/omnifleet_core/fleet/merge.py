@@ -7,8 +7,9 @@ remaining paths of the robots already moving, and the merged plan becomes the ne
 * Robots already in the plan keep their paths (their *fixed* paths), unless the new goal names them.
 * A robot of the new goal that is not in the plan (idle, standing still) starts from its cell at the
   current plan step; one that is in the plan (moving for an earlier goal, or parked after one) keeps
-  its *released* actions (those it may already be executing: up to its next unmet dependency when
-  it was last sent a goal) and is re-planned from the cell where they end (preemption).
+  the action it may be in the middle of (at most one: it is between its cell and the next, as
+  ``FleetExecution.cancel`` assumes too; its newer navigate goal is sent at once) and is re-planned
+  from the cell where that ends (preemption).
 * Each robot to plan is planned with SIPP (:func:`planning.sipp.sipp_search`) in space-time around
   the others: every fixed path is a reservation, padded by one step before and after each
   occupancy (so no new dependency joins two robots moving in the same step: no rotation cycle),
@@ -126,7 +127,9 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
     # 2. What to plan: start cell, start time, the committed prefix, the goal.
     todo: dict[int, tuple[Cell, int, list[Cell], Cell]] = {}
     for i, goal in regoal.items():
-        r = rel[i]
+        # A preempted robot keeps the action it may be in the middle of (it is at most between
+        # its cell and the next; its newer navigate goal, sent at once, takes it no further).
+        rel[i] = r = min(rel[i], comp[i] + 1)
         if r > 0:
             e, te = tacts[i][r - 1].goal, tacts[i][r - 1].time + 1
         else:
