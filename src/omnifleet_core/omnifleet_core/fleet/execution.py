@@ -138,6 +138,7 @@ class _Agent:
     tag: str = ''                 # the goal it serves (several goals share one execution)
     sent_through: int = 0         # the most actions ever sent in this plan (released to it)
     canceled: bool = False        # its goal was canceled: it parks where it may (merge)
+    resend: bool = False          # a merge cut its running goal short: replace that goal now
 
     @property
     def lost(self) -> bool:
@@ -284,7 +285,8 @@ class FleetExecution:
             a.tag = tag
             a.sent_through = m.released[i]
             if a.dispatched > m.released[i]:
-                a.dispatched = m.released[i]     # its newer navigate goal goes out at the next step
+                a.dispatched = m.released[i]
+            a.resend = a.goal_running        # its newer navigate goal goes out at the next step
             a.goal_pose = regoal_pose[i]
             a.arrived = False
             a.failed_reason = a.held_reason = ''
@@ -322,8 +324,8 @@ class FleetExecution:
 
     def cancel_tag(self, tag: str, now_s: float) -> list[GoalCommand]:
         """Cancel goal ``tag``. When no other goal's agent moves, as :meth:`cancel` (everyone parks
-        in one of its own cells). Else each moving agent of the goal is re-planned to stop at the
-        end of its released cells, or the nearest cell where it is out of the others' way; it is
+        in one of its own cells). Else each moving agent of the goal is re-planned to stop after the
+        action it is in, or at the nearest cell where it is out of the others' way; it is
         reported canceled once parked (it stays the fleet's until then)."""
         if all(a.settled for a in self.agents if a.tag != tag):
             return self.cancel()
@@ -333,7 +335,7 @@ class FleetExecution:
             a.canceled = True
             if a.settled:
                 continue
-            k = max(self.state.completed[i], a.sent_through)
+            k = min(max(self.state.completed[i], a.sent_through), self.state.completed[i] + 1)
             acts = self.graph.actions[i]
             stop = acts[k - 1].goal if k > 0 else self.graph.starts[i]
             seen, frontier = {stop}, [stop]
@@ -599,11 +601,11 @@ class FleetExecution:
             total = len(self.graph.actions[i])
             k0 = self.state.completed[i]
             h = self.state.horizon(i)
-            if a.dispatched >= 0 and h <= a.dispatched:
+            if a.dispatched >= 0 and h <= a.dispatched and not a.resend:
                 if not (a.dispatched == total == k0 and not a.goal_running and not a.arrived):
                     continue
                 # re-goaled (a merge) where it stands: its final goal is still to be sent
-            if h == k0 and k0 < total:
+            if h == k0 and k0 < total and not a.resend:
                 # Nothing released yet: at most centre the robot in its cell, once.
                 if a.dispatched < 0 and k0 == 0 and self._off_centre(i):
                     out.append(self._command(i, h, now_s))
@@ -642,6 +644,7 @@ class FleetExecution:
             x, y, _ = waypoints[-1]
             waypoints[-1] = (x, y, a.goal_pose.theta)
         a.seq += 1
+        a.resend = False
         a.dispatched = through
         a.sent_through = max(a.sent_through, through)
         a.seq_through[a.seq] = through
