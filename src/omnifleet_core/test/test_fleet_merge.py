@@ -8,7 +8,8 @@ import random
 
 import pytest
 
-from omnifleet_core.fleet import DependencyGraph, ExecutionParams, FleetExecution, MissionError, default_scenario, grid_planner
+from omnifleet_core.fleet import (DependencyGraph, ExecutionParams, FleetExecution, MissionError,
+                                  default_scenario, grid_planner)
 from omnifleet_core.fleet.merge import MergeError, merge_plan
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import parse_movingai_map
@@ -83,7 +84,7 @@ def _random_goal(rng, free, taken):
             return c
 
 
-def run_random_merges(seed: int, robots: int = 8, goals: int = 10, merge=None, cancels=True):
+def run_random_merges(seed: int, robots: int = 8, goals: int = 10, cancels=True):
     rng = random.Random(seed)
     scen = default_scenario(robots)
     grid = scen.grid
@@ -132,8 +133,8 @@ def run_random_merges(seed: int, robots: int = 8, goals: int = 10, merge=None, c
                 fleet.goal = {n: None for n in names}
             else:
                 before = {n: ex.agents[i].tag for n in who if (i := ex.index(n)) is not None}
-                why = (merge or ex.merge)(who, gposes, fleet.poses(who), float(fleet.tick_count), tag,
-                                          2.0, static_blocked=others)
+                why = ex.merge(who, gposes, fleet.poses(who), float(fleet.tick_count), tag, 2.0,
+                               static_blocked=others)
                 ok = why == ''
                 if ok:
                     preempted += sum(1 for n, t in before.items() if not ex.tag_done(t, 0.0))

@@ -4,10 +4,14 @@
 Serves ``/fleet/move`` (omnifleet_interfaces/action/FleetMove): validates the goal (a rejected goal's
 reason goes to ``/fleet/move/rejections`` as omnifleet_interfaces/GoalRejection), plans all the goal's
 robots together on the map (robots outside the goal are obstacles where they stand), and executes
-the plan with the action dependency graph: each robot gets the sub-path up to its next unmet
-dependency as a timed NavigateWaypoints goal on ``/<robot>/navigate_waypoints``, extended (a newer
-goal preempts the running one) as the robots it waits for move on. Feedback (5 Hz) gives each robot's
-state, progress and pose; the result gives error_code / error_msg and each robot's outcome and final
+the plan with the action dependency graph. Goals at any time: while robots move, a new FleetMove is
+merged into the one running plan (omnifleet_core.fleet.merge: its robots planned around the moving
+ones' remaining paths, nobody stopped); a FleetMove naming a moving robot takes it over, and the
+earlier goal reports it CANCELED, 'ROBOT preempted by a newer fleet goal (fleet goal ID)', while its
+other robots carry on. Each goal ends when its own robots are done. Each robot gets the sub-path
+up to its next unmet dependency as a timed NavigateWaypoints goal on ``/<robot>/navigate_waypoints``,
+extended (a newer goal preempts the running one) as the robots it waits for move on. Feedback
+(5 Hz) gives each robot's state, progress and pose; the result gives error_code / error_msg and each robot's outcome and final
 pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s`` (1.2 s)
 is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
 comes back.
@@ -261,7 +265,7 @@ class FleetPlanner(Node):
         self._couplings = msg
         current = {c.name: c for c in msg.pairs}
         for name in [n for n, r in self.robots.items() if r.spec.members and n not in current]:
-            if self.execution is not None and self.execution.index(name) is not None:
+            if self._running() is not None and self._running().index(name) is not None:
                 continue                       # its mission ends first (its server is gone)
             robot = self.robots.pop(name)
             robot.client.destroy()
@@ -383,7 +387,7 @@ class FleetPlanner(Node):
             # plans robots of one cell; a coupled pair's footprint is planned only on its own.
             pairs = [n for n in names if n in self.robots and self.robots[n].body is not None]
             pairs += [a.name for a in running.agents if self.robots.get(a.name) is not None
-                      and self.robots[a.name].body is not None and not a.settled]
+                      and self.robots[a.name].body is not None]
             if pairs:
                 busy = ', '.join(a.name for a in running.agents if not a.settled)
                 return (f'the fleet is running a goal for {busy} with the coupled pair '
@@ -562,9 +566,12 @@ class FleetPlanner(Node):
             self.diagnostics.publish()
         if execution is None:
             return
-        if execution.finished:                           # (canceled, or planning failed)
+        if execution.finished:                           # every robot of the plan is done
             for mission in list(self.missions.values()):
                 self._finish(mission)
+            self.execution = None
+            if self._couplings is not None:  # a pair released during the plan goes now
+                self._on_couplings(self._couplings)
             return
         for mission in list(self.missions.values()):   # goals whose robots are all done
             if execution.tag_done(mission.goal_id, now):

@@ -11,6 +11,7 @@ graph and the mission state machine the fleet_planner node drives.
     mission.set_unresponsive(i, reason, now)
 
 Modules: :mod:`.adg` (Hoenig et al. 2019 dependency graph), :mod:`.execution` (the mission),
+:mod:`.merge` (goals at any time: a new goal merged into the running plan),
 :mod:`.liveness` (unresponsive-robot detection), :mod:`.requests` (FleetMove goal checks),
 :mod:`.scenario` (scenario files, default warehouse), :mod:`.agents` (robot / coupled-pair model).
 """
