@@ -7,8 +7,9 @@ nav_msgs/Odometry), runs the chosen controller at 20 Hz with each tick's measure
 callback; a rejected goal's reason is published on ``navigate_waypoints/rejections``
 (omnifleet_interfaces/GoalRejection) because a ROS 2 goal response carries none. A new goal preempts
 the running one (which ends aborted with error_code PREEMPTED); cancel stops the robot; a pose older
-than pose_timeout_s stops the robot and aborts the goal (POSE_STALE). One process can host many
-robots (parameter ``robots``), all stepped by one timer.
+than pose_timeout_s stops the robot and aborts the goal (POSE_STALE), and a goal is refused while
+the control tick finds the pose stale (not for the wait of poses queued behind a burst of goals).
+One process can host many robots (parameter ``robots``), all stepped by one timer.
 
 One commander per robot: while the fleet planner publishes the robots' modes (``/fleet/robot_modes``,
 see docs/commanders.md), a goal whose ``commander`` is not the owner of its robot's mode is rejected
@@ -199,7 +200,11 @@ class NavigateServer(Node):
             reason = check_name(goal.commander, 'commander')
         if reason is None:
             reason = self._refused_by_mode(robot, goal.commander)
-        if reason is None and time.monotonic() - robot.pose_time > self.pose_timeout_s:
+        # Stale only if the last control tick found it stale too and no pose came since: a burst of
+        # goals keeps this process busy, and the poses then wait in its queue behind the goals (their
+        # age here is the backlog's, not the bridge's); a dead bridge is seen by the tick.
+        if (reason is None and robot.pose_stale
+                and time.monotonic() - robot.pose_time > self.pose_timeout_s):
             reason = (f'no pose for {robot.name} in the last {self.pose_timeout_s} s: '
                       f'is its bridge running?')
         if reason is None:

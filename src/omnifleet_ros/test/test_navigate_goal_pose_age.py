@@ -1,0 +1,56 @@
+"""The navigate server refuses a goal for a stale pose only when its control tick found the pose stale:
+a pose that merely waited in the process's queue behind a burst of goals (the fleet_scaling load of 50
+robots: 25 goals to one server at once on a busy machine) is not a dead bridge.
+
+In-process (no DDS traffic needed): the server's goal callback and tick are called directly, with the
+pose inbox fed and aged by hand, so the outcome does not depend on timing."""
+from __future__ import annotations
+
+import pytest
+import rclpy
+from nav_msgs.msg import Odometry
+from omnifleet_interfaces.action import NavigateWaypoints
+from omnifleet_interfaces.msg import Waypoint
+from rclpy.action import GoalResponse
+from rclpy.serialization import serialize_message
+
+from omnifleet_ros.navigate_server import NavigateServer
+from omnifleet_ros.testing import unique_domain_id
+
+
+@pytest.fixture
+def server():
+    rclpy.init(args=['--ros-args', '-r', '__ns:=/robot1'], domain_id=unique_domain_id())
+    node = NavigateServer()
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def _pose(robot) -> None:
+    msg = Odometry()
+    msg.pose.pose.position.x, msg.pose.pose.position.y = 0.25, 0.25
+    msg.pose.pose.orientation.w = 1.0
+    robot.inbox.on_raw(serialize_message(msg))
+
+
+def test_a_pose_queued_behind_a_burst_of_goals_is_not_stale_but_a_dead_bridge_is(server):
+    robot = server.robots[0]
+    goal = NavigateWaypoints.Goal(waypoints=[Waypoint(x=0.25, y=0.25, theta=0.0)])
+    assert server._on_goal(robot, goal) == GoalResponse.REJECT        # no pose ever
+    _pose(robot)
+    server._tick()
+    assert not robot.pose_stale
+    # The newest pose was taken 0.8 s ago (> pose_timeout_s 0.5 s) while the process was busy with
+    # goals; the last tick saw it fresh: accepted.
+    robot.inbox.received_s -= 0.8
+    assert server._on_goal(robot, goal) == GoalResponse.ACCEPT
+    # The tick now finds it stale (nothing came since): the bridge is gone, goals are refused.
+    server._tick()
+    assert robot.pose_stale
+    assert server._on_goal(robot, goal) == GoalResponse.REJECT
+    # A pose arrives: accepted at once, before the next tick.
+    _pose(robot)
+    assert server._on_goal(robot, goal) == GoalResponse.ACCEPT
