@@ -8,8 +8,13 @@ does by default) and the fleet planner. Then:
 
 * latency: three FleetMove goals of one robot (robot1 one cell down and back), each timed from the
   goal being sent to the first /robot1/wheel_states message with a wheel turning (> 0.05 rad/s);
-* load: every robot gets a navigate_waypoints goal at once (2 m along +y and back, 0.2 m/s), so all
-  N control loops run (the plant has no collisions; the fleet planner keeps following all N poses).
+* load: every robot gets a navigate_waypoints goal at once, so all N control loops run (the fleet
+  planner keeps following all N poses): back and forth along its aisle (+x), LOAD_AMPLITUDE_M out
+  and back at 0.2 m/s, for longer than the measurement lasts. The robots stand side by side on the
+  aisles (0.5 m apart), so each stays inside its own free cell: no footprint reaches a rack, the
+  map's edge or another robot whatever the timing (:func:`load_waypoints` checks that against the
+  map with the simulator's contact model). A robot driven into a rack stops there and the bridge's
+  contact handling, not the control loops, would be measured.
   Over a window of the run, the periods between successive cmd_vel messages of up to 6 sampled
   robots (the navigate servers' 20 Hz control ticks as seen over DDS) give the control rate and the
   period percentiles; a plain Python 20 Hz sleep loop in its own process, run during the same
@@ -51,9 +56,16 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from omnifleet_core.fleet import default_scenario  # noqa: E402
+from omnifleet_core.geometry import Pose2D  # noqa: E402
+from omnifleet_core.robot import DEFAULT_ROBOT  # noqa: E402
+from omnifleet_core.sim.contacts import map_contacts  # noqa: E402
+from omnifleet_ros.qos import EVENT_DEPTH  # noqa: E402
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
 
 PERIOD_S = 0.05
+LOAD_SPEED_MPS = 0.2
+LOAD_AMPLITUDE_M = 0.06     # along the aisle; a 0.15 m footprint in a 0.5 m cell has 0.10 m each side
+LOAD_LEG_S = 0.7            # one leg of LOAD_AMPLITUDE_M, stop to stop, as the tracker drives it
 IDLE_LOOP = r'''
 import json, sys, time
 period, duration = float(sys.argv[1]), float(sys.argv[2])
@@ -110,6 +122,12 @@ class Probe:
                                       self.rejections.append, 10)
         self.nav = {n: ActionClient(self.node, NavigateWaypoints, f'/{n}/navigate_waypoints')
                     for n in names}
+        # Each navigate server publishes the reason of a goal it rejects (a goal response has none).
+        self.nav_rejections: dict[str, list[str]] = {n: [] for n in names}
+        for n in names:
+            self.node.create_subscription(
+                GoalRejection, f'/{n}/navigate_waypoints/rejections',
+                lambda m, n=n: self.nav_rejections[n].append(m.reason), EVENT_DEPTH)
 
     def _on_wheels(self, msg: JointState) -> None:
         if msg.velocity and max(abs(v) for v in msg.velocity) > 0.05:
@@ -161,9 +179,52 @@ class Probe:
             self.spin_for(3.0)
         return (first[0] - t0) if first else math.nan
 
+    def load_rejections(self, refused: list[str]) -> str:
+        """'N of the load's navigate goals rejected: robotK: reason; ...' with every robot's
+        reason (waiting up to 5 s for the reasons, which come on their own topics)."""
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and not all(self.nav_rejections[n] for n in refused):
+            self.executor.spin_once(timeout_sec=0.05)
+        reasons = '; '.join(f'{n}: ' + (self.nav_rejections[n][-1] if self.nav_rejections[n]
+                                         else 'no reason published') for n in refused)
+        return f'{len(refused)} of the load\'s navigate goals rejected: {reasons}'
+
     def close(self) -> None:
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
+
+
+def load_waypoints(grid, starts: dict[str, Pose2D], duration_s: float,
+                   radius_m: float = DEFAULT_ROBOT.footprint_radius_m,
+                   amplitude_m: float = LOAD_AMPLITUDE_M) -> dict[str, list[Pose2D]]:
+    """robot -> the waypoints of its load goal: along +x by ``amplitude_m`` and back, repeated for
+    at least ``duration_s`` of driving. Checked against the map: ValueError unless every waypoint's
+    footprint (a disc of ``radius_m``) lies inside the robot's own start cell, that cell is free,
+    no two robots share one, and the simulator's contact model finds no rack or map edge within
+    the footprint (so whatever the robots' relative timing, nothing can be touched)."""
+    legs = 2 * math.ceil(duration_s / (2 * LOAD_LEG_S))
+    half = grid.cell_size_m / 2.0
+    cells: dict[tuple[int, int], str] = {}
+    out = {}
+    for name, p in starts.items():
+        cell = grid.world_to_cell(p.x, p.y)
+        if not grid.is_free(cell):
+            raise ValueError(f'{name}: start ({p.x:.2f}, {p.y:.2f}) m is in a blocked cell {cell}')
+        if cell in cells:
+            raise ValueError(f'{name}: start cell {cell} is also {cells[cell]}\'s')
+        cells[cell] = name
+        cx, cy = grid.cell_to_world(cell)
+        there, back = Pose2D(p.x + amplitude_m, p.y, 0.0), Pose2D(p.x, p.y, 0.0)
+        for w in (back, there):
+            if abs(w.x - cx) + radius_m > half or abs(w.y - cy) + radius_m > half:
+                raise ValueError(f'{name}: footprint at ({w.x:.2f}, {w.y:.2f}) m leaves its cell '
+                                 f'{cell}')
+            hits = map_contacts(grid, [w.x], [w.y], radius_m)
+            if hits:
+                raise ValueError(f'{name}: footprint at ({w.x:.2f}, {w.y:.2f}) m touches '
+                                 f'{hits[0].kind.name.lower()} cell {hits[0].cell}')
+        out[name] = [there if k % 2 == 0 else back for k in range(legs)]
+    return out
 
 
 def load_average() -> float:
@@ -207,19 +268,20 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
             row['latency_s'] = lat
             row['fleet_goal_failures'] = list(probe.failures)
             # Load: every control loop at once.
-            starts = default_scenario(n).robots
+            scenario = default_scenario(n)
+            starts = dict(scenario.robots, robot1=Pose2D(0.25, 0.75, 0.0))   # after the latency goals
+            # Driving for the settling time, the window and the time to accept all the goals.
+            plan = load_waypoints(scenario.grid, starts, window_s + 15.0)
             start_cpu = None
             handles = []
             for name in names:
-                p = starts[name]
-                y0 = 0.75 if name == 'robot1' else p.y
                 goal = NavigateWaypoints.Goal(
-                    waypoints=[Waypoint(x=p.x, y=y0 + 2.0, theta=0.0), Waypoint(x=p.x, y=y0, theta=0.0)],
-                    max_speed_mps=0.2)
+                    waypoints=[Waypoint(x=w.x, y=w.y, theta=w.theta) for w in plan[name]],
+                    max_speed_mps=LOAD_SPEED_MPS)
                 handles.append(probe.nav[name].send_goal_async(goal))
-            for h in handles:
-                if not probe.wait(h, 30).accepted:
-                    raise RuntimeError('a navigate goal of the load was rejected')
+            refused = [name for name, h in zip(names, handles) if not probe.wait(h, 30).accepted]
+            if refused:
+                raise RuntimeError(probe.load_rejections(refused))
             # The goals run on; the probe stops taking every robot's 20 Hz feedback (the fleet
             # planner, which sends the navigate goals in operation, still does).
             for client in probe.nav.values():
@@ -327,7 +389,9 @@ def section(rows: list[dict], runs4: list[tuple], command: str, started_utc: str
             'the fleet planner following every pose; above 6 robots the dock coordinator '
             'follows no robot until its first dock; ground truth published only while '
             'subscribed (nobody here). Control rate and periods: cmd_vel of up to 6 sampled '
-            'robots while all N robots drive (navigate goals to all at once; the probe then '
+            'robots while all N robots drive (navigate goals to all at once, each robot '
+            f'{100 * LOAD_AMPLITUDE_M:.0f} cm along its aisle and back at {LOAD_SPEED_MPS:g} m/s, '
+            'over and over, inside its own cell: no contacts; the probe then '
             'drops its action clients, so the navigate feedback goes to the fleet planner only, '
             'as in operation). Idle loop: a plain Python 20 Hz sleep loop in its own process '
             'during the same window. CPU: user+system time of the launched processes over the '
@@ -368,6 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             row = run_one(executor, n, args.window, localization, bridge_hz)
         except (RuntimeError, TimeoutError) as exc:
+            print(f'{executor}:{n}:{localization}: {exc}', flush=True)     # every reason, in full
             row = {'executor': executor, 'robots': n, 'localization': localization,
                    'bridge_hz': bridge_hz, 'error': str(exc).splitlines()[0][:120]}
         rows.append(row)
