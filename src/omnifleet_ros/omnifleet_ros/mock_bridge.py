@@ -51,11 +51,13 @@ its true initial pose, map frame; a robot that starts mislocalized, e.g. to prod
 errors). Without it the odom frame of each robot starts at its initial pose, so odom and map agree.
 
 state_file (path; empty = none): the simulated world outlives this process, as the physical robots
-outlive a crashed bridge. Every tick writes each robot's true pose, wheel angles (the encoders'
-cumulative counts) and odometry pose to it (atomically, omnifleet_core.state_file); a bridge started
-with an existing file takes them from it instead of initial_poses (the launcher's restart): the
-robots stand where they were when it died, wheels at rest, odometry and encoder counts going on
-without a jump. Not kept: latches (a restarted bridge has every latch released), noise states.
+outlive a crashed bridge. Every STATE_PERIOD_S, when anything changed, it writes each robot's true
+pose, wheel angles (the encoders' cumulative counts) and odometry pose to it (atomically,
+omnifleet_core.state_file; a fleet at rest writes nothing); a bridge started with an existing file
+takes them from it instead of initial_poses (the launcher's restart): the robots stand where they
+were at most STATE_PERIOD_S before it died (2 cm at 0.2 m/s; exactly, if they stood still), wheels at
+rest, truth, odometry and encoder counts of one instant going on from there. Not kept: latches (a
+restarted bridge has every latch released), noise states.
 """
 from __future__ import annotations
 
@@ -96,6 +98,7 @@ from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.tf_publishing import RobotFrames
 
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
+STATE_PERIOD_S = 0.1        # how often the state file is written while the world changes [s]
 
 
 def _descriptor(text: str) -> ParameterDescriptor:
@@ -199,9 +202,11 @@ class MockBridge(Node):
                         '(map frame); empty = none')).value or [])
         self.state_file = self.declare_parameter(
             'state_file', '', _descriptor('the world state file (true poses, wheel angles, odometry; '
-                                          'read at start when it exists, written every tick)')).value
+                                          'read at start when it exists, written every STATE_PERIOD_S)')).value
         saved = read_state(self.state_file, robots, {'truth': 3, 'wheel_angles': 3, 'odom': 3}) \
             if self.state_file else None
+        self._state_saved: dict | None = None     # what the state file holds (None: not written)
+        self._state_time = -math.inf              # when it was written [s, monotonic]
         self.seed = seed
         if not (rate > 0):
             raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
@@ -461,10 +466,12 @@ class MockBridge(Node):
             robot.last_counts = counts
             self._publish_sensors(i, robot, stamp)
         self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
-        if self.state_file:
+        if self.state_file and now - self._state_time >= STATE_PERIOD_S:
+            self._state_time = now
             self._save_state()
 
     def _save_state(self) -> None:
+        """Write the world to the state file, unless it holds this world already."""
         robots = {}
         for i, robot in enumerate(self.robots):
             truth, odom = self.plant.true_pose(i), robot.odometry.pose
@@ -472,7 +479,9 @@ class MockBridge(Node):
                 'truth': [float(truth.x), float(truth.y), float(truth.theta)],
                 'wheel_angles': [float(a) for a in self.plant.wheel_angle[i]],
                 'odom': [float(odom.x), float(odom.y), float(odom.theta)]}
-        write_state(self.state_file, {'robots': robots})
+        if robots != self._state_saved:
+            write_state(self.state_file, {'robots': robots})
+            self._state_saved = robots
 
     def _statuses(self):
         """Per robot: OK while stepping; WARN when it dropped a non-finite cmd_vel since the last."""

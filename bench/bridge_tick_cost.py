@@ -1,0 +1,77 @@
+"""CPU per simulator tick of one mock_bridge process hosting N driving robots, with its restart state
+file written at every tick (the bridge before STATE_PERIOD_S), at STATE_PERIOD_S when it changed (the
+bridge now), and with no state file; A/B/C in one process, in interleaved blocks, so the three share
+the machine's load of the moment (compare the ratios, not the absolute figures).
+
+The node runs in this process (no executor): each tick is the timer callback called directly, every
+20 ms, with every robot's cmd_vel fresh (every robot turning on the spot, 1 m apart, no map: the world
+changes at every tick and nothing touches). Nothing
+subscribes, so no message is built for a subscriber (as with the launcher's ground truth).
+
+    python3 bench/bridge_tick_cost.py --robots 25 --blocks 6 --ticks 100
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+
+import rclpy
+from geometry_msgs.msg import Twist
+
+from omnifleet_ros import mock_bridge
+from omnifleet_ros.testing import unique_domain_id
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--robots', type=int, default=25)
+    parser.add_argument('--blocks', type=int, default=6)
+    parser.add_argument('--ticks', type=int, default=100, help='ticks per block and variant')
+    args = parser.parse_args(argv)
+    shm = '/dev/shm' if os.access('/dev/shm', os.W_OK) else None     # where the launcher puts it
+    state_dir = tempfile.mkdtemp(prefix='bridge-tick-cost-', dir=shm)
+    state_file = os.path.join(state_dir, 'mock_bridge.json')
+    names = [f'robot{i + 1}' for i in range(args.robots)]
+    poses = [v for i in range(args.robots) for v in (0.0, float(i), 0.0)]
+    rclpy.init(args=['--ros-args', '-p', f'robots:=[{", ".join(names)}]',
+                     '-p', f'initial_poses:={poses}', '-p', f'state_file:={state_file}'],
+               domain_id=unique_domain_id())
+    node = mock_bridge.MockBridge()
+    cmd = Twist()
+    cmd.angular.z = 0.5
+    period = mock_bridge.STATE_PERIOD_S
+    variants = {'state file every tick': (state_file, 0.0),
+                f'state file every {period:g} s when changed': (state_file, period),
+                'no state file': ('', period)}
+    cpu = {v: [] for v in variants}
+    try:
+        for _ in range(args.blocks):
+            for variant, (path, every) in variants.items():
+                node.state_file, mock_bridge.STATE_PERIOD_S = path, every
+                used = 0.0
+                for _ in range(args.ticks):
+                    for i in range(args.robots):
+                        node._on_cmd_vel(i, cmd)
+                    time.sleep(0.02)
+                    t0 = time.process_time()
+                    node._tick()
+                    used += time.process_time() - t0
+                cpu[variant].append(used / args.ticks)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+    base = statistics.median(cpu['state file every tick'])
+    print(f'{args.robots} robots, {args.blocks} x {args.ticks} ticks per variant, load average '
+          f'{os.getloadavg()[0]:.1f} at the end:')
+    for variant, values in cpu.items():
+        med = statistics.median(values)
+        print(f'  {variant}: {1e3 * med:.3f} ms CPU per tick (median of blocks), '
+              f'{100 * med * 50:.1f} % of a core at 50 Hz, {med / base:.2f} x every tick')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
