@@ -8,6 +8,10 @@ The node runs in this process (no executor): each tick is the timer callback cal
 changes at every tick and nothing touches). Nothing
 subscribes, so no message is built for a subscriber (as with the launcher's ground truth).
 
+Then the bridge's gyro path on its own (FleetSensors at 20 ms steps, the same plants): every 200 Hz
+gyro sample queued as a GyroSample and summed by the caller (the bridge before ``gyro_means``) against
+the samples summed in numpy as they are drawn (``gyro_means=True``, the bridge now).
+
     python3 bench/bridge_tick_cost.py --robots 25 --blocks 6 --ticks 100
 """
 from __future__ import annotations
@@ -21,6 +25,11 @@ import time
 import rclpy
 from geometry_msgs.msg import Twist
 
+from omnifleet_core.estimation.measurements import GyroSample
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.kinematics import inverse_kinematics
+from omnifleet_core.sim import FleetPlant
+from omnifleet_core.sim.sensors import FleetSensors
 from omnifleet_ros import mock_bridge
 from omnifleet_ros.testing import unique_domain_id
 
@@ -70,7 +79,46 @@ def main(argv: list[str] | None = None) -> int:
         med = statistics.median(values)
         print(f'  {variant}: {1e3 * med:.3f} ms CPU per tick (median of blocks), '
               f'{100 * med * 50:.1f} % of a core at 50 Hz, {med / base:.2f} x every tick')
+    gyro_paths(args.robots, args.blocks, args.ticks)
     return 0
+
+
+def gyro_paths(n: int, blocks: int, ticks: int) -> None:
+    def fleet():
+        plant = FleetPlant([Pose2D(0.0, float(i), 0.0) for i in range(n)], 'realistic', seed=1)
+        for i in range(n):
+            plant.command(i, inverse_kinematics(0.0, 0.0, 0.5))
+        return plant
+    queued_plant, summed_plant = fleet(), fleet()
+    queued = FleetSensors(queued_plant, encoder_rate_hz=0.0)
+    summed = FleetSensors(summed_plant, encoder_rate_hz=0.0, gyro_means=True)
+
+    def before():
+        queued_plant.step(0.02)
+        for i in range(n):
+            angle = period = 0.0
+            for m in queued.take(i):
+                if isinstance(m, GyroSample):
+                    angle += m.rate_rad_s * m.period_s
+                    period += m.period_s
+
+    def now():
+        summed_plant.step(0.02)
+        for i in range(n):
+            summed.take(i)
+            summed.take_gyro_mean(i)
+    cpu = {'queued samples (before)': [], 'gyro_means (now)': []}
+    for _ in range(blocks):
+        for variant, step in zip(cpu, (before, now)):
+            t0 = time.process_time()
+            for _ in range(ticks):
+                step()
+            cpu[variant].append((time.process_time() - t0) / ticks)
+    base = statistics.median(cpu['queued samples (before)'])
+    print(f'plant step + gyro path, {n} robots, 20 ms steps, load average {os.getloadavg()[0]:.1f}:')
+    for variant, values in cpu.items():
+        med = statistics.median(values)
+        print(f'  {variant}: {1e3 * med:.3f} ms CPU per tick, {med / base:.2f} x before')
 
 
 if __name__ == '__main__':

@@ -133,3 +133,38 @@ def test_measurements_do_not_depend_on_how_the_plant_is_stepped(chunks_ms):
     for ra, rb in zip(a, b):
         if ra[2] is not None:
             assert ra[2] == pytest.approx(rb[2], abs=1e-9)
+
+
+def test_gyro_means_are_the_mean_of_the_same_samples_and_leave_the_rest_queued():
+    """``gyro_means`` (the mock bridge's imu): per tick and robot, the mean of exactly the samples
+    the queue would have held (same draws), their total period, and the other measurements queued
+    as before."""
+    def fleet():
+        plant = FleetPlant([Pose2D(0.25, 0.25, 0.0), Pose2D(1.25, 0.25, 0.5)], 'realistic', seed=4)
+        plant.command(0, inverse_kinematics(0.1, 0.0, 0.4))
+        plant.command(1, inverse_kinematics(0.0, 0.1, -0.7))
+        return plant
+    a, b = fleet(), fleet()
+    samples = FleetSensors(a, encoder_rate_hz=0.0)
+    means = FleetSensors(b, encoder_rate_hz=0.0, gyro_means=True)
+    ticks_with_gyro = 0
+    for k in range(150):
+        tick = 0.02 if k % 7 else 0.043          # now and then a late tick: more samples in it
+        a.step(tick)
+        b.step(tick)
+        for i in range(2):
+            queued = samples.take(i)
+            gyro = [m for m in queued if isinstance(m, GyroSample)]
+            others = means.take(i)
+            assert [type(m) for m in others] == [type(m) for m in queued if m not in gyro]
+            mean = means.take_gyro_mean(i)
+            if not gyro:
+                assert mean is None
+                continue
+            ticks_with_gyro += 1
+            period = sum(m.period_s for m in gyro)
+            assert mean[1] == pytest.approx(period, abs=1e-12)
+            assert mean[0] == pytest.approx(sum(m.rate_rad_s * m.period_s for m in gyro) / period,
+                                            abs=1e-12)
+            assert means.take_gyro_mean(i) is None                 # taken: nothing left
+    assert ticks_with_gyro == 300

@@ -77,7 +77,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
-from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
+from omnifleet_core.estimation.measurements import FiducialSighting
 from omnifleet_core.docking import (DockGeometry, DockMode, LatchEvent, RelativePoseSensor,
                                     SimulatedLatch)
 from omnifleet_core.description import WHEEL_NAMES    # the URDF's wheel joints
@@ -227,7 +227,7 @@ class MockBridge(Node):
         self.collisions = CollisionReporter(self, robots)
         self._bumps: list = []          # the latches' bumps of this step, for the monitor
         # Gyro and camera; the encoder counts are read at each tick (wheel_states).
-        self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0)
+        self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0, gyro_means=True)
         p = self.plant.profile
         self._gyro_density = p.gyro_noise_density_rad_s_sqrt_hz
         self.robots: list[_Robot] = []
@@ -509,25 +509,23 @@ class MockBridge(Node):
         def to_stamp(t_plant: float):
             ns = now_ns - int(round((plant_now - t_plant) * 1e9))
             return Time(nanoseconds=ns).to_msg()
-        measurements = self.sensors.take(index)        # taken in any case: the queue is drained
+        # Taken in any case, so that the queues are drained.
+        measurements = self.sensors.take(index)        # the fiducial sightings
+        gyro = self.sensors.take_gyro_mean(index)       # the gyro samples' mean rate, their period
         if not (robot.listened(robot.imu_pub) or robot.listened(robot.fiducial_pub)):
             return
-        angle, period, last_t = 0.0, 0.0, None
         for m in measurements:
-            if isinstance(m, GyroSample):
-                angle += m.rate_rad_s * m.period_s
-                period += m.period_s
-                last_t = m.t_s
-            elif isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
+            if isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
                 msg = FiducialSightingMsg(stamp=to_stamp(m.t_s), col=m.col, row=m.row,
                                           x_m=m.x_m, y_m=m.y_m, theta_rad=m.theta_rad)
                 robot.fiducial_pub.publish(msg)
-        if last_t is not None and period > 0 and robot.listened(robot.imu_pub):
+        if gyro is not None and robot.listened(robot.imu_pub):
+            rate, period = gyro
             imu = robot.imu_msg
             # Stamped with the tick, like wheel_states: the message stands for the interval since
             # the previous one (its samples end at most one gyro period earlier).
             imu.header.stamp = stamp
-            imu.angular_velocity.z = angle / period
+            imu.angular_velocity.z = rate
             # White noise of a mean over `period`; the bias (turn-on, random walk) comes on top.
             imu.angular_velocity_covariance[8] = self._gyro_density ** 2 / period
             robot.imu_pub.publish(imu)

@@ -52,7 +52,11 @@ def _interp(times: np.ndarray, values: np.ndarray, at: np.ndarray) -> np.ndarray
 class FleetSensors:
     """The sensors of every robot of a ``FleetPlant``; measurements are collected with ``take``."""
 
-    def __init__(self, fleet: FleetPlant, seed: int | None = None, encoder_rate_hz: float = 100.0):
+    def __init__(self, fleet: FleetPlant, seed: int | None = None, encoder_rate_hz: float = 100.0,
+                 gyro_means: bool = False):
+        """``gyro_means``: the gyro samples are not queued one by one but summed per robot, for a
+        caller that only needs their mean over its own period (:meth:`take_gyro_mean`: the mock
+        bridge's imu message); the same samples, the same random draws."""
         if not (math.isfinite(encoder_rate_hz) and encoder_rate_hz >= 0):
             raise ValueError(f'encoder_rate_hz must be >= 0 (0: no encoder frames), '
                              f'got {encoder_rate_hz}')
@@ -75,6 +79,8 @@ class FleetSensors:
         self._last_gyro_yaw = fleet.yaw_unwrapped_rad.copy()
         self._last_gyro_t = t
         self._queues: list[list[Measurement]] = [[] for _ in range(n)]
+        # gyro_means: per robot, the sum of rate * period [rad] and of the periods [s] not yet taken.
+        self._gyro_sums = (np.zeros(n), np.zeros(n)) if gyro_means else None
         self._count_scale = fleet.params.counts_per_rev / (2.0 * math.pi)
         fleet.substep_listeners.append(self._on_step)
 
@@ -94,6 +100,16 @@ class FleetSensors:
         self._queues[index] = [m for m in queue if available_time(m) > until + _EPS_S]
         ready.sort(key=lambda m: (available_time(m), _ORDER[type(m)]))
         return ready
+
+    def take_gyro_mean(self, index: int) -> tuple[float, float] | None:
+        """With ``gyro_means``: (mean measured yaw rate [rad/s], total period [s]) of robot
+        ``index``'s gyro samples since the last call, or None when there were none."""
+        angle, period = self._gyro_sums
+        if not period[index] > 0:
+            return None
+        out = (float(angle[index] / period[index]), float(period[index]))
+        angle[index] = period[index] = 0.0
+        return out
 
     # Simulation ---------------------------------------------------------------------------------
     def _sample_times(self, key: str, rate_hz: float, t_end: float) -> np.ndarray:
@@ -144,6 +160,10 @@ class FleetSensors:
         measured = true_rate + bias + white
         self._last_gyro_t = float(at[-1])
         self._last_gyro_yaw = yaw[-1].copy()
+        if self._gyro_sums is not None:
+            self._gyro_sums[0][:] += (measured * period[:, None]).sum(axis=0)
+            self._gyro_sums[1][:] += period.sum()
+            return
         for j, t in enumerate(at):
             for i, queue in enumerate(self._queues):
                 queue.append(GyroSample(float(t), float(measured[j, i]), float(period[j])))
