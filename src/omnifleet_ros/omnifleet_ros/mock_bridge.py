@@ -51,11 +51,13 @@ its true initial pose, map frame; a robot that starts mislocalized, e.g. to prod
 errors). Without it the odom frame of each robot starts at its initial pose, so odom and map agree.
 
 state_file (path; empty = none): the simulated world outlives this process, as the physical robots
-outlive a crashed bridge. Every tick writes each robot's true pose, wheel angles (the encoders'
-cumulative counts) and odometry pose to it (atomically, omnifleet_core.state_file); a bridge started
-with an existing file takes them from it instead of initial_poses (the launcher's restart): the
-robots stand where they were when it died, wheels at rest, odometry and encoder counts going on
-without a jump. Not kept: latches (a restarted bridge has every latch released), noise states.
+outlive a crashed bridge. Every STATE_PERIOD_S, when anything changed, it writes each robot's true
+pose, wheel angles (the encoders' cumulative counts) and odometry pose to it (atomically,
+omnifleet_core.state_file; a fleet at rest writes nothing); a bridge started with an existing file
+takes them from it instead of initial_poses (the launcher's restart): the robots stand where they
+were at most STATE_PERIOD_S before it died (2 cm at 0.2 m/s; exactly, if they stood still), wheels at
+rest, truth, odometry and encoder counts of one instant going on from there. Not kept: latches (a
+restarted bridge has every latch released), noise states.
 """
 from __future__ import annotations
 
@@ -75,7 +77,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
-from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
+from omnifleet_core.estimation.measurements import FiducialSighting
 from omnifleet_core.docking import (DockGeometry, DockMode, LatchEvent, RelativePoseSensor,
                                     SimulatedLatch)
 from omnifleet_core.description import WHEEL_NAMES    # the URDF's wheel joints
@@ -96,6 +98,7 @@ from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.tf_publishing import RobotFrames
 
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
+STATE_PERIOD_S = 0.1        # how often the state file is written while the world changes [s]
 
 
 def _descriptor(text: str) -> ParameterDescriptor:
@@ -199,9 +202,11 @@ class MockBridge(Node):
                         '(map frame); empty = none')).value or [])
         self.state_file = self.declare_parameter(
             'state_file', '', _descriptor('the world state file (true poses, wheel angles, odometry; '
-                                          'read at start when it exists, written every tick)')).value
+                                          'read at start when it exists, written every STATE_PERIOD_S)')).value
         saved = read_state(self.state_file, robots, {'truth': 3, 'wheel_angles': 3, 'odom': 3}) \
             if self.state_file else None
+        self._state_saved: dict | None = None     # what the state file holds (None: not written)
+        self._state_time = -math.inf              # when it was written [s, monotonic]
         self.seed = seed
         if not (rate > 0):
             raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
@@ -222,7 +227,7 @@ class MockBridge(Node):
         self.collisions = CollisionReporter(self, robots)
         self._bumps: list = []          # the latches' bumps of this step, for the monitor
         # Gyro and camera; the encoder counts are read at each tick (wheel_states).
-        self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0)
+        self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0, gyro_means=True)
         p = self.plant.profile
         self._gyro_density = p.gyro_noise_density_rad_s_sqrt_hz
         self.robots: list[_Robot] = []
@@ -461,10 +466,12 @@ class MockBridge(Node):
             robot.last_counts = counts
             self._publish_sensors(i, robot, stamp)
         self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
-        if self.state_file:
+        if self.state_file and now - self._state_time >= STATE_PERIOD_S:
+            self._state_time = now
             self._save_state()
 
     def _save_state(self) -> None:
+        """Write the world to the state file, unless it holds this world already."""
         robots = {}
         for i, robot in enumerate(self.robots):
             truth, odom = self.plant.true_pose(i), robot.odometry.pose
@@ -472,7 +479,9 @@ class MockBridge(Node):
                 'truth': [float(truth.x), float(truth.y), float(truth.theta)],
                 'wheel_angles': [float(a) for a in self.plant.wheel_angle[i]],
                 'odom': [float(odom.x), float(odom.y), float(odom.theta)]}
-        write_state(self.state_file, {'robots': robots})
+        if robots != self._state_saved:
+            write_state(self.state_file, {'robots': robots})
+            self._state_saved = robots
 
     def _statuses(self):
         """Per robot: OK while stepping; WARN when it dropped a non-finite cmd_vel since the last."""
@@ -500,25 +509,23 @@ class MockBridge(Node):
         def to_stamp(t_plant: float):
             ns = now_ns - int(round((plant_now - t_plant) * 1e9))
             return Time(nanoseconds=ns).to_msg()
-        measurements = self.sensors.take(index)        # taken in any case: the queue is drained
+        # Taken in any case, so that the queues are drained.
+        measurements = self.sensors.take(index)        # the fiducial sightings
+        gyro = self.sensors.take_gyro_mean(index)       # the gyro samples' mean rate, their period
         if not (robot.listened(robot.imu_pub) or robot.listened(robot.fiducial_pub)):
             return
-        angle, period, last_t = 0.0, 0.0, None
         for m in measurements:
-            if isinstance(m, GyroSample):
-                angle += m.rate_rad_s * m.period_s
-                period += m.period_s
-                last_t = m.t_s
-            elif isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
+            if isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
                 msg = FiducialSightingMsg(stamp=to_stamp(m.t_s), col=m.col, row=m.row,
                                           x_m=m.x_m, y_m=m.y_m, theta_rad=m.theta_rad)
                 robot.fiducial_pub.publish(msg)
-        if last_t is not None and period > 0 and robot.listened(robot.imu_pub):
+        if gyro is not None and robot.listened(robot.imu_pub):
+            rate, period = gyro
             imu = robot.imu_msg
             # Stamped with the tick, like wheel_states: the message stands for the interval since
             # the previous one (its samples end at most one gyro period earlier).
             imu.header.stamp = stamp
-            imu.angular_velocity.z = angle / period
+            imu.angular_velocity.z = rate
             # White noise of a mean over `period`; the bias (turn-on, random walk) comes on top.
             imu.angular_velocity_covariance[8] = self._gyro_density ** 2 / period
             robot.imu_pub.publish(imu)
