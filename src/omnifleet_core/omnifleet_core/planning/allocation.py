@@ -168,17 +168,10 @@ class FreeAllocator(Allocator):
             goal = self._task_index[a.task]
             start_cell[k] = goal
             offset[k] = BUSY_PENALTY + self.cache.to(self.tasks[a.task])[here]
-        self.cache.prefetch([self.tasks[t] for t in pool])
-        cost = np.empty((len(agents), len(pool)), dtype=np.int64)
-        for j, t in enumerate(pool):
-            table = np.frombuffer(self.cache.to(self.tasks[t]), dtype=np.int32)
-            cost[:, j] = table[start_cell]
-        cost[cost < 0] = BUSY_PENALTY // 2  # unreachable (the run checks reachability up front)
-        cost += offset[:, None]
-        rows, cols = linear_sum_assignment(cost)
+        rows, cols = match(self.cache, start_cell, offset, [self.tasks[t] for t in pool])
         self.reserved = {}
         taken = set()
-        for r, c in zip(rows.tolist(), cols.tolist()):
+        for r, c in zip(rows, cols):
             agent, task = agents[r], pool[c]
             if agent in free_set:
                 self._commit(step, agent, task)
@@ -187,6 +180,27 @@ class FreeAllocator(Allocator):
                 self.reserved[agent] = task
         if taken:
             self._pool = [t for t in pool if t not in taken]
+
+
+def match(cache: DistanceCache, start_cell, offset, task_cells: list[Cell], task_cost=None):
+    """The optimal assignment of agents to tasks (:func:`scipy.optimize.linear_sum_assignment`):
+    agent k is free at grid index ``start_cell[k]`` after ``offset[k]`` (steps, plus any penalty);
+    its cost for task j is that plus the BFS distance from there to ``task_cells[j]`` (an unreachable
+    task costs ``BUSY_PENALTY // 2``), plus ``task_cost[j]`` if given. Returns (rows, cols) as lists:
+    agent ``rows[i]`` gets task ``cols[i]``; min(agents, tasks) pairs. Shared by :class:`FreeAllocator`
+    and the fleet's task allocator (omnifleet_core.fleet.tasks)."""
+    start_cell = np.asarray(start_cell, dtype=np.intp)
+    cache.prefetch(list(task_cells))
+    cost = np.empty((len(start_cell), len(task_cells)), dtype=np.int64)
+    for j, cell in enumerate(task_cells):
+        table = np.frombuffer(cache.to(cell), dtype=np.int32)
+        cost[:, j] = table[start_cell]
+    cost[cost < 0] = BUSY_PENALTY // 2  # unreachable (the run checks reachability up front)
+    cost += np.asarray(offset, dtype=np.int64)[:, None]
+    if task_cost is not None:
+        cost += np.asarray(task_cost, dtype=np.int64)[None, :]
+    rows, cols = linear_sum_assignment(cost)
+    return rows.tolist(), cols.tolist()
 
 
 def make_allocator(rule: str | AssignmentRule, grid: Grid, tasks: list[Cell], n_agents: int,
