@@ -101,11 +101,13 @@ def test_goal_ends_within_1cm_on_ground_truth_and_every_child_ends(launched):
     pids = [int(pid) for _, _, pid in started]
     kinds = sorted((kind, who) for kind, who, _ in started)
     # one MCU and one bridge per robot (each owns a pty); localization and navigation
-    # serve both robots from one process each; one fleet planner and one dock coordinator
+    # serve both robots from one process each; one fleet planner, one dock coordinator and one
+    # task dispatcher
     assert kinds == [('dock_coordinator', ''), ('fleet_planner', ''),
                      ('localization', 'robot1-robot2'), ('navigate_server', 'robot1-robot2'),
                      ('serial_bridge', 'robot1'), ('serial_bridge', 'robot2'),
-                     ('sim_mcu', 'robot1'), ('sim_mcu', 'robot2')], launcher.output
+                     ('sim_mcu', 'robot1'), ('sim_mcu', 'robot2'), ('task_dispatcher', '')], \
+        launcher.output
     links = re.findall(r'on (\S+robot\d\.tty)', launcher.output)
     assert len(set(links)) == 2 and all(os.path.islink(p) for p in set(links))
     start = client.truth['robot2']

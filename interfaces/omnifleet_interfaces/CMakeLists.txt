@@ -18,10 +18,13 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotModes.msg"
   "srv/ClaimRobots.srv"
   "msg/Collision.msg"
+  "msg/TaskState.msg"
+  "msg/TaskQueue.msg"
   "action/NavigateWaypoints.action"
   "action/FleetMove.action"
   "action/Dock.action"
   "action/Undock.action"
+  "action/ExecuteTask.action"
   DEPENDENCIES builtin_interfaces
 )
 

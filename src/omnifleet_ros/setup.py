@@ -12,6 +12,7 @@ NODES = {
     'navigate_server': 'omnifleet_ros.navigate_server:main',
     'fleet_planner': 'omnifleet_ros.fleet_planner:main',
     'dock_coordinator': 'omnifleet_ros.dock_coordinator:main',
+    'task_dispatcher': 'omnifleet_ros.task_dispatcher:main',
     'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',
     'sim_mcu': 'omnifleet_ros.sim_mcu:main',

@@ -153,15 +153,23 @@ def check_task(spec: TaskSpec, fits: Grid, cache: DistanceCache,
     if robot_cells and all(to_drop[fits.index(c)] < 0 for c in robot_cells if fits.in_bounds(c)):
         return f'pickup: cell {pick} cannot be reached by any robot of the fleet', None, None
     if spec.needs_pair:
-        for field_name, cell, theta in (('pickup', pick, spec.pickup[2]),
-                                        ('dropoff', drop, spec.dropoff[2])):
-            other = partner_cell(cell, theta)
-            if not fits.in_bounds(other) or not fits.is_free(other):
-                return (f'{field_name}: a pair task needs cell {other} ({PAIR_SPACING_CELLS} cells '
-                        f'on the left of heading {theta:g} rad from cell {cell}) free for the second '
-                        f'robot, and it is not'), None, None
-            if to_drop[fits.index(other)] < 0:
-                return f'{field_name}: the partner cell {other} cannot be reached', None, None
+        # robot_b waits beside the pick-up; the pair (its reference point midway between the two, its
+        # long axis along robot_a's y) covers the drop-off cell and its neighbours along that axis.
+        side = partner_cell((0, 0), spec.dropoff[2])
+        side = (side[0] // PAIR_SPACING_CELLS, side[1] // PAIR_SPACING_CELLS)
+        for field_name, cell, what in (
+                ('pickup', partner_cell(pick, spec.pickup[2]), f'{PAIR_SPACING_CELLS} cells on the '
+                 f'left of heading {spec.pickup[2]:g} rad from cell {pick}, where the second robot '
+                 f'waits'),
+                ('dropoff', (drop[0] + side[0], drop[1] + side[1]), f'beside cell {drop}, which the '
+                 f'pair covers there'),
+                ('dropoff', (drop[0] - side[0], drop[1] - side[1]), f'beside cell {drop}, which the '
+                 f'pair covers there')):
+            if not fits.in_bounds(cell) or not fits.is_free(cell):
+                return (f'{field_name}: a pair task needs cell {cell} ({what}) free, and it is not',
+                        None, None)
+            if to_drop[fits.index(cell)] < 0:
+                return f'{field_name}: cell {cell} ({what}) cannot be reached', None, None
     return None, pick, drop
 
 

@@ -12,8 +12,9 @@ robots per process (default 25: one timer stepping many robots scales best here,
 only dock when one simulator process hosts both). ``--sim-serial`` runs each
 robot through ``serial_bridge`` and a simulated STM32 on a pty instead (omnifleet_ros.sim_serial).
 
-The fleet: the launcher also starts one ``fleet_planner`` (``/fleet/move``) on the map (and waits
-for /fleet/move before it prints ``ready``; ``--no-fleet`` leaves it out). It follows the same pose
+The fleet: the launcher also starts one ``fleet_planner`` (``/fleet/move``) and one
+``task_dispatcher`` (``/fleet/task``, the task queue) on the map (and waits for /fleet/move and
+/fleet/task before it prints ``ready``; ``--no-fleet`` leaves both out). It follows the same pose
 as the navigate servers (``--localization``). Robots come from ``--scenario FILE.yaml`` (map and
 start poses; see omnifleet_core.fleet.scenario) or ``--robots N`` on the default warehouse map
 (robot1 at (0.25, 0.25), then along +x on the top aisle's free cells, then the other aisles).
@@ -155,6 +156,12 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
         if map_path:
             fleet += ['-p', f'map:={map_path}']
         specs.append(ChildSpec('fleet_planner', fleet, f'/fleet/move for {len(names)} robot(s)'))
+        tasks = [sys.executable, '-m', 'omnifleet_ros.task_dispatcher', '--ros-args',
+                 '-p', f'robots:={_ros_list(names)}', '-p', f'pose_topic:={pose_topic(args)}',
+                 '-p', f'cell_size_m:={float(cell_size_m)}']
+        if map_path:
+            tasks += ['-p', f'map:={map_path}']
+        specs.append(ChildSpec('task_dispatcher', tasks, '/fleet/task: the task queue'))
     # The coordinator watches the robots' 50 Hz odometry and wheel states from the start only in a
     # small fleet; in a larger one it follows a robot from its first dock on (a few seconds of
     # discovery then), which keeps those streams off the wire for robots that never dock.
@@ -180,7 +187,7 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
     once the launcher says ready then finds every robot with a pose."""
     import rclpy
     from nav_msgs.msg import Odometry
-    from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
+    from omnifleet_interfaces.action import ExecuteTask, FleetMove, NavigateWaypoints
     from rclpy.action import ActionClient
     from rclpy.signals import SignalHandlerOptions
 
@@ -196,6 +203,7 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
                                          lambda _m, key=(name, topic): seen.add(key), 1)
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
         fleet_client = ActionClient(node, FleetMove, '/fleet/move') if fleet else None
+        task_client = ActionClient(node, ExecuteTask, '/fleet/task') if fleet else None
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -203,6 +211,8 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
             missing += [f'/{n}/navigate_waypoints' for n in names if not clients[n].server_is_ready()]
             if fleet_client is not None and not fleet_client.server_is_ready():
                 missing.append('/fleet/move')
+            if task_client is not None and not task_client.server_is_ready():
+                missing.append('/fleet/task')
             if not missing:
                 return []
         return missing

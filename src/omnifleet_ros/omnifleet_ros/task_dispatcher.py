@@ -1,0 +1,661 @@
+"""task_dispatcher: the fleet's transport tasks over ROS (a thin node over omnifleet_core.fleet.tasks).
+
+Serves ``/fleet/task`` (omnifleet_interfaces/action/ExecuteTask): a goal is a task (pick-up and drop-off
+points of the map, priority, earliest start, needs_pair); it is checked in the goal callback
+(omnifleet_core.fleet.tasks.check_task; a rejected goal's reason, naming the field, goes to
+``/fleet/task/rejections`` as omnifleet_interfaces/GoalRejection) and queued when accepted. At every tick
+(5 Hz) the allocator (``allocator``: ``nearest``, omnifleet_core.fleet.tasks.TaskAllocator, or
+``baseline``) gives waiting tasks to the robots the fleet says are idle (``/fleet/robot_modes``) and
+this node holds no task for, and each task is executed by the fleet's own actions:
+
+- a single-robot task: a FleetMove of its robot to the pick-up (``to_pickup``; ``loaded`` when it
+  arrives), then to the drop-off (``to_dropoff``; ``delivered`` when it arrives);
+- a pair task: one FleetMove takes robot_a to the pick-up and robot_b to the cell two cells on robot_a's
+  left (omnifleet_core.fleet.tasks.partner_cell), robot_b docks to robot_a laterally (``/fleet/dock``;
+  ``loaded`` at the latch), a FleetMove of the pair by its name takes the pair's reference point (midway
+  between the two) to the drop-off, and ``/fleet/undock`` releases them (``delivered``).
+
+A FleetMove whose goal cell is held by an idle robot without a task takes that robot along to the
+nearest cell no robot and no open task uses (it makes room). A FleetMove rejected because the fleet is
+busy (one FleetMove at a time, or the robot is moving for another goal) is sent again at the next tick;
+one rejected for another reason is sent again up to ``max_rejections`` times, then the task is re-queued.
+A step that fails re-queues the task (its robot keeps no task); after ``max_attempts`` starts the task
+fails with the last reason. A robot the fleet reports unresponsive while it serves a task (its nodes
+died) loses the task: it is re-queued at once and taken by another robot (never silently dropped).
+
+Cancel (of a queued or an active task): a waiting task ends canceled at the next tick; an active one has
+its running FleetMove (or dock) canceled, which stops the robot, and ends canceled when that goal ends
+(a coupled pair is undocked first). Feedback: the task's state, robots, queue position and detail,
+when it changes. Result: delivered (error_code 0), failed or canceled, with the reason, the robots and
+the times from acceptance (assigned, loaded, ended).
+
+``/fleet/tasks`` (omnifleet_interfaces/TaskQueue, transient local, depth 1): every open task in serving
+order and the last finished ones, published at every change (at most once per tick).
+
+Parameters: robots (string[]), map (path; empty = the default warehouse), cell_size_m, pose_topic,
+footprint_radius_m, allocator, tick_rate_hz, max_attempts, max_rejections.
+"""
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+from action_msgs.msg import GoalStatus
+from nav_msgs.msg import Odometry
+from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, Undock
+from omnifleet_interfaces.msg import (GoalRejection, RobotModes, TaskQueue as TaskQueueMsg,
+                                      TaskState as TaskStateMsg, Waypoint)
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+
+from omnifleet_core.fleet.modes import Mode
+from omnifleet_core.fleet.scenario import DEFAULT_MAP
+from omnifleet_core.fleet.tasks import (ACTIVE, BaselineAllocator, RobotView, Task, TaskAllocator,
+                                        TaskError, TaskQueue, TaskSpec, TaskState, check_task,
+                                        partner_cell, travel_remaining)
+from omnifleet_core.planning import load_map
+from omnifleet_core.planning.distance import DistanceCache
+from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.validation import guarded, require_parameters
+from omnifleet_ros.msg_yaml import goal_fingerprint
+from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.pose_inbox import PoseInbox
+from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
+from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, goal_id_hex, modes_from_msg
+
+Result = ExecuteTask.Result
+TASK_ACTION = '/fleet/task'
+TASKS_TOPIC = '/fleet/tasks'
+HEARD_S = 1.0       # a robot whose pose is older is not given a task
+LOST_S = 3.0        # a robot serving a task whose pose is this old is lost (its task is re-queued)
+RETRY_S = 0.5       # a refused step is sent again after this long
+# Feedback keeps EVENT_DEPTH messages (rclpy's default is 10): a burst of tasks accepted in one tick
+# sends one feedback each, and a client that subscribes with this depth too gets them all.
+FEEDBACK_QOS = QoSProfile(depth=EVENT_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+PARAMETER_RANGES = {'cell_size_m': (0.0, 10.0, 'm', True), 'footprint_radius_m': (0.0, 5.0, 'm'),
+                    'tick_rate_hz': (1.0, 50.0, 'Hz'), 'max_attempts': (1, 100, ''),
+                    'max_rejections': (1, 10000, '')}
+# Rejections of a FleetMove that say the fleet is busy now, not that the goal is wrong: sent again.
+BUSY_REASONS = ('the fleet is running a goal', 'busy with another fleet goal', 'is moving for the fleet',
+                'is occupied by')
+
+
+def _describe(text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text)
+
+
+def _point(w: Waypoint) -> tuple:
+    return (w.x, w.y, w.theta)
+
+
+@dataclass
+class _Run:
+    """How far this node got with an active task: its steps and the goal in flight."""
+
+    steps: list                      # [(kind, payload)]: ('move', {robot: (x, y, theta)}), ('dock', (a, b)),
+    index: int = 0                   # ('undock', None)
+    handle: object = None            # the goal handle of the running step
+    sent: bool = False               # a goal of this step is in flight (sent, not answered)
+    token: int = 0                   # the current step's send token (stale answers are ignored)
+    rejections: int = 0              # non-busy rejections of the current step in a row
+    retry_at: float = 0.0
+    pair: str = ''                   # the docked pair's name, once docked
+    canceling: bool = False
+    evicted: tuple = ()              # robots taken along to make room in the running move
+    finish_canceled: bool = False    # canceled: the pair is being undocked, then the task ends
+    refused: str = ''                # fingerprint of the last FleetMove refused (reason not judged yet)
+    last_reason: str = ''
+
+
+@dataclass
+class _Goal:
+    handle: object
+    future: Future = field(default_factory=Future)
+    last_feedback: tuple = ()
+    reported: int = 0                # entries of the task's history sent as feedback
+
+
+class TaskDispatcher(Node):
+    def __init__(self):
+        super().__init__('task_dispatcher')
+        self.names = list(self.declare_parameter(
+            'robots', Parameter.Type.STRING_ARRAY, _describe('robot names (namespaces) of the fleet')
+        ).value or [])
+        map_path = self.declare_parameter(
+            'map', '', _describe('MovingAI .map or Nav2 .yaml map; empty = the default warehouse')).value
+        cell = self.declare_parameter('cell_size_m', 0.5, _describe('cell size of a .map [m]')).value
+        pose_topic = self.declare_parameter(
+            'pose_topic', 'odom', _describe('nav_msgs/Odometry pose topic in each robot namespace')).value
+        footprint = self.declare_parameter(
+            'footprint_radius_m', DEFAULT_ROBOT.footprint_radius_m,
+            _describe('robot footprint radius [m] (the cells a robot fits in)')).value
+        allocator = self.declare_parameter(
+            'allocator', 'nearest', _describe('nearest (distance, priorities, reservations) or '
+                                              'baseline (first idle robot, oldest task)')).value
+        rate = self.declare_parameter('tick_rate_hz', 5.0, _describe('allocation rate [Hz]')).value
+        self.max_attempts = self.declare_parameter(
+            'max_attempts', 3, _describe('starts of a task before it fails')).value
+        self.max_rejections = self.declare_parameter(
+            'max_rejections', 20, _describe('non-busy rejections of a step before the task is '
+                                            're-queued')).value
+        require_parameters({'cell_size_m': cell, 'footprint_radius_m': footprint, 'tick_rate_hz': rate,
+                            'max_attempts': self.max_attempts,
+                            'max_rejections': self.max_rejections}, PARAMETER_RANGES)
+        if not self.names:
+            raise ValueError("robots: empty; name the fleet's robots, e.g. -p robots:=[robot1, robot2]")
+        if allocator not in ('nearest', 'baseline'):
+            raise ValueError(f'allocator: unknown {allocator!r}; known: nearest, baseline')
+        self.grid = load_map(map_path or DEFAULT_MAP, cell_size_m=cell)
+        self.fits = self.grid.inflated(footprint)
+        self.cache = DistanceCache(self.fits)
+        self.allocator = (TaskAllocator(self.fits, self.cache) if allocator == 'nearest'
+                          else BaselineAllocator())
+        self.queue = TaskQueue()
+        self.goals: dict[str, _Goal] = {}
+        self.runs: dict[str, _Run] = {}
+        self.modes: dict = {}
+        self.modes_heard = False
+        self.rejection_reasons: dict[str, str] = {}   # FleetMove fingerprint -> reason
+        self._version = 0
+        self._published = -1
+        self._tokens = itertools.count(1)
+        self.inboxes = {}
+        for name in self.names:
+            self.inboxes[name] = PoseInbox()
+            self.create_subscription(Odometry, f'/{name}/{pose_topic}', self.inboxes[name].on_raw, 5,
+                                     raw=True)
+        self.create_subscription(RobotModes, MODES_TOPIC, self._on_modes, MODES_QOS)
+        self.create_subscription(GoalRejection, '/fleet/move/rejections', self._on_move_rejection,
+                                 EVENT_DEPTH)
+        self.move_client = ActionClient(self, FleetMove, '/fleet/move', **ACTION_QOS)
+        self.dock_client = ActionClient(self, Dock, '/fleet/dock', **ACTION_QOS)
+        self.undock_client = ActionClient(self, Undock, '/fleet/undock', **ACTION_QOS)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self.tasks_pub = self.create_publisher(TaskQueueMsg, TASKS_TOPIC, latched)
+        self.reject_pub = self.create_publisher(GoalRejection, f'{TASK_ACTION}/rejections',
+                                                EVENT_DEPTH)
+        self.server = ActionServer(self, ExecuteTask, TASK_ACTION, execute_callback=self._execute,
+                                   goal_callback=self._on_goal,
+                                   handle_accepted_callback=self._on_accepted,
+                                   cancel_callback=lambda _gh: CancelResponse.ACCEPT,
+                                   feedback_pub_qos_profile=FEEDBACK_QOS, **ACTION_QOS)
+        self.create_timer(1.0 / rate, self._tick)
+        self._publish_queue(force=True)
+        self.get_logger().info(f'tasks for {len(self.names)} robot(s) on {self.grid.name}, allocator '
+                               f'{allocator}, poses from {pose_topic}')
+
+    # ----- inputs --------------------------------------------------------------------------------
+    def _on_modes(self, msg: RobotModes) -> None:
+        self.modes = modes_from_msg(msg)
+        self.modes_heard = True
+
+    def _on_move_rejection(self, msg: GoalRejection) -> None:
+        if len(self.rejection_reasons) > 2000:
+            self.rejection_reasons.clear()
+        self.rejection_reasons[msg.goal_sha256] = msg.reason
+
+    def _cell_of(self, name: str):
+        pose = self.inboxes[name].pose if name in self.inboxes else None
+        if pose is None:
+            return None
+        try:
+            return self.grid.world_to_cell(pose.x, pose.y)
+        except ValueError:
+            return None
+
+    @staticmethod
+    def _spec(goal) -> TaskSpec:
+        return TaskSpec(_point(goal.pickup), _point(goal.dropoff), goal.priority, goal.earliest_start_s,
+                        bool(goal.needs_pair), goal.name)
+
+    def _check(self, goal) -> str | None:
+        robots = [c for c in (self._cell_of(n) for n in self.names) if c is not None]
+        reason, _, _ = check_task(self._spec(goal), self.fits, self.cache, robots)
+        if reason is None and goal.needs_pair and len(self.names) < 2:
+            reason = f'needs_pair: the fleet has {len(self.names)} robot; a pair task needs two'
+        return reason
+
+    # ----- the action server ---------------------------------------------------------------------
+    def _on_goal(self, goal) -> GoalResponse:
+        reason = guarded(self._check, goal)
+        if reason is None:
+            return GoalResponse.ACCEPT
+        self.get_logger().warning(f'rejected a task: {reason}')
+        self.reject_pub.publish(GoalRejection(goal_sha256=goal_fingerprint(goal),
+                                              action_name=TASK_ACTION, reason=reason))
+        return GoalResponse.REJECT
+
+    def _on_accepted(self, goal_handle) -> None:
+        """Queued in the order accepted (this callback runs in that order)."""
+        goal = goal_handle.request
+        task_id = goal_id_hex(goal_handle)
+        _, pick, drop = check_task(self._spec(goal), self.fits, self.cache)
+        self.queue.add(task_id, self._spec(goal), pick, drop, time.monotonic())
+        self.goals[task_id] = _Goal(goal_handle)
+        self._changed()
+        self.get_logger().info(f'task {task_id[:8]}{" " + goal.name if goal.name else ""} queued: '
+                               f'{pick} -> {drop}, priority {goal.priority}'
+                               + (', needs a pair' if goal.needs_pair else ''))
+        goal_handle.execute()
+
+    async def _execute(self, goal_handle):
+        entry = self.goals.get(goal_id_hex(goal_handle))
+        if entry is None:           # cannot happen: accepted goals are entered first
+            goal_handle.abort()
+            return Result(error_code=Result.UNKNOWN, state='failed', error_msg='task not queued')
+        return await entry.future
+
+    def _changed(self) -> None:
+        self._version += 1
+
+    # ----- the tick ------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        now = time.monotonic()
+        self._handle_cancels(now)
+        self._handle_lost(now)
+        self._allocate(now)
+        for task_id in list(self.runs):
+            self._drive(task_id, now)
+        self._send_feedback()
+        self._publish_queue()
+
+    def _robot_free(self, name: str, busy: set, now: float) -> bool:
+        """Idle for the fleet, holding no task of ours, and heard within HEARD_S (the fleet's own
+        verdict on a robot it just released comes a tick later)."""
+        mode = self.modes.get(name)
+        return (mode is not None and mode.mode is Mode.IDLE and not mode.owner and name not in busy
+                and now - self.inboxes[name].received_s < HEARD_S and self._cell_of(name) is not None)
+
+    def _busy(self) -> set:
+        busy = set(self.queue.busy_robots())
+        for run in self.runs.values():
+            busy.update(run.evicted)
+        return busy
+
+    def _allocate(self, now: float) -> None:
+        if not self.modes_heard:
+            return
+        busy = self._busy()
+        views = []
+        active = self.queue.busy_robots()
+        for name in self.names:
+            cell = self._cell_of(name)
+            if cell is None:
+                continue
+            if self._robot_free(name, busy, now):
+                views.append(RobotView(name, cell, True))
+            elif name in active and not active[name].spec.needs_pair:
+                task = active[name]
+                views.append(RobotView(name, cell, False, task.dropoff_cell,
+                                       travel_remaining(self.cache, self.fits, task, cell)))
+        plan = self.allocator.allocate(self.queue, views, now)
+        before = [(t.id, t.state, t.robots) for t in self.queue.waiting()]
+        self.queue.reserve(plan.reserve, now)
+        for task_id, robots in plan.start.items():
+            task = self.queue.assign(task_id, robots, now)
+            self.runs[task_id] = _Run(self._steps(task))
+            self.get_logger().info(f'task {task_id[:8]} assigned to {", ".join(robots)} (attempt '
+                                   f'{task.attempts})')
+        if before != [(t.id, t.state, t.robots) for t in self.queue.waiting()]:
+            self._changed()
+
+    def _steps(self, task: Task) -> list:
+        pick, drop = task.spec.pickup, task.spec.dropoff
+        if not task.spec.needs_pair:
+            robot = task.robots[0]
+            return [('move', {robot: pick}), ('move', {robot: drop})]
+        a, b = task.robots
+        px, py = self.grid.cell_to_world(partner_cell(task.pickup_cell, pick[2]))
+        return [('move', {a: pick, b: (px, py, pick[2])}), ('dock', (a, b)), ('carry', drop),
+                ('undock', None)]
+
+    # ----- cancel, loss ------------------------------------------------------------------------
+    def _handle_cancels(self, now: float) -> None:
+        for task_id, entry in list(self.goals.items()):
+            if not entry.handle.is_cancel_requested:
+                continue
+            task = self.queue.tasks.get(task_id)
+            if task is None or not task.open:
+                continue
+            run = self.runs.get(task_id)
+            if run is not None and run.finish_canceled:
+                continue
+            if run is None or (run.handle is None and not run.sent):
+                if run is not None and run.pair:
+                    self._undock_then_cancel(run, now)
+                else:
+                    self._end(task_id, TaskState.CANCELED, 'canceled by its client', now)
+            elif not run.canceling:
+                run.canceling = True
+                self.get_logger().info(f'task {task_id[:8]}: canceling its running step')
+                if run.handle is not None:
+                    run.handle.cancel_goal_async()
+
+    def _handle_lost(self, now: float) -> None:
+        """A robot the fleet reports unresponsive, or whose pose has been silent for LOST_S, loses its
+        task (re-queued)."""
+        for name, task in list(self.queue.busy_robots().items()):
+            if not task.open or name not in task.robots:
+                continue                # re-queued already this tick (its partner was lost)
+            mode = self.modes.get(name)
+            inbox = self.inboxes.get(name)
+            if mode is not None and mode.mode is Mode.UNRESPONSIVE:
+                why = f'{name} is unresponsive ({mode.detail or "no pose"})'
+            elif inbox is not None and inbox.count and now - inbox.received_s > LOST_S:
+                why = f'no pose of {name} for {now - inbox.received_s:.1f} s'
+            else:
+                continue
+            run = self.runs.get(task.id)
+            if run is not None and run.handle is not None:
+                run.handle.cancel_goal_async()
+            self._requeue(task.id, why, now, lost=name)
+
+    def _requeue(self, task_id: str, reason: str, now: float, lost: str = '') -> None:
+        run = self.runs.pop(task_id, None)
+        task = self.queue.get(task_id)
+        if run is not None and run.pair and not lost:
+            reason += f' (the pair {run.pair} stays docked)'
+        if task.attempts >= self.max_attempts:
+            self._end(task_id, TaskState.FAILED, f'{reason}; gave up after {task.attempts} '
+                                                 f'attempt(s)', now)
+            return
+        if lost:
+            self.queue.robot_lost(lost, reason, now)
+        else:
+            self.queue.requeue(task_id, reason, now)
+        self.get_logger().warning(f'task {task_id[:8]} re-queued: {reason}')
+        self._changed()
+
+    # ----- executing a task ------------------------------------------------------------------------
+    def _drive(self, task_id: str, now: float) -> None:
+        run = self.runs.get(task_id)
+        task = self.queue.tasks.get(task_id)
+        if run is None or task is None or not task.open:
+            return
+        if run.sent or run.handle is not None or run.canceling or now < run.retry_at:
+            return
+        if run.index >= len(run.steps):
+            return
+        if run.refused:     # the last send was refused: its reason has come by now (or never will)
+            reason = self.rejection_reasons.get(run.refused, '')
+            run.refused = ''
+            if reason:
+                run.last_reason = reason
+                if not any(b in reason for b in BUSY_REASONS):
+                    run.rejections += 1
+                    if run.rejections >= self.max_rejections:
+                        self._requeue(task_id, f'its {run.steps[run.index][0]} was rejected '
+                                               f'{run.rejections} times: {reason}', now)
+                        return
+        kind, payload = run.steps[run.index]
+        run.token = next(self._tokens)      # unique across runs: a re-queued task's old goal is stale
+        token = run.token
+        run.sent = True
+        if kind in ('move', 'carry'):
+            robots = dict(payload) if kind == 'move' else {run.pair: payload}
+            run.evicted = tuple(self._make_room(task, robots))
+            goal = FleetMove.Goal(robots=list(robots),
+                                  goals=[Waypoint(x=float(x), y=float(y), theta=float(t))
+                                         for x, y, t in robots.values()])
+            client = self.move_client
+        elif kind == 'dock':
+            goal = Dock.Goal(robot_a=payload[0], robot_b=payload[1], mode=Dock.Goal.MODE_LATERAL)
+            client = self.dock_client
+        else:
+            goal = Undock.Goal(coupled_name=run.pair)
+            client = self.undock_client
+        if not client.server_is_ready():
+            run.sent = False
+            run.retry_at = now + 0.5
+            run.last_reason = f'{kind}: the server is not available'
+            return
+        future = client.send_goal_async(goal)
+        future.add_done_callback(lambda f: self._on_answer(task_id, token, kind, goal, f))
+
+    def _make_room(self, task: Task, robots: dict) -> list[str]:
+        """Idle robots without a task standing on a goal cell of ``robots`` are added to the move,
+        each to the nearest cell no robot stands on and no open task uses; returns them."""
+        targets = {self.grid.world_to_cell(x, y) for x, y, _ in robots.values()}
+        busy = self._busy()
+        standing = {n: self._cell_of(n) for n in self.names}
+        used = set(targets) | {c for c in standing.values() if c is not None}
+        for t in self.queue.open_tasks():
+            used.update((t.pickup_cell, t.dropoff_cell))
+        out = []
+        for name, cell in standing.items():
+            if cell not in targets or name in robots or name in busy:
+                continue
+            mode = self.modes.get(name)
+            if mode is None or mode.mode is not Mode.IDLE or mode.owner:
+                continue
+            spot = self._nearest_spare(cell, used)
+            if spot is None:
+                continue
+            used.add(spot)
+            x, y = self.grid.cell_to_world(spot)
+            robots[name] = (x, y, 0.0)
+            out.append(name)
+            self.get_logger().info(f'task {task.id[:8]}: {name} makes room at {spot}')
+        return out
+
+    def _nearest_spare(self, cell, used):
+        table = self.cache.to(cell)
+        best = None
+        for index, d in enumerate(table):
+            if d > 0:
+                c = self.fits.cell_of(index)
+                if c not in used and (best is None or d < best[0]):
+                    best = (d, c)
+        return best[1] if best else None
+
+    def _on_answer(self, task_id: str, token: int, kind: str, goal, future) -> None:
+        run = self.runs.get(task_id)
+        if run is None or run.token != token:
+            handle = future.result() if future.exception() is None else None
+            if handle is not None and handle.accepted:       # a stale step: stop it
+                handle.cancel_goal_async()
+            return
+        run.sent = False
+        now = time.monotonic()
+        handle = future.result() if future.exception() is None else None
+        if handle is None or not handle.accepted:
+            run.evicted = ()
+            if run.canceling:
+                self._end(task_id, TaskState.CANCELED, 'canceled by its client', now)
+                return
+            if kind in ('move', 'carry'):
+                run.refused = goal_fingerprint(goal)   # its reason is judged before the next send
+            else:
+                run.rejections += 1
+                run.last_reason = f'{kind} goal rejected'
+                if run.rejections >= self.max_rejections:
+                    self._requeue(task_id, f'its {kind} was rejected {run.rejections} times', now)
+                    return
+            run.retry_at = now + RETRY_S
+            return
+        run.handle = handle
+        run.rejections = 0
+        task = self.queue.get(task_id)
+        if run.canceling:
+            handle.cancel_goal_async()
+        elif task.state is TaskState.ASSIGNED:
+            self.queue.start(task_id, now)
+            self._changed()
+        elif task.state is TaskState.LOADED and kind in ('move', 'carry'):
+            self.queue.advance(task_id, TaskState.TO_DROPOFF, now)
+            self._changed()
+        handle.get_result_async().add_done_callback(
+            lambda f: self._on_result(task_id, token, kind, f))
+
+    def _on_result(self, task_id: str, token: int, kind: str, future) -> None:
+        run = self.runs.get(task_id)
+        if run is None or run.token != token:
+            return
+        run.handle = None
+        run.evicted = ()
+        now = time.monotonic()
+        task = self.queue.tasks.get(task_id)
+        if task is None or not task.open:
+            return
+        try:
+            response = future.result()
+            status, result = response.status, response.result
+        except Exception as exc:  # the server vanished mid-goal
+            status, result = GoalStatus.STATUS_UNKNOWN, None
+            run.last_reason = f'{kind}: {exc}'
+        if run.canceling or (run.finish_canceled and status != GoalStatus.STATUS_SUCCEEDED):
+            if run.pair and kind != 'undock':
+                self._undock_then_cancel(run, now)
+                return
+            self._end(task_id, TaskState.CANCELED, f'canceled by its client (during its {kind}: '
+                      f'the robots stopped)', now)
+            return
+        if status != GoalStatus.STATUS_SUCCEEDED:
+            why = (result.error_msg if result is not None and result.error_msg
+                   else run.last_reason or f'status {status}')
+            lost = self._lost_robot(task, result)
+            self._requeue(task_id, f'its {kind} failed: {why}', now, lost=lost)
+            return
+        if kind == 'dock':
+            run.pair = result.coupled_name
+        elif kind == 'undock':
+            run.pair = ''
+        run.index += 1
+        if run.finish_canceled and run.index >= len(run.steps):
+            self._end(task_id, TaskState.CANCELED, 'canceled by its client (the pair undocked)', now)
+            return
+        if task.state is TaskState.TO_PICKUP and (kind == 'dock' or not task.spec.needs_pair):
+            self.queue.advance(task_id, TaskState.LOADED, now, 'at the pick-up')
+            self._changed()
+        if run.index >= len(run.steps):
+            self._end(task_id, TaskState.DELIVERED, 'delivered', now)
+            return
+        self._drive(task_id, now)
+
+    @staticmethod
+    def _undock_then_cancel(run: _Run, now: float) -> None:
+        """A canceled pair task: its docked pair is released first, then the task ends canceled."""
+        run.steps, run.index = [('undock', None)], 0
+        run.canceling, run.finish_canceled, run.retry_at = False, True, now
+
+    def _lost_robot(self, task: Task, result) -> str:
+        """The robot of ``task`` the fleet reports unresponsive (from the modes or the outcomes)."""
+        for name in task.robots:
+            mode = self.modes.get(name)
+            if mode is not None and mode.mode is Mode.UNRESPONSIVE:
+                return name
+        for outcome in getattr(result, 'outcomes', []) or []:
+            if outcome.name in task.robots and outcome.error_code == FleetMove.Result.ROBOT_UNRESPONSIVE:
+                return outcome.name
+        return ''
+
+    def _end(self, task_id: str, state: TaskState, reason: str, now: float) -> None:
+        task = self.queue.get(task_id)
+        try:
+            if state is TaskState.DELIVERED:
+                self.queue.advance(task_id, TaskState.DELIVERED, now, reason)
+            elif state is TaskState.CANCELED:
+                self.queue.cancel(task_id, now, reason)
+            else:
+                self.queue.fail(task_id, reason, now)
+        except TaskError as exc:
+            self.get_logger().error(f'task {task_id[:8]}: {exc}')
+            return
+        self.runs.pop(task_id, None)
+        self._changed()
+        entry = self.goals.pop(task_id, None)
+        code = {TaskState.DELIVERED: Result.NONE, TaskState.CANCELED: Result.CANCELED,
+                TaskState.FAILED: Result.FAILED}[state]
+
+        def after(t):
+            return t - task.accepted_s if t >= 0 else -1.0
+
+        result = Result(error_code=code, state=state.value,
+                        error_msg='' if state is TaskState.DELIVERED else reason,
+                        robots=list(task.robots), assigned_after_s=after(task.assigned_s),
+                        loaded_after_s=after(task.loaded_s), ended_after_s=after(task.ended_s),
+                        attempts=task.attempts)
+        self.get_logger().info(f'task {task_id[:8]} {state.value}'
+                               + (f' by {", ".join(task.robots)}' if task.robots else '')
+                               + (f': {reason}' if state is not TaskState.DELIVERED else '')
+                               + f' after {after(task.ended_s):.1f} s')
+        if entry is None:
+            return
+        if state is TaskState.DELIVERED:
+            entry.handle.succeed()
+        elif state is TaskState.CANCELED and entry.handle.is_cancel_requested:
+            entry.handle.canceled()
+        else:
+            entry.handle.abort()
+        entry.future.set_result(result)
+
+    # ----- outputs ---------------------------------------------------------------------------------
+    def _send_feedback(self) -> None:
+        """Every state a task went through since the last tick, in order (none is skipped, even one
+        that lasted less than a tick), and a queued task's new queue position."""
+        order = {t.id: i for i, t in enumerate(t for t in self.queue.waiting() if not t.committed)}
+        for task_id, entry in self.goals.items():
+            task = self.queue.tasks.get(task_id)
+            if task is None or not task.open:
+                continue
+            position = order.get(task_id, 0) if task.state is TaskState.QUEUED else 0
+            run = self.runs.get(task_id)
+            waiting = (f'waiting: {run.last_reason}' if run is not None and run.last_reason
+                       and run.handle is None else '')
+            new = task.history[entry.reported:]
+            entry.reported = len(task.history)
+            for i, (_, state, robots, detail) in enumerate(new):
+                self._feedback(entry, state, robots, position,
+                               waiting if i == len(new) - 1 and waiting else detail)
+            now_key = (task.state, task.robots, position, waiting or task.detail)
+            if not new and entry.last_feedback != now_key:
+                self._feedback(entry, *now_key)
+
+    @staticmethod
+    def _feedback(entry: _Goal, state: TaskState, robots, position: int, detail: str) -> None:
+        entry.last_feedback = (state, tuple(robots), position, detail)
+        entry.handle.publish_feedback(ExecuteTask.Feedback(
+            state=state.value, robots=list(robots), queue_position=position, detail=detail))
+
+    def _task_msg(self, task: Task, now: float) -> TaskStateMsg:
+        s = task.spec
+        return TaskStateMsg(id=task.id, name=s.name, state=task.state.value, robots=list(task.robots),
+                            pickup=Waypoint(x=float(s.pickup[0]), y=float(s.pickup[1]),
+                                            theta=float(s.pickup[2])),
+                            dropoff=Waypoint(x=float(s.dropoff[0]), y=float(s.dropoff[1]),
+                                             theta=float(s.dropoff[2])),
+                            priority=int(s.priority), earliest_start_s=float(s.earliest_start_s),
+                            needs_pair=bool(s.needs_pair), attempts=task.attempts,
+                            detail=task.detail, age_s=now - task.accepted_s)
+
+    def _publish_queue(self, force: bool = False) -> None:
+        if self._version == self._published and not force:
+            return
+        self._published = self._version
+        now = time.monotonic()
+        q = self.queue
+        msg = TaskQueueMsg(stamp=self.get_clock().now().to_msg(),
+                           tasks=[self._task_msg(t, now) for t in q.open_tasks() + q.finished()],
+                           delivered=q.counts[TaskState.DELIVERED], failed=q.counts[TaskState.FAILED],
+                           canceled=q.counts[TaskState.CANCELED])
+        self.tasks_pub.publish(msg)
+
+    def shutdown_hook(self) -> None:
+        for run in self.runs.values():
+            if run.handle is not None:
+                run.handle.cancel_goal_async()
+
+
+def main(argv=None) -> int:
+    return run_node(TaskDispatcher, argv, keep_going=True)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
