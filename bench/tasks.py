@@ -9,7 +9,7 @@ fixed seed) on random distinct free cells, 10 % of them at priority 50 (the othe
 runs every step with the same queue (omnifleet_core.fleet.tasks.TaskQueue) as the ROS dispatcher. Pair
 tasks are not simulated (docking is not modelled here).
 
-    python3 bench/tasks.py [--quick] [--steps 3000] [--seeds 3]
+    python3 bench/tasks.py [--quick] [--steps 2000] [--seeds 2]
 
 Writes the section ``tasks`` of bench/RESULTS.md (not with --quick).
 """
@@ -151,8 +151,8 @@ def _p(values, q):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--quick', action='store_true', help='300 steps, 1 seed, print only')
-    parser.add_argument('--steps', type=int, default=3000)
-    parser.add_argument('--seeds', type=int, default=3)
+    parser.add_argument('--steps', type=int, default=2000)
+    parser.add_argument('--seeds', type=int, default=2)
     args = parser.parse_args(argv)
     steps, seeds = (300, 1) if args.quick else (args.steps, args.seeds)
     fits = load_map(DEFAULT_MAP).inflated(0.15)
