@@ -266,20 +266,22 @@ def test_a_robot_killed_mid_task_loses_it_and_another_robot_delivers_it(fleet):
     # the killed robot does not stand in.
     here = {n: client.here(n) for n in NAMES}
     pick, drop = cell(4, 2), cell(2, 2)
+    # Both crawl (a tenth of their wheel speed) until the kill, so that the robot that takes the task
+    # is killed on its way however busy the machine is: it cannot reach the pick-up first.
+    for i in range(len(NAMES)):
+        client.set_speed_scales(f'mock_bridge_{i}', [0.1])
     since = time.monotonic()
     handle = client.send(client.goal(pick, drop, name='orphan'))
     assert handle.accepted
     fb = client.wait_state(handle, 'to_pickup', 30)
     victim = fb.robots[0]
     other = [n for n in NAMES if n != victim][0]
-    # It crawls (a tenth of its wheel speed), so that it is killed on its way however busy the
-    # machine: it cannot reach the pick-up first.
-    client.set_speed_scales(f'mock_bridge_{NAMES.index(victim)}', [0.1])
     client.spin_while_not(lambda: moved_since(client, victim, here[victim], 0.03), 30,
                           f'{victim} did not set off')
     for node in (f'mock_bridge[{victim}]', f'navigate_server[{victim}]'):
         os.kill(current_pid(launcher, node), signal.SIGKILL)
     killed = time.monotonic()
+    client.set_speed_scales(f'mock_bridge_{NAMES.index(other)}', [1.0])
     r = client.result(handle, 150)
     assert r.status == GoalStatus.STATUS_SUCCEEDED, r.result
     assert r.result.state == 'delivered' and r.result.robots == [other], r.result

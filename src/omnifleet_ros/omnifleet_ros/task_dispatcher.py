@@ -23,7 +23,8 @@ A step that fails re-queues the task (its robot keeps no task); after ``max_atte
 fails with the last reason. A robot the fleet reports unresponsive while it serves a task (its nodes
 died) loses the task: it is re-queued at once and taken by another robot (never silently dropped).
 
-Cancel (of a queued or an active task): a waiting task ends canceled at the next tick; an active one has
+An ExecuteTask goal stays ACCEPTED while its task is open and is executed when the task ends (see
+_Goal: no execute coroutine waits). Cancel (of a queued or an active task): a waiting task ends canceled at the next tick; an active one has
 its running FleetMove (or dock) canceled, which stops the robot, and ends canceled when that goal ends
 (a coupled pair is undocked first). Feedback: the task's state, robots, queue position and detail,
 when it changes. Result: delivered (error_code 0), failed or canceled, with the reason, the robots and
@@ -39,7 +40,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Odometry
@@ -51,7 +52,6 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalRespons
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 
 from omnifleet_core.fleet.modes import Mode
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
@@ -115,8 +115,13 @@ class _Run:
 
 @dataclass
 class _Goal:
+    """An accepted ExecuteTask goal. It is executed only when its task has ended: a goal waiting in an
+    execute coroutine would keep rclpy's executor from ever sleeping (it yields every unfinished task
+    on every turn: 100 queued tasks spun a core), so the goal's status stays ACCEPTED while its task
+    is open, and its state is in the feedback."""
+
     handle: object
-    future: Future = field(default_factory=Future)
+    result: object = None            # set when the task has ended
     last_feedback: tuple = ()
     reported: int = 0                # entries of the task's history sent as feedback
 
@@ -243,14 +248,20 @@ class TaskDispatcher(Node):
         self.get_logger().info(f'task {task_id[:8]}{" " + goal.name if goal.name else ""} queued: '
                                f'{pick} -> {drop}, priority {goal.priority}'
                                + (', needs a pair' if goal.needs_pair else ''))
-        goal_handle.execute()
 
-    async def _execute(self, goal_handle):
-        entry = self.goals.get(goal_id_hex(goal_handle))
-        if entry is None:           # cannot happen: accepted goals are entered first
+    def _execute(self, goal_handle):
+        """Run once, when the task has ended (see _end): the goal's final status and its result."""
+        entry = self.goals.pop(goal_id_hex(goal_handle), None)
+        if entry is None or entry.result is None:      # cannot happen: _end sets it first
             goal_handle.abort()
-            return Result(error_code=Result.UNKNOWN, state='failed', error_msg='task not queued')
-        return await entry.future
+            return Result(error_code=Result.UNKNOWN, state='failed', error_msg='task not ended')
+        if entry.result.error_code == Result.NONE:
+            goal_handle.succeed()
+        elif entry.result.error_code == Result.CANCELED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        return entry.result
 
     def _changed(self) -> None:
         self._version += 1
@@ -570,7 +581,7 @@ class TaskDispatcher(Node):
             return
         self.runs.pop(task_id, None)
         self._changed()
-        entry = self.goals.pop(task_id, None)
+        entry = self.goals.get(task_id)
         code = {TaskState.DELIVERED: Result.NONE, TaskState.CANCELED: Result.CANCELED,
                 TaskState.FAILED: Result.FAILED}[state]
 
@@ -588,13 +599,8 @@ class TaskDispatcher(Node):
                                + f' after {after(task.ended_s):.1f} s')
         if entry is None:
             return
-        if state is TaskState.DELIVERED:
-            entry.handle.succeed()
-        elif state is TaskState.CANCELED and entry.handle.is_cancel_requested:
-            entry.handle.canceled()
-        else:
-            entry.handle.abort()
-        entry.future.set_result(result)
+        entry.result = result
+        entry.handle.execute()       # runs _execute at once: the final status and the result
 
     # ----- outputs ---------------------------------------------------------------------------------
     def _send_feedback(self) -> None:
