@@ -12,7 +12,7 @@ import socket
 import time
 from dataclasses import dataclass
 
-from omnifleet_interfaces.action import Dock, FleetMove, NavigateWaypoints, Undock
+from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, NavigateWaypoints, Undock
 from omnifleet_interfaces.msg import GoalRejection
 
 from omnifleet_ros.msg_yaml import goal_fingerprint
@@ -64,7 +64,8 @@ class GoalProbe(RosSession):
     def __init__(self, domain_id: int, robots: list[str] = ROBOTS):
         super().__init__('test_goal_probe', domain_id, spin_period_s=0.01)
         self.types = {f'/{r}/navigate_waypoints': NavigateWaypoints for r in robots}
-        self.types.update({'/fleet/move': FleetMove, '/fleet/dock': Dock, '/fleet/undock': Undock})
+        self.types.update({'/fleet/move': FleetMove, '/fleet/dock': Dock, '/fleet/undock': Undock,
+                           '/fleet/task': ExecuteTask})
         self.clients = {name: self.action_client(t, name, watch_rejections=False)
                         for name, t in self.types.items()}
         self.reasons: dict[tuple[str, str], str] = {}

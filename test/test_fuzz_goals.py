@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from hypothesis import HealthCheck, Phase, given, settings, strategies as st
-from omnifleet_interfaces.action import Dock, FleetMove, NavigateWaypoints, Undock
+from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, NavigateWaypoints, Undock
 from omnifleet_interfaces.msg import Waypoint
 
 from omnifleet_core.control import controller_names
@@ -205,6 +205,25 @@ def test_dock_and_undock(fleet):
     run()
 
 
+task_points = weighted((3, st.builds(Waypoint, x=floats, y=floats, theta=floats)),
+                       (1, st.builds(Waypoint, x=st.floats(0.0, 12.4), y=st.floats(0.0, 6.4),
+                                     theta=st.floats(-3.0, 3.0))))
+task_goals = st.builds(
+    ExecuteTask.Goal, pickup=task_points, dropoff=task_points,
+    priority=st.one_of(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 100)),
+    earliest_start_s=st.one_of(floats, st.just(0.0)), needs_pair=st.booleans(), name=odd_text)
+
+
+def test_task(fleet):
+    probe = fleet[0]
+
+    @examples(30)
+    @given(st.lists(task_goals, min_size=BATCH, max_size=BATCH))
+    def run(goals):
+        run_batch(probe, '/fleet/task', goals)
+    run()
+
+
 def test_dashboard(fleet):
     port = fleet[3]
     pool = ThreadPoolExecutor(HTTP_AT_ONCE)
@@ -237,6 +256,7 @@ def test_every_node_is_alive_and_every_goal_was_answered(fleet):
     assert not probe.answer('/fleet/move', FleetMove.Goal()).accepted
     assert not probe.answer('/robot1/navigate_waypoints', NavigateWaypoints.Goal()).accepted
     assert not probe.answer('/fleet/dock', Dock.Goal()).accepted
+    assert not probe.answer('/fleet/task', ExecuteTask.Goal()).accepted   # pick-up equals drop-off
     COUNTS['seconds'] = round(time.monotonic() - COUNTS.pop('start'), 1)
     print(f'fuzz counts: {dict(COUNTS)}')
     path = os.environ.get('OMNIFLEET_FUZZ_COUNTS')
