@@ -5,6 +5,7 @@ on the pick-up cell's centre, and later on the drop-off's. robot1 starts on cell
 (1, 0) of the default warehouse map (rows 1, 3, ... are racks, free columns 0, 5, 10, ...)."""
 from __future__ import annotations
 
+import bisect
 import math
 import os
 import re
@@ -257,6 +258,51 @@ def test_100_tasks_within_a_second_are_all_accepted_and_queued_in_order(fleet):
     client.spin_while_not(lambda: client.queue.canceled == canceled_before + 100, 10,
                           lambda: f'{client.queue.canceled - canceled_before} counted canceled')
     assert not [t for t in client.queue.tasks if t.state not in ('delivered', 'failed', 'canceled')]
+
+
+def both_moving_s(tracks, since, speed_mps=0.05, window_s=0.5, step_s=0.1) -> float:
+    """How long both robots moved at once [s]: the time (sampled every ``step_s``) at which each one's
+    ground truth moved faster than ``speed_mps`` over the last ``window_s``."""
+    def position(track, times, t):
+        i = max(0, bisect.bisect_right(times, t) - 1)
+        return track[i][1:]
+
+    tracks = [[p for p in tracks[n] if p[0] >= since] for n in NAMES]
+    times = [[p[0] for p in tr] for tr in tracks]
+    t, end, both = since + window_s, min(tm[-1] for tm in times), 0
+    while t <= end:
+        moving = []
+        for tr, tm in zip(tracks, times):
+            (x0, y0), (x1, y1) = position(tr, tm, t - window_s), position(tr, tm, t)
+            moving.append(math.hypot(x1 - x0, y1 - y0) > speed_mps * window_s)
+        both += all(moving)
+        t += step_s
+    return both * step_s
+
+
+def test_the_queue_drains_with_both_robots_moving_at_once(fleet):
+    client, _, _ = fleet
+    wait_still(client, NAMES)
+    since = time.monotonic()
+    cells = [((1, 0), (2, 0)), ((8, 2), (9, 2)), ((3, 0), (4, 0)), ((10, 2), (11, 2))]
+    handles = [client.send(client.goal(cell(*p), cell(*d), name=f'drain-{i}'))
+               for i, (p, d) in enumerate(cells)]
+    assert all(h.accepted for h in handles)
+    futures = [h.get_result_async() for h in handles]
+    client.spin_while_not(lambda: all(f.done() for f in futures), 120,
+                          lambda: f'{sum(f.done() for f in futures)} of {len(cells)} delivered')
+    results = [f.result().result for f in futures]
+    assert [r.state for r in results] == ['delivered'] * len(cells), results
+    assert {r.robots[0] for r in results} == set(NAMES), results      # both robots served
+    for (p, d), r in zip(cells, results):
+        assert visited_in_order(client.tracks[r.robots[0]], [cell(*p), cell(*d)], since), r
+    # The tasks ran on both robots at once (FleetMoves for idle robots while another moves): for
+    # seconds, not only as one FleetMove ends and the next begins.
+    overlap = both_moving_s(client.tracks, since)
+    print(f"both moving for {overlap:.1f} s")
+    assert overlap >= 3.0, overlap
+    client.spin_while_not(lambda: not [t for t in client.queue.tasks if t.state not in
+                                       ('delivered', 'failed', 'canceled')], 10, 'open tasks left')
 
 
 def test_a_robot_killed_mid_task_loses_it_and_another_robot_delivers_it(fleet):
