@@ -440,3 +440,33 @@ def test_a_mission_waits_for_a_lost_robot_that_is_heard_again():
         m.step(t)
         t += 0.1
     assert m.finished and m.error()[0] == MissionError.ROBOT_UNRESPONSIVE
+
+
+def test_a_result_of_a_goal_sent_before_a_re_plan_completes_nothing_of_the_new_plan():
+    """Action indices are per plan. A robot held unresponsive (its goal still running on its navigate
+    server, under load) is re-planned around; when it is heard again its old goal succeeds: that
+    result must not complete actions of the new plan (an index past it crashed the fleet planner:
+    "count: agent 1 has 0 actions, got 6"; one within it would release others into cells the robot
+    has not left)."""
+    grid = default_scenario(1).grid
+    starts = [centre(grid, 0, 0), centre(grid, 6, 0), centre(grid, 5, 2)]
+    goals = [centre(grid, 6, 0), centre(grid, 0, 0), centre(grid, 8, 0)]
+    m = mission_for(grid, starts, goals, ExecutionParams(follow_plan_timing=False, rejoin_wait_s=2.0))
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, starts)
+    checked = []
+
+    def pause_robot2(f):
+        if not f.dead and f.t > 1.0 and f.goal[1] is not None:
+            f.dead.add(1)
+            f.paused_goal = f.goal[1][0]
+            m.set_unresponsive(1, 'no pose for 1.5 s', f.t)
+        if f.dead and not checked and m.replans >= 1:
+            before = list(m.state.completed)
+            m.on_goal_result(1, f.paused_goal, True)    # it never moved, yet its old goal "succeeded"
+            checked.append((before, list(m.state.completed)))
+
+    fleet.run(on_tick=pause_robot2)
+    assert checked, 'no re-plan around the paused robot'
+    before, after = checked[0]
+    assert after == before

@@ -221,6 +221,10 @@ class FleetExecution:
         for a in self.agents:
             a.dispatched = -1
             a.sent_through = 0
+            # Action indices are per plan: what a goal sent under the old one covered means nothing
+            # now (its result still ends the goal; the poses complete the new plan's actions).
+            a.seq_through.clear()
+            a.seq_final.clear()
             if a.pose is not None:
                 a.heading_rad = a.pose.theta
 
