@@ -191,11 +191,9 @@ class DockCoordinator(Node):
         self.odom_topic = param('odom_topic', 'odom', 'wheel odometry topic (fine-stage increments)')
         rate = param('control_rate_hz', 20.0, 'fine alignment and coupled control rate [Hz]')
         self.pose_timeout_s = param('pose_timeout_s', 0.5, 'a pose older than this is stale [s]')
-        # Defaults: the robot's closed loop through the firmware's wheel PID (RobotParams); the
-        # launcher gives a simulated open-loop drive its noise profile's.
-        self.pwm_dead_zone = param('pwm_dead_zone', DEFAULT_ROBOT.drive_dead_zone,
+        self.pwm_dead_zone = param('pwm_dead_zone', 0.10,
                                    'the drive\'s PWM dead zone, pre-compensated (0 for ideal drives)')
-        self.motor_time_constant_s = param('motor_time_constant_s', DEFAULT_ROBOT.drive_lag_s,
+        self.motor_time_constant_s = param('motor_time_constant_s', 0.07,
                                            'the drive\'s motor lag, for the pair\'s tracker [s]')
         self.max_retries = param('max_retries', 3, 'latch attempts after the first before failing')
         self.staging_speed_mps = param('staging_speed_mps', 0.15, 'speed of the staging move [m/s]')

@@ -115,15 +115,16 @@ class NavigateServer(Node):
         if self.default_controller not in self.controllers:
             raise ValueError(f'default_controller: unknown {self.default_controller!r}; '
                              f'known: {self.controllers}')
-        # The drive's nominal non-idealities, for the tracker's lag and dead-zone compensation: by
-        # default the robot's closed loop through the firmware's wheel PID (RobotParams.drive_lag_s,
-        # drive_dead_zone); the launcher gives a simulated open-loop drive its noise profile's.
+        # The drive's nominal non-idealities, for the tracker's lag and dead-zone compensation (none by
+        # default). The launcher gives the mock bridge's open-loop plant its noise profile's figures
+        # and --sim-serial the robot's closed loop through the firmware's PID (RobotParams.drive_lag_s,
+        # drive_dead_zone: 45 ms, 0), which is what a real robot takes too (README).
         self.drive_options = {
             'motor_time_constant_s': self.declare_parameter(
-                'drive_motor_time_constant_s', DEFAULT_ROBOT.drive_lag_s,
+                'drive_motor_time_constant_s', 0.0,
                 ParameterDescriptor(description='motor lag the tracker compensates [s]')).value,
             'pwm_dead_zone': self.declare_parameter(
-                'drive_pwm_dead_zone', DEFAULT_ROBOT.drive_dead_zone,
+                'drive_pwm_dead_zone', 0.0,
                 ParameterDescriptor(description='PWM dead zone fraction the tracker inverts')).value,
         }
         rate = self.declare_parameter('control_rate_hz', 20.0).value
