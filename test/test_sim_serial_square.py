@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -95,7 +96,12 @@ def _error(pose: Pose2D) -> tuple[float, float]:
 @pytest.mark.timeout(600)
 def test_square_through_sim_serial_matches_mock_bridge(tmp_path):
     scenario = write_open_floor_scenario(tmp_path, {'robot1': Pose2D(X0, Y0, 0.0)})
-    serial = _run(['--sim-serial', '--serial-faults', 'corrupt=0.01'], scenario)
+    # The two runs at once (each its own DDS domain, launcher and rclpy context): the test takes the
+    # time of one square, not two.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        serial_run = pool.submit(_run, ['--sim-serial', '--serial-faults', 'corrupt=0.01'], scenario)
+        mock_run = pool.submit(_run, ['--sim'], scenario)
+        serial, mock = serial_run.result(), mock_run.result()
     assert serial['code'] == 0, f'square through --sim-serial failed:\n{serial["out"]}\n{serial["log"]}'
     assert serial['truth'] is not None, 'no ground_truth from sim_mcu'
     diag = serial['diag']
@@ -105,7 +111,6 @@ def test_square_through_sim_serial_matches_mock_bridge(tmp_path):
     assert int(diag['mcu_reboots']) == 0 and diag['state'] == 'ok', diag
     serial_pos, serial_yaw = _error(serial['truth'])
 
-    mock = _run(['--sim'], scenario)
     assert mock['code'] == 0, f'square through --sim failed:\n{mock["out"]}\n{mock["log"]}'
     mock_pos, mock_yaw = _error(mock['truth'])
     print(f'\nsquare via --sim-serial (1 % corruption; host dropped {diag["frames_bad"]} bad frames, '
