@@ -20,17 +20,19 @@ Result = FleetMove.Result
 COLLISION_M = 2 * FOOTPRINT_RADIUS_M
 pytestmark = pytest.mark.timeout(400)
 
+# A junction of two corridors 7 cells long, with side pockets: four robots crossing it from the four
+# ends need 12 steps (makespan; 6 without the others), so some must wait.
 CROSSING_MAP = """type octile
 height 7
-width 11
+width 7
 map
-@@@@@.@@@@@
-@@@@...@@@@
-@@.@@.@@.@@
-...........
-@@.@@.@@.@@
-@@@@...@@@@
-@@@@@.@@@@@
+@@@.@@@
+@@...@@
+@.@.@.@
+.......
+@.@.@.@
+@@...@@
+@@@.@@@
 """
 
 
@@ -199,8 +201,8 @@ def test_killing_a_robot_mid_mission_is_reported_by_name_within_2_s(warehouse):
 def test_corridor_crossings_and_a_junction_from_a_scenario_file(tmp_path):
     (tmp_path / 'maps').mkdir()
     (tmp_path / 'maps' / 'crossing.map').write_text(CROSSING_MAP)
-    starts = {'east': (0, 3), 'west': (10, 3), 'south': (5, 0), 'north': (5, 6)}
-    goals = {'east': (10, 3), 'west': (0, 3), 'south': (5, 6), 'north': (5, 0)}
+    starts = {'east': (0, 3), 'west': (6, 3), 'south': (3, 0), 'north': (3, 6)}
+    goals = {'east': (6, 3), 'west': (0, 3), 'south': (3, 6), 'north': (3, 0)}
     lines = ['map: maps/crossing.map', 'cell_size_m: 0.5', 'robots:']
     for name, (c, r) in starts.items():
         x, y, _ = cell(c, r)
