@@ -21,7 +21,8 @@ does by default) and the fleet planner. Then:
   window, is the idle-loop baseline; CPU is the children's user+system time over the window.
 
 "Real time": the sampled robots' mean control rate >= 19 Hz and their p99 period no more than 25 ms
-above the idle loop's p99.
+above the idle loop's p99, and none of the load's goals ended (aborted, e.g. on a stale pose) before
+the end of the window.
 
     python3 bench/fleet_scaling.py                        # writes bench/RESULTS.md section fleet_scaling
     python3 bench/fleet_scaling.py --runs events:6:odom --window 5 --results /tmp/r.md  # a small run, elsewhere
@@ -279,6 +280,7 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
                     waypoints=[Waypoint(x=w.x, y=w.y, theta=w.theta) for w in plan[name]],
                     max_speed_mps=LOAD_SPEED_MPS)
                 handles.append(probe.nav[name].send_goal_async(goal))
+            load_lines = len(launcher.lines)
             refused = [name for name, h in zip(names, handles) if not probe.wait(h, 30).accepted]
             if refused:
                 raise RuntimeError(probe.load_rejections(refused))
@@ -316,7 +318,12 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
                        idle_p99_ms=1000 * pct(idle_periods, 0.99),
                        idle_max_ms=1000 * max(idle_periods), sampled=sampled,
                        load_start_s=w0 - t_sent)
-            row['real_time'] = bool(row['rate_hz'] >= 19.0
+            # The load's goals outlast the window: one that ended (the navigate servers log each
+            # end with its reason) means the machine did not keep up.
+            row['load_goals_ended'] = [f'{m.group(1)}: {m.group(2)}' for m in (
+                re.search(r'\] (\S+): goal ended: (.*) \(max deviation', line)
+                for line in launcher.lines[load_lines:]) if m]
+            row['real_time'] = bool(not row['load_goals_ended'] and row['rate_hz'] >= 19.0
                                     and row['p99_ms'] <= row['idle_p99_ms'] + 25.0)
         finally:
             probe.close()
@@ -344,13 +351,17 @@ def table(rows: list[dict]) -> str:
             lat += f' ({len(r["fleet_goal_failures"])} goal(s) failed: {r["fleet_goal_failures"][0]})'
         kinds = ', '.join(f'{k.replace("_", " ")} {v:.0f}'
                           for k, v in sorted(r['cpu_by_kind'].items(), key=lambda kv: -kv[1]))
+        verdict = 'yes' if r['real_time'] else 'no'
+        if r.get('load_goals_ended'):
+            verdict += (f' ({len(r["load_goals_ended"])} load goal(s) ended early, first '
+                        f'{r["load_goals_ended"][0][:80]})')
         lines.append(
             f'| {r["executor"]} | {r["localization"]} | {r["bridge_hz"]:g} | {r["robots"]} | '
             f'{r["processes"]} | '
             f'{r["load_start"]:.1f} / {r["load_end"]:.1f} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
             f'{r["idle_p99_ms"]:.1f} / {r["idle_max_ms"]:.1f} | {r["cpu_pct"]:.0f} | {kinds} | {lat} | '
-            f'{"yes" if r["real_time"] else "no"} |')
+            f'{verdict} |')
     return head + '\n'.join(lines) + '\n'
 
 
@@ -396,7 +407,9 @@ def section(rows: list[dict], runs4: list[tuple], command: str, started_utc: str
             'as in operation). Idle loop: a plain Python 20 Hz sleep loop in its own process '
             'during the same window. CPU: user+system time of the launched processes over the '
             'window (200 % = both cores), then split by process kind. Real time: mean rate '
-            '>= 19 Hz and p99 period <= idle p99 + 25 ms. Latency: FleetMove of robot1 one cell, '
+            '>= 19 Hz and p99 period <= idle p99 + 25 ms, and no load goal ended before the end '
+            'of the window (the navigate servers\' log: how many, and the first reason). '
+            'Latency: FleetMove of robot1 one cell, '
             'goal sent -> first wheel turning on /robot1/wheel_states (planning, dispatch, the '
             'navigate server, the bridge).'
             f'\n\n{table(rows)}\nLargest fleet in real time: {summary(rows, runs4)}.\n')

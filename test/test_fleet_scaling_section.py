@@ -56,3 +56,12 @@ def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
     # Written twice, the section is replaced, not appended.
     write_section('fleet_scaling', body, results)
     assert results.read_text() == text
+
+
+def test_a_row_whose_load_goals_ended_early_says_so_and_is_not_real_time():
+    row = _row('events', 50, 'odom', False)
+    row['load_goals_ended'] = ['robot5: no pose for 0.84 s (limit 0.5 s): robot stopped',
+                               'robot6: no pose for 0.84 s (limit 0.5 s): robot stopped']
+    line = fleet_scaling.table([row]).splitlines()[-1]
+    assert line.endswith('| no (2 load goal(s) ended early, first robot5: no pose for 0.84 s (limit '
+                         '0.5 s): robot stopped) |'), line
