@@ -228,6 +228,12 @@ def load_waypoints(grid, starts: dict[str, Pose2D], duration_s: float,
     return out
 
 
+def ended_goals(lines: list[str]) -> list[str]:
+    """'robotN: reason' of every goal end the navigate servers logged in these launcher lines."""
+    return [f'{m.group(1)}: {m.group(2)}' for m in (
+        re.search(r'\]: (\S+): goal ended: (.*) \(max deviation', line) for line in lines) if m]
+
+
 def load_average() -> float:
     """The machine's 1-minute load average (runnable processes; 2 = both cores busy)."""
     return float(Path('/proc/loadavg').read_text().split()[0])
@@ -320,9 +326,7 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
                        load_start_s=w0 - t_sent)
             # The load's goals outlast the window: one that ended (the navigate servers log each
             # end with its reason) means the machine did not keep up.
-            row['load_goals_ended'] = [f'{m.group(1)}: {m.group(2)}' for m in (
-                re.search(r'\] (\S+): goal ended: (.*) \(max deviation', line)
-                for line in launcher.lines[load_lines:]) if m]
+            row['load_goals_ended'] = ended_goals(launcher.lines[load_lines:])
             row['real_time'] = bool(not row['load_goals_ended'] and row['rate_hz'] >= 19.0
                                     and row['p99_ms'] <= row['idle_p99_ms'] + 25.0)
         finally:

@@ -60,8 +60,16 @@ def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
 
 def test_a_row_whose_load_goals_ended_early_says_so_and_is_not_real_time():
     row = _row('events', 50, 'odom', False)
-    row['load_goals_ended'] = ['robot5: no pose for 0.84 s (limit 0.5 s): robot stopped',
-                               'robot6: no pose for 0.84 s (limit 0.5 s): robot stopped']
+    log = [  # as the launcher prints its navigate servers' lines
+        '[navigate_server[robot1-robot25]] [WARN] [1797507631.796267247] [navigate_server_0]: robot5: '
+        'goal ended: no pose for 0.84 s (limit 0.5 s): robot stopped (max deviation 0.0 mm, 1.7 s)',
+        '[navigate_server[robot1-robot25]] [INFO] [1797507630.087562660] [navigate_server_0]: robot4: '
+        'following 2 waypoints (4.00 m) with tracker',
+        '[navigate_server[robot1-robot25]] [INFO] [1797507631.811913456] [navigate_server_0]: robot6: '
+        'goal ended: arrived (max deviation 0.4 mm, 1.7 s)']
+    row['load_goals_ended'] = fleet_scaling.ended_goals(log)
+    assert row['load_goals_ended'] == ['robot5: no pose for 0.84 s (limit 0.5 s): robot stopped',
+                                       'robot6: arrived']
     line = fleet_scaling.table([row]).splitlines()[-1]
     assert line.endswith('| no (2 load goal(s) ended early, first robot5: no pose for 0.84 s (limit '
                          '0.5 s): robot stopped) |'), line
