@@ -395,11 +395,14 @@ def section(rows: list[dict], runs4: list[tuple], command: str, started_utc: str
             load_before: float, cores: int) -> str:
     """The fleet_scaling section of bench/RESULTS.md for one invocation: everything in it comes
     from this run (the command, when, the machine's load before it started, the table, the summary)."""
+    busy = (f' The machine was busy: a load average above its {cores} cores before the run means '
+            'other engineers\' jobs were running, and the rows measure the fleet on what they left '
+            'of the machine, not what the fleet can do on it.' if load_before > cores else '')
     return (f'## fleet_scaling\n\nCommand: `{command}` (from a sourced workspace, `. scripts/env.sh`), '
             f'{started_utc} to {ended_utc}, on the shared {cores}-core machine, 1-min load average '
             f'{load_before:.1f} before the first row (`/proc/loadavg`: other engineers\' jobs '
             'included; the load average column is the same at the start and end of each row\'s '
-            'measurement window). Compare rows within one run.\n\n'
+            f'measurement window). Compare rows within one run.{busy}\n\n'
             'Launcher: realistic plant, robots batched 25 per process (the launcher default); '
             'the fleet planner following every pose; above 6 robots the dock coordinator '
             'follows no robot until its first dock; ground truth published only while '

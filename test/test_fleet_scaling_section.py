@@ -45,6 +45,8 @@ def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
     section = text.split('<!-- BEGIN fleet_scaling -->')[1].split('<!-- END fleet_scaling -->')[0]
     assert f'Command: `{command}`' in section
     assert '2026-12-17 08:30 UTC to 08:32 UTC' in section and 'load average 3.8 before' in section
+    assert 'The machine was busy: a load average above its 2 cores' in section    # 3.75 > 2
+    assert 'was busy' not in fleet_scaling.section(rows, runs4, command, '', '', 1.9, 2)
     lines = [line for line in section.splitlines() if line.startswith('| events |')]
     assert len(lines) == 3, section
     assert lines[0].startswith('| events | odom | 50 | 6 | 4 | 1.2 / 1.4 | 19.90 / 19.80 | 50.0 / 61.5 / 70.2 |')
