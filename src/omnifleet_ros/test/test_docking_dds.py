@@ -187,7 +187,10 @@ def test_lateral_dock_from_a_first_stage_error(fleet):
     assert abs(e.misalignment_m) <= 0.002 and abs(e.heading_rad) <= 1.0 * DEG, e
     assert abs(e.gap_m) <= 0.005, e           # contact found within a bridge step (load-dependent)
     assert abs(r.longitudinal_error_m) <= 0.003 and abs(r.heading_error_rad) <= 1.0 * DEG
-    assert fleet.latch['robot2'].engaged and fleet.latch['robot2'].peer == 'robot1'
+    # The bridge's latch state follows the result on its own topic (late on a loaded machine).
+    fleet.spin_while_not(lambda: 'robot2' in fleet.latch and fleet.latch['robot2'].engaged, 10.0,
+                         'robot2 latch_state engaged')
+    assert fleet.latch['robot2'].peer == 'robot1'
 
 
 def test_the_latched_pair_has_its_frame_on_tf(fleet):

@@ -203,7 +203,9 @@ def test_launcher_prints_ready_and_ends_its_children():
     try:
         launcher.wait_for_line(r'\[launch\] ready: 2 simulated robot', 90)
         pids = [int(m) for m in __import__('re').findall(r'started \S+ pid (\d+)', launcher.output)]
-        assert len(pids) == 5   # mock_bridge, localization, navigate_server (both robots); fleet_planner, dock_coordinator
+        # mock_bridge, localization, navigate_server (both robots); fleet_planner, task_dispatcher,
+        # dock_coordinator
+        assert len(pids) == 6, launcher.output_tail(20)
         os.kill(launcher.pid, signal.SIGTERM)
         assert launcher.wait(20) == 0
         for pid in pids:
