@@ -156,7 +156,7 @@ def main(argv=None) -> int:
     real = closed['realistic']
     lines += ['',
               f'The host\'s nominal drive for a robot with the firmware\'s PID (RobotParams.drive_lag_s, '
-              f'drive_dead_zone; the navigate server\'s defaults and what `--sim-serial` gives it) is the '
+              f'drive_dead_zone: what `--sim-serial` gives the navigate server, and a real robot\'s, README) is the '
               f'closed loop on the realistic motor: lag {statistics.median(f.tau_s for f in real) * 1000:.0f} ms '
               f'(median of the seeds), dead zone {statistics.median(f.dead_zone for f in real):.4f}.']
     text = '\n'.join(lines)
