@@ -137,12 +137,17 @@ def test_without_the_graph_the_same_missions_collide():
     assert collided >= 1
 
 
-def test_an_unresponsive_robot_is_held_around_and_reported_by_name():
+def _swap_and_cross():
+    """robot1 and robot2 swap along the top aisle, robot3 crosses them from the next aisle down."""
     grid = default_scenario(1).grid
-    # robot1 and robot2 swap along the top aisle, robot3 crosses them from the next aisle down.
     starts = [centre(grid, 0, 0), centre(grid, 6, 0), centre(grid, 5, 2)]
     goals = [centre(grid, 6, 0), centre(grid, 0, 0), centre(grid, 8, 0)]
-    m = mission_for(grid, starts, goals, ExecutionParams(follow_plan_timing=False, rejoin_wait_s=2.0))
+    params = ExecutionParams(follow_plan_timing=False, rejoin_wait_s=2.0)
+    return mission_for(grid, starts, goals, params), starts
+
+
+def test_an_unresponsive_robot_is_held_around_and_reported_by_name():
+    m, starts = _swap_and_cross()
     assert m.plan(0.0) == ''
     fleet = KinematicFleet(m, starts)
     killed_at = []
@@ -448,10 +453,7 @@ def test_a_result_of_a_goal_sent_before_a_re_plan_completes_nothing_of_the_new_p
     result must not complete actions of the new plan (an index past it crashed the fleet planner:
     "count: agent 1 has 0 actions, got 6"; one within it would release others into cells the robot
     has not left)."""
-    grid = default_scenario(1).grid
-    starts = [centre(grid, 0, 0), centre(grid, 6, 0), centre(grid, 5, 2)]
-    goals = [centre(grid, 6, 0), centre(grid, 0, 0), centre(grid, 8, 0)]
-    m = mission_for(grid, starts, goals, ExecutionParams(follow_plan_timing=False, rejoin_wait_s=2.0))
+    m, starts = _swap_and_cross()
     assert m.plan(0.0) == ''
     fleet = KinematicFleet(m, starts)
     checked = []
