@@ -181,13 +181,17 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
 
 def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = False,
                              followed: str = 'odom') -> list[str]:
-    """Wait until every robot's action server is visible and its odometry and the pose topic the
-    navigate servers and the fleet follow (``followed``: 'odom' or 'localization/pose') publish
-    (and with ``fleet`` the /fleet/move server is visible); returns what is missing. A goal sent
-    once the launcher says ready then finds every robot with a pose."""
+    """Wait until every robot's action server is visible, its odometry and the pose topic the
+    navigate servers and the fleet follow (``followed``: 'odom' or 'localization/pose') publish,
+    the /fleet/dock server is visible, and its navigate server (and with ``fleet`` the fleet planner,
+    whose /fleet/move and /fleet/task servers are visible too) says on /diagnostics that it holds a pose; returns what is missing.
+    A goal sent once the launcher says ready then finds every robot with a pose where it is judged:
+    seeing the pose topic here proves only that it is published, not that those nodes hear it."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
-    from omnifleet_interfaces.action import ExecuteTask, FleetMove, NavigateWaypoints
+    from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, NavigateWaypoints
+    from omnifleet_ros.diagnostics import ERROR, TOPIC as DIAGNOSTICS_TOPIC, level_value
     from rclpy.action import ActionClient
     from rclpy.signals import SignalHandlerOptions
 
@@ -197,6 +201,20 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
     try:
         topics = sorted({'odom', followed})
         seen: set[tuple[str, str]] = set()
+        # (robot, node kind) whose status on /diagnostics shows a pose: a pose_age_s that is not
+        # 'never' and no stale pose (level ERROR) for the navigate server.
+        posed: set[tuple[str, str]] = set()
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for s in msg.status:
+                kind = s.name.split('/', 1)[-1].split(':', 1)[0]
+                age = next((kv.value for kv in s.values if kv.key == 'pose_age_s'), 'never')
+                if s.hardware_id in names and age != 'never' and (
+                        kind == 'fleet_planner' or level_value(s.level) < level_value(ERROR)):
+                    posed.add((s.hardware_id, kind))
+
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, 50)
+        holders = ['navigate_server'] + (['fleet_planner'] if fleet else [])
         for name in names:
             for topic in topics:
                 node.create_subscription(Odometry, f'/{name}/{topic}',
@@ -204,15 +222,20 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
         fleet_client = ActionClient(node, FleetMove, '/fleet/move') if fleet else None
         task_client = ActionClient(node, ExecuteTask, '/fleet/task') if fleet else None
+        dock_client = ActionClient(node, Dock, '/fleet/dock')
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
             missing = [f'/{n}/{t}' for n in names for t in topics if (n, t) not in seen]
             missing += [f'/{n}/navigate_waypoints' for n in names if not clients[n].server_is_ready()]
+            missing += [f'a pose for {n} in the {k}' for n in names for k in holders
+                        if (n, k) not in posed]
             if fleet_client is not None and not fleet_client.server_is_ready():
                 missing.append('/fleet/move')
             if task_client is not None and not task_client.server_is_ready():
                 missing.append('/fleet/task')
+            if not dock_client.server_is_ready():
+                missing.append('/fleet/dock')
             if not missing:
                 return []
         return missing
