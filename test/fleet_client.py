@@ -51,6 +51,9 @@ class FleetClient(RosSession):
         return self.min_gaps.get(frozenset((a, b)), math.inf)
 
     def wait_ready(self, timeout_s: float = 60.0) -> None:
+        """The fleet seen over DDS: every action server this client (or a subclass) made, each robot's
+        ground truth, the rejection topic; then 1 s more for the rest of discovery."""
+        self.wait_for_servers(timeout_s)
         self.spin_while_not(lambda: self.client.server_is_ready()
                             and len(self.truth) == len(self.robots)
                             and self.node.count_publishers('/fleet/move/rejections') > 0,

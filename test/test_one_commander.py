@@ -46,14 +46,6 @@ class CommanderClient(FleetClient):
             lambda msg: self.modes.update({m.robot: m for m in msg.robots}), MODES_QOS)
         self.commanders = CommanderWatch(self.node, ROBOTS)
 
-    def wait_ready(self, timeout_s: float = 60.0) -> None:
-        # This client's own discovery of every server it calls: a goal sent to a server it has not
-        # matched yet is lost (the launcher's probe seeing the server is no proof for this node).
-        self.spin_while_not(lambda: self.dock.server_is_ready()
-                            and all(c.server_is_ready() for c in self.nav.values()), timeout_s,
-                            '/fleet/dock and every navigate_waypoints server visible to the test')
-        super().wait_ready(timeout_s)
-
     def mode(self, robot: str) -> str:
         m = self.modes.get(robot)
         return m.mode if m is not None else ''

@@ -50,6 +50,14 @@ class RosSession:
             self.watch_rejections(name)
         return client
 
+    def wait_for_servers(self, timeout_s: float) -> None:
+        """Spin until this node has matched the server of every client made by ``action_client``:
+        a goal sent before that is lost, whatever another node already sees."""
+        self.spin_while_not(lambda: all(c.server_is_ready() for c in self._action_clients),
+                            timeout_s, lambda: 'action servers ' + ', '.join(
+                                c._action_name for c in self._action_clients
+                                if not c.server_is_ready()) + ' not visible')
+
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds`` of wall time."""
         end = time.monotonic() + seconds
