@@ -21,6 +21,7 @@ class FleetClient(RosSession):
         self.robots = list(robots)
         self.client = self.action_client(FleetMove, '/fleet/move')
         self.truth: dict[str, object] = {}
+        self.truth_count: dict[str, int] = {}        # ground truth messages received per robot
         self.min_gap_m = math.inf
         self.min_gap_pair: tuple[str, str] | None = None
         self.min_gaps: dict[frozenset, float] = {}     # per pair of robots, since reset_gap()
@@ -32,6 +33,7 @@ class FleetClient(RosSession):
     def _on_truth(self, name: str, msg: Odometry) -> None:
         pose = odometry_to_pose(msg)
         self.truth[name] = pose
+        self.truth_count[name] = self.truth_count.get(name, 0) + 1
         for other, p in self.truth.items():
             if other != name:
                 d = math.hypot(pose.x - p.x, pose.y - p.y)
@@ -40,6 +42,18 @@ class FleetClient(RosSession):
                 if d < self.min_gap_m:
                     self.min_gap_m = d
                     self.min_gap_pair = (name, other)
+
+    def fresh_truth(self, timeout_s: float = 10.0, messages: int = 40) -> dict[str, object]:
+        """Every robot's ground truth as published after this call: what a result is judged on.
+        The last one received may be older than the result when this process was starved, its
+        messages waiting in the queue (depth 20); ``messages`` more than that, received after the
+        call (0.8 s at the bridge's 50 Hz), include one published after it. The bridge's stamps are
+        on its plant clock, which a stalled bridge puts behind the system clock: no use here."""
+        start = dict(self.truth_count)
+        self.spin_while_not(lambda: all(self.truth_count.get(n, 0) - start.get(n, 0) >= messages
+                                        for n in self.robots),
+                            timeout_s, f'{messages} ground truth messages of every robot')
+        return dict(self.truth)
 
     def reset_gap(self) -> None:
         self.min_gap_m = math.inf

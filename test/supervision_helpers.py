@@ -153,7 +153,7 @@ def send_until_accepted(client: FleetClient, goal, timeout_s: float = 40.0):
 def assert_at_goals(client: FleetClient, response, goal, tolerance_m: float = 0.02) -> None:
     """The FleetMove succeeded and every robot's true position is within ``tolerance_m``."""
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
-    client.spin_for(0.3)
+    truths = client.fresh_truth()
     for name, g in zip(goal.robots, goal.goals):
-        truth = client.truth[name]
+        truth = truths[name]
         assert math.hypot(truth.x - g.x, truth.y - g.y) < tolerance_m, (name, truth, g)

@@ -82,11 +82,12 @@ def assert_arrived(client: FleetClient, response, goal, truth_tolerance_m: float
     assert response.status == GoalStatus.STATUS_SUCCEEDED, r.error_msg
     assert r.error_code == Result.NONE and r.error_msg == ''
     assert [o.name for o in r.outcomes] == list(goal.robots)
+    truths = client.fresh_truth()
     for o, g in zip(r.outcomes, goal.goals):
         assert o.error_code == 0, o.error_msg
         assert math.hypot(o.final_pose.x - g.x, o.final_pose.y - g.y) < 0.015, o
         assert abs(math.remainder(o.final_pose.theta - g.theta, 2 * math.pi)) < 0.03
-        truth = client.truth[o.name]
+        truth = truths[o.name]
         assert math.hypot(truth.x - g.x, truth.y - g.y) < truth_tolerance_m, (o.name, truth)
 
 

@@ -146,7 +146,7 @@ def test_a_direct_goal_for_a_robot_the_fleet_moves_is_rejected_and_the_fleet_mov
     # The fleet's goal was not preempted: it ends with robot3 at its goal (ground truth).
     response = fleet.result(handle, 90)
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
-    truth = fleet.truth['robot3']
+    truth = fleet.fresh_truth()['robot3']
     assert math.hypot(truth.x - goal_xy[0], truth.y - goal_xy[1]) < 0.08, truth
     # Idle again: a direct goal is accepted, as without a fleet.
     fleet.wait_mode('robot3', 'idle')

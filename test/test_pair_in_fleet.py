@@ -174,7 +174,8 @@ def test_fleet_moves_the_pair_as_one_agent_and_robot3_around_it(fleet):
     names = {o.name: o for o in r.outcomes}
     assert set(names) == {PAIR, 'robot3'}
     # The pair's reference point (midway between the members' true centres) is at its goal.
-    t1, t2 = fleet.truth['robot1'], fleet.truth['robot2']
+    truths = fleet.fresh_truth()
+    t1, t2 = truths['robot1'], truths['robot2']
     mid = ((t1.x + t2.x) / 2, (t1.y + t2.y) / 2)
     assert math.hypot(mid[0] - 5.75, mid[1] - 2.25) < 0.08, mid
     assert math.hypot(t1.x - t2.x, t1.y - t2.y) == pytest.approx(0.30, abs=0.01)
@@ -208,7 +209,8 @@ def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_ag
     handle, response = fleet.send_and_wait(fleet.client, goal, 180)
     assert handle.accepted, fleet.rejection(fleet.rejections, goal)
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    truths = fleet.fresh_truth()
     for r, x in (('robot1', 4.25), ('robot2', 7.25)):
-        t = fleet.truth[r]
+        t = truths[r]
         assert math.hypot(t.x - x, t.y - 2.25) < 0.08, (r, t)
     fleet.commanders.check()
