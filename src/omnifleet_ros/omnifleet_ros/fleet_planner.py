@@ -69,11 +69,9 @@ from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
 from omnifleet_interfaces.msg import (Couplings, GoalRejection, RobotModes, RobotOutcome,
                                       RobotProgress, Waypoint)
 from omnifleet_interfaces.srv import ClaimRobots
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from visualization_msgs.msg import Marker, MarkerArray
@@ -85,34 +83,30 @@ from omnifleet_core.fleet.requests import check_move_options
 from omnifleet_core.fleet.liveness import NEVER_HEARD
 from omnifleet_core.fleet.modes import DOCKER, FLEET, Mode, ModeBoard, ModeError
 from omnifleet_core.fleet.pairs import FootprintPlanner, PairFootprint, covered, pair_cells, pair_fits
-from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.geometry import Pose2D
-from omnifleet_core.planning import Algorithm, load_map
+from omnifleet_core.planning import Algorithm
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import pose_to_waypoint, yaw_to_quaternion
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.params import declare_fleet_layout, describe
 from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, goal_id_hex,
                                        modes_msg)
 from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 
 Result = FleetMove.Result
-# Where the planner's numeric parameters are correct: (low, high, unit[, low excluded]).
-PARAMETER_RANGES = {'cell_size_m': (0.0, 10.0, 'm', True), 'footprint_radius_m': (0.0, 5.0, 'm'),
-                    'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0, 1.0, 'm', True),
+# Where the planner's other numeric parameters are correct, (low, high, unit[, low excluded]); the
+# fleet layout's are checked in omnifleet_ros.params.
+PARAMETER_RANGES = {'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0, 1.0, 'm', True),
                     'unresponsive_timeout_s': (0.0, 60.0, 's', True),
                     'rejoin_wait_s': (0.0, 600.0, 's'), 'tick_rate_hz': (1.0, 100.0, 'Hz')}
 POSE_STALE_S = 0.25     # a goal rejected while this node's newest pose is older: for want of a pose
 NavResult = NavigateWaypoints.Result
 _COLOURS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
             (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5)]
-
-
-def _describe(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
 
 
 @dataclass
@@ -164,51 +158,39 @@ class _Mission:
 class FleetPlanner(Node):
     def __init__(self):
         super().__init__('fleet_planner')
-        names = list(self.declare_parameter(
-            'robots', Parameter.Type.STRING_ARRAY, _describe('robot names (namespaces) of the fleet')
-        ).value or [])
-        map_path = self.declare_parameter(
-            'map', '', _describe('MovingAI .map or Nav2 .yaml map; empty = the default warehouse')).value
-        cell = self.declare_parameter('cell_size_m', 0.5, _describe('cell size of a .map [m]')).value
-        pose_topic = self.declare_parameter(
-            'pose_topic', 'odom', _describe('nav_msgs/Odometry pose topic in each robot namespace')).value
-        self.footprint_m = self.declare_parameter(
-            'footprint_radius_m', DEFAULT_ROBOT.footprint_radius_m,
-            _describe('robot footprint radius for planning clearance [m]')).value
+        layout = declare_fleet_layout(self)
+        names, pose_topic, self.footprint_m = layout.names, layout.pose_topic, layout.footprint_m
         self.default_algorithm = self.declare_parameter(
-            'algorithm', 'auto', _describe('planner when a goal names none')).value
+            'algorithm', 'auto', describe('planner when a goal names none')).value
         self.max_speed_mps = self.declare_parameter(
-            'max_speed_mps', 0.25, _describe('cruise speed of the navigate goals [m/s]')).value
+            'max_speed_mps', 0.25, describe('cruise speed of the navigate goals [m/s]')).value
         step = self.declare_parameter(
             'step_duration_s', 0.0,
-            _describe('planned time per grid step [s]; 0 = cell / max_speed_mps * 1.25')).value
+            describe('planned time per grid step [s]; 0 = cell / max_speed_mps * 1.25')).value
         timing = self.declare_parameter(
             'follow_plan_timing', True,
-            _describe('send planned arrival times as earliest arrivals')).value
+            describe('send planned arrival times as earliest arrivals')).value
         arrive = self.declare_parameter(
-            'arrive_radius_m', 0.12, _describe('a cell is reached within this distance [m]')).value
+            'arrive_radius_m', 0.12, describe('a cell is reached within this distance [m]')).value
         self.timeout_s = self.declare_parameter(
             'unresponsive_timeout_s', 1.2,
-            _describe('no pose (or navigate feedback during a goal) for longer: unresponsive [s]')).value
+            describe('no pose (or navigate feedback during a goal) for longer: unresponsive [s]')).value
         rejoin = self.declare_parameter(
             'rejoin_wait_s', 3.0,
-            _describe('how long a mission waits for an unresponsive robot once the rest is done [s]')
+            describe('how long a mission waits for an unresponsive robot once the rest is done [s]')
         ).value
         rate = self.declare_parameter('tick_rate_hz', 10.0,
-                                      _describe('supervision and dispatch rate [Hz]')).value
-        require_parameters({'cell_size_m': cell, 'footprint_radius_m': self.footprint_m,
-                            'step_duration_s': step, 'arrive_radius_m': arrive,
+                                      describe('supervision and dispatch rate [Hz]')).value
+        require_parameters({'step_duration_s': step, 'arrive_radius_m': arrive,
                             'unresponsive_timeout_s': self.timeout_s, 'rejoin_wait_s': rejoin,
                             'tick_rate_hz': rate}, PARAMETER_RANGES)
-        if not names:
-            raise ValueError('robots: empty; name the fleet\'s robots, e.g. -p robots:=[robot1, robot2]')
         if self.default_algorithm not in [a.value for a in Algorithm]:
             raise ValueError(f'algorithm: unknown {self.default_algorithm!r}; known: '
                              f'{", ".join(a.value for a in Algorithm)}')
         if not (0 < self.max_speed_mps <= DEFAULT_ROBOT.max_linear_speed_m_s):
             raise ValueError(f'max_speed_mps: must be in (0, {DEFAULT_ROBOT.max_linear_speed_m_s:.3f}] '
                              f'm/s, got {self.max_speed_mps}')
-        self.grid = load_map(map_path or DEFAULT_MAP, cell_size_m=cell)
+        self.grid = layout.grid
         self.fits = self.grid.inflated(self.footprint_m)
         if step <= 0:
             step = self.grid.cell_size_m / self.max_speed_mps * 1.25

@@ -47,23 +47,19 @@ from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, Undock
 from omnifleet_interfaces.msg import (GoalRejection, RobotModes, TaskQueue as TaskQueueMsg,
                                       TaskState as TaskStateMsg, Waypoint)
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from omnifleet_core.fleet.modes import Mode
-from omnifleet_core.fleet.scenario import DEFAULT_MAP
-from omnifleet_core.fleet.tasks import (ACTIVE, BaselineAllocator, RobotView, Task, TaskAllocator,
+from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
                                         TaskError, TaskQueue, TaskSpec, TaskState, check_task,
                                         partner_cell, travel_remaining)
-from omnifleet_core.planning import load_map
 from omnifleet_core.planning.distance import DistanceCache
-from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.params import declare_fleet_layout, describe
 from omnifleet_ros.pose_inbox import PoseInbox
 from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, goal_id_hex, modes_from_msg
@@ -78,16 +74,11 @@ RETRY_S = 0.5       # a refused step is sent again after this long
 # sends one feedback each, and a client that subscribes with this depth too gets them all.
 FEEDBACK_QOS = QoSProfile(depth=EVENT_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
-PARAMETER_RANGES = {'cell_size_m': (0.0, 10.0, 'm', True), 'footprint_radius_m': (0.0, 5.0, 'm'),
-                    'tick_rate_hz': (1.0, 50.0, 'Hz'), 'max_attempts': (1, 100, ''),
+PARAMETER_RANGES = {'tick_rate_hz': (1.0, 50.0, 'Hz'), 'max_attempts': (1, 100, ''),
                     'max_rejections': (1, 10000, '')}
 # Rejections of a FleetMove that say the fleet is busy now, not that the goal is wrong: sent again.
 BUSY_REASONS = ('the fleet is running a goal', 'busy with another fleet goal', 'is moving for the fleet',
                 'is occupied by')
-
-
-def _describe(text: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text)
 
 
 def _point(w: Waypoint) -> tuple:
@@ -129,35 +120,23 @@ class _Goal:
 class TaskDispatcher(Node):
     def __init__(self):
         super().__init__('task_dispatcher')
-        self.names = list(self.declare_parameter(
-            'robots', Parameter.Type.STRING_ARRAY, _describe('robot names (namespaces) of the fleet')
-        ).value or [])
-        map_path = self.declare_parameter(
-            'map', '', _describe('MovingAI .map or Nav2 .yaml map; empty = the default warehouse')).value
-        cell = self.declare_parameter('cell_size_m', 0.5, _describe('cell size of a .map [m]')).value
-        pose_topic = self.declare_parameter(
-            'pose_topic', 'odom', _describe('nav_msgs/Odometry pose topic in each robot namespace')).value
-        footprint = self.declare_parameter(
-            'footprint_radius_m', DEFAULT_ROBOT.footprint_radius_m,
-            _describe('robot footprint radius [m] (the cells a robot fits in)')).value
+        layout = declare_fleet_layout(self)
+        self.names, pose_topic = layout.names, layout.pose_topic
         allocator = self.declare_parameter(
-            'allocator', 'nearest', _describe('nearest (distance, priorities, reservations) or '
-                                              'baseline (first idle robot, oldest task)')).value
-        rate = self.declare_parameter('tick_rate_hz', 5.0, _describe('allocation rate [Hz]')).value
+            'allocator', 'nearest', describe('nearest (distance, priorities, reservations) or '
+                                             'baseline (first idle robot, oldest task)')).value
+        rate = self.declare_parameter('tick_rate_hz', 5.0, describe('allocation rate [Hz]')).value
         self.max_attempts = self.declare_parameter(
-            'max_attempts', 3, _describe('starts of a task before it fails')).value
+            'max_attempts', 3, describe('starts of a task before it fails')).value
         self.max_rejections = self.declare_parameter(
-            'max_rejections', 20, _describe('non-busy rejections of a step before the task is '
-                                            're-queued')).value
-        require_parameters({'cell_size_m': cell, 'footprint_radius_m': footprint, 'tick_rate_hz': rate,
-                            'max_attempts': self.max_attempts,
+            'max_rejections', 20, describe('non-busy rejections of a step before the task is '
+                                           're-queued')).value
+        require_parameters({'tick_rate_hz': rate, 'max_attempts': self.max_attempts,
                             'max_rejections': self.max_rejections}, PARAMETER_RANGES)
-        if not self.names:
-            raise ValueError("robots: empty; name the fleet's robots, e.g. -p robots:=[robot1, robot2]")
         if allocator not in ('nearest', 'baseline'):
             raise ValueError(f'allocator: unknown {allocator!r}; known: nearest, baseline')
-        self.grid = load_map(map_path or DEFAULT_MAP, cell_size_m=cell)
-        self.fits = self.grid.inflated(footprint)
+        self.grid = layout.grid
+        self.fits = self.grid.inflated(layout.footprint_m)
         self.cache = DistanceCache(self.fits)
         self.allocator = (TaskAllocator(self.fits, self.cache) if allocator == 'nearest'
                           else BaselineAllocator())
