@@ -238,3 +238,27 @@ def test_farthest_from_path_measures_to_the_nearest_segment():
     assert farthest_from_path([Pose2D(2.3, -0.4)], square) == pytest.approx(0.5)
     with pytest.raises(ValueError):
         farthest_from_path([], square)
+
+
+def test_a_held_robot_teaches_the_drive_model_nothing():
+    # The robot does not move for 3 s of commands well above any dead zone (held by a wall, stopped
+    # by its bridge's watchdog while the commands came late): that is no drive model. The bank keeps
+    # the nominal model and unit gains, and afterwards still tracks the real drive.
+    from omnifleet_core.control.drive_model import DriveIdentifier
+    w0 = DEFAULT_ROBOT.no_load_speed_rad_s
+    drive = DriveIdentifier(w0, 0.07, 0.10)
+    command = np.array([0.7, -0.7, 0.0]) * w0
+    small = np.array([0.2, -0.2, 0.05]) * w0
+    dt = 0.05
+    for k in range(60):
+        drive.observe(command if k % 3 else small, np.zeros(3), dt)
+    assert (drive.tau_s, drive.dead_zone) == (0.07, 0.10), drive.describe()
+    np.testing.assert_allclose(drive.gains, 1.0, atol=0.05)
+    # Released: the wheels follow the nominal drive again and nothing is mistaken for it.
+    reference = DriveIdentifier(w0, 0.07, 0.10, identify=False)
+    for _ in range(40):
+        before = reference.speed.copy()
+        reference.observe(command, None, dt)
+        measured = (before + reference.speed)[0] * 0.5 * dt
+        drive.observe(command, measured, dt)
+    assert (drive.tau_s, drive.dead_zone) == (0.07, 0.10), drive.describe()

@@ -21,6 +21,10 @@ DEFAULT_ZONES = (0.0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.25)
 # Range of the per-wheel gain estimates: a wheel at a quarter of its nominal speed (a weak battery, a
 # dragging load) is still a gain, not a dead zone; below that the drive is failing.
 GAIN_RANGE = (0.25, 1.5)
+# Held: every wheel commanded beyond the largest dead zone of the bank by this much turns by less
+# than HELD_FRACTION of the chosen model's prediction.
+HELD_DUTY_MARGIN = 0.1
+HELD_FRACTION = 0.05
 
 
 class DriveIdentifier:
@@ -52,6 +56,8 @@ class DriveIdentifier:
         self.den = np.full((m, 3), prior_weight)
         self.cost = np.zeros(m)
         self.samples = 0
+        self.held = False
+        self.held_samples = 0        # measurements ignored because the robot was held
 
     @property
     def tau_s(self) -> float:
@@ -85,6 +91,14 @@ class DriveIdentifier:
         if measured_rad is None:
             return
         measured = np.asarray(measured_rad, dtype=float)[None, :]
+        if self._update_held(duty[0], measured[0], predicted[self.best]):
+            # Wheels that stand still under commands above every dead zone are held (a wall, the
+            # bridge's watchdog stopping a robot whose commands come late, a lost link): that says
+            # nothing of the drive, and learning from it found 200 ms and a 20 % dead zone, which
+            # the tracker then over-drove into the racks. They are at rest until they move again.
+            self.speed[:] = 0.0
+            self.held_samples += 1
+            return
         gains = np.clip(self.num / self.den, *GAIN_RANGE)
         residual = measured - gains * predicted
         # A re-localised pose (a jump) is no measurement of the wheels.
@@ -102,6 +116,17 @@ class DriveIdentifier:
                 and self.cost[candidate] < self.switch_ratio * self.cost[self.best]
                 and self.cost[self.best] - self.cost[candidate] > self.min_evidence_rad2):
             self.best = candidate
+
+    def _update_held(self, duty: np.ndarray, measured: np.ndarray, predicted: np.ndarray) -> bool:
+        """Whether the wheels are held now: it starts when the driven wheels (beyond every dead zone)
+        stand still, and ends when driven wheels turn or any wheel turns by 0.01 rad in a tick."""
+        driven = np.abs(duty) > float(np.max(self.zones)) + HELD_DUTY_MARGIN
+        if driven.any():
+            self.held = bool(np.all(np.abs(measured[driven])
+                                    < HELD_FRACTION * np.abs(predicted[driven])))
+        elif np.any(np.abs(measured) > 0.01):
+            self.held = False
+        return self.held
 
     def describe(self) -> str:
         g = ', '.join(f'{v:.3f}' for v in self.gains)
