@@ -33,6 +33,14 @@ class RobotClient(RosSession):
                             timeout_s, 'robot not ready over DDS')
         self.spin_for(0.5)
 
+    def fresh_truth(self, messages: int = 60, timeout_s: float = 10.0):
+        """The ground truth as published after this call (Pose2D): ``messages`` more than the
+        subscription's depth of 50 are received first, so a starved test's queue is behind it."""
+        count = len(self.truth) + messages
+        self.spin_while_not(lambda: len(self.truth) >= count, timeout_s,
+                            f'{messages} more ground truth messages')
+        return self.truth[-1][1]
+
     @staticmethod
     def goal(points, **fields) -> NavigateWaypoints.Goal:
         g = NavigateWaypoints.Goal()

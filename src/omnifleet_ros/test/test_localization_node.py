@@ -60,8 +60,7 @@ def test_navigate_on_the_fused_pose_matches_ground_truth():
         assert handle.accepted
         response = client.result(handle, 120)
         assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
-        client.spin_for(0.5)
-        truth = client.truth[-1][1]
+        truth = client.fresh_truth()
         estimate = odometry_to_pose(fused[-1])
         assert math.hypot(truth.x - 1.75, truth.y - 1.25) < 0.02
         assert estimate.distance_to(truth) < 0.01
@@ -79,9 +78,8 @@ def test_a_robot_started_with_a_wrong_heading_relocalizes_on_the_codes():
         assert handle.accepted
         response = client.result(handle, 120)
         assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
-        client.spin_for(0.5)
         localization.wait_for_line(r'robot1: lost, re-localized on code \(1, 0\)', 5)
         # Arrived within the goal's 10 mm on the fused pose, which is within 5 mm of the truth.
-        truth = client.truth[-1][1]
+        truth = client.fresh_truth()
         assert odometry_to_pose(fused[-1]).distance_to(truth) < 0.005
         assert math.hypot(truth.x - 1.75, truth.y - 0.25) < 0.015, truth

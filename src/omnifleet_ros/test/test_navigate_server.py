@@ -59,7 +59,7 @@ def test_goal_succeeds_with_figures(robot):
     fb = client.feedback[-1]
     assert fb.current_waypoint_index == 1 and fb.distance_remaining_m < 0.1
     # The simulator's ground truth agrees (ideal profile).
-    truth = client.truth[-1][1]
+    truth = client.fresh_truth()
     assert math.hypot(truth.x - 0.75, truth.y - 0.75) < 0.015
 
 
