@@ -99,6 +99,8 @@ from omnifleet_ros.tf_publishing import RobotFrames
 
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
 STATE_PERIOD_S = 0.1        # how often the state file is written while the world changes [s]
+MAX_STEP_S = 0.1            # the plant steps at most this much at once: the command timeout's grain [s]
+MAX_STALL_S = 5.0           # a longer stall of this process pauses the simulated world [s]
 
 
 def _descriptor(text: str) -> ParameterDescriptor:
@@ -414,22 +416,34 @@ class MockBridge(Node):
 
     def _tick(self) -> None:
         now = time.monotonic()
-        dt = min(now - self._last_step, 0.2)   # a stalled process does not teleport the robots
+        # The world runs in real time, as a robot's does while its computer is busy: the plant
+        # advances by the time since the last tick, in chunks of at most MAX_STEP_S, each with the
+        # wheels stopped for robots whose command is older than cmd_timeout_s at its end. (Capping
+        # the step, as before, made the robots of a loaded machine slower than their commands, and
+        # the controllers then over-drove them.) A stall beyond MAX_STALL_S (a paused process)
+        # pauses the world.
+        elapsed = dt = min(now - self._last_step, MAX_STALL_S)
         self._last_step = now
-        for i, robot in enumerate(self.robots):
-            if now - robot.last_cmd_time > self.cmd_timeout_s:
-                self.plant.stop(i)
-        before = self.contacts.snapshot()
-        self.plant.step(dt)
-        # Stamps on the simulated robot's clock (its plant time from a fixed origin), so intervals
-        # between stamps are the intervals the sensors measured, even when this process stalls.
-        stamp = Time(nanoseconds=self._clock_origin_ns
-                     + int(round(self.plant.time_s * 1e9))).to_msg()
-        self._step_latches(stamp)
-        bumps, self._bumps = self._bumps, []
-        for collision in self.contacts.after_step(before, bumps):
-            self.collisions.report(collision, Time(nanoseconds=self._clock_origin_ns + int(
-                round(collision.t_s * 1e9))).to_msg())
+        chunks = max(1, math.ceil(elapsed / MAX_STEP_S - 1e-9))
+        h = elapsed / chunks
+        for k in range(chunks):
+            chunk_end = now - elapsed + (k + 1) * h
+            for i, robot in enumerate(self.robots):
+                if chunk_end - robot.last_cmd_time > self.cmd_timeout_s:
+                    self.plant.stop(i)
+            before = self.contacts.snapshot()
+            self.plant.step(h)
+            # Stamps on the simulated robot's clock (its plant time from a fixed origin), so
+            # intervals between stamps are the intervals the sensors measured.
+            stamp = Time(nanoseconds=self._clock_origin_ns
+                         + int(round(self.plant.time_s * 1e9))).to_msg()
+            bumps = []
+            if k == chunks - 1:
+                self._step_latches(stamp)
+                bumps, self._bumps = self._bumps, []
+            for collision in self.contacts.after_step(before, bumps):
+                self.collisions.report(collision, Time(nanoseconds=self._clock_origin_ns + int(
+                    round(collision.t_s * 1e9))).to_msg())
         if now - self._last_listener_check >= LISTENER_CHECK_S:
             self._last_listener_check = now
             for robot in self.robots:
