@@ -16,6 +16,7 @@ NODES = {
     'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',
     'sim_mcu': 'omnifleet_ros.sim_mcu:main',
+    'contact_watch': 'omnifleet_ros.contact_watch:main',
     'omnifleet': 'omnifleet_ros.cli:main',
 }
 

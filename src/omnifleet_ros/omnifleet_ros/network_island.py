@@ -396,11 +396,13 @@ class Island:
             raise
         return self
 
-    def run(self, host: str, argv: list[str], env: dict | None = None, name: str | None = None):
-        """Start ``argv`` inside ``host``'s namespace (``ip netns exec`` execs it: same pid)."""
+    def run(self, host: str, argv: list[str], env: dict | None = None, name: str | None = None,
+            stdin: bool = False):
+        """Start ``argv`` inside ``host``'s namespace (``ip netns exec`` execs it: same pid);
+        ``stdin``: a pipe to it (``proc.send``)."""
         from omnifleet_ros.testing import Process
         proc = Process(['ip', 'netns', 'exec', self.namespace(host), *argv], env=env,
-                       name=name or f'{host}:{Path(argv[0]).name}')
+                       name=name or f'{host}:{Path(argv[0]).name}', stdin=stdin)
         self.processes.append(proc)
         return proc
 

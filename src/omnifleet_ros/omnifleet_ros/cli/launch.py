@@ -32,9 +32,21 @@ and the localization's estimate with the encoder counts it was taken at.
 Collisions: the simulators collide robots with the map's blocked cells and edge (the same map file
 the fleet planner gets, also with ``--no-fleet``) and with each other; each collision is logged and published on /sim/collisions, and the launcher
 says how many there were when it stops (``[launch] stopping: N collision(s) in simulation``).
+
+Split deployment (a computer per robot and a central one): ``--role robot --robot robot1`` starts
+that robot's share only (its simulator hosting it alone, or with ``--sim-serial`` its sim_mcu and
+serial_bridge; its localization with ``--localization fused``; its navigate server; node names end in
+the robot's name) and prints ``ready`` once its navigate server says on /diagnostics that it holds a
+pose; ``--role fleet`` starts the fleet planner, the task dispatcher, the dashboard if asked and
+``contact_watch`` (contacts between robots, whose simulators are now apart, seen on their ground
+truth: reported, not stopped) and prints ``ready`` once every robot's navigate server and pose and
+the fleet planner's pose of each are seen over DDS. Every machine gets the same ``--scenario`` or
+``--robots N`` (each robot's start pose). Docking needs both robots in one simulator: the split has
+no dock coordinator, docking stays with ``--role all``.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import shutil
@@ -45,6 +57,7 @@ import threading
 import time
 
 COMMAND = 'launch'
+ROLES = ('all', 'robot', 'fleet')
 DOCK_WATCH_MAX_ROBOTS = 6     # above this, the dock coordinator follows a robot from its first dock
 HELP = 'start simulated robots (mock bridge + navigate server per robot); prints "ready"'
 
@@ -83,6 +96,12 @@ def add_arguments(parser) -> None:
                         help='do not restart a node that dies (default: restart it, with back-off)')
     parser.add_argument('--ready-timeout', type=float, default=60.0,
                         help='seconds to wait for every node (default 60)')
+    parser.add_argument('--role', choices=ROLES, default='all',
+                        help='this machine\'s share of a split deployment: all (default: every node '
+                             'here), robot (one robot: --robot NAME) or fleet (the fleet\'s nodes)')
+    parser.add_argument('--robot', default='', metavar='NAME',
+                        help='with --role robot: the robot this machine runs (a name of --robots N '
+                             'or of the scenario)')
 
 
 def robot_names(n: int) -> list[str]:
@@ -103,9 +122,14 @@ def pose_topic(args) -> str:
 
 
 def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 0.5,
-                   state_dir: str = ''):
+                   state_dir: str = '', role: str = 'all'):
     """ChildSpecs: (bridge, navigate server[, localization]) per group, then the fleet planner.
-    With ``state_dir`` the bridges and localization nodes keep their state files there."""
+    With ``state_dir`` the bridges and localization nodes keep their state files there.
+
+    ``role`` (a split deployment, see :func:`run`): 'robot' gives only the robots' nodes of
+    ``names`` (one robot: its nodes are named after it, unique across machines), 'fleet' only the
+    fleet planner, the task dispatcher and the contact watch of every robot in ``names``; neither
+    has the dock coordinator (docking needs both robots in one simulator)."""
     from omnifleet_core.tracking import closed_loop_drive_options, drive_compensation_options
     from omnifleet_ros.supervisor import ChildSpec
     size = args.group_size or 25
@@ -114,10 +138,13 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     # loop (the robot's identified closed loop); the mock bridge's plant is driven open loop.
     drive = (closed_loop_drive_options() if getattr(args, 'sim_serial', False)
              else drive_compensation_options(args.noise))
-    if getattr(args, 'sim_serial', False):
+    robots_here = role != 'fleet'
+    if getattr(args, 'sim_serial', False) and robots_here:
         from omnifleet_ros.sim_serial import serial_robot_children
         specs += serial_robot_children(names, poses, args, map_path, cell_size_m)
-    for g, members in enumerate(groups(names, size)):
+    for g, members in enumerate(groups(names, size) if robots_here else []):
+        if role == 'robot':
+            g = members[0]          # node names mock_bridge_robot1, ...: one robot per machine
         flat = [c for name in members for c in poses[name]]
         tag = members[0] if len(members) == 1 else f'{members[0]}-{members[-1]}'
         if not getattr(args, 'sim_serial', False):
@@ -126,7 +153,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                 [sys.executable, '-m', 'omnifleet_ros.mock_bridge', '--ros-args',
                  '-r', f'__node:=mock_bridge_{g}', '-p', f'robots:={_ros_list(members)}',
                  '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
-                 '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed + g}',
+                 '-p', f'noise_profile:={args.noise}',
+                 '-p', f'seed:={args.seed + (g if isinstance(g, int) else 0)}',
                  '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}']
                 + (['-p', f'state_file:={state_dir}/mock_bridge_{g}.json'] if state_dir else [])
                 + (['-p', f'map:={map_path}', '-p', f'cell_size_m:={float(cell_size_m)}']
@@ -149,6 +177,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
             nav += ['-p', f'default_controller:={args.controller}']
         specs.append(ChildSpec(f'navigate_server[{tag}]', nav,
                                f'navigate_waypoints for {", ".join(members)}'))
+    if role == 'robot':
+        return specs
     if not getattr(args, 'no_fleet', False):
         fleet = [sys.executable, '-m', 'omnifleet_ros.fleet_planner', '--ros-args',
                  '-p', f'robots:={_ros_list(names)}', '-p', f'pose_topic:={pose_topic(args)}',
@@ -162,6 +192,14 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
         if map_path:
             tasks += ['-p', f'map:={map_path}']
         specs.append(ChildSpec('task_dispatcher', tasks, '/fleet/task: the task queue'))
+    if role == 'fleet':
+        # The robots' simulators are on other machines, one robot each: contacts between robots
+        # are seen here on their ground truth (reported, not stopped); docking stays with --role all.
+        specs.append(ChildSpec('contact_watch',
+                               [sys.executable, '-m', 'omnifleet_ros.contact_watch', '--ros-args',
+                                '-p', f'robots:={_ros_list(names)}'],
+                               f'robot-robot contacts on the ground truth of {len(names)} robot(s)'))
+        return specs
     # The coordinator watches the robots' 50 Hz odometry and wheel states from the start only in a
     # small fleet; in a larger one it follows a robot from its first dock on (a few seconds of
     # discovery then), which keeps those streams off the wire for robots that never dock.
@@ -180,13 +218,16 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
 
 
 def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = False,
-                             followed: str = 'odom') -> list[str]:
+                             followed: str = 'odom', dock: bool = True,
+                             probe: str = 'omnifleet_launch_probe') -> list[str]:
     """Wait until every robot's action server is visible, its odometry and the pose topic the
     navigate servers and the fleet follow (``followed``: 'odom' or 'localization/pose') publish,
     the /fleet/dock server is visible, and its navigate server (and with ``fleet`` the fleet planner,
     whose /fleet/move and /fleet/task servers are visible too) says on /diagnostics that it holds a pose; returns what is missing.
     A goal sent once the launcher says ready then finds every robot with a pose where it is judged:
-    seeing the pose topic here proves only that it is published, not that those nodes hear it."""
+    seeing the pose topic here proves only that it is published, not that those nodes hear it.
+    ``dock``: False leaves /fleet/dock out (a split role has none); ``probe``: this node's name
+    (unique per machine of a split deployment)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
@@ -197,7 +238,7 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
 
     # The launcher handles SIGINT/SIGTERM itself: rclpy must not replace its handlers.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('omnifleet_launch_probe')
+    node = rclpy.create_node(probe)
     try:
         topics = sorted({'odom', followed})
         seen: set[tuple[str, str]] = set()
@@ -222,7 +263,7 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
         fleet_client = ActionClient(node, FleetMove, '/fleet/move') if fleet else None
         task_client = ActionClient(node, ExecuteTask, '/fleet/task') if fleet else None
-        dock_client = ActionClient(node, Dock, '/fleet/dock')
+        dock_client = ActionClient(node, Dock, '/fleet/dock') if dock else None
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -234,7 +275,7 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
                 missing.append('/fleet/move')
             if task_client is not None and not task_client.server_is_ready():
                 missing.append('/fleet/task')
-            if not dock_client.server_is_ready():
+            if dock_client is not None and not dock_client.server_is_ready():
                 missing.append('/fleet/dock')
             if not missing:
                 return []
@@ -242,6 +283,24 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
     finally:
         node.destroy_node()
         rclpy.shutdown()
+
+
+def role_problem(args, names: list[str]) -> str:
+    """Why ``--role`` / ``--robot`` do not fit together or with the layout's ``names`` ('' if they do)."""
+    role, robot = getattr(args, 'role', 'all'), getattr(args, 'robot', '')
+    if role == 'robot':
+        if not robot:
+            return f'--robot: --role robot needs the robot this machine runs (one of {", ".join(names)})'
+        if robot not in names:
+            return (f'--robot: unknown robot {robot!r}; the layout ({"--scenario" if args.scenario else "--robots"}) '
+                    f'has {", ".join(names)}')
+        if args.dashboard is not None:
+            return '--dashboard: served by --role fleet (or all), not by a robot'
+    elif robot:
+        return f'--robot: only with --role robot (got --role {role})'
+    if role == 'fleet' and args.no_fleet:
+        return '--no-fleet: --role fleet is the fleet (use --role robot for the robots alone)'
+    return ''
 
 
 def run(args) -> int:
@@ -261,6 +320,15 @@ def run(args) -> int:
         return 2
     names = scenario.robot_names()
     poses = {n: (p.x, p.y, p.theta) for n, p in scenario.robots.items()}
+    role = getattr(args, 'role', 'all')
+    problem = role_problem(args, names)
+    if problem:
+        print(problem, file=sys.stderr)
+        return 2
+    here = [args.robot] if role == 'robot' else names      # the robots whose nodes run here
+    if role == 'robot':
+        # Each robot's simulator its own seed (its place in the layout), as if on its own machine.
+        args = argparse.Namespace(**{**vars(args), 'seed': args.seed + names.index(args.robot)})
     sup = Supervisor(policy=RestartPolicy(respawn=not args.no_respawn))
     # The state files in memory where there is a tmpfs (a write costs 0.17 ms of CPU there, 0.42 ms
     # on this machine's /tmp disk), written at every simulator tick.
@@ -274,8 +342,8 @@ def run(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        for spec in build_children(names, poses, args, str(scenario.map_path), scenario.cell_size_m,
-                                   state_dir):
+        for spec in build_children(here, poses, args, str(scenario.map_path), scenario.cell_size_m,
+                                   state_dir, role=role):
             sup.start(spec)
         if args.record:
             # Every topic (robots, fleet map and plans, docking, localization): an empty list.
@@ -293,8 +361,11 @@ def run(args) -> int:
                                               '-p', f'cell_size_m:={float(scenario.cell_size_m)}'],
                                 'web dashboard'))
         sup.wait_ready(args.ready_timeout)
-        missing = wait_for_robots_over_dds(names, args.ready_timeout, fleet=not args.no_fleet,
-                                           followed=pose_topic(args))
+        missing = wait_for_robots_over_dds(
+            here, args.ready_timeout, fleet=role == 'fleet' or (role == 'all' and not args.no_fleet),
+            followed=pose_topic(args), dock=role == 'all',
+            probe='omnifleet_launch_probe' if role == 'all'
+            else f'omnifleet_launch_probe_{args.robot or "fleet"}')
         if missing:
             sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
                     f'{", ".join(missing)}')
@@ -304,8 +375,17 @@ def run(args) -> int:
             sup.say(f'[launch] dashboard: http://{host}:{args.dashboard}/')
         fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
         sup.arm()
-        sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
-                f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})')
+        domain = f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})'
+        if role == 'robot':
+            sup.say(f'[launch] ready: role robot {args.robot}: its simulated plant and '
+                    f'/{args.robot}/navigate_waypoints, holding its pose {domain}')
+        elif role == 'fleet':
+            sup.say(f'[launch] ready: role fleet of {len(names)} robot(s): {", ".join(names)}, '
+                    f'fleet planner /fleet/move on {scenario.map_path.name}, each robot\'s '
+                    f'navigate server and pose seen over DDS {domain}')
+        else:
+            sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
+                    f'{domain}')
         while not stop.wait(0.2):
             if sup.all_down():
                 sup.say('[launch] every child process has exited (and none is restarted)')

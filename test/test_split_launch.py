@@ -1,0 +1,171 @@
+"""The split launch (``omnifleet launch --role fleet`` / ``--role robot --robot NAME``) in the network
+island: one namespace for the fleet, one per robot, each running its own launcher (real processes),
+DDS between them over the island's interfaces, not loopback. A FleetMove of every robot succeeds,
+judged on the simulators' ground truth (every robot within 3 cm of its goal, no two true centres
+closer than two footprint radii, no collision line from any simulator or the fleet's contact watch),
+on a clean link, then with 5 % of the frames lost on every link, then with every link delayed
+50 +- 20 ms. Then the launcher's refusals of bad role arguments (exit 2, naming the flag)."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from omnifleet_ros.cli import launch
+from omnifleet_ros.network_island import PROFILES, Island, available
+from omnifleet_ros.testing import new_collision_lines, omnifleet_command, ros_env, unique_domain_id
+
+MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
+N_ROBOTS = 4
+ROBOTS = [f'robot{i}' for i in range(1, N_ROBOTS + 1)]
+COLLISION_M = 0.30              # two footprint radii
+COMMON = ['--sim', '--robots', str(N_ROBOTS), '--localization', 'odom', '--noise', 'ideal',
+          '--no-respawn']
+pytestmark = pytest.mark.timeout(300)
+needs_island = pytest.mark.skipif(available() is not None, reason=f'no island: {available()}')
+
+
+def cell(c: int, r: int, theta: float = 0.0) -> list[float]:
+    return [(c + 0.5) * 0.5, (r + 0.5) * 0.5, theta]
+
+
+# The robots start on the top aisle, robot1 at cell (0, 0) and the others along +x; the other
+# layout is the aisle below in reverse order (robot1 last), reached through the cross aisles at
+# columns 0 and 5, so that the robots' paths cross and some must wait for others.
+LAYOUTS = {'start': [cell(i, 0) for i in range(N_ROBOTS)],
+           'below': [cell(N_ROBOTS - 1 - i, 2, math.pi / 2) for i in range(N_ROBOTS)]}
+
+
+@pytest.fixture(scope='module')
+def split():
+    env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
+    with Island(['fleet', *ROBOTS]) as island:
+        launchers = {'fleet': island.run('fleet', omnifleet_command('launch', *COMMON, '--role', 'fleet'),
+                                         env, name='fleet:launch')}
+        for robot in ROBOTS:
+            launchers[robot] = island.run(
+                robot, omnifleet_command('launch', *COMMON, '--role', 'robot', '--robot', robot),
+                env, name=f'{robot}:launch')
+        try:
+            for host, proc in launchers.items():
+                proc.wait_for_line(r'\[launch\] ready: role ', 150)
+            mover = island.run('fleet', [sys.executable, MOVER, ','.join(ROBOTS)], env,
+                               name='fleet:mover', stdin=True)
+            mover.wait_for_line(r'^ready$', 60)
+            yield {'island': island, 'launchers': launchers, 'mover': mover, 'at': 'start'}
+        finally:
+            for host, proc in launchers.items():
+                print(f'--- {host} launcher:\n{proc.output_tail(40)}')
+    # Leaving the island ended every process by its pid and removed the namespaces.
+    left = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+    assert island.prefix not in left, f'namespaces left behind: {left}'
+
+
+def move_every_robot(split) -> dict:
+    """A FleetMove of every robot to the other layout; asserts success on ground truth."""
+    target = 'below' if split['at'] == 'start' else 'start'
+    goals = LAYOUTS[target]
+    mover = split['mover']
+    start = len(mover.lines)
+    new_collision_lines()
+    mover.send(json.dumps({'goals': goals, 'timeout_s': 150}) + '\n')
+    answer = json.loads(mover.wait_for_line(r'^result (.*)', 170, start=start).group(1))
+    print(f'move to {target}: {answer["seconds"]} s, closest {answer["min_gap_m"]} m '
+          f'{answer["min_gap_pair"]}')
+    assert answer['accepted'], answer
+    assert answer['status'] == 4 and answer['error_code'] == 0, answer           # SUCCEEDED
+    assert all(code == 0 for code, _ in answer['outcomes'].values()), answer['outcomes']
+    for robot, (x, y, _) in zip(ROBOTS, goals):
+        tx, ty, _ = answer['truth'][robot]
+        assert math.hypot(tx - x, ty - y) < 0.03, (robot, answer['truth'][robot], (x, y))
+    assert answer['min_gap_m'] > COLLISION_M, answer
+    assert new_collision_lines() == []
+    split['at'] = target
+    return answer
+
+
+@needs_island
+def test_every_role_is_ready_and_a_fleet_move_succeeds_across_the_island(split):
+    fleet = split['launchers']['fleet'].output
+    assert 'started contact_watch pid' in fleet and 'started fleet_planner pid' in fleet
+    assert 'started mock_bridge' not in fleet and 'started dock_coordinator' not in fleet
+    for robot in ROBOTS:
+        out = split['launchers'][robot].output
+        assert f'started navigate_server[{robot}] pid' in out and 'started fleet_planner' not in out
+    before = split['island'].stats()
+    move_every_robot(split)
+    after = split['island'].stats()
+    for robot in ROBOTS:              # the robots' traffic crossed the switch, both ways
+        assert after[robot]['frames_up'] - before[robot]['frames_up'] > 1000, after[robot]
+        assert after[robot]['frames_down'] - before[robot]['frames_down'] > 100, after[robot]
+
+
+@needs_island
+def test_a_fleet_move_succeeds_with_5_percent_loss_on_every_link(split):
+    island = split['island']
+    for host in island.hosts:
+        island.set_profile(host, PROFILES['loss5'])
+    try:
+        before = island.stats()
+        move_every_robot(split)
+        after = island.stats()
+    finally:
+        for host in island.hosts:
+            island.set_profile(host, PROFILES['clean'])
+    for robot in ROBOTS:
+        lost = sum(after[robot][k] - before[robot][k] for k in ('lost_up', 'lost_down'))
+        assert lost > 50, (robot, after[robot])
+
+
+@needs_island
+def test_a_fleet_move_succeeds_with_every_link_delayed_50_ms(split):
+    island = split['island']
+    for host in island.hosts:
+        island.set_profile(host, PROFILES['delay50'])
+    try:
+        move_every_robot(split)
+    finally:
+        for host in island.hosts:
+            island.set_profile(host, PROFILES['clean'])
+
+
+# The launcher's role arguments ------------------------------------------------------------------
+
+@pytest.mark.parametrize('args, message', [
+    (['--role', 'robot'], '--robot: --role robot needs'),
+    (['--role', 'robot', '--robot', 'robot9'], "--robot: unknown robot 'robot9'"),
+    (['--robot', 'robot1'], '--robot: only with --role robot'),
+    (['--role', 'fleet', '--no-fleet'], '--no-fleet: '),
+    (['--role', 'boat'], "argument --role: invalid choice: 'boat'"),
+])
+def test_a_bad_role_combination_exits_2_naming_the_flag(args, message):
+    result = subprocess.run(omnifleet_command('launch', '--sim', '--robots', '2', *args),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result
+    assert message in result.stderr, result.stderr
+
+
+def _specs(role: str, names: list[str]) -> dict[str, list[str]]:
+    args = argparse.Namespace(sim=True, sim_serial=False, noise='ideal', seed=0, group_size=0,
+                              controller='', localization='fused', bridge_rate=50.0, no_fleet=False)
+    poses = {n: (0.25 + i * 0.5, 0.25, 0.0) for i, n in enumerate(names)}
+    return {s.name: s.argv for s in launch.build_children(names, poses, args, 'm.map', 0.5, role=role)}
+
+
+def test_each_role_starts_its_share_and_the_default_every_node():
+    every = _specs('all', ['robot1', 'robot2'])
+    assert sorted(every) == ['dock_coordinator', 'fleet_planner', 'localization[robot1-robot2]',
+                             'mock_bridge[robot1-robot2]', 'navigate_server[robot1-robot2]',
+                             'task_dispatcher']
+    robot = _specs('robot', ['robot2'])
+    assert sorted(robot) == ['localization[robot2]', 'mock_bridge[robot2]', 'navigate_server[robot2]']
+    assert '__node:=mock_bridge_robot2' in robot['mock_bridge[robot2]']   # unique across machines
+    assert '__node:=navigate_server_robot2' in robot['navigate_server[robot2]']
+    fleet = _specs('fleet', ['robot1', 'robot2'])
+    assert sorted(fleet) == ['contact_watch', 'fleet_planner', 'task_dispatcher']
+    assert 'robots:=[robot1, robot2]' in fleet['contact_watch']
