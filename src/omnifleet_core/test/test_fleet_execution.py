@@ -27,6 +27,7 @@ class KinematicFleet:
         self.speed = speed_mps
         self.scales = [1.0] * len(poses) if scales is None else [float(s) for s in scales]
         self.dead = set()
+        self.deaf = set()       # they drive the goals they get, but the mission hears none of it
         self.min_gap_m = math.inf
         self.t = 0.0
 
@@ -36,7 +37,8 @@ class KinematicFleet:
             if cmd.agent in self.dead:
                 continue
             self.goal[cmd.agent] = [cmd.seq, list(cmd.waypoints), 0]
-            self.m.on_goal_answer(cmd.agent, cmd.seq, True)
+            if cmd.agent not in self.deaf:
+                self.m.on_goal_answer(cmd.agent, cmd.seq, True)
         for i, g in enumerate(self.goal):
             if i in self.dead or g is None:
                 continue
@@ -49,14 +51,15 @@ class KinematicFleet:
                 self.pose[i] = Pose2D(x, y, th)
                 if k + 1 == len(wps):
                     self.goal[i] = None
-                    self.m.on_pose(i, self.pose[i])
-                    self.m.on_goal_result(i, seq, True)
+                    if i not in self.deaf:
+                        self.m.on_pose(i, self.pose[i])
+                        self.m.on_goal_result(i, seq, True)
                     continue
                 g[2] = k + 1
             else:
                 self.pose[i] = Pose2D(p.x + (x - p.x) * step / d, p.y + (y - p.y) * step / d, th)
         for i in range(len(self.pose)):
-            if i not in self.dead:
+            if i not in self.dead and i not in self.deaf:
                 self.m.on_pose(i, self.pose[i])
         for i in range(len(self.pose)):
             for j in range(i + 1, len(self.pose)):
@@ -197,6 +200,35 @@ def test_a_robot_that_comes_back_rejoins_the_mission():
     assert m.error() == (MissionError.NONE, '')
     assert m.replans >= 1
     assert fleet.min_gap_m > 2 * FOOTPRINT_M
+
+
+def test_a_robot_lost_with_a_goal_it_got_keeps_the_cells_of_that_goal():
+    # The split launch under 5 % loss: robot2 got its goal (3 cells: up the cross aisle and right)
+    # but its answer was lost, so the fleet judged it unresponsive 1.2 s later and re-planned robot1
+    # around it, while robot2 drove on. robot1's new way must keep out of every cell robot2 had been
+    # sent into (its movement authority), not only the cell it was last known in.
+    grid = default_scenario(1).grid
+    starts = [centre(grid, 1, 2), centre(grid, 0, 2)]
+    goals = [centre(grid, 0, 0), centre(grid, 1, 0)]
+    m = mission_for(grid, starts, goals, ExecutionParams(follow_plan_timing=False, rejoin_wait_s=30))
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, starts)
+    fleet.deaf.add(1)
+    events = []
+
+    def answer_lost(f):
+        if not events and f.t >= 1.2:
+            m.set_unresponsive(1, 'navigate goal not answered for 1.2 s', f.t)
+            events.append(('lost', f.t))
+        elif len(events) == 1 and f.t >= 1.3:
+            f.deaf.discard(1)
+            m.set_unresponsive(1, '', f.t)
+            events.append(('back', f.t))
+
+    fleet.run(on_tick=answer_lost)
+    assert len(events) == 2 and m.replans >= 1
+    assert m.error() == (MissionError.NONE, '')
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M, fleet.min_gap_m
 
 
 def test_cancel_parks_each_moving_robot_in_one_of_its_own_cells():

@@ -10,7 +10,8 @@ Robustness:
 * delays never cause collisions or deadlocks (ADG order, see :mod:`.adg`);
 * an unresponsive agent is held in place by the graph (nobody enters the cells it occupies or is
   moving into); once every other agent is done or waiting, the waiting ones are re-planned around it
-  (its cells blocked); if it comes back, it is re-planned into the mission at the next quiet moment;
+  (its cell and every cell of the sub-path it was sent blocked: it may be driving it, unheard); if
+  it comes back, it is re-planned into the mission at the next quiet moment;
 * a mission whose other agents are done ends ``rejoin_wait_s`` later if the lost agent stays away.
 
 Frames and units: poses in the map frame [m, rad]; cells ``(col, row)`` of the planning grid; times
@@ -367,10 +368,12 @@ class FleetExecution:
         for i, a in enumerate(self.agents):
             if a.arrived or a.failed_reason or (a.lost and not a.rejoin_pending):
                 blocked.add(self.state.cell(i))
-                if a.lost and a.dispatched > self.state.completed[i]:
-                    nxt = self.state.next_cell(i)
-                    if nxt is not None:
-                        blocked.add(nxt)
+                if a.lost:
+                    # Its movement authority: every cell of the sub-path it was sent, which it may
+                    # still be driving (its goal arrived, only the answers were lost or late).
+                    acts = self.graph.actions[i]
+                    for k in range(self.state.completed[i], min(a.dispatched, len(acts))):
+                        blocked.add(acts[k].goal)
                 if a.failed_reason and a.pose is not None:
                     try:
                         blocked.add(self.grid.world_to_cell(a.pose.x, a.pose.y))
