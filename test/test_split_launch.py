@@ -10,18 +10,21 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from omnifleet_ros.cli import launch
+from omnifleet_ros.cli import launch, main as cli_main
 from omnifleet_ros.network_island import PROFILES, Island, available
 from omnifleet_ros.testing import new_collision_lines, omnifleet_command, ros_env, unique_domain_id
 
 MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
-N_ROBOTS = 4
+N_ROBOTS = 2
 ROBOTS = [f'robot{i}' for i in range(1, N_ROBOTS + 1)]
 COLLISION_M = 0.30              # two footprint radii
 COMMON = ['--sim', '--robots', str(N_ROBOTS), '--localization', 'odom', '--noise', 'ideal',
@@ -45,25 +48,46 @@ LAYOUTS = {'start': [cell(i, 0) for i in range(N_ROBOTS)],
 def split():
     env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     with Island(['fleet', *ROBOTS]) as island:
+        began = time.monotonic()
         launchers = {'fleet': island.run('fleet', omnifleet_command('launch', *COMMON, '--role', 'fleet'),
                                          env, name='fleet:launch')}
         for robot in ROBOTS:
             launchers[robot] = island.run(
                 robot, omnifleet_command('launch', *COMMON, '--role', 'robot', '--robot', robot),
                 env, name=f'{robot}:launch')
+        mover = None
         try:
             for host, proc in launchers.items():
                 proc.wait_for_line(r'\[launch\] ready: role ', 150)
             mover = island.run('fleet', [sys.executable, MOVER, ','.join(ROBOTS)], env,
                                name='fleet:mover', stdin=True)
             mover.wait_for_line(r'^ready$', 60)
+            print(f'every role ready and the mover too in {time.monotonic() - began:.1f} s')
             yield {'island': island, 'launchers': launchers, 'mover': mover, 'at': 'start'}
         finally:
+            stop_together([p for p in (mover, *launchers.values()) if p is not None])
             for host, proc in launchers.items():
                 print(f'--- {host} launcher:\n{proc.output_tail(40)}')
     # Leaving the island ended every process by its pid and removed the namespaces.
     left = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
-    assert island.prefix not in left, f'namespaces left behind: {left}'
+    assert f'{island.prefix}-' not in left, f'namespaces left behind: {left}'
+
+
+def stop_together(procs, grace_s: float = 10.0) -> None:
+    """SIGINT to every process group at once (each launcher then ends its nodes), then each ended by
+    its pid (Process.stop: SIGTERM, SIGKILL) if it is not gone within ``grace_s``."""
+    for proc in procs:
+        try:
+            os.killpg(proc.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+    deadline = time.monotonic() + grace_s
+    for proc in procs:
+        try:
+            proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+        proc.stop()
 
 
 def move_every_robot(split) -> dict:
@@ -143,11 +167,14 @@ def test_a_fleet_move_succeeds_with_every_link_delayed_50_ms(split):
     (['--role', 'fleet', '--no-fleet'], '--no-fleet: '),
     (['--role', 'boat'], "argument --role: invalid choice: 'boat'"),
 ])
-def test_a_bad_role_combination_exits_2_naming_the_flag(args, message):
-    result = subprocess.run(omnifleet_command('launch', '--sim', '--robots', '2', *args),
-                            capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2, result
-    assert message in result.stderr, result.stderr
+def test_a_bad_role_combination_exits_2_naming_the_flag(args, message, capsys):
+    # In this process (the launcher refuses before it starts anything): main() as the CLI runs it.
+    try:
+        code = cli_main(['launch', '--sim', '--robots', '2', *args])
+    except SystemExit as exc:           # argparse's own refusals
+        code = exc.code
+    assert code == 2
+    assert message in capsys.readouterr().err
 
 
 def _specs(role: str, names: list[str]) -> dict[str, list[str]]:

@@ -23,6 +23,7 @@ def test_a_contact_is_reported_once_when_it_begins_and_again_after_separation():
     assert c.kind is ContactKind.ROBOT and {c.robot, c.other} == {0, 1}
     assert c.t_s == pytest.approx((1.0 - 0.30) / 0.2, abs=0.03)  # centres 2 R = 0.30 m apart
     assert c.closing_speed_mps == pytest.approx(0.2, abs=0.01)
+    assert c.describe(watch.names).endswith('; not stopped (simulated apart)')
     line = parse_collision_line(c.describe(watch.names))
     assert line is not None and {line['robot'], line['other']} == {'robot1', 'robot2'}
     assert watch.update('robot2', 5.0, 0.31, 0.0) == []         # apart, but by less than 2 cm

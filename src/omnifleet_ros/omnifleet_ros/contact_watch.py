@@ -4,7 +4,7 @@ The split launch (``omnifleet launch --role robot``) simulates each robot in its
 no simulator sees two robots. This node, on the fleet side (``--role fleet``), follows every robot's
 ``/<robot>/ground_truth`` and reports each contact that begins (omnifleet_core/sim/contact_watch.py)
 as the simulators do: on /sim/collisions and as the warning line ``collision: robot1 and robot2
-touched ...`` that the launcher counts. It cannot stop the robots (their plants are in other
+touched ...; not stopped (simulated apart)`` that the launcher counts. It cannot stop the robots (their plants are in other
 processes): it is the check, not the physics.
 
 Parameters: robots (string[], required).

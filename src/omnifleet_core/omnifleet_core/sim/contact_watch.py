@@ -68,6 +68,7 @@ class ContactWatch:
                         + (self.vy[c.robot] - self.vy[c.other]) * c.normal[1])
             began.append(Collision(t_s=float(t_s), kind=ContactKind.ROBOT, robot=c.robot,
                                    other=c.other, point=c.point, closing_speed_mps=max(0.0, closing),
-                                   depth_m=c.depth_m, detail='seen on ground truth by the contact watch'))
+                                   depth_m=c.depth_m, detail='seen on ground truth by the contact watch',
+                                   stopped=False))
         self.collisions += began
         return began

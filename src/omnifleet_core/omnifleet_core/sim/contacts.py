@@ -208,6 +208,7 @@ class Collision:
     closing_speed_mps: float = 0.0    # speed along the contact normal at impact [m/s]
     depth_m: float = 0.0              # how far the step had gone in before it was cut [m]
     detail: str = ''                  # e.g. the latch's reason for a docking bump
+    stopped: bool = True              # the simulator stopped the robots (not: contact_watch's)
 
     def describe(self, names: Sequence[str]) -> str:
         """The one line the simulators log (``parse_collision_line`` reads it back)."""
@@ -219,7 +220,8 @@ class Collision:
             what, then = (f'ran into the map boundary (outside cell ({self.cell[0]}, {self.cell[1]}))',
                           f'{who} stopped')
         elif self.kind is ContactKind.ROBOT:
-            what, then = f'and {names[self.other]} touched', 'both stopped'
+            what, then = (f'and {names[self.other]} touched',
+                          'both stopped' if self.stopped else 'not stopped (simulated apart)')
         else:
             what, then = f'bumped {names[self.other]} while docking', 'the latch pushed it back'
         detail = f' ({self.detail})' if self.detail else ''
