@@ -65,7 +65,9 @@ def split():
             print(f'every role ready and the mover too in {time.monotonic() - began:.1f} s')
             yield {'island': island, 'launchers': launchers, 'mover': mover, 'at': 'start'}
         finally:
+            stopping = time.monotonic()
             stop_together([p for p in (mover, *launchers.values()) if p is not None])
+            print(f'every launcher and the mover ended in {time.monotonic() - stopping:.1f} s')
             for host, proc in launchers.items():
                 print(f'--- {host} launcher:\n{proc.output_tail(40)}')
     # Leaving the island ended every process by its pid and removed the namespaces.
