@@ -65,9 +65,8 @@ def split():
             print(f'every role ready and the mover too in {time.monotonic() - began:.1f} s')
             yield {'island': island, 'launchers': launchers, 'mover': mover, 'at': 'start'}
         finally:
-            stopping = time.monotonic()
-            stop_together([p for p in (mover, *launchers.values()) if p is not None])
-            print(f'every launcher and the mover ended in {time.monotonic() - stopping:.1f} s')
+            took = stop_together([p for p in (mover, *launchers.values()) if p is not None])
+            print(f'ended (s after the stop): {took}')
             for host, proc in launchers.items():
                 print(f'--- {host} launcher:\n{proc.output_tail(40)}')
     # Leaving the island ended every process by its pid and removed the namespaces.
@@ -75,21 +74,28 @@ def split():
     assert f'{island.prefix}-' not in left, f'namespaces left behind: {left}'
 
 
-def stop_together(procs, grace_s: float = 10.0) -> None:
-    """SIGINT to every process group at once (each launcher then ends its nodes), then each ended by
-    its pid (Process.stop: SIGTERM, SIGKILL) if it is not gone within ``grace_s``."""
+def stop_together(procs, grace_s: float = 10.0) -> dict[str, float]:
+    """SIGINT to every process group at once (each launcher then ends its nodes; a process fed on
+    stdin gets its end of input instead), then each ended by its pid (Process.stop: SIGTERM,
+    SIGKILL) if it is not gone within ``grace_s``. Returns how long each took [s]."""
+    start = time.monotonic()
     for proc in procs:
         try:
-            os.killpg(proc.pid, signal.SIGINT)
-        except ProcessLookupError:
+            if proc.proc.stdin is not None:
+                proc.proc.stdin.close()
+            else:
+                os.killpg(proc.pid, signal.SIGINT)
+        except (ProcessLookupError, BrokenPipeError):
             pass
-    deadline = time.monotonic() + grace_s
+    took = {}
     for proc in procs:
         try:
-            proc.wait(max(0.1, deadline - time.monotonic()))
+            proc.wait(max(0.1, start + grace_s - time.monotonic()))
         except subprocess.TimeoutExpired:
             pass
         proc.stop()
+        took[proc.name] = round(time.monotonic() - start, 1)
+    return took
 
 
 def move_every_robot(split) -> dict:
