@@ -24,6 +24,9 @@ from omnifleet_ros.network_island import PROFILES, Island, available
 from omnifleet_ros.testing import new_collision_lines, omnifleet_command, ros_env, unique_domain_id
 
 MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
+# 2 robots, not the acceptance's 4: with 4 the three moves alone took 123 s (21-26 s each; 143 s of CPU
+# in 126 s: `time -v pytest test/test_split_launch.py -k "island or fleet_move or every_role"`, load
+# average 3.6 before, 13.8 after), beyond a test file's 90 s on a 2-core CI machine.
 N_ROBOTS = 2
 ROBOTS = [f'robot{i}' for i in range(1, N_ROBOTS + 1)]
 COLLISION_M = 0.30              # two footprint radii
@@ -174,6 +177,7 @@ def test_a_fleet_move_succeeds_with_every_link_delayed_50_ms(split):
     (['--robot', 'robot1'], '--robot: only with --role robot'),
     (['--role', 'fleet', '--no-fleet'], '--no-fleet: '),
     (['--role', 'boat'], "argument --role: invalid choice: 'boat'"),
+    (['--role', 'robot', '--robot', 'robot1', '--dashboard'], '--dashboard: served by --role fleet'),
 ])
 def test_a_bad_role_combination_exits_2_naming_the_flag(args, message, capsys):
     # In this process (the launcher refuses before it starts anything): main() as the CLI runs it.
