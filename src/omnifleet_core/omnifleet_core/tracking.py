@@ -156,18 +156,58 @@ def cross_track_errors(poses: Sequence[Pose2D], target_indices: Sequence[int],
     return out
 
 
-def farthest_from_path(track: Sequence[Pose2D], vertices: Sequence[Pose2D]) -> float:
-    """The farthest any pose of ``track`` came from the polyline through ``vertices`` [m] (each pose's
-    distance to its nearest segment; for tracks with no target indices, e.g. recorded ground truth)."""
+def distances_from_path(track: Sequence[Pose2D], vertices: Sequence[Pose2D]) -> np.ndarray:
+    """Each pose's distance [m] to its nearest segment of the polyline through ``vertices`` (for
+    tracks with no target indices, e.g. recorded ground truth)."""
     if len(vertices) < 2 or not track:
-        raise ValueError('farthest_from_path: need two vertices and a non-empty track')
+        raise ValueError('distances_from_path: need two vertices and a non-empty track')
     a = np.array([[v.x, v.y] for v in vertices[:-1]])
     d = np.array([[v.x, v.y] for v in vertices[1:]]) - a
     length2 = np.maximum(np.sum(d * d, axis=1), 1e-18)
     p = np.array([[q.x, q.y] for q in track])[:, None, :]
     u = np.clip(np.sum((p - a) * d, axis=2) / length2, 0.0, 1.0)
     gap = p - (a + u[:, :, None] * d)
-    return float(np.sqrt(np.sum(gap * gap, axis=2)).min(axis=1).max())
+    return np.sqrt(np.sum(gap * gap, axis=2)).min(axis=1)
+
+
+def farthest_from_path(track: Sequence[Pose2D], vertices: Sequence[Pose2D]) -> float:
+    """The farthest any pose of ``track`` came from the polyline through ``vertices`` [m]."""
+    return float(distances_from_path(track, vertices).max())
+
+
+@dataclass(frozen=True)
+class TruthFigures:
+    """A recorded true track judged against the path it was sent (``truth_figures``)."""
+
+    max_deviation_m: float          # farthest from the path, whole track
+    rmse_m: float                   # RMS distance to the path while moving
+    final_position_error_m: float   # last pose to the path's last vertex
+    final_heading_error_rad: float
+    moving_s: float                 # left the start -> reached its final rest (stamps)
+
+
+def truth_figures(track: Sequence[Pose2D], stamps_s: Sequence[float], vertices: Sequence[Pose2D],
+                  moved_m: float = 0.005) -> TruthFigures:
+    """Judge a true track (e.g. recorded ``ground_truth`` with its stamps) against the polyline
+    ``vertices`` (start first, goal last): distances to the nearest segment. The moving part runs from
+    the last pose at rest at the start (within ``moved_m`` of the track's first pose) to the first pose
+    at rest at the end (within ``moved_m`` of its last pose, never to leave again): the robot's time at
+    rest before and after is counted neither in the RMSE nor in the time."""
+    if len(track) != len(stamps_s):
+        raise ValueError(f'stamps_s: {len(stamps_s)} stamps for {len(track)} poses')
+    dist = distances_from_path(track, vertices)
+    away_start = [k for k, p in enumerate(track) if p.distance_to(track[0]) > moved_m]
+    away_end = [k for k, p in enumerate(track) if p.distance_to(track[-1]) > moved_m]
+    if not away_start or not away_end:
+        raise ValueError(f'track: the robot never moved more than {moved_m} m')
+    first, last = max(away_start[0] - 1, 0), min(away_end[-1] + 1, len(track) - 1)
+    moving = dist[first:last + 1]
+    end, goal = track[-1], vertices[-1]
+    return TruthFigures(
+        max_deviation_m=float(dist.max()), rmse_m=float(np.sqrt(np.mean(moving ** 2))),
+        final_position_error_m=end.distance_to(goal),
+        final_heading_error_rad=abs(wrap_angle(goal.theta - end.theta)),
+        moving_s=float(stamps_s[last] - stamps_s[first]))
 
 
 def compute_metrics(samples: Sequence[TrackingSample], waypoints: Sequence[Pose2D]) -> TrackingMetrics:

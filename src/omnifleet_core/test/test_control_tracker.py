@@ -230,8 +230,10 @@ def test_a_wrong_drive_model_still_arrives_and_stops():
 
 
 def test_farthest_from_path_measures_to_the_nearest_segment():
-    from omnifleet_core.tracking import farthest_from_path
+    from omnifleet_core.tracking import distances_from_path, farthest_from_path
     square = [Pose2D(0, 0), Pose2D(2, 0), Pose2D(2, 2), Pose2D(0, 2), Pose2D(0, 0)]
+    np.testing.assert_allclose(distances_from_path([Pose2D(1, 0.01), Pose2D(1, 1), Pose2D(2.3, -0.4)],
+                                                   square), [0.01, 1.0, 0.5])
     assert farthest_from_path([Pose2D(1, 0), Pose2D(2, 1.5)], square) == pytest.approx(0.0)
     assert farthest_from_path([Pose2D(1, 0.01), Pose2D(1, 1)], square) == pytest.approx(1.0)
     # Beyond a corner: the distance to the corner, not to the side's extension.
@@ -262,3 +264,23 @@ def test_a_held_robot_teaches_the_drive_model_nothing():
         measured = (before + reference.speed)[0] * 0.5 * dt
         drive.observe(command, measured, dt)
     assert (drive.tau_s, drive.dead_zone) == (0.07, 0.10), drive.describe()
+
+
+def test_truth_figures_judge_the_moving_part_of_a_recorded_track():
+    from omnifleet_core.tracking import truth_figures
+    line = [Pose2D(0, 0), Pose2D(1, 0)]
+    # At rest 1 s at the start, 1 m along y = 0.01 .. 0.03, at rest 1 s at the end (0.98, 0.03).
+    track = ([Pose2D(0, 0)] * 10 + [Pose2D(0.1 * k, 0.01 + 0.02 * k / 9) for k in range(1, 10)]
+             + [Pose2D(0.98, 0.03, 0.1)] * 10)
+    stamps = [0.1 * k for k in range(len(track))]
+    f = truth_figures(track, stamps, line)
+    assert f.max_deviation_m == pytest.approx(0.03)
+    moving = [0.0] + [0.01 + 0.02 * k / 9 for k in range(1, 10)] + [0.03]
+    assert f.rmse_m == pytest.approx(math.sqrt(sum(d * d for d in moving) / len(moving)))
+    assert f.final_position_error_m == pytest.approx(math.hypot(0.02, 0.03))
+    assert f.final_heading_error_rad == pytest.approx(0.1)
+    assert f.moving_s == pytest.approx(1.0)      # the last at rest at the start (0.9 s) .. the first at the end
+    with pytest.raises(ValueError, match='stamps_s'):
+        truth_figures(track, stamps[:-1], line)
+    with pytest.raises(ValueError, match='never moved'):
+        truth_figures([Pose2D(0, 0)] * 3, [0, 1, 2], line)
