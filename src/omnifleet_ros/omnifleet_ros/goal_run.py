@@ -5,9 +5,9 @@ For the tests and benchmarks that compare launch modes (``--sim``, ``--sim-seria
 ``omnifleet launch MODE --scenario FILE --noise NOISE --seed SEED --localization LOC`` in a DDS domain
 of its own, waits for the launcher's ready line and for the robot's first ``/<robot>/ground_truth``,
 sends the goal to ``/<robot>/navigate_waypoints`` with ``omnifleet send-goal``, records the ground
-truth (map frame, with its stamps) and the serial bridge's link diagnostics until send-goal ends, and
-ends every process it started by its pid. Judging the track is omnifleet_core.tracking's
-(``truth_figures``): this module only runs and records.
+truth (map frame, with its stamps) and the serial bridge's link diagnostics until the truth is
+stamped 1 s after send-goal ended, and ends every process it started by its pid. Judging the track
+is omnifleet_core.tracking's (``truth_figures``): this module only runs and records.
 """
 from __future__ import annotations
 
@@ -54,8 +54,8 @@ def run_goal_on_launch(mode: Sequence[str], scenario: str | Path, goal: str, *, 
                        timeout_s: float = 120.0, ready_timeout_s: float = 120.0) -> GoalRun:
     """Launch the one robot ``robot`` of ``scenario`` with ``mode`` (e.g. ``['--sim']``, or
     ``['--sim-serial', '--serial-faults', 'corrupt=0.01']``), send ``goal`` (see
-    ``navigate_goal_yaml``) and record its ground truth until send-goal ends (send-goal's own
-    ``--timeout`` is ``timeout_s``; this waits at most 30 s more). Raises if the launcher does not
+    ``navigate_goal_yaml``) and record its ground truth until it is stamped 1 s after send-goal ended
+    (send-goal's own ``--timeout`` is ``timeout_s``; this waits at most 30 s more for it to end). Raises if the launcher does not
     become ready or the robot publishes no ground truth; a failed goal is ``code != 0``."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -106,9 +106,14 @@ def run_goal_on_launch(mode: Sequence[str], scenario: str | Path, goal: str, *, 
             run.code = sender.proc.poll()
             run.duration_s = time.monotonic() - start
             run.out = sender.output_tail()
-        # The last second of truth (the robot at rest) and the link's last diagnostics.
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
+        # Truth stamped 1 s after the goal ended (the robot at rest; on a starved machine the probe's
+        # queue may be behind), and the link's last diagnostics.
+        ended = time.time()
+        deadline = time.monotonic() + 20.0
+        while run.stamps_s[-1] < ended + 1.0:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'no /{robot}/ground_truth stamped after the goal ended (+1 s) within '
+                                   f'20 s:\n{launcher.output_tail(40)}')
             executor.spin_once(timeout_sec=0.05)
         node.destroy_node()
         run.log = launcher.output_tail(40)
