@@ -106,8 +106,8 @@ def section(results: dict, seeds: list[int], command: str, started: str, load_be
     lines += ['', f'Acceptance (issue 14): `--sim-serial` farthest from the square within {LIMIT} x the '
               f'`--sim` figure on the same seed: worst ratio {worst:.2f}, {verdict} '
               f'(RMSE ratios {", ".join(f"{x:.2f}" for x in r["rmse_m"])}). Both paths follow wheel '
-              'odometry, so both figures include its drift (slip, the seed\'s wheel radius and gain '
-              'errors).']
+              'odometry, so both figures are mostly its drift (the seed\'s wheel radius errors, slip), '
+              'which the ground truth shows and the controller cannot.']
     return '\n'.join(lines)
 
 
