@@ -64,7 +64,8 @@ def test_square_through_sim_serial_matches_mock_bridge(tmp_path):
     # seeds ends 28-58 mm off), and its heading within 1 deg; a bridge that drops or distorts
     # commands, or a bridge odometry that turns wrongly, ends far outside.
     for name, run, fig in (('--sim-serial', serial, s_fig), ('--sim', mock, m_fig)):
-        assert len(run.track) > 100 and fig.max_deviation_m < 0.08, (name, fig)
+        assert len(run.track) > 100, (name, len(run.track))
+        assert fig.max_deviation_m < 0.08, (name, fig, run.log)
         assert fig.final_position_error_m < 0.08 and fig.final_heading_error_rad < math.radians(1.0), \
             (name, fig)
     # Same accuracy: the same plant and odometry; allow 1 cm / 1 deg of difference.

@@ -37,8 +37,8 @@ class GoalRun:
 
     code: int | None = None                  # send-goal's exit code (0: the goal succeeded)
     out: str = ''                            # send-goal's output tail
-    track: list[Pose2D] = field(default_factory=list)   # /<robot>/ground_truth, map frame
-    stamps_s: list[float] = field(default_factory=list)  # their header stamps [s]
+    track: list[Pose2D] = field(default_factory=list, repr=False)   # /<robot>/ground_truth, map frame
+    stamps_s: list[float] = field(default_factory=list, repr=False)  # their header stamps [s]
     diag: dict = field(default_factory=dict)            # the last serial link diagnostics (if any)
     duration_s: float = 0.0                  # goal sent -> send-goal ended (wall clock)
     log: str = ''                            # the launcher's output tail
@@ -85,7 +85,7 @@ def run_goal_on_launch(mode: Sequence[str], scenario: str | Path, goal: str, *, 
     try:
         launcher.wait_for_line(r'\[launch\] ready: 1 simulated robot', ready_timeout_s)
         rclpy.init(context=ctx, domain_id=domain)
-        node = rclpy.create_node('goal_run_probe', context=ctx)
+        node = rclpy.create_node(f'goal_run_probe_{domain}', context=ctx)   # two runs in one process
         node.create_subscription(Odometry, f'/{robot}/ground_truth', on_truth, 50)
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         executor = SingleThreadedExecutor(context=ctx)
