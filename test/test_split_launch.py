@@ -140,18 +140,23 @@ def test_every_role_is_ready_and_a_fleet_move_succeeds_across_the_island(split):
         assert after[robot]['frames_down'] - before[robot]['frames_down'] > 100, after[robot]
 
 
-@needs_island
-def test_a_fleet_move_succeeds_with_5_percent_loss_on_every_link(split):
+def move_under(split, profile: str) -> tuple[dict, dict]:
+    """Every link on ``profile`` for one move of every robot; the switch's stats before and after."""
     island = split['island']
     for host in island.hosts:
-        island.set_profile(host, PROFILES['loss5'])
+        island.set_profile(host, PROFILES[profile])
     try:
         before = island.stats()
         move_every_robot(split)
-        after = island.stats()
+        return before, island.stats()
     finally:
         for host in island.hosts:
             island.set_profile(host, PROFILES['clean'])
+
+
+@needs_island
+def test_a_fleet_move_succeeds_with_5_percent_loss_on_every_link(split):
+    before, after = move_under(split, 'loss5')
     for robot in ROBOTS:
         lost = sum(after[robot][k] - before[robot][k] for k in ('lost_up', 'lost_down'))
         assert lost > 50, (robot, after[robot])
@@ -159,14 +164,7 @@ def test_a_fleet_move_succeeds_with_5_percent_loss_on_every_link(split):
 
 @needs_island
 def test_a_fleet_move_succeeds_with_every_link_delayed_50_ms(split):
-    island = split['island']
-    for host in island.hosts:
-        island.set_profile(host, PROFILES['delay50'])
-    try:
-        move_every_robot(split)
-    finally:
-        for host in island.hosts:
-            island.set_profile(host, PROFILES['clean'])
+    move_under(split, 'delay50')
 
 
 # The launcher's role arguments ------------------------------------------------------------------
