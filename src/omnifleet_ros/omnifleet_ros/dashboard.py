@@ -4,6 +4,8 @@ with buttons to send a robot to a clicked cell and to cancel that goal.
 Serves http://<host>:<port>/ (default 127.0.0.1:8080, loopback only; host 0.0.0.0 opens it to the
 robots' network, e.g. for a phone) from Python's standard-library HTTP server in a thread
 (omnifleet_ros.dashboard_http); the page gets the state by server-sent events at ``update_rate_hz``.
+Beyond loopback every request needs the access token (parameter ``token``, or a random one): the
+URL printed at start carries it (``...?token=...``).
 
 Discovered by topic type (every ``discovery_period_s``), so it needs no list of robots:
   /<robot>/<pose_topic>        nav_msgs/Odometry   a robot; /<robot>/odom while that is silent
@@ -31,6 +33,7 @@ from __future__ import annotations
 import math
 import queue
 import re
+import secrets
 import threading
 import time
 import zlib
@@ -54,7 +57,7 @@ from omnifleet_core.fleet.route import RouteError, single_robot_route
 from omnifleet_core.planning import load_map
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_ros.conversions import odometry_to_pose, quaternion_to_yaw
-from omnifleet_ros.dashboard_http import DashboardHttpServer
+from omnifleet_ros.dashboard_http import LOOPBACK_HOSTS, DashboardHttpServer
 from omnifleet_ros.diagnostics import TOPIC as DIAGNOSTICS_TOPIC
 from omnifleet_ros.diagnostics import worst_by_robot
 from omnifleet_ros.msg_yaml import goal_fingerprint
@@ -162,6 +165,10 @@ class Dashboard(Node):
         def param(name, default, text):
             return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
         host = param('host', '127.0.0.1', 'address to listen on (0.0.0.0 = every interface)')
+        token = param('token', '', 'access token every request must carry; empty = none on '
+                      'loopback, a random one printed at start on any other address')
+        if not token and host not in LOOPBACK_HOSTS:
+            token = secrets.token_urlsafe(18)
         port = param('port', 8080, 'TCP port of the page (0 = any free port)')
         self.pose_topic = param('pose_topic', 'odom',
                                 'robot pose topic under each robot namespace (nav_msgs/Odometry, '
@@ -219,12 +226,12 @@ class Dashboard(Node):
         self._refresh()
         self.server = DashboardHttpServer(host, port, web_directory(), lambda: self._snapshot,
                                           self._map_data, self._submit, rate,
-                                          check=self._check_command)
+                                          check=self._check_command, token=token)
         self.server.start()
         self.create_timer(discovery_s, self._discover)
         self.create_timer(1.0 / max(rate, 10.0), self._tick)
-        shown = 'localhost' if host in ('127.0.0.1', '::1') else host
-        self.url = f'http://{shown}:{self.server.port}/'
+        shown = 'localhost' if host in LOOPBACK_HOSTS else host
+        self.url = f'http://{shown}:{self.server.port}/' + (f'?token={token}' if token else '')
         print(f'dashboard: serving {self.url}', flush=True)
 
     # ----- discovery and subscriptions ------------------------------------------------------------

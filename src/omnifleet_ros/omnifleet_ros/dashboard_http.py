@@ -12,6 +12,12 @@ A POST whose body is not a JSON object of the right fields and ranges (``check(k
 the reason) is answered 400 with the reason, before anything is sent; one that the action server
 rejects is answered 422 with the server's reason.
 
+Access: with a ``token``, every request must carry it: ``?token=T`` in the URL (the page's URL as the
+dashboard prints it; the answer then sets the cookie ``omnifleet_token``, which the page's own
+requests and its event stream send), that cookie, or the header ``Authorization: Bearer T``. Anything
+else is answered 401 before it is read further. The dashboard node sets one as soon as it listens
+beyond loopback.
+
 The ROS side hands in callables, so the server knows nothing of ROS: ``snapshot() -> dict``,
 ``map_data() -> dict``, ``command(kind, body) -> (ok, message)`` (called in the request's thread; it
 must be thread-safe and bounded in time) and optionally ``check(kind, body) -> reason or None``
@@ -19,18 +25,23 @@ must be thread-safe and bounded in time) and optionally ``check(kind, body) -> r
 """
 from __future__ import annotations
 
+import hmac
 import json
 import mimetypes
 import threading
 import time
 from http import HTTPStatus
+from http.cookies import CookieError, SimpleCookie
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Callable
+from urllib.parse import parse_qs
 
 from omnifleet_core.validation import guarded
 
 MAX_BODY_BYTES = 4096
+TOKEN_COOKIE = 'omnifleet_token'
+LOOPBACK_HOSTS = ('127.0.0.1', '::1', 'localhost')   # no token needed on these
 
 
 class DashboardHttpServer:
@@ -39,7 +50,12 @@ class DashboardHttpServer:
     def __init__(self, host: str, port: int, web_dir: Path, snapshot: Callable[[], dict],
                  map_data: Callable[[], dict], command: Callable[[str, dict], tuple[bool, str]],
                  update_rate_hz: float = 8.0,
-                 check: Callable[[str, dict], str | None] | None = None):
+                 check: Callable[[str, dict], str | None] | None = None, token: str = ''):
+        if token and (len(token) < 16 or not token.isascii() or not token.isprintable()
+                      or any(c in token for c in ' ;,"\\')):
+            raise ValueError('token: need at least 16 printable ASCII characters without spaces, '
+                             'quotes, commas, semicolons or backslashes')
+        self.token = token
         if not (0 < update_rate_hz <= 50):
             raise ValueError(f'update_rate_hz: must be in (0, 50], got {update_rate_hz}')
         if not (0 <= port <= 65535):
@@ -89,21 +105,52 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, fmt, *args) -> None:   # no access log on stdout
         pass
 
+    def _json(self, status: int, data) -> None:
+        self._send(status, json.dumps(data, separators=(',', ':')).encode(), 'application/json')
+
+    def _authorized(self) -> bool:
+        """True when the server has no token or the request carries it (query, cookie or bearer
+        header); else answers 401."""
+        token = self.dashboard.token
+        if not token:
+            return True
+        offered = []
+        query = self.path.split('?', 1)[1] if '?' in self.path else ''
+        offered += parse_qs(query).get('token', [])
+        try:
+            cookie = SimpleCookie(self.headers.get('Cookie') or '')
+            if TOKEN_COOKIE in cookie:
+                offered.append(cookie[TOKEN_COOKIE].value)
+        except CookieError:
+            pass
+        auth = self.headers.get('Authorization') or ''
+        if auth.startswith('Bearer '):
+            offered.append(auth[len('Bearer '):].strip())
+        if any(hmac.compare_digest(o.encode(), token.encode()) for o in offered):
+            return True
+        self.close_connection = True
+        self._json(HTTPStatus.UNAUTHORIZED,
+                   {'ok': False, 'message': 'token: missing or wrong; open the URL the dashboard '
+                                            'printed at start (it ends in ?token=...)'})
+        return False
+
     def _send(self, status: int, body: bytes, content_type: str, cache: bool = False) -> None:
         self.send_response(status)
         self.send_header('Content-Type', content_type)
         self.send_header('Content-Length', str(len(body)))
         self.send_header('Cache-Control', 'max-age=60' if cache else 'no-store')
+        if self.dashboard.token and status == HTTPStatus.OK:
+            self.send_header('Set-Cookie', f'{TOKEN_COOKIE}={self.dashboard.token}; Path=/; '
+                                           'HttpOnly; SameSite=Strict')
         self.end_headers()
         if self.command != 'HEAD':
             self.wfile.write(body)
 
-    def _json(self, status: int, data) -> None:
-        self._send(status, json.dumps(data, separators=(',', ':')).encode(), 'application/json')
-
     def do_GET(self) -> None:
         path = self.path.split('?', 1)[0]
         try:
+            if not self._authorized():
+                return
             if path in ('/', '/index.html'):
                 self._file('index.html')
             elif path.startswith('/static/'):
@@ -125,6 +172,8 @@ class _Handler(BaseHTTPRequestHandler):
         path = self.path.split('?', 1)[0]
         kinds = {'/api/goal': 'goal', '/api/cancel': 'cancel'}
         try:
+            if not self._authorized():
+                return
             if path not in kinds:
                 self._json(HTTPStatus.NOT_FOUND, {'ok': False, 'message': f'no such command: {path}'})
                 return

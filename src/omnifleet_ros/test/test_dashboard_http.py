@@ -154,3 +154,45 @@ def test_out_of_range_commands_are_400_with_the_reason_and_never_sent():
         assert status == 200 and commands == [('goal', {'robot': 'robot2', 'x': 1.25, 'y': 0.25})]
     finally:
         srv.stop()
+
+
+def test_with_a_token_every_request_needs_it():
+    token = 'k' * 12 + 'SeCrEt-_9'
+    srv = DashboardHttpServer('127.0.0.1', 0, web_directory(), lambda: {'robots': []},
+                              lambda: {'version': 1}, lambda kind, body: (True, 'sent'), token=token)
+    srv.start()
+    try:
+        for method, path in (('GET', '/'), ('GET', '/api/state'), ('GET', '/events'),
+                             ('GET', f'/?token={token}x'), ('POST', '/api/goal')):
+            status, _, body = request(srv, method, path, body=b'{"robot": "robot1"}'
+                                      if method == 'POST' else None,
+                                      headers={'Authorization': 'Bearer wrong'})
+            assert status == 401, (method, path, status)
+            assert 'token: missing or wrong' in json.loads(body)['message']
+        conn = http.client.HTTPConnection('127.0.0.1', srv.port, timeout=5)
+        try:
+            conn.request('GET', f'/?token={token}')
+            resp = conn.getresponse()
+            resp.read()
+            cookie = resp.getheader('Set-Cookie')
+        finally:
+            conn.close()
+        assert resp.status == 200 and cookie.startswith(f'omnifleet_token={token};'), cookie
+        assert 'HttpOnly' in cookie and 'SameSite=Strict' in cookie
+        # The page's own requests send the cookie; a client may send the bearer header instead.
+        assert request(srv, 'GET', '/api/state',
+                       headers={'Cookie': f'omnifleet_token={token}'})[0] == 200
+        assert request(srv, 'GET', '/api/map', headers={'Authorization': f'Bearer {token}'})[0] == 200
+        status, _, body = request(srv, 'POST', '/api/goal', body=b'{"robot": "robot1"}',
+                                  headers={'Cookie': f'omnifleet_token={token}',
+                                           'Content-Type': 'application/json'})
+        assert status == 200 and json.loads(body) == {'ok': True, 'message': 'sent'}
+    finally:
+        srv.stop()
+
+
+@pytest.mark.parametrize('token', ['short', 'a' * 20 + ' b', 'a' * 20 + ';b', 'é' * 20])
+def test_a_bad_token_is_refused_by_name(token):
+    with pytest.raises(ValueError, match='token: need at least 16 printable ASCII'):
+        DashboardHttpServer('127.0.0.1', 0, web_directory(), dict, dict, lambda k, b: (True, ''),
+                            token=token)

@@ -49,6 +49,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import secrets
 import shutil
 import signal
 import sys
@@ -350,10 +351,15 @@ def run(args) -> int:
             sup.start(ChildSpec('recorder', [sys.executable, '-m', 'omnifleet_ros.recorder',
                                              '--ros-args', '-p', f'output:={args.record}'],
                                 f'rosbag2 MCAP of every topic to {args.record}'))
+        token = ''
         if args.dashboard is not None:
+            from omnifleet_ros.dashboard_http import LOOPBACK_HOSTS
+            if args.dashboard_host not in LOOPBACK_HOSTS:      # beyond loopback: a token
+                token = secrets.token_urlsafe(18)
             sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
                                               '--ros-args', '-p', f'port:={args.dashboard}',
                                               '-p', f'host:={args.dashboard_host}',
+                                              *(['-p', f'token:={token}'] if token else []),
                                               '-p', f'pose_topic:={pose_topic(args)}',
                                               # goals through the fleet, else checked on the map
                                               '-p', f'fleet:={str(not args.no_fleet).lower()}',
@@ -372,7 +378,8 @@ def run(args) -> int:
             return 1
         if args.dashboard is not None:
             host = 'localhost' if args.dashboard_host == '127.0.0.1' else args.dashboard_host
-            sup.say(f'[launch] dashboard: http://{host}:{args.dashboard}/')
+            sup.say(f'[launch] dashboard: http://{host}:{args.dashboard}/'
+                    + (f'?token={token}' if token else ''))
         fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
         sup.arm()
         domain = f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})'
