@@ -54,8 +54,12 @@ def test_a_robot_sent_through_a_rack_stops_at_it_and_the_collision_is_an_event(t
     try:
         launcher.wait_for_line(r'\[launch\] ready: 2 simulated robot', 120)
         client = Watcher(domain)
-        client.spin_while_not(lambda: client.nav.server_is_ready() and client.truth, 30,
-                              'robot2 not visible')
+        # The recorder finds topics as they appear (every 0.5 s): the collision must not come
+        # before it subscribes to /sim/collisions (a fresh-clone run lost it from the bag so).
+        client.spin_while_not(lambda: client.nav.server_is_ready() and client.truth
+                              and client.node.count_subscribers(TOPIC) >= 2, 30,
+                              lambda: f'robot2, or the recorder on {TOPIC}, not visible')
+        client.spin_for(1.0)
         start = client.truth[-1]
         assert (start.x, start.y) == pytest.approx((0.75, 0.25))          # cell (1, 0)
         # Diagonally to cell (2, 2), across the rack cells of row 1 (y in [0.5, 1.0]).
