@@ -79,8 +79,13 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
             client.node.create_subscription(
                 Odometry, f'/{n}/{pose_topic}',
                 lambda _m, n=n: heard.__setitem__(n, heard[n] + 1), 10)
-        client.spin_while_not(lambda: all(c >= 25 for c in heard.values()), 60,
-                              f'no {pose_topic} after the restart: {heard}')
+        def missing():
+            # What the graph shows, to tell a node that is silent from one that is not matched.
+            graph = {n: (client.node.count_publishers(f'/{n}/{pose_topic}'),
+                         client.node.count_subscribers(f'/{n}/wheel_states')) for n in names}
+            return (f'no {pose_topic} after the restart: {heard}; (publishers of the pose, '
+                    f'subscribers of wheel_states) per robot: {graph}')
+        client.spin_while_not(lambda: all(c >= 25 for c in heard.values()), 60, missing)
     if mission_ends:
         # The mission in progress ends (arrived, or failed / unresponsive with the reason).
         response = client.result(handle, 90)
