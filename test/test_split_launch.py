@@ -206,3 +206,19 @@ def test_each_role_starts_its_share_and_the_default_every_node():
     fleet = _specs('fleet', ['robot1', 'robot2'])
     assert sorted(fleet) == ['contact_watch', 'fleet_planner', 'task_dispatcher']
     assert 'robots:=[robot1, robot2]' in fleet['contact_watch']
+
+
+def test_each_role_waits_for_what_it_needs_and_a_recording_launch_for_the_recorder():
+    base = dict(sim=True, sim_serial=False, no_fleet=False, localization='fused', robot='')
+    every = launch.readiness(argparse.Namespace(**base, record=''), ['robot1', 'robot2'], 'all')
+    assert (every.fleet, every.dock, every.recorded) == (True, True, ())
+    assert every.followed == 'localization/pose'
+    recording = launch.readiness(argparse.Namespace(**base, record='bag'), ['robot1'], 'all')
+    # The bag holds the robot's streams and the collisions from the ready line on.
+    assert {'/robot1/odom', '/robot1/localization/pose', '/robot1/ground_truth',
+            '/sim/collisions'} <= set(recording.recorded)
+    robot = launch.readiness(argparse.Namespace(**{**base, 'robot': 'robot2'}, record=''),
+                             ['robot2'], 'robot')
+    assert (robot.fleet, robot.dock, robot.probe) == (False, False, 'omnifleet_launch_probe_robot2')
+    fleet = launch.readiness(argparse.Namespace(**base, record=''), ['robot1', 'robot2'], 'fleet')
+    assert (fleet.fleet, fleet.dock, fleet.probe) == (True, False, 'omnifleet_launch_probe_fleet')

@@ -56,6 +56,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 
 COMMAND = 'launch'
 ROLES = ('all', 'robot', 'fleet')
@@ -218,17 +219,48 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     return specs
 
 
-def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = False,
-                             followed: str = 'odom', dock: bool = True,
-                             probe: str = 'omnifleet_launch_probe') -> list[str]:
-    """Wait until every robot's action server is visible, its odometry and the pose topic the
-    navigate servers and the fleet follow (``followed``: 'odom' or 'localization/pose') publish,
-    the /fleet/dock server is visible, and its navigate server (and with ``fleet`` the fleet planner,
-    whose /fleet/move and /fleet/task servers are visible too) says on /diagnostics that it holds a pose; returns what is missing.
-    A goal sent once the launcher says ready then finds every robot with a pose where it is judged:
-    seeing the pose topic here proves only that it is published, not that those nodes hear it.
-    ``dock``: False leaves /fleet/dock out (a split role has none); ``probe``: this node's name
-    (unique per machine of a split deployment)."""
+@dataclass(frozen=True)
+class Readiness:
+    """What a launch (or one role of a split deployment) waits for before it says ready.
+
+    ``names``: the robots; ``followed``: the pose topic the navigate servers and the fleet follow
+    ('odom' or 'localization/pose'); ``fleet``: the fleet planner's /fleet/move and /fleet/task and
+    its pose of every robot; ``dock``: the /fleet/dock server (a split role has none);
+    ``recorded``: topics the recorder must have subscribed (``launch --record``: the bag holds
+    them from the ready line on); ``probe``: the probe node's name (unique per machine)."""
+
+    names: tuple[str, ...]
+    followed: str = 'odom'
+    fleet: bool = False
+    dock: bool = True
+    recorded: tuple[str, ...] = ()
+    probe: str = 'omnifleet_launch_probe'
+
+
+def readiness(args, names: list[str], role: str) -> Readiness:
+    """The readiness of this launch's ``role`` for ``names``."""
+    followed = pose_topic(args)
+    recorded: tuple[str, ...] = ()
+    if args.record:
+        per_robot = ['odom', followed, 'cmd_vel', 'ground_truth']
+        recorded = tuple(sorted({f'/{n}/{t}' for n in names for t in per_robot}))
+        if args.sim:
+            from omnifleet_ros.collisions import TOPIC as COLLISIONS_TOPIC
+            recorded += (COLLISIONS_TOPIC,)
+    return Readiness(tuple(names), followed,
+                     fleet=role == 'fleet' or (role == 'all' and not args.no_fleet),
+                     dock=role == 'all', recorded=recorded,
+                     probe='omnifleet_launch_probe' if role == 'all'
+                     else f'omnifleet_launch_probe_{args.robot or "fleet"}')
+
+
+def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
+    """Wait until every robot's action server is visible, its odometry and followed pose topic
+    publish, the servers of ``spec`` are visible, its navigate server (and with ``spec.fleet`` the
+    fleet planner) says on /diagnostics that it holds a pose, and the recorder subscribes to each
+    of ``spec.recorded``; returns what is missing. A goal sent once the launcher says ready then
+    finds every robot with a pose where it is judged: seeing the pose topic here proves only that
+    it is published, not that those nodes hear it."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
@@ -237,11 +269,12 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
     from rclpy.action import ActionClient
     from rclpy.signals import SignalHandlerOptions
 
+    names = spec.names
     # The launcher handles SIGINT/SIGTERM itself: rclpy must not replace its handlers.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(probe)
+    node = rclpy.create_node(spec.probe)
     try:
-        topics = sorted({'odom', followed})
+        topics = sorted({'odom', spec.followed})
         seen: set[tuple[str, str]] = set()
         # (robot, node kind) whose status on /diagnostics shows a pose: a pose_age_s that is not
         # 'never' and no stale pose (level ERROR) for the navigate server.
@@ -255,16 +288,23 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
                         kind == 'fleet_planner' or level_value(s.level) < level_value(ERROR)):
                     posed.add((s.hardware_id, kind))
 
+        def unrecorded() -> list[str]:
+            return [f'{t} in the bag' for t in spec.recorded
+                    if 'recorder' not in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}]
+
         node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, 50)
-        holders = ['navigate_server'] + (['fleet_planner'] if fleet else [])
+        holders = ['navigate_server'] + (['fleet_planner'] if spec.fleet else [])
         for name in names:
             for topic in topics:
                 node.create_subscription(Odometry, f'/{name}/{topic}',
                                          lambda _m, key=(name, topic): seen.add(key), 1)
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
-        fleet_client = ActionClient(node, FleetMove, '/fleet/move') if fleet else None
-        task_client = ActionClient(node, ExecuteTask, '/fleet/task') if fleet else None
-        dock_client = ActionClient(node, Dock, '/fleet/dock') if dock else None
+        servers = {}
+        if spec.fleet:
+            servers['/fleet/move'] = ActionClient(node, FleetMove, '/fleet/move')
+            servers['/fleet/task'] = ActionClient(node, ExecuteTask, '/fleet/task')
+        if spec.dock:
+            servers['/fleet/dock'] = ActionClient(node, Dock, '/fleet/dock')
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -272,12 +312,9 @@ def wait_for_robots_over_dds(names: list[str], timeout_s: float, fleet: bool = F
             missing += [f'/{n}/navigate_waypoints' for n in names if not clients[n].server_is_ready()]
             missing += [f'a pose for {n} in the {k}' for n in names for k in holders
                         if (n, k) not in posed]
-            if fleet_client is not None and not fleet_client.server_is_ready():
-                missing.append('/fleet/move')
-            if task_client is not None and not task_client.server_is_ready():
-                missing.append('/fleet/task')
-            if dock_client is not None and not dock_client.server_is_ready():
-                missing.append('/fleet/dock')
+            missing += [name for name, client in servers.items() if not client.server_is_ready()]
+            if not missing:
+                missing = unrecorded()            # the graph is asked only once the rest is here
             if not missing:
                 return []
         return missing
@@ -367,11 +404,7 @@ def run(args) -> int:
                                               '-p', f'cell_size_m:={float(scenario.cell_size_m)}'],
                                 'web dashboard'))
         sup.wait_ready(args.ready_timeout)
-        missing = wait_for_robots_over_dds(
-            here, args.ready_timeout, fleet=role == 'fleet' or (role == 'all' and not args.no_fleet),
-            followed=pose_topic(args), dock=role == 'all',
-            probe='omnifleet_launch_probe' if role == 'all'
-            else f'omnifleet_launch_probe_{args.robot or "fleet"}')
+        missing = wait_for_robots_over_dds(readiness(args, here, role), args.ready_timeout)
         if missing:
             sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
                     f'{", ".join(missing)}')
