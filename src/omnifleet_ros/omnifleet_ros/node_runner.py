@@ -2,7 +2,10 @@
 
 ``run_node(factory)`` initialises rclpy with the process arguments (so ``--ros-args -p ...`` work),
 builds the node, prints a line ``<node name>: ready`` once its interfaces exist, spins, and on
-Ctrl-C / SIGTERM calls the node's ``shutdown_hook()`` (stop the motors) before destroying it.
+Ctrl-C / SIGTERM calls the node's ``shutdown_hook()`` (stop the motors) before destroying it. The
+signal only asks the spin loop to stop (between callbacks, within 0.1 s): rclpy's own handler would
+invalidate the context under a running callback, whose publish then fails with a traceback. A
+second signal interrupts at once.
 
 The executor: a node started with ``run_node(..., events=True)`` (the fleet's high-rate nodes:
 bridges, navigate servers, localization, fleet planner, dock coordinator) spins on rclpy's
@@ -25,6 +28,7 @@ from typing import Callable
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 def executor_kind(events: bool) -> str:
@@ -35,8 +39,10 @@ def executor_kind(events: bool) -> str:
     return 'events' if events else 'default'
 
 
-def make_executor(keep_going: bool = False, log=None, events: bool = False):
-    """(executor, spin function) for this process; see the module docstring.
+def make_executor(keep_going: bool = False, log=None, events: bool = False,
+                  stopped: Callable[[], bool] = lambda: False):
+    """(executor, spin function) for this process; see the module docstring. The spin function
+    returns once ``stopped()`` is true (checked between callbacks) or rclpy shuts down.
 
     ``keep_going``: an exception escaping a callback is logged with ``log`` (traceback included) and
     spinning goes on, so that one bad message or a client vanishing mid-exchange does not end a node
@@ -46,14 +52,14 @@ def make_executor(keep_going: bool = False, log=None, events: bool = False):
         from omnifleet_ros.events_executor import PolledTasksEventsExecutor
         if PolledTasksEventsExecutor is not None:
             executor = PolledTasksEventsExecutor()
-            return executor, _spin_loop(executor, keep_going, log)
+            return executor, _spin_loop(executor, keep_going, log, stopped)
     executor = SingleThreadedExecutor()
-    return executor, (_spin_loop(executor, keep_going, log) if keep_going else executor.spin)
+    return executor, _spin_loop(executor, keep_going, log, stopped)
 
 
-def _spin_loop(executor, keep_going: bool, log):
+def _spin_loop(executor, keep_going: bool, log, stopped: Callable[[], bool]):
     def spin():
-        while rclpy.ok():
+        while rclpy.ok() and not stopped():
             try:
                 executor.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):
@@ -68,18 +74,23 @@ def _spin_loop(executor, keep_going: bool, log):
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None,
              keep_going: bool = False, events: bool = False) -> int:
-    rclpy.init(args=sys.argv if argv is None else argv)
+    rclpy.init(args=sys.argv if argv is None else argv,
+               signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
+    signals: list[int] = []
 
-    def _terminate(signum, _frame):
-        raise KeyboardInterrupt
+    def _stop(signum, _frame):
+        signals.append(signum)
+        if len(signals) > 1:                # asked twice: do not wait for the callback to end
+            raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
     try:
         node = factory()
         executor, spin = make_executor(keep_going, lambda text: node.get_logger().error(text),
-                                       events)
+                                       events, stopped=lambda: bool(signals))
         executor.add_node(node)
         print(f'{node.get_name()}: ready', flush=True)
         spin()
