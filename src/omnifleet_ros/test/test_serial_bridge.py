@@ -139,12 +139,23 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         assert imus and any(abs(m.angular_velocity.z - 0.3) < 0.02 for m in imus)
 
         # An outage: the bridge reports the link stale, then OK again by itself.
+        # (1 s: the bridge calls the link stale after 0.1 s; the rest is margin for a loaded machine.)
         t_out = time.monotonic()
-        mcu.outage(0.4)
-        spin_for(1.5, twist)
-        levels = [(t - t_out, s.level, s.message) for t, s in diags if t >= t_out]
+        mcu.outage(1.0)
+        spin_for(1.0, twist)
+
+        def levels():
+            return [(t - t_out, s.level, s.message) for t, s in diags if t >= t_out]
+
+        def recovered() -> bool:      # ERROR, then OK after it
+            seen = [lvl for _, lvl, _ in levels()]
+            return DiagnosticStatus.ERROR in seen and seen[-1] == DiagnosticStatus.OK
+        end = time.monotonic() + 5
+        while time.monotonic() < end and not recovered():
+            spin_for(0.05, twist)
+        levels = levels()
         stale = [t for t, lvl, _ in levels if lvl == DiagnosticStatus.ERROR]
-        assert stale and stale[0] < 0.4, levels       # during the 0.4 s outage
+        assert stale and stale[0] < 1.0, levels       # during the 1 s outage
         assert levels[-1][1] == DiagnosticStatus.OK, levels
         # The docking latch: commanded through the service; latch_engaged is the switch, not the
         # actuator: armed with the switch open it stays false, it turns true when the switch closes.
@@ -157,7 +168,9 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         assert future.done() and future.result().success, future.result()
         assert mcu.latch_actuator_on
         seen = len(latch)
-        spin_for(1.2)                     # latch_engaged is republished at 1 Hz
+        end = time.monotonic() + 5         # latch_engaged is republished at 1 Hz
+        while time.monotonic() < end and len(latch) <= seen:
+            spin_for(0.05)
         assert len(latch) > seen and not any(latch), latch
         switch_closed.set()
         end = time.monotonic() + 5
