@@ -31,12 +31,13 @@ def test_firmware_cross_builds_and_fits(tmp_path):
 
 @pytest.mark.timeout(300)
 def test_firmware_host_tests_fuzz_smoke_and_corpus(tmp_path):
-    """`make test`: the logic's unit tests, a short fuzz run (ASan + UBSan) and the regression corpus."""
-    out = subprocess.run(['make', '-s', '-C', str(FIRMWARE), 'test', f'BUILD={tmp_path}', 'FUZZ_INPUTS=3000'],
+    """`make test`: the logic's unit tests, the fuzz run (ASan + UBSan, the Makefile's 20000 inputs)
+    and the regression corpus."""
+    out = subprocess.run(['make', '-s', '-C', str(FIRMWARE), 'test', f'BUILD={tmp_path}', 'FUZZ_INPUTS=20000'],
                          capture_output=True, text=True, timeout=280)
     assert out.returncode == 0, out.stdout + out.stderr
     assert re.search(r'\d+ passed, 0 failed', out.stdout), out.stdout
     runs = re.findall(r'inputs (\d+) seconds [\d.]+ per_second \d+ findings (\d+)', out.stdout)
     corpus = sorted((FIRMWARE / 'test' / 'corpus').glob('*.bin'))
-    assert [int(n) for n, _ in runs] == [3000, len(corpus)] and all(f == '0' for _, f in runs), out.stdout
+    assert [int(n) for n, _ in runs] == [20000, len(corpus)] and all(f == '0' for _, f in runs), out.stdout
     assert 'runtime error' not in out.stderr and 'Sanitizer' not in out.stderr, out.stderr
