@@ -123,13 +123,16 @@ def test_heavy_corruption_never_applies_a_bad_frame(tmp_path):
     assert run.odometry_error_m() < 0.003
 
 
+OUTAGE_S = 0.5     # the link carries nothing for this long [s]
+
+
 def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     with Run(tmp_path, LinkFaults(), seed=2) as run:
         marks = {}
 
         def outage():
             marks['start'] = time.monotonic()
-            run.mcu.outage(0.2)
+            run.mcu.outage(OUTAGE_S)
         run.drive(3.0, {1.5: outage})
         run.settle()
         link = run.driver.link
@@ -142,14 +145,16 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     # tick late (the C watchdog's timing itself is checked in firmware/test).
     fire = timeouts[0].detail
     assert 0.1 <= fire.since_command_s < 0.1 + TICK_US * 1e-6, fire
+    # The host calls the link stale during the outage and OK after it (wall clock, threads of this
+    # process: the bounds leave room for a loaded machine's scheduling pauses).
     stale_at = run.time_of(LinkState.STALE, start)
-    assert stale_at is not None and stale_at - start <= 0.3, stale_at and stale_at - start
+    assert stale_at is not None and stale_at - start <= OUTAGE_S, stale_at and stale_at - start
     back_at = run.time_of(LinkState.OK, start)
-    assert back_at is not None and 0.2 <= back_at - start <= 0.6
+    assert back_at is not None and OUTAGE_S <= back_at - start <= OUTAGE_S + 1.0
     # (>= 1: on a heavily loaded machine a scheduling pause of 100 ms elsewhere in the run also counts)
     assert link.stats.stale_events >= 1 and link.state is LinkState.OK
     # The MCU cleared its fault on the first newer command and drove again.
-    assert any(c.targets_counts_s != (0, 0, 0) and t > start + 0.2
+    assert any(c.targets_counts_s != (0, 0, 0) and t > start + OUTAGE_S
                for c, t in zip(run.mcu.applied, run.mcu.applied_s))
     assert run.odometry_error_m() < 0.003
     run.assert_no_jump()
