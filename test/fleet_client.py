@@ -26,6 +26,7 @@ class FleetClient(RosSession):
         self.min_gap_pair: tuple[str, str] | None = None
         self.min_gaps: dict[frozenset, float] = {}     # per pair of robots, since reset_gap()
         self.feedback: list[tuple[float, object]] = []
+        self.on_feedback = None       # called with (receive time, feedback) as each one arrives
         for name in robots:
             self.node.create_subscription(Odometry, f'/{name}/ground_truth',
                                           lambda m, n=name: self._on_truth(n, m), 20)
@@ -43,15 +44,18 @@ class FleetClient(RosSession):
                     self.min_gap_m = d
                     self.min_gap_pair = (name, other)
 
-    def fresh_truth(self, timeout_s: float = 10.0, messages: int = 40) -> dict[str, object]:
+    def fresh_truth(self, timeout_s: float = 10.0, messages: int = 40,
+                    robots: list[str] | None = None) -> dict[str, object]:
         """Every robot's ground truth as published after this call: what a result is judged on.
         The last one received may be older than the result when this process was starved, its
         messages waiting in the queue (depth 20); ``messages`` more than that, received after the
         call (0.8 s at the bridge's 50 Hz), include one published after it. The bridge's stamps are
-        on its plant clock, which a stalled bridge puts behind the system clock: no use here."""
+        on its plant clock, which a stalled bridge puts behind the system clock: no use here.
+        ``robots``: wait for these only (one whose link is dark sends none); the others' last."""
         start = dict(self.truth_count)
+        wanted = self.robots if robots is None else robots
         self.spin_while_not(lambda: all(self.truth_count.get(n, 0) - start.get(n, 0) >= messages
-                                        for n in self.robots),
+                                        for n in wanted),
                             timeout_s, f'{messages} ground truth messages of every robot')
         return dict(self.truth)
 
@@ -85,9 +89,14 @@ class FleetClient(RosSession):
         return g
 
     def send(self, goal, timeout_s: float = 20.0):
-        future = self.client.send_goal_async(
-            goal, feedback_callback=lambda f: self.feedback.append((time.monotonic(), f.feedback)))
+        future = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
         return self.spin_until(future, timeout_s, 'goal response')
+
+    def _on_feedback(self, message) -> None:
+        now = time.monotonic()
+        self.feedback.append((now, message.feedback))
+        if self.on_feedback is not None:
+            self.on_feedback(now, message.feedback)
 
     def result(self, handle, timeout_s: float):
         return self.spin_until(handle.get_result_async(), timeout_s, 'result')

@@ -1,31 +1,77 @@
 """A FleetMove client for the split-launch test, run inside the island's fleet namespace.
 
-    island_fleet_move.py ROBOT[,ROBOT...]
+    island_fleet_move.py ROBOT[,ROBOT...] [--events]
 
 Prints ``ready`` once /fleet/move and every robot's ground truth are seen over DDS, then reads one
 JSON goal a line from stdin (``{"goals": [[x, y, theta], ...], "timeout_s": 120}``, one goal per
-robot, in the order given) and answers each with ``result {...}``: the action's status and error,
+robot, in the order given; ``"fresh": [ROBOT, ...]``: judge the end on the ground truth of only
+these, e.g. while another's link is dark) and answers each with ``result {...}``: the action's status and error,
 each robot's outcome, its true pose at the end (the simulator's ground truth, published after the
 result: FleetClient.fresh_truth), the closest two robots' true centres came during the move, and
 the seconds it took.
+
+``--events`` also prints, as they arrive (T: receive time on time.monotonic(), which every namespace
+shares): ``feedback T NAME=STATE ...`` for each FleetMove feedback, ``modes T NAME=MODE ...`` for
+each /fleet/robot_modes message, and ``plan T NAME COL,ROW ...`` for each /NAME/plan (the fleet's
+plan of that robot, one cell per planned timestep).
 """
 from __future__ import annotations
 
 import json
 import math
+import queue
 import sys
+import threading
 import time
 
 from fleet_client import FleetClient
+from nav_msgs.msg import Path
+from omnifleet_interfaces.msg import RobotModes
+
+from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC
+
+CELL_M = 0.5      # the default warehouse map's cell
+
+
+def print_events(client: FleetClient, robots: list[str]) -> None:
+    def on_feedback(now, feedback) -> None:
+        states = ' '.join(f'{r.name}={r.state}' for r in feedback.robots)
+        print(f'feedback {now:.4f} {states}', flush=True)
+
+    def on_modes(msg: RobotModes) -> None:
+        modes = ' '.join(f'{m.robot}={m.mode}' for m in msg.robots)
+        print(f'modes {time.monotonic():.4f} {modes}', flush=True)
+
+    def on_plan(name: str, msg: Path) -> None:
+        cells = ' '.join(f'{int(p.pose.position.x // CELL_M)},{int(p.pose.position.y // CELL_M)}'
+                         for p in msg.poses)
+        print(f'plan {time.monotonic():.4f} {name} {cells}', flush=True)
+
+    client.on_feedback = on_feedback
+    client.node.create_subscription(RobotModes, MODES_TOPIC, on_modes, MODES_QOS)
+    for name in robots:
+        client.node.create_subscription(Path, f'/{name}/plan', lambda m, n=name: on_plan(n, m), 10)
 
 
 def main() -> int:
     robots = sys.argv[1].split(',')
     client = FleetClient(None, robots)
+    if '--events' in sys.argv[2:]:
+        print_events(client, robots)
     try:
         client.wait_ready(timeout_s=120.0)
         print('ready', flush=True)
-        for line in sys.stdin:
+        requests: queue.Queue = queue.Queue()
+        threading.Thread(target=lambda: [*map(requests.put, sys.stdin), requests.put(None)],
+                         daemon=True).start()
+        while True:
+            try:                    # between goals too, so that the events print as they come
+                line = requests.get_nowait()
+            except queue.Empty:
+                client.executor.spin_once(timeout_sec=0.05)
+                continue
+            if line is None:        # the end of input
+                break
             request = json.loads(line)
             goal = client.goal(robots, request['goals'])
             client.reset_gap()
@@ -34,7 +80,8 @@ def main() -> int:
             answer: dict = {'accepted': bool(handle.accepted)}
             if handle.accepted:
                 response = client.result(handle, float(request.get('timeout_s', 120.0)))
-                truth = client.fresh_truth()         # ground truth published after the result
+                # Ground truth published after the result (of the robots heard, if given).
+                truth = client.fresh_truth(robots=request.get('fresh'))
                 r = response.result
                 answer.update(
                     status=int(response.status), error_code=int(r.error_code), error_msg=r.error_msg,
