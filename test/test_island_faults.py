@@ -312,6 +312,52 @@ def restore(d: Deployment, robot: str) -> float:
 # The tests ------------------------------------------------------------------------------------
 
 @needs_island
+def test_with_multicast_blocked_the_deployment_discovers_itself_by_static_peers():
+    env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
+    with Island(['fleet', *ROBOTS]) as island:
+        for host in island.hosts:
+            island.set_profile(host, PROFILES['no_multicast'])
+        # Only the fleet's host lists the others (the robots' addresses): a participant found by
+        # unicast answers it, so the robots need not know the fleet's address.
+        peers = {'ROS_STATIC_PEERS': ';'.join(island.address(r) for r in ROBOTS)}
+        d = Deployment(island, env, fleet_env=peers)
+        try:
+            d.start_robots()
+            before = island.stats()
+            # Multicast is blocked: of two probes started together in the fleet's namespace, the one
+            # with the static peers hears robot1's ground truth and the one without hears nothing.
+            blind = island.run('fleet', [sys.executable, TRUTH, 'robot1'], env, name='fleet:blind',
+                               stdin=True)
+            sighted = island.run('fleet', [sys.executable, TRUTH, 'robot1'], d.fleet_env,
+                                 name='fleet:sighted', stdin=True)
+            sighted.wait_for_line(r'^ready$', 60)
+            heard = time.monotonic()
+            # SPDP announces a participant at once and then every few seconds: 5 s past the sighted
+            # probe's first message, the blind one would have heard robot1 by multicast.
+            with pytest.raises(TimeoutError):
+                blind.wait_for_line(r'^ready$', 5.0)
+            after = island.stats()
+            print(f'multicast blocked: the sighted probe heard robot1, the blind one nothing in '
+                  f'{time.monotonic() - heard:.1f} s more; multicast frames dropped on the fleet\'s '
+                  f'link {after["fleet"]["multicast_blocked"] - before["fleet"]["multicast_blocked"]}'
+                  f', on robot1\'s {after["robot1"]["multicast_blocked"]}')
+            assert after['fleet']['multicast_blocked'] > before['fleet']['multicast_blocked']
+            assert after['robot1']['multicast_blocked'] > 0
+            stop_together([blind, sighted])
+            d.start_fleet()
+            goals = {'robot1': cell(0, 2), 'robot2': cell(3, 0)}
+            since = d.marks()
+            d.send(goals)
+            answer = d.result(since)
+            print(f'move over static peers: {answer["seconds"]} s')
+            assert answer['status'] == 4 and answer['error_code'] == 0, answer      # SUCCEEDED
+            assert_arrived(answer, goals, ROBOTS)
+            assert_safe({r: d.truth(r, since) for r in ROBOTS})
+        finally:
+            d.stop()
+
+
+@needs_island
 def test_a_2_s_blackout_of_a_waiting_robot_keeps_it_within_its_authority_and_the_move_completes(
         faults):
     d = faults
