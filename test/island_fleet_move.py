@@ -8,7 +8,7 @@ robot, in the order given; ``"fresh": [ROBOT, ...]``: judge the end on the groun
 these, e.g. while another's link is dark) and answers each with ``result {...}``: the action's status and error,
 each robot's outcome, its true pose at the end (the simulator's ground truth, published after the
 result: FleetClient.fresh_truth), the closest two robots' true centres came during the move, and
-the seconds it took.
+the seconds it took; ``status`` null and ``error`` when no result came within ``timeout_s``.
 
 ``--events`` also prints, as they arrive (T: receive time on time.monotonic(), which every namespace
 shares): ``feedback T NAME=STATE ...`` for each FleetMove feedback, ``modes T NAME=MODE ...`` for
@@ -76,10 +76,25 @@ def main() -> int:
             goal = client.goal(robots, request['goals'])
             client.reset_gap()
             start = time.monotonic()
-            handle = client.send(goal)
+            client.wait_for_servers(60.0)
+            for attempt in range(3):
+                try:        # a restarted fleet planner: a request sent before its server's reader
+                    handle = client.send(goal, timeout_s=10.0)   # matched this client is lost
+                    break
+                except TimeoutError:
+                    print(f'no goal response within 10 s (attempt {attempt + 1}): sent again',
+                          flush=True)
+            else:
+                raise TimeoutError('no goal response to 3 requests')
             answer: dict = {'accepted': bool(handle.accepted)}
             if handle.accepted:
-                response = client.result(handle, float(request.get('timeout_s', 120.0)))
+                try:
+                    response = client.result(handle, float(request.get('timeout_s', 120.0)))
+                except TimeoutError as exc:     # e.g. the fleet planner was killed
+                    answer.update(status=None, error=str(exc),
+                                  seconds=round(time.monotonic() - start, 2))
+                    print('result ' + json.dumps(answer), flush=True)
+                    continue
                 # Ground truth published after the result (of the robots heard, if given).
                 truth = client.fresh_truth(robots=request.get('fresh'))
                 r = response.result

@@ -28,6 +28,9 @@ from __future__ import annotations
 import bisect
 import json
 import math
+import os
+import re
+import signal
 import subprocess
 import sys
 import time
@@ -95,9 +98,11 @@ class Deployment:
             self.launchers[robot].wait_for_line(r'\[launch\] ready: role ', 150)
             self.probes[robot].wait_for_line(r'^ready$', 60)
 
-    def start_fleet(self) -> None:
+    def start_fleet(self, respawn: bool = False) -> None:
+        """The fleet role; ``respawn``: its launcher restarts a node that dies."""
+        args = [a for a in COMMON if a != '--no-respawn' or not respawn]
         self.launchers['fleet'] = self.island.run(
-            'fleet', omnifleet_command('launch', *COMMON, '--role', 'fleet'), self.fleet_env,
+            'fleet', omnifleet_command('launch', *args, '--role', 'fleet'), self.fleet_env,
             name='fleet:launch')
         self.launchers['fleet'].wait_for_line(r'\[launch\] ready: role ', 150)
         self.mover = self.island.run('fleet', [sys.executable, MOVER, ','.join(ROBOTS), '--events'],
@@ -178,7 +183,7 @@ def faults():
         try:
             began = time.monotonic()
             deployment.start_robots()
-            deployment.start_fleet()
+            deployment.start_fleet(respawn=True)     # (the planner restart below)
             print(f'every role, the probes and the mover ready in {time.monotonic() - began:.1f} s')
             yield deployment
         finally:
@@ -460,6 +465,63 @@ def test_a_long_blackout_stops_the_robot_at_the_end_of_its_authority_and_the_oth
     since = d.marks()
     d.send(goals)
     answer = d.result(since)
+    assert answer['status'] == 4 and answer['error_code'] == 0, answer        # SUCCEEDED
+    assert_arrived(answer, goals, ROBOTS)
+    assert_safe({r: d.truth(r, since) for r in ROBOTS})
+
+
+@needs_island
+def test_a_fleet_planner_killed_mid_mission_leaves_the_robots_within_their_authority_and_comes_back(
+        faults):
+    d = faults
+    fleet = d.launchers['fleet']
+    # From where the test above left them: robot1 (0,0) -> (4,2) down column 0 and along the aisle;
+    # robot2 (3,2) -> (0,3) the other way along that aisle and down column 0: robot1 waits in (0,1)
+    # for robot2 to pass. Once robot1 is in (0,1) the fleet planner is killed (SIGKILL by its pid:
+    # no goodbye); the robots carry on with the navigate goals they hold, and no further: each
+    # stops within the cells it had been cleared for (robot1 in (0,1), robot2 at its goal).
+    goals = {'robot1': cell(4, 2), 'robot2': cell(0, 3)}
+    since = d.marks()
+    d.send(goals, timeout_s=15.0)
+    d.wait_truth('robot1', since, lambda x, y: cell_of(x, y) == (0, 1), 40, 'entered (0,1)')
+    pids = [int(m) for m in re.findall(r'\[launch\] (?:re)?started fleet_planner pid (\d+)',
+                                        fleet.output)]
+    start = len(fleet.lines)
+    t0 = time.monotonic()
+    os.kill(pids[-1], signal.SIGKILL)
+    restarted = fleet.wait_for_line(r'\[launch\] restarted fleet_planner pid (\d+)', 30, start=start)
+    fleet.wait_for_line(r'fleet_planner: ready', 60, start=start)
+    up = time.monotonic()
+    answer = d.result(since, timeout_s=60)           # the killed planner's goal: no result
+    assert answer['status'] is None, answer
+    # Every robot at rest before the new goal: the last second of its truth moved < 1 cm.
+    deadline = time.monotonic() + 40
+    while True:
+        tracks = {r: d.truth(r, since) for r in ROBOTS}
+        now = time.monotonic()
+        recent = {r: [(x, y) for t, x, y in tracks[r] if t >= now - 1.0] for r in ROBOTS}
+        if all(len(p) > 10 and max(math.dist(q, p[-1]) for q in p) < 0.01 for p in recent.values()):
+            break
+        assert now < deadline, 'the robots did not come to rest after the fleet planner died'
+        time.sleep(0.2)
+    t1 = time.monotonic()
+    plans = plans_before(d, since, t0)
+    for robot in ROBOTS:
+        cleared = authority(plans, tracks, robot, t0)
+        assert outside(tracks[robot], cleared, t0, t1) == [], f'{robot} left its authority {cleared}'
+        stop = recent[robot][-1]
+        assert any(math.dist(stop, centre(c)) < 0.03 for c in cleared), (robot, stop, cleared)
+    closest = assert_safe(tracks)
+    assert adg_violations(plans, tracks, t1) == []
+    print(f'fleet planner pid {pids[-1]} killed at {t0:.2f}; restarted as pid {restarted.group(1)}, '
+          f'ready {up - t0:.1f} s after the kill; the robots at rest {t1 - t0:.1f} s later at '
+          f'{ {r: cell_of(*recent[r][-1]) for r in ROBOTS} }, closest {closest:.3f} m')
+    # The restarted planner takes the robots' state from their topics: a new FleetMove of both to
+    # the same goals succeeds.
+    since = d.marks()
+    d.send(goals)
+    answer = d.result(since)
+    print(f'after the restart: move {answer["seconds"]} s')
     assert answer['status'] == 4 and answer['error_code'] == 0, answer        # SUCCEEDED
     assert_arrived(answer, goals, ROBOTS)
     assert_safe({r: d.truth(r, since) for r in ROBOTS})
