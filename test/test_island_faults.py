@@ -20,8 +20,13 @@ with its receive time on the machine's monotonic clock, which every namespace sh
   it (never into a cell of that authority) and the other reaches its goal; the goal reports the dark
   robot unresponsive by name; after the link returns the robot is rediscovered and a new FleetMove
   of both succeeds.
+- The fleet planner killed mid-mission (SIGKILL; the fleet launcher restarts it): the robots stop
+  within the cells cleared for them, at rest at a cell centre, and the restarted planner takes a new
+  FleetMove of both, which succeeds.
 Every move: no two true centres closer than two footprint radii and never in one cell at once.
-Prints the time to report and the rediscovery time of each blackout.
+Prints the time to report and the rediscovery time of each blackout. The 30 s blackout is the
+issue's own (this case takes about 50 s: the re-planned way round is 9 moves of 2.5 s); the robots
+move on from where the test before left them, so the tests run in this order.
 """
 from __future__ import annotations
 
