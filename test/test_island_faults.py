@@ -82,12 +82,10 @@ def centre(c: tuple[int, int]) -> tuple[float, float]:
 class Deployment:
     """The launchers, one truth probe per robot (in its namespace) and the mover (fleet namespace)."""
 
-    def __init__(self, island: Island, env: dict, fleet_env: dict | None = None,
-                 robot_env: dict | None = None):
+    def __init__(self, island: Island, env: dict, fleet_env: dict | None = None):
         self.island = island
         self.env = env
-        self.fleet_env = {**env, **(fleet_env or {})}
-        self.robot_env = {**env, **(robot_env or {})}
+        self.fleet_env = {**env, **(fleet_env or {})}     # the fleet host's processes
         self.launchers: dict = {}
         self.probes: dict = {}
         self.mover = None
@@ -96,9 +94,9 @@ class Deployment:
         for robot in ROBOTS:
             self.launchers[robot] = self.island.run(
                 robot, omnifleet_command('launch', *COMMON, '--role', 'robot', '--robot', robot),
-                self.robot_env, name=f'{robot}:launch')
+                self.env, name=f'{robot}:launch')
             self.probes[robot] = self.island.run(robot, [sys.executable, TRUTH, robot],
-                                                 self.robot_env, name=f'{robot}:truth', stdin=True)
+                                                 self.env, name=f'{robot}:truth', stdin=True)
         for robot in ROBOTS:
             self.launchers[robot].wait_for_line(r'\[launch\] ready: role ', 150)
             self.probes[robot].wait_for_line(r'^ready$', 60)
