@@ -26,10 +26,28 @@ def test_a_contact_is_reported_once_when_it_begins_and_again_after_separation():
     assert c.describe(watch.names).endswith('; not stopped (simulated apart)')
     line = parse_collision_line(c.describe(watch.names))
     assert line is not None and {line['robot'], line['other']} == {'robot1', 'robot2'}
+    assert watch.update('robot1', 5.0, 0.0, 0.0) == []
     assert watch.update('robot2', 5.0, 0.31, 0.0) == []         # apart, but by less than 2 cm
     assert watch.update('robot2', 5.1, 0.29, 0.0) == []         # so this is the same contact
     assert watch.update('robot2', 5.2, 0.40, 0.0) == []         # separated
     assert len(watch.update('robot2', 5.3, 0.25, 0.0)) == 1     # a new contact
+
+
+def test_a_robot_not_heard_for_max_age_is_no_obstacle_until_it_is_heard_again():
+    # robot1's truth stops at (0, 0) (its link went dark); robot2 drives over that spot 1 s later:
+    # nobody knows where robot1 is then, so that is no contact.
+    watch = ContactWatch(['robot1', 'robot2'], max_age_s=0.5)
+    watch.update('robot1', 0.0, 0.0, 0.0)
+    assert watch.update('robot2', 1.0, 0.1, 0.0) == []
+    assert watch.update('robot2', 1.1, 0.0, 0.0) == []
+    # robot1 is heard again where it is, touching robot2: that is a contact.
+    assert len(watch.update('robot1', 1.2, 0.2, 0.0)) == 1
+    # Within max_age the last pose stands.
+    watch = ContactWatch(['robot1', 'robot2'], max_age_s=0.5)
+    watch.update('robot1', 0.0, 0.0, 0.0)
+    assert len(watch.update('robot2', 0.4, 0.1, 0.0)) == 1
+    with pytest.raises(ValueError, match='max_age_s'):
+        ContactWatch(['a'], max_age_s=0.0)
 
 
 def test_touching_is_no_contact_and_bad_input_is_refused_by_name():

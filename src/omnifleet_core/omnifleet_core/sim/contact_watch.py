@@ -9,7 +9,10 @@ pose of each robot) as a ``Collision`` of kind ROBOT, once per pair until the tw
 it cannot stop the robots at the touch (their plants are elsewhere).
 
 The poses of two robots come from different messages, at most one ground-truth period apart (20 ms
-at 50 Hz: 4 mm at 0.2 m/s), which is the watch's resolution.
+at 50 Hz: 4 mm at 0.2 m/s), which is the watch's resolution. A robot whose last pose is older than
+``max_age_s`` (stamps) is where nobody knows (its link is down, its simulator stalled): it is left
+out until its next pose, rather than judged where it was (a robot driving past that spot is no
+contact).
 """
 from __future__ import annotations
 
@@ -22,13 +25,16 @@ from omnifleet_core.sim.contacts import Collision, ContactKind, robot_contacts
 
 class ContactWatch:
     def __init__(self, names: Sequence[str], radius_m: float = DEFAULT_ROBOT.footprint_radius_m,
-                 separation_m: float = 0.02):
+                 separation_m: float = 0.02, max_age_s: float = 0.5):
         if len(set(names)) != len(names) or not names:
             raise ValueError(f'names: distinct robot names needed, got {list(names)}')
         if not (radius_m > 0 and math.isfinite(radius_m)):
             raise ValueError(f'radius_m: must be a finite number > 0 m, got {radius_m}')
         if not (separation_m >= 0 and math.isfinite(separation_m)):
             raise ValueError(f'separation_m: must be a finite number >= 0 m, got {separation_m}')
+        if not (max_age_s > 0 and math.isfinite(max_age_s)):
+            raise ValueError(f'max_age_s: must be a finite number > 0 s, got {max_age_s}')
+        self.max_age_s = float(max_age_s)
         self.names = list(names)
         self.index = {n: i for i, n in enumerate(self.names)}
         self.radius_m = float(radius_m)
@@ -59,7 +65,9 @@ class ContactWatch:
                     > 2 * self.radius_m + self.separation_m:
                 self.active.discard(pair)
         began = []
-        for c in robot_contacts(self.x, self.y, self.radius_m):
+        known = [j == i or t_s - self.t[j] <= self.max_age_s for j in range(len(self.names))]
+        xs = [x if k else math.nan for x, k in zip(self.x, known)]
+        for c in robot_contacts(xs, self.y, self.radius_m):
             pair = (c.robot, c.other)
             if pair in self.active:
                 continue
