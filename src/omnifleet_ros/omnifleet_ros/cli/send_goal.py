@@ -9,10 +9,13 @@ goal is canceled first, as ``ros2 action send_goal`` does on Ctrl-C, and its end
 A server that vanishes mid-goal: while no feedback has come for SILENT_S, the result is asked
 again every SILENT_S; a server that answers that it does not know the goal (it was restarted) or
 that is no longer visible over DDS ends the wait with the reason (exit 3), instead of waiting for
-ever.
+ever. A goal request that is not answered (accepted or rejected) within ``--answer-timeout`` also
+exits 3 with the reason: a server restarted a moment ago loses a request sent before it matched
+this client.
 """
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import time
@@ -37,6 +40,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('-f', '--feedback', action='store_true', help='print feedback messages')
     parser.add_argument('--server-timeout', type=float, default=10.0,
                         help='seconds to wait for the action server (default 10)')
+    parser.add_argument('--answer-timeout', type=float, default=30.0,
+                        help='seconds to wait for the server to accept or reject the goal (default 30)')
     parser.add_argument('--timeout', type=float, default=0.0,
                         help='cancel the goal after this many seconds (default: wait forever)')
 
@@ -46,6 +51,10 @@ def _dump(data) -> str:
 
 
 def run(args) -> int:
+    if not (math.isfinite(args.answer_timeout) and args.answer_timeout > 0):
+        print(f'--answer-timeout: must be a finite number > 0 s, got {args.answer_timeout}',
+              file=sys.stderr)
+        return 2
     from omnifleet_ros.msg_yaml import (FieldError, fill_message, goal_fingerprint,
                                        import_interface, load_yaml, message_to_data)
     try:
@@ -110,7 +119,14 @@ def run(args) -> int:
         print(f'Sending goal:\n' + '\n'.join('  ' + l for l in _dump(message_to_data(goal)).splitlines()),
               flush=True)
         future = client.send_goal_async(goal, feedback_callback=on_feedback)
-        rclpy.spin_until_future_complete(node, future)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=args.answer_timeout)
+        if not future.done():
+            print(f'No answer to the goal from {args.action_name} within {args.answer_timeout:g} s '
+                  f'(--answer-timeout): the request was lost (a server restarted a moment ago loses '
+                  f'requests sent before it matched this client) or the server is stuck; the goal '
+                  f'may still start if the request is only late', file=sys.stderr, flush=True)
+            future = None
+            return 3
         goal_handle = future.result()
         if not goal_handle.accepted:
             future = None
