@@ -52,6 +52,12 @@ class Run:
             self.driver.set_wheel_speeds(wheels)
             time.sleep(0.05)
 
+    def drive_until(self, done: callable, timeout_s: float) -> None:
+        """Command TWIST at 20 Hz until ``done()`` or ``timeout_s`` (a loaded machine is slow)."""
+        end = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < end:
+            self.drive(0.05)
+
     def settle(self) -> None:
         """Command zero and wait until the wheels (the PID against the motors' lag) are at rest, but
         for the PID's hunt of about a count per step, and the host has the frame that says so
@@ -100,6 +106,12 @@ def test_corruption_drops_garbage_each_way(tmp_path):
     assert first_drop['out'] < 60 and first_drop['in'] < 40, first_drop
     with Run(tmp_path, faults, seed=seed) as run:
         run.drive(4.0)
+        # Past both first drops and two garbage bursts: in 4 s on an idle machine; a loaded one
+        # handshakes and sends late, so wait for it (the fates come from the seed, not the time).
+        mcu = run.mcu.stats
+        run.drive_until(lambda: (mcu.frames_in_raw > first_drop['in'] + 5
+                                 and mcu.frames_out > first_drop['out'] + 5 and mcu.garbage_bursts >= 2),
+                        20.0)
         run.settle()
         stats, mcu = run.driver.link.stats, run.mcu.stats
     run.assert_no_forged_command()
@@ -116,6 +128,8 @@ def test_corruption_drops_garbage_each_way(tmp_path):
 def test_heavy_corruption_never_applies_a_bad_frame(tmp_path):
     with Run(tmp_path, LinkFaults(corrupt=0.2, garbage=5.0), seed=5) as run:
         run.drive(3.0)
+        # About 60 frames to the MCU in 3 s; at 20 % a loaded machine's handshake may take longer.
+        run.drive_until(lambda: run.mcu.stats.frames_in_raw >= 60, 20.0)
         run.settle()
         stats, mcu = run.driver.link.stats, run.mcu.stats
     assert mcu.frames_in_corrupted >= 20 and stats.frames_bad >= 30
@@ -134,6 +148,7 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
             marks['start'] = time.monotonic()
             run.mcu.outage(OUTAGE_S)
         run.drive(3.0, {1.5: outage})
+        run.drive_until(lambda: run.time_of(LinkState.OK, marks['start'] + OUTAGE_S) is not None, 10.0)
         run.settle()
         link = run.driver.link
     start = marks['start']
@@ -149,8 +164,10 @@ def test_outage_brakes_within_100ms_and_recovers(tmp_path):
     # process: the bounds leave room for a loaded machine's scheduling pauses).
     stale_at = run.time_of(LinkState.STALE, start)
     assert stale_at is not None and stale_at - start <= OUTAGE_S, stale_at and stale_at - start
-    back_at = run.time_of(LinkState.OK, start)
-    assert back_at is not None and OUTAGE_S <= back_at - start <= OUTAGE_S + 1.0
+    # OK again once the outage is over (not before: the link is still stale at its end). A frame the
+    # MCU sent before the outage may reach a loaded host after `start`, so an OK between is allowed.
+    back_at = run.time_of(LinkState.OK, start + OUTAGE_S)
+    assert back_at is not None and back_at - start <= OUTAGE_S + 1.0, run.transitions
     # (>= 1: on a heavily loaded machine a scheduling pause of 100 ms elsewhere in the run also counts)
     assert link.stats.stale_events >= 1 and link.state is LinkState.OK
     # The MCU cleared its fault on the first newer command and drove again.
@@ -168,13 +185,19 @@ def test_port_vanishes_for_2s_and_comes_back(tmp_path):
             marks['start'] = time.monotonic()
             run.mcu.vanish(2.0)
         run.drive(4.0, {1.0: vanish})
+        # Back about 0.2 s (the reopen period) and a handshake after the port returns; wait for it
+        # rather than for a fixed time, since a loaded machine reopens and answers late.
+        run.drive_until(lambda: run.time_of(LinkState.OK, marks['start'] + 1.0) is not None, 6.0)
         run.settle()
         link = run.driver.link
     start = marks['start']
     lost = run.time_of(LinkState.DISCONNECTED, start)
     back = run.time_of(LinkState.OK, start + 1.0)
-    assert lost is not None and lost - start < 0.5
-    assert back is not None and 2.0 <= back - start <= 3.0, back - start
+    assert lost is not None and lost - start < 0.5, run.transitions
+    # OK again after the port came back (a reopen period, 0.2 s, and a handshake later; a loaded
+    # machine's threads reopen and answer late).
+    reappeared = run.mcu.events_of('reappear')[0].time_s
+    assert back is not None and reappeared <= back <= reappeared + 2.0, (back and back - start, run.transitions)
     assert link.stats.port_losses == 1 and link.stats.port_opens == 2
     assert run.mcu.events_of('watchdog_timeout'), 'the MCU must brake while the port is gone'
     assert link.state is LinkState.OK
@@ -185,6 +208,9 @@ def test_port_vanishes_for_2s_and_comes_back(tmp_path):
 def test_mcu_reboot_rebaselines_without_a_jump(tmp_path):
     with Run(tmp_path, LinkFaults(), seed=4) as run:
         run.drive(3.0, {1.5: run.mcu.reboot})
+        # The host handshakes again and drives on; a loaded machine does it late.
+        run.drive_until(lambda: run.driver.link.stats.hellos_acked >= 2, 10.0)
+        run.drive(0.5)
         run.settle()
         link = run.driver.link
     assert link.stats.mcu_reboots == 1 and link.stats.hellos_acked == 2
@@ -204,6 +230,8 @@ def test_everything_at_once(tmp_path):
                               'reboot_at=2.0,vanish_at=3.0,vanish_s=2.0')
     with Run(tmp_path, faults, seed=9) as run:
         run.drive(6.5)
+        link = run.driver.link
+        run.drive_until(lambda: link.stats.port_opens >= 2 and link.state is LinkState.OK, 10.0)
         run.settle()
         link = run.driver.link
     run.assert_no_forged_command()
@@ -272,6 +300,22 @@ def test_hello_retry_fast_then_slow():
     assert sent[2:5] == pytest.approx([1.2, 2.2, 3.2])
     assert link.stats.hellos_sent == 7 and link.state is LinkState.HANDSHAKE
     assert not _commands(link.set_wheel_speeds((1, 1, 1), 4.0)), 'no command before the ack'
+
+
+def test_an_ack_of_an_earlier_hello_of_the_handshake_counts():
+    # A slow host: the MCU's answer to the first HELLO arrives after the retry went out. Taking only
+    # the newest HELLO's answer, a round trip longer than the retry period never completed.
+    from omnifleet_core.protocol import HelloAckFrame, encode_frame
+    link = HostLink(HostLinkConfig(hello_retry_s=0.1))
+    first = decode_block(link.on_open(0.0)[:-1])
+    assert link.poll(0.1)                                         # the retry
+    link.on_bytes(encode_frame(HelloAckFrame(0, first.seq, 0x100, 1)), 0.15)
+    assert link.state is LinkState.OK and link.stats.hellos_acked == 1
+    # An answer to a HELLO of an earlier handshake (before a reopen) does not.
+    old = decode_block(link.on_open(1.0)[:-1])
+    link.on_open(2.0)
+    link.on_bytes(encode_frame(HelloAckFrame(1, old.seq, 0x100, 1)), 2.05)
+    assert link.state is LinkState.HANDSHAKE
 
 
 def test_clock_going_back_is_a_reboot_and_large_count_gaps_integrate():

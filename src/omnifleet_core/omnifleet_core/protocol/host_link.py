@@ -1,7 +1,9 @@
 """The host side of the serial link, free of I/O and of ROS: what ``serial_bridge`` does with bytes.
 
 ``HostLink`` turns received bytes into odometry and link state, and produces the bytes to send:
-HELLO with retry until acknowledged, then COMMAND frames with the wheel targets. It never acts on a
+HELLO with retry until acknowledged (an acknowledgement of any HELLO of the current handshake counts:
+they all carry the same configuration, and on a slow host the answer to one comes after the next was
+sent), then COMMAND frames with the wheel targets. It never acts on a
 bad frame (the stream decoder drops and counts them). Rules (docs/protocol.md, "Safety behaviour"):
 
 * no valid STATE frame for ``stale_after_s`` (0.1 s) -> the link is STALE: commands become zero with
@@ -176,7 +178,7 @@ class HostLink:
         self.last_state: StateFrame | None = None
         self._rx_seq: int | None = None      # seq of the last frame from the MCU, of any type
         self.last_state_host_s: float | None = None
-        self._hello_seq: int | None = None
+        self._hello_seqs: set[int] = set()      # the HELLOs sent in the current handshake
         self._hello_sent_s = -math.inf
         self._hello_tries = 0
         self._last_command_s = -math.inf
@@ -193,7 +195,7 @@ class HostLink:
         self.stats.port_opens += 1
         self.decoder.discard_partial()
         self.state = LinkState.HANDSHAKE
-        self._hello_seq = None
+        self._hello_seqs.clear()
         self._hello_tries = 0
         self.last_state_host_s = now_s      # staleness counts from the open
         return self._send_hello(now_s)
@@ -241,13 +243,13 @@ class HostLink:
         self._rx_seq = seq
 
     def _on_ack(self, ack: HelloAckFrame) -> None:
-        if self._hello_seq is None or ack.acked_seq != self._hello_seq or self.state is not LinkState.HANDSHAKE:
+        if ack.acked_seq not in self._hello_seqs or self.state is not LinkState.HANDSHAKE:
             return
         self.firmware_version, self.device_id = ack.firmware_version, ack.device_id
         if ack.result is HelloResult.OK:
             self.stats.hellos_acked += 1
             self.state = LinkState.OK
-            self._hello_seq = None
+            self._hello_seqs.clear()
         else:
             self.stats.hellos_rejected += 1   # keep retrying; the diagnostics show it
 
@@ -269,7 +271,7 @@ class HostLink:
             self.clock.reset()
             if self.state is not LinkState.DISCONNECTED:
                 self.state = LinkState.HANDSHAKE
-                self._hello_seq = None
+                self._hello_seqs.clear()
                 self._hello_tries = 0
                 self._hello_sent_s = -math.inf  # HELLO at the next poll
         if s.status & StatusFlags.CONFIGURED and self.state in (LinkState.OK, LinkState.STALE):
@@ -367,7 +369,7 @@ class HostLink:
 
     def _send_hello(self, now_s: float) -> bytes:
         seq = self._next_seq()
-        self._hello_seq = seq
+        self._hello_seqs.add(seq)
         self._hello_sent_s = now_s
         self._hello_tries += 1
         self.stats.hellos_sent += 1

@@ -179,7 +179,8 @@ class SimulatedMcu:
         self._master: int | None = None
         self._slave: int | None = None
         self._slave_name = ''
-        self._outage_until = 0.0
+        self._outage_us = (0.0, 0.0)             # the line carries nothing in [start, end) MCU time [us]
+        self._offset_s = time.monotonic()        # time.monotonic() at MCU time 0 (set again by _boot)
         self._last_wake_s = time.monotonic()
         self._vanished_until: float | None = None
         self._hung_until_us: int | None = None
@@ -257,9 +258,13 @@ class SimulatedMcu:
 
     # Fault actions -------------------------------------------------------------------------------
     def outage(self, duration_s: float) -> None:
-        """Carry nothing in either direction for ``duration_s`` (bytes sent meanwhile are lost)."""
+        """Carry nothing in either direction for ``duration_s`` from now, on the MCU's clock (bytes
+        sent meanwhile are lost). On the MCU's clock, not the wall clock: a starved simulation thread
+        that woke after the outage would otherwise see none of it, and bytes the host wrote before it
+        but the thread read during it would be lost."""
         with self._lock:
-            self._outage_until = time.monotonic() + duration_s
+            start_us = self._mcu_us(time.monotonic())
+            self._outage_us = (start_us, start_us + duration_s * 1e6)
             self._event('outage', duration_s)
 
     def vanish(self, duration_s: float) -> None:
@@ -285,6 +290,9 @@ class SimulatedMcu:
             self._event('hang')
 
     def _boot(self, now: float, by_iwdg: bool) -> None:
+        # An outage of the line goes on across the reboot: its rest, on the new clock.
+        rest_us = max(0.0, self._outage_us[1] - max(self._mcu_us(now), self._outage_us[0]))
+        self._outage_us = (0.0, rest_us)
         self.boot_s = now
         self._offset_s = now                     # time.monotonic() at MCU time 0 (see _advance)
         self._clock_us = 0                       # the MCU clock: us since boot (as far as simulated)
@@ -460,29 +468,32 @@ class SimulatedMcu:
         except OSError:
             return          # EIO: no one has the slave open right now
         self.stats.bytes_in += len(data)
-        if now < self._outage_until:
-            return
-        # Frame by frame through the fault injection (the board sees what the faulty line carries).
-        blocks = []
+        # When the bytes came in is known only to within the thread's sleep (a few ms; on a loaded
+        # machine, a starved thread, much longer): the frames are spread over it, so that a host that
+        # wrote every 20 ms is seen writing every 20 ms, not in one burst after a silence the board's
+        # watchdog would have stopped the motors for.
+        raw = []
         start = 0
         while True:
             end = data.find(0, start)
             if end < 0:
                 self._in_block += data[start:]
                 break
-            block = bytes(self._in_block) + data[start:end + 1]
+            raw.append(bytes(self._in_block) + data[start:end + 1])
             self._in_block.clear()
             start = end + 1
+        span = min(max(self._mcu_us(now) - self._clock_us, 0), MAX_STEP_US)
+        for i, block in enumerate(raw):
+            due = self._clock_us + span * (i + 1) / len(raw)
+            if self._in_outage(due):
+                continue                # the line carried nothing then
+            # Frame by frame through the fault injection (the board sees what the faulty line carries).
             block = self._line_in(block)
             if block:
-                blocks.append(block)
-        # When the bytes came in is known only to within the thread's sleep (a few ms; on a loaded
-        # machine, a starved thread, much longer): the frames are spread over it, so that a host that
-        # wrote every 20 ms is seen writing every 20 ms, not in one burst after a silence the board's
-        # watchdog would have stopped the motors for.
-        span = min(max(self._mcu_us(now) - self._clock_us, 0), MAX_STEP_US)
-        for i, block in enumerate(blocks):
-            self._rx.append((self._clock_us + span * (i + 1) / len(blocks), block))
+                self._rx.append((due, block))
+
+    def _in_outage(self, t_us: float) -> bool:
+        return self._outage_us[0] <= t_us < self._outage_us[1]
 
     def _line_in(self, block: bytes) -> bytes:
         """One block from the host through the simulated line: dropped, corrupted or intact."""
@@ -622,14 +633,14 @@ class SimulatedMcu:
             self.stats.frames_out += 1
         else:
             self.stats.frames_out += 1
-            self._write(wire, time.monotonic())     # at once: a thread catching up answers early
+            self._write(wire, t_us)     # at once: a thread catching up answers early
 
     def _flush_tx(self, t_us: float) -> None:
         out = bytearray()
         while self._tx and self._tx[0][0] <= t_us:
             out += self._tx.popleft()[1]
         if out:
-            self._write(bytes(out), time.monotonic())
+            self._write(bytes(out), t_us)
 
     def _garbage(self, t_us: int) -> None:
         if self.faults.garbage <= 0:
@@ -643,10 +654,11 @@ class SimulatedMcu:
             self._next_garbage_us += rng.expovariate(self.faults.garbage) * 1e6
             self.stats.garbage_bursts += 1
             n = rng.randint(1, self.faults.garbage_max_bytes)
-            self._write(bytes(rng.randrange(256) for _ in range(n)), time.monotonic())
+            self._write(bytes(rng.randrange(256) for _ in range(n)), t_us)
 
-    def _write(self, data: bytes, now: float) -> None:
-        if self._master is None or now < self._outage_until:
+    def _write(self, data: bytes, t_us: float) -> None:
+        """Write ``data``, sent at MCU time ``t_us``, to the pty (lost during an outage)."""
+        if self._master is None or self._in_outage(t_us):
             return
         try:
             self.stats.bytes_out += os.write(self._master, data)
