@@ -191,9 +191,12 @@ class DockCoordinator(Node):
         self.odom_topic = param('odom_topic', 'odom', 'wheel odometry topic (fine-stage increments)')
         rate = param('control_rate_hz', 20.0, 'fine alignment and coupled control rate [Hz]')
         self.pose_timeout_s = param('pose_timeout_s', 0.5, 'a pose older than this is stale [s]')
-        self.pwm_dead_zone = param('pwm_dead_zone', 0.10,
+        # Defaults: the robot's closed loop through its firmware's PID (RobotParams.drive_lag_s,
+        # drive_dead_zone), which a real robot has; the launcher gives the mock bridge's open-loop
+        # plant its noise profile's figures.
+        self.pwm_dead_zone = param('pwm_dead_zone', float(DEFAULT_ROBOT.drive_dead_zone),
                                    'the drive\'s PWM dead zone, pre-compensated (0 for ideal drives)')
-        self.motor_time_constant_s = param('motor_time_constant_s', 0.07,
+        self.motor_time_constant_s = param('motor_time_constant_s', float(DEFAULT_ROBOT.drive_lag_s),
                                            'the drive\'s motor lag, for the pair\'s tracker [s]')
         self.max_retries = param('max_retries', 3, 'latch attempts after the first before failing')
         self.staging_speed_mps = param('staging_speed_mps', 0.15, 'speed of the staging move [m/s]')

@@ -18,6 +18,7 @@ from tf2_msgs.msg import TFMessage
 
 from omnifleet_core.docking import DockGeometry, DockMode
 from omnifleet_core.geometry import Pose2D
+from omnifleet_core.tracking import drive_compensation_options
 from omnifleet_ros.commander_watch import CommanderWatch
 from omnifleet_ros.conversions import odometry_to_pose
 from omnifleet_ros.ros_session import RosSession
@@ -110,14 +111,19 @@ def fleet():
                                   '-p', f'initial_odom_errors:={_flat(ODOM_ERRORS)}',
                                   '-p', 'noise_profile:=realistic', '-p', 'seed:=3'),
                      env, 'mock_bridge')
+    # The drive as the launcher gives it for the mock bridge's realistic open-loop plant (the nodes'
+    # defaults are a real robot's closed loop).
+    drive = drive_compensation_options('realistic')
     server = Process(node_command('navigate_server', '-p', f'robots:={robots}',
-                                  '-p', 'drive_motor_time_constant_s:=0.07',
-                                  '-p', 'drive_pwm_dead_zone:=0.1',
+                                  '-p', f'drive_motor_time_constant_s:={drive["motor_time_constant_s"]}',
+                                  '-p', f'drive_pwm_dead_zone:={drive["pwm_dead_zone"]}',
                                   # the shared test machine stalls processes for up to ~1 s; the
                                   # report's go-to-pose controller copes best with stalled ticks
                                   '-p', 'pose_timeout_s:=2.0', '-p', 'default_controller:=seed'),
                      env, 'navigate_server')
     coordinator = Process(node_command('dock_coordinator', '-p', f'robots:={robots}',
+                                       '-p', f'pwm_dead_zone:={drive["pwm_dead_zone"]}',
+                                       '-p', f'motor_time_constant_s:={drive["motor_time_constant_s"]}',
                                        '-p', 'inject_miss_robots:=[robot4]',
                                        '-p', 'pose_timeout_s:=2.0',
                                        '-p', 'default_controller:=seed'), env,
