@@ -18,7 +18,9 @@ from nav_msgs.msg import Odometry
 
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.planning import load_map
+from omnifleet_core.tracking import drive_compensation_options
 from omnifleet_ros.conversions import odometry_to_pose
+from omnifleet_ros.params import drive_arguments
 from omnifleet_ros.ros_session import RosSession
 from omnifleet_ros.testing import Process, node_command, omnifleet_command, ros_env, unique_domain_id
 
@@ -98,7 +100,9 @@ def test_with_a_fleet_configured_the_dashboard_refuses_while_the_fleet_planner_i
     procs = [Process(node_command('mock_bridge', '-p', f'robots:={robots}',
                                   '-p', 'initial_poses:=[0.25, 0.25, 0.0, 0.25, 2.25, 0.0]'),
                      env, 'mock_bridge'),
-             Process(node_command('navigate_server', '-p', f'robots:={robots}'), env, 'navigate_server'),
+             Process(node_command('navigate_server', '-p', f'robots:={robots}',   # the realistic plant
+                                  *drive_arguments(drive_compensation_options('realistic'), 'drive_')),
+                     env, 'navigate_server'),
              Process(node_command('dashboard', '-p', f'port:={port}'), env, 'dashboard')]
     truth = None
     try:

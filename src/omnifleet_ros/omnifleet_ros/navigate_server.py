@@ -115,16 +115,16 @@ class NavigateServer(Node):
         if self.default_controller not in self.controllers:
             raise ValueError(f'default_controller: unknown {self.default_controller!r}; '
                              f'known: {self.controllers}')
-        # The drive's nominal non-idealities, for the tracker's lag and dead-zone compensation (none by
-        # default). The launcher gives the mock bridge's open-loop plant its noise profile's figures
-        # and --sim-serial the robot's closed loop through the firmware's PID (RobotParams.drive_lag_s,
-        # drive_dead_zone: 45 ms, 0), which is what a real robot takes too (README).
+        # The drive's nominal non-idealities, for the tracker's lag and dead-zone compensation. By
+        # default the robot's closed loop through its firmware's PID (RobotParams.drive_lag_s,
+        # drive_dead_zone: 45 ms, 0), which a real robot and --sim-serial have; the launcher gives the
+        # mock bridge's open-loop plant its noise profile's figures.
         self.drive_options = {
             'motor_time_constant_s': self.declare_parameter(
-                'drive_motor_time_constant_s', 0.0,
+                'drive_motor_time_constant_s', float(DEFAULT_ROBOT.drive_lag_s),
                 ParameterDescriptor(description='motor lag the tracker compensates [s]')).value,
             'pwm_dead_zone': self.declare_parameter(
-                'drive_pwm_dead_zone', 0.0,
+                'drive_pwm_dead_zone', float(DEFAULT_ROBOT.drive_dead_zone),
                 ParameterDescriptor(description='PWM dead zone fraction the tracker inverts')).value,
         }
         rate = self.declare_parameter('control_rate_hz', 20.0).value

@@ -22,6 +22,13 @@ def describe(text: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=text)
 
 
+def drive_arguments(drive: dict, prefix: str = '') -> list[str]:
+    """``--ros-args`` parameters of a drive model (``omnifleet_core.tracking``'s
+    ``drive_compensation_options`` or ``closed_loop_drive_options``): the navigate server takes them
+    with ``prefix='drive_'``, the dock coordinator without."""
+    return [a for key, value in drive.items() for a in ('-p', f'{prefix}{key}:={float(value)}')]
+
+
 @dataclass(frozen=True)
 class FleetLayout:
     names: list[str]          # the robots (their namespaces)

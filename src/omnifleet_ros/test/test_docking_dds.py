@@ -21,6 +21,7 @@ from omnifleet_core.geometry import Pose2D
 from omnifleet_core.tracking import drive_compensation_options
 from omnifleet_ros.commander_watch import CommanderWatch
 from omnifleet_ros.conversions import odometry_to_pose
+from omnifleet_ros.params import drive_arguments
 from omnifleet_ros.ros_session import RosSession
 from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
 
@@ -115,15 +116,13 @@ def fleet():
     # defaults are a real robot's closed loop).
     drive = drive_compensation_options('realistic')
     server = Process(node_command('navigate_server', '-p', f'robots:={robots}',
-                                  '-p', f'drive_motor_time_constant_s:={drive["motor_time_constant_s"]}',
-                                  '-p', f'drive_pwm_dead_zone:={drive["pwm_dead_zone"]}',
+                                  *drive_arguments(drive, 'drive_'),
                                   # the shared test machine stalls processes for up to ~1 s; the
                                   # report's go-to-pose controller copes best with stalled ticks
                                   '-p', 'pose_timeout_s:=2.0', '-p', 'default_controller:=seed'),
                      env, 'navigate_server')
     coordinator = Process(node_command('dock_coordinator', '-p', f'robots:={robots}',
-                                       '-p', f'pwm_dead_zone:={drive["pwm_dead_zone"]}',
-                                       '-p', f'motor_time_constant_s:={drive["motor_time_constant_s"]}',
+                                       *drive_arguments(drive),
                                        '-p', 'inject_miss_robots:=[robot4]',
                                        '-p', 'pose_timeout_s:=2.0',
                                        '-p', 'default_controller:=seed'), env,

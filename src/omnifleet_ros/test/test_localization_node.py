@@ -8,7 +8,9 @@ import pytest
 from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Odometry
 
+from omnifleet_core.tracking import drive_compensation_options
 from omnifleet_ros.conversions import odometry_to_pose
+from omnifleet_ros.params import drive_arguments
 from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
 from ros_client import RobotClient
 
@@ -29,7 +31,9 @@ def localized_robot(believed: str):
         Process(node_command('localization_node', '-r', '__ns:=/robot1',
                              '-p', f'initial_poses:={believed}'), env, 'localization'),
         Process(node_command('navigate_server', '-r', '__ns:=/robot1',
-                             '-p', 'pose_topic:=localization/pose'), env, 'navigate_server'),
+                             '-p', 'pose_topic:=localization/pose',         # the realistic plant
+                             *drive_arguments(drive_compensation_options('realistic'), 'drive_')),
+                env, 'navigate_server'),
     ]
     client = RobotClient(domain)
     fused = []

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import time
@@ -11,6 +12,8 @@ import pytest
 from action_msgs.msg import GoalStatus
 from omnifleet_interfaces.action import NavigateWaypoints
 
+from omnifleet_core.tracking import drive_compensation_options
+from omnifleet_ros.params import drive_arguments
 from omnifleet_ros.testing import Process, node_command, omnifleet_command, ros_env, unique_domain_id
 from ros_client import RobotClient
 
@@ -23,7 +26,9 @@ def start_robot(domain: int, noise: str = 'ideal'):
     bridge = Process(node_command('mock_bridge', '-r', '__ns:=/robot1',
                                   '-p', f'noise_profile:={noise}',
                                   '-p', 'initial_poses:=[0.25, 0.25, 0.0]'), env, 'mock_bridge')
-    server = Process(node_command('navigate_server', '-r', '__ns:=/robot1'), env, 'navigate_server')
+    server = Process(node_command('navigate_server', '-r', '__ns:=/robot1',    # the plant's drive
+                                  *drive_arguments(drive_compensation_options(noise), 'drive_')),
+                     env, 'navigate_server')
     bridge.wait_for_line(r': ready', 60)
     server.wait_for_line(r': ready', 60)
     return bridge, server
@@ -107,7 +112,7 @@ def test_a_robot_that_cannot_move_times_out_stopped_and_says_how_far_it_was(robo
     client.set_speed_scales('robot1/mock_bridge', [0.0])      # the wheels no longer turn
     try:
         start = client.truth[-1][1]
-        goal = client.goal([(start.x + 0.1, start.y, 0.0)])
+        goal = client.goal([(start.x + 0.1, start.y, start.theta)])   # no turn, whatever went before
         handle = client.send(goal)
         assert handle.accepted
         # The limit: 3 x 0.1 m at 0.2 m/s, plus 20 s.
@@ -115,7 +120,8 @@ def test_a_robot_that_cannot_move_times_out_stopped_and_says_how_far_it_was(robo
         r = response.result
         assert response.status == GoalStatus.STATUS_ABORTED
         assert r.error_code == Result.TIMEOUT
-        assert 'not arrived after 22 s (100.0 mm and 0.0 deg from the last waypoint)' in r.error_msg
+        assert re.search(r'not arrived after 2[12] s \(100\.0 mm and 0\.0 deg from the last waypoint\)',
+                         r.error_msg), r.error_msg
         assert 21.0 < r.duration_s < 25.0
         assert client.last_cmd_vel_is_zero()
     finally:

@@ -133,6 +133,7 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     fleet planner, the task dispatcher and the contact watch of every robot in ``names``; neither
     has the dock coordinator (docking needs both robots in one simulator)."""
     from omnifleet_core.tracking import closed_loop_drive_options, drive_compensation_options
+    from omnifleet_ros.params import drive_arguments
     from omnifleet_ros.supervisor import ChildSpec
     size = args.group_size or 25
     specs = []
@@ -164,8 +165,7 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                 f'simulated robots {", ".join(members)}'))
         nav = [sys.executable, '-m', 'omnifleet_ros.navigate_server', '--ros-args',
                '-r', f'__node:=navigate_server_{g}', '-p', f'robots:={_ros_list(members)}']
-        for key, value in drive.items():
-            nav += ['-p', f'drive_{key}:={float(value)}']
+        nav += drive_arguments(drive, 'drive_')
         if getattr(args, 'localization', 'odom') == 'fused':
             specs.append(ChildSpec(
                 f'localization[{tag}]',
@@ -207,8 +207,7 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     # discovery then), which keeps those streams off the wire for robots that never dock.
     watched = names if len(names) <= DOCK_WATCH_MAX_ROBOTS else []
     dock = [sys.executable, '-m', 'omnifleet_ros.dock_coordinator', '--ros-args',
-            '-p', f'pwm_dead_zone:={float(drive["pwm_dead_zone"])}',
-            '-p', f'motor_time_constant_s:={float(drive["motor_time_constant_s"])}']
+            *drive_arguments(drive)]
     if watched:
         dock += ['-p', f'robots:={_ros_list(watched)}']
     if not getattr(args, 'no_fleet', False):
