@@ -7,7 +7,9 @@ nav_msgs/Odometry), runs the chosen controller at 20 Hz with each tick's measure
 callback; a rejected goal's reason is published on ``navigate_waypoints/rejections``
 (omnifleet_interfaces/GoalRejection) because a ROS 2 goal response carries none. A new goal preempts
 the running one (which ends aborted with error_code PREEMPTED); cancel stops the robot; a pose older
-than pose_timeout_s stops the robot and aborts the goal (POSE_STALE), and a goal is refused while
+than pose_hold_s (0.2 s) holds the robot (zero cmd_vel, the goal goes on when poses return: it never
+drives on a pose that old), one older than pose_timeout_s stops the robot and aborts the goal
+(POSE_STALE), and a goal is refused while
 the control tick finds the pose stale (not for the wait of poses queued behind a burst of goals).
 One process can host many robots (parameter ``robots``), all stepped by one timer.
 
@@ -54,6 +56,7 @@ from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
 Result = NavigateWaypoints.Result
 # Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
 PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
+                    'pose_hold_s': (0.0, 60.0, 's', True),
                     'drive_motor_time_constant_s': (0.0, 1.0, 's'), 'drive_pwm_dead_zone': (0.0, 0.5, '')}
 
 
@@ -132,7 +135,13 @@ class NavigateServer(Node):
             'pose_timeout_s', 0.5,
             ParameterDescriptor(description='stop and abort when the pose is older than this [s]')
         ).value
+        self.pose_hold_s = self.declare_parameter(
+            'pose_hold_s', 0.2,
+            ParameterDescriptor(description='hold the robot (zero cmd_vel) while the pose is older '
+                                            'than this; at most pose_timeout_s [s]')
+        ).value
         require_parameters({'control_rate_hz': rate, 'pose_timeout_s': self.pose_timeout_s,
+                            'pose_hold_s': self.pose_hold_s,
                             **{f'drive_{k}': v for k, v in self.drive_options.items()}},
                            PARAMETER_RANGES)
         self.params = DEFAULT_ROBOT
@@ -266,6 +275,12 @@ class NavigateServer(Node):
             if late:
                 self._finish(robot, Result.TIMEOUT, f'{late}: robot stopped', 'abort')
                 continue
+            if now - robot.pose_time > min(self.pose_hold_s, self.pose_timeout_s):
+                # Not yet stale enough to give up, too old to steer by: stand still until a pose
+                # comes (a starved bridge or localization; the bridge would hold the last command).
+                run.holds += 1
+                robot.cmd_pub.publish(Twist())
+                continue
             command, status = run.step(robot.pose, now)
             if status.done:
                 self._finish(robot, Result.NONE, '', 'succeed')
@@ -279,8 +294,9 @@ class NavigateServer(Node):
         run = robot.run
         robot.cmd_pub.publish(Twist())
         result = run.result(code, message, robot.pose)
+        held = f', held {run.holds} tick(s) on an old pose' if run.holds else ''
         summary = (f'{robot.name}: goal ended: {message or "arrived"} (max deviation '
-                   f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s)')
+                   f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s{held})')
         # rclpy forbids one logging call site with two severities: two call sites.
         if code == Result.NONE:
             self.get_logger().info(summary)

@@ -31,6 +31,7 @@ class WaypointRun:
     max_dev: float = 0.0        # largest |cross-track error| seen [m]
     sum_sq: float = 0.0         # sum of squared cross-track errors [m^2]
     max_dt: float = 0.0         # longest control period seen [s]
+    holds: int = 0              # control ticks the robot was held on an old pose
     finished: bool = False
 
     final: Pose2D | None = None  # the goal's last waypoint

@@ -14,6 +14,7 @@ from omnifleet_interfaces.msg import Waypoint
 from rclpy.action import GoalResponse
 from rclpy.serialization import serialize_message
 
+from omnifleet_core.geometry import Pose2D
 from omnifleet_ros.navigate_server import NavigateServer
 from omnifleet_ros.testing import unique_domain_id
 
@@ -54,3 +55,46 @@ def test_a_pose_queued_behind_a_burst_of_goals_is_not_stale_but_a_dead_bridge_is
     # A pose arrives: accepted at once, before the next tick.
     _pose(robot)
     assert server._on_goal(robot, goal) == GoalResponse.ACCEPT
+
+
+class _Handle:
+    """The part of a goal handle the control tick uses."""
+    is_cancel_requested = False
+    is_active = True
+
+    def publish_feedback(self, feedback) -> None:
+        pass
+
+    def abort(self) -> None:
+        self.is_active = False
+
+    succeed = canceled = abort
+
+
+def test_a_pose_older_than_the_hold_limit_holds_the_robot_and_the_goal_goes_on(server):
+    from omnifleet_core.control import make_controller
+    from omnifleet_ros.waypoint_run import WaypointRun
+    robot = server.robots[0]
+    sent = []
+    robot.cmd_pub.publish = sent.append
+    _pose(robot)
+    goal = NavigateWaypoints.Goal(waypoints=[Waypoint(x=1.25, y=0.25, theta=0.0)], max_speed_mps=0.2)
+    robot.run, _ = WaypointRun.start(_Handle(), make_controller('tracker', server.params), goal,
+                                     robot.pose, [Pose2D(1.25, 0.25, 0.0)])
+    for _ in range(5):                   # fresh poses: it drives
+        _pose(robot)
+        robot.run.last_tick -= 0.05
+        server._tick()
+    assert sent[-1].linear.x > 0.0
+    # The pose is 0.3 s old (beyond pose_hold_s 0.2, within pose_timeout_s 0.5): held, not aborted.
+    robot.inbox.received_s -= 0.3
+    server._tick()
+    assert (sent[-1].linear.x, sent[-1].linear.y, sent[-1].angular.z) == (0.0, 0.0, 0.0)
+    assert not robot.run.finished and robot.run.holds == 1
+    _pose(robot)                         # poses return: it drives on
+    robot.run.last_tick -= 0.05
+    server._tick()
+    assert sent[-1].linear.x > 0.0 and not robot.run.finished
+    robot.inbox.received_s -= 0.6        # beyond pose_timeout_s: stopped and aborted
+    server._tick()
+    assert robot.run.finished and sent[-1].linear.x == 0.0
