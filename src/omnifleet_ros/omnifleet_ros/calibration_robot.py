@@ -20,6 +20,7 @@ from sensor_msgs.msg import Imu, JointState
 from omnifleet_core.estimation.measurements import EncoderSample, FiducialSighting, Measurement
 from omnifleet_core.estimation.ordering import MeasurementOrderer, counts_from_wheel_angles
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+from omnifleet_ros import qos
 
 
 def _stamp_s(stamp) -> float:
@@ -42,10 +43,12 @@ class RosCalibrationRobot:
         self._ready: list[Measurement] = []
         self._first: EncoderSample | None = None
         self._twist = Twist()
-        self.cmd_pub = self.node.create_publisher(Twist, 'cmd_vel', 10)
-        self.node.create_subscription(JointState, 'wheel_states', self._on_wheels, 200)
-        self.node.create_subscription(Imu, 'imu', self._on_imu, 200)
-        self.node.create_subscription(FiducialSightingMsg, 'fiducials', self._on_fiducial, 200)
+        self.cmd_pub = qos.publisher(self.node, Twist, 'cmd_vel', 'cmd_vel')
+        qos.subscription(self.node, JointState, 'wheel_states', 'wheel_states', 'calibration',
+                         self._on_wheels)
+        qos.subscription(self.node, Imu, 'imu', 'imu', 'calibration', self._on_imu)
+        qos.subscription(self.node, FiducialSightingMsg, 'fiducials', 'fiducials', 'calibration',
+                         self._on_fiducial)
         self.node.create_timer(0.05, lambda: self.cmd_pub.publish(self._twist))
 
     # Topic callbacks ----------------------------------------------------------------------------

@@ -8,14 +8,14 @@ from __future__ import annotations
 from omnifleet_interfaces.msg import Collision as CollisionMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
 
 from omnifleet_core.planning.grid import Grid, load_map
 from omnifleet_core.sim.contacts import Collision
+from omnifleet_ros import qos
 
 TOPIC = '/sim/collisions'
 # Transient local: a subscriber that joins late (the recorder, a test) still gets the last 100.
-QOS = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+QOS = qos.profile('collisions', 'judge')
 
 
 def declare_map(node: Node) -> Grid | None:
@@ -37,7 +37,7 @@ class CollisionReporter:
     def __init__(self, node: Node, names: list[str]):
         self.node = node
         self.names = list(names)
-        self.publisher = node.create_publisher(CollisionMsg, TOPIC, QOS)
+        self.publisher = qos.publisher(node, CollisionMsg, TOPIC, 'collisions')
         self.count = 0
 
     def report(self, collision: Collision, stamp) -> CollisionMsg:

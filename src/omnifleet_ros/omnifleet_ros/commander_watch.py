@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 from geometry_msgs.msg import Twist
 
+from omnifleet_ros import qos
+
 HOLD_S = 1.0
 
 
@@ -36,8 +38,8 @@ class CommanderWatch:
         self.names: dict[bytes, str] = {}           # publisher gid -> node name
         self._asked: set[bytes] = set()
         for r in robots:
-            node.create_subscription(Twist, f'/{r}/cmd_vel',
-                                     lambda msg, info, r=r: self._on_cmd(r, msg, info), 100)
+            qos.subscription(node, Twist, f'/{r}/cmd_vel', 'cmd_vel', 'watch',
+                             lambda msg, info, r=r: self._on_cmd(r, msg, info))
 
     def _on_cmd(self, robot: str, msg: Twist, info) -> None:
         gid = self._gid(info)

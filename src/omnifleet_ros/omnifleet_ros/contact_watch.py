@@ -18,6 +18,7 @@ from rclpy.time import Time
 
 from omnifleet_core.sim.contact_watch import ContactWatch
 from omnifleet_ros.collisions import CollisionReporter
+from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
 
 
@@ -32,8 +33,8 @@ class ContactWatchNode(Node):
         self.watch = ContactWatch(robots)
         self.reporter = CollisionReporter(self, robots)
         for name in robots:
-            self.create_subscription(Odometry, f'/{name}/ground_truth',
-                                     lambda msg, n=name: self._on_truth(n, msg), 10)
+            qos.subscription(self, Odometry, f'/{name}/ground_truth', 'ground_truth', 'contacts',
+                             lambda msg, n=name: self._on_truth(n, msg))
 
     def _on_truth(self, name: str, msg: Odometry) -> None:
         t_s = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9

@@ -48,8 +48,6 @@ from omnifleet_interfaces.msg import GoalRejection, RobotModes, Waypoint
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_action_status_default)
 
 from omnifleet_core.fleet.requests import check_dashboard_command
 from omnifleet_core.validation import require_parameters
@@ -62,8 +60,9 @@ from omnifleet_ros.diagnostics import TOPIC as DIAGNOSTICS_TOPIC
 from omnifleet_ros.diagnostics import worst_by_robot
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
-from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
-from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
+from omnifleet_ros.robot_modes import MODES_TOPIC, modes_from_msg
+from omnifleet_ros import qos
+from omnifleet_ros.qos import ACTION_QOS
 
 try:  # the docking interfaces; without them the dashboard shows no pairs
     from omnifleet_interfaces.msg import LatchState
@@ -213,13 +212,12 @@ class Dashboard(Node):
         self._snapshot: dict = {}
         self.diagnostics: dict[str, tuple[float, object]] = {}  # status name -> (arrival, status)
 
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(OccupancyGrid, '/map', self._on_map, latched)
+        qos.subscription(self, OccupancyGrid, '/map', 'map', 'view', self._on_map)
         self.modes: dict = {}                                 # robot -> RobotMode (the fleet's)
-        self.create_subscription(RobotModes, MODES_TOPIC,
-                                 lambda msg: setattr(self, 'modes', modes_from_msg(msg)), MODES_QOS)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 50)
+        qos.subscription(self, RobotModes, MODES_TOPIC, 'robot_modes', 'view',
+                         lambda msg: setattr(self, 'modes', modes_from_msg(msg)))
+        qos.subscription(self, DiagnosticArray, DIAGNOSTICS_TOPIC, 'diagnostics', 'view',
+                         self._on_diagnostics)
         self._fleet_client = self._client(FleetMove, FLEET_ACTION)
         self._rejection_topic(FLEET_ACTION)
         self._discover()
@@ -244,28 +242,30 @@ class Dashboard(Node):
                 name, _, rest = topic.strip('/').partition('/')
                 if rest in (self.pose_topic, 'odom') and name and name != 'fleet':
                     new_robots.append((name, topic, rest == self.pose_topic))
-            elif 'nav_msgs/msg/Path' in types:
+            elif 'nav_msgs/msg/Path' in types and qos.key_of(topic) == 'plan':
                 self._subscribed.add(topic)
-                self.create_subscription(Path, topic, lambda m, t=topic: self._on_path(t, m), 5)
-            elif 'action_msgs/msg/GoalStatusArray' in types and topic.endswith(STATUS_SUFFIX):
+                qos.subscription(self, Path, topic, 'plan', 'view',
+                                 lambda m, t=topic: self._on_path(t, m))
+            elif ('action_msgs/msg/GoalStatusArray' in types and topic.endswith(STATUS_SUFFIX)
+                  and qos.key_of(topic) in ('navigate_status', 'fleet_status')):
                 self._subscribed.add(topic)
                 action = topic[:-len(STATUS_SUFFIX)]
                 self.actions.setdefault(action, ActionView())
-                self.create_subscription(GoalStatusArray, topic,
-                                         lambda m, a=action: self._on_status(a, m),
-                                         qos_profile_action_status_default)
-            elif LatchState is not None and 'omnifleet_interfaces/msg/LatchState' in types:
+                qos.subscription(self, GoalStatusArray, topic, qos.key_of(topic), 'view',
+                                 lambda m, a=action: self._on_status(a, m))
+            elif (LatchState is not None and 'omnifleet_interfaces/msg/LatchState' in types
+                  and qos.key_of(topic) == 'latch_state'):
                 name = robot_of(topic)
                 if name:
                     self._subscribed.add(topic)
-                    self.create_subscription(LatchState, topic,
-                                             lambda m, n=name: self._on_latch(n, m), 5)
+                    qos.subscription(self, LatchState, topic, 'latch_state', 'view',
+                                     lambda m, n=name: self._on_latch(n, m))
         for name, topic, primary in sorted(new_robots):
             self._subscribed.add(topic)
             if name not in self.robots:
                 self.robots[name] = RobotView(name, robot_colour(name))
-            self.create_subscription(Odometry, topic,
-                                     lambda m, n=name, p=primary: self._on_pose(n, m, p), 5)
+            qos.subscription(self, Odometry, topic, qos.pose_key(topic), 'view',
+                             lambda m, n=name, p=primary: self._on_pose(n, m, p))
             self.get_logger().info(f'robot {name} on {topic}')
 
     def _client(self, action_type, name: str) -> ActionClient:
@@ -277,7 +277,8 @@ class Dashboard(Node):
         topic = f'{action}/rejections'
         if topic not in self._subscribed:
             self._subscribed.add(topic)
-            self.create_subscription(GoalRejection, topic, self._on_rejection, EVENT_DEPTH)
+            qos.subscription(self, GoalRejection, topic, qos.rejections_key(action), 'client',
+                             self._on_rejection)
 
     # ----- callbacks ------------------------------------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:

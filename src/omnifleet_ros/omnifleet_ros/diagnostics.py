@@ -18,6 +18,8 @@ from typing import Callable, Iterable
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
+from omnifleet_ros import qos
+
 TOPIC = '/diagnostics'
 OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
                           DiagnosticStatus.STALE)
@@ -50,7 +52,7 @@ class Diagnostics:
                  period_s: float = 1.0, callback_group=None):
         self.node = node
         self.collect = collect
-        self.pub = node.create_publisher(DiagnosticArray, TOPIC, 10)
+        self.pub = qos.publisher(node, DiagnosticArray, TOPIC, 'diagnostics')
         self.period_s = period_s
         self._last = -float('inf')
         node.create_timer(period_s, self.maybe_publish, callback_group=callback_group)

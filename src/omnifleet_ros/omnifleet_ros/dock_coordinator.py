@@ -60,7 +60,6 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalRespons
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -85,11 +84,12 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
-from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, goal_id_hex,
+from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_TOPIC, goal_id_hex,
                                        modes_from_msg)
-from omnifleet_ros.tf_publishing import TF_QOS, TF_TOPIC, seconds_to_stamp, transform_stamped
+from omnifleet_ros.tf_publishing import TF_TOPIC, seconds_to_stamp, transform_stamped
 from omnifleet_ros.waypoint_run import WaypointRun
-from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
+from omnifleet_ros import qos
+from omnifleet_ros.qos import ACTION_QOS
 
 NavResult = NavigateWaypoints.Result
 # Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -223,17 +223,16 @@ class DockCoordinator(Node):
         self.pairs: dict[str, _Pair] = {}
         for name in robots:
             self._member(name)
-        self.dock_reject = self.create_publisher(GoalRejection, '/fleet/dock/rejections', EVENT_DEPTH)
-        self.undock_reject = self.create_publisher(GoalRejection, '/fleet/undock/rejections', EVENT_DEPTH)
-        self.couplings_pub = self.create_publisher(
-            Couplings, '/fleet/couplings',
-            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                       reliability=ReliabilityPolicy.RELIABLE))
+        self.dock_reject = qos.publisher(self, GoalRejection, '/fleet/dock/rejections',
+                                         'fleet_rejections')
+        self.undock_reject = qos.publisher(self, GoalRejection, '/fleet/undock/rejections',
+                                           'fleet_rejections')
+        self.couplings_pub = qos.publisher(self, Couplings, '/fleet/couplings', 'couplings')
         self._publish_couplings()
         self.modes = {}                                  # robot -> RobotMode (/fleet/robot_modes)
-        self.create_subscription(RobotModes, MODES_TOPIC,
-                                 lambda msg: setattr(self, 'modes', modes_from_msg(msg)), MODES_QOS,
-                                 callback_group=self.group)
+        qos.subscription(self, RobotModes, MODES_TOPIC, 'robot_modes', 'dock',
+                         lambda msg: setattr(self, 'modes', modes_from_msg(msg)),
+                         callback_group=self.group)
         self.claim_client = self.create_client(ClaimRobots, CLAIM_SERVICE, callback_group=self.group)
         self.dock_server = ActionServer(
             self, Dock, '/fleet/dock', execute_callback=self._execute_dock,
@@ -244,7 +243,7 @@ class DockCoordinator(Node):
             goal_callback=self._on_undock_goal, cancel_callback=lambda _gh: CancelResponse.REJECT,
             callback_group=self.group, **ACTION_QOS)
         self.create_timer(1.0 / rate, self._tick, callback_group=self.group)
-        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
+        self.tf_pub = qos.publisher(self, TFMessage, TF_TOPIC, 'tf')
         self.last_failure = ''
         self.diagnostics = Diagnostics(self, self._statuses, callback_group=self.group)
 
@@ -258,23 +257,23 @@ class DockCoordinator(Node):
         # instead of a backlog (the pair's control would otherwise run on delayed poses).
         if self.odom_topic != self.pose_topic:
             m.odom_inbox = PoseInbox()
-            self.create_subscription(Odometry, f'/{name}/{self.pose_topic}', m.pose_inbox.on_raw,
-                                     1, callback_group=g, raw=True)
+            qos.subscription(self, Odometry, f'/{name}/{self.pose_topic}', qos.pose_key(self.pose_topic),
+                             'dock', m.pose_inbox.on_raw, callback_group=g, raw=True)
 
         def on_odom(data: bytes, m=m) -> None:
             m.odom_inbox.on_raw(data)
             m.odom_history.on_raw(data)
-        self.create_subscription(Odometry, f'/{name}/{self.odom_topic}', on_odom, 1,
-                                 callback_group=g, raw=True)
-        self.create_subscription(JointState, f'/{name}/wheel_states', m.wheel_inbox.on_raw, 1,
-                                 callback_group=g, raw=True)
-        self.create_subscription(LatchState, f'/{name}/latch_state',
-                                 lambda msg, m=m: setattr(m, 'latch', msg), 1, callback_group=g)
-        self.create_subscription(Bool, f'/{name}/latch_engaged',
-                                 lambda msg, m=m: self._on_engaged(m, msg), 1, callback_group=g)
-        self.create_subscription(PoseStamped, f'/{name}/dock_sensor',
-                                 lambda msg, m=m: self._on_reading(m, msg), 10, callback_group=g)
-        m.cmd_pub = self.create_publisher(Twist, f'/{name}/cmd_vel', 10)
+        qos.subscription(self, Odometry, f'/{name}/{self.odom_topic}', qos.pose_key(self.odom_topic),
+                         'dock', on_odom, callback_group=g, raw=True)
+        qos.subscription(self, JointState, f'/{name}/wheel_states', 'wheel_states', 'dock',
+                         m.wheel_inbox.on_raw, callback_group=g, raw=True)
+        qos.subscription(self, LatchState, f'/{name}/latch_state', 'latch_state', 'dock',
+                         lambda msg, m=m: setattr(m, 'latch', msg), callback_group=g)
+        qos.subscription(self, Bool, f'/{name}/latch_engaged', 'latch_engaged', 'dock',
+                         lambda msg, m=m: self._on_engaged(m, msg), callback_group=g)
+        qos.subscription(self, PoseStamped, f'/{name}/dock_sensor', 'dock_sensor', 'dock',
+                         lambda msg, m=m: self._on_reading(m, msg), callback_group=g)
+        m.cmd_pub = qos.publisher(self, Twist, f'/{name}/cmd_vel', 'cmd_vel')
         m.nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints', callback_group=g,
                              **ACTION_QOS)
         m.latch_client = self.create_client(SetBool, f'/{name}/latch', callback_group=g)
@@ -613,9 +612,9 @@ class DockCoordinator(Node):
         angles_b = b.wheel_angles or [0.0] * 3
         pair = _Pair(name, a, b, d.geometry, body,
                      PairOdometry(body, start, angles_a, angles_b, in_radians=True))
-        pair.odom_pub = self.create_publisher(Odometry, f'/{name}/odom', 10)
-        pair.reject_pub = self.create_publisher(GoalRejection,
-                                                f'/{name}/navigate_waypoints/rejections', EVENT_DEPTH)
+        pair.odom_pub = qos.publisher(self, Odometry, f'/{name}/odom', 'odom')
+        pair.reject_pub = qos.publisher(self, GoalRejection, f'/{name}/navigate_waypoints/rejections',
+                                        'navigate_rejections')
         pair.server = ActionServer(
             self, NavigateWaypoints, f'/{name}/navigate_waypoints',
             execute_callback=functools.partial(self._execute_pair, pair),

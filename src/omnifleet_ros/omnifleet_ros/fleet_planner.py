@@ -72,7 +72,6 @@ from omnifleet_interfaces.srv import ClaimRobots
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -93,9 +92,10 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.params import declare_fleet_layout, describe
 from omnifleet_ros.pose_inbox import PoseInbox
-from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_QOS, MODES_TOPIC, goal_id_hex,
+from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_TOPIC, goal_id_hex,
                                        modes_msg)
-from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
+from omnifleet_ros import qos
+from omnifleet_ros.qos import ACTION_QOS
 
 Result = FleetMove.Result
 # Where the planner's other numeric parameters are correct, (low, high, unit[, low excluded]); the
@@ -207,15 +207,14 @@ class FleetPlanner(Node):
         for name in names:                  # not heard yet: unresponsive until its first pose
             self.modes.set_responsive(name, NEVER_HEARD)
         self._modes_published = -1
-        self.modes_pub = self.create_publisher(RobotModes, MODES_TOPIC, MODES_QOS)
+        self.modes_pub = qos.publisher(self, RobotModes, MODES_TOPIC, 'robot_modes')
         self._publish_modes()
         self.create_service(ClaimRobots, CLAIM_SERVICE, self._on_claim)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(Couplings, '/fleet/couplings', self._on_couplings, latched)
-        self.map_pub = self.create_publisher(OccupancyGrid, '/map', latched)
-        self.marker_pub = self.create_publisher(MarkerArray, '/fleet/markers', latched)
-        self.reject_pub = self.create_publisher(GoalRejection, '/fleet/move/rejections', EVENT_DEPTH)
+        qos.subscription(self, Couplings, '/fleet/couplings', 'couplings', 'fleet', self._on_couplings)
+        self.map_pub = qos.publisher(self, OccupancyGrid, '/map', 'map')
+        self.marker_pub = qos.publisher(self, MarkerArray, '/fleet/markers', 'markers')
+        self.reject_pub = qos.publisher(self, GoalRejection, '/fleet/move/rejections',
+                                        'fleet_rejections')
         self._last_tick = time.monotonic()
         self._grace_until = 0.0
         self.server = ActionServer(self, FleetMove, '/fleet/move', execute_callback=self._execute,
@@ -234,11 +233,12 @@ class FleetPlanner(Node):
     def _add_agent(self, spec: AgentSpec, body: CoupledBody | None = None) -> _Robot:
         robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name, **ACTION_QOS),
                        Liveness(timeout_s=self.timeout_s), body=body)
-        robot.path_pub = self.create_publisher(Path, f'/{spec.name}/plan', 1)
+        robot.path_pub = qos.publisher(self, Path, f'/{spec.name}/plan', 'plan')
         # Every robot's 50 Hz pose: a copy and a liveness time per message, decoded when read.
         robot.inbox = PoseInbox(on_message=robot.liveness.on_pose)
-        robot.subscription = self.create_subscription(Odometry, spec.pose_topic, robot.inbox.on_raw,
-                                                      5, raw=True)
+        robot.subscription = qos.subscription(self, Odometry, spec.pose_topic,
+                                              qos.pose_key(spec.pose_topic), 'fleet',
+                                              robot.inbox.on_raw, raw=True)
         self.robots[spec.name] = robot
         return robot
 

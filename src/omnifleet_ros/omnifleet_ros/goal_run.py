@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Sequence
 
 from omnifleet_core.geometry import Pose2D
+from omnifleet_ros import qos
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
 
 GOAL_TYPE = 'omnifleet_interfaces/action/NavigateWaypoints'
@@ -86,8 +87,8 @@ def run_goal_on_launch(mode: Sequence[str], scenario: str | Path, goal: str, *, 
         launcher.wait_for_line(r'\[launch\] ready: 1 simulated robot', ready_timeout_s)
         rclpy.init(context=ctx, domain_id=domain)
         node = rclpy.create_node(f'goal_run_probe_{domain}', context=ctx)   # two runs in one process
-        node.create_subscription(Odometry, f'/{robot}/ground_truth', on_truth, 50)
-        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+        qos.subscription(node, Odometry, f'/{robot}/ground_truth', 'ground_truth', 'judge', on_truth)
+        qos.subscription(node, DiagnosticArray, '/diagnostics', 'diagnostics', 'view', on_diagnostics)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         # The track must hold the start: the goal goes out once the probe hears the ground truth.

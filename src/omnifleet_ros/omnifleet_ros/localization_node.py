@@ -46,7 +46,6 @@ from omnifleet_interfaces.msg import Couplings
 from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 from tf2_msgs.msg import TFMessage
 
@@ -63,9 +62,10 @@ from omnifleet_core.description import planar_transform
 from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
+from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import odometry_pose_from_cdr
-from omnifleet_ros.tf_publishing import (LISTENER_CHECK_S, TF_QOS, TF_TOPIC, TransformsWriter,
+from omnifleet_ros.tf_publishing import (LISTENER_CHECK_S, TF_TOPIC, TransformsWriter,
                                          correction, seconds_to_stamp)
 
 POSE_TOPIC = 'localization/pose'
@@ -77,9 +77,6 @@ TF_RATE_HZ = 20.0
 WHEELS_TIMEOUT_S = 0.5      # no wheel_states for longer: the robot is not localized (ERROR)
 UNCERTAIN_SIGMA_M = 0.05    # position sigma above this: WARN
 RECENT_RELOCALIZATION_S = 10.0
-# The couplings are state: a late joiner gets the last message (dock_coordinator publishes likewise).
-COUPLINGS_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                           reliability=ReliabilityPolicy.RELIABLE)
 
 
 def stamp_s(stamp) -> float:
@@ -177,21 +174,22 @@ class LocalizationNode(Node):
                     2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev)
                 robot.fed_angles = fed
                 robot.raw_angles = fed + np.array(saved[name]['raw_minus_fed'], dtype=float)
-            robot.pub = self.create_publisher(Odometry, f'{prefix}{POSE_TOPIC}', 10)
-            self.create_subscription(JointState, f'{prefix}wheel_states',
-                                     lambda m, r=robot: self._on_wheels(r, m), 200)
-            self.create_subscription(Imu, f'{prefix}imu', lambda m, r=robot: self._on_imu(r, m),
-                                     200)
-            self.create_subscription(FiducialSightingMsg, f'{prefix}fiducials',
-                                     lambda m, r=robot: self._on_fiducial(r, m), 200)
-            self.create_subscription(Odometry, f'{prefix}odom',
-                                     lambda data, r=robot: r.odom_raw.append(data), 50, raw=True)
+            robot.pub = qos.publisher(self, Odometry, f'{prefix}{POSE_TOPIC}', 'pose')
+            qos.subscription(self, JointState, f'{prefix}wheel_states', 'wheel_states', 'localization',
+                             lambda m, r=robot: self._on_wheels(r, m))
+            qos.subscription(self, Imu, f'{prefix}imu', 'imu', 'localization',
+                             lambda m, r=robot: self._on_imu(r, m))
+            qos.subscription(self, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials',
+                             'localization', lambda m, r=robot: self._on_fiducial(r, m))
+            qos.subscription(self, Odometry, f'{prefix}odom', 'odom', 'localization',
+                             lambda data, r=robot: r.odom_raw.append(data), raw=True)
             self.robots.append(robot)
         self.by_name = {r.name: r for r in self.robots}
         self.wheel_angles: dict[str, np.ndarray] = {}      # latest of each robot (own and peers)
         self._peer_subscriptions: dict[str, object] = {}
-        self.create_subscription(Couplings, COUPLINGS_TOPIC, self._on_couplings, COUPLINGS_QOS)
-        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
+        qos.subscription(self, Couplings, COUPLINGS_TOPIC, 'couplings', 'localization',
+                         self._on_couplings)
+        self.tf_pub = qos.publisher(self, TFMessage, TF_TOPIC, 'tf')
         self._tf_writers: dict[tuple, TransformsWriter] = {}
         self._tf_listened, self._tf_checked, self._tf_sent = False, -math.inf, -math.inf
         # TF and the 1 Hz diagnostics go out from the pose path (_publish): under a flood of
@@ -267,9 +265,9 @@ class LocalizationNode(Node):
             robot.latched = LatchedMemberWheels(body, member, own_scale, peer_scale)
             robot.pair, robot.peer, robot.primed = pair, peer, False
             if peer not in self.by_name and peer not in self._peer_subscriptions:
-                self._peer_subscriptions[peer] = self.create_subscription(
-                    JointState, f'/{peer}/wheel_states',
-                    lambda m, n=peer: self._on_peer_wheels(n, m), 10)
+                self._peer_subscriptions[peer] = qos.subscription(
+                    self, JointState, f'/{peer}/wheel_states', 'wheel_states', 'peer',
+                    lambda m, n=peer: self._on_peer_wheels(n, m))
             self.get_logger().info(f'{robot.name}: latched in {pair}; localized on the pair\'s '
                                    f'rigid motion (its wheels and {peer}\'s)')
 

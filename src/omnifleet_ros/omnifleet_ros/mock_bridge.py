@@ -93,6 +93,7 @@ from omnifleet_ros.collisions import CollisionReporter, declare_map
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.diagnostics import OK, WARN, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
+from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.tf_publishing import RobotFrames
@@ -139,14 +140,14 @@ class _Robot:
         self.last_counts: np.ndarray | None = None
         self.bad_commands = 0
         self.bad_commands_reported = 0
-        self.odom_pub = node.create_publisher(Odometry, f'{prefix}odom', 10)
-        self.truth_pub = node.create_publisher(Odometry, f'{prefix}ground_truth', 10)
-        self.wheel_pub = node.create_publisher(JointState, f'{prefix}wheel_states', 10)
-        self.imu_pub = node.create_publisher(Imu, f'{prefix}imu', 10)
-        self.fiducial_pub = node.create_publisher(FiducialSightingMsg, f'{prefix}fiducials', 10)
-        self.engaged_pub = node.create_publisher(Bool, f'{prefix}latch_engaged', 10)
-        self.latch_pub = node.create_publisher(LatchState, f'{prefix}latch_state', 10)
-        self.sensor_pub = node.create_publisher(PoseStamped, f'{prefix}dock_sensor', 10)
+        self.odom_pub = qos.publisher(node, Odometry, f'{prefix}odom', 'odom')
+        self.truth_pub = qos.publisher(node, Odometry, f'{prefix}ground_truth', 'ground_truth')
+        self.wheel_pub = qos.publisher(node, JointState, f'{prefix}wheel_states', 'wheel_states')
+        self.imu_pub = qos.publisher(node, Imu, f'{prefix}imu', 'imu')
+        self.fiducial_pub = qos.publisher(node, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials')
+        self.engaged_pub = qos.publisher(node, Bool, f'{prefix}latch_engaged', 'latch_engaged')
+        self.latch_pub = qos.publisher(node, LatchState, f'{prefix}latch_state', 'latch_state')
+        self.sensor_pub = qos.publisher(node, PoseStamped, f'{prefix}dock_sensor', 'dock_sensor')
         # Odometry written straight as CDR bytes (odometry_cdr: a fraction of rclpy's cost), the
         # other messages reused every tick (publish serializes at once), frames set here once.
         self.odom_writer = OdometryWriter(f'{frame}odom', f'{frame}base_link')
@@ -239,8 +240,8 @@ class MockBridge(Node):
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
             prefixes.append((frame, prefix))
             robot = _Robot(self, name, prefix, frame, odom_start[i])
-            self.create_subscription(Twist, f'{prefix}cmd_vel',
-                                     lambda msg, i=i: self._on_cmd_vel(i, msg), 10)
+            qos.subscription(self, Twist, f'{prefix}cmd_vel', 'cmd_vel', 'bridge',
+                             lambda msg, i=i: self._on_cmd_vel(i, msg))
             self.create_service(SetBool, f'{prefix}latch',
                                 lambda req, resp, i=i: self._on_latch(i, req, resp))
             self.robots.append(robot)

@@ -34,7 +34,6 @@ from omnifleet_interfaces.msg import Couplings, GoalRejection, RobotModes
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
 from omnifleet_core.control import controller_names, make_controller
@@ -47,9 +46,10 @@ from omnifleet_ros.conversions import waypoint_to_pose
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import PoseInbox
-from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, modes_from_msg
+from omnifleet_ros.robot_modes import MODES_TOPIC, modes_from_msg
 from omnifleet_ros.waypoint_run import WaypointRun
-from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
+from omnifleet_ros import qos
+from omnifleet_ros.qos import ACTION_QOS
 
 Result = NavigateWaypoints.Result
 # Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
@@ -141,14 +141,15 @@ class NavigateServer(Node):
             prefix = '' if single else f'{name}/'
             robot = _Robot(name)
             robot.action_name = f'{self.get_namespace().rstrip("/")}/{prefix}navigate_waypoints'
-            robot.cmd_pub = self.create_publisher(Twist, f'{prefix}cmd_vel', 10)
-            robot.reject_pub = self.create_publisher(
-                GoalRejection, f'{prefix}navigate_waypoints/rejections', EVENT_DEPTH)
+            robot.cmd_pub = qos.publisher(self, Twist, f'{prefix}cmd_vel', 'cmd_vel')
+            robot.reject_pub = qos.publisher(self, GoalRejection,
+                                             f'{prefix}navigate_waypoints/rejections',
+                                             'navigate_rejections')
             # Raw: a 50 Hz pose stream costs one copy per message, the pose is decoded per tick.
-            self.create_subscription(Odometry, f'{prefix}{pose_topic}', robot.inbox.on_raw, 10,
-                                     raw=True)
-            self.create_subscription(Bool, f'{prefix}latch_engaged',
-                                     lambda msg, r=robot: setattr(r, 'latched', bool(msg.data)), 10)
+            qos.subscription(self, Odometry, f'{prefix}{pose_topic}', qos.pose_key(pose_topic),
+                             'follower', robot.inbox.on_raw, raw=True)
+            qos.subscription(self, Bool, f'{prefix}latch_engaged', 'latch_engaged', 'follower',
+                             lambda msg, r=robot: setattr(r, 'latched', bool(msg.data)))
             robot.server = ActionServer(
                 self, NavigateWaypoints, f'{prefix}navigate_waypoints',
                 execute_callback=functools.partial(self._execute, robot),
@@ -157,11 +158,9 @@ class NavigateServer(Node):
                 cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_QOS)
             self.robots.append(robot)
         # A pair's robot_a carries no latch sensor: it learns that it is latched from the couplings.
-        self.create_subscription(
-            Couplings, '/fleet/couplings', self._on_couplings,
-            QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                       reliability=ReliabilityPolicy.RELIABLE))
-        self.create_subscription(RobotModes, MODES_TOPIC, self._on_modes, MODES_QOS)
+        qos.subscription(self, Couplings, '/fleet/couplings', 'couplings', 'follower',
+                         self._on_couplings)
+        qos.subscription(self, RobotModes, MODES_TOPIC, 'robot_modes', 'follower', self._on_modes)
         self.create_timer(1.0 / rate, self._tick)
         self.diagnostics = Diagnostics(self, self._statuses)
 

@@ -15,10 +15,11 @@ from pathlib import Path
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from omnifleet_ros import qos as qos_table
 from omnifleet_ros.node_runner import run_node
 
 IGNORED = {'/rosout', '/parameter_events'}
@@ -85,7 +86,7 @@ class Recorder(Node):
             connection = self.writer.add_connection(topic, type_name, typestore=self.typestore)
             self.connections[topic] = connection
             self.counts[topic] = 0
-            qos = QoSProfile(depth=100)
+            qos = qos_table.RECORD.profile()
             # Latched topics (the map) need a transient-local subscription to get their message.
             if any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                    for info in self.get_publishers_info_by_topic(topic)):

@@ -3,15 +3,15 @@ built from and read into omnifleet_core.fleet.modes, and the /fleet/claim reques
 from __future__ import annotations
 
 from omnifleet_interfaces.msg import RobotMode as RobotModeMsg, RobotModes
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from omnifleet_core.fleet.modes import Mode, ModeBoard, RobotMode
+from omnifleet_ros import qos
 
 MODES_TOPIC = '/fleet/robot_modes'
 CLAIM_SERVICE = '/fleet/claim'
-# Transient local, depth 1: a late joiner (a restarted navigate server) gets the current modes.
-MODES_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                       reliability=ReliabilityPolicy.RELIABLE)
+# Transient local, depth 1: a late joiner (a restarted navigate server) gets the current modes
+# (omnifleet_ros/qos.py, docs/qos.md).
+MODES_QOS = qos.profile('robot_modes')
 
 
 def modes_msg(board: ModeBoard, stamp) -> RobotModes:

@@ -16,7 +16,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from omnifleet_ros.msg_yaml import goal_fingerprint
-from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
+from omnifleet_ros import qos
+from omnifleet_ros.qos import ACTION_QOS
 
 
 class RosSession:
@@ -89,8 +90,8 @@ class RosSession:
         goal (a ROS 2 goal response carries no reason); collected in ``self.rejections``."""
         if action_name not in self._rejection_topics:
             self._rejection_topics.add(action_name)
-            self.node.create_subscription(GoalRejection, f'{action_name}/rejections',
-                                          self.rejections.append, EVENT_DEPTH)
+            qos.subscription(self.node, GoalRejection, f'{action_name}/rejections',
+                             qos.rejections_key(action_name), 'client', self.rejections.append)
 
     def rejection_reason(self, goal, timeout_s: float = 5.0, action_name: str | None = None) -> str:
         """The published reason for rejecting ``goal`` (matched by its fingerprint)."""

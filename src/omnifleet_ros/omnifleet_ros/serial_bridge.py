@@ -54,6 +54,7 @@ from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
 from omnifleet_core.robot import RobotParams
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.diagnostics import Diagnostics, status
+from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.tf_publishing import RobotFrames
 
@@ -100,12 +101,13 @@ class SerialBridge(Node):
             raise ValueError(f'odom_rate_hz: must be > 0, got {rate}')
         self.params = RobotParams(wheel_radius_m=radius, wheel_base_m=base)
         self.frame = frame_prefix(self.get_namespace())
-        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
-        self.wheel_pub = self.create_publisher(JointState, 'wheel_states', 10)
-        self.imu_pub = self.create_publisher(Imu, 'imu', 10)
+        self.odom_pub = qos.publisher(self, Odometry, 'odom', 'odom')
+        self.wheel_pub = qos.publisher(self, JointState, 'wheel_states', 'wheel_states')
+        self.imu_pub = qos.publisher(self, Imu, 'imu', 'imu')
         self.frames = RobotFrames(self, [(self.frame, '')], self.params)
-        self.latch_pub = self.create_publisher(Bool, 'latch_engaged', 10) if has_latch_sensor else None
-        self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, 10)
+        self.latch_pub = (qos.publisher(self, Bool, 'latch_engaged', 'latch_engaged')
+                          if has_latch_sensor else None)
+        qos.subscription(self, Twist, 'cmd_vel', 'cmd_vel', 'bridge', self._on_cmd_vel)
         self.create_service(SetBool, 'latch', self._on_latch)
         self._latch_engaged: bool | None = None
         self._gyro_angle = 0.0      # rad, integrated since the last imu message

@@ -33,6 +33,7 @@ from omnifleet_core.sim.contacts import CollisionMonitor
 from omnifleet_core.sim.plant import Plant
 from omnifleet_ros.collisions import CollisionReporter, declare_map
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
 
 
@@ -62,8 +63,8 @@ class SimMcuNode(Node):
                                 contacts=contacts)
         self.frame = frame_prefix(self.get_namespace())
         self.collisions = CollisionReporter(self, [self.get_namespace().strip('/') or 'robot'])
-        self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
-        self.fiducial_pub = self.create_publisher(FiducialSightingMsg, 'fiducials', 10)
+        self.truth_pub = qos.publisher(self, Odometry, 'ground_truth', 'ground_truth')
+        self.fiducial_pub = qos.publisher(self, FiducialSightingMsg, 'fiducials', 'fiducials')
         self.mcu.collect_fiducials = True
         self.create_timer(0.05, self._publish_truth)
         self.mcu.start()

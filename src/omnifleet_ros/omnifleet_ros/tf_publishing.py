@@ -20,7 +20,6 @@ from typing import Iterable, Sequence
 
 from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
@@ -29,13 +28,12 @@ from omnifleet_core import description
 from omnifleet_core.description import Transform
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
+from omnifleet_ros import qos
 
 TF_TOPIC = '/tf'
 TF_STATIC_TOPIC = '/tf_static'
-# As tf2_ros: /tf reliable with a deep queue, /tf_static and the descriptions latched.
-TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                         reliability=ReliabilityPolicy.RELIABLE)
+# As tf2_ros: /tf reliable with a deep queue, /tf_static and the descriptions latched (qos.py).
+TF_QOS = qos.profile('tf')
 LISTENER_CHECK_S = 0.5
 
 _STAMP = struct.Struct('<iI')
@@ -112,15 +110,15 @@ class RobotFrames:
                  params: RobotParams = DEFAULT_ROBOT):
         """``robots``: (frame prefix, topic prefix) per robot, e.g. ('robot1/', 'robot1/')."""
         self.params = params
-        self.tf_pub = node.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
-        self.static_pub = node.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
+        self.tf_pub = qos.publisher(node, TFMessage, TF_TOPIC, 'tf')
+        self.static_pub = qos.publisher(node, TFMessage, TF_STATIC_TOPIC, 'tf_static')
         self.description_pubs = []
         frames = []
         static = TFMessage()
         stamp = node.get_clock().now().to_msg()
         for frame, topic in robots:
             base = f'{frame}base_link'
-            pub = node.create_publisher(String, f'{topic}robot_description', LATCHED_QOS)
+            pub = qos.publisher(node, String, f'{topic}robot_description', 'robot_description')
             pub.publish(String(data=description.urdf(frame, params)))
             self.description_pubs.append(pub)
             frames.append((f'{frame}odom', base))

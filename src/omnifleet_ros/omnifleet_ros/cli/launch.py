@@ -264,6 +264,7 @@ def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, NavigateWaypoints
+    from omnifleet_ros import qos
     from omnifleet_ros.diagnostics import ERROR, TOPIC as DIAGNOSTICS_TOPIC, level_value
     from rclpy.action import ActionClient
     from rclpy.signals import SignalHandlerOptions
@@ -291,12 +292,14 @@ def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
             return [f'{t} in the bag' for t in spec.recorded
                     if 'recorder' not in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}]
 
-        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics, 50)
+        qos.subscription(node, DiagnosticArray, DIAGNOSTICS_TOPIC, 'diagnostics', 'view',
+                         on_diagnostics)
         holders = ['navigate_server'] + (['fleet_planner'] if spec.fleet else [])
         for name in names:
             for topic in topics:
-                node.create_subscription(Odometry, f'/{name}/{topic}',
-                                         lambda _m, key=(name, topic): seen.add(key), 1)
+                qos.subscription(node, Odometry, f'/{name}/{topic}',
+                                 qos.key_of(f'/{name}/{topic}') or 'pose', 'ready',
+                                 lambda _m, key=(name, topic): seen.add(key))
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
         servers = {}
         if spec.fleet:

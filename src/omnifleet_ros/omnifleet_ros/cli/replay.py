@@ -61,7 +61,7 @@ def run(args) -> int:
         print(f'--domain: must be in 0..232, got {domain}', file=sys.stderr)
         return 2
     import rclpy
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from omnifleet_ros import qos as qos_table
     from rosbags.rosbag2 import Reader
     from rosgraph_msgs.msg import Clock
 
@@ -78,12 +78,9 @@ def run(args) -> int:
                     print(f'replay: {c.topic}: type {c.msgtype} is not installed here: skipped',
                           flush=True)
                     continue
-                qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-                if latched(c.topic):
-                    qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                                     reliability=ReliabilityPolicy.RELIABLE)
+                qos = (qos_table.RECORD_LATCHED if latched(c.topic) else qos_table.RECORD).profile()
                 publishers[c.id] = node.create_publisher(cls, c.topic, qos)
-            clock_pub = node.create_publisher(Clock, '/clock', 10) if args.clock else None
+            clock_pub = qos_table.publisher(node, Clock, '/clock', 'clock') if args.clock else None
             wanted = [c for c in connections if c.id in publishers]
             count = sum(c.msgcount for c in wanted)
             print(f'replay: playing {count} messages on {len(wanted)} topics of {args.bag} '

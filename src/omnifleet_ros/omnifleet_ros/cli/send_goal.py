@@ -22,6 +22,7 @@ import time
 
 import yaml
 
+from omnifleet_ros import qos
 from omnifleet_ros.qos import ACTION_QOS
 
 COMMAND = 'send-goal'
@@ -94,9 +95,10 @@ def run(args) -> int:
     try:
         digest = goal_fingerprint(goal)
         rejections: list[str] = []
-        node.create_subscription(
-            GoalRejection, f'{args.action_name.rstrip("/")}/rejections',
-            lambda m: rejections.append(m.reason) if m.goal_sha256 == digest else None, 10)
+        action = args.action_name.rstrip('/')
+        qos.subscription(node, GoalRejection, f'{action}/rejections', qos.rejections_key(action),
+                         'client', lambda m: rejections.append(m.reason) if m.goal_sha256 == digest
+                         else None)
         if not client.wait_for_server(timeout_sec=args.server_timeout):
             print(f'Action server {args.action_name} not available after {args.server_timeout} s '
                   f'(is the robot launched? same ROS_DOMAIN_ID?)', file=sys.stderr)
