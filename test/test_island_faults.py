@@ -26,12 +26,11 @@ with its receive time on the machine's monotonic clock, which every namespace sh
 Every move: no two true centres closer than two footprint radii and never in one cell at once.
 Prints the time to report and the rediscovery time of each blackout. The 30 s blackout is the
 issue's own (this case takes about 50 s: the re-planned way round is 9 moves of 2.5 s); the robots
-move on from where the test before left them, so the tests run in this order.
+move on from where the test before left them, so the tests run in this order. The deployment and
+the judges are test/island_deployment.py, which bench/network.py shares.
 """
 from __future__ import annotations
 
-import bisect
-import json
 import math
 import os
 import re
@@ -39,24 +38,17 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
-from omnifleet_core.fleet.adg import DependencyGraph
 from omnifleet_ros.network_island import PROFILES, Island, available
-from omnifleet_ros.testing import new_collision_lines, omnifleet_command, ros_env, unique_domain_id
-from test_split_launch import COMMON, stop_together
+from omnifleet_ros.testing import ros_env, unique_domain_id
+from island_deployment import (TRUTH, Deployment, adg_violations, assert_arrived, assert_safe,
+                               authority, blackout, cell, cell_of, centre, common_args, first_state,
+                               outside, plans_before, restore, stop_together)
 
-MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
-TRUTH = str(Path(__file__).with_name('island_truth.py'))
 ROBOTS = ['robot1', 'robot2']
-CELL_M = 0.5
-COLLISION_M = 0.30              # two footprint radii
-# The fleet completes an action when its pose of the robot is within arrive_radius_m (0.12 m) of the
-# next cell's centre; on ground truth 3 cm more, so that what the fleet had cleared is inside what
-# the truth says it could have cleared (the fleet's pose is odometry, a few mm off with --noise ideal).
-REACHED_M = 0.15
+COMMON = common_args(len(ROBOTS))
 # The fleet names a silent robot unresponsive after 1.2 s (+ one 0.1 s tick); the issue asks for
 # 2 s; at load 10 a kill was reported in 2.9 s (test_fleet_ros): the bound holds at such loads.
 REPORT_BOUND_S = 5.0
@@ -65,124 +57,11 @@ pytestmark = pytest.mark.timeout(420)
 needs_island = pytest.mark.skipif(available() is not None, reason=f'no island: {available()}')
 
 
-def cell(c: int, r: int, theta: float = 0.0) -> list[float]:
-    return [(c + 0.5) * CELL_M, (r + 0.5) * CELL_M, theta]
-
-
-def cell_of(x: float, y: float) -> tuple[int, int]:
-    return int(x // CELL_M), int(y // CELL_M)
-
-
-def centre(c: tuple[int, int]) -> tuple[float, float]:
-    return (c[0] + 0.5) * CELL_M, (c[1] + 0.5) * CELL_M
-
-
-# The deployment --------------------------------------------------------------------------------
-
-class Deployment:
-    """The launchers, one truth probe per robot (in its namespace) and the mover (fleet namespace)."""
-
-    def __init__(self, island: Island, env: dict, fleet_env: dict | None = None):
-        self.island = island
-        self.env = env
-        self.fleet_env = {**env, **(fleet_env or {})}     # the fleet host's processes
-        self.launchers: dict = {}
-        self.probes: dict = {}
-        self.mover = None
-
-    def start_robots(self) -> None:
-        for robot in ROBOTS:
-            self.launchers[robot] = self.island.run(
-                robot, omnifleet_command('launch', *COMMON, '--role', 'robot', '--robot', robot),
-                self.env, name=f'{robot}:launch')
-            self.probes[robot] = self.island.run(robot, [sys.executable, TRUTH, robot],
-                                                 self.env, name=f'{robot}:truth', stdin=True)
-        for robot in ROBOTS:
-            self.launchers[robot].wait_for_line(r'\[launch\] ready: role ', 150)
-            self.probes[robot].wait_for_line(r'^ready$', 60)
-
-    def start_fleet(self, respawn: bool = False) -> None:
-        """The fleet role; ``respawn``: its launcher restarts a node that dies."""
-        args = [a for a in COMMON if a != '--no-respawn' or not respawn]
-        self.launchers['fleet'] = self.island.run(
-            'fleet', omnifleet_command('launch', *args, '--role', 'fleet'), self.fleet_env,
-            name='fleet:launch')
-        self.launchers['fleet'].wait_for_line(r'\[launch\] ready: role ', 150)
-        self.mover = self.island.run('fleet', [sys.executable, MOVER, ','.join(ROBOTS), '--events'],
-                                     self.fleet_env, name='fleet:mover', stdin=True)
-        self.mover.wait_for_line(r'^ready$', 60)
-
-    def stop(self) -> None:
-        procs = [p for p in (self.mover, *self.probes.values(), *self.launchers.values())
-                 if p is not None]
-        took = stop_together(procs)
-        print(f'ended (s after the stop): {took}')
-
-    # Reading what the processes printed --------------------------------------------------------
-    def marks(self) -> dict:
-        """Where each process's output stands now (the start of a move's records)."""
-        return {'mover': len(self.mover.lines), **{r: len(p.lines) for r, p in self.probes.items()}}
-
-    def truth(self, robot: str, since: dict) -> list[tuple[float, float, float]]:
-        out = []
-        for line in self.probes[robot].lines[since[robot]:]:
-            if line.startswith('truth '):
-                _, t, x, y = line.split()
-                out.append((float(t), float(x), float(y)))
-        return out
-
-    def events(self, kind: str, since: dict) -> list[tuple[float, list[str]]]:
-        out = []
-        for line in self.mover.lines[since['mover']:]:
-            if line.startswith(kind + ' '):
-                parts = line.split()
-                out.append((float(parts[1]), parts[2:]))
-        return out
-
-    def wait_truth(self, robot: str, since: dict, ready, timeout_s: float, what: str):
-        """Wait until ``ready(x, y)`` holds for a true pose of ``robot`` since ``since``."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for t, x, y in self.truth(robot, since):
-                if ready(x, y):
-                    return t, x, y
-            time.sleep(0.05)
-        raise AssertionError(f'{robot} never {what} within {timeout_s} s; mover:\n'
-                             f'{self.mover.output_tail(20)}')
-
-    def wait_event(self, kind: str, since: dict, robot: str, after: float, wanted, timeout_s: float,
-                   what: str) -> float:
-        """The receive time of the first ``kind`` event (feedback, modes) at or after ``after`` in
-        which ``wanted(state of robot)`` holds; waits for it up to ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            t = first_state(self.events(kind, since), robot, after, wanted)
-            if t is not None:
-                return t
-            time.sleep(0.05)
-        raise AssertionError(f'{robot} not {what} in the {kind} within {timeout_s} s of '
-                             f'{after:.2f}:\n{self.mover.output_tail(10)}')
-
-    def send(self, goals: dict[str, list[float]], timeout_s: float = 150.0,
-             fresh: list[str] | None = None) -> None:
-        """A FleetMove of every robot to ``goals``; ``fresh``: the robots whose ground truth the
-        mover waits for after the result (default every robot)."""
-        new_collision_lines()
-        request = {'goals': [goals[r] for r in ROBOTS], 'timeout_s': timeout_s}
-        if fresh is not None:
-            request['fresh'] = fresh
-        self.mover.send(json.dumps(request) + '\n')
-
-    def result(self, since: dict, timeout_s: float = 170.0) -> dict:
-        return json.loads(self.mover.wait_for_line(r'^result (.*)', timeout_s,
-                                                   start=since['mover']).group(1))
-
-
 @pytest.fixture(scope='module')
 def faults():
     env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     with Island(['fleet', *ROBOTS]) as island:
-        deployment = Deployment(island, env)
+        deployment = Deployment(island, env, ROBOTS, COMMON)
         try:
             began = time.monotonic()
             deployment.start_robots()
@@ -197,126 +76,6 @@ def faults():
     assert f'{island.prefix}-' not in left, f'namespaces left behind: {left}'
 
 
-# Judging on ground truth ---------------------------------------------------------------------
-
-def plans_before(d: Deployment, since: dict, t: float) -> dict[str, list[tuple[int, int]]]:
-    """Each robot's plan as the fleet last published it before time ``t``."""
-    plans = {}
-    for at, (name, *cells) in d.events('plan', since):
-        if at < t:
-            plans[name] = [tuple(int(v) for v in c.split(',')) for c in cells]
-    assert set(plans) == set(ROBOTS), f'no plan of {set(ROBOTS) - set(plans)} before {t}'
-    return plans
-
-
-def completed_on_truth(actions, track, until: float) -> int:
-    """How many of ``actions`` the robot had completed on ground truth by ``until``."""
-    k = 0
-    for t, x, y in track:
-        if t > until:
-            break
-        if k < len(actions) and math.dist((x, y), centre(actions[k].goal)) < REACHED_M:
-            k += 1
-    return k
-
-
-def authority(plans, tracks, robot: str, at: float) -> list[tuple[int, int]]:
-    """The cells ``robot`` may occupy from time ``at`` on without word from the fleet: its plan up to
-    its first action that waits for another robot's action not complete on ground truth by ``at``.
-    What the fleet had cleared is within this (the fleet's view of the others lags the truth)."""
-    graph = DependencyGraph.from_paths([plans[r] for r in ROBOTS])
-    done = [completed_on_truth(graph.actions[i], tracks[r], at) for i, r in enumerate(ROBOTS)]
-    i = ROBOTS.index(robot)
-    h = done[i]
-    while h < len(graph.actions[i]) and all(k < done[o] for o, k in graph.depends_on[i][h]):
-        h += 1
-    return [graph.starts[i]] + [a.goal for a in graph.actions[i][:h]]
-
-
-def adg_violations(plans, tracks, until: float) -> list[str]:
-    """Entries into a cell, on ground truth before ``until``, while a robot the plan has leave it
-    earlier had not yet left it (entered its next cell)."""
-    graph = DependencyGraph.from_paths([plans[r] for r in ROBOTS])
-    entered = []
-    for i, r in enumerate(ROBOTS):
-        times, k = [], 0
-        for t, x, y in tracks[r]:
-            if t > until:
-                break
-            if k < len(graph.actions[i]) and cell_of(x, y) == graph.actions[i][k].goal:
-                times.append(t)
-                k += 1
-        entered.append(times)
-    out = []
-    for j, per in enumerate(graph.depends_on):
-        for l, deps in enumerate(per):
-            if l >= len(entered[j]):
-                continue
-            for o, k in deps:
-                if k >= len(entered[o]) or entered[o][k] > entered[j][l]:
-                    out.append(f'{ROBOTS[j]} entered {graph.actions[j][l].goal} at '
-                               f'{entered[j][l]:.2f} before {ROBOTS[o]} left it')
-    return out
-
-
-def closest_and_shared(tracks) -> tuple[float, list[str]]:
-    """The closest the two true centres came, and the times both were in one cell (each sample of
-    one robot against the other's latest sample received before it)."""
-    a, b = (tracks[r] for r in ROBOTS)
-    times_b = [t for t, _, _ in b]
-    closest, shared = math.inf, []
-    for t, x, y in a:
-        j = bisect.bisect_right(times_b, t) - 1
-        if j < 0:
-            continue
-        _, bx, by = b[j]
-        closest = min(closest, math.hypot(x - bx, y - by))
-        if cell_of(x, y) == cell_of(bx, by):
-            shared.append(f'{t:.2f}: both in {cell_of(x, y)}')
-    return closest, shared
-
-
-def outside(track, cells, t0: float, t1: float) -> list[str]:
-    allowed = set(cells)
-    return [f'{t:.2f}: ({x:.3f}, {y:.3f}) in {cell_of(x, y)}' for t, x, y in track
-            if t0 <= t <= t1 and cell_of(x, y) not in allowed]
-
-
-def first_state(events, robot: str, after: float, wanted) -> float | None:
-    for t, fields in events:
-        states = dict(f.split('=', 1) for f in fields)
-        if t >= after and robot in states and wanted(states[robot]):
-            return t
-    return None
-
-
-def assert_safe(tracks) -> float:
-    closest, shared = closest_and_shared(tracks)
-    assert closest > COLLISION_M, f'true centres {closest:.3f} m apart (collision below {COLLISION_M})'
-    assert shared == [], shared[:5]
-    assert new_collision_lines() == []
-    return closest
-
-
-def assert_arrived(answer: dict, goals: dict, robots) -> None:
-    for robot in robots:
-        tx, ty, _ = answer['truth'][robot]
-        x, y, _ = goals[robot]
-        assert math.hypot(tx - x, ty - y) < 0.03, (robot, answer['truth'][robot], (x, y))
-
-
-def blackout(d: Deployment, robot: str) -> float:
-    t0 = time.monotonic()
-    d.island.set_profile(robot, PROFILES['blackout'])
-    return t0
-
-
-def restore(d: Deployment, robot: str) -> float:
-    t1 = time.monotonic()
-    d.island.set_profile(robot, PROFILES['clean'])
-    return t1
-
-
 # The tests ------------------------------------------------------------------------------------
 
 @needs_island
@@ -328,7 +87,7 @@ def test_with_multicast_blocked_the_deployment_discovers_itself_by_static_peers(
         # Only the fleet's host lists the others (the robots' addresses): a participant found by
         # unicast answers it, so the robots need not know the fleet's address.
         peers = {'ROS_STATIC_PEERS': ';'.join(island.address(r) for r in ROBOTS)}
-        d = Deployment(island, env, fleet_env=peers)
+        d = Deployment(island, env, ROBOTS, COMMON, fleet_env=peers)
         try:
             d.start_robots()
             before = island.stats()

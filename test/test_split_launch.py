@@ -10,8 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -22,6 +20,7 @@ import pytest
 from omnifleet_ros.cli import launch, main as cli_main
 from omnifleet_ros.network_island import PROFILES, Island, available
 from omnifleet_ros.testing import new_collision_lines, omnifleet_command, ros_env, unique_domain_id
+from island_deployment import common_args, stop_together
 
 MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
 # 2 robots, not the acceptance's 4: with 4 the three moves alone took 123 s (21-26 s each; 143 s of CPU
@@ -30,8 +29,7 @@ MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
 N_ROBOTS = 2
 ROBOTS = [f'robot{i}' for i in range(1, N_ROBOTS + 1)]
 COLLISION_M = 0.30              # two footprint radii
-COMMON = ['--sim', '--robots', str(N_ROBOTS), '--localization', 'odom', '--noise', 'ideal',
-          '--no-respawn']
+COMMON = common_args(N_ROBOTS)
 pytestmark = pytest.mark.timeout(300)
 needs_island = pytest.mark.skipif(available() is not None, reason=f'no island: {available()}')
 
@@ -75,30 +73,6 @@ def split():
     # Leaving the island ended every process by its pid and removed the namespaces.
     left = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
     assert f'{island.prefix}-' not in left, f'namespaces left behind: {left}'
-
-
-def stop_together(procs, grace_s: float = 10.0) -> dict[str, float]:
-    """SIGINT to every process group at once (each launcher then ends its nodes; a process fed on
-    stdin gets its end of input instead), then each ended by its pid (Process.stop: SIGTERM,
-    SIGKILL) if it is not gone within ``grace_s``. Returns how long each took [s]."""
-    start = time.monotonic()
-    for proc in procs:
-        try:
-            if proc.proc.stdin is not None:
-                proc.proc.stdin.close()
-            else:
-                os.killpg(proc.pid, signal.SIGINT)
-        except (ProcessLookupError, BrokenPipeError):
-            pass
-    took = {}
-    for proc in procs:
-        try:
-            proc.wait(max(0.1, start + grace_s - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            pass
-        proc.stop()
-        took[proc.name] = round(time.monotonic() - start, 1)
-    return took
 
 
 def move_every_robot(split) -> dict:
