@@ -29,6 +29,7 @@ pytestmark = pytest.mark.timeout(240)
 INFINITE = Duration(seconds=2147483647, nanoseconds=2147483647)
 # The probe's own node and rclpy's per-node topics are not the deployment's.
 PROBE = 'qos_table_probe'
+UNKNOWN = '_NODE_NAME_UNKNOWN_'     # an endpoint discovered before its node's name
 
 
 EXPECTED = [f'/{r}/{t}' for r in ('robot1', 'robot2')
@@ -107,34 +108,45 @@ def test_every_topic_of_a_launch_is_in_the_table_with_the_qos_the_table_gives():
                     return False
                 ends = [i for n in names for i in (*probe.node.get_publishers_info_by_topic(n),
                                                   *probe.node.get_subscriptions_info_by_topic(n))]
-                return all(i.node_name != '_NODE_NAME_UNKNOWN_' for i in ends) and all(
+                return all(i.node_name != UNKNOWN for i in ends) and all(
                     'dashboard' in {i.node_name for i in probe.node.get_subscriptions_info_by_topic(t)}
                     for t in ('/robot1/plan', '/robot2/plan'))
             probe.wait(complete, 60, 'every expected topic with its nodes discovered')
-            topics = sorted(name for name, _ in probe.node.get_topic_names_and_types())
-            missing, wrong, checked = [], [], 0
-            for name in topics:
-                if name.startswith(qos.INFRASTRUCTURE):
-                    continue
-                key = qos.key_of(name)
-                if key is None:
-                    missing.append(name)
-                    continue
-                entry = qos.TOPICS[key]
-                for info in probe.node.get_publishers_info_by_topic(name):
-                    if info.node_name in (PROBE, 'recorder'):
+            # The recorder subscribes to each topic as it finds it (every 0.5 s): an endpoint made
+            # after the wait above is seen before its node's name is. Check again until every
+            # endpoint has its name.
+            def check():
+                topics = sorted(name for name, _ in probe.node.get_topic_names_and_types())
+                missing, wrong, checked, unknown = [], [], 0, []
+                for name in topics:
+                    if name.startswith(qos.INFRASTRUCTURE):
                         continue
-                    checked += 1
-                    if seen(info.qos_profile) != want(entry.writer):
-                        wrong.append(f'{name} published by {info.node_name}: {seen(info.qos_profile)}'
-                                     f', the table says {want(entry.writer)}')
-                for info in probe.node.get_subscriptions_info_by_topic(name):
-                    if info.node_name in (PROBE, 'recorder') or '/_action/' in name:
-                        continue            # (action clients' own readers: rclpy's defaults)
-                    checked += 1
-                    if seen(info.qos_profile) not in {want(q) for q in entry.readers.values()}:
-                        wrong.append(f'{name} read by {info.node_name}: {seen(info.qos_profile)}, '
-                                     f'not one of the table\'s readers {sorted(entry.readers)}')
+                    key = qos.key_of(name)
+                    if key is None:
+                        missing.append(name)
+                        continue
+                    entry = qos.TOPICS[key]
+                    for info in probe.node.get_publishers_info_by_topic(name):
+                        if info.node_name == UNKNOWN:
+                            unknown.append(name)
+                        if info.node_name in (PROBE, 'recorder', UNKNOWN):
+                            continue
+                        checked += 1
+                        if seen(info.qos_profile) != want(entry.writer):
+                            wrong.append(f'{name} published by {info.node_name}: '
+                                         f'{seen(info.qos_profile)}, the table says {want(entry.writer)}')
+                    for info in probe.node.get_subscriptions_info_by_topic(name):
+                        if info.node_name == UNKNOWN:
+                            unknown.append(name)
+                        if info.node_name in (PROBE, 'recorder', UNKNOWN) or '/_action/' in name:
+                            continue            # (action clients' own readers: rclpy's defaults)
+                        checked += 1
+                        if seen(info.qos_profile) not in {want(q) for q in entry.readers.values()}:
+                            wrong.append(f'{name} read by {info.node_name}: {seen(info.qos_profile)}, '
+                                         f'not one of the table\'s readers {sorted(entry.readers)}')
+                return None if unknown else (topics, missing, wrong, checked)
+            topics, missing, wrong, checked = probe.wait(check, 30,
+                                                         'every endpoint with its node\'s name')
             print(f'{len(topics)} topics, {checked} endpoints checked against the table')
             assert missing == [], f'topics the QoS table does not have: {missing}'
             assert wrong == [], '\n'.join(wrong)
