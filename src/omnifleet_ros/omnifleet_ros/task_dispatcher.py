@@ -100,6 +100,7 @@ class _Run:
     canceling: bool = False
     evicted: tuple = ()              # robots taken along to make room in the running move
     finish_canceled: bool = False    # canceled: the pair is being undocked, then the task ends
+    requeue_reason: str = ''         # a docked pair's step failed: undocking, then re-queued
     refused: str = ''                # fingerprint of the last FleetMove refused (reason not judged yet)
     last_reason: str = ''
 
@@ -385,12 +386,15 @@ class TaskDispatcher(Node):
                                                f'{run.rejections} times: {reason}', now)
                         return
         kind, payload = run.steps[run.index]
+        blockers = self._in_the_way(task) if kind == 'carry' else {}
+        if blockers:        # idle robots parked on the pair's way: moved aside first, on their own
+            kind, payload = 'clear', blockers
         run.token = next(self._tokens)      # unique across runs: a re-queued task's old goal is stale
         token = run.token
         run.sent = True
-        if kind in ('move', 'carry'):
-            robots = dict(payload) if kind == 'move' else {run.pair: payload}
-            run.evicted = tuple(self._make_room(task, robots))
+        if kind in ('move', 'carry', 'clear'):
+            robots = dict(payload) if kind != 'carry' else {run.pair: payload}
+            run.evicted = tuple(blockers) if kind == 'clear' else tuple(self._make_room(task, robots))
             goal = FleetMove.Goal(robots=list(robots),
                                   goals=[Waypoint(x=float(x), y=float(y), theta=float(t))
                                          for x, y, t in robots.values()])
@@ -435,6 +439,46 @@ class TaskDispatcher(Node):
             self.get_logger().info(f'task {task.id[:8]}: {name} makes room at {spot}')
         return out
 
+    def _in_the_way(self, task: Task) -> dict:
+        """{robot: spare point} for the idle robots without a task standing where a pair task's
+        docked pair will pass: a shortest path of cells from the pick-up to the drop-off, each with its
+        neighbours along the pair's long axis (the fleet plans a pair around the other robots' cells,
+        and a pair, three cells long, cannot pass a robot in a one-cell aisle)."""
+        step = partner_cell((0, 0), task.spec.pickup[2])
+        axis = (step[0] // 2, step[1] // 2)
+        table = self.cache.to(task.dropoff_cell)
+        cell, swept = task.pickup_cell, set()
+        while True:
+            swept.update({cell, (cell[0] + axis[0], cell[1] + axis[1]),
+                          (cell[0] - axis[0], cell[1] - axis[1])})
+            d = table[self.fits.index(cell)]
+            if d <= 0:
+                break
+            nxt = [(cell[0] + dc, cell[1] + dr) for dc, dr in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+            nxt = [c for c in nxt if self.fits.in_bounds(c) and table[self.fits.index(c)] == d - 1]
+            if not nxt:
+                break
+            cell = nxt[0]
+        busy = self._busy()
+        standing = {n: self._cell_of(n) for n in self.names}
+        used = set(swept) | {c for c in standing.values() if c is not None}
+        for t in self.queue.open_tasks():
+            used.update((t.pickup_cell, t.dropoff_cell))
+        out = {}
+        for name, cell in standing.items():
+            mode = self.modes.get(name)
+            if (cell not in swept or name in task.robots or name in busy or mode is None
+                    or mode.mode is not Mode.IDLE or mode.owner):
+                continue
+            spot = self._nearest_spare(cell, used)
+            if spot is not None:
+                used.add(spot)
+                x, y = self.grid.cell_to_world(spot)
+                out[name] = (x, y, 0.0)
+                self.get_logger().info(f'task {task.id[:8]}: {name} moves aside to {spot} for the '
+                                       f'pair')
+        return out
+
     def _nearest_spare(self, cell, used):
         table = self.cache.to(cell)
         best = None
@@ -460,7 +504,7 @@ class TaskDispatcher(Node):
             if run.canceling:
                 self._end(task_id, TaskState.CANCELED, 'canceled by its client', now)
                 return
-            if kind in ('move', 'carry'):
+            if kind in ('move', 'carry', 'clear'):
                 run.refused = goal_fingerprint(goal)   # its reason is judged before the next send
             else:
                 run.rejections += 1
@@ -507,16 +551,38 @@ class TaskDispatcher(Node):
             self._end(task_id, TaskState.CANCELED, f'canceled by its client (during its {kind}: '
                       f'the robots stopped)', now)
             return
+        if kind == 'clear':                 # the way is clear (or not yet): the carry goes next
+            if status != GoalStatus.STATUS_SUCCEEDED:
+                run.last_reason = (f'moving robots aside for the pair: '
+                                   f'{getattr(result, "error_msg", "") or f"status {status}"}')
+                run.retry_at = now + RETRY_S
+                return
+            self._drive(task_id, now)
+            return
         if status != GoalStatus.STATUS_SUCCEEDED:
             why = (result.error_msg if result is not None and result.error_msg
                    else run.last_reason or f'status {status}')
             lost = self._lost_robot(task, result)
-            self._requeue(task_id, f'its {kind} failed: {why}', now, lost=lost)
+            if run.requeue_reason:           # the undock after a failed step failed too
+                self._requeue(task_id, run.requeue_reason + f'; its undock failed: {why}', now,
+                              lost=lost)
+            elif run.pair and kind != 'undock' and not lost:
+                # A docked pair is released before its task goes back to the queue: left docked,
+                # its two robots would stay coupled, and the task's next robots blocked by them.
+                run.requeue_reason = f'its {kind} failed: {why}'
+                run.steps, run.index, run.retry_at = [('undock', None)], 0, now
+                self.get_logger().warning(f'task {task_id[:8]}: {run.requeue_reason}; undocking '
+                                          f'{run.pair} before it is re-queued')
+            else:
+                self._requeue(task_id, f'its {kind} failed: {why}', now, lost=lost)
             return
         if kind == 'dock':
             run.pair = result.coupled_name
         elif kind == 'undock':
             run.pair = ''
+            if run.requeue_reason:
+                self._requeue(task_id, run.requeue_reason + ' (the pair was undocked)', now)
+                return
         run.index += 1
         if run.finish_canceled and run.index >= len(run.steps):
             self._end(task_id, TaskState.CANCELED, 'canceled by its client (the pair undocked)', now)
