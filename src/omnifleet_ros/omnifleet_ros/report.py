@@ -201,7 +201,7 @@ def write_report(out_dir: str | Path, records: list[dict], mission: dict | None 
         parts += [f"Run of {mission.get('started', '?')}: noise profile `{mission.get('noise', '?')}`, "
                   f"seed {mission.get('seed', '?')}, {len(mission.get('events', []))} goals; "
                   f"wall time {mission.get('wall_time_s', 0):.0f} s.", '']
-    parts += ['## Tracking against the paper (Table 5.1)', '',
+    parts += [] if not records else ['## Tracking against the paper (Table 5.1)', '',
               'Cross-track deviation from the segment between the previous and the current target '
               'waypoint, every sample; "odom" is the pose the robot followed and believed (its '
               'fused estimate when localization runs, else wheel odometry: what the paper '
@@ -348,8 +348,9 @@ def _coupled_windows(events: list[dict]) -> list[tuple[set, int, int]]:
     return windows
 
 
-def _closest_approach(streams: dict, robots: list[str], events: list[dict]):
-    """Smallest centre distance between two robots sampled at 10 Hz, pairs while docked excepted."""
+def _closest_approach(streams: dict, robots: list[str], events: list[dict], windows=None):
+    """Smallest centre distance between two robots sampled at 10 Hz, pairs while docked excepted
+    (``windows``: [(members, start_ns, end_ns)], else the dock and undock events')."""
     import numpy as np
     tracks = {r: np.array(streams.get(f'/{r}/ground_truth', []), dtype=float) for r in robots}
     tracks = {r: t for r, t in tracks.items() if len(t)}
@@ -360,7 +361,7 @@ def _closest_approach(streams: dict, robots: list[str], events: list[dict]):
     times = np.arange(t0, t1, 1e8)
     pos = {r: (np.interp(times, t[:, 0], t[:, 1]), np.interp(times, t[:, 0], t[:, 2]))
            for r, t in tracks.items()}
-    windows = _coupled_windows(events)
+    windows = _coupled_windows(events) if windows is None else windows
     best, best_pair = None, None
     names = sorted(pos)
     for i, a in enumerate(names):
@@ -479,3 +480,102 @@ def _warehouse_figure(streams: dict, robots: list[str], path: Path) -> Path | No
     fig.savefig(path, dpi=110, bbox_inches='tight')
     plt.close(fig)
     return path
+
+
+def shift_pair_windows(shift: dict) -> list[tuple[set, int, int]]:
+    """The times each pair task's two robots may touch: while both served it (from the first
+    feedback naming them until it ended), as (members, start_ns, end_ns) on the bag's clock."""
+    out = []
+    for r in shift['records']:
+        if r['needs_pair'] and r['busy']:
+            members = {b[0] for b in r['busy']}
+            if len(members) >= 2:
+                start = min(b[1] for b in r['busy'])
+                end = max(b[2] for b in r['busy'])
+                out.append((members, shift['start_ns'] + int(start * 1e9),
+                            shift['start_ns'] + int(end * 1e9)))
+    return out
+
+
+def shift_closest_approach(streams: dict, shift: dict):
+    """(gap [m], (robot, robot)) on ground truth over the bag, pairs serving a pair task together
+    excepted (5 s margin either side, as for the demo's docks)."""
+    robots = sorted({t.split('/')[1] for t in streams if t.endswith('/ground_truth')})
+    return _closest_approach(streams, robots, [], windows=shift_pair_windows(shift))
+
+
+def shift_sections(run_dir: str | Path, shift: dict, bag: str = 'bag_shift') -> list[str]:
+    """Markdown and plots of a shift (``scripts/demo --shift``): throughput over time, latency
+    distribution, utilisation, closest approach (ground truth from the bag), every task's outcome."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    run_dir = Path(run_dir)
+    fig_dir = run_dir / 'figures'
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    f = shift['figures']
+    parts = ['## Shift', '',
+             f"{len(shift['robots'])} robots on `{shift['map']}` for {shift['minutes']:g} min of task "
+             f"arrivals (seed {shift['seed']}, {shift['rate_per_min']:g} tasks/min, "
+             f"{shift['pair_share'] * 100:.0f} % needing a pair), then up to {shift['drain_s']:.0f} s "
+             f"for the open tasks to end; {f['span_s']:.0f} s in all. Load average "
+             f"{shift.get('load_before', '?')} before, {shift.get('load_after', '?')} after.", '',
+             '| sent | accepted | rejected | delivered | failed | canceled | open at the end | pair tasks '
+             '(delivered) | throughput [tasks/min] | latency p50 / p90 / max [s] |',
+             '|---|---|---|---|---|---|---|---|---|---|',
+             f"| {f['sent']} | {f['accepted']} | {f['rejected']} | {f['delivered']} | {f['failed']} "
+             f"| {f['canceled']} | {f['open']} | {f['pair_tasks']} ({f['pair_delivered']}) | "
+             f"{f['throughput_per_min']:.2f} | {f['latency_p50_s']:.1f} / {f['latency_p90_s']:.1f} / "
+             f"{f['latency_max_s']:.1f} |", '',
+             'Latency: from the task\'s acceptance to its delivery (delivered tasks). Throughput: '
+             'tasks delivered over the whole span.', '']
+    per_min = f['delivered_per_minute']
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.bar([i + 0.5 for i in range(len(per_min))], per_min, width=0.9)
+    ax.set_xlabel('minute of the shift')
+    ax.set_ylabel('tasks delivered')
+    ax.set_title('Throughput over time')
+    fig.savefig(fig_dir / 'shift_throughput.png', dpi=100, bbox_inches='tight')
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 3))
+    if f['latency_s']:
+        ax.hist(f['latency_s'], bins=min(30, max(5, len(f['latency_s']) // 2)))
+    ax.set_xlabel('latency, accepted -> delivered [s]')
+    ax.set_ylabel('tasks')
+    ax.set_title('Task latency')
+    fig.savefig(fig_dir / 'shift_latency.png', dpi=100, bbox_inches='tight')
+    plt.close(fig)
+    parts += ['![throughput](figures/shift_throughput.png)', '',
+              '![latency](figures/shift_latency.png)', '',
+              'Tasks delivered per minute: ' + ', '.join(str(n) for n in per_min) + '.', '',
+              '### Utilisation', '', 'Share of the span each robot served a task (from the '
+              'feedback naming it on its way to a pick-up until the task ended or was re-queued).', '',
+              '| robot | busy |', '|---|---|']
+    parts += [f'| {r} | {u * 100:.0f} % |' for r, u in f['utilisation'].items()] + ['']
+    gap, pair = None, None
+    if (run_dir / bag).exists():
+        streams = read_bag(run_dir / bag)
+        gap, pair = shift_closest_approach(streams, shift)
+        figure = _warehouse_figure(streams, sorted(shift['robots']), fig_dir / 'shift_map.png')
+        if figure:
+            parts += ['![shift](figures/shift_map.png)', '']
+    if gap is not None:
+        parts += [f'Closest approach of two robots (ground truth, centre to centre; the two robots '
+                  f'of a pair task excepted while they served it): **{gap * 1000:.0f} mm** '
+                  f'({pair[0]} and {pair[1]}); robots touch at 300 mm.', '']
+    parts += ['### Every task', '', '| task | pair | sent [s] | outcome | robots | attempts | '
+              'latency [s] | reason |', '|---|---|---|---|---|---|---|---|']
+    for r in shift['records']:
+        outcome = (r['state'] or 'open') if r['accepted'] else 'rejected'
+        reason = r['error_msg'] if r['accepted'] else r['rejected_reason']
+        latency = (f"{r['ended_s'] - r['accepted_s']:.1f}" if r['state'] == 'delivered' else '-')
+        parts.append(f"| {r['name']} | {'yes' if r['needs_pair'] else ''} | {r['sent_s']:.1f} | "
+                     f"{outcome} | {', '.join(r['robots']) or '-'} | {r['attempts']} | {latency} | "
+                     f"{reason.replace('|', '/')} |")
+    parts.append('')
+    if f['unaccounted']:
+        parts += [f"**Unaccounted** (open at the end, canceled, or failed without a reason): "
+                  f"{', '.join(f['unaccounted'])}", '']
+    shift['closest_approach_m'] = gap
+    shift['closest_pair'] = list(pair) if pair else None
+    return parts

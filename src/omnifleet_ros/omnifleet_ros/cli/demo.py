@@ -10,6 +10,12 @@ go-to-pose controller (`seed`) and with ours (`tracker`), each on a freshly laun
 same seed on an open floor (the square would cross the warehouse's racks), for Table 5.1.
 The simulator's collisions (/sim/collisions in every bag) are counted in the report and printed at
 the end; any collision fails the demo.
+``--shift [MINUTES]`` (default 3) runs a continuous shift instead: ``--robots`` (default 8) robots on
+the warehouse map, a seeded stream of tasks (omnifleet_core.fleet.shift.task_stream; a share needs a
+docked pair) sent through /fleet/task while the robots move (omnifleet_ros.shift), recorded to
+``bag_shift``; the report adds throughput over time, the latency distribution, each robot's
+utilisation, the closest approach on ground truth and every task's outcome. It exits 0 only if every
+accepted task was delivered or failed with a reason and nothing collided.
 Every topic is recorded to rosbag2 MCAP files in the run directory; the demo prints one line per
 event and ends by writing ``runs/<timestamp>/report.md`` and printing its path.
 """
@@ -44,6 +50,22 @@ def add_arguments(parser) -> None:
                              'the demo never talks to other ROS processes)')
     parser.add_argument('--skip-warehouse', action='store_true', help='only the paper\'s square')
     parser.add_argument('--skip-square', action='store_true', help='only the warehouse mission')
+    parser.add_argument('--shift', nargs='?', const=3.0, type=float, default=None, metavar='MINUTES',
+                        help='run a continuous shift of task arrivals for MINUTES (default 3) instead '
+                             'of the mission and the square')
+    parser.add_argument('--robots', type=int, default=8, help='with --shift: robots (default 8)')
+    parser.add_argument('--task-rate', type=float, default=0.0, metavar='PER_MIN',
+                        help='with --shift: task arrivals per minute (default 0.6 per robot)')
+    parser.add_argument('--pair-share', type=float, default=0.2,
+                        help='with --shift: share of tasks that need a docked pair (default 0.2)')
+    parser.add_argument('--max-task-cells', type=int, default=0, metavar='N',
+                        help='with --shift: short errands, each pick-up within N cells of travel of a '
+                             'robot\'s start and its drop-off within N of the pick-up (default: any)')
+    parser.add_argument('--localization', choices=('fused', 'odom'), default='',
+                        help='with --shift: the robots\' localization (default: the launcher\'s, fused)')
+    parser.add_argument('--drain', type=float, default=240.0, metavar='SECONDS',
+                        help='with --shift: how long to wait after the last arrival for the open '
+                             'tasks to end (default 240)')
     parser.add_argument('--dashboard', nargs='?', const=8080, type=int, default=None, metavar='PORT',
                         help='also serve the live web dashboard (default port 8080) and keep the '
                              'warehouse running after the mission until Ctrl-C')
@@ -220,6 +242,65 @@ def run_square(run_dir: Path, args, domain: int, mission: dict) -> bool:
     return ok
 
 
+def run_shift(run_dir: Path, args, domain: int) -> tuple[bool, dict]:
+    """The shift: launch ``args.robots`` robots recording to ``bag_shift``, send the task stream,
+    wait for the open tasks; returns (whether every step ran, the shift's data for the report)."""
+    from dataclasses import asdict
+
+    from omnifleet_core.fleet.scenario import DEFAULT_MAP, default_scenario
+    from omnifleet_core.fleet.shift import shift_figures, task_stream
+    from omnifleet_ros.shift import ShiftClient
+
+    if args.robots < 2:
+        raise SystemExit('--robots: a shift needs at least 2 robots (pair tasks), got '
+                         f'{args.robots}')
+    if not (math.isfinite(args.shift) and args.shift > 0):
+        raise SystemExit(f'--shift: expected minutes > 0, got {args.shift}')
+    scenario = default_scenario(args.robots)
+    fits = scenario.grid.inflated(0.15)
+    rate = args.task_rate or 0.6 * args.robots
+    starts = {scenario.grid.world_to_cell(p.x, p.y) for p in scenario.robots.values()}
+    stream = task_stream(fits, args.shift, rate, args.seed, args.pair_share, avoid=starts,
+                         max_cells=args.max_task_cells, near=starts)
+    _say(f'shift: {len(stream)} tasks over {args.shift:g} min ({rate:g}/min, '
+         f'{sum(t.spec.needs_pair for t in stream)} needing a pair) for {args.robots} robots')
+    argv = ['launch', '--sim', '--robots', str(args.robots), '--noise', args.noise,
+            '--seed', str(args.seed), '--record', str(run_dir / 'bag_shift'),
+            '--ready-timeout', str(max(60, 10 * args.robots))]
+    if args.localization:
+        argv += ['--localization', args.localization]
+    if args.dashboard is not None:
+        argv += ['--dashboard', str(args.dashboard)]
+    shift = {'map': DEFAULT_MAP.name, 'robots': list(scenario.robots), 'minutes': args.shift,
+             'seed': args.seed, 'rate_per_min': rate, 'pair_share': args.pair_share,
+             'drain_s': args.drain, 'load_before': _load()}
+    ok = True
+    launched = []
+    try:
+        with _launched(argv, domain, 120 + 15 * args.robots,
+                       lambda: ShiftClient(log=lambda t: _say(f'shift: {t}'))) as (launcher, client):
+            launched.append(launcher)
+            _say(f'warehouse up: {args.robots} robots on {DEFAULT_MAP.name}'
+                 + (f'; dashboard on http://127.0.0.1:{args.dashboard}/' if args.dashboard else ''))
+            records = client.run(stream, args.shift * 60.0, args.drain)
+            shift['start_ns'] = client.start_ns
+    except (RuntimeError, TimeoutError) as exc:
+        _say(f'error: {exc}')
+        return False, shift
+    finally:
+        if launched:           # every node's log, beside the bag
+            (run_dir / 'launch.log').write_text(launched[0].output + '\n')
+    shift['load_after'] = _load()
+    shift['records'] = [asdict(r) for r in records]
+    shift['figures'] = shift_figures(records, shift['robots'], args.shift * 60.0)
+    ok &= shift['figures']['all_accounted']
+    return ok, shift
+
+
+def _load() -> str:
+    return ', '.join(f'{v:.2f}' for v in os.getloadavg())
+
+
 def run(args) -> int:
     from omnifleet_ros.report import (collision_sections, records_from_run, warehouse_sections,
                                       write_report)
@@ -235,6 +316,8 @@ def run(args) -> int:
     mission = {'started': datetime.now(timezone.utc).isoformat(timespec='seconds'),
                'noise': args.noise, 'seed': args.seed, 'events': []}
     ok = True
+    if args.shift is not None:
+        return _finish_shift(run_dir, args, domain, mission, started)
     if not args.skip_warehouse:
         ok &= run_warehouse(run_dir, args, domain, mission)
     if not args.skip_square:
@@ -250,6 +333,39 @@ def run(args) -> int:
     _say(f'collisions in simulation: {len(collisions)}')
     ok &= not collisions
     _say(f'finished in {mission["wall_time_s"]:.0f} s: {"all steps succeeded" if ok else "some steps FAILED"}')
+    _say(f'report: {report}')
+    print(report)
+    return 0 if ok else 1
+
+
+def _finish_shift(run_dir: Path, args, domain: int, mission: dict, started: float) -> int:
+    from omnifleet_ros.report import collision_sections, shift_sections, write_report
+
+    ok, shift = run_shift(run_dir, args, domain)
+    mission['wall_time_s'] = time.time() - started
+    mission['shift'] = shift
+    sections = []
+    if 'figures' in shift:
+        sections = shift_sections(run_dir, shift)
+        f = shift['figures']
+        _say(f"shift: {f['accepted']} accepted, {f['delivered']} delivered, {f['failed']} failed, "
+             f"{f['canceled']} canceled, {f['open']} open; {f['throughput_per_min']:.2f} tasks/min; "
+             f"latency p50 {f['latency_p50_s']:.1f} s, p90 {f['latency_p90_s']:.1f} s, max "
+             f"{f['latency_max_s']:.1f} s")
+        if f['unaccounted']:
+            _say(f"shift: not delivered nor failed with a reason: {', '.join(f['unaccounted'])}")
+        if shift.get('closest_approach_m') is not None:
+            _say(f"shift: closest approach {shift['closest_approach_m'] * 1000:.0f} mm "
+                 f"({' and '.join(shift['closest_pair'])}, ground truth)")
+    collisions_md, collisions = collision_sections(run_dir, ['bag_shift'])
+    (run_dir / 'mission.json').write_text(json.dumps(mission, indent=1))
+    report = write_report(run_dir, [], mission, extra_sections=sections + collisions_md)
+    for c in collisions:
+        _say(f'collision ({c["bag"]}, {c["t_s"]:.1f} s): {c["description"]}')
+    _say(f'collisions in simulation: {len(collisions)}')
+    ok &= not collisions
+    _say(f'finished in {mission["wall_time_s"]:.0f} s: '
+         f'{"every accepted task delivered or failed with a reason" if ok else "FAILED"}')
     _say(f'report: {report}')
     print(report)
     return 0 if ok else 1
