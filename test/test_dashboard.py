@@ -348,6 +348,24 @@ def test_dashboard_in_headless_chromium():
         (out / 'dashboard-pair.png').write_bytes(driver.get_screenshot_as_png())
         wait_until(lambda: not page_state(driver)['pairs'], 10, 'the pair gone once unpublished')
 
+        # 4b. The task queue (/fleet/tasks, as the task dispatcher publishes it, transient local):
+        # the page lists it and shows robot1's open task in its row.
+        from omnifleet_interfaces.msg import TaskQueue, TaskState
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        queue_pub = truth.node.create_publisher(TaskQueue, '/fleet/tasks', QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+            reliability=ReliabilityPolicy.RELIABLE))
+        queue_pub.publish(TaskQueue(tasks=[
+            TaskState(id='a' * 32, name='long-load-007', state='to_dropoff',
+                      robots=['robot1', 'robot2'], needs_pair=True, age_s=12.0),
+            TaskState(id='b' * 32, name='task-008', state='queued', age_s=3.0)], delivered=5))
+        wait_until(lambda: (page_state(driver).get('tasks') or {}).get('heard'), 15,
+                   'the page showing the task queue')
+        wait_until(lambda: len(driver.find_elements(By.CSS_SELECTOR, '#tasks tbody tr')) == 2, 10,
+                   'two rows in the task table')
+        assert 'long-load-007: to_dropoff' in driver.find_element(By.ID, 'robots').text
+        assert '2 open, 5 delivered' in driver.find_element(By.ID, 'queue-summary').text
+
         # 5. A phone-sized window: the map fits the width, nothing scrolls sideways.
         driver.set_window_size(390, 844)
         time.sleep(1.0)

@@ -14,6 +14,8 @@ Discovered by topic type (every ``discovery_period_s``), so it needs no list of 
   any .../_action/status       action_msgs/GoalStatusArray: each action's latest goal state
   /<robot>/latch_state         omnifleet_interfaces/LatchState (when the interface has it): pairs
   /fleet/robot_modes           omnifleet_interfaces/RobotModes: each robot's mode (who commands it)
+  /fleet/tasks                 omnifleet_interfaces/TaskQueue: the task dispatcher's queue (each task's
+                               state and robots; each robot's open task)
   /diagnostics                 diagnostic_msgs/DiagnosticArray: each robot's worst level (OK, WARN,
                                ERROR; STALE when a status is not refreshed for diagnostics_stale_s)
 In: /map (nav_msgs/OccupancyGrid, transient local); without a map the page draws a plain grid of
@@ -44,7 +46,7 @@ from action_msgs.msg import GoalStatus, GoalStatusArray
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from omnifleet_interfaces.action import FleetMove, NavigateWaypoints
-from omnifleet_interfaces.msg import GoalRejection, RobotModes, Waypoint
+from omnifleet_interfaces.msg import GoalRejection, RobotModes, TaskQueue, Waypoint
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient
 from rclpy.node import Node
@@ -63,6 +65,7 @@ from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.robot_modes import MODES_TOPIC, modes_from_msg
 from omnifleet_ros import qos
 from omnifleet_ros.qos import ACTION_QOS
+from omnifleet_ros.task_dispatcher import TASKS_TOPIC
 
 try:  # the docking interfaces; without them the dashboard shows no pairs
     from omnifleet_interfaces.msg import LatchState
@@ -218,6 +221,9 @@ class Dashboard(Node):
                          lambda msg: setattr(self, 'modes', modes_from_msg(msg)))
         qos.subscription(self, DiagnosticArray, DIAGNOSTICS_TOPIC, 'diagnostics', 'view',
                          self._on_diagnostics)
+        self.task_queue = None                                # the last TaskQueue (/fleet/tasks)
+        qos.subscription(self, TaskQueue, TASKS_TOPIC, 'tasks', 'view',
+                         lambda msg: setattr(self, 'task_queue', msg))
         self._fleet_client = self._client(FleetMove, FLEET_ACTION)
         self._rejection_topic(FLEET_ACTION)
         self._discover()
@@ -499,6 +505,7 @@ class Dashboard(Node):
             if record.state == 'rejected' and not record.message:
                 record.message = self.rejections.get(record.fingerprint, '')
         health = worst_by_robot(self.diagnostics.values(), now, self.diagnostics_stale_s)
+        tasks, task_of = tasks_view(self.task_queue)
         robots = []
         for name in sorted(self.robots):
             r = self.robots[name]
@@ -513,6 +520,7 @@ class Dashboard(Node):
                 'mode': self.modes[name].mode.value if name in self.modes else '',
                 'mode_text': self.modes[name].describe() if name in self.modes else '',
                 'diagnostics': health.get(name),
+                'task': task_of.get(name, ''),
                 'goal': None if goal is None else {
                     'action': goal.action, 'state': goal.state, 'message': goal.message,
                     'x': goal.target[0], 'y': goal.target[1]},
@@ -532,7 +540,7 @@ class Dashboard(Node):
         self._snapshot = {
             'time': time.time(), 'map_version': self._map_version, 'grid_cell_m': self.grid_cell_m,
             'fleet': self._fleet_client.server_is_ready(),
-            'robots': robots, 'pairs': pairs, 'fleet_diagnostics': health.get(''),
+            'robots': robots, 'pairs': pairs, 'fleet_diagnostics': health.get(''), 'tasks': tasks,
             'paths': [{'topic': t, 'robot': robot_of(t), 'points': [[round(x, 3), round(y, 3)]
                                                                      for x, y in pts]}
                       for t, pts in sorted(self.paths.items()) if pts],
@@ -543,6 +551,32 @@ class Dashboard(Node):
 
     def shutdown_hook(self) -> None:
         self.server.stop()
+
+
+TASKS_SHOWN = 40
+
+
+def tasks_view(msg) -> tuple[dict, dict]:
+    """The page's view of a TaskQueue (None: no dispatcher heard): the counts, the open tasks in
+    serving order and the last finished ones (at most TASKS_SHOWN in all), and robot -> its open task
+    ('name: state')."""
+    if msg is None:
+        return {'heard': False, 'open': 0, 'delivered': 0, 'failed': 0, 'canceled': 0,
+                'list': []}, {}
+    finished = ('delivered', 'failed', 'canceled')
+    task_of, shown = {}, []
+    for t in msg.tasks:
+        label = t.name or t.id[:8]
+        if t.state not in finished:
+            for r in t.robots:
+                task_of.setdefault(r, f'{label}: {t.state}')
+        if len(shown) < TASKS_SHOWN:
+            shown.append({'name': label, 'state': t.state, 'robots': list(t.robots),
+                          'pair': bool(t.needs_pair), 'priority': int(t.priority),
+                          'age_s': round(t.age_s, 1), 'detail': t.detail})
+    return {'heard': True, 'open': sum(t.state not in finished for t in msg.tasks),
+            'delivered': int(msg.delivered), 'failed': int(msg.failed),
+            'canceled': int(msg.canceled), 'list': shown}, task_of
 
 
 def main(argv=None) -> int:

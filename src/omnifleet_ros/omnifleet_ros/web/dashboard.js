@@ -230,11 +230,26 @@
       const goal = r.goal ? r.goal.state + note : (r.action || '-');
       const shown = r.fleet && r.goal && r.goal.state === 'active' ? 'fleet ' + r.fleet : goal;
       // The robot's mode from the fleet (who commands it), when it is not idle.
-      const st = text('td', r.mode && r.mode !== 'idle' ? r.mode_text + ' | ' + shown : shown,
+      // Its open task of the task dispatcher (/fleet/tasks), first.
+      const moded = r.mode && r.mode !== 'idle' ? r.mode_text + ' | ' + shown : shown;
+      const st = text('td', r.task ? 'task ' + r.task + ' | ' + moded : moded,
                       r.goal ? 's-' + r.goal.state : 's-' + r.action);
       tr.append(sw, text('td', r.pair ? r.name + ' (pair)' : r.name), text('td', r.x.toFixed(2), 'num'), text('td', r.y.toFixed(2), 'num'),
                 text('td', String(Math.round(r.theta * 180 / Math.PI) || 0), 'num'), st,
                 health(r.diagnostics));
+      return tr;
+    }));
+    // The task dispatcher's queue (/fleet/tasks): open tasks in serving order, then the last finished.
+    const tasks = state.tasks || { heard: false, list: [] };
+    document.querySelector('#queue-summary').textContent = tasks.heard
+      ? `tasks: ${tasks.open} open, ${tasks.delivered} delivered, ${tasks.failed} failed, ${tasks.canceled} canceled`
+      : 'tasks: no task dispatcher heard';
+    document.querySelector('#tasks tbody').replaceChildren(...tasks.list.map(t => {
+      const tr = document.createElement('tr');
+      const cell = text('td', t.state, 't-' + t.state);
+      if (t.detail) cell.title = t.detail;
+      tr.append(text('td', t.name + (t.pair ? ' (pair)' : '')), cell, text('td', t.robots.join(', ') || '-'),
+                text('td', t.age_s.toFixed(0), 'num'));
       return tr;
     }));
     const actions = document.querySelector('#actions tbody');
