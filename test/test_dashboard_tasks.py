@@ -19,13 +19,15 @@ def test_no_dispatcher_heard():
 
 def test_counts_order_and_each_robots_open_task():
     msg = TaskQueue(tasks=[task('t3', 'queued'), task('p1', 'to_dropoff', ['robot1', 'robot2'], True),
-                           task('t2', 'assigned', ['robot3']), task('t0', 'delivered', ['robot3'])],
+                           task('t2', 'assigned', ['robot3']), task('t0', 'delivered', ['robot3']),
+                           task('t1', 'failed', ['robot4'])],
                     delivered=7, failed=1, canceled=2)
     view, task_of = tasks_view(msg)
     assert (view['open'], view['delivered'], view['failed'], view['canceled']) == (3, 7, 1, 2)
-    assert [t['name'] for t in view['list']] == ['t3', 'p1', 't2', 't0']
+    assert [t['name'] for t in view['list']] == ['t3', 'p1', 't2', 't0', 't1']
     assert view['list'][1]['pair'] and view['list'][1]['robots'] == ['robot1', 'robot2']
-    # A robot's open task, never a finished one (robot3 delivered t0 and is reserved for t2).
+    # A robot's open task, never a finished one (robot3 delivered t0 and is reserved for t2; robot4's
+    # only task failed).
     assert task_of == {'robot1': 'p1: to_dropoff', 'robot2': 'p1: to_dropoff', 'robot3': 't2: assigned'}
 
 
