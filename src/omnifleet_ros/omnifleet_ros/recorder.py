@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -99,7 +100,15 @@ class Recorder(Node):
         self.counts[topic] += 1
 
     def shutdown_hook(self) -> None:
-        self.writer.close()
+        # Closing writes the bag's index and metadata.yaml, without which no reader opens it: a
+        # second SIGINT/SIGTERM (the launcher's escalation) must not cut it short (after a 3 min,
+        # 20-robot shift at load average 30 it took longer than the launcher's 5 s grace).
+        previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self.writer.close()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         total = sum(self.counts.values())
         print(f'recorder: wrote {total} messages on {len(self.counts)} topics to {self.output}',
               flush=True)

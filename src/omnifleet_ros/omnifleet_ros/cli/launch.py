@@ -438,5 +438,7 @@ def run(args) -> int:
         sup.say(f'[launch] error: {exc}')
         return 1
     finally:
-        sup.stop_all()
+        # A recorder closing a long bag needs time (its index and metadata): a longer grace with
+        # --record (nodes that end promptly are not waited for).
+        sup.stop_all(grace_s=20.0 if args.record else 5.0)
         shutil.rmtree(state_dir, ignore_errors=True)
