@@ -556,6 +556,9 @@ def shift_sections(run_dir: str | Path, shift: dict, bag: str = 'bag_shift') -> 
     if (run_dir / bag).exists():
         streams = read_bag(run_dir / bag)
         gap, pair = shift_closest_approach(streams, shift)
+        shift['truth_rate_hz'] = {t.split('/')[1]: (len(v) - 1) / ((v[-1][0] - v[0][0]) * 1e-9)
+                                  for t, v in streams.items()
+                                  if t.endswith('/ground_truth') and len(v) > 1 and v[-1][0] > v[0][0]}
         figure = _warehouse_figure(streams, sorted(shift['robots']), fig_dir / 'shift_map.png')
         if figure:
             parts += ['![shift](figures/shift_map.png)', '']

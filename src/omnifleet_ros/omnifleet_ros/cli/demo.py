@@ -113,9 +113,10 @@ def _outcome(event) -> str:
 
 
 @contextlib.contextmanager
-def _launched(argv: list[str], domain: int, ready_s: float, make_client):
+def _launched(argv: list[str], domain: int, ready_s: float, make_client, stop_s: float = 10.0):
     """``omnifleet launch <argv>`` in ``domain``, up and ready within ``ready_s`` [s], and a client
-    from ``make_client()``: yields (launcher, client); both are ended on the way out."""
+    from ``make_client()``: yields (launcher, client); both are ended on the way out (each signal,
+    SIGINT, SIGTERM, SIGKILL, after ``stop_s`` of grace)."""
     from omnifleet_ros.testing import Process, omnifleet_command, ros_env
 
     launcher = Process(omnifleet_command(*argv), ros_env(domain), 'launch')
@@ -127,7 +128,7 @@ def _launched(argv: list[str], domain: int, ready_s: float, make_client):
     finally:
         if client is not None:
             client.close()
-        launcher.stop(timeout_s=10)
+        launcher.stop(timeout_s=stop_s)
 
 
 def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
@@ -277,8 +278,11 @@ def run_shift(run_dir: Path, args, domain: int) -> tuple[bool, dict]:
     ok = True
     launched = []
     try:
+        # A long shift's bag: the recorder writes its metadata on SIGINT; on a loaded machine that
+        # took more than 10 s after 3 minutes of 20 robots (SIGTERM then cut it: no metadata.yaml).
         with _launched(argv, domain, 120 + 15 * args.robots,
-                       lambda: ShiftClient(log=lambda t: _say(f'shift: {t}'))) as (launcher, client):
+                       lambda: ShiftClient(log=lambda t: _say(f'shift: {t}')),
+                       stop_s=120.0) as (launcher, client):
             launched.append(launcher)
             _say(f'warehouse up: {args.robots} robots on {DEFAULT_MAP.name}'
                  + (f'; dashboard on http://127.0.0.1:{args.dashboard}/' if args.dashboard else ''))
@@ -344,9 +348,16 @@ def _finish_shift(run_dir: Path, args, domain: int, mission: dict, started: floa
     ok, shift = run_shift(run_dir, args, domain)
     mission['wall_time_s'] = time.time() - started
     mission['shift'] = shift
+    (run_dir / 'mission.json').write_text(json.dumps(mission, indent=1))
     sections = []
     if 'figures' in shift:
-        sections = shift_sections(run_dir, shift)
+        try:
+            sections = shift_sections(run_dir, shift)
+        except Exception as exc:     # e.g. a bag whose recorder was cut short (no metadata)
+            _say(f'shift: the bag could not be read: {exc}')
+            shift['bag_error'] = str(exc)
+            sections = [f'## Shift', '', f'The bag could not be read: {exc}', '']
+            ok = False
         f = shift['figures']
         _say(f"shift: {f['accepted']} accepted, {f['delivered']} delivered, {f['failed']} failed, "
              f"{f['canceled']} canceled, {f['open']} open; {f['throughput_per_min']:.2f} tasks/min; "
@@ -357,7 +368,11 @@ def _finish_shift(run_dir: Path, args, domain: int, mission: dict, started: floa
         if shift.get('closest_approach_m') is not None:
             _say(f"shift: closest approach {shift['closest_approach_m'] * 1000:.0f} mm "
                  f"({' and '.join(shift['closest_pair'])}, ground truth)")
-    collisions_md, collisions = collision_sections(run_dir, ['bag_shift'])
+    try:
+        collisions_md, collisions = collision_sections(run_dir, ['bag_shift'])
+    except Exception as exc:     # the bag is unreadable: nothing is claimed
+        collisions_md, collisions = [f'## Collisions', '', f'Not counted: {exc}', ''], []
+        ok = False
     (run_dir / 'mission.json').write_text(json.dumps(mission, indent=1))
     report = write_report(run_dir, [], mission, extra_sections=sections + collisions_md)
     for c in collisions:
