@@ -91,6 +91,11 @@ def test_a_short_shift_and_its_report_agree_with_the_ground_truth(tmp_path):
         out = demo.output
     assert code == 0, out[-6000:]
     run_dir = next(p for p in tmp_path.iterdir() if (p / 'mission.json').exists())
+    check_shift_run(run_dir)
+
+
+def check_shift_run(run_dir):
+    """The report's and mission.json's claims against the bag's ground truth."""
     shift = json.loads((run_dir / 'mission.json').read_text())['shift']
     report = (run_dir / 'report.md').read_text()
     records, f = shift['records'], shift['figures']
