@@ -40,20 +40,29 @@ def main(argv=None) -> int:
     parser.add_argument('--localization', default='odom', choices=('fused', 'odom'))
     parser.add_argument('--runs-dir', default='')
     parser.add_argument('--no-write', action='store_true', help='print only (a try-out)')
+    parser.add_argument('--section', default='shift', help='the section of bench/RESULTS.md')
+    parser.add_argument('--from-run', default='', metavar='RUN_DIR',
+                        help='write the section from a run directory of an earlier run (its '
+                             'options must be given as they were) instead of running')
+    parser.add_argument('--exit-code', type=int, default=None, help='with --from-run: its exit code')
     args = parser.parse_args(argv)
-    runs = Path(args.runs_dir or tempfile.mkdtemp(prefix='omnifleet_shift_bench_'))
-    command = [str(ROOT / 'scripts' / 'demo'), '--shift', f'{args.minutes:g}', '--robots',
-               str(args.robots), '--seed', str(args.seed), '--drain', f'{args.drain:g}', '--noise',
-               args.noise, '--localization', args.localization, '--runs-dir', str(runs)]
-    if args.task_rate:
-        command += ['--task-rate', f'{args.task_rate:g}']
-    print(' '.join(command), flush=True)
-    code = subprocess.call(command)
-    run_dirs = sorted(p for p in runs.iterdir() if (p / 'mission.json').exists())
-    if not run_dirs:
-        print('bench/shift.py: the shift wrote no mission.json', file=sys.stderr)
-        return 1
-    run_dir = run_dirs[-1]
+    if args.from_run:
+        run_dir, code = Path(args.from_run), args.exit_code
+    else:
+        runs = Path(args.runs_dir or tempfile.mkdtemp(prefix='omnifleet_shift_bench_'))
+        command = [str(ROOT / 'scripts' / 'demo'), '--shift', f'{args.minutes:g}', '--robots',
+                   str(args.robots), '--seed', str(args.seed), '--drain', f'{args.drain:g}',
+                   '--noise', args.noise, '--localization', args.localization, '--runs-dir',
+                   str(runs)]
+        if args.task_rate:
+            command += ['--task-rate', f'{args.task_rate:g}']
+        print(' '.join(command), flush=True)
+        code = subprocess.call(command)
+        run_dirs = sorted(p for p in runs.iterdir() if (p / 'mission.json').exists())
+        if not run_dirs:
+            print('bench/shift.py: the shift wrote no mission.json', file=sys.stderr)
+            return 1
+        run_dir = run_dirs[-1]
     mission = json.loads((run_dir / 'mission.json').read_text())
     shift = mission['shift']
     f = shift['figures']
@@ -66,7 +75,8 @@ def main(argv=None) -> int:
     shown_cmd = (f'python3 bench/shift.py --robots {args.robots} --minutes {args.minutes:g} --seed '
                  f'{args.seed}' + (f' --task-rate {args.task_rate:g}' if args.task_rate else ''))
     lines = [
-        '## Shift: tasks through /fleet/task over ROS 2', '',
+        f"## Shift: {args.robots} robots, {shift['rate_per_min']:g} tasks/min through /fleet/task "
+        'over ROS 2', '',
         f'`{shown_cmd}` (runs `scripts/demo --shift {args.minutes:g} --robots {args.robots}` with '
         f'`--noise {args.noise} --localization {args.localization}`; exit code {code}). '
         f"{args.robots} simulated robots, one process per group, on `{shift['map']}`; a seeded stream "
@@ -107,9 +117,9 @@ def main(argv=None) -> int:
     if not args.no_write:
         sys.path.insert(0, str(ROOT / 'bench'))
         from _results import write_section
-        write_section('shift', text)
-        print('wrote bench/RESULTS.md section shift')
-    return code
+        write_section(args.section, text)
+        print(f'wrote bench/RESULTS.md section {args.section}')
+    return code or 0
 
 
 if __name__ == '__main__':
