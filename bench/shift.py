@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -108,9 +109,16 @@ def main(argv=None) -> int:
         reasons = {}
         for rec in shift['records']:
             if rec['state'] == 'failed':
-                reasons[rec['error_msg'][:120]] = reasons.get(rec['error_msg'][:120], 0) + 1
-        lines += ['Failures: ' + '; '.join(f'{n} x {why}' for why, n in reasons.items())
-                  + (f"; unaccounted: {', '.join(f['unaccounted'])}" if f['unaccounted'] else ''), '']
+                why = re.sub(r'\(\d+, \d+\)|robot\d+|[\d.]+ s', '#', rec['error_msg'].split('; gave up')[0])
+                reasons[why] = reasons.get(why, 0) + 1
+        lines += ['Failures (robots, cells and times as #): '
+                  + '; '.join(f'{n} x "{why}"' for why, n in sorted(reasons.items(), key=lambda kv: -kv[1]))
+                  + (f". Not ended when the drain was over (canceled then): {len(f['unaccounted'])} "
+                     'tasks.' if f['unaccounted'] else '.'), '']
+    met = f['all_accounted'] and f['delivered'] == f['accepted'] and collisions.startswith('0 ')
+    lines += [('The goal (every accepted task delivered, 0 collisions on ground truth) was met.' if met
+               else 'The goal (every accepted task delivered, 0 collisions on ground truth) was NOT met '
+                    'in this run.'), '']
     text = '\n'.join(lines)
     print(text)
     print(f'run directory: {run_dir}')
