@@ -79,6 +79,12 @@ PARAMETER_RANGES = {'tick_rate_hz': (1.0, 50.0, 'Hz'), 'max_attempts': (1, 100, 
 # Rejections of a FleetMove that say the fleet is busy now, not that the goal is wrong: sent again.
 BUSY_REASONS = ('the fleet is running a goal', 'busy with another fleet goal', 'is moving for the fleet',
                 'is occupied by')
+# Failures of a FleetMove that say the way is blocked now by robots on the move (omnifleet_core.fleet
+# .merge), not that the goal is wrong: the step is sent again after a back-off (TRANSIENT_BACKOFF_S
+# times the failures so far), up to max_rejections times, before the task is re-queued. (Re-queued at
+# once, a task used its 3 attempts within 0.4 s in a shift of 8 robots.)
+TRANSIENT_FAILURES = ('around the robots already moving',)
+TRANSIENT_BACKOFF_S = 2.0
 
 
 def _point(w: Waypoint) -> tuple:
@@ -101,6 +107,7 @@ class _Run:
     evicted: tuple = ()              # robots taken along to make room in the running move
     finish_canceled: bool = False    # canceled: the pair is being undocked, then the task ends
     requeue_reason: str = ''         # a docked pair's step failed: undocking, then re-queued
+    transient: int = 0               # transient failures of its moves (TRANSIENT_FAILURES)
     refused: str = ''                # fingerprint of the last FleetMove refused (reason not judged yet)
     last_reason: str = ''
 
@@ -563,6 +570,15 @@ class TaskDispatcher(Node):
             why = (result.error_msg if result is not None and result.error_msg
                    else run.last_reason or f'status {status}')
             lost = self._lost_robot(task, result)
+            if (kind in ('move', 'carry') and not lost and not run.requeue_reason
+                    and any(t in why for t in TRANSIENT_FAILURES)
+                    and run.transient + 1 < self.max_rejections):
+                run.transient += 1
+                run.last_reason = why
+                run.retry_at = now + TRANSIENT_BACKOFF_S * run.transient
+                self.get_logger().info(f'task {task_id[:8]}: its {kind} failed for now ({why}); '
+                                       f'sent again in {TRANSIENT_BACKOFF_S * run.transient:.0f} s')
+                return
             if run.requeue_reason:           # the undock after a failed step failed too
                 self._requeue(task_id, run.requeue_reason + f'; its undock failed: {why}', now,
                               lost=lost)
