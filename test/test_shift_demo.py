@@ -31,7 +31,9 @@ import pytest
 from omnifleet_ros.report import read_bag
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
 
-pytestmark = pytest.mark.timeout(300)
+# A scenario (scripts/test runs it with OMNIFLEET_TEST_SCENARIOS=1): 2-3.5 min, and a shift still
+# meets a collision now and then (docs/tasks.md, "Known problems").
+pytestmark = [pytest.mark.timeout(300), pytest.mark.scenario]
 AT_M = 0.05
 DOCKED_M = 0.32
 ROBOTS = 4
