@@ -157,6 +157,9 @@ def test_without_a_fleet_the_dashboard_checks_and_routes_a_goal_on_its_map(tmp_p
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 180)
         wait_seen(port, ['robot1'], fleet=False)
+        # The launcher is ready once the robot's server is; the dashboard finds servers on its own
+        # discovery period: a goal it routes before that is refused as "not available".
+        wait_action(port, '/robot1/navigate_waypoints')
         truth = Truth(domain, ['robot1'])
         # A rack cell: refused by name, as the fleet would.
         answer = http(port, '/api/goal', {'robot': 'robot1', 'x': 0.75, 'y': 0.75})
