@@ -22,16 +22,12 @@ import time
 
 import pytest
 from action_msgs.msg import GoalStatus
-from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import ExecuteTask
-from omnifleet_interfaces.msg import Collision, TaskQueue, Waypoint
-from rclpy.action import ActionClient
+from omnifleet_interfaces.msg import Collision, Waypoint
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from omnifleet_ros.qos import ACTION_QOS
-from omnifleet_ros.ros_session import RosSession
-from omnifleet_ros.task_dispatcher import FEEDBACK_QOS
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
+from test_tasks_dds import TaskClient, cell
 
 pytestmark = pytest.mark.timeout(300)
 NAMES = ['robot1', 'robot2']
@@ -45,30 +41,16 @@ AT_M = 0.05           # standing on a staging cell: within this of its centre
 DOCKED_M = (0.28, 0.32)   # centre distance of two docked robots (they touch at 0.30 m)
 
 
-def cell(c: int, r: int) -> tuple[float, float]:
-    return ((c + 0.5) * 0.5, (r + 0.5) * 0.5)
-
-
 PICK, PARTNER, DROP = cell(2, 2), cell(4, 2), cell(8, 2)
 
 
-class PairTaskClient(RosSession):
+class PairTaskClient(TaskClient):
+    """test_tasks_dds's client, with the collisions of the simulator and ground-truth stamps."""
+
     def __init__(self, domain: int):
-        super().__init__('test_pair_task_client', domain, spin_period_s=0.02)
-        self.client = ActionClient(self.node, ExecuteTask, '/fleet/task',
-                                   feedback_sub_qos_profile=FEEDBACK_QOS, **ACTION_QOS)
-        self._action_clients.append(self.client)
-        self.watch_rejections('/fleet/task')
-        self.tracks: dict[str, list] = {n: [] for n in NAMES}
-        self.feedback: list = []
-        self.queue: TaskQueue | None = None
+        super().__init__(domain, 'test_pair_task_client')
+        self.timed_feedback: list = []          # (arrival time [s], feedback)
         self.collisions: list[Collision] = []
-        for name in NAMES:
-            self.node.create_subscription(Odometry, f'/{name}/ground_truth',
-                                          lambda m, n=name: self._on_truth(n, m), 50)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(TaskQueue, '/fleet/tasks', self._on_queue, latched)
         collisions_qos = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                     reliability=ReliabilityPolicy.RELIABLE)
         self.node.create_subscription(Collision, '/sim/collisions', self.collisions.append,
@@ -77,9 +59,6 @@ class PairTaskClient(RosSession):
     def _on_truth(self, name, msg):
         p, st = msg.pose.pose.position, msg.header.stamp
         self.tracks[name].append((time.monotonic(), p.x, p.y, st.sec * 1_000_000_000 + st.nanosec))
-
-    def _on_queue(self, msg):
-        self.queue = msg
 
     def here(self, name):
         return self.tracks[name][-1][1:3]
@@ -126,13 +105,14 @@ def test_a_pair_task_is_staged_docked_carried_and_undocked_on_ground_truth(fleet
                             needs_pair=True, name='long-load')
     since = time.monotonic()
     handle = client.spin_until(client.client.send_goal_async(
-        goal, feedback_callback=lambda m: client.feedback.append((time.monotonic(), m.feedback))), 20,
-        'task answer')
+        goal, feedback_callback=lambda m: client.timed_feedback.append((time.monotonic(),
+                                                                        m.feedback))),
+        20, 'task answer')
     assert handle.accepted, client.rejection_reason(goal, 5.0)
     response = client.spin_until(handle.get_result_async(), 200, 'the pair task\'s result')
     client.spin_for(0.5)            # the last ground truth after the undock
     r = response.result
-    states = [f.state for _, f in client.feedback]
+    states = [f.state for _, f in client.timed_feedback]
     assert response.status == GoalStatus.STATUS_SUCCEEDED, (r.state, r.error_msg, states)
     assert r.state == 'delivered' and r.error_code == ExecuteTask.Result.NONE, r
     assert sorted(r.robots) == NAMES and r.attempts == 1, r
@@ -151,7 +131,7 @@ def test_a_pair_task_is_staged_docked_carried_and_undocked_on_ground_truth(fleet
         return ((p[robot_a][0] + p[robot_b][0]) / 2, (p[robot_a][1] + p[robot_b][1]) / 2)
 
     # The carry starts once the pair is latched (feedback to_dropoff): docked from then on.
-    carry = next(t for t, f in client.feedback if f.state == 'to_dropoff')
+    carry = next(t for t, f in client.timed_feedback if f.state == 'to_dropoff')
     docked = next((t for t, p in samples if t >= carry), None)
     assert docked is not None and DOCKED_M[0] <= gap(*[dict(samples)[docked][n] for n in NAMES]) \
         <= DOCKED_M[1], 'not docked when the carry began'

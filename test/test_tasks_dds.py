@@ -38,8 +38,8 @@ def cell(c: int, r: int) -> tuple[float, float]:
 
 
 class TaskClient(RosSession):
-    def __init__(self, domain: int):
-        super().__init__('test_task_client', domain, spin_period_s=0.02)
+    def __init__(self, domain: int, node_name: str = 'test_task_client'):
+        super().__init__(node_name, domain, spin_period_s=0.02)
         # Every feedback of a burst of 100 tasks (the server's depth, omnifleet_ros.task_dispatcher).
         self.client = ActionClient(self.node, ExecuteTask, '/fleet/task',
                                    feedback_sub_qos_profile=FEEDBACK_QOS, **ACTION_QOS)
