@@ -158,3 +158,34 @@ def test_a_direct_goal_for_a_robot_the_fleet_moves_is_rejected_and_the_fleet_mov
     assert fleet.commanders.movers('robot3') == ['/navigate_server_0'], \
         fleet.commanders.movers('robot3')
     fleet.commanders.check()
+
+
+def test_a_dock_with_a_robot_in_its_way_is_refused_with_its_name_and_nothing_moves(fleet):
+    """robot3 (near (0.25, 3.15) after the test before) docking to robot2: the line robot3 sweeps to
+    robot2 passes within a robot's radius of robot1's centre, so robot3 would hit robot1. The fleet
+    planner refuses the dock's claim, naming robot1, before anything moves (a dock drives robot3
+    outside every fleet plan)."""
+    before = fleet.fresh_truth()
+    p, q, r = before['robot3'], before['robot2'], before['robot1']
+    t = ((r.x - p.x) * (q.x - p.x) + (r.y - p.y) * (q.y - p.y)) / ((q.x - p.x) ** 2 + (q.y - p.y) ** 2)
+    t = min(max(t, 0.0), 1.0)
+    miss = math.hypot(p.x + t * (q.x - p.x) - r.x, p.y + t * (q.y - p.y) - r.y)
+    assert miss < 0.15, f'the set-up: robot1 is {miss:.3f} m from the line robot3 -> robot2'
+    future = fleet.dock.send_goal_async(Dock.Goal(robot_a='robot2', robot_b='robot3',
+                                                  mode=Dock.Goal.MODE_LATERAL))
+    handle = fleet.spin_until(future, 20, 'dock goal response')
+    if handle.accepted:
+        response = fleet.result(handle, 60)
+        assert response.status == GoalStatus.STATUS_ABORTED, response.result.error_msg
+        reason = response.result.error_msg
+    else:
+        reason = fleet.rejection_reason(Dock.Goal(robot_a='robot2', robot_b='robot3',
+                                                  mode=Dock.Goal.MODE_LATERAL), 5)
+    assert 'robot1 is in the way of robot3 docking to robot2' in reason, reason
+    for robot in ROBOTS:
+        fleet.wait_mode(robot, 'idle')
+    after = fleet.fresh_truth()
+    for robot in ROBOTS:
+        moved = math.hypot(after[robot].x - before[robot].x, after[robot].y - before[robot].y)
+        assert moved < 0.01, f'{robot} moved {moved:.3f} m'
+    fleet.commanders.check()

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
-from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, TaskAllocator, TaskError,
+from omnifleet_core.fleet.tasks import (BaselineAllocator, pair_site_cells, RobotView, TaskAllocator, TaskError,
                                         TaskQueue, TaskSpec, TaskState, check_task, partner_cell,
                                         travel_remaining)
 from omnifleet_core.planning import Grid, load_map
@@ -56,6 +56,9 @@ def add(queue, tid, pick=(2, 0), drop=(7, 2), now=0.0, **kw):
     # robot_b's cell 2 cells on the left of heading 0 (+y) from (3, 0) is (3, 2): free; from
     # heading pi it is (3, -2): off the map
     (TaskSpec(at(3, 0, math.pi), at(7, 2), needs_pair=True), 'pickup', 'pair task'),
+    # from (0, 2) at heading -pi/2 robot_b waits at (2, 2), but the docked pair would cover (-1, 2)
+    (TaskSpec(at(0, 2, -math.pi / 2), at(12, 2, -math.pi / 2), needs_pair=True), 'pickup',
+     'which the docked pair covers'),
 ])
 def test_a_bad_task_is_rejected_with_the_field_and_the_reason(task, field, words):
     reason, pick, drop = check_task(task, FITS, CACHE)
@@ -74,6 +77,22 @@ def test_an_unreachable_cell_is_rejected():
     reason, pick, drop = check_task(TaskSpec(at(3, 0), at(4, 1)), walled, cache,
                                     robot_cells=[(0, 0), (4, 2)])
     assert reason is None and pick == (3, 0) and drop == (4, 1)
+
+
+def test_a_pair_task_whose_second_robot_would_cross_an_obstacle_to_dock_is_rejected():
+    # robot_b waits at (3, 0), two cells from the pick-up (1, 0); the cell between is a wall
+    grid = Grid.from_occupancy(8, 2, [0, 0, 100, 0, 0, 0, 0, 0] + [0] * 8, 0.5)
+    reason, _, _ = check_task(TaskSpec(at(1, 0, -math.pi / 2), at(5, 1, -math.pi / 2),
+                                       needs_pair=True), grid, DistanceCache(grid))
+    assert reason.startswith('pickup:') and '(2, 0)' in reason and 'crosses to dock' in reason, reason
+
+
+def test_a_pair_task_s_site_cells_are_its_docking_line_and_the_pair_s_cover():
+    sites = pair_site_cells((5, 2), -math.pi / 2, (12, 6), 0.0)
+    # pick-up: the cover (4, 2) and (6, 2), robot_b's waiting cell (7, 2); drop-off: the cover
+    # along heading 0's long axis (y): (12, 5) and (12, 7)
+    assert {(4, 2), (6, 2), (7, 2), (12, 5), (12, 7)} <= sites
+    assert (5, 3) not in sites and (13, 6) not in sites
 
 
 def test_a_good_task_gives_its_cells():

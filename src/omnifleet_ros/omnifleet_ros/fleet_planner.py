@@ -82,6 +82,7 @@ from omnifleet_core.fleet.requests import check_move_options
 from omnifleet_core.fleet.liveness import NEVER_HEARD
 from omnifleet_core.fleet.modes import DOCKER, FLEET, Mode, ModeBoard, ModeError
 from omnifleet_core.fleet.pairs import FootprintPlanner, PairFootprint, covered, pair_cells, pair_fits
+from omnifleet_core.fleet.zones import body_cells, dock_zone, intruders, swept_cells
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Algorithm
 from omnifleet_core.robot import DEFAULT_ROBOT
@@ -204,6 +205,7 @@ class FleetPlanner(Node):
         for name in names:
             self._add_agent(AgentSpec.robot(name, pose_topic, self.footprint_m))
         self.modes = ModeBoard(names)
+        self.zones: dict = {}      # (robot_a, robot_b, mode): cells of a dock or undock under way
         for name in names:                  # not heard yet: unresponsive until its first pose
             self.modes.set_responsive(name, NEVER_HEARD)
         self._modes_published = -1
@@ -300,8 +302,15 @@ class FleetPlanner(Node):
                 if mode is None:
                     raise ModeError(f'mode: unknown {request.mode!r}; known: '
                                     f'{", ".join(m.value for m in Mode)}')
+                refusal, zone = self._zone_refusal(robots, mode)
+                if refusal:
+                    raise ModeError(refusal)
                 self.modes.claim(robots, request.commander, mode, request.goal_id,
                                  partner=dict(zip(robots, partners)), pair=request.pair)
+                if zone:       # kept out of every plan, the running one's re-plans too, until it ends
+                    self.zones[(robots[0], robots[1], mode)] = zone
+                    if self._running() is not None:
+                        self._running().static_blocked.update(zone)
             response.accepted, response.reason = True, ''
             self.get_logger().info(f'{request.commander}: {", ".join(robots)} '
                                    f'{request.mode}' + (f' ({request.pair})' if request.pair else ''))
@@ -328,9 +337,53 @@ class FleetPlanner(Node):
             cell = self.grid.world_to_cell(robot.pose.x, robot.pose.y)
         except ValueError:
             return []
-        if robot.body is None:
-            return [cell]
+        if robot.body is None:      # off its cell's centre, it overlaps a neighbour too
+            return body_cells(self.grid, robot.pose.x, robot.pose.y, robot.spec.footprint_radius_m)
         return [c for c in covered(cell, self._footprint(robot)) if self.grid.in_bounds(c)]
+
+    def _dock_zones(self) -> list:
+        """The cells of the docks and undocks under way (kept out of every plan)."""
+        out = []
+        for (a, b, mode), cells in list(self.zones.items()):
+            if all(self.modes.get(n) is not None and self.modes[n].mode is mode for n in (a, b)):
+                out += cells
+            else:
+                del self.zones[(a, b, mode)]
+        return out
+
+    def _zone_refusal(self, robots: list[str], mode: Mode) -> tuple[str | None, list]:
+        """(why a dock or undock of robots[1] to or from robots[0] cannot start now, or None; the
+        cells it sweeps). It cannot while another robot stands in those cells or a fleet path still
+        crosses them."""
+        if mode not in (Mode.DOCKING, Mode.UNDOCKING) or len(robots) != 2:
+            return None, []
+        a, b = (self.robots.get(n) for n in robots)
+        if a is None or b is None or a.pose is None or b.pose is None:
+            return (f'robots: no pose of {robots[0] if a is None or a.pose is None else robots[1]} '
+                    f'yet'), []
+        zone = dock_zone(self.grid, (a.pose.x, a.pose.y), (b.pose.x, b.pose.y),
+                         b.spec.footprint_radius_m, undock=mode is Mode.UNDOCKING)
+        if not zone:
+            return (f'robots: {robots[0]} at ({a.pose.x:.2f}, {a.pose.y:.2f}) m and {robots[1]} at '
+                    f'({b.pose.x:.2f}, {b.pose.y:.2f}) m are not both on the map'), []
+        own = set(robots) | {n for n, r in self.robots.items() if set(r.spec.members) & set(robots)}
+        bodies = {n: self._cells_of(r) for n, r in self.robots.items()
+                  if n not in self.latched_in and r.pose is not None}
+        running = self._running()
+        if running is not None:
+            for i, agent in enumerate(running.agents):
+                if not running.agents[i].settled:
+                    bodies[agent.name] = bodies.get(agent.name, []) + running.cells_ahead(i)
+        what = 'docking to' if mode is Mode.DOCKING else 'undocking from'
+        hit = intruders(zone, bodies, exclude=own)
+        reasons = [f'{n} is in the way of {robots[1]} {what} {robots[0]} (it stands in or is planned '
+                   f'through {cells})' for n, cells in sorted(hit.items())]
+        walls = [c for c in swept_cells(self.grid, (a.pose.x, a.pose.y), (b.pose.x, b.pose.y),
+                                        b.spec.footprint_radius_m) if self.grid.blocked[c[1], c[0]]]
+        if walls:
+            reasons.append(f'the way of {robots[1]} {what} {robots[0]} crosses obstacle cell(s) '
+                           f'{walls} of the map; bring {robots[1]} beside {robots[0]} first')
+        return ('; '.join(reasons) or None), ([] if reasons else zone)
 
     # ----- inputs --------------------------------------------------------------------------------
     def _pair_heartbeats(self) -> None:
@@ -455,6 +508,7 @@ class FleetPlanner(Node):
             if (n not in names and n not in self.latched_in
                     and (running is None or running.index(n) is None)):
                 static += self._cells_of(r)
+        static += self._dock_zones()
         t0 = time.perf_counter()
         if running is not None:
             # Merged into the running plan: the moving robots keep their paths.

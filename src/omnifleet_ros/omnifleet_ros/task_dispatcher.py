@@ -54,7 +54,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from omnifleet_core.fleet.modes import Mode
 from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
                                         TaskError, TaskQueue, TaskSpec, TaskState, check_task,
-                                        partner_cell, travel_remaining)
+                                        pair_site_cells, partner_cell, travel_remaining)
+from omnifleet_core.fleet.zones import body_cells, dock_zone
+from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.planning.distance import DistanceCache
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.msg_yaml import goal_fingerprint
@@ -80,10 +82,11 @@ PARAMETER_RANGES = {'tick_rate_hz': (1.0, 50.0, 'Hz'), 'max_attempts': (1, 100, 
 BUSY_REASONS = ('the fleet is running a goal', 'busy with another fleet goal', 'is moving for the fleet',
                 'is occupied by')
 # Failures of a FleetMove that say the way is blocked now by robots on the move (omnifleet_core.fleet
-# .merge), not that the goal is wrong: the step is sent again after a back-off (TRANSIENT_BACKOFF_S
+# .merge), and of a dock or undock that a robot is in its way (the fleet planner's claim), not that the
+# goal is wrong: the step is sent again after a back-off (TRANSIENT_BACKOFF_S
 # times the failures so far), up to max_rejections times, before the task is re-queued. (Re-queued at
 # once, a task used its 3 attempts within 0.4 s in a shift of 8 robots.)
-TRANSIENT_FAILURES = ('around the robots already moving',)
+TRANSIENT_FAILURES = ('around the robots already moving', 'is in the way of')
 TRANSIENT_BACKOFF_S = 2.0
 
 
@@ -393,7 +396,7 @@ class TaskDispatcher(Node):
                                                f'{run.rejections} times: {reason}', now)
                         return
         kind, payload = run.steps[run.index]
-        blockers = self._in_the_way(task) if kind == 'carry' else {}
+        blockers = self._in_the_way(task, kind) if kind in ('carry', 'dock', 'undock') else {}
         if blockers:        # idle robots parked on the pair's way: moved aside first, on their own
             kind, payload = 'clear', blockers
         run.token = next(self._tokens)      # unique across runs: a re-queued task's old goal is stale
@@ -426,9 +429,7 @@ class TaskDispatcher(Node):
         targets = {self.grid.world_to_cell(x, y) for x, y, _ in robots.values()}
         busy = self._busy()
         standing = {n: self._cell_of(n) for n in self.names}
-        used = set(targets) | {c for c in standing.values() if c is not None}
-        for t in self.queue.open_tasks():
-            used.update((t.pickup_cell, t.dropoff_cell))
+        used = set(targets) | {c for c in standing.values() if c is not None} | self._task_cells()
         out = []
         for name, cell in standing.items():
             if cell not in targets or name in robots or name in busy:
@@ -446,11 +447,56 @@ class TaskDispatcher(Node):
             self.get_logger().info(f'task {task.id[:8]}: {name} makes room at {spot}')
         return out
 
-    def _in_the_way(self, task: Task) -> dict:
+    def _task_cells(self) -> set:
+        """Cells the open tasks use, where no robot is parked: pick-ups, drop-offs, pair sites."""
+        used = set()
+        for t in self.queue.open_tasks():
+            used.update((t.pickup_cell, t.dropoff_cell))
+            if t.spec.needs_pair:
+                used |= pair_site_cells(t.pickup_cell, t.spec.pickup[2], t.dropoff_cell,
+                                        t.spec.dropoff[2])
+        return used
+
+    def _body(self, name: str) -> list:
+        pose = self.inboxes[name].pose if name in self.inboxes else None
+        return [] if pose is None else body_cells(self.grid, pose.x, pose.y,
+                                                  DEFAULT_ROBOT.footprint_radius_m)
+
+    def _in_the_way(self, task: Task, kind: str = 'carry') -> dict:
         """{robot: spare point} for the idle robots without a task standing where a pair task's
-        docked pair will pass: a shortest path of cells from the pick-up to the drop-off, each with its
-        neighbours along the pair's long axis (the fleet plans a pair around the other robots' cells,
-        and a pair, three cells long, cannot pass a robot in a one-cell aisle)."""
+        next step needs room. A dock or an undock: the cells robot_b sweeps between the two robots
+        (the fleet planner refuses the step while any robot stands there). A carry: a shortest path
+        of cells from the pick-up to the drop-off, each with its neighbours along the pair's long axis
+        (the fleet plans a pair around the other robots' cells, and a pair, three cells long, cannot
+        pass a robot in a one-cell aisle)."""
+        if kind in ('dock', 'undock'):
+            a, b = (self.inboxes[n].pose if n in self.inboxes else None for n in task.robots[:2])
+            if a is None or b is None:
+                return {}
+            swept = set(dock_zone(self.grid, (a.x, a.y), (b.x, b.y),
+                                  DEFAULT_ROBOT.footprint_radius_m, undock=kind == 'undock'))
+        else:
+            swept = self._carry_cells(task)
+        busy = self._busy()
+        standing = {n: self._cell_of(n) for n in self.names}
+        used = swept | {c for c in standing.values() if c is not None} | self._task_cells()
+        out = {}
+        for name, cell in standing.items():
+            mode = self.modes.get(name)
+            if (cell is None or not swept.intersection(self._body(name)) or name in task.robots
+                    or name in busy or mode is None or mode.mode is not Mode.IDLE or mode.owner):
+                continue
+            spot = self._nearest_spare(cell, used)
+            if spot is not None:
+                used.add(spot)
+                x, y = self.grid.cell_to_world(spot)
+                out[name] = (x, y, 0.0)
+                self.get_logger().info(f'task {task.id[:8]}: {name} moves aside to {spot} for the '
+                                       f'pair\'s {kind}')
+        return out
+
+    def _carry_cells(self, task: Task) -> set:
+        """The cells a pair task's carry sweeps (see _in_the_way)."""
         step = partner_cell((0, 0), task.spec.pickup[2])
         axis = (step[0] // 2, step[1] // 2)
         table = self.cache.to(task.dropoff_cell)
@@ -466,25 +512,7 @@ class TaskDispatcher(Node):
             if not nxt:
                 break
             cell = nxt[0]
-        busy = self._busy()
-        standing = {n: self._cell_of(n) for n in self.names}
-        used = set(swept) | {c for c in standing.values() if c is not None}
-        for t in self.queue.open_tasks():
-            used.update((t.pickup_cell, t.dropoff_cell))
-        out = {}
-        for name, cell in standing.items():
-            mode = self.modes.get(name)
-            if (cell not in swept or name in task.robots or name in busy or mode is None
-                    or mode.mode is not Mode.IDLE or mode.owner):
-                continue
-            spot = self._nearest_spare(cell, used)
-            if spot is not None:
-                used.add(spot)
-                x, y = self.grid.cell_to_world(spot)
-                out[name] = (x, y, 0.0)
-                self.get_logger().info(f'task {task.id[:8]}: {name} moves aside to {spot} for the '
-                                       f'pair')
-        return out
+        return swept
 
     def _nearest_spare(self, cell, used):
         table = self.cache.to(cell)
@@ -570,8 +598,9 @@ class TaskDispatcher(Node):
             why = (result.error_msg if result is not None and result.error_msg
                    else run.last_reason or f'status {status}')
             lost = self._lost_robot(task, result)
-            if (kind in ('move', 'carry') and not lost and not run.requeue_reason
-                    and any(t in why for t in TRANSIENT_FAILURES)
+            if (not lost and any(t in why for t in TRANSIENT_FAILURES)
+                    and (kind in ('dock', 'undock')
+                         or (kind in ('move', 'carry') and not run.requeue_reason))
                     and run.transient + 1 < self.max_rejections):
                 run.transient += 1
                 run.last_reason = why

@@ -677,6 +677,13 @@ class FleetExecution:
             return AgentState.WAITING
         return AgentState.MOVING
 
+    def cells_ahead(self, i: int) -> list[Cell]:
+        """The cells agent i is still planned through, from the one its plan has it in (empty
+        before a plan)."""
+        if self.state is None or i >= len(self.paths):
+            return []
+        return list(dict.fromkeys(self.paths[i][self.state.completed[i]:]))
+
     def progress(self, i: int) -> tuple[int, int]:
         """(actions complete, actions planned) of agent i in the current plan."""
         if self.state is None:

@@ -95,6 +95,21 @@ def partner_cell(cell: Cell, theta: float) -> Cell:
     return cell[0] + PAIR_SPACING_CELLS * step[0], cell[1] + PAIR_SPACING_CELLS * step[1]
 
 
+def pair_site_cells(pickup_cell: Cell, pickup_theta: float, dropoff_cell: Cell,
+                    dropoff_theta: float) -> set[Cell]:
+    """The cells a pair task uses besides its pick-up and drop-off cells, where no other robot
+    should be parked: at the pick-up, the partner's waiting cell and the cells up to it, and the cell
+    on the other side that the docked pair covers; at the drop-off, the pair's two neighbours along
+    its long axis."""
+    out = set()
+    for cell, theta, reach in ((pickup_cell, pickup_theta, range(-1, PAIR_SPACING_CELLS + 1)),
+                               (dropoff_cell, dropoff_theta, range(-1, 2))):
+        step = partner_cell((0, 0), theta)
+        axis = (step[0] // PAIR_SPACING_CELLS, step[1] // PAIR_SPACING_CELLS)
+        out.update((cell[0] + k * axis[0], cell[1] + k * axis[1]) for k in reach)
+    return out
+
+
 def _check_point(point, field_name: str, fits: Grid) -> tuple[str | None, Cell | None]:
     if not isinstance(point, (tuple, list)) or len(point) != 3:
         return f'{field_name}: expected (x, y, theta), got {shown(point)}', None
@@ -157,10 +172,16 @@ def check_task(spec: TaskSpec, fits: Grid, cache: DistanceCache,
         # long axis along robot_a's y) covers the drop-off cell and its neighbours along that axis.
         side = partner_cell((0, 0), spec.dropoff[2])
         side = (side[0] // PAIR_SPACING_CELLS, side[1] // PAIR_SPACING_CELLS)
+        at_pick = partner_cell((0, 0), spec.pickup[2])
+        at_pick = (at_pick[0] // PAIR_SPACING_CELLS, at_pick[1] // PAIR_SPACING_CELLS)
         for field_name, cell, what in (
                 ('pickup', partner_cell(pick, spec.pickup[2]), f'{PAIR_SPACING_CELLS} cells on the '
                  f'left of heading {spec.pickup[2]:g} rad from cell {pick}, where the second robot '
                  f'waits'),
+                ('pickup', (pick[0] + at_pick[0], pick[1] + at_pick[1]), f'beside cell {pick}, '
+                 f'which the docked pair covers and the second robot crosses to dock'),
+                ('pickup', (pick[0] - at_pick[0], pick[1] - at_pick[1]), f'beside cell {pick}, '
+                 f'which the docked pair covers'),
                 ('dropoff', (drop[0] + side[0], drop[1] + side[1]), f'beside cell {drop}, which the '
                  f'pair covers there'),
                 ('dropoff', (drop[0] - side[0], drop[1] - side[1]), f'beside cell {drop}, which the '
