@@ -92,7 +92,8 @@ def ros_latency(n: int, tmp: Path) -> dict:
     from geometry_msgs.msg import Twist
     from rclpy.executors import SingleThreadedExecutor
 
-    domain = 1 + (os.getpid() * 11 + 57) % 200
+    from omnifleet_ros.testing import unique_domain_id
+    domain = unique_domain_id()
     mcu = SimulatedMcu(seed=2, link_path=str(tmp / 'ros.tty')).start()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONUNBUFFERED='1')

@@ -46,8 +46,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--seed', type=int, default=1, help='simulator seed (default 1)')
     parser.add_argument('--runs-dir', default='', help='where run directories go (default runs/)')
     parser.add_argument('--domain-id', type=int, default=-1,
-                        help='ROS_DOMAIN_ID for the run (default: one derived from the pid, so '
-                             'the demo never talks to other ROS processes)')
+                        help='ROS_DOMAIN_ID for the run (default: one no other demo, test or '
+                             'benchmark on this machine holds, so the demo never talks to them)')
     parser.add_argument('--skip-warehouse', action='store_true', help='only the paper\'s square')
     parser.add_argument('--skip-square', action='store_true', help='only the warehouse mission')
     parser.add_argument('--shift', nargs='?', const=3.0, type=float, default=None, metavar='MINUTES',
@@ -308,13 +308,16 @@ def _load() -> str:
 def run(args) -> int:
     from omnifleet_ros.report import (collision_sections, records_from_run, warehouse_sections,
                                       write_report)
+    from omnifleet_ros.testing import unique_domain_id
 
     started = time.time()
     root = Path(os.environ.get('OMNIFLEET_ROOT', '.'))
     runs = Path(args.runs_dir) if args.runs_dir else root / 'runs'
     run_dir = runs / datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')
     run_dir.mkdir(parents=True, exist_ok=False)
-    domain = args.domain_id if args.domain_id >= 0 else 100 + os.getpid() % 100
+    # Locked like every test's domain: a demo beside a running test suite (or another demo) never
+    # shares its robots' topics.
+    domain = args.domain_id if args.domain_id >= 0 else unique_domain_id()
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     _say(f'run directory {run_dir} (ROS_DOMAIN_ID={domain}, noise {args.noise}, seed {args.seed})')
     mission = {'started': datetime.now(timezone.utc).isoformat(timespec='seconds'),
