@@ -592,14 +592,8 @@ class DockCoordinator(Node):
     @staticmethod
     def _moved_since(m: _Member, stamp_s: float) -> Pose2D:
         """robot ``m``'s odometry motion (in its frame at ``stamp_s``) from ``stamp_s`` until now."""
-        then = None
-        for t, pose in reversed(m.odom_history):
-            if t <= stamp_s + 1e-4:
-                then = pose
-                break
-        if then is None or m.odom is None:
-            return Pose2D()
-        return m.odom.relative_to(then)
+        moved = m.odom_history.moved_since(stamp_s)
+        return moved if moved is not None else Pose2D()
 
     # Coupled pair --------------------------------------------------------------------------------
     def _couple(self, d: _Docking, status):

@@ -2,7 +2,8 @@
 
 For each robot (relative to its namespace): serves ``navigate_waypoints``
 (omnifleet_interfaces/action/NavigateWaypoints), reads the pose on ``odom`` (parameter pose_topic,
-nav_msgs/Odometry), runs the chosen controller at 20 Hz with each tick's measured dt and publishes
+nav_msgs/Odometry; a fused pose topic such as ``localization/pose`` is brought forward to the newest
+``odom`` by the motion odometry measured since its stamp), runs the chosen controller at 20 Hz with each tick's measured dt and publishes
 ``cmd_vel`` (geometry_msgs/Twist, body frame). Feedback every tick. Goals are validated in the goal
 callback; a rejected goal's reason is published on ``navigate_waypoints/rejections``
 (omnifleet_interfaces/GoalRejection) because a ROS 2 goal response carries none. A new goal preempts
@@ -47,7 +48,7 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.conversions import waypoint_to_pose
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.node_runner import run_node
-from omnifleet_ros.pose_inbox import PoseInbox
+from omnifleet_ros.pose_inbox import OdometryHistory, PoseInbox
 from omnifleet_ros.robot_modes import MODES_TOPIC, modes_from_msg
 from omnifleet_ros.waypoint_run import WaypointRun
 from omnifleet_ros import qos
@@ -55,6 +56,7 @@ from omnifleet_ros.qos import ACTION_QOS
 
 Result = NavigateWaypoints.Result
 # Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
+ODOM_HISTORY = 64      # odometry messages kept to bring a late fused pose forward (1.3 s at 50 Hz)
 PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
                     'pose_hold_s': (0.0, 60.0, 's', True),
                     'drive_motor_time_constant_s': (0.0, 1.0, 's'), 'drive_pwm_dead_zone': (0.0, 0.5, '')}
@@ -91,10 +93,26 @@ class _Robot:
         self.pose_stale = True        # as last reported on /diagnostics
         self.last_outcome = ''        # how the last goal ended ('' = none yet)
         self.last_failed = False
+        self.odom: OdometryHistory | None = None   # with a fused pose topic: the odometry's last 1.3 s
+        self._forward_key = None
+        self._forward: Pose2D | None = None
 
     @property
     def pose(self) -> Pose2D | None:
-        return self.inbox.pose
+        """The newest pose. With a pose topic other than the odometry (a fused pose), brought
+        forward by the motion the odometry measured since the pose's stamp: a localization that
+        publishes late (a loaded machine: 0.4 s behind its odometry in an 8-robot shift at load 10)
+        must not be steered by as if it were where the robot is now (the tracker then oscillated
+        and the robots hit the racks)."""
+        pose = self.inbox.pose
+        if pose is None or self.odom is None:
+            return pose
+        key = (self.inbox.count, self.odom.count)
+        if key != self._forward_key:
+            moved = self.odom.moved_since(self.inbox.stamp_s)
+            self._forward_key = key
+            self._forward = pose if moved is None else pose.compose(moved)
+        return self._forward
 
     @property
     def pose_time(self) -> float:
@@ -157,6 +175,10 @@ class NavigateServer(Node):
             # Raw: a 50 Hz pose stream costs one copy per message, the pose is decoded per tick.
             qos.subscription(self, Odometry, f'{prefix}{pose_topic}', qos.pose_key(pose_topic),
                              'follower', robot.inbox.on_raw, raw=True)
+            if pose_topic != 'odom':
+                robot.odom = OdometryHistory(ODOM_HISTORY)
+                qos.subscription(self, Odometry, f'{prefix}odom', 'odom', 'follower',
+                                 robot.odom.on_raw, raw=True)
             qos.subscription(self, Bool, f'{prefix}latch_engaged', 'latch_engaged', 'follower',
                              lambda msg, r=robot: setattr(r, 'latched', bool(msg.data)))
             robot.server = ActionServer(

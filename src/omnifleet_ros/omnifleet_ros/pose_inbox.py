@@ -132,9 +132,11 @@ class OdometryHistory:
     def __init__(self, size: int):
         from collections import deque
         self._raw: deque = deque(maxlen=size)
+        self.count = 0                  # messages received
 
     def on_raw(self, data: bytes) -> None:
         self._raw.append(data)
+        self.count += 1
 
     def __len__(self) -> int:
         return len(self._raw)
@@ -144,3 +146,15 @@ class OdometryHistory:
 
     def __reversed__(self):
         return (odometry_pose_from_cdr(d) for d in reversed(list(self._raw)))
+
+    def moved_since(self, stamp_s: float) -> Pose2D | None:
+        """The odometry's motion from ``stamp_s`` (its newest message stamped at or before then) to
+        its newest message, in the robot's frame at ``stamp_s``; None when it does not reach back
+        that far (or holds nothing)."""
+        newest = None
+        for t, pose in reversed(self):
+            if newest is None:
+                newest = pose
+            if t <= stamp_s + 1e-4:
+                return newest.relative_to(pose)
+        return None

@@ -98,3 +98,35 @@ def test_a_pose_older_than_the_hold_limit_holds_the_robot_and_the_goal_goes_on(s
     robot.inbox.received_s -= 0.6        # beyond pose_timeout_s: stopped and aborted
     server._tick()
     assert robot.run.finished and sent[-1].linear.x == 0.0
+
+
+def _odometry(x: float, y: float, stamp_s: float) -> bytes:
+    msg = Odometry()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp_s), int(round(stamp_s % 1 * 1e9))
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation.w = 1.0
+    return serialize_message(msg)
+
+
+def test_a_late_fused_pose_is_brought_forward_by_the_odometry_since_its_stamp():
+    rclpy.init(args=['--ros-args', '-r', '__ns:=/robot1', '-p', 'pose_topic:=localization/pose'],
+               domain_id=unique_domain_id())
+    node = NavigateServer()
+    try:
+        robot = node.robots[0]
+        assert robot.odom is not None
+        # Odometry (odom frame) at 50 Hz: the robot drives +x at 0.25 m/s from 10.00 s to 11.00 s.
+        for k in range(51):
+            t = 10.0 + k * 0.02
+            robot.odom.on_raw(_odometry(1.0 + 0.25 * (t - 10.0), 2.0, t))
+        # The fused pose (map frame, 0.4 m off the odom frame in y) of the odometry at 10.60 s
+        # arrives only now, 0.4 s late: the robot has moved 0.10 m since.
+        robot.inbox.on_raw(_odometry(0.40, 0.65, 10.60))
+        pose = robot.pose
+        assert pose.x == pytest.approx(0.50, abs=1e-9) and pose.y == pytest.approx(0.65, abs=1e-9)
+        # One stamped before the odometry's history begins is followed as it is.
+        robot.inbox.on_raw(_odometry(0.30, 0.65, 9.0))
+        assert (robot.pose.x, robot.pose.y) == (0.30, 0.65)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
