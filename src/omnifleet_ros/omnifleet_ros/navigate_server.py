@@ -10,7 +10,9 @@ callback; a rejected goal's reason is published on ``navigate_waypoints/rejectio
 the running one (which ends aborted with error_code PREEMPTED); cancel stops the robot; a pose older
 than pose_hold_s (0.2 s) holds the robot (zero cmd_vel, the goal goes on when poses return: it never
 drives on a pose that old), one older than pose_timeout_s stops the robot and aborts the goal
-(POSE_STALE), and a goal is refused while
+(POSE_STALE); a fused pose more than pose_lag_limit_s (1 s) behind the odometry (by their stamps)
+holds the robot the same way, and aborts the goal when that lasts pose_timeout_s; and a goal is
+refused while
 the control tick finds the pose stale (not for the wait of poses queued behind a burst of goals).
 One process can host many robots (parameter ``robots``), all stepped by one timer.
 
@@ -58,6 +60,7 @@ Result = NavigateWaypoints.Result
 # Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
 ODOM_HISTORY = 64      # odometry messages kept to bring a late fused pose forward (1.3 s at 50 Hz)
 PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
+                    'pose_lag_limit_s': (0.0, 1.2, 's', True),     # within ODOM_HISTORY's 1.28 s
                     'pose_hold_s': (0.0, 60.0, 's', True),
                     'drive_motor_time_constant_s': (0.0, 1.0, 's'), 'drive_pwm_dead_zone': (0.0, 0.5, '')}
 
@@ -96,6 +99,8 @@ class _Robot:
         self.odom: OdometryHistory | None = None   # with a fused pose topic: the odometry's last 1.3 s
         self._forward_key = None
         self._forward: Pose2D | None = None
+        self._lag = 0.0
+        self.behind_since = math.nan  # monotonic time since which the pose lags beyond the limit
 
     @property
     def pose(self) -> Pose2D | None:
@@ -107,12 +112,29 @@ class _Robot:
         pose = self.inbox.pose
         if pose is None or self.odom is None:
             return pose
+        self._bring_forward()
+        return self._forward
+
+    @property
+    def pose_lag_s(self) -> float:
+        """How far the pose's stamp is behind the newest odometry's [s] (0 without a separate
+        odometry, or before either arrived)."""
+        if self.odom is None or self.inbox.pose is None:
+            return 0.0
+        self._bring_forward()
+        return self._lag
+
+    def _bring_forward(self) -> None:
         key = (self.inbox.count, self.odom.count)
         if key != self._forward_key:
-            moved = self.odom.moved_since(self.inbox.stamp_s)
+            pose, stamp = self.inbox.pose, self.inbox.stamp_s
+            moved = self.odom.moved_since(stamp)
+            newest = self.odom.newest_stamp_s
             self._forward_key = key
             self._forward = pose if moved is None else pose.compose(moved)
-        return self._forward
+            self._lag = newest - stamp if moved is not None and math.isfinite(newest) else 0.0
+            if moved is None and len(self.odom) and math.isfinite(newest) and newest > stamp:
+                self._lag = math.inf        # older than every odometry message kept
 
     @property
     def pose_time(self) -> float:
@@ -158,8 +180,14 @@ class NavigateServer(Node):
             ParameterDescriptor(description='hold the robot (zero cmd_vel) while the pose is older '
                                             'than this; at most pose_timeout_s [s]')
         ).value
+        self.pose_lag_limit_s = self.declare_parameter(
+            'pose_lag_limit_s', 1.0,
+            ParameterDescriptor(description='a fused pose is brought forward on the odometry up to '
+                                            'this far behind it; further behind, the robot is held '
+                                            '(and the goal aborted after pose_timeout_s) [s]')
+        ).value
         require_parameters({'control_rate_hz': rate, 'pose_timeout_s': self.pose_timeout_s,
-                            'pose_hold_s': self.pose_hold_s,
+                            'pose_hold_s': self.pose_hold_s, 'pose_lag_limit_s': self.pose_lag_limit_s,
                             **{f'drive_{k}': v for k, v in self.drive_options.items()}},
                            PARAMETER_RANGES)
         self.params = DEFAULT_ROBOT
@@ -280,6 +308,11 @@ class NavigateServer(Node):
         if changed:
             self.diagnostics.publish()
         for robot in self.robots:
+            if robot.pose_lag_s > self.pose_lag_limit_s:
+                if not math.isfinite(robot.behind_since):
+                    robot.behind_since = now
+            else:
+                robot.behind_since = math.nan
             run = robot.run
             if run is None or run.finished:
                 continue
@@ -296,7 +329,19 @@ class NavigateServer(Node):
             if late:
                 self._finish(robot, Result.TIMEOUT, f'{late}: robot stopped', 'abort')
                 continue
-            if now - robot.pose_time > min(self.pose_hold_s, self.pose_timeout_s):
+            if math.isfinite(robot.behind_since):
+                # A pose that arrives but describes the robot long ago (a localization working
+                # through a backlog): too old to bring forward safely. Held; aborted if it lasts.
+                lag = robot.pose_lag_s
+                if now - robot.behind_since > self.pose_timeout_s:
+                    lag_text = f'{lag:.2f} s' if math.isfinite(lag) else 'more than 1.3 s'
+                    self._finish(robot, Result.POSE_STALE,
+                                 f'the pose was {lag_text} behind the odometry for '
+                                 f'{now - robot.behind_since:.2f} s (limit {self.pose_timeout_s} '
+                                 f's): robot stopped', 'abort')
+                    continue
+            if (now - robot.pose_time > min(self.pose_hold_s, self.pose_timeout_s)
+                    or math.isfinite(robot.behind_since)):
                 # Not yet stale enough to give up, too old to steer by: stand still until a pose
                 # comes (a starved bridge or localization; the bridge would hold the last command).
                 run.holds += 1

@@ -147,6 +147,11 @@ class OdometryHistory:
     def __reversed__(self):
         return (odometry_pose_from_cdr(d) for d in reversed(list(self._raw)))
 
+    @property
+    def newest_stamp_s(self) -> float:
+        """The header stamp of the newest message [s]; nan when it holds nothing."""
+        return odometry_pose_from_cdr(self._raw[-1])[0] if self._raw else math.nan
+
     def moved_since(self, stamp_s: float) -> Pose2D | None:
         """The odometry's motion from ``stamp_s`` (its newest message stamped at or before then) to
         its newest message, in the robot's frame at ``stamp_s``; None when it does not reach back

@@ -6,6 +6,8 @@ In-process (no DDS traffic needed): the server's goal callback and tick are call
 pose inbox fed and aged by hand, so the outcome does not depend on timing."""
 from __future__ import annotations
 
+import math
+
 import pytest
 import rclpy
 from nav_msgs.msg import Odometry
@@ -124,9 +126,49 @@ def test_a_late_fused_pose_is_brought_forward_by_the_odometry_since_its_stamp():
         robot.inbox.on_raw(_odometry(0.40, 0.65, 10.60))
         pose = robot.pose
         assert pose.x == pytest.approx(0.50, abs=1e-9) and pose.y == pytest.approx(0.65, abs=1e-9)
+        assert robot.pose_lag_s == pytest.approx(0.40, abs=1e-6)
         # One stamped before the odometry's history begins is followed as it is.
         robot.inbox.on_raw(_odometry(0.30, 0.65, 9.0))
         assert (robot.pose.x, robot.pose.y) == (0.30, 0.65)
+        assert robot.pose_lag_s == math.inf
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def test_a_fused_pose_far_behind_the_odometry_holds_the_robot_then_aborts_the_goal():
+    """A localization working through a backlog publishes poses on time that describe the robot
+    1.1 s ago (seen at load 20: up to 2 s), beyond pose_lag_limit_s (1 s): the robot is held, and
+    the goal aborted if it lasts."""
+    from omnifleet_core.control import make_controller
+    from omnifleet_ros.waypoint_run import WaypointRun
+    rclpy.init(args=['--ros-args', '-r', '__ns:=/robot1', '-p', 'pose_topic:=localization/pose'],
+               domain_id=unique_domain_id())
+    node = NavigateServer()
+    try:
+        robot = node.robots[0]
+        sent = []
+        robot.cmd_pub.publish = sent.append
+        for k in range(51):
+            robot.odom.on_raw(_odometry(0.25 + 0.005 * k, 0.25, 10.0 + k * 0.02))
+        robot.inbox.on_raw(_odometry(0.40, 0.25, 10.9))          # 0.1 s behind: steered by
+        goal = NavigateWaypoints.Goal(waypoints=[Waypoint(x=1.75, y=0.25, theta=0.0)],
+                                      max_speed_mps=0.2)
+        robot.run, _ = WaypointRun.start(_Handle(), make_controller('tracker', node.params), goal,
+                                         robot.pose, [Pose2D(1.75, 0.25, 0.0)])
+        for _ in range(3):
+            robot.inbox.on_raw(_odometry(0.40, 0.25, 10.9))
+            robot.run.last_tick -= 0.05
+            node._tick()
+        assert sent[-1].linear.x > 0.0 and robot.run.holds == 0
+        robot.inbox.on_raw(_odometry(0.40, 0.25, 9.9))           # 1.1 s behind: held
+        node._tick()
+        assert (sent[-1].linear.x, sent[-1].linear.y, sent[-1].angular.z) == (0.0, 0.0, 0.0)
+        assert robot.run.holds == 1 and not robot.run.finished
+        robot.behind_since -= 0.6                                  # for longer than 0.5 s: aborted
+        robot.inbox.on_raw(_odometry(0.40, 0.25, 9.9))
+        node._tick()
+        assert robot.run.finished and sent[-1].linear.x == 0.0
     finally:
         node.destroy_node()
         rclpy.shutdown()
