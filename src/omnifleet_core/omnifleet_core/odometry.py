@@ -25,6 +25,14 @@ def wrap_count_delta(current: float, previous: float, modulus: int = COUNTER_MOD
     return (current - previous + half) % modulus - half
 
 
+def encoder_variances(distance_m: float) -> tuple[float, float]:
+    """(x and y position variance [m^2], yaw variance [rad^2]) of encoder-only odometry after
+    ``distance_m`` of travel: its drift is about 1 % of the distance in position and 3 deg per metre
+    in heading, on top of 1 mm and 1 mrad."""
+    d = max(0.0, float(distance_m))
+    return (1e-3 + 0.01 * d) ** 2, (1e-3 + 0.05 * d) ** 2
+
+
 class WheelOdometry:
     """Integrates the pose of the robot (odom frame) from its three encoder counters."""
 

@@ -105,3 +105,12 @@ def test_forward_speed_sign_convention():
     plant, odo = run_ideal((0.0, 0.1, 0.0), 1.0)
     assert odo.pose.y > 0.09 and abs(odo.pose.x) < 1e-6
     assert np.all(np.isfinite([odo.pose.x, odo.pose.y, odo.pose.theta]))
+
+
+def test_encoder_variances_grow_with_the_distance_travelled():
+    from omnifleet_core.odometry import encoder_variances
+    assert encoder_variances(0.0) == pytest.approx((1e-6, 1e-6))
+    var_xy, var_yaw = encoder_variances(10.0)
+    assert math.sqrt(var_xy) == pytest.approx(0.101)        # 1 % of 10 m, on top of 1 mm
+    assert math.degrees(math.sqrt(var_yaw)) == pytest.approx(28.7, abs=0.1)   # ~3 deg per metre
+    assert encoder_variances(-1.0) == encoder_variances(0.0)

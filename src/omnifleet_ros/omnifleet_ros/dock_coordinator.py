@@ -79,7 +79,7 @@ from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import (pose_to_waypoint, quaternion_to_yaw,
                                        waypoint_to_pose)
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
-from omnifleet_ros.mock_bridge import fill_odometry
+from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
@@ -170,6 +170,7 @@ class _Pair:
     odometry: PairOdometry
     server: object = None
     odom_pub: object = None
+    odom_writer: OdometryWriter | None = None
     reject_pub: object = None
     run: WaypointRun | None = None
 
@@ -607,6 +608,8 @@ class DockCoordinator(Node):
         pair = _Pair(name, a, b, d.geometry, body,
                      PairOdometry(body, start, angles_a, angles_b, in_radians=True))
         pair.odom_pub = qos.publisher(self, Odometry, f'/{name}/odom', 'odom')
+        pair.odom_writer = OdometryWriter('map' if self.pose_topic != self.odom_topic else 'odom',
+                                          f'{name}/base_link')
         pair.reject_pub = qos.publisher(self, GoalRejection, f'/{name}/navigate_waypoints/rejections',
                                         'navigate_rejections')
         pair.server = ActionServer(
@@ -664,12 +667,9 @@ class DockCoordinator(Node):
     def _pair_tick(self, pair: _Pair, now: float) -> None:
         if pair.a.wheel_angles is not None and pair.b.wheel_angles is not None:
             pair.odometry.update(pair.a.wheel_angles, pair.b.wheel_angles)
-            msg = Odometry()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = 'map' if self.pose_topic != self.odom_topic else 'odom'
-            msg.child_frame_id = f'{pair.name}/base_link'
-            fill_odometry(msg, self._pair_pose(pair), (0.0, 0.0, 0.0), 1e-6, 1e-6)
-            pair.odom_pub.publish(msg)
+            stamp, pose = self.get_clock().now().to_msg(), self._pair_pose(pair)
+            pair.odom_pub.publish(pair.odom_writer.serialize(
+                stamp.sec, stamp.nanosec, pose.x, pose.y, pose.theta, 0.0, 0.0, 0.0, 1e-6, 1e-6))
         run = pair.run
         if run is None or run.finished:
             return

@@ -73,14 +73,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
-from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from omnifleet_core.estimation.measurements import FiducialSighting
 from omnifleet_core.docking import (DockGeometry, DockMode, LatchEvent, RelativePoseSensor,
                                     SimulatedLatch)
-from omnifleet_core.description import WHEEL_NAMES    # the URDF's wheel joints
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
 from omnifleet_core.odometry import WheelOdometry
@@ -96,6 +94,7 @@ from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
+from omnifleet_ros.robot_streams import RobotStreams
 from omnifleet_ros.tf_publishing import RobotFrames
 
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
@@ -108,29 +107,6 @@ def _descriptor(text: str) -> ParameterDescriptor:
     return ParameterDescriptor(description=text)
 
 
-def fill_odometry(msg: Odometry, pose: Pose2D, twist: tuple[float, float, float],
-                  pos_var: float, yaw_var: float, stamp=None) -> None:
-    """Pose, twist and diagonal covariance (x, y and yaw; z, roll, pitch 1e6: not estimated) into
-    ``msg`` in place (a message reused tick after tick costs no construction)."""
-    if stamp is not None:
-        msg.header.stamp = stamp
-    position = msg.pose.pose.position
-    position.x = float(pose.x)
-    position.y = float(pose.y)
-    q = msg.pose.pose.orientation
-    q.x = q.y = 0.0
-    q.z = math.sin(pose.theta / 2.0)
-    q.w = math.cos(pose.theta / 2.0)
-    cov = msg.pose.covariance
-    cov[0] = cov[7] = pos_var
-    cov[14] = cov[21] = cov[28] = 1e6
-    cov[35] = yaw_var
-    linear = msg.twist.twist.linear
-    linear.x = float(twist[0])
-    linear.y = float(twist[1])
-    msg.twist.twist.angular.z = float(twist[2])
-
-
 class _Robot:
     def __init__(self, node: Node, name: str, prefix: str, frame: str, pose: Pose2D):
         self.name = name
@@ -140,30 +116,18 @@ class _Robot:
         self.last_counts: np.ndarray | None = None
         self.bad_commands = 0
         self.bad_commands_reported = 0
-        self.odom_pub = qos.publisher(node, Odometry, f'{prefix}odom', 'odom')
+        self.streams = RobotStreams(node, prefix, frame, track_listeners=True)  # odom, wheel_states, imu
         self.truth_pub = qos.publisher(node, Odometry, f'{prefix}ground_truth', 'ground_truth')
-        self.wheel_pub = qos.publisher(node, JointState, f'{prefix}wheel_states', 'wheel_states')
-        self.imu_pub = qos.publisher(node, Imu, f'{prefix}imu', 'imu')
         self.fiducial_pub = qos.publisher(node, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials')
         self.engaged_pub = qos.publisher(node, Bool, f'{prefix}latch_engaged', 'latch_engaged')
         self.latch_pub = qos.publisher(node, LatchState, f'{prefix}latch_state', 'latch_state')
         self.sensor_pub = qos.publisher(node, PoseStamped, f'{prefix}dock_sensor', 'dock_sensor')
-        # Odometry written straight as CDR bytes (odometry_cdr: a fraction of rclpy's cost), the
-        # other messages reused every tick (publish serializes at once), frames set here once.
-        self.odom_writer = OdometryWriter(f'{frame}odom', f'{frame}base_link')
         self.truth_writer = OdometryWriter('map', f'{frame}base_link')
-        self.wheel_msg = JointState()
-        self.wheel_msg.name = [f'{frame}{w}' for w in WHEEL_NAMES]
-        self.imu_msg = Imu()
-        self.imu_msg.header.frame_id = f'{frame}base_link'
-        self.imu_msg.orientation_covariance[0] = -1.0              # no orientation estimate
-        self.imu_msg.linear_acceleration_covariance[0] = -1.0      # not simulated
         # Topics nobody subscribes to are not built (checked every LISTENER_CHECK_S): in a large
         # fleet the evaluation-only ground truth, the imu without localization, and so on.
-        self._listened: dict[int, bool] = {}
-        self._pubs = (self.odom_pub, self.truth_pub, self.wheel_pub, self.imu_pub,
-                      self.fiducial_pub)
-        self.check_listeners()
+        self.streams.watch(self.truth_pub, self.fiducial_pub)
+        self.listened = self.streams.listened
+        self.check_listeners = self.streams.check_listeners
         # Docking latch (this robot carries it; the peer carries the receptacle and the beacon).
         self.armed = False
         self.latch: SimulatedLatch | None = None    # toward the robot it faces (peer, mode)
@@ -173,13 +137,6 @@ class _Robot:
         self.bumps_before = 0
         self.last_bump_reason = ''
         self.reported_engaged = False
-
-    def check_listeners(self) -> None:
-        for pub in self._pubs:
-            self._listened[id(pub)] = pub.get_subscription_count() > 0
-
-    def listened(self, pub) -> bool:
-        return self._listened[id(pub)]
 
 
 class MockBridge(Node):
@@ -457,27 +414,16 @@ class MockBridge(Node):
             pose = robot.odometry.update(counts, dt)
             poses.append(pose)
             angles.append(counts * rad_per_count)
-            if robot.listened(robot.odom_pub):
-                d = robot.odometry.distance_m
-                vx, vy, wz = robot.odometry.twist
-                # Encoder-only drift: about 1 % of distance in position, 3 deg per metre in heading.
-                robot.odom_pub.publish(robot.odom_writer.serialize(
-                    stamp.sec, stamp.nanosec, float(pose.x), float(pose.y), float(pose.theta),
-                    float(vx), float(vy), float(wz), (1e-3 + 0.01 * d) ** 2, (1e-3 + 0.05 * d) ** 2))
+            robot.streams.odometry(stamp, pose, robot.odometry.twist, robot.odometry.distance_m)
             if robot.listened(robot.truth_pub):
                 truth = self.plant.true_pose(i)
                 robot.truth_pub.publish(robot.truth_writer.serialize(
                     stamp.sec, stamp.nanosec, float(truth.x), float(truth.y), float(truth.theta),
                     0.0, 0.0, 0.0, 0.0, 0.0))
-            if robot.listened(robot.wheel_pub):
-                js = robot.wheel_msg
-                js.header.stamp = stamp
-                js.position = (counts * rad_per_count).tolist()
-                if robot.last_counts is not None and dt > 0:
-                    js.velocity = ((counts - robot.last_counts) * (rad_per_count / dt)).tolist()
-                else:
-                    js.velocity = [0.0, 0.0, 0.0]
-                robot.wheel_pub.publish(js)
+            if robot.listened(robot.streams.wheel_pub):
+                speeds = ((counts - robot.last_counts) * (rad_per_count / dt)
+                          if robot.last_counts is not None and dt > 0 else (0.0, 0.0, 0.0))
+                robot.streams.wheels(stamp, counts * rad_per_count, speeds)
             robot.last_counts = counts
             self._publish_sensors(i, robot, stamp)
         self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
@@ -527,23 +473,19 @@ class MockBridge(Node):
         # Taken in any case, so that the queues are drained.
         measurements = self.sensors.take(index)        # the fiducial sightings
         gyro = self.sensors.take_gyro_mean(index)       # the gyro samples' mean rate, their period
-        if not (robot.listened(robot.imu_pub) or robot.listened(robot.fiducial_pub)):
+        if not (robot.listened(robot.streams.imu_pub) or robot.listened(robot.fiducial_pub)):
             return
         for m in measurements:
             if isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
                 msg = FiducialSightingMsg(stamp=to_stamp(m.t_s), col=m.col, row=m.row,
                                           x_m=m.x_m, y_m=m.y_m, theta_rad=m.theta_rad)
                 robot.fiducial_pub.publish(msg)
-        if gyro is not None and robot.listened(robot.imu_pub):
+        if gyro is not None:
             rate, period = gyro
-            imu = robot.imu_msg
             # Stamped with the tick, like wheel_states: the message stands for the interval since
-            # the previous one (its samples end at most one gyro period earlier).
-            imu.header.stamp = stamp
-            imu.angular_velocity.z = rate
-            # White noise of a mean over `period`; the bias (turn-on, random walk) comes on top.
-            imu.angular_velocity_covariance[8] = self._gyro_density ** 2 / period
-            robot.imu_pub.publish(imu)
+            # the previous one (its samples end at most one gyro period earlier). The variance:
+            # white noise of a mean over `period`; the bias (turn-on, random walk) comes on top.
+            robot.streams.gyro(stamp, rate, self._gyro_density ** 2 / period)
 
     def shutdown_hook(self) -> None:
         for i in range(len(self.robots)):

@@ -37,27 +37,26 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
-from omnifleet_core.description import WHEEL_NAMES    # the URDF's wheel joints
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics
 from omnifleet_core.protocol import LatchCommand, LatchState
 from omnifleet_core.protocol.host_link import HostLink, HostLinkConfig, LinkState, OdometryUpdate
 from omnifleet_core.protocol.serial_link import LinkDriver, SerialTransport
 from omnifleet_core.robot import RobotParams
-from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros.diagnostics import Diagnostics, status
 from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.robot_streams import RobotStreams
 from omnifleet_ros.tf_publishing import RobotFrames
 
+GYRO_VARIANCE = 1e-4     # of the reported mean yaw rate [rad^2/s^2] (the MCU's gyro, nominal)
 _LEVEL = {LinkState.OK: DiagnosticStatus.OK, LinkState.HANDSHAKE: DiagnosticStatus.WARN,
           LinkState.STALE: DiagnosticStatus.ERROR, LinkState.DISCONNECTED: DiagnosticStatus.ERROR}
 
@@ -101,9 +100,7 @@ class SerialBridge(Node):
             raise ValueError(f'odom_rate_hz: must be > 0, got {rate}')
         self.params = RobotParams(wheel_radius_m=radius, wheel_base_m=base)
         self.frame = frame_prefix(self.get_namespace())
-        self.odom_pub = qos.publisher(self, Odometry, 'odom', 'odom')
-        self.wheel_pub = qos.publisher(self, JointState, 'wheel_states', 'wheel_states')
-        self.imu_pub = qos.publisher(self, Imu, 'imu', 'imu')
+        self.streams = RobotStreams(self, '', self.frame)     # odom, wheel_states, imu
         self.frames = RobotFrames(self, [(self.frame, '')], self.params)
         self.latch_pub = (qos.publisher(self, Bool, 'latch_engaged', 'latch_engaged')
                           if has_latch_sensor else None)
@@ -190,40 +187,11 @@ class SerialBridge(Node):
         # Stamped when the MCU took the readings (its clock mapped to ours), not when they arrived.
         ros_now = self.get_clock().now()
         stamp = (ros_now - Duration(nanoseconds=int(max(0.0, now - u.host_time_s) * 1e9))).to_msg()
-        odom = Odometry()
-        odom.header.stamp = stamp
-        odom.header.frame_id = f'{self.frame}odom'
-        odom.child_frame_id = f'{self.frame}base_link'
-        odom.pose.pose.position.x = float(u.pose.x)
-        odom.pose.pose.position.y = float(u.pose.y)
-        odom.pose.pose.orientation = yaw_to_quaternion(u.pose.theta)
-        d = self.driver.link.odometry.distance_m
-        cov = [0.0] * 36
-        # Encoder-only drift, as mock_bridge states it: about 1 % of distance, 3 deg per metre.
-        cov[0] = cov[7] = (1e-3 + 0.01 * d) ** 2
-        cov[14] = cov[21] = cov[28] = 1e6                 # z, roll, pitch: not estimated
-        cov[35] = (1e-3 + 0.05 * d) ** 2
-        odom.pose.covariance = cov
-        odom.twist.twist.linear.x = float(u.twist[0])
-        odom.twist.twist.linear.y = float(u.twist[1])
-        odom.twist.twist.angular.z = float(u.twist[2])
-        self.odom_pub.publish(odom)
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = [f'{self.frame}{w}' for w in WHEEL_NAMES]
-        js.position = [float(a) for a in u.wheel_angles_rad]
-        js.velocity = [float(w) for w in u.wheel_speeds_rad_s]
-        self.wheel_pub.publish(js)
+        self.streams.odometry(stamp, u.pose, u.twist, self.driver.link.odometry.distance_m)
+        self.streams.wheels(stamp, u.wheel_angles_rad, u.wheel_speeds_rad_s)
         self.frames.publish(stamp.sec, stamp.nanosec, [u.pose], [u.wheel_angles_rad])
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.header.frame_id = f'{self.frame}base_link'
-        imu.orientation_covariance[0] = -1.0              # no orientation estimate
-        imu.linear_acceleration_covariance[0] = -1.0      # not reported by the MCU
         if self._gyro_period > 0:
-            imu.angular_velocity.z = float(self._gyro_angle / self._gyro_period)
-            imu.angular_velocity_covariance[8] = 1e-4
-            self.imu_pub.publish(imu)
+            self.streams.gyro(stamp, self._gyro_angle / self._gyro_period, GYRO_VARIANCE)
         self._gyro_angle = self._gyro_period = 0.0
 
     def _on_state(self, before: LinkState, after: LinkState) -> None:

@@ -32,9 +32,10 @@ from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu
 from omnifleet_core.sim.contacts import CollisionMonitor
 from omnifleet_core.sim.plant import Plant
 from omnifleet_ros.collisions import CollisionReporter, declare_map
-from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
+from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros import qos
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.odometry_cdr import OdometryWriter
 
 
 def _describe(text: str) -> ParameterDescriptor:
@@ -64,6 +65,7 @@ class SimMcuNode(Node):
         self.frame = frame_prefix(self.get_namespace())
         self.collisions = CollisionReporter(self, [self.get_namespace().strip('/') or 'robot'])
         self.truth_pub = qos.publisher(self, Odometry, 'ground_truth', 'ground_truth')
+        self.truth_writer = OdometryWriter('map', f'{self.frame}base_link')
         self.fiducial_pub = qos.publisher(self, FiducialSightingMsg, 'fiducials', 'fiducials')
         self.mcu.collect_fiducials = True
         self.create_timer(0.05, self._publish_truth)
@@ -74,14 +76,10 @@ class SimMcuNode(Node):
     def _publish_truth(self) -> None:
         with self.mcu.lock:
             pose = self.plant.true_pose()
-        msg = Odometry()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = 'map'
-        msg.child_frame_id = f'{self.frame}base_link'
-        msg.pose.pose.position.x = float(pose.x)
-        msg.pose.pose.position.y = float(pose.y)
-        msg.pose.pose.orientation = yaw_to_quaternion(pose.theta)
-        self.truth_pub.publish(msg)
+        stamp = self.get_clock().now().to_msg()
+        self.truth_pub.publish(self.truth_writer.serialize(
+            stamp.sec, stamp.nanosec, float(pose.x), float(pose.y), float(pose.theta),
+            0.0, 0.0, 0.0, 0.0, 0.0))
         sightings, plant_now = self.mcu.take_fiducials()
         now = self.get_clock().now()
         for c in self.mcu.take_collisions():

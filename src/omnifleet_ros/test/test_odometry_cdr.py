@@ -2,6 +2,7 @@
 but for CDR padding, which carries no data)."""
 from __future__ import annotations
 
+import math
 import timeit
 
 from hypothesis import given, settings, strategies as st
@@ -9,8 +10,21 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 
 from omnifleet_core.geometry import Pose2D
-from omnifleet_ros.mock_bridge import fill_odometry
 from omnifleet_ros.odometry_cdr import OdometryWriter
+
+def fill_odometry(msg: Odometry, pose: Pose2D, twist, var_xy: float, var_yaw: float) -> None:
+    """The reference: the same fields set on rclpy's own message."""
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose.x), float(pose.y)
+    q = msg.pose.pose.orientation
+    q.x = q.y = 0.0
+    q.z, q.w = math.sin(pose.theta / 2.0), math.cos(pose.theta / 2.0)
+    cov = msg.pose.covariance
+    cov[0] = cov[7] = var_xy
+    cov[14] = cov[21] = cov[28] = 1e6
+    cov[35] = var_yaw
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(twist[0]), float(twist[1])
+    msg.twist.twist.angular.z = float(twist[2])
+
 
 value = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False)
 frames = st.text(alphabet='abcdefghijklmnopqrstuvwxyz0123456789_/', max_size=30)

@@ -1,0 +1,88 @@
+"""The sensor streams of one robot's bridge, built in one place for the simulated and the serial
+bridge: ``odom`` (nav_msgs/Odometry, frame <ns>/odom, child <ns>/base_link), ``wheel_states``
+(sensor_msgs/JointState: wheel1..3 angle [rad] and speed [rad/s]) and ``imu`` (sensor_msgs/Imu: the
+gyro's mean yaw rate [rad/s] over the interval since the previous message; no orientation, no
+acceleration). Topics relative to ``prefix`` (a namespace, or '' for the node's own), QoS from
+omnifleet_ros.qos.
+
+The odometry is written as CDR bytes (omnifleet_ros.odometry_cdr) with the encoder-only covariance
+of omnifleet_core.odometry.encoder_variances. With ``track_listeners`` (the simulator, which hosts many
+robots) a stream nobody subscribes to is not built: the bridge calls :meth:`check_listeners` now and
+then, and asks :meth:`listened` before it computes what only a subscriber would read.
+"""
+from __future__ import annotations
+
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu, JointState
+
+from omnifleet_core.description import WHEEL_NAMES
+from omnifleet_core.geometry import Pose2D
+from omnifleet_core.odometry import encoder_variances
+from omnifleet_ros import qos
+from omnifleet_ros.odometry_cdr import OdometryWriter
+
+
+class RobotStreams:
+    """Publishers and reused messages of one robot's odom, wheel_states and imu."""
+
+    def __init__(self, node, prefix: str, frame: str, track_listeners: bool = False):
+        """``frame``: the robot's tf prefix ('robot1/' or '')."""
+        self.track_listeners = track_listeners
+        self.odom_pub = qos.publisher(node, Odometry, f'{prefix}odom', 'odom')
+        self.wheel_pub = qos.publisher(node, JointState, f'{prefix}wheel_states', 'wheel_states')
+        self.imu_pub = qos.publisher(node, Imu, f'{prefix}imu', 'imu')
+        self._odom = OdometryWriter(f'{frame}odom', f'{frame}base_link')
+        self._wheels = JointState()          # reused every message (publish serializes at once)
+        self._wheels.name = [f'{frame}{w}' for w in WHEEL_NAMES]
+        self._imu = Imu()
+        self._imu.header.frame_id = f'{frame}base_link'
+        self._imu.orientation_covariance[0] = -1.0              # no orientation estimate
+        self._imu.linear_acceleration_covariance[0] = -1.0      # not measured
+        self._listened: dict[int, bool] = {}
+        self.publishers = [self.odom_pub, self.wheel_pub, self.imu_pub]
+        self.check_listeners()
+
+    def watch(self, *publishers) -> None:
+        """Also track the subscribers of the bridge's other ``publishers`` (see :meth:`listened`)."""
+        self.publishers.extend(publishers)
+        self.check_listeners()
+
+    def check_listeners(self) -> None:
+        if not self.track_listeners:
+            return
+        for pub in self.publishers:
+            self._listened[id(pub)] = pub.get_subscription_count() > 0
+
+    def listened(self, pub) -> bool:
+        """Whether ``pub`` had a subscriber at the last :meth:`check_listeners` (always, without
+        ``track_listeners``)."""
+        return self._listened.get(id(pub), True) if self.track_listeners else True
+
+    def odometry(self, stamp, pose: Pose2D, twist, distance_m: float) -> None:
+        """Wheel odometry: ``pose`` in the odom frame, ``twist`` (vx, vy [m/s], wz [rad/s]) in the
+        body frame, ``distance_m`` travelled so far (the covariance grows with it)."""
+        if not self.listened(self.odom_pub):
+            return
+        var_xy, var_yaw = encoder_variances(distance_m)
+        self.odom_pub.publish(self._odom.serialize(
+            stamp.sec, stamp.nanosec, float(pose.x), float(pose.y), float(pose.theta),
+            float(twist[0]), float(twist[1]), float(twist[2]), var_xy, var_yaw))
+
+    def wheels(self, stamp, angles_rad, speeds_rad_s) -> None:
+        if not self.listened(self.wheel_pub):
+            return
+        js = self._wheels
+        js.header.stamp = stamp
+        js.position = [float(a) for a in angles_rad]
+        js.velocity = [float(w) for w in speeds_rad_s]
+        self.wheel_pub.publish(js)
+
+    def gyro(self, stamp, rate_rad_s: float, variance: float) -> None:
+        """The gyro's mean yaw rate since the previous message and its variance [rad^2/s^2]."""
+        if not self.listened(self.imu_pub):
+            return
+        imu = self._imu
+        imu.header.stamp = stamp
+        imu.angular_velocity.z = float(rate_rad_s)
+        imu.angular_velocity_covariance[8] = float(variance)
+        self.imu_pub.publish(imu)
