@@ -47,6 +47,8 @@ TUNSETIFF = 0x400454CA
 IFF_TAP = 0x0002
 IFF_NO_PI = 0x1000
 MAX_HOSTS = 250
+TAP_QUEUE_FRAMES = 10000
+SWITCH_NICE = -10
 HOST_NAME = re.compile(r'^[a-z][a-z0-9_]{0,15}$')
 
 
@@ -307,6 +309,10 @@ def _serve(prefix: str, net: int, hosts: list[str], seed: int) -> int:
     """The switch process: make a TAP per host, move it into the host's namespace as eth0 with its
     address, then forward until stdin closes."""
     switch = Switch(seed=seed)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, SWITCH_NICE)
+    except OSError:
+        pass
     for i, host in enumerate(hosts):
         tap = f'oft{os.getpid() % 100000}x{i}'
         fd = _open_tap(tap)
@@ -314,6 +320,7 @@ def _serve(prefix: str, net: int, hosts: list[str], seed: int) -> int:
         _ip('link', 'set', tap, 'netns', ns)
         _ip('-n', ns, 'link', 'set', tap, 'name', 'eth0')
         _ip('-n', ns, 'addr', 'add', f'{host_address(net, i)}/24', 'dev', 'eth0')
+        _ip('-n', ns, 'link', 'set', 'eth0', 'txqueuelen', str(TAP_QUEUE_FRAMES))
         _ip('-n', ns, 'link', 'set', 'eth0', 'up')
         _ip('-n', ns, 'route', 'add', '224.0.0.0/4', 'dev', 'eth0')
         switch.add_port(host, fd)

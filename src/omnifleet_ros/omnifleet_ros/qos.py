@@ -129,8 +129,8 @@ TOPICS: dict[str, Topic] = {
     'odom': Topic(
         '/{robot}/odom', _STREAM,
         {'localization': Qos(RELIABLE, VOLATILE, 50), 'follower': Qos(RELIABLE, VOLATILE, 10),
-         'fleet': Qos(RELIABLE, VOLATILE, 5), 'dock': _NEWEST, 'ready': _NEWEST,
-         'view': Qos(RELIABLE, VOLATILE, 5)},
+         'fleet': Qos(RELIABLE, VOLATILE, 5), 'tasks': Qos(RELIABLE, VOLATILE, 5), 'dock': _NEWEST,
+         'ready': _NEWEST, 'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The bridge\'s wheel odometry at 50 Hz (also the followed pose with --localization '
             'odom). Reliable as published so that every reader matches (a bag, a tool); readers '
@@ -140,7 +140,8 @@ TOPICS: dict[str, Topic] = {
     'pose': Topic(
         '/{robot}/localization/pose', _STREAM,
         {'follower': Qos(RELIABLE, VOLATILE, 10), 'fleet': Qos(RELIABLE, VOLATILE, 5),
-         'dock': _NEWEST, 'ready': _NEWEST, 'view': Qos(RELIABLE, VOLATILE, 5)},
+         'tasks': Qos(RELIABLE, VOLATILE, 5), 'dock': _NEWEST, 'ready': _NEWEST,
+         'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The followed pose (the localization\'s fused estimate), one per wheel sample: like '
             'odom. The navigate server stops the robot on one older than pose_timeout_s (0.5 s); '
@@ -217,13 +218,14 @@ TOPICS: dict[str, Topic] = {
             'current modes at once, latched.'),
     'tasks': Topic(
         '/fleet/tasks', _LATCHED, {'view': _LATCHED},
-        why='The task queue: state, latched (the task dispatcher owns the code).'),
+        why='The task queue: state, latched.'),
     'fleet_rejections': Topic(
         '/fleet/{action}/rejections', _EVENT, {'client': _EVENT},
         why='FleetMove, Dock, Undock and task rejections: one per rejected goal, each kept.'),
     'task_feedback': Topic(
         '/fleet/task/_action/feedback', _EVENT, {},
-        why='ExecuteTask feedback: each task\'s progress event kept (task_dispatcher.py).'),
+        why='ExecuteTask feedback: each task\'s progress event kept (a burst of tasks accepted in '
+            'one tick sends one feedback each).'),
     'fleet_feedback': Topic(
         '/fleet/{action}/_action/feedback', Qos(RELIABLE, VOLATILE, 10), {},
         why='rclpy\'s default action feedback (FleetMove: the robots\' states, unresponsive named).'),

@@ -49,7 +49,6 @@ from omnifleet_interfaces.msg import (GoalRejection, RobotModes, TaskQueue as Ta
                                       TaskState as TaskStateMsg, Waypoint)
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from omnifleet_core.fleet.modes import Mode
 from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
@@ -63,8 +62,9 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.params import declare_fleet_layout, describe
 from omnifleet_ros.pose_inbox import PoseInbox
-from omnifleet_ros.qos import ACTION_QOS, EVENT_DEPTH
-from omnifleet_ros.robot_modes import MODES_QOS, MODES_TOPIC, goal_id_hex, modes_from_msg
+from omnifleet_ros import qos
+from omnifleet_ros.qos import ACTION_QOS
+from omnifleet_ros.robot_modes import MODES_TOPIC, goal_id_hex, modes_from_msg
 
 Result = ExecuteTask.Result
 TASK_ACTION = '/fleet/task'
@@ -74,8 +74,7 @@ LOST_S = 3.0        # a robot serving a task whose pose is this old is lost (its
 RETRY_S = 0.5       # a refused step is sent again after this long
 # Feedback keeps EVENT_DEPTH messages (rclpy's default is 10): a burst of tasks accepted in one tick
 # sends one feedback each, and a client that subscribes with this depth too gets them all.
-FEEDBACK_QOS = QoSProfile(depth=EVENT_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+FEEDBACK_QOS = qos.profile('task_feedback')
 PARAMETER_RANGES = {'tick_rate_hz': (1.0, 50.0, 'Hz'), 'max_attempts': (1, 100, ''),
                     'max_rejections': (1, 10000, '')}
 # Rejections of a FleetMove that say the fleet is busy now, not that the goal is wrong: sent again.
@@ -163,19 +162,17 @@ class TaskDispatcher(Node):
         self.inboxes = {}
         for name in self.names:
             self.inboxes[name] = PoseInbox()
-            self.create_subscription(Odometry, f'/{name}/{pose_topic}', self.inboxes[name].on_raw, 5,
-                                     raw=True)
-        self.create_subscription(RobotModes, MODES_TOPIC, self._on_modes, MODES_QOS)
-        self.create_subscription(GoalRejection, '/fleet/move/rejections', self._on_move_rejection,
-                                 EVENT_DEPTH)
+            qos.subscription(self, Odometry, f'/{name}/{pose_topic}', qos.pose_key(pose_topic),
+                             'tasks', self.inboxes[name].on_raw, raw=True)
+        qos.subscription(self, RobotModes, MODES_TOPIC, 'robot_modes', 'tasks', self._on_modes)
+        qos.subscription(self, GoalRejection, '/fleet/move/rejections', 'fleet_rejections', 'client',
+                         self._on_move_rejection)
         self.move_client = ActionClient(self, FleetMove, '/fleet/move', **ACTION_QOS)
         self.dock_client = ActionClient(self, Dock, '/fleet/dock', **ACTION_QOS)
         self.undock_client = ActionClient(self, Undock, '/fleet/undock', **ACTION_QOS)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                             reliability=ReliabilityPolicy.RELIABLE)
-        self.tasks_pub = self.create_publisher(TaskQueueMsg, TASKS_TOPIC, latched)
-        self.reject_pub = self.create_publisher(GoalRejection, f'{TASK_ACTION}/rejections',
-                                                EVENT_DEPTH)
+        self.tasks_pub = qos.publisher(self, TaskQueueMsg, TASKS_TOPIC, 'tasks')
+        self.reject_pub = qos.publisher(self, GoalRejection, f'{TASK_ACTION}/rejections',
+                                        'fleet_rejections')
         self.server = ActionServer(self, ExecuteTask, TASK_ACTION, execute_callback=self._execute,
                                    goal_callback=self._on_goal,
                                    handle_accepted_callback=self._on_accepted,
