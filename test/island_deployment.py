@@ -19,7 +19,9 @@ import time
 from pathlib import Path
 
 from omnifleet_core.fleet.adg import DependencyGraph
-from omnifleet_ros.network_island import PROFILES, Island
+import dataclasses
+
+from omnifleet_ros.network_island import DDS_ENV, PROFILES, Island, LinkProfile
 from omnifleet_ros.testing import new_collision_lines, omnifleet_command
 
 MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
@@ -80,13 +82,14 @@ class Deployment:
     """The launchers, one truth probe per robot (in its namespace) and the mover (fleet namespace)."""
 
     def __init__(self, island: Island, env: dict, robots: list[str], common: list[str],
-                 fleet_env: dict | None = None):
+                 fleet_env: dict | None = None, base: LinkProfile = PROFILES['clean']):
         self.island = island
-        self.env = env
+        self.env = {**env, **DDS_ENV}       # every process: the deployment's Fast DDS profile
+        self.base = base                   # every link's profile between faults
         self.robots = list(robots)
         self.common = list(common)         # the launch arguments every role shares
         self.ready_s = 150.0               # how long a launcher may take to say ready
-        self.fleet_env = {**env, **(fleet_env or {})}     # the fleet host's processes
+        self.fleet_env = {**self.env, **(fleet_env or {})}     # the fleet host's processes
         self.launchers: dict = {}
         self.probes: dict = {}
         self.mover = None
@@ -112,6 +115,14 @@ class Deployment:
         self.mover = self.island.run('fleet', [sys.executable, MOVER, ','.join(self.robots), '--events'],
                                      self.fleet_env, name='fleet:mover', stdin=True)
         self.mover.wait_for_line(r'^ready$', 60)
+
+    def under(self, name: str) -> LinkProfile:
+        """Profile ``name`` on top of the base (with multicast blocked if the base blocks it)."""
+        return dataclasses.replace(PROFILES[name], multicast=self.base.multicast)
+
+    def set_every_link(self, profile: LinkProfile) -> None:
+        for host in self.island.hosts:
+            self.island.set_profile(host, profile)
 
     def stop(self) -> None:
         procs = [p for p in (self.mover, *self.probes.values(), *self.launchers.values())
@@ -299,6 +310,7 @@ def blackout(d: Deployment, robot: str) -> float:
 
 
 def restore(d: Deployment, robot: str) -> float:
+    """The robot's link back to the deployment's base profile."""
     t1 = time.monotonic()
-    d.island.set_profile(robot, PROFILES['clean'])
+    d.island.set_profile(robot, d.base)
     return t1

@@ -47,8 +47,15 @@ TUNSETIFF = 0x400454CA
 IFF_TAP = 0x0002
 IFF_NO_PI = 0x1000
 MAX_HOSTS = 250
+# The switch stands for network hardware, which does not wait for busy hosts: it runs at a higher
+# priority than the deployment's processes, and each host's TAP queue holds a discovery burst (the
+# kernel drops what the queue cannot hold before the switch reads it: Island.stats' queue_dropped).
 TAP_QUEUE_FRAMES = 10000
 SWITCH_NICE = -10
+#: Every process of a deployment in the island takes this Fast DDS profile (fastdds_fleet.xml: no
+#: type propagation; docs/network.md says why).
+FASTDDS_PROFILE = Path(__file__).with_name('fastdds_fleet.xml')
+DDS_ENV = {'FASTDDS_DEFAULT_PROFILES_FILE': str(FASTDDS_PROFILE)}
 HOST_NAME = re.compile(r'^[a-z][a-z0-9_]{0,15}$')
 
 
@@ -424,7 +431,13 @@ class Island:
             raise ValueError(line)
 
     def stats(self) -> dict:
-        return json.loads(self._ask({'stats': True}, r'stats .*')[len('stats '):])
+        """Per host: the switch's counters (frames each way, lost, blacked out, multicast blocked)
+        and ``queue_dropped``, the frames the host sent that its TAP queue dropped before the switch
+        read them (the island itself, not a profile, lost them)."""
+        out = json.loads(self._ask({'stats': True}, r'stats .*')[len('stats '):])
+        for host in self.hosts:
+            out[host]['queue_dropped'] = _tx_dropped(self.namespace(host))
+        return out
 
     def __exit__(self, *exc) -> None:
         for proc in reversed(self.processes):
@@ -433,6 +446,15 @@ class Island:
             self._switch.stop()
         for host in self.hosts:
             _delete_namespace(self.namespace(host))
+
+
+def _tx_dropped(ns: str) -> int:
+    """The TX drops of ``ns``'s eth0 (frames its TAP queue could not hold)."""
+    result = subprocess.run(['ip', '-n', ns, '-s', '-j', 'link', 'show', 'eth0'],
+                            capture_output=True, text=True)
+    if result.returncode != 0:
+        return 0
+    return int(json.loads(result.stdout)[0]['stats64']['tx']['dropped'])
 
 
 def _delete_namespace(ns: str) -> None:
