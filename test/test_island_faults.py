@@ -26,8 +26,8 @@ profile without type propagation (omnifleet_ros/fastdds_fleet.xml).
   unresponsive by name; after the link returns the robot is rediscovered and a new FleetMove of all
   4 succeeds.
 - The fleet planner killed mid-mission (SIGKILL; the fleet launcher restarts it): the robots stop
-  within the cells cleared for them, at rest at a cell centre, and once the restarted planner says
-  it sees every robot, a new FleetMove of all 4 succeeds.
+  within the cells cleared for them, at rest at a cell centre; the restarted planner says when it
+  sees every robot (pose and navigate server), and a new FleetMove of all 4 succeeds.
 Every move: no two true centres closer than two footprint radii, never two robots in one cell, no
 collision line. robot1 and robot2 play each fault (they meet at column 0); robot3 and robot4 move
 along the top aisle in the same goals. Prints the time to report and the rediscovery time of each
@@ -295,6 +295,8 @@ def test_a_fleet_planner_killed_mid_mission_leaves_the_robots_within_their_autho
     restarted = fleet.wait_for_line(r'\[launch\] restarted fleet_planner pid (\d+)', 30, start=start)
     fleet.wait_for_line(r'fleet_planner: ready', 60, start=start)
     up = time.monotonic()
+    # The restarted planner says when it sees every robot (pose and navigate server).
+    seen = fleet.wait_for_line(r'every robot seen .* ([0-9.]+) s after start', 60, start=start)
     answer = d.result(since, timeout_s=60)           # the killed planner's goal: no result
     assert answer['status'] is None, answer
     # Every robot at rest before the new goal: the last second of its truth moved < 1 cm.
@@ -317,7 +319,8 @@ def test_a_fleet_planner_killed_mid_mission_leaves_the_robots_within_their_autho
     closest = assert_safe(tracks)
     assert adg_violations(plans, tracks, t1) == []
     print(f'fleet planner pid {pids[-1]} killed at {t0:.2f}; restarted as pid {restarted.group(1)}, '
-          f'ready {up - t0:.1f} s after the kill; the robots at rest {t1 - t0:.1f} s later at '
+          f'ready {up - t0:.1f} s after the kill, every robot seen {seen.group(1)} s after its '
+          f'start; the robots at rest {t1 - t0:.1f} s later at '
           f'{ {r: cell_of(*recent[r][-1]) for r in ROBOTS} }, closest {closest:.3f} m')
     # The restarted planner takes the robots' state from their topics: a new FleetMove of all 4 to
     # the same goals succeeds.

@@ -24,6 +24,12 @@ back, without counting as a failure, and a silence past the timeout makes the ro
 (held, as above); a server that died or restarted mid-goal stops its feedback: unresponsive,
 then re-sent once its server is visible again. A mission does not end while an unresponsive robot
 is heard again (its verdict is about to clear).
+Discovery: a planner just started or restarted (the robots run on; it takes their poses and servers
+from their topics) has not yet seen every robot. A goal naming one it has not seen (its pose and its
+navigate server) within DISCOVERY_WAIT_S (20 s) of its start is accepted and planned once it sees
+them, or aborted ROBOT_UNRESPONSIVE naming them at that limit; until then the mission status on
+/diagnostics says 'discovering: ROBOT ... not seen yet', and the log says 'every robot seen (its
+pose and navigate server) T s after start' when discovery is complete.
 Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge or localization)
 and, while it has a goal, its navigate feedback (20 Hz); the verdict is taken at every supervision
 tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most timeout + one tick
@@ -105,6 +111,10 @@ PARAMETER_RANGES = {'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0
                     'unresponsive_timeout_s': (0.0, 60.0, 's', True),
                     'rejoin_wait_s': (0.0, 600.0, 's'), 'tick_rate_hz': (1.0, 100.0, 'Hz')}
 POSE_STALE_S = 0.25     # a goal rejected while this node's newest pose is older: for want of a pose
+# A goal naming a robot this node has not yet seen (its pose and its navigate server: a planner just
+# started or restarted, still discovering) is accepted and planned once it is seen, or aborted
+# ROBOT_UNRESPONSIVE after this long [s].
+DISCOVERY_WAIT_S = 20.0
 NavResult = NavigateWaypoints.Result
 _COLOURS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
             (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5)]
@@ -206,6 +216,9 @@ class FleetPlanner(Node):
             self._add_agent(AgentSpec.robot(name, pose_topic, self.footprint_m))
         self.modes = ModeBoard(names)
         self.zones: dict = {}      # (robot_a, robot_b, mode): cells of a dock or undock under way
+        self._started = time.monotonic()
+        self._unseen = set(names)       # robots whose pose and navigate server were never seen
+        self._seen_waiters: list = []   # (names, deadline, future) of goals accepted meanwhile
         for name in names:                  # not heard yet: unresponsive until its first pose
             self.modes.set_responsive(name, NEVER_HEARD)
         self._modes_published = -1
@@ -475,6 +488,11 @@ class FleetPlanner(Node):
                                   [a.value for a in Algorithm])
 
     def _on_goal(self, goal) -> GoalResponse:
+        waiting = self._unseen.intersection(goal.robots)
+        if waiting and time.monotonic() - self._started < DISCOVERY_WAIT_S:
+            self.get_logger().info(f'a fleet goal accepted while {", ".join(sorted(waiting))} '
+                                   f'is still being discovered: planned once seen')
+            return GoalResponse.ACCEPT
         reason = guarded(self._check_goal, goal)
         if reason is None:
             return GoalResponse.ACCEPT
@@ -487,6 +505,18 @@ class FleetPlanner(Node):
     async def _execute(self, goal_handle):
         goal = goal_handle.request
         names = list(goal.robots)
+        if self._unseen.intersection(names):      # accepted while discovering: wait, then check
+            future = Future()
+            self._seen_waiters.append((set(names), self._started + DISCOVERY_WAIT_S, future))
+            unseen = await future
+            reason = (f'{", ".join(unseen)} unresponsive: not seen (pose and navigate server) within '
+                      f'{DISCOVERY_WAIT_S:.0f} s of the fleet planner\'s start') if unseen else \
+                guarded(self._check_goal, goal)
+            if reason:
+                self.get_logger().warning(f'fleet goal accepted while discovering, aborted: {reason}')
+                goal_handle.abort()
+                return Result(error_code=Result.ROBOT_UNRESPONSIVE if unseen else Result.INVALID_GOAL,
+                              error_msg=reason)
         goal_id = goal_id_hex(goal_handle)
         claimed = [n for n in names if self.modes.get(n) is not None]
         before = {n: self.modes[n] for n in claimed}
@@ -563,8 +593,27 @@ class FleetPlanner(Node):
             self._finish(mission)
         return await mission.future
 
+    def _discover(self, now: float) -> None:
+        """Robots seen for the first time (a pose and a visible navigate server); the goals that
+        waited for them go on."""
+        for name in list(self._unseen):
+            robot = self.robots[name]
+            if math.isfinite(robot.liveness.last_pose_s) and robot.client.server_is_ready():
+                self._unseen.discard(name)
+                if not self._unseen:
+                    self.get_logger().info(f'every robot seen (its pose and navigate server) '
+                                           f'{now - self._started:.1f} s after start')
+        for entry in list(self._seen_waiters):
+            names, deadline, future = entry
+            unseen = sorted(self._unseen & names)
+            if not unseen or now >= deadline:
+                self._seen_waiters.remove(entry)
+                future.set_result(unseen)
+
     def _tick(self) -> None:
         now = time.monotonic()
+        if self._unseen or self._seen_waiters:
+            self._discover(now)
         if now - self._last_tick > 1.0:
             # This node itself was busy (e.g. planning a large fleet): its queued messages are not
             # yet taken, so silence now says nothing about the robots. Judge again shortly.
@@ -657,6 +706,9 @@ class FleetPlanner(Node):
             level = WARN if any(execution.index(n) is not None for n in lost) else OK
             text = f'mission of {len(moving)} robot(s) active' + (
                 f'; unresponsive: {", ".join(lost)}' if level == WARN else '')
+        elif self._unseen:
+            values['discovering'] = ', '.join(sorted(self._unseen))
+            level, text = WARN, f'discovering: {", ".join(sorted(self._unseen))} not seen yet'
         else:
             level, text = (WARN, f'idle; unresponsive: {", ".join(lost)}') if lost else (OK, 'idle')
         out.append(status(self, 'fleet_planner', 'mission', level, text, '', values))
