@@ -47,7 +47,7 @@ import time
 import pytest
 
 from omnifleet_ros.network_island import PROFILES, Island, available
-from omnifleet_ros.testing import ros_env, unique_domain_id
+from omnifleet_ros.testing import node_command, ros_env, unique_domain_id
 from island_deployment import (TRUTH, Deployment, adg_violations, assert_arrived, assert_safe,
                                authority, blackout, cell, cell_of, centre, common_args, first_state,
                                outside, plans_before, restore, stop_together)
@@ -166,46 +166,108 @@ def test_a_fleet_move_of_4_robots_succeeds_with_every_link_delayed_50_ms(faults)
     print(f'delay50: move {answer["seconds"]} s, closest {answer["closest"]:.3f} m')
 
 
+def start_recorder(d: Deployment, bag) -> object:
+    """A recorder in the fleet's namespace of every robot's odom, once it holds each."""
+    topics = ', '.join(f'/{r}/odom' for r in ROBOTS)
+    recorder = d.island.run('fleet', node_command('recorder', '-p', f'output:={bag}',
+                                                  '-p', f'topics:=[{topics}]'),
+                            d.fleet_env, name='fleet:recorder')
+    for robot in ROBOTS:
+        recorder.wait_for_line(rf'recorder: first message on /{robot}/odom', 60)
+    return recorder
+
+
+def odom_in_bag(bag) -> dict[str, list[tuple[float, float]]]:
+    """Each robot's odom in the bag: (header stamp [s], receive time [s]) in the bag's order."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    out: dict[str, list[tuple[float, float]]] = {r: [] for r in ROBOTS}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for connection, received_ns, raw in reader.messages():
+            stamp = reader.deserialize(raw, connection.msgtype).header.stamp
+            out[connection.topic.split('/')[1]].append((stamp.sec + stamp.nanosec * 1e-9,
+                                                        received_ns * 1e-9))
+    return out
+
+
+def largest_gap(stamps: list[float]) -> tuple[float, int]:
+    """The largest step between consecutive stamps [s] and the index of the one after it."""
+    steps = [(b - a, i + 1) for i, (a, b) in enumerate(zip(stamps, stamps[1:]))]
+    return max(steps) if steps else (0.0, 0)
+
+
 @needs_island
 def test_a_2_s_blackout_of_a_waiting_robot_keeps_it_within_its_authority_and_the_move_completes(
-        faults):
+        faults, tmp_path):
     d = faults
-    # robot1 (0,0) -> (2,2) down the cross aisle at column 0; robot2 (1,0) -> (1,4) behind it: each of
-    # robot2's first three moves waits for robot1 to leave the cell. robot3 and robot4 east along
-    # the top aisle.
-    goals = {'robot1': cell(2, 2), 'robot2': cell(1, 4), 'robot3': cell(8, 0), 'robot4': cell(9, 0)}
-    since = d.marks()
-    d.send(goals)
-    # robot2 waits in (0,0) for robot1 to leave (0,1); robot1 has just entered (0,2): the way
-    # opens for robot2 within a second, but its link goes dark now.
-    d.wait_truth('robot1', since, lambda x, y: cell_of(x, y) == (0, 2), 40, 'entered (0,2)')
-    t0 = blackout(d, 'robot2')
-    time.sleep(max(0.0, t0 + 2.0 - time.monotonic()))     # the fault lasts 2 s
-    t1 = restore(d, 'robot2')
-    answer = d.result(since)
-    tracks = {r: d.truth(r, since) for r in ROBOTS}
-    feedback = d.events('feedback', since)     # (during a mission the loss is named there)
-    plans = plans_before(d, since, t0)
+    # The fleet side records every robot's odom through the blackout (issue 15 item 5: a bag shows
+    # the gap, not garbage).
+    bag = tmp_path / 'bag'
+    recorder = start_recorder(d, bag)
+    try:
+        # robot1 (0,0) -> (2,2) down the cross aisle at column 0; robot2 (1,0) -> (1,4) behind it: each of
+        # robot2's first three moves waits for robot1 to leave the cell. robot3 and robot4 east along
+        # the top aisle.
+        goals = {'robot1': cell(2, 2), 'robot2': cell(1, 4), 'robot3': cell(8, 0), 'robot4': cell(9, 0)}
+        since = d.marks()
+        d.send(goals)
+        # robot2 waits in (0,0) for robot1 to leave (0,1); robot1 has just entered (0,2): the way
+        # opens for robot2 within a second, but its link goes dark now.
+        d.wait_truth('robot1', since, lambda x, y: cell_of(x, y) == (0, 2), 40, 'entered (0,2)')
+        t0 = blackout(d, 'robot2')
+        time.sleep(max(0.0, t0 + 2.0 - time.monotonic()))     # the fault lasts 2 s
+        t1 = restore(d, 'robot2')
+        answer = d.result(since)
+        tracks = {r: d.truth(r, since) for r in ROBOTS}
+        feedback = d.events('feedback', since)     # (during a mission the loss is named there)
+        plans = plans_before(d, since, t0)
 
-    cleared = authority(plans, tracks, 'robot2', t0)
-    opened = authority(plans, tracks, 'robot2', t1)
-    reported = first_state(feedback, 'robot2', t0, lambda s: s == 'unresponsive')
-    back = first_state(feedback, 'robot2', t1, lambda s: s != 'unresponsive')
-    closest = assert_safe(tracks)
-    print(f'2 s blackout of robot2 at {t0:.2f}: cleared {cleared}; reported unresponsive in the '
-          f'FleetMove feedback after {(reported or math.nan) - t0:.2f} s; rediscovered (feedback '
-          f'no longer unresponsive) {(back or math.nan) - t1:.2f} s after the link returned; move '
-          f'{answer["seconds"]} s, closest {closest:.3f} m')
-    assert cleared[-1] != cell_of(*goals['robot2'][:2]), f'robot2 was cleared to its goal: {cleared}'
-    # The way ahead opened on ground truth while its link was dark: the authority held it back.
-    assert len(opened) > len(cleared), (cleared, opened)
-    assert outside(tracks['robot2'], cleared, t0, t1) == [], \
-        f'robot2 left its authority {cleared} while dark'
-    assert reported is not None and reported - t0 <= REPORT_BOUND_S, (reported, t0, feedback[-5:])
-    assert back is not None and back - t1 <= REDISCOVERY_BOUND_S, (back, t1)
-    assert adg_violations(plans, tracks, math.inf) == []
-    assert answer['status'] == 4 and answer['error_code'] == 0, answer        # SUCCEEDED
-    assert_arrived(answer, goals, ROBOTS)
+        cleared = authority(plans, tracks, 'robot2', t0)
+        opened = authority(plans, tracks, 'robot2', t1)
+        reported = first_state(feedback, 'robot2', t0, lambda s: s == 'unresponsive')
+        back = first_state(feedback, 'robot2', t1, lambda s: s != 'unresponsive')
+        closest = assert_safe(tracks)
+        print(f'2 s blackout of robot2 at {t0:.2f}: cleared {cleared}; reported unresponsive in the '
+              f'FleetMove feedback after {(reported or math.nan) - t0:.2f} s; rediscovered (feedback '
+              f'no longer unresponsive) {(back or math.nan) - t1:.2f} s after the link returned; move '
+              f'{answer["seconds"]} s, closest {closest:.3f} m')
+        assert cleared[-1] != cell_of(*goals['robot2'][:2]), f'robot2 was cleared to its goal: {cleared}'
+        # The way ahead opened on ground truth while its link was dark: the authority held it back.
+        assert len(opened) > len(cleared), (cleared, opened)
+        assert outside(tracks['robot2'], cleared, t0, t1) == [], \
+            f'robot2 left its authority {cleared} while dark'
+        assert reported is not None and reported - t0 <= REPORT_BOUND_S, (reported, t0, feedback[-5:])
+        assert back is not None and back - t1 <= REDISCOVERY_BOUND_S, (back, t1)
+        assert adg_violations(plans, tracks, math.inf) == []
+        assert answer['status'] == 4 and answer['error_code'] == 0, answer        # SUCCEEDED
+        assert_arrived(answer, goals, ROBOTS)
+
+        # The bag: robot2's odom stops for about the blackout (less the last samples its writer keeps
+        # and sends again when the link returns: depth 10, 0.2 s) and goes on, in order, without a
+        # repeated stamp; the other robots' odom goes on all along.
+        stop_together([recorder])
+        assert 'recorder: wrote' in recorder.output, recorder.output_tail(10)
+        odom = odom_in_bag(bag)
+        monotonic_to_epoch = time.time() - time.monotonic()
+        for robot, samples in odom.items():
+            stamps = [s for s, _ in samples]
+            assert len(stamps) > 200, (robot, len(stamps))
+            assert all(b > a for a, b in zip(stamps, stamps[1:])), \
+                f'{robot}: odom stamps out of order or repeated in the bag'
+            gap, after = largest_gap(stamps)
+            if robot == 'robot2':
+                resumed = samples[after][1] - monotonic_to_epoch        # its receive time, monotonic
+                others = {r: round(largest_gap([s for s, _ in odom[r]])[0], 3) for r in ROBOTS
+                          if r != robot}
+                print(f'bag: robot2 odom gap {gap:.2f} s of stamps (the link dark {t1 - t0:.2f} s), '
+                      f'resumed {resumed - t1:.2f} s after the link returned; the others\' largest '
+                      f'gaps {others} s')
+                assert 1.2 <= gap <= (t1 - t0) + 1.0, f'robot2 odom gap {gap:.2f} s, dark {t1 - t0:.2f} s'
+                assert t0 < resumed <= t1 + REDISCOVERY_BOUND_S, (t0, resumed, t1)
+            else:
+                assert gap < 0.8, f'{robot}: odom gap of {gap:.2f} s in the bag'
+    finally:
+        stop_together([recorder])      # (ended once: a second stop does nothing)
 
 
 LONG_BLACKOUT_S = 30.0

@@ -97,6 +97,8 @@ class Recorder(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.writer.write(self.connections[topic], self.get_clock().now().nanoseconds, data)
+        if self.counts[topic] == 0:      # (a test waits for this: the bag holds the topic from here)
+            print(f'recorder: first message on {topic}', flush=True)
         self.counts[topic] += 1
 
     def shutdown_hook(self) -> None:
