@@ -1,10 +1,11 @@
 """The split launch (``omnifleet launch --role fleet`` / ``--role robot --robot NAME``) in the network
 island: one namespace for the fleet, one per robot, each running its own launcher (real processes),
-DDS between them over the island's interfaces, not loopback. A FleetMove of every robot succeeds,
-judged on the simulators' ground truth (every robot within 3 cm of its goal, no two true centres
-closer than two footprint radii, no collision line from any simulator or the fleet's contact watch),
-on a clean link, then with 5 % of the frames lost on every link, then with every link delayed
-50 +- 20 ms. Then the launcher's refusals of bad role arguments (exit 2, naming the flag)."""
+DDS between them over the island's interfaces, not loopback, discovered by multicast, every process
+on the deployment's Fast DDS profile (omnifleet_ros/fastdds_fleet.xml). A FleetMove of every robot
+succeeds, judged on the simulators' ground truth (every robot within 3 cm of its goal, no two true
+centres closer than two footprint radii, no collision line from any simulator or the fleet's contact
+watch). Then the launcher's refusals of bad role arguments (exit 2, naming the flag). FleetMoves of 4
+robots under 5 % loss and 50 ms delay, and the link faults, are test/test_island_faults.py's."""
 from __future__ import annotations
 
 import argparse
@@ -18,14 +19,12 @@ from pathlib import Path
 import pytest
 
 from omnifleet_ros.cli import launch, main as cli_main
-from omnifleet_ros.network_island import PROFILES, Island, available
+from omnifleet_ros.network_island import DDS_ENV, Island, available
 from omnifleet_ros.testing import new_collision_lines, omnifleet_command, ros_env, unique_domain_id
 from island_deployment import common_args, stop_together
 
 MOVER = str(Path(__file__).with_name('island_fleet_move.py'))
-# 2 robots, not the acceptance's 4: with 4 the three moves alone took 123 s (21-26 s each; 143 s of CPU
-# in 126 s: `time -v pytest test/test_split_launch.py -k "island or fleet_move or every_role"`, load
-# average 3.6 before, 13.8 after), beyond a test file's 90 s on a 2-core CI machine.
+# 2 robots: the role split and multicast discovery; test_island_faults moves 4 under the faults.
 N_ROBOTS = 2
 ROBOTS = [f'robot{i}' for i in range(1, N_ROBOTS + 1)]
 COLLISION_M = 0.30              # two footprint radii
@@ -47,7 +46,7 @@ LAYOUTS = {'start': [cell(i, 0) for i in range(N_ROBOTS)],
 
 @pytest.fixture(scope='module')
 def split():
-    env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
+    env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', **DDS_ENV)
     with Island(['fleet', *ROBOTS]) as island:
         began = time.monotonic()
         launchers = {'fleet': island.run('fleet', omnifleet_command('launch', *COMMON, '--role', 'fleet'),
@@ -112,33 +111,6 @@ def test_every_role_is_ready_and_a_fleet_move_succeeds_across_the_island(split):
     for robot in ROBOTS:              # the robots' traffic crossed the switch, both ways
         assert after[robot]['frames_up'] - before[robot]['frames_up'] > 1000, after[robot]
         assert after[robot]['frames_down'] - before[robot]['frames_down'] > 100, after[robot]
-
-
-def move_under(split, profile: str) -> tuple[dict, dict]:
-    """Every link on ``profile`` for one move of every robot; the switch's stats before and after."""
-    island = split['island']
-    for host in island.hosts:
-        island.set_profile(host, PROFILES[profile])
-    try:
-        before = island.stats()
-        move_every_robot(split)
-        return before, island.stats()
-    finally:
-        for host in island.hosts:
-            island.set_profile(host, PROFILES['clean'])
-
-
-@needs_island
-def test_a_fleet_move_succeeds_with_5_percent_loss_on_every_link(split):
-    before, after = move_under(split, 'loss5')
-    for robot in ROBOTS:
-        lost = sum(after[robot][k] - before[robot][k] for k in ('lost_up', 'lost_down'))
-        assert lost > 50, (robot, after[robot])
-
-
-@needs_island
-def test_a_fleet_move_succeeds_with_every_link_delayed_50_ms(split):
-    move_under(split, 'delay50')
 
 
 # The launcher's role arguments ------------------------------------------------------------------
