@@ -25,8 +25,9 @@ GOAL = (1.25, 0.25, 0.0)            # cell (2, 0); robot1 starts in (0, 0)
 def test_a_goal_sent_before_the_planner_sees_its_robot_is_planned_once_it_does():
     domain = unique_domain_id()
     env = ros_env(domain)
-    with Process(node_command('fleet_planner', '-p', 'robots:=[robot1]'), env,
-                 name='fleet_planner') as planner:
+    # (robot1's nodes take 10-17 s to come up under load: the goal may wait 90 s for them.)
+    with Process(node_command('fleet_planner', '-p', 'robots:=[robot1]',
+                              '-p', 'discovery_wait_s:=90.0'), env, name='fleet_planner') as planner:
         planner.wait_for_line(r'fleet_planner: ready', 60)
         client = FleetClient(domain, ['robot1'])
         statuses: list[tuple[float, str]] = []
@@ -45,11 +46,14 @@ def test_a_goal_sent_before_the_planner_sees_its_robot_is_planned_once_it_does()
             assert handle.accepted, client.rejection_reason(goal)
             with Process(omnifleet_command('launch', '--sim', '--robots', '1', '--no-fleet',
                                            '--localization', 'odom', '--noise', 'ideal',
-                                           '--no-respawn'), env, name='launch'):
+                                           '--no-respawn'), env, name='launch') as launch:
                 response = client.result(handle, 120)
                 seen = planner.wait_for_line(r'every robot seen .* ([0-9.]+) s after start', 10)
                 truth = client.fresh_truth()['robot1']
+                robots_said = launch.output_tail(20)
             result = response.result
+            if response.status != 4:
+                print(f'--- the planner:\n{planner.output_tail(20)}\n--- the robot:\n{robots_said}')
             print(f'the planner saw robot1 {seen.group(1)} s after its start; goal status '
                   f'{response.status}, error {result.error_code} {result.error_msg!r}; robot1 at '
                   f'({truth.x:.3f}, {truth.y:.3f})')

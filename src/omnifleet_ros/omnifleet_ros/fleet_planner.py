@@ -25,9 +25,10 @@ back, without counting as a failure, and a silence past the timeout makes the ro
 then re-sent once its server is visible again. A mission does not end while an unresponsive robot
 is heard again (its verdict is about to clear).
 Discovery: a planner just started or restarted (the robots run on; it takes their poses and servers
-from their topics) has not yet seen every robot. A goal naming one it has not seen (its pose and its
-navigate server) within DISCOVERY_WAIT_S (20 s) of its start is accepted and planned once it sees
-them, or aborted ROBOT_UNRESPONSIVE naming them at that limit; until then the mission status on
+from their topics) has not yet seen every robot. A goal naming one it has not seen (its navigate
+server visible, and its pose fresh SEEN_SETTLE_S = 1 s later, so that a server just started holds a
+pose too) within discovery_wait_s (20 s) of its start is accepted and planned once it sees them, or
+aborted ROBOT_UNRESPONSIVE naming them at that limit; until then the mission status on
 /diagnostics says 'discovering: ROBOT ... not seen yet', and the log says 'every robot seen (its
 pose and navigate server) T s after start' when discovery is complete.
 Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge or localization)
@@ -60,7 +61,8 @@ through ``/fleet/claim`` (omnifleet_interfaces/ClaimRobots). The fleet's navigat
 
 Parameters: robots (string[]), map (path; empty = the default warehouse), cell_size_m,
 pose_topic ('odom'), footprint_radius_m, algorithm, max_speed_mps, step_duration_s (0 = from the
-speed), follow_plan_timing, arrive_radius_m, unresponsive_timeout_s, rejoin_wait_s, tick_rate_hz.
+speed), follow_plan_timing, arrive_radius_m, unresponsive_timeout_s, rejoin_wait_s, tick_rate_hz,
+discovery_wait_s.
 """
 from __future__ import annotations
 
@@ -109,12 +111,12 @@ Result = FleetMove.Result
 # fleet layout's are checked in omnifleet_ros.params.
 PARAMETER_RANGES = {'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0, 1.0, 'm', True),
                     'unresponsive_timeout_s': (0.0, 60.0, 's', True),
-                    'rejoin_wait_s': (0.0, 600.0, 's'), 'tick_rate_hz': (1.0, 100.0, 'Hz')}
+                    'rejoin_wait_s': (0.0, 600.0, 's'), 'tick_rate_hz': (1.0, 100.0, 'Hz'),
+                    'discovery_wait_s': (0.0, 600.0, 's')}
 POSE_STALE_S = 0.25     # a goal rejected while this node's newest pose is older: for want of a pose
-# A goal naming a robot this node has not yet seen (its pose and its navigate server: a planner just
-# started or restarted, still discovering) is accepted and planned once it is seen, or aborted
-# ROBOT_UNRESPONSIVE after this long [s].
-DISCOVERY_WAIT_S = 20.0
+# A robot counts as seen once its pose is fresh this long after its navigate server became visible
+# [s]: a navigate server that has only just started rejects goals until it holds a pose itself.
+SEEN_SETTLE_S = 1.0
 NavResult = NavigateWaypoints.Result
 _COLOURS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
             (0.58, 0.4, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5)]
@@ -192,9 +194,14 @@ class FleetPlanner(Node):
         ).value
         rate = self.declare_parameter('tick_rate_hz', 10.0,
                                       describe('supervision and dispatch rate [Hz]')).value
+        self.discovery_wait_s = self.declare_parameter(
+            'discovery_wait_s', 20.0,
+            describe('a goal naming a robot not yet seen since start waits this long for it [s]')
+        ).value
         require_parameters({'step_duration_s': step, 'arrive_radius_m': arrive,
                             'unresponsive_timeout_s': self.timeout_s, 'rejoin_wait_s': rejoin,
-                            'tick_rate_hz': rate}, PARAMETER_RANGES)
+                            'tick_rate_hz': rate, 'discovery_wait_s': self.discovery_wait_s},
+                           PARAMETER_RANGES)
         if self.default_algorithm not in [a.value for a in Algorithm]:
             raise ValueError(f'algorithm: unknown {self.default_algorithm!r}; known: '
                              f'{", ".join(a.value for a in Algorithm)}')
@@ -219,6 +226,7 @@ class FleetPlanner(Node):
         self._started = time.monotonic()
         self._unseen = set(names)       # robots whose pose and navigate server were never seen
         self._seen_waiters: list = []   # (names, deadline, future) of goals accepted meanwhile
+        self._server_seen_at: dict[str, float] = {}   # when each unseen robot's server appeared
         for name in names:                  # not heard yet: unresponsive until its first pose
             self.modes.set_responsive(name, NEVER_HEARD)
         self._modes_published = -1
@@ -489,7 +497,7 @@ class FleetPlanner(Node):
 
     def _on_goal(self, goal) -> GoalResponse:
         waiting = self._unseen.intersection(goal.robots)
-        if waiting and time.monotonic() - self._started < DISCOVERY_WAIT_S:
+        if waiting and time.monotonic() - self._started < self.discovery_wait_s:
             self.get_logger().info(f'a fleet goal accepted while {", ".join(sorted(waiting))} '
                                    f'is still being discovered: planned once seen')
             return GoalResponse.ACCEPT
@@ -507,10 +515,10 @@ class FleetPlanner(Node):
         names = list(goal.robots)
         if self._unseen.intersection(names):      # accepted while discovering: wait, then check
             future = Future()
-            self._seen_waiters.append((set(names), self._started + DISCOVERY_WAIT_S, future))
+            self._seen_waiters.append((set(names), self._started + self.discovery_wait_s, future))
             unseen = await future
             reason = (f'{", ".join(unseen)} unresponsive: not seen (pose and navigate server) within '
-                      f'{DISCOVERY_WAIT_S:.0f} s of the fleet planner\'s start') if unseen else \
+                      f'{self.discovery_wait_s:g} s of the fleet planner\'s start') if unseen else \
                 guarded(self._check_goal, goal)
             if reason:
                 self.get_logger().warning(f'fleet goal accepted while discovering, aborted: {reason}')
@@ -598,7 +606,10 @@ class FleetPlanner(Node):
         waited for them go on."""
         for name in list(self._unseen):
             robot = self.robots[name]
-            if math.isfinite(robot.liveness.last_pose_s) and robot.client.server_is_ready():
+            if name not in self._server_seen_at and robot.client.server_is_ready():
+                self._server_seen_at[name] = now
+            if (now - self._server_seen_at.get(name, now) >= SEEN_SETTLE_S
+                    and now - robot.liveness.last_pose_s <= self.timeout_s):
                 self._unseen.discard(name)
                 if not self._unseen:
                     self.get_logger().info(f'every robot seen (its pose and navigate server) '
