@@ -144,7 +144,9 @@ def test_every_topic_of_a_launch_is_in_the_table_with_the_qos_the_table_gives():
                         if seen(info.qos_profile) not in {want(q) for q in entry.readers.values()}:
                             wrong.append(f'{name} read by {info.node_name}: {seen(info.qos_profile)}, '
                                          f'not one of the table\'s readers {sorted(entry.readers)}')
-                return None if unknown else (topics, missing, wrong, checked)
+                # Until the nodes' endpoints are discovered, not only named: a loaded machine
+                # discovers them over seconds (34 of 111 were there once at load 12).
+                return None if unknown or checked <= 40 else (topics, missing, wrong, checked)
             topics, missing, wrong, checked = probe.wait(check, 30,
                                                          'every endpoint with its node\'s name')
             print(f'{len(topics)} topics, {checked} endpoints checked against the table')
