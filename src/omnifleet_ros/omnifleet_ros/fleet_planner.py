@@ -636,7 +636,10 @@ class FleetPlanner(Node):
         verdict_changed = False
         for name, robot in self.robots.items():
             live = robot.liveness
-            reason = live.unresponsive_reason if now < self._grace_until else self._verdict(robot, now)
+            # In the grace the last verdict stands, but a robot never heard stays unresponsive
+            # (its Liveness starts with no verdict: published idle, it drew goals it refused).
+            graced = now < self._grace_until and live.ever_responsive
+            reason = live.unresponsive_reason if graced else self._verdict(robot, now)
             if bool(reason) != bool(robot.reported):
                 verdict_changed = True
                 if reason and not math.isinf(live.last_pose_s):
