@@ -37,7 +37,10 @@ sys.path.insert(0, str(ROOT / 'src' / 'omnifleet_core'))
 
 from omnifleet_core.planning import DistanceCache, plan_paths  # noqa: E402
 from omnifleet_core.planning.lifelong import load_instance, run_lifelong  # noqa: E402
+from omnifleet_core.planning.distance import load_compiled  # noqa: E402
 from omnifleet_core.planning.lifelong_check import check_lifelong  # noqa: E402
+
+load_compiled()          # scipy's BFS, loaded before the first timed plan
 
 DATA_REL = Path('..') / 'shared' / 'data' / 'lifelong'
 CLOCKS = {'cpu': time.process_time, 'wall': time.perf_counter}

@@ -93,6 +93,7 @@ from omnifleet_core.fleet.pairs import FootprintPlanner, PairFootprint, covered,
 from omnifleet_core.fleet.zones import body_cells, dock_zone, intruders, swept_cells
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Algorithm
+from omnifleet_core.planning.distance import load_compiled
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import pose_to_waypoint, yaw_to_quaternion
@@ -210,6 +211,7 @@ class FleetPlanner(Node):
                              f'm/s, got {self.max_speed_mps}')
         self.grid = layout.grid
         self.fits = self.grid.inflated(self.footprint_m)
+        load_compiled()           # scipy's BFS now, not in the first goal's planning time
         if step <= 0:
             step = self.grid.cell_size_m / self.max_speed_mps * 1.25
         self.exec_params = ExecutionParams(step_duration_s=step, follow_plan_timing=timing,

@@ -56,7 +56,7 @@ from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, Task
                                         pair_site_cells, partner_cell, travel_remaining)
 from omnifleet_core.fleet.zones import body_cells, dock_zone
 from omnifleet_core.robot import DEFAULT_ROBOT
-from omnifleet_core.planning.distance import DistanceCache
+from omnifleet_core.planning.distance import DistanceCache, load_compiled
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
@@ -148,6 +148,7 @@ class TaskDispatcher(Node):
         self.grid = layout.grid
         self.fits = self.grid.inflated(layout.footprint_m)
         self.cache = DistanceCache(self.fits)
+        load_compiled()           # scipy's BFS now, not in the first task's allocation
         self.allocator = (TaskAllocator(self.fits, self.cache) if allocator == 'nearest'
                           else BaselineAllocator())
         self.queue = TaskQueue()

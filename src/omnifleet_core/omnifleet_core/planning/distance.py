@@ -31,11 +31,25 @@ def bfs_distances(grid: Grid, source: Cell) -> list[int]:
     return dist
 
 
-try:  # imported with the module so that the first plan does not pay for it
-    from scipy.sparse import csr_matrix as _csr_matrix
-    from scipy.sparse.csgraph import shortest_path as _shortest_path
-except ImportError:  # pragma: no cover - scipy is in requirements.txt; pure Python gives the same numbers
-    _csr_matrix = _shortest_path = None
+_csr_matrix = _shortest_path = None
+_COMPILED_LOADED = False
+
+
+def load_compiled() -> bool:
+    """Import scipy's compiled BFS (scipy.sparse.csgraph) now; True when it is there. The first
+    table computed loads it too; a planner that times its first plan calls this before (the fleet
+    planner at start, the benchmarks). Not at module import: every node that only needs the grid
+    (the simulators, the navigate servers) would pay its 0.5 s of CPU at each start."""
+    global _csr_matrix, _shortest_path, _COMPILED_LOADED
+    if not _COMPILED_LOADED:
+        _COMPILED_LOADED = True
+        try:
+            from scipy.sparse import csr_matrix
+            from scipy.sparse.csgraph import shortest_path
+        except ImportError:  # pragma: no cover - scipy is in requirements.txt; pure Python gives the same numbers
+            return False
+        _csr_matrix, _shortest_path = csr_matrix, shortest_path
+    return _shortest_path is not None
 
 _BATCH_VALUES = 4_000_000
 """At most this many distances (float64) are computed in one compiled call."""
@@ -121,7 +135,7 @@ class DistanceCache:
         if not keys:
             return True
         if self._bfs is None:
-            self._bfs = _CsgraphBFS(self.grid) if _shortest_path is not None else _PythonBFS(self.grid)
+            self._bfs = _CsgraphBFS(self.grid) if load_compiled() else _PythonBFS(self.grid)
         batch = max(1, min(16, _BATCH_VALUES // max(1, self.grid.width * self.grid.height)))
         for k in range(0, len(keys), batch):
             if deadline is not None and now() > deadline:
