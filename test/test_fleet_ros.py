@@ -36,10 +36,12 @@ map
 """
 
 
-def launch_fleet(domain: int, *args: str) -> tuple[Process, dict[str, int]]:
-    """The launcher with one process per robot part (so that one robot can be killed)."""
-    launcher = Process(omnifleet_command('launch', '--sim', '--group-size', '1', *args),
-                       ros_env(domain), 'launch')
+def launch_fleet(domain: int, *args: str, per_robot: bool = False) -> tuple[Process, dict[str, int]]:
+    """The launcher; ``per_robot``: one process per robot part (so that one robot can be killed),
+    else the launcher's grouping (all robots' simulators in one process: fewer processes to start
+    on a loaded machine)."""
+    grouping = ['--group-size', '1'] if per_robot else []
+    launcher = Process(omnifleet_command('launch', '--sim', *grouping, *args), ros_env(domain), 'launch')
     launcher.wait_for_line(r'\[launch\] ready: ', 150)
     pids = {m.group(1): int(m.group(2)) for m in
             re.finditer(r'started (\S+) pid (\d+)', launcher.output)}
@@ -53,7 +55,7 @@ def warehouse():
     # Ideal plant: odometry is the truth, so every ground-truth figure here is the fleet's doing.
     # --no-respawn: test_killing_a_robot_mid_mission wants its robot to stay dead.
     launcher, pids = launch_fleet(domain, '--robots', '6', '--noise', 'ideal', '--localization', 'odom',
-                                  '--no-respawn')
+                                  '--no-respawn', per_robot=True)
     client = FleetClient(domain, names)
     try:
         client.wait_ready()
