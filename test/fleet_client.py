@@ -90,7 +90,7 @@ class FleetClient(RosSession):
 
     def send(self, goal, timeout_s: float = 20.0):
         future = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
-        return self.spin_until(future, timeout_s, 'goal response')
+        return self.goal_response(future, timeout_s)
 
     def _on_feedback(self, message) -> None:
         now = time.monotonic()
@@ -99,5 +99,5 @@ class FleetClient(RosSession):
             self.on_feedback(now, message.feedback)
 
     def result(self, handle, timeout_s: float):
-        return self.spin_until(handle.get_result_async(), timeout_s, 'result')
+        return self.goal_result(handle, timeout_s)
 

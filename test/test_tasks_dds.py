@@ -80,7 +80,7 @@ class TaskClient(RosSession):
         self.feedback.setdefault(bytes(msg.goal_id.uuid), []).append(msg.feedback)
 
     def send(self, goal, timeout_s=20.0):
-        return self.spin_until(self.send_async(goal), timeout_s, 'task goal response')
+        return self.goal_response(self.send_async(goal), timeout_s, 'task goal response')
 
     def states(self, handle) -> list[str]:
         return [f.state for f in self.feedback.get(bytes(handle.goal_id.uuid), [])]
@@ -91,7 +91,7 @@ class TaskClient(RosSession):
         return [f for f in self.feedback[bytes(handle.goal_id.uuid)] if f.state == state][0]
 
     def result(self, handle, timeout_s):
-        return self.spin_until(handle.get_result_async(), timeout_s, 'task result')
+        return self.goal_result(handle, timeout_s, 'task result')
 
 
 def visited_in_order(track, points, since=0.0, tol=AT_M):

@@ -41,6 +41,7 @@ class RosSession:
         self.rejections: list[GoalRejection] = []
         self._rejection_topics: set[str] = set()
         self._action_clients: list[ActionClient] = []
+        self._results: dict[bytes, object] = {}      # goal id -> its result future (goal_response)
 
     def action_client(self, action_type, name: str, watch_rejections: bool = True) -> ActionClient:
         """An action client on this session's node (destroyed by ``close``); by default also
@@ -58,6 +59,21 @@ class RosSession:
                             timeout_s, lambda: 'action servers ' + ', '.join(
                                 c._action_name for c in self._action_clients
                                 if not c.server_is_ready()) + ' not visible')
+
+    def goal_response(self, future, timeout_s: float, what: str = 'goal response'):
+        """Spin until a ``send_goal_async`` future is done; an accepted goal's result is asked for
+        at once (kept for ``goal_result``): a server keeps a finished goal's result for only its
+        result_timeout (rclpy: 10 s), so a client that asks only later, after waiting on something
+        else, gets STATUS_UNKNOWN."""
+        handle = self.spin_until(future, timeout_s, what)
+        if handle.accepted:
+            self._results[bytes(handle.goal_id.uuid)] = handle.get_result_async()
+        return handle
+
+    def goal_result(self, handle, timeout_s: float, what: str = 'result'):
+        """Spin until the result of an accepted goal (asked for at acceptance by ``goal_response``)."""
+        future = self._results.get(bytes(handle.goal_id.uuid)) or handle.get_result_async()
+        return self.spin_until(future, timeout_s, what)
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds`` of wall time."""

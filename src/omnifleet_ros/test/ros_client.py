@@ -52,10 +52,10 @@ class RobotClient(RosSession):
     def send(self, goal, timeout_s: float = 10.0):
         future = self.client.send_goal_async(goal, feedback_callback=lambda f: self.feedback.append(
             f.feedback))
-        return self.spin_until(future, timeout_s, 'goal response')
+        return self.goal_response(future, timeout_s)
 
     def result(self, handle, timeout_s: float):
-        return self.spin_until(handle.get_result_async(), timeout_s, 'result')
+        return self.goal_result(handle, timeout_s)
 
     def last_cmd_vel_is_zero(self) -> bool:
         """The last body twist sent to the robot (after a moment's spin for it to arrive) is zero."""

@@ -93,10 +93,10 @@ class FleetClient(RosSession):
         self.spin_while_not(client.server_is_ready, timeout_s, f'{client._action_name} not available')
         future = client.send_goal_async(goal, feedback_callback=lambda f: self.feedback.append(
             f.feedback))
-        return self.spin_until(future, timeout_s, f'{client._action_name} goal response')
+        return self.goal_response(future, timeout_s, f'{client._action_name} goal response')
 
     def result(self, handle, timeout_s: float):
-        return self.spin_until(handle.get_result_async(), timeout_s, 'result')
+        return self.goal_result(handle, timeout_s)
 
     def dock_goal(self, a: str, b: str, mode: int) -> Dock.Goal:
         return Dock.Goal(robot_a=a, robot_b=b, mode=mode)
