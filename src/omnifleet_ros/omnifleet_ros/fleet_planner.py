@@ -437,6 +437,15 @@ class FleetPlanner(Node):
         ex = self.execution
         return ex if ex is not None and not ex.finished else None
 
+    def _check_request(self, goal, unseen) -> str | None:
+        """The checks of a goal that need no pose of the ``unseen`` robots."""
+        agents = [n for n in self.robots if n not in self.latched_in]
+        unresponsive = {n: why for n, why in self._unresponsive().items() if n not in unseen}
+        reason = check_move_request(list(goal.robots), [(w.x, w.y, w.theta) for w in goal.goals],
+                                    agents, self.fits, unresponsive=unresponsive)
+        return reason or check_move_options(goal.algorithm, goal.planning_time_limit_s,
+                                            [a.value for a in Algorithm])
+
     def _check_goal(self, goal) -> str | None:
         names = list(goal.robots)
         running = self._running()
@@ -500,10 +509,15 @@ class FleetPlanner(Node):
     def _on_goal(self, goal) -> GoalResponse:
         waiting = self._unseen.intersection(goal.robots)
         if waiting and time.monotonic() - self._started < self.discovery_wait_s:
-            self.get_logger().info(f'a fleet goal accepted while {", ".join(sorted(waiting))} '
-                                   f'is still being discovered: planned once seen')
-            return GoalResponse.ACCEPT
-        reason = guarded(self._check_goal, goal)
+            # What needs no robot's pose is checked now (names, sizes, goal cells on the map,
+            # options); the rest once the robots are seen.
+            reason = guarded(self._check_request, goal, waiting)
+            if reason is None:
+                self.get_logger().info(f'a fleet goal accepted while {", ".join(sorted(waiting))} '
+                                       f'is still being discovered: planned once seen')
+                return GoalResponse.ACCEPT
+        else:
+            reason = guarded(self._check_goal, goal)
         if reason is None:
             return GoalResponse.ACCEPT
         self.get_logger().warning(f'rejected a fleet goal: {reason}')
