@@ -60,8 +60,10 @@ class Run:
 
     def settle(self) -> None:
         """Command zero and wait until the wheels (the PID against the motors' lag) are at rest, but
-        for the PID's hunt of about a count per step, and the host has the frame that says so
-        (bounded: a loaded machine runs the MCU clock slow)."""
+        for the PID's hunt of about a count per step, and the host has the frame that says so, and
+        until the link is OK (bounded: a loaded machine runs the MCU clock slow, and can hold a
+        STATE frame back past the host's stale_after_s, 0.1 s, for a moment: at load 40 the link
+        was STALE at the instant of the check in 2 of 8 tests)."""
         self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
         time.sleep(0.3)
         deadline = time.monotonic() + 10
@@ -69,6 +71,10 @@ class Run:
             self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
             time.sleep(0.05)
         time.sleep(0.1)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and self.driver.link.state is not LinkState.OK:
+            self.driver.set_wheel_speeds((0.0, 0.0, 0.0))
+            time.sleep(0.05)
 
     def odometry_error_m(self) -> float:
         return self.driver.link.pose.distance_to(self.mcu.plant.true_pose())
