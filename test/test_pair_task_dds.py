@@ -8,7 +8,7 @@ stages two cells on its left, (4, 2), and docks to it), drop-off cell (8, 2) dow
 Judged on ground truth (/robotN/ground_truth), never on what the fleet says of itself:
 
 - both robots stood at their staging cells, then were docked (centres 0.28-0.32 m apart) when the carry
-  began (the to_dropoff feedback);
+  began (the to_dropoff feedback), robot_a still on the pick-up;
 - the docked pair's centre (midway between the two robots) stood on the drop-off cell's centre within
   DROP_TOL_M, the two never apart between the dock and there (carried as one body); after the task
   is delivered the robots are apart (undocked: more than 0.32 m), robot_a where the pair stopped;
@@ -130,11 +130,15 @@ def test_a_pair_task_is_staged_docked_carried_and_undocked_on_ground_truth(fleet
     def centre(p):
         return ((p[robot_a][0] + p[robot_b][0]) / 2, (p[robot_a][1] + p[robot_b][1]) / 2)
 
-    # The carry starts once the pair is latched (feedback to_dropoff): docked from then on.
+    # The carry starts once the pair is latched (feedback to_dropoff): docked before robot_a left
+    # the pick-up. The first docked sample that arrived after that feedback is the judge, with
+    # robot_a still at the pick-up: on a loaded machine (load 40) ground truth stamped before the
+    # latch was still being delivered after the feedback.
     carry = next(t for t, f in client.timed_feedback if f.state == 'to_dropoff')
-    docked = next((t for t, p in samples if t >= carry), None)
-    assert docked is not None and DOCKED_M[0] <= gap(*[dict(samples)[docked][n] for n in NAMES]) \
-        <= DOCKED_M[1], 'not docked when the carry began'
+    docked = next((t for t, p in samples if t >= carry
+                   and DOCKED_M[0] <= gap(p[robot_a], p[robot_b]) <= DOCKED_M[1]), None)
+    assert docked is not None and gap(dict(samples)[docked][robot_a], PICK) < AT_M, \
+        'not docked when the carry began'
     at_drop = [t for t, p in samples if t > docked and gap(centre(p), DROP) < DROP_TOL_M
                and gap(p[robot_a], p[robot_b]) <= DOCKED_M[1]]
     assert at_drop, ('the docked pair\'s centre never stood on the drop-off: closest '
