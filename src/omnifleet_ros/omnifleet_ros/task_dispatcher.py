@@ -19,8 +19,10 @@ A FleetMove whose goal cell is held by an idle robot without a task takes that r
 nearest cell no robot and no open task uses (it makes room). A FleetMove rejected because the fleet is
 busy (one FleetMove at a time, or the robot is moving for another goal) is sent again at the next tick;
 one rejected for another reason is sent again up to ``max_rejections`` times, then the task is re-queued.
-A step that fails re-queues the task (its robot keeps no task); after ``max_attempts`` starts the task
-fails with the last reason. A robot the fleet reports unresponsive while it serves a task (its nodes
+A step that fails re-queues the task (its robot keeps no task; a docked pair is undocked first, and
+a failed undock at the drop-off ends the task delivered, saying the pair stays docked: the steps and
+what each one's end does next are omnifleet_core.fleet.task_run); after ``max_attempts`` starts the
+task fails with the last reason. A robot the fleet reports unresponsive while it serves a task (its nodes
 died) loses the task: it is re-queued at once and taken by another robot (never silently dropped).
 
 An ExecuteTask goal stays ACCEPTED while its task is open and is executed when the task ends (see
@@ -51,6 +53,7 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalRespons
 from rclpy.node import Node
 
 from omnifleet_core.fleet.modes import Mode
+from omnifleet_core.fleet.task_run import RETRY_S, Decision, Next, TaskRun, step_ended
 from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
                                         TaskError, TaskQueue, TaskSpec, TaskState, check_task,
                                         pair_site_cells, partner_cell, travel_remaining)
@@ -71,7 +74,6 @@ TASK_ACTION = '/fleet/task'
 TASKS_TOPIC = '/fleet/tasks'
 HEARD_S = 1.0       # a robot whose pose is older is not given a task
 LOST_S = 3.0        # a robot serving a task whose pose is this old is lost (its task is re-queued)
-RETRY_S = 0.5       # a refused step is sent again after this long
 # Feedback keeps EVENT_DEPTH messages (rclpy's default is 10): a burst of tasks accepted in one tick
 # sends one feedback each, and a client that subscribes with this depth too gets them all.
 FEEDBACK_QOS = qos.profile('task_feedback')
@@ -80,38 +82,10 @@ PARAMETER_RANGES = {'tick_rate_hz': (1.0, 50.0, 'Hz'), 'max_attempts': (1, 100, 
 # Rejections of a FleetMove that say the fleet is busy now, not that the goal is wrong: sent again.
 BUSY_REASONS = ('the fleet is running a goal', 'busy with another fleet goal', 'is moving for the fleet',
                 'is occupied by')
-# Failures of a FleetMove that say the way is blocked now by robots on the move (omnifleet_core.fleet
-# .merge), and of a dock or undock that a robot is in its way (the fleet planner's claim), not that the
-# goal is wrong: the step is sent again after a back-off (TRANSIENT_BACKOFF_S
-# times the failures so far), up to max_rejections times, before the task is re-queued. (Re-queued at
-# once, a task used its 3 attempts within 0.4 s in a shift of 8 robots.)
-TRANSIENT_FAILURES = ('around the robots already moving', 'is in the way of')
-TRANSIENT_BACKOFF_S = 2.0
 
 
 def _point(w: Waypoint) -> tuple:
     return (w.x, w.y, w.theta)
-
-
-@dataclass
-class _Run:
-    """How far this node got with an active task: its steps and the goal in flight."""
-
-    steps: list                      # [(kind, payload)]: ('move', {robot: (x, y, theta)}), ('dock', (a, b)),
-    index: int = 0                   # ('undock', None)
-    handle: object = None            # the goal handle of the running step
-    sent: bool = False               # a goal of this step is in flight (sent, not answered)
-    token: int = 0                   # the current step's send token (stale answers are ignored)
-    rejections: int = 0              # non-busy rejections of the current step in a row
-    retry_at: float = 0.0
-    pair: str = ''                   # the docked pair's name, once docked
-    canceling: bool = False
-    evicted: tuple = ()              # robots taken along to make room in the running move
-    finish_canceled: bool = False    # canceled: the pair is being undocked, then the task ends
-    requeue_reason: str = ''         # a docked pair's step failed: undocking, then re-queued
-    transient: int = 0               # transient failures of its moves (TRANSIENT_FAILURES)
-    refused: str = ''                # fingerprint of the last FleetMove refused (reason not judged yet)
-    last_reason: str = ''
 
 
 @dataclass
@@ -153,7 +127,7 @@ class TaskDispatcher(Node):
                           else BaselineAllocator())
         self.queue = TaskQueue()
         self.goals: dict[str, _Goal] = {}
-        self.runs: dict[str, _Run] = {}
+        self.runs: dict[str, TaskRun] = {}
         self.modes: dict = {}
         self.modes_heard = False
         self.rejection_reasons: dict[str, str] = {}   # FleetMove fingerprint -> reason
@@ -299,7 +273,7 @@ class TaskDispatcher(Node):
         self.queue.reserve(plan.reserve, now)
         for task_id, robots in plan.start.items():
             task = self.queue.assign(task_id, robots, now)
-            self.runs[task_id] = _Run(self._steps(task))
+            self.runs[task_id] = TaskRun(self._steps(task))
             self.get_logger().info(f'task {task_id[:8]} assigned to {", ".join(robots)} (attempt '
                                    f'{task.attempts})')
         if before != [(t.id, t.state, t.robots) for t in self.queue.waiting()]:
@@ -328,7 +302,7 @@ class TaskDispatcher(Node):
                 continue
             if run is None or (run.handle is None and not run.sent):
                 if run is not None and run.pair:
-                    self._undock_then_cancel(run, now)
+                    run.undock_then_cancel(now)
                 else:
                     self._end(task_id, TaskState.CANCELED, 'canceled by its client', now)
             elif not run.canceling:
@@ -565,11 +539,10 @@ class TaskDispatcher(Node):
         run = self.runs.get(task_id)
         if run is None or run.token != token:
             return
-        run.handle = None
-        run.evicted = ()
         now = time.monotonic()
         task = self.queue.tasks.get(task_id)
         if task is None or not task.open:
+            run.handle, run.evicted = None, ()
             return
         try:
             response = future.result()
@@ -577,72 +550,37 @@ class TaskDispatcher(Node):
         except Exception as exc:  # the server vanished mid-goal
             status, result = GoalStatus.STATUS_UNKNOWN, None
             run.last_reason = f'{kind}: {exc}'
-        if run.canceling or (run.finish_canceled and status != GoalStatus.STATUS_SUCCEEDED):
-            if run.pair and kind != 'undock':
-                self._undock_then_cancel(run, now)
-                return
-            self._end(task_id, TaskState.CANCELED, f'canceled by its client (during its {kind}: '
-                      f'the robots stopped)', now)
-            return
-        if kind == 'clear':                 # the way is clear (or not yet): the carry goes next
-            if status != GoalStatus.STATUS_SUCCEEDED:
-                run.last_reason = (f'moving robots aside for the pair: '
-                                   f'{getattr(result, "error_msg", "") or f"status {status}"}')
-                run.retry_at = now + RETRY_S
+        succeeded = status == GoalStatus.STATUS_SUCCEEDED
+        why = (result.error_msg if result is not None and result.error_msg
+               else run.last_reason or f'status {status}')
+        lost = '' if succeeded else self._lost_robot(task, result)
+        coupled = result.coupled_name if succeeded and kind == 'dock' else ''
+        self._act(task_id, task, kind, step_ended(run, kind, succeeded, why, now,
+                                                  self.max_rejections, lost, coupled), now)
+
+    def _act(self, task_id: str, task: Task, kind: str, decision: Decision, now: float) -> None:
+        """Carry out what the end of a step decided (omnifleet_core.fleet.task_run.step_ended)."""
+        run = self.runs[task_id]
+        if decision.next is Next.WAIT:
+            if decision.reason:
+                self.get_logger().info(f'task {task_id[:8]}: {decision.reason}')
+        elif decision.next is Next.DRIVE:
+            self._drive(task_id, now)
+        elif decision.next is Next.REQUEUE:
+            self._requeue(task_id, decision.reason, now, lost=decision.lost)
+        elif decision.next is Next.CANCELED:
+            self._end(task_id, TaskState.CANCELED, decision.reason, now)
+        elif decision.next is Next.DELIVERED:
+            self.get_logger().warning(f'task {task_id[:8]}: {decision.reason}')
+            self._end(task_id, TaskState.DELIVERED, decision.reason, now)
+        else:                               # ADVANCED: on to the next step
+            if task.state is TaskState.TO_PICKUP and (kind == 'dock' or not task.spec.needs_pair):
+                self.queue.advance(task_id, TaskState.LOADED, now, 'at the pick-up')
+                self._changed()
+            if run.index >= len(run.steps):
+                self._end(task_id, TaskState.DELIVERED, 'delivered', now)
                 return
             self._drive(task_id, now)
-            return
-        if status != GoalStatus.STATUS_SUCCEEDED:
-            why = (result.error_msg if result is not None and result.error_msg
-                   else run.last_reason or f'status {status}')
-            lost = self._lost_robot(task, result)
-            if (not lost and any(t in why for t in TRANSIENT_FAILURES)
-                    and (kind in ('dock', 'undock')
-                         or (kind in ('move', 'carry') and not run.requeue_reason))
-                    and run.transient + 1 < self.max_rejections):
-                run.transient += 1
-                run.last_reason = why
-                run.retry_at = now + TRANSIENT_BACKOFF_S * run.transient
-                self.get_logger().info(f'task {task_id[:8]}: its {kind} failed for now ({why}); '
-                                       f'sent again in {TRANSIENT_BACKOFF_S * run.transient:.0f} s')
-                return
-            if run.requeue_reason:           # the undock after a failed step failed too
-                self._requeue(task_id, run.requeue_reason + f'; its undock failed: {why}', now,
-                              lost=lost)
-            elif run.pair and kind != 'undock' and not lost:
-                # A docked pair is released before its task goes back to the queue: left docked,
-                # its two robots would stay coupled, and the task's next robots blocked by them.
-                run.requeue_reason = f'its {kind} failed: {why}'
-                run.steps, run.index, run.retry_at = [('undock', None)], 0, now
-                self.get_logger().warning(f'task {task_id[:8]}: {run.requeue_reason}; undocking '
-                                          f'{run.pair} before it is re-queued')
-            else:
-                self._requeue(task_id, f'its {kind} failed: {why}', now, lost=lost)
-            return
-        if kind == 'dock':
-            run.pair = result.coupled_name
-        elif kind == 'undock':
-            run.pair = ''
-            if run.requeue_reason:
-                self._requeue(task_id, run.requeue_reason + ' (the pair was undocked)', now)
-                return
-        run.index += 1
-        if run.finish_canceled and run.index >= len(run.steps):
-            self._end(task_id, TaskState.CANCELED, 'canceled by its client (the pair undocked)', now)
-            return
-        if task.state is TaskState.TO_PICKUP and (kind == 'dock' or not task.spec.needs_pair):
-            self.queue.advance(task_id, TaskState.LOADED, now, 'at the pick-up')
-            self._changed()
-        if run.index >= len(run.steps):
-            self._end(task_id, TaskState.DELIVERED, 'delivered', now)
-            return
-        self._drive(task_id, now)
-
-    @staticmethod
-    def _undock_then_cancel(run: _Run, now: float) -> None:
-        """A canceled pair task: its docked pair is released first, then the task ends canceled."""
-        run.steps, run.index = [('undock', None)], 0
-        run.canceling, run.finish_canceled, run.retry_at = False, True, now
 
     def _lost_robot(self, task: Task, result) -> str:
         """The robot of ``task`` the fleet reports unresponsive (from the modes or the outcomes)."""

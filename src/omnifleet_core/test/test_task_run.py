@@ -1,0 +1,103 @@
+"""A task's steps and what the end of each does next (omnifleet_core.fleet.task_run)."""
+from __future__ import annotations
+
+from omnifleet_core.fleet.task_run import (RETRY_S, TRANSIENT_BACKOFF_S, Next, TaskRun,
+                                           step_ended)
+
+PAIR_STEPS = [('move', {'robot1': (1.25, 1.25, 0.0), 'robot2': (2.25, 1.25, 0.0)}),
+              ('dock', ('robot1', 'robot2')), ('carry', (4.25, 1.25, 0.0)), ('undock', None)]
+MAX_REJECTIONS = 3
+BLOCKED = 'planning failed: no path to its goal (3, 1) around the robots already moving'
+
+
+def end(run: TaskRun, kind: str, ok: bool, why: str = '', now: float = 10.0, lost: str = '',
+        coupled: str = ''):
+    return step_ended(run, kind, ok, why, now, MAX_REJECTIONS, lost, coupled)
+
+
+def docked_run() -> TaskRun:
+    """A pair task that has staged and docked, now carrying."""
+    run = TaskRun(list(PAIR_STEPS))
+    assert end(run, 'move', True).next is Next.ADVANCED
+    assert end(run, 'dock', True, coupled='robot1_robot2').next is Next.ADVANCED
+    assert run.pair == 'robot1_robot2' and run.steps[run.index][0] == 'carry'
+    return run
+
+
+def test_a_pair_task_runs_its_steps_in_order():
+    run = docked_run()
+    assert end(run, 'carry', True).next is Next.ADVANCED
+    assert end(run, 'undock', True).next is Next.ADVANCED
+    assert run.index == len(run.steps) and run.pair == ''
+
+
+def test_a_failed_undock_at_the_drop_off_delivers_the_task_and_says_the_pair_stays_docked():
+    run = docked_run()
+    end(run, 'carry', True)
+    decision = end(run, 'undock', False, 'the latch did not open')
+    assert decision.next is Next.DELIVERED
+    assert decision.reason == ('delivered; its undock failed: the latch did not open (the pair '
+                               'robot1_robot2 stays docked)')
+
+
+def test_a_failed_carry_undocks_the_pair_then_re_queues_the_task():
+    run = docked_run()
+    decision = end(run, 'carry', False, 'navigate goal failed: not arrived', now=20.0)
+    assert decision.next is Next.WAIT and run.steps == [('undock', None)] and run.index == 0
+    assert run.retry_at == 20.0 and 'undocking robot1_robot2' in decision.reason
+    decision = end(run, 'undock', True)
+    assert decision.next is Next.REQUEUE
+    assert decision.reason == ('its carry failed: navigate goal failed: not arrived (the pair was '
+                               'undocked)')
+
+
+def test_when_that_undock_fails_too_the_task_is_re_queued_with_both_reasons():
+    run = docked_run()
+    end(run, 'carry', False, 'not arrived')
+    decision = end(run, 'undock', False, 'the latch did not open')
+    assert decision.next is Next.REQUEUE
+    assert decision.reason == 'its carry failed: not arrived; its undock failed: the latch did not open'
+
+
+def test_a_blocked_way_is_tried_again_with_a_growing_back_off_then_re_queued():
+    run = TaskRun([('move', {'robot1': (1.25, 0.25, 0.0)}), ('move', {'robot1': (3.25, 0.25, 0.0)})])
+    first = end(run, 'move', False, BLOCKED, now=5.0)
+    assert first.next is Next.WAIT and run.retry_at == 5.0 + TRANSIENT_BACKOFF_S
+    second = end(run, 'move', False, BLOCKED, now=8.0)
+    assert second.next is Next.WAIT and run.retry_at == 8.0 + 2 * TRANSIENT_BACKOFF_S
+    third = end(run, 'move', False, BLOCKED, now=13.0)
+    assert third.next is Next.REQUEUE and third.reason == f'its move failed: {BLOCKED}'
+
+
+def test_a_lost_robot_is_never_retried_and_is_named():
+    run = docked_run()
+    decision = end(run, 'carry', False, BLOCKED, lost='robot2')
+    assert decision.next is Next.REQUEUE and decision.lost == 'robot2'
+    assert run.steps[run.index][0] == 'carry'          # no undock sent to a robot that is gone
+
+
+def test_a_canceled_pair_task_undocks_first_then_ends_canceled():
+    run = docked_run()
+    run.canceling = True
+    decision = end(run, 'carry', False, 'canceled', now=30.0)
+    assert decision.next is Next.WAIT and run.finish_canceled and not run.canceling
+    assert run.steps == [('undock', None)] and run.retry_at == 30.0
+    decision = end(run, 'undock', True)
+    assert decision.next is Next.CANCELED
+    assert decision.reason == 'canceled by its client (the pair undocked)'
+
+
+def test_a_canceled_single_robot_task_ends_canceled_at_once():
+    run = TaskRun([('move', {'robot1': (1.25, 0.25, 0.0)})])
+    run.canceling = True
+    decision = end(run, 'move', False, 'canceled')
+    assert decision.next is Next.CANCELED
+    assert decision.reason == 'canceled by its client (during its move: the robots stopped)'
+
+
+def test_a_clear_step_that_failed_waits_and_one_that_succeeded_sends_the_step():
+    run = docked_run()
+    decision = end(run, 'clear', False, 'status 6', now=3.0)
+    assert decision.next is Next.WAIT and run.retry_at == 3.0 + RETRY_S
+    assert run.steps[run.index][0] == 'carry'
+    assert end(run, 'clear', True).next is Next.DRIVE and run.steps[run.index][0] == 'carry'
