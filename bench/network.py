@@ -25,9 +25,10 @@ topic: counters on both sides of the switch (test/island_count.py, reliable dept
 same moments before and after the move: each robot's odom and ground truth (robot -> fleet), its
 plan and /fleet/robot_modes (fleet -> robot); and the frames the switch dropped.
 
-    python3 bench/network.py [--robots 4] [--blackouts 3] [--no-write]
+    python3 bench/network.py [--robots 4] [--blackouts 3] [--profiles burst20,...] [--no-write]
 
-Needs root (network namespaces). Writes the section ``network`` of bench/RESULTS.md.
+Needs root (network namespaces). Writes the section ``network`` of bench/RESULTS.md (only when every
+profile ran: ``--profiles`` runs some of them, in the order above, and prints their rows).
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ import argparse
 import json
 import math
 import os
+import re
 import statistics
 import sys
 import time
@@ -52,6 +54,8 @@ from omnifleet_ros.testing import new_collision_lines, ros_env, unique_domain_id
 
 COUNTER = str(ROOT / 'test' / 'island_count.py')
 STOPPED_MPS = 0.02
+# The fleet planner's log lines about its robots' liveness and its goals' ends (printed per move).
+SUPERVISION = re.compile(r'unresponsive|responsive again|sent again|fleet goal (done|ended)|re-planned')
 ARRIVED_M = 0.03
 
 
@@ -157,6 +161,7 @@ class Bench:
                 d.island.set_profile(h, PROFILES[hosts_profile])
         counts0, stats0 = self.counters.read(), d.island.stats()
         since = d.marks()
+        log0 = len(d.launchers['fleet'].lines)
         new_collision_lines()
         d.send(goals, fresh=[r for r in d.robots if r != victim] if dark_s >= 30 else None)
         row: dict = {'profile': profile, 'direction': target, 'victim': victim, 'n_robots': self.n}
@@ -225,6 +230,9 @@ class Bench:
                            if row['seconds'] and self.clean_s.get(target) else None)
         print(f'[network] {profile}: ' + json.dumps({k: v for k, v in row.items() if k != 'lost'})
               + f' lost {row["lost"]}', flush=True)
+        supervision = [line for line in d.launchers['fleet'].lines[log0:] if SUPERVISION.search(line)]
+        print(f'[network] {profile}: the fleet planner\'s supervision lines during the move '
+              f'({len(supervision)}):\n  ' + '\n  '.join(supervision[:40]), flush=True)
         self.rows.append(row)
         return row
 
@@ -339,41 +347,36 @@ def report(rows: list[dict], extra: list[dict], n: int, load: tuple, startup: di
     return '\n'.join(lines)
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--robots', type=int, default=4)
-    parser.add_argument('--blackouts', type=int, default=3, help='2 s blackouts (default 3)')
-    parser.add_argument('--no-write', action='store_true', help='do not write bench/RESULTS.md')
-    args = parser.parse_args()
-    if args.robots < 2:
-        parser.error('--robots: at least 2')
-    if args.blackouts < 1:
-        parser.error('--blackouts: at least 1')
-    why = available()
-    if why is not None:
-        print(f'network: no island here: {why}', file=sys.stderr)
-        return 2
-    load0 = os.getloadavg()
-    n = args.robots
+def first_deployment(n: int, runs: list[str], blackouts: int, extra: list, startup: dict):
+    """The deployment with multicast discovery: the runs asked for, in the docstring's order.
+    Returns its rows and its clean moves' times."""
     robots = [f'robot{i}' for i in range(1, n + 1)]
-    rows, extra, startup, clean_s = [], [], {}, {}
     env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     with Island(['fleet', *robots]) as island:
         d, counters, startup['multicast'] = start(island, env, n)
         try:
             bench = Bench(d, counters, n)
-            bench.move('clean')
-            bench.move('clean')
+            if 'clean' in runs:
+                bench.move('clean')
+                bench.move('clean')
             for profile in ('loss5', 'burst20', 'delay50'):
-                bench.move(profile, hosts_profile=profile)
-            for k in range(args.blackouts):
-                bench.move('blackout 2 s', victim=robots[k % n], dark_s=2.0)
-            bench.move('blackout 30 s', victim=robots[-1], dark_s=30.0)
-            extra.append(bench.recover('after the 30 s blackout, a FleetMove of every robot'))
-            rows, clean_s = bench.rows, bench.clean_s
+                if profile in runs:
+                    bench.move(profile, hosts_profile=profile)
+            if 'blackout2' in runs:
+                for k in range(blackouts):
+                    bench.move('blackout 2 s', victim=robots[k % n], dark_s=2.0)
+            if 'blackout30' in runs:
+                bench.move('blackout 30 s', victim=robots[-1], dark_s=30.0)
+                extra.append(bench.recover('after the 30 s blackout, a FleetMove of every robot'))
+            return bench.rows, bench.clean_s
         finally:
             counters.stop()
             d.stop()
+
+
+def no_multicast_deployment(n: int, clean_s: dict, startup: dict) -> list[dict]:
+    """A second deployment, started with multicast dropped on every link (static peers)."""
+    robots = [f'robot{i}' for i in range(1, n + 1)]
     env = ros_env(unique_domain_id(), ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
     with Island(['fleet', *robots]) as island:
         for host in island.hosts:
@@ -387,17 +390,53 @@ def main() -> int:
             bench = Bench(d, counters, n)
             bench.clean_s = dict(clean_s)       # the first deployment's clean moves
             bench.move('no_multicast')
-            rows = rows + bench.rows
+            return bench.rows
         finally:
             counters.stop()
             d.stop()
+
+
+RUNS = ('clean', 'loss5', 'burst20', 'delay50', 'blackout2', 'blackout30', 'no_multicast')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--robots', type=int, default=4)
+    parser.add_argument('--blackouts', type=int, default=3, help='2 s blackouts (default 3)')
+    parser.add_argument('--profiles', default=','.join(RUNS),
+                        help=f'comma-separated, of {", ".join(RUNS)} (default: all; a subset does '
+                             f'not write bench/RESULTS.md)')
+    parser.add_argument('--no-write', action='store_true', help='do not write bench/RESULTS.md')
+    args = parser.parse_args()
+    if args.robots < 2:
+        parser.error('--robots: at least 2')
+    if args.blackouts < 1:
+        parser.error('--blackouts: at least 1')
+    runs = [r for r in args.profiles.split(',') if r]
+    unknown = [r for r in runs if r not in RUNS]
+    if unknown or not runs:
+        parser.error(f'--profiles: unknown {", ".join(unknown) or "(none given)"}; known: '
+                     f'{", ".join(RUNS)}')
+    every = set(runs) == set(RUNS)
+    why = available()
+    if why is not None:
+        print(f'network: no island here: {why}', file=sys.stderr)
+        return 2
+    load0 = os.getloadavg()
+    n = args.robots
+    rows, extra, startup, clean_s = [], [], {}, {}
+    if set(runs) - {'no_multicast'}:
+        rows, clean_s = first_deployment(n, runs, args.blackouts, extra, startup)
+    if 'no_multicast' in runs:
+        rows = rows + no_multicast_deployment(n, clean_s, startup)
     load1 = os.getloadavg()
     text = report(rows, extra, n, (' '.join(f'{v:.1f}' for v in load0),
                                    ' '.join(f'{v:.1f}' for v in load1)), startup,
                   'python3 bench/network.py' + (f' --robots {n}' if n != 4 else '')
-                  + (f' --blackouts {args.blackouts}' if args.blackouts != 3 else ''))
+                  + (f' --blackouts {args.blackouts}' if args.blackouts != 3 else '')
+                  + ('' if every else f' --profiles {",".join(runs)}'))
     print(text)
-    if not args.no_write:
+    if not args.no_write and every:
         write_section('network', '## network: the split deployment under each network profile\n\n'
                       + text)
     return 0

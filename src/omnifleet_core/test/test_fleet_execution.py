@@ -1,5 +1,6 @@
 """The mission state machine against a small kinematic fleet simulator: arrival, no collisions under
-uneven speeds, an unresponsive robot held and re-planned around, rejoin, bad requests, liveness."""
+uneven speeds, an unresponsive robot held and re-planned around, rejoin, goals whose requests or
+answers are lost, the mission time limit, bad requests, liveness."""
 from __future__ import annotations
 
 import math
@@ -28,13 +29,19 @@ class KinematicFleet:
         self.scales = [1.0] * len(poses) if scales is None else [float(s) for s in scales]
         self.dead = set()
         self.deaf = set()       # they drive the goals they get, but the mission hears none of it
+        self.lose_requests = {}  # agent -> how many of its next goal requests are lost (inf: all)
+        self.sent = []          # (time, agent, seq) of every goal the mission sent
         self.min_gap_m = math.inf
         self.t = 0.0
 
     def tick(self):
         self.t += DT_S
         for cmd in self.m.step(self.t):
+            self.sent.append((self.t, cmd.agent, cmd.seq))
             if cmd.agent in self.dead:
+                continue
+            if self.lose_requests.get(cmd.agent, 0) > 0:
+                self.lose_requests[cmd.agent] -= 1      # neither the goal nor an answer arrives
                 continue
             self.goal[cmd.agent] = [cmd.seq, list(cmd.waypoints), 0]
             if cmd.agent not in self.deaf:
@@ -203,10 +210,10 @@ def test_a_robot_that_comes_back_rejoins_the_mission():
 
 
 def test_a_robot_lost_with_a_goal_it_got_keeps_the_cells_of_that_goal():
-    # The split launch under 5 % loss: robot2 got its goal (3 cells: up the cross aisle and right)
-    # but its answer was lost, so the fleet judged it unresponsive 1.2 s later and re-planned robot1
-    # around it, while robot2 drove on. robot1's new way must keep out of every cell robot2 had been
-    # sent into (its movement authority), not only the cell it was last known in.
+    # robot2 got its goal (3 cells: up the cross aisle and right) but the fleet heard nothing more
+    # of it and judged it unresponsive, then re-planned robot1 around it, while robot2 drove on.
+    # robot1's new way must keep out of every cell robot2 had been sent into (its movement
+    # authority), not only the cell it was last known in.
     grid = default_scenario(1).grid
     starts = [centre(grid, 1, 2), centre(grid, 0, 2)]
     goals = [centre(grid, 0, 0), centre(grid, 1, 0)]
@@ -218,7 +225,7 @@ def test_a_robot_lost_with_a_goal_it_got_keeps_the_cells_of_that_goal():
 
     def answer_lost(f):
         if not events and f.t >= 1.2:
-            m.set_unresponsive(1, 'navigate goal not answered for 1.2 s', f.t)
+            m.set_unresponsive(1, 'no pose for 1.2 s', f.t)
             events.append(('lost', f.t))
         elif len(events) == 1 and f.t >= 1.3:
             f.deaf.discard(1)
@@ -353,9 +360,6 @@ def test_liveness_detects_silence_and_recovery():
     for t in np.arange(5.0, 6.2, 0.02):
         live.on_pose(t)
     assert live.check(6.2) == ''
-    live.on_goal_sent(6.2)
-    live.on_pose(7.8)
-    assert 'not answered' in live.check(7.8)
     starting = Liveness(timeout_s=1.5, recovery_s=1.0)
     assert starting.check(0.0) == 'no pose received yet'
     starting.server_ready = False
@@ -368,7 +372,6 @@ def test_liveness_detects_silence_and_recovery():
     assert starting.check(2.0) != ''           # after a silence: the recovery time applies
     live2 = Liveness()
     live2.on_pose(0.0)
-    live2.on_goal_sent(0.0)
     live2.on_goal_answered(True, 0.1)
     live2.on_pose(1.7)
     assert 'no navigate feedback for 1.6' in live2.check(1.7)
@@ -504,3 +507,107 @@ def test_a_result_of_a_goal_sent_before_a_re_plan_completes_nothing_of_the_new_p
     assert checked, 'no re-plan around the paused robot'
     before, after = checked[0]
     assert after == before
+
+
+def test_a_goal_whose_requests_are_lost_is_sent_again_after_the_answer_timeout():
+    """A navigate goal that gets no answer (its request lost on the link: the robot never got it)
+    is sent again answer_timeout_s after it went out, until one arrives; the robot was never judged
+    unresponsive (its poses arrive), and the mission completes."""
+    start, goal = centre(CORRIDOR, 0, 1), centre(CORRIDOR, 3, 1)
+    m = mission_for(CORRIDOR, [start], [goal],
+                    ExecutionParams(follow_plan_timing=False, answer_timeout_s=1.0))
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, [start])
+    fleet.lose_requests[0] = 2
+    fleet.run(limit_s=120.0)
+    assert m.error() == (MissionError.NONE, '')
+    sends = [t for t, _agent, _seq in fleet.sent]
+    assert len(sends) == 3, fleet.sent
+    assert sends[1] - sends[0] == pytest.approx(1.0, abs=DT_S + 1e-9)
+    assert sends[2] - sends[1] == pytest.approx(1.0, abs=DT_S + 1e-9)
+    assert math.hypot(fleet.pose[0].x - goal.x, fleet.pose[0].y - goal.y) < 1e-9
+
+
+def test_a_late_answer_of_an_earlier_send_is_ignored():
+    """Only the newest goal of an agent counts: the earlier send's acceptance (or rejection) that
+    arrives after the goal was sent again neither answers the newer one nor counts as a failure."""
+    start = centre(CORRIDOR, 0, 1)
+    m = mission_for(CORRIDOR, [start], [centre(CORRIDOR, 3, 1)],
+                    ExecutionParams(follow_plan_timing=False, answer_timeout_s=2.0))
+    m.plan(0.0)
+    (cmd,) = m.step(0.1)
+    assert m.step(2.0) == []                          # not yet 2 s unanswered
+    (again,) = m.step(2.1)
+    assert again.seq > cmd.seq and again.waypoints == cmd.waypoints
+    assert cmd.resent_after_s == 0.0 and again.resent_after_s == pytest.approx(2.0)
+    m.on_goal_answer(0, cmd.seq, True)                # late: the newer one is still unanswered
+    (third,) = m.step(4.2)
+    m.on_goal_answer(0, again.seq, False, 'rejected by the navigate server')
+    assert m.agents[0].retries == 0
+    m.on_goal_answer(0, third.seq, True)
+    assert m.step(10.0) == []                         # answered: not sent again
+    assert m.agent_state(0) is AgentState.MOVING
+
+
+def test_an_unanswered_goal_does_not_make_a_robot_with_fresh_poses_unresponsive():
+    """Over a link losing frames in bursts a goal's request or answer waits for the next DDS
+    heartbeat (3 s): the liveness verdict is on the robot's pose stream (and, once a goal is
+    accepted, its feedback), not on the answer's delay."""
+    live = Liveness(timeout_s=1.2, recovery_s=1.0)
+    t = 0.0
+    while t < 3.5:                                   # a goal sent at 0 s, answered at 3.5 s
+        live.on_pose(t)
+        assert live.check(t) == '', t
+        t += 0.02
+    live.on_goal_answered(True, t)
+    while t < 5.0:
+        live.on_pose(t)
+        live.on_feedback(t)
+        assert live.check(t) == '', t
+        t += 0.02
+    live.on_pose(6.3)
+    assert live.check(6.3).startswith('no navigate feedback for 1.3')
+
+
+def test_a_mission_past_its_time_limit_fails_naming_each_robot_not_arrived_and_why():
+    """robot1's goals never reach it (every request lost, its poses still arrive); robot2 moves at a
+    fifth of the planned speed. Past mission_time_factor x the planned duration + the margin the
+    mission ends: robot1 failed, its goal unanswered; robot2 failed while moving, parked at the
+    centre of one of its own cells; the message names both."""
+    grid = default_scenario(1).grid
+    starts = [centre(grid, 0, 2), centre(grid, 0, 0)]
+    goals = [centre(grid, 1, 2), centre(grid, 8, 0)]
+    params = ExecutionParams(follow_plan_timing=False, answer_timeout_s=1.0,
+                             mission_time_factor=1.5, mission_time_margin_s=2.0)
+    m = mission_for(grid, starts, goals, params)
+    assert m.plan(0.0) == ''
+    planned = max(acts[-1].time + 1 for acts in m.graph.actions) * params.step_duration_s
+    fleet = KinematicFleet(m, starts, scales=[1.0, 0.2])
+    fleet.lose_requests[0] = math.inf
+    fleet.run(limit_s=200.0)
+    assert fleet.t == pytest.approx(1.5 * planned + 2.0, abs=DT_S + 1e-9)
+    code, message = m.error()
+    assert code == MissionError.ROBOT_FAILED
+    assert message.startswith('time limit passed with 2 of 2 robot(s) not arrived: ')
+    limit = f'{1.5 * planned + 2.0:.0f} s (1.5 x the planned {planned:.1f} s + 2 s)'
+    outs = {o.name: o.error_msg for o in m.outcomes()}
+    assert outs['robot1'].startswith(f'robot1 failed: not arrived within the time limit of {limit}: '
+                                     f'its navigate goal not answered for ')
+    assert outs['robot2'].startswith(f'robot2 failed: not arrived within the time limit of {limit}: '
+                                     f'moving; ')
+    assert all(o in message for o in outs.values())
+    # robot2 was sent to the centre of the cell it left or of the one it was driving into.
+    park = fleet.goal[1][1]
+    assert len(park) == 1
+    cells = {m.state.cell(1), m.state.next_cell(1)}
+    assert grid.world_to_cell(park[0][0], park[0][1]) in cells
+    assert (park[0][0], park[0][1]) == grid.cell_to_world(grid.world_to_cell(park[0][0], park[0][1]))
+
+
+def test_execution_params_refuse_bad_supervision_values():
+    for kwargs, name in (({'answer_timeout_s': 0.0}, 'answer_timeout_s'),
+                         ({'mission_time_factor': 0.5}, 'mission_time_factor'),
+                         ({'mission_time_margin_s': -1.0}, 'mission_time_margin_s'),
+                         ({'mission_time_margin_s': math.inf}, 'mission_time_margin_s')):
+        with pytest.raises(ValueError, match=name):
+            ExecutionParams(**kwargs)

@@ -92,7 +92,10 @@ def run_random_merges(seed: int, robots: int = 8, goals: int = 10, cancels=True)
     free = [(c, r) for r in range(grid.height) for c in range(grid.width) if grid.is_free((c, r))]
     cells = dict(zip(names, rng.sample(free, robots)))
     fleet = CellFleet(grid, cells, rng)
-    params = ExecutionParams(step_duration_s=1.0, follow_plan_timing=True)
+    # The robots run 1-20 times slower than the plan (random delays and stalls): the goals' time
+    # limit is out of the way (what is checked here is the merges).
+    params = ExecutionParams(step_duration_s=1.0, follow_plan_timing=True,
+                             mission_time_margin_s=1e6)
     final_goal = {}                 # name -> goal cell of the last goal accepted for it
     accepted = rejected = preempted = 0
     tag_robots = {}

@@ -14,7 +14,14 @@ extended (a newer goal preempts the running one) as the robots it waits for move
 (5 Hz) gives each robot's state, progress and pose; the result gives error_code / error_msg and each robot's outcome and final
 pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s`` (1.2 s)
 is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
-comes back.
+comes back. A navigate goal not answered (accepted or rejected) within ``answer_timeout_s`` (4 s;
+over a lossy link a lost request or answer is repaired at the next DDS heartbeat, every 3 s) is sent
+again, and a late acceptance of an earlier one is cancelled, so that only the newest goal drives the
+robot; an unanswered goal does not make a robot whose poses arrive unresponsive. Each FleetMove has
+a time limit, ``mission_time_factor`` (3) x its planned duration + ``mission_time_margin_s`` (30 s):
+past it the goal is aborted, each robot not arrived failed with why (waiting for whom, its goal
+unanswered, unresponsive, ...) and parked in one of the two cells its plan holds for it
+(omnifleet_core.fleet.execution).
 No stuck state: a navigate goal of the fleet that ends without its say is acted on: preempted by
 another client, the robot fails with the reason (the fleet does not fight the other commander; the
 others are re-planned around it); aborted, it is re-sent (up to max_goal_retries) and then fails;
@@ -61,8 +68,8 @@ through ``/fleet/claim`` (omnifleet_interfaces/ClaimRobots). The fleet's navigat
 
 Parameters: robots (string[]), map (path; empty = the default warehouse), cell_size_m,
 pose_topic ('odom'), footprint_radius_m, algorithm, max_speed_mps, step_duration_s (0 = from the
-speed), follow_plan_timing, arrive_radius_m, unresponsive_timeout_s, rejoin_wait_s, tick_rate_hz,
-discovery_wait_s.
+speed), follow_plan_timing, arrive_radius_m, unresponsive_timeout_s, answer_timeout_s,
+mission_time_factor, mission_time_margin_s, rejoin_wait_s, tick_rate_hz, discovery_wait_s.
 """
 from __future__ import annotations
 
@@ -113,7 +120,9 @@ Result = FleetMove.Result
 PARAMETER_RANGES = {'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0, 1.0, 'm', True),
                     'unresponsive_timeout_s': (0.0, 60.0, 's', True),
                     'rejoin_wait_s': (0.0, 600.0, 's'), 'tick_rate_hz': (1.0, 100.0, 'Hz'),
-                    'discovery_wait_s': (0.0, 600.0, 's')}
+                    'discovery_wait_s': (0.0, 600.0, 's'), 'answer_timeout_s': (0.0, 60.0, 's', True),
+                    'mission_time_factor': (1.0, 100.0, ''),
+                    'mission_time_margin_s': (0.0, 3600.0, 's')}
 POSE_STALE_S = 0.25     # a goal rejected while this node's newest pose is older: for want of a pose
 # A robot counts as seen once its pose is fresh this long after its navigate server became visible
 # [s]: a navigate server that has only just started rejects goals until it holds a pose itself.
@@ -193,6 +202,17 @@ class FleetPlanner(Node):
             'rejoin_wait_s', 3.0,
             describe('how long a mission waits for an unresponsive robot once the rest is done [s]')
         ).value
+        answer = self.declare_parameter(
+            'answer_timeout_s', ExecutionParams.answer_timeout_s,
+            describe('a navigate goal not answered (accepted or rejected) for longer is sent again '
+                     '[s]')).value
+        factor = self.declare_parameter(
+            'mission_time_factor', ExecutionParams.mission_time_factor,
+            describe('a fleet goal fails past this times its planned duration plus '
+                     'mission_time_margin_s')).value
+        margin = self.declare_parameter(
+            'mission_time_margin_s', ExecutionParams.mission_time_margin_s,
+            describe('added to a fleet goal\'s time limit [s]')).value
         rate = self.declare_parameter('tick_rate_hz', 10.0,
                                       describe('supervision and dispatch rate [Hz]')).value
         self.discovery_wait_s = self.declare_parameter(
@@ -201,7 +221,9 @@ class FleetPlanner(Node):
         ).value
         require_parameters({'step_duration_s': step, 'arrive_radius_m': arrive,
                             'unresponsive_timeout_s': self.timeout_s, 'rejoin_wait_s': rejoin,
-                            'tick_rate_hz': rate, 'discovery_wait_s': self.discovery_wait_s},
+                            'tick_rate_hz': rate, 'discovery_wait_s': self.discovery_wait_s,
+                            'answer_timeout_s': answer, 'mission_time_factor': factor,
+                            'mission_time_margin_s': margin},
                            PARAMETER_RANGES)
         if self.default_algorithm not in [a.value for a in Algorithm]:
             raise ValueError(f'algorithm: unknown {self.default_algorithm!r}; known: '
@@ -215,7 +237,9 @@ class FleetPlanner(Node):
         if step <= 0:
             step = self.grid.cell_size_m / self.max_speed_mps * 1.25
         self.exec_params = ExecutionParams(step_duration_s=step, follow_plan_timing=timing,
-                                           arrive_radius_m=arrive, rejoin_wait_s=rejoin)
+                                           arrive_radius_m=arrive, rejoin_wait_s=rejoin,
+                                           answer_timeout_s=answer, mission_time_factor=factor,
+                                           mission_time_margin_s=margin)
         self.robots: dict[str, _Robot] = {}
         self.latched_in: dict[str, str] = {}     # latched member -> its pair's agent name
         self._couplings: Couplings | None = None
@@ -757,6 +781,9 @@ class FleetPlanner(Node):
         for cmd in commands:
             name = execution.agents[cmd.agent].name
             robot = self.robots[name]
+            if cmd.resent_after_s:
+                self.get_logger().info(f'{name}: navigate goal not answered in '
+                                       f'{cmd.resent_after_s:.1f} s: sent again')
             goal = NavigateWaypoints.Goal()
             goal.waypoints = [Waypoint(x=float(x), y=float(y), theta=float(t))
                               for x, y, t in cmd.waypoints]
@@ -765,7 +792,6 @@ class FleetPlanner(Node):
             goal.commander = FLEET
             robot.sent += 1
             token = robot.sent
-            robot.liveness.on_goal_sent(now)
             future = robot.client.send_goal_async(
                 goal, feedback_callback=lambda _fb, r=robot: r.liveness.on_feedback(time.monotonic()))
             future.add_done_callback(
@@ -780,8 +806,13 @@ class FleetPlanner(Node):
                 execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
             return
         now = time.monotonic()
-        if token == robot.sent:
-            robot.liveness.on_goal_answered(handle.accepted, now)
+        if token != robot.sent:
+            # A goal sent again (unanswered for answer_timeout_s) or superseded: its late
+            # acceptance is cancelled, so that only the newest goal can drive the robot.
+            if handle.accepted:
+                handle.cancel_goal_async()
+            return
+        robot.liveness.on_goal_answered(handle.accepted, now)
         if not execution.finished:
             unheard = now - robot.inbox.received_s > POSE_STALE_S
             if not handle.accepted and unheard:

@@ -12,7 +12,15 @@ Robustness:
   moving into); once every other agent is done or waiting, the waiting ones are re-planned around it
   (its cell and every cell of the sub-path it was sent blocked: it may be driving it, unheard); if
   it comes back, it is re-planned into the mission at the next quiet moment;
-* a mission whose other agents are done ends ``rejoin_wait_s`` later if the lost agent stays away.
+* a mission whose other agents are done ends ``rejoin_wait_s`` later if the lost agent stays away;
+* a navigate goal not answered (accepted or rejected) within ``answer_timeout_s`` is sent again (the
+  earlier one's late answer is ignored: only the newest goal of an agent counts); an unanswered goal
+  alone never makes an agent unresponsive (:mod:`.liveness`: that takes a silent pose stream);
+* every goal has a time limit, ``mission_time_factor`` x its planned duration +
+  ``mission_time_margin_s``, from when it was planned: past it, each of its agents not arrived fails
+  with why it is not there (waiting for whom, its goal unanswered, ...) and a moving one is parked
+  in one of the two cells the graph holds for it; an unresponsive one keeps its verdict (it stops at
+  the end of the cells it was sent). So no goal runs for ever, whatever the link does.
 
 Frames and units: poses in the map frame [m, rad]; cells ``(col, row)`` of the planning grid; times
 [s] on one monotonic clock given by the caller.
@@ -72,6 +80,10 @@ class ExecutionParams:
             the centre [m].
         rejoin_wait_s: how long a mission whose other agents are done waits for a lost agent [s].
         max_goal_retries: navigate goals that fail (not preempted) are re-sent this often.
+        answer_timeout_s: a navigate goal not answered within this is sent again [s]; longer than
+            Fast DDS's heartbeat period (3 s), after which a lost request or answer is repaired.
+        mission_time_factor, mission_time_margin_s: a goal's time limit is its planned duration
+            times the factor plus the margin [s] (so at least the margin).
     """
 
     step_duration_s: float = 2.5
@@ -80,14 +92,23 @@ class ExecutionParams:
     centre_tolerance_m: float = 0.03
     rejoin_wait_s: float = 3.0
     max_goal_retries: int = 2
+    answer_timeout_s: float = 4.0
+    mission_time_factor: float = 3.0
+    mission_time_margin_s: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ('step_duration_s', 'arrive_radius_m', 'centre_tolerance_m'):
+        for name in ('step_duration_s', 'arrive_radius_m', 'centre_tolerance_m', 'answer_timeout_s'):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ValueError(f'{name}: must be a finite number > 0, got {v}')
         if not (self.rejoin_wait_s >= 0):
             raise ValueError(f'rejoin_wait_s: must be >= 0 s, got {self.rejoin_wait_s}')
+        if not (1.0 <= self.mission_time_factor and math.isfinite(self.mission_time_factor)):
+            raise ValueError(f'mission_time_factor: must be a finite number >= 1, got '
+                             f'{self.mission_time_factor}')
+        if not (0.0 <= self.mission_time_margin_s and math.isfinite(self.mission_time_margin_s)):
+            raise ValueError(f'mission_time_margin_s: must be a finite number >= 0 s, got '
+                             f'{self.mission_time_margin_s}')
 
 
 @dataclass(frozen=True)
@@ -96,7 +117,9 @@ class GoalCommand:
 
     ``waypoints`` are (x [m], y [m], theta [rad]) in the map frame; ``earliest_arrival_s`` one per
     waypoint relative to the goal's sending (or empty); ``through`` is the number of the agent's plan
-    actions complete once the goal succeeds; ``final`` is True when it ends at the agent's goal.
+    actions complete once the goal succeeds; ``final`` is True when it ends at the agent's goal;
+    ``resent_after_s`` > 0: it is sent again because the agent's goal sent that long ago [s] got no
+    answer within ``answer_timeout_s``.
     """
 
     agent: int
@@ -105,6 +128,7 @@ class GoalCommand:
     earliest_arrival_s: list[float]
     through: int
     final: bool
+    resent_after_s: float = 0.0
 
 
 @dataclass
@@ -139,7 +163,11 @@ class _Agent:
     tag: str = ''                 # the goal it serves (several goals share one execution)
     sent_through: int = 0         # the most actions ever sent in this plan (released to it)
     canceled: bool = False        # its goal was canceled: it parks where it may (merge)
-    resend: bool = False          # a merge cut its running goal short: replace that goal now
+    resend: bool = False          # replace its running goal now (a merge cut it short; unanswered)
+    answered: bool = True         # its newest goal was answered (accepted or rejected)
+    sent_s: float = math.nan      # when its newest goal was sent
+    unanswered_since_s: float = math.nan   # the first send of the goals still unanswered
+    unanswered_sends: int = 0     # goals sent since the last answer
 
     @property
     def lost(self) -> bool:
@@ -181,6 +209,8 @@ class FleetExecution:
         self.planning_error = ''
         self._settled_since_s: float | None = None
         self._tag_since: dict[str, float] = {}
+        self._limits: dict[str, tuple[float, str]] = {}   # goal tag -> (deadline [s], its limit)
+        self.expired: dict[str, str] = {}   # goal tag -> its time limit, once passed
         self._index: dict[str, int] = {}
         self.preempted: dict[str, list[tuple[str, str]]] = {}   # old tag -> [(name, newer tag)]
 
@@ -204,6 +234,7 @@ class FleetExecution:
             self.finished = True
             return self.planning_error
         self._install(paths, now_s)
+        self._set_limit(self.agents[0].tag, now_s)
         return ''
 
     def _call_planner(self, indices, starts, goals, blocked) -> list[list[Cell]]:
@@ -264,7 +295,24 @@ class FleetExecution:
             return str(exc)
         if static_blocked is not None:
             self.static_blocked = set(static_blocked)
-        return self._merge(regoal, regoal_pose, new, added, now_s, tag, time_limit_s)
+        error = self._merge(regoal, regoal_pose, new, added, now_s, tag, time_limit_s)
+        if not error:
+            self._set_limit(tag, now_s)
+        return error
+
+    def _set_limit(self, tag: str, now_s: float) -> None:
+        """Goal ``tag``'s time limit: from now, its planned duration is the plan's steps from its
+        earliest action not yet complete (any agent's: the robots may run behind the plan's clock)
+        to the last planned arrival of the goal's agents."""
+        remaining = [(i, acts[self.state.completed[i]:]) for i, acts in enumerate(self.graph.actions)]
+        frontier = min((left[0].time for _i, left in remaining if left), default=0)
+        mine = set(self.tag_agents(tag))
+        end = max((left[-1].time + 1 for i, left in remaining if left and i in mine), default=frontier)
+        planned = max(0, end - frontier) * self.params.step_duration_s
+        p = self.params
+        limit = p.mission_time_factor * planned + p.mission_time_margin_s
+        self._limits[tag] = (now_s + limit, f'{limit:.0f} s ({p.mission_time_factor:g} x the '
+                                            f'planned {planned:.1f} s + {p.mission_time_margin_s:g} s)')
 
     def _merge(self, regoal, regoal_pose, new, added, now_s, tag, time_limit_s) -> str:
         step = self.params.step_duration_s
@@ -313,7 +361,7 @@ class FleetExecution:
     def tag_done(self, tag: str, now_s: float) -> bool:
         """Every agent of goal ``tag`` is settled (a lost one for ``rejoin_wait_s``), or the
         execution finished."""
-        if self.finished:
+        if self.finished or tag in self.expired:
             return True
         mine = [self.agents[i] for i in self.tag_agents(tag)]
         if not all(a.settled for a in mine):
@@ -368,9 +416,10 @@ class FleetExecution:
         for i, a in enumerate(self.agents):
             if a.arrived or a.failed_reason or (a.lost and not a.rejoin_pending):
                 blocked.add(self.state.cell(i))
-                if a.lost:
+                if a.lost or a.goal_running:
                     # Its movement authority: every cell of the sub-path it was sent, which it may
-                    # still be driving (its goal arrived, only the answers were lost or late).
+                    # still be driving (lost: its goal arrived, only the answers were lost or late;
+                    # failed at the time limit: it parks in one of them).
                     acts = self.graph.actions[i]
                     for k in range(self.state.completed[i], min(a.dispatched, len(acts))):
                         blocked.add(acts[k].goal)
@@ -455,8 +504,10 @@ class FleetExecution:
         """``transient``: rejected while the robot is not heard (its server has no fresh pose
         either): not counted against ``max_goal_retries``; sent again once :meth:`on_fresh_pose`."""
         a = self.agents[i]
-        if seq != a.seq:
+        if seq != a.seq or a.answered:       # an older goal's, or after the goal's result
             return
+        a.answered = True
+        a.unanswered_sends = 0
         if accepted:
             a.goal_running = True
         elif transient:
@@ -487,6 +538,8 @@ class FleetExecution:
         if seq != a.seq:
             return
         a.goal_running = False
+        a.answered = True
+        a.unanswered_sends = 0
         if succeeded:
             through = a.seq_through.get(seq, 0)
             if self.state is not None and through > self.state.completed[i]:
@@ -549,20 +602,62 @@ class FleetExecution:
         are still reserved for it by the graph, so no other robot is there."""
         self.canceled = True
         self.finished = True
-        out = []
         if self.state is None:
-            return out
-        for i, a in enumerate(self.agents):
-            if not a.goal_running or a.pose is None:
+            return []
+        return [cmd for cmd in map(self._park, range(len(self.agents))) if cmd is not None]
+
+    def _park(self, i: int) -> GoalCommand | None:
+        """The goal that parks agent i, if it moves, at the centre of the nearer of its two cells
+        (the one it left, the one it was released into), or None."""
+        a = self.agents[i]
+        if not a.goal_running or a.pose is None:
+            return None
+        cells = [self.state.cell(i)]
+        if a.dispatched > self.state.completed[i] and self.state.next_cell(i) is not None:
+            cells.append(self.state.next_cell(i))
+        best = min(cells, key=lambda c: math.dist(self.grid.cell_to_world(c), (a.pose.x, a.pose.y)))
+        x, y = self.grid.cell_to_world(best)
+        a.seq += 1
+        return GoalCommand(i, a.seq, [(x, y, a.pose.theta)], [], self.state.completed[i], False)
+
+    def _expire(self, now_s: float) -> list[GoalCommand]:
+        """Goals past their time limit: each agent of theirs not arrived fails with why, and the
+        moving ones are parked (the goals returned); an unresponsive one keeps its verdict."""
+        out = []
+        for tag, (deadline_s, limit) in self._limits.items():
+            if tag in self.expired or now_s < deadline_s or not self.tag_agents(tag):
                 continue
-            cells = [self.state.cell(i)]
-            if a.dispatched > self.state.completed[i] and self.state.next_cell(i) is not None:
-                cells.append(self.state.next_cell(i))
-            best = min(cells, key=lambda c: math.dist(self.grid.cell_to_world(c), (a.pose.x, a.pose.y)))
-            x, y = self.grid.cell_to_world(best)
-            a.seq += 1
-            out.append(GoalCommand(i, a.seq, [(x, y, a.pose.theta)], [], self.state.completed[i], False))
+            self.expired[tag] = limit
+            for i in self.tag_agents(tag):
+                a = self.agents[i]
+                if a.arrived or a.failed_reason or a.lost:
+                    continue
+                a.failed_reason = (f'not arrived within the time limit of {limit}: '
+                                   f'{self._why_not_there(i, now_s)}')
+                a.held_reason = ''
+                cmd = self._park(i)
+                if cmd is not None:
+                    out.append(cmd)
         return out
+
+    def _why_not_there(self, i: int, now_s: float) -> str:
+        """What agent i is doing instead of being at its goal (for a failure's reason)."""
+        a = self.agents[i]
+        done, total = self.progress(i)
+        where = f'{done} of {total} moves done'
+        if a.goal_running and not a.answered:
+            return (f'its navigate goal not answered for {now_s - a.unanswered_since_s:.1f} s '
+                    f'({a.unanswered_sends} sent); {where}')
+        if a.awaiting_pose:
+            return f'its navigate goal failed for want of a pose, waiting for one; {where}'
+        if a.held_reason:
+            return f'{a.held_reason}; {where}'
+        if a.rejoin_pending:
+            return f'back after being unresponsive, waiting to be re-planned; {where}'
+        blockers = self.blockers(i)
+        if blockers and self.state.horizon(i) == self.state.completed[i]:
+            return f'waiting for {", ".join(blockers)}; {where}'
+        return f'moving; {where}'
 
     # ----- decisions -----------------------------------------------------------------------------
     def _quiet(self) -> bool:
@@ -588,23 +683,27 @@ class FleetExecution:
         """The navigate goals to send now; also re-plans and ends the mission when it is time."""
         if self.finished or self.state is None:
             return []
+        out = self._expire(now_s)
         if self._needs_replan() and self._quiet():
             self._replan(now_s)
         if all(a.settled for a in self.agents):
             if self._settled_since_s is None:
                 self._settled_since_s = now_s
             lost = any(a.lost for a in self.agents)
-            if any(a.lost and a.recovering for a in self.agents):
+            expired = all(a.tag in self.expired for a in self.agents)
+            if any(a.lost and a.recovering for a in self.agents) and not expired:
                 self._settled_since_s = now_s     # one is heard again: wait for its verdict
-            if not lost or now_s - self._settled_since_s >= self.params.rejoin_wait_s:
+            if not lost or expired or now_s - self._settled_since_s >= self.params.rejoin_wait_s:
                 self.finished = True
-                return []
+                return out
         else:
             self._settled_since_s = None
-        out = []
         for i, a in enumerate(self.agents):
             if a.settled or a.rejoin_pending or a.awaiting_pose:
                 continue
+            if (a.goal_running and not a.answered
+                    and now_s - a.sent_s >= self.params.answer_timeout_s):
+                a.resend = True        # its request or its answer was lost: send it again
             total = len(self.graph.actions[i])
             k0 = self.state.completed[i]
             h = self.state.horizon(i)
@@ -650,6 +749,15 @@ class FleetExecution:
         if final:
             x, y, _ = waypoints[-1]
             waypoints[-1] = (x, y, a.goal_pose.theta)
+        unanswered = a.goal_running and not a.answered
+        overdue = now_s - a.sent_s if unanswered else 0.0
+        resent_after = overdue if overdue >= self.params.answer_timeout_s else 0.0
+        if not unanswered:
+            a.unanswered_since_s = now_s
+            a.unanswered_sends = 0
+        a.unanswered_sends += 1
+        a.answered = False
+        a.sent_s = now_s
         a.seq += 1
         a.resend = False
         a.dispatched = through
@@ -658,7 +766,7 @@ class FleetExecution:
         a.seq_final[a.seq] = final
         a.goal_running = True
         return GoalCommand(i, a.seq, waypoints, times if self.params.follow_plan_timing else [],
-                           through, final)
+                           through, final, resent_after)
 
     # ----- reporting -----------------------------------------------------------------------------
     def agent_state(self, i: int) -> AgentState:
@@ -738,6 +846,12 @@ class FleetExecution:
             return MissionError.CANCELED, 'canceled'
         outs = self.outcomes(tag)
         lost = [o for o in outs if o.error_code == MissionError.ROBOT_UNRESPONSIVE]
+        missing = [o for o in outs if o.error_code not in (MissionError.NONE, MissionError.CANCELED)]
+        if missing and any(a.tag in self.expired for a in mine):
+            # Every robot not arrived, each with why (the unresponsive ones as well).
+            return (MissionError.ROBOT_UNRESPONSIVE if lost else MissionError.ROBOT_FAILED,
+                    f'time limit passed with {len(missing)} of {len(mine)} robot(s) not arrived: '
+                    + '; '.join(o.error_msg for o in missing))
         if lost:
             return MissionError.ROBOT_UNRESPONSIVE, '; '.join(o.error_msg for o in lost)
         failed = [o for o in outs if o.error_code != MissionError.NONE]

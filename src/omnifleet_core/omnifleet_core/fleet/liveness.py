@@ -1,10 +1,16 @@
 """Is a robot still responding? A pure monitor fed with the times [s, monotonic] of what it heard.
 
 A robot is unresponsive when no pose arrived for longer than ``timeout_s``, or while one of its
-navigate goals runs, no feedback arrived for longer than ``timeout_s``, or a goal sent to it was not
-answered (accepted or rejected) within ``timeout_s``. It is responsive again once poses have been
-fresh for ``recovery_s`` and its action server is visible; a robot never heard from before is
-responsive with its first pose (the hysteresis is for robots that fell silent, not for start-up).
+navigate goals runs, no feedback arrived for longer than ``timeout_s``. It is responsive again once
+poses have been fresh for ``recovery_s`` and its action server is visible; a robot never heard from
+before is responsive with its first pose (the hysteresis is for robots that fell silent, not for
+start-up).
+
+A navigate goal that is not answered yet says nothing here: over a lossy link a goal's request or
+answer lost in a burst is repaired only at the writer's next heartbeat (Fast DDS: every 3 s), while
+the pose stream, 50 samples a second, goes on. The mission re-sends such a goal after its own answer
+timeout (:class:`omnifleet_core.fleet.execution.ExecutionParams`); a robot whose poses stop is
+caught by the pose verdict above.
 """
 from __future__ import annotations
 
@@ -26,7 +32,6 @@ class Liveness:
     first_fresh_pose_s: float = -math.inf
     goal_active: bool = False
     last_feedback_s: float = -math.inf
-    goal_sent_s: float | None = None
     server_ready: bool = True
     unresponsive_reason: str = ''
     ever_responsive: bool = False
@@ -40,11 +45,7 @@ class Liveness:
             self.first_fresh_pose_s = now_s
         self.last_pose_s = now_s
 
-    def on_goal_sent(self, now_s: float) -> None:
-        self.goal_sent_s = now_s
-
     def on_goal_answered(self, accepted: bool, now_s: float) -> None:
-        self.goal_sent_s = None
         self.goal_active = accepted
         self.last_feedback_s = now_s
 
@@ -65,11 +66,9 @@ class Liveness:
         if pose_age > self.timeout_s:
             reason = (NEVER_HEARD if math.isinf(pose_age)
                       else f'no pose for {pose_age:.1f} s')
-        elif not self.unresponsive_reason:
-            if self.goal_sent_s is not None and now_s - self.goal_sent_s > self.timeout_s:
-                reason = f'navigate goal not answered for {now_s - self.goal_sent_s:.1f} s'
-            elif self.goal_active and now_s - self.last_feedback_s > self.timeout_s:
-                reason = f'no navigate feedback for {now_s - self.last_feedback_s:.1f} s'
+        elif (not self.unresponsive_reason and self.goal_active
+                and now_s - self.last_feedback_s > self.timeout_s):
+            reason = f'no navigate feedback for {now_s - self.last_feedback_s:.1f} s'
         if reason:
             self.unresponsive_reason = reason
         elif self.unresponsive_reason:
@@ -81,7 +80,6 @@ class Liveness:
             elif settled:
                 self.unresponsive_reason = ''
                 self.goal_active = False
-                self.goal_sent_s = None
         if not self.unresponsive_reason:
             self.ever_responsive = True
         return self.unresponsive_reason
