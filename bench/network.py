@@ -55,7 +55,8 @@ from omnifleet_ros.testing import new_collision_lines, ros_env, unique_domain_id
 COUNTER = str(ROOT / 'test' / 'island_count.py')
 STOPPED_MPS = 0.02
 # The fleet planner's log lines about its robots' liveness and its goals' ends (printed per move).
-SUPERVISION = re.compile(r'unresponsive|responsive again|sent again|fleet goal (done|ended)|re-planned')
+SUPERVISION = re.compile(r'unresponsive|responsive again|answered|sent again|fleet goal (done|ended)|'
+                         r're-planned')
 ARRIVED_M = 0.03
 
 
@@ -161,7 +162,7 @@ class Bench:
                 d.island.set_profile(h, PROFILES[hosts_profile])
         counts0, stats0 = self.counters.read(), d.island.stats()
         since = d.marks()
-        log0 = len(d.launchers['fleet'].lines)
+        log0 = {h: len(p.lines) for h, p in d.launchers.items()}
         new_collision_lines()
         d.send(goals, fresh=[r for r in d.robots if r != victim] if dark_s >= 30 else None)
         row: dict = {'profile': profile, 'direction': target, 'victim': victim, 'n_robots': self.n}
@@ -198,6 +199,13 @@ class Bench:
         if not ok:
             print(f'[network] {profile} did not succeed: {json.dumps(answer)[:800]}\n'
                   f'{d.mover.output_tail(25)}', flush=True)
+            for r in d.robots:          # what the robots that did not arrive logged meanwhile
+                if tracks[r] and math.hypot(tracks[r][-1][1] - goals[r][0],
+                                            tracks[r][-1][2] - goals[r][1]) >= ARRIVED_M:
+                    print(f'[network] {r}\'s launcher during the move:\n  ' + '\n  '.join(
+                        d.launchers[r].lines[log0[r]:][-60:]), flush=True)
+        if collisions:
+            print('[network] collision lines:\n  ' + '\n  '.join(collisions), flush=True)
         row.update(seconds=answer.get('seconds'), closest_m=closest, shared=len(shared),
                    collisions=len(collisions), lost=lost(counts0, counts1, d.robots),
                    dropped=switch_dropped(stats0, stats1), answer_error=answer.get('error_msg'))
@@ -230,9 +238,10 @@ class Bench:
                            if row['seconds'] and self.clean_s.get(target) else None)
         print(f'[network] {profile}: ' + json.dumps({k: v for k, v in row.items() if k != 'lost'})
               + f' lost {row["lost"]}', flush=True)
-        supervision = [line for line in d.launchers['fleet'].lines[log0:] if SUPERVISION.search(line)]
+        supervision = [line for line in d.launchers['fleet'].lines[log0['fleet']:]
+                       if SUPERVISION.search(line)]
         print(f'[network] {profile}: the fleet planner\'s supervision lines during the move '
-              f'({len(supervision)}):\n  ' + '\n  '.join(supervision[:40]), flush=True)
+              f'({len(supervision)}):\n  ' + '\n  '.join(supervision[:100]), flush=True)
         self.rows.append(row)
         return row
 

@@ -569,6 +569,54 @@ def test_an_unanswered_goal_does_not_make_a_robot_with_fresh_poses_unresponsive(
     assert live.check(6.3).startswith('no navigate feedback for 1.3')
 
 
+def test_a_feedback_stream_stalled_on_the_link_does_not_make_the_robot_flap():
+    """burst20: after the first feedback silence (the poses fresh throughout, so the verdict clears
+    at the next check and the goal is sent again), the next goal's feedback stayed stalled too; judged
+    again, the robot flapped unresponsive / responsive every 1.3 s for 15 s. Feedback is judged again
+    only once it flows again."""
+    live = Liveness(timeout_s=1.2, recovery_s=1.0)
+    t = 0.0
+    live.on_pose(t)
+    live.on_goal_answered(True, t)
+    verdicts = []
+    while t < 20.0:
+        t += 0.02
+        live.on_pose(t)
+        why = live.check(t)
+        if why and (not verdicts or verdicts[-1][1] == ''):
+            verdicts.append((t, why))
+        elif not why and verdicts and verdicts[-1][1]:
+            verdicts.append((t, ''))
+            live.on_goal_answered(True, t)       # the goal sent again is accepted; no feedback
+    assert [why[:20] for _t, why in verdicts] == ['no navigate feedback', '']
+    live.on_feedback(t)                          # it flows again: watched again
+    live.on_pose(t + 1.3)
+    assert live.check(t + 1.3).startswith('no navigate feedback for 1.3')
+
+
+def test_a_robot_that_moves_is_not_judged_on_its_feedback():
+    """Its navigate server drives it (the one commander while the fleet moves it): a feedback
+    silence says nothing then. Once it stands still as long, the silence is a verdict (a navigate
+    server that died stops the robot within the bridge's command timeout)."""
+    live = Liveness(timeout_s=1.2, recovery_s=1.0)
+    live.on_pose(0.0)
+    live.on_goal_answered(True, 0.0)
+    t, x = 0.0, 0.0
+    while t < 5.0:                               # 0.25 m/s, seen at the 10 Hz supervision tick
+        t += 0.1
+        x += 0.025
+        live.on_pose(t)
+        live.on_position(t, x, 0.0, 0.0)
+        assert live.check(t) == '', t
+    while t < 6.2:                               # stopped: the same pose, within 1 cm
+        t += 0.1
+        live.on_pose(t)
+        live.on_position(t, x + 0.005, 0.0, 0.01)
+        assert live.check(t) == '', t
+    live.on_pose(6.35)
+    assert live.check(6.35).startswith('no navigate feedback for 6.3')
+
+
 def test_a_mission_past_its_time_limit_fails_naming_each_robot_not_arrived_and_why():
     """robot1's goals never reach it (every request lost, its poses still arrive); robot2 moves at a
     fifth of the planned speed. Past mission_time_factor x the planned duration + the margin the

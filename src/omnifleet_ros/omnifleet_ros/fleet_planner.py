@@ -12,12 +12,17 @@ other robots carry on. Each goal ends when its own robots are done. Each robot g
 up to its next unmet dependency as a timed NavigateWaypoints goal on ``/<robot>/navigate_waypoints``,
 extended (a newer goal preempts the running one) as the robots it waits for move on. Feedback
 (5 Hz) gives each robot's state, progress and pose; the result gives error_code / error_msg and each robot's outcome and final
-pose. A robot with no pose (or, during a goal, no navigate feedback) for ``unresponsive_timeout_s`` (1.2 s)
-is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
-comes back. A navigate goal not answered (accepted or rejected) within ``answer_timeout_s`` (4 s;
-over a lossy link a lost request or answer is repaired at the next DDS heartbeat, every 3 s) is sent
-again, and a late acceptance of an earlier one is cancelled, so that only the newest goal drives the
-robot; an unanswered goal does not make a robot whose poses arrive unresponsive. Each FleetMove has
+pose. A robot with no pose (or, during a goal, no navigate feedback while it does not move) for
+``unresponsive_timeout_s`` (1.2 s) is reported unresponsive by name; the others are held, then re-planned around it; it rejoins when it
+comes back. A navigate goal not answered (accepted or rejected) within ``answer_timeout_s`` (10 s;
+for a request no server will answer, e.g. one sent to a server restarted before its reader matched)
+is sent again, and a late acceptance of an earlier one is cancelled, so that only the newest goal
+drives the robot. Over a lossy link a lost request or answer waits for a DDS heartbeat (every 3 s),
+so an unanswered goal does not make a robot whose poses arrive unresponsive; the feedback stream
+stalls the same way, so a robot that moves, or whose poses show it at the end of its goal, is not
+judged on it, and after a feedback silence that
+its poses outlived, feedback is judged again only once it flows (omnifleet_core.fleet.liveness): a
+stalled stream does not make the robot flap. Each FleetMove has
 a time limit, ``mission_time_factor`` (3) x its planned duration + ``mission_time_margin_s`` (30 s):
 past it the goal is aborted, each robot not arrived failed with why (waiting for whom, its goal
 unanswered, unresponsive, ...) and parked in one of the two cells its plan holds for it
@@ -124,6 +129,7 @@ PARAMETER_RANGES = {'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0
                     'mission_time_factor': (1.0, 100.0, ''),
                     'mission_time_margin_s': (0.0, 3600.0, 's')}
 POSE_STALE_S = 0.25     # a goal rejected while this node's newest pose is older: for want of a pose
+SLOW_ANSWER_S = 1.0     # a navigate goal answered later is logged (with the delay)
 # A robot counts as seen once its pose is fresh this long after its navigate server became visible
 # [s]: a navigate server that has only just started rejects goals until it holds a pose itself.
 SEEN_SETTLE_S = 1.0
@@ -698,8 +704,12 @@ class FleetPlanner(Node):
                 if robot.awaiting_since and robot.inbox.received_s > robot.awaiting_since:
                     robot.awaiting_since = 0.0
                     execution.on_fresh_pose(i)
-                if robot.pose is not None:
-                    execution.on_pose(i, robot.pose)
+                pose = robot.pose
+                if pose is not None:
+                    execution.on_pose(i, pose)
+                    live.on_position(now, pose.x, pose.y, pose.theta)
+                if execution.sent_path_done(i):     # no feedback to wait for: it is done
+                    live.on_goal_ended()
         self._publish_modes()
         if verdict_changed:
             self.diagnostics.publish()
@@ -794,10 +804,11 @@ class FleetPlanner(Node):
             token = robot.sent
             future = robot.client.send_goal_async(
                 goal, feedback_callback=lambda _fb, r=robot: r.liveness.on_feedback(time.monotonic()))
-            future.add_done_callback(
-                lambda f, e=execution, i=cmd.agent, s=cmd.seq, k=token: self._on_answer(e, i, s, k, f))
+            future.add_done_callback(lambda f, e=execution, i=cmd.agent, s=cmd.seq, k=token, t=now:
+                                     self._on_answer(e, i, s, k, t, f))
 
-    def _on_answer(self, execution: FleetExecution, i: int, seq: int, token: int, future) -> None:
+    def _on_answer(self, execution: FleetExecution, i: int, seq: int, token: int, sent: float,
+                   future) -> None:
         robot = self.robots[execution.agents[i].name]
         try:
             handle = future.result()
@@ -806,6 +817,9 @@ class FleetPlanner(Node):
                 execution.on_goal_answer(i, seq, False, f'send failed: {exc}')
             return
         now = time.monotonic()
+        if now - sent > SLOW_ANSWER_S:        # a lossy link: its repairs wait for DDS heartbeats
+            self.get_logger().info(f'{robot.spec.name}: navigate goal answered {now - sent:.1f} s '
+                                   f'after it was sent')
         if token != robot.sent:
             # A goal sent again (unanswered for answer_timeout_s) or superseded: its late
             # acceptance is cancelled, so that only the newest goal can drive the robot.

@@ -80,8 +80,11 @@ class ExecutionParams:
             the centre [m].
         rejoin_wait_s: how long a mission whose other agents are done waits for a lost agent [s].
         max_goal_retries: navigate goals that fail (not preempted) are re-sent this often.
-        answer_timeout_s: a navigate goal not answered within this is sent again [s]; longer than
-            Fast DDS's heartbeat period (3 s), after which a lost request or answer is repaired.
+        answer_timeout_s: a navigate goal not answered within this is sent again [s]. Over one
+            matched pair of endpoints a lost request or answer is repaired at a later heartbeat
+            (Fast DDS: every 3 s) and the answers come in order, so sending again does not make
+            them come sooner; it is for a request that no server will answer (sent to a server
+            that was restarted before its reader matched).
         mission_time_factor, mission_time_margin_s: a goal's time limit is its planned duration
             times the factor plus the margin [s] (so at least the margin).
     """
@@ -92,7 +95,7 @@ class ExecutionParams:
     centre_tolerance_m: float = 0.03
     rejoin_wait_s: float = 3.0
     max_goal_retries: int = 2
-    answer_timeout_s: float = 4.0
+    answer_timeout_s: float = 10.0
     mission_time_factor: float = 3.0
     mission_time_margin_s: float = 30.0
 
@@ -791,6 +794,14 @@ class FleetExecution:
         if self.state is None or i >= len(self.paths):
             return []
         return list(dict.fromkeys(self.paths[i][self.state.completed[i]:]))
+
+    def sent_path_done(self, i: int) -> bool:
+        """Agent i's poses complete every action of the navigate goal it was last sent: its
+        navigate server is finishing it or done (its feedback then stops, while the result may
+        still be on its way)."""
+        a = self.agents[i]
+        return (self.state is not None and a.goal_running and a.dispatched >= 0
+                and self.state.completed[i] >= a.dispatched)
 
     def progress(self, i: int) -> tuple[int, int]:
         """(actions complete, actions planned) of agent i in the current plan."""
