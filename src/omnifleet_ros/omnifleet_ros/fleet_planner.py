@@ -32,7 +32,10 @@ another client, the robot fails with the reason (the fleet does not fight the ot
 others are re-planned around it); aborted, it is re-sent (up to max_goal_retries) and then fails;
 aborted or rejected for want of a pose (POSE_STALE, or rejected while this node hears no pose of
 the robot either: a paused bridge or localization), it is sent again once the robot's pose comes
-back, without counting as a failure, and a silence past the timeout makes the robot unresponsive
+back, and at the earliest POSE_RETRY_S (1 s) after it failed, without counting as a failure (a
+localization lagging behind the odometry on a loaded machine sends poses that its navigate server
+refuses at once: re-sent on each, the goal went back and forth 10 times a second for minutes in an
+8-robot shift at load 22), and a silence past the timeout makes the robot unresponsive
 (held, as above); a server that died or restarted mid-goal stops its feedback: unresponsive,
 then re-sent once its server is visible again. A mission does not end while an unresponsive robot
 is heard again (its verdict is about to clear).
@@ -129,6 +132,7 @@ PARAMETER_RANGES = {'step_duration_s': (0.0, 60.0, 's'), 'arrive_radius_m': (0.0
                     'mission_time_factor': (1.0, 100.0, ''),
                     'mission_time_margin_s': (0.0, 3600.0, 's')}
 POSE_STALE_S = 0.25     # a goal rejected while this node's newest pose is older: for want of a pose
+POSE_RETRY_S = 1.0      # a goal failed for want of a pose is sent again no sooner than this [s]
 SLOW_ANSWER_S = 1.0     # a navigate goal answered later is logged (with the delay)
 # A robot counts as seen once its pose is fresh this long after its navigate server became visible
 # [s]: a navigate server that has only just started rejects goals until it holds a pose itself.
@@ -701,7 +705,8 @@ class FleetPlanner(Node):
                     changed = True
                 heard = now - live.last_pose_s <= self.timeout_s and live.server_ready
                 execution.set_unresponsive(i, reason, now, recovering=heard)
-                if robot.awaiting_since and robot.inbox.received_s > robot.awaiting_since:
+                if (robot.awaiting_since
+                        and robot.inbox.received_s > robot.awaiting_since + POSE_RETRY_S):
                     robot.awaiting_since = 0.0
                     execution.on_fresh_pose(i)
                 pose = robot.pose
