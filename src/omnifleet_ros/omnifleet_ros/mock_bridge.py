@@ -92,6 +92,7 @@ from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.diagnostics import OK, WARN, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros import qos
+from omnifleet_ros.cdr import twist_from_cdr
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.robot_streams import RobotStreams
@@ -198,7 +199,7 @@ class MockBridge(Node):
             prefixes.append((frame, prefix))
             robot = _Robot(self, name, prefix, frame, odom_start[i])
             qos.subscription(self, Twist, f'{prefix}cmd_vel', 'cmd_vel', 'bridge',
-                             lambda msg, i=i: self._on_cmd_vel(i, msg))
+                             lambda data, i=i: self._on_cmd_vel(i, twist_from_cdr(data)), raw=True)
             self.create_service(SetBool, f'{prefix}latch',
                                 lambda req, resp, i=i: self._on_latch(i, req, resp))
             self.robots.append(robot)
@@ -236,9 +237,9 @@ class MockBridge(Node):
                     return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def _on_cmd_vel(self, index: int, msg: Twist) -> None:
+    def _on_cmd_vel(self, index: int, v: tuple[float, float, float]) -> None:
+        """A body twist (linear.x, linear.y, angular.z of a cmd_vel)."""
         robot = self.robots[index]
-        v = (msg.linear.x, msg.linear.y, msg.angular.z)
         if not all(math.isfinite(c) for c in v):
             robot.bad_commands += 1
             self.plant.stop(index)

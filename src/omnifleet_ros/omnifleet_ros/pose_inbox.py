@@ -20,14 +20,8 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 
 from omnifleet_core.geometry import Pose2D
+from omnifleet_ros.cdr import U32 as _U32, cdr_body, read_header
 
-# RTPS encapsulation identifiers (first two bytes, big-endian) of little-endian plain CDR, and the
-# largest alignment of a double in each: classic CDR (XCDR1) aligns 8-byte types to 8, XCDR2 to 4.
-_CDR_LE = 0x0001
-_CDR2_LE = 0x0007
-_MAX_ALIGN = {_CDR_LE: 8, _CDR2_LE: 4}
-_STAMP = struct.Struct('<iI')
-_U32 = struct.Struct('<I')
 _POSE = struct.Struct('<7d')        # position x, y, z; orientation x, y, z, w
 
 
@@ -37,12 +31,11 @@ def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
 
 def odometry_pose_from_cdr(data: bytes) -> tuple[float, Pose2D]:
     """(header stamp [s], planar pose) of a serialized nav_msgs/Odometry (its frames' own)."""
-    if len(data) >= 4 and int.from_bytes(data[:2], 'big') in _MAX_ALIGN:
-        align8 = _MAX_ALIGN[int.from_bytes(data[:2], 'big')]
-        body = memoryview(data)[4:]
+    found = cdr_body(data)
+    if found is not None:
+        body, align8 = found
         try:
-            sec, nanosec = _STAMP.unpack_from(body, 0)
-            offset = 8 + 4 + _U32.unpack_from(body, 8)[0]             # frame_id
+            t, offset = read_header(body)
             offset += -offset % 4
             offset += 4 + _U32.unpack_from(body, offset)[0]           # child_frame_id
             offset += -offset % align8
@@ -50,7 +43,7 @@ def odometry_pose_from_cdr(data: bytes) -> tuple[float, Pose2D]:
         except struct.error:
             pass                            # truncated: let rclpy say what is wrong with it
         else:
-            return sec + nanosec * 1e-9, Pose2D(x, y, _yaw(qx, qy, qz, qw))
+            return t, Pose2D(x, y, _yaw(qx, qy, qz, qw))
     msg = deserialize_message(bytes(data), Odometry)
     p = msg.pose.pose
     return (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,

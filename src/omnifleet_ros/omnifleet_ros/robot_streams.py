@@ -5,8 +5,9 @@ gyro's mean yaw rate [rad/s] over the interval since the previous message; no or
 acceleration). Topics relative to ``prefix`` (a namespace, or '' for the node's own), QoS from
 omnifleet_ros.qos.
 
-The odometry is written as CDR bytes (omnifleet_ros.odometry_cdr) with the encoder-only covariance
-of omnifleet_core.odometry.encoder_variances. With ``track_listeners`` (the simulator, which hosts many
+Every message is written as CDR bytes (omnifleet_ros.odometry_cdr, omnifleet_ros.cdr.CdrTemplate:
+rclpy's own bytes, without a Python message per publish), the odometry with the encoder-only
+covariance of omnifleet_core.odometry.encoder_variances. With ``track_listeners`` (the simulator, which hosts many
 robots) a stream nobody subscribes to is not built: the bridge calls :meth:`check_listeners` now and
 then, and asks :meth:`listened` before it computes what only a subscriber would read.
 """
@@ -19,6 +20,7 @@ from omnifleet_core.description import WHEEL_NAMES
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.odometry import encoder_variances
 from omnifleet_ros import qos
+from omnifleet_ros.cdr import MARK_NANOSEC, MARK_SEC, CdrTemplate, marker
 from omnifleet_ros.odometry_cdr import OdometryWriter
 
 
@@ -32,12 +34,20 @@ class RobotStreams:
         self.wheel_pub = qos.publisher(node, JointState, f'{prefix}wheel_states', 'wheel_states')
         self.imu_pub = qos.publisher(node, Imu, f'{prefix}imu', 'imu')
         self._odom = OdometryWriter(f'{frame}odom', f'{frame}base_link')
-        self._wheels = JointState()          # reused every message (publish serializes at once)
-        self._wheels.name = [f'{frame}{w}' for w in WHEEL_NAMES]
-        self._imu = Imu()
-        self._imu.header.frame_id = f'{frame}base_link'
-        self._imu.orientation_covariance[0] = -1.0              # no orientation estimate
-        self._imu.linear_acceleration_covariance[0] = -1.0      # not measured
+        wheels = JointState()
+        wheels.header.stamp.sec, wheels.header.stamp.nanosec = MARK_SEC, MARK_NANOSEC
+        wheels.name = [f'{frame}{w}' for w in WHEEL_NAMES]
+        wheels.position = [marker(k) for k in range(3)]
+        wheels.velocity = [marker(k) for k in range(3, 6)]
+        self._wheels = CdrTemplate(wheels, 6)
+        imu = Imu()
+        imu.header.stamp.sec, imu.header.stamp.nanosec = MARK_SEC, MARK_NANOSEC
+        imu.header.frame_id = f'{frame}base_link'
+        imu.orientation_covariance[0] = -1.0              # no orientation estimate
+        imu.linear_acceleration_covariance[0] = -1.0      # not measured
+        imu.angular_velocity.z = marker(0)
+        imu.angular_velocity_covariance[8] = marker(1)
+        self._imu = CdrTemplate(imu, 2)
         self._listened: dict[int, bool] = {}
         self.publishers = [self.odom_pub, self.wheel_pub, self.imu_pub]
         self.check_listeners()
@@ -71,18 +81,15 @@ class RobotStreams:
     def wheels(self, stamp, angles_rad, speeds_rad_s) -> None:
         if not self.listened(self.wheel_pub):
             return
-        js = self._wheels
-        js.header.stamp = stamp
-        js.position = [float(a) for a in angles_rad]
-        js.velocity = [float(w) for w in speeds_rad_s]
-        self.wheel_pub.publish(js)
+        a1, a2, a3 = angles_rad
+        w1, w2, w3 = speeds_rad_s
+        self.wheel_pub.publish(self._wheels.serialize(
+            stamp.sec, stamp.nanosec,
+            (float(a1), float(a2), float(a3), float(w1), float(w2), float(w3))))
 
     def gyro(self, stamp, rate_rad_s: float, variance: float) -> None:
         """The gyro's mean yaw rate since the previous message and its variance [rad^2/s^2]."""
         if not self.listened(self.imu_pub):
             return
-        imu = self._imu
-        imu.header.stamp = stamp
-        imu.angular_velocity.z = float(rate_rad_s)
-        imu.angular_velocity_covariance[8] = float(variance)
-        self.imu_pub.publish(imu)
+        self.imu_pub.publish(self._imu.serialize(stamp.sec, stamp.nanosec,
+                                                 (float(rate_rad_s), float(variance))))
