@@ -63,7 +63,9 @@ from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros import qos
+from omnifleet_ros.cdr import imu_yaw_rate_from_cdr, joint_positions_from_cdr
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.pose_inbox import odometry_pose_from_cdr
 from omnifleet_ros.tf_publishing import (LISTENER_CHECK_S, TF_TOPIC, TransformsWriter,
                                          correction, seconds_to_stamp)
@@ -79,20 +81,6 @@ UNCERTAIN_SIGMA_M = 0.05    # position sigma above this: WARN
 RECENT_RELOCALIZATION_S = 10.0
 
 
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def fill_pose_covariance(msg: Odometry, P3) -> None:
-    """The 6x6 pose covariance (x, y, z, roll, pitch, yaw) from the 3x3 of (x, y, yaw)."""
-    cov = msg.pose.covariance          # a float64[36] numpy array: filled in place
-    index = (0, 1, 5)
-    for a in range(3):
-        for b in range(3):
-            cov[6 * index[a] + index[b]] = float(P3[a][b])
-    cov[14] = cov[21] = cov[28] = 1e6          # z, roll, pitch: not estimated
-
-
 class _Robot:
     def __init__(self, name: str, frame: str, pose: Pose2D, filt: LocalizationFilter,
                  gyro_wait_s: float):
@@ -103,9 +91,7 @@ class _Robot:
         self.last_pose_t: float | None = None
         self.last_pose = pose
         self.pub = None
-        self.msg = Odometry()          # reused for every pose (publish serializes at once)
-        self.msg.header.frame_id = 'map'
-        self.msg.child_frame_id = f'{frame}base_link'
+        self.writer = OdometryWriter('map', f'{frame}base_link')     # the fused pose's bytes
         self.raw_angles: np.ndarray | None = None   # last wheel_states positions [rad]
         self.fed_angles: np.ndarray | None = None   # what the filter was fed (cumulative) [rad]
         # While latched: the pair, this robot's rigid-motion wheels and the peer it is latched to.
@@ -175,10 +161,13 @@ class LocalizationNode(Node):
                 robot.fed_angles = fed
                 robot.raw_angles = fed + np.array(saved[name]['raw_minus_fed'], dtype=float)
             robot.pub = qos.publisher(self, Odometry, f'{prefix}{POSE_TOPIC}', 'pose')
+            # Raw: each message is read straight from its bytes (omnifleet_ros.cdr).
             qos.subscription(self, JointState, f'{prefix}wheel_states', 'wheel_states', 'localization',
-                             lambda m, r=robot: self._on_wheels(r, m))
+                             lambda data, r=robot: self._on_wheels(r, *joint_positions_from_cdr(data)),
+                             raw=True)
             qos.subscription(self, Imu, f'{prefix}imu', 'imu', 'localization',
-                             lambda m, r=robot: self._on_imu(r, m))
+                             lambda data, r=robot: self._on_imu(r, *imu_yaw_rate_from_cdr(data)),
+                             raw=True)
             qos.subscription(self, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials',
                              'localization', lambda m, r=robot: self._on_fiducial(r, m))
             qos.subscription(self, Odometry, f'{prefix}odom', 'odom', 'localization',
@@ -206,12 +195,12 @@ class LocalizationNode(Node):
                             f'{r.filter.pose.theta:.3f})' for r in self.robots))
 
     # Callbacks -----------------------------------------------------------------------------------
-    def _on_wheels(self, robot: _Robot, msg: JointState) -> None:
-        if len(msg.position) != 3 or not all(math.isfinite(a) for a in msg.position):
+    def _on_wheels(self, robot: _Robot, t_s: float, positions: tuple[float, ...]) -> None:
+        if len(positions) != 3 or not all(math.isfinite(a) for a in positions):
             self.get_logger().warning(f'{robot.name}: dropped a wheel_states message without 3 '
                                       f'finite positions', throttle_duration_sec=1.0)
             return
-        angles = np.array(msg.position, dtype=float)
+        angles = np.array(positions, dtype=float)
         self.wheel_angles[robot.name] = angles
         robot.wheels_received = time.monotonic()
         if robot.raw_angles is None:
@@ -230,14 +219,13 @@ class LocalizationNode(Node):
                                               throttle_duration_sec=1.0)
                 robot.fed_angles = robot.fed_angles + (angles - robot.raw_angles)
         robot.raw_angles = angles
-        robot.orderer.add_encoders(stamp_s(msg.header.stamp),
-                                   counts_from_wheel_angles(robot.fed_angles,
+        robot.orderer.add_encoders(t_s, counts_from_wheel_angles(robot.fed_angles,
                                                             DEFAULT_ROBOT.counts_per_rev))
         self._feed(robot)
 
-    def _on_peer_wheels(self, name: str, msg: JointState) -> None:
-        if len(msg.position) == 3 and all(math.isfinite(a) for a in msg.position):
-            self.wheel_angles[name] = np.array(msg.position, dtype=float)
+    def _on_peer_wheels(self, name: str, positions: tuple[float, ...]) -> None:
+        if len(positions) == 3 and all(math.isfinite(a) for a in positions):
+            self.wheel_angles[name] = np.array(positions, dtype=float)
 
     def _on_couplings(self, msg: Couplings) -> None:
         """Switch each robot of this node to (or back from) the rigid motion of its pair."""
@@ -267,17 +255,19 @@ class LocalizationNode(Node):
             if peer not in self.by_name and peer not in self._peer_subscriptions:
                 self._peer_subscriptions[peer] = qos.subscription(
                     self, JointState, f'/{peer}/wheel_states', 'wheel_states', 'peer',
-                    lambda m, n=peer: self._on_peer_wheels(n, m))
+                    lambda data, n=peer: self._on_peer_wheels(n, joint_positions_from_cdr(data)[1]),
+                    raw=True)
             self.get_logger().info(f'{robot.name}: latched in {pair}; localized on the pair\'s '
                                    f'rigid motion (its wheels and {peer}\'s)')
 
-    def _on_imu(self, robot: _Robot, msg: Imu) -> None:
-        robot.orderer.add_gyro(stamp_s(msg.header.stamp), msg.angular_velocity.z)
+    def _on_imu(self, robot: _Robot, t_s: float, rate_rad_s: float) -> None:
+        robot.orderer.add_gyro(t_s, rate_rad_s)
         self._feed(robot)
 
     def _on_fiducial(self, robot: _Robot, msg: FiducialSightingMsg) -> None:
-        robot.orderer.add_fiducial(FiducialSighting(stamp_s(msg.stamp), msg.col, msg.row, msg.x_m,
-                                                    msg.y_m, msg.theta_rad))
+        t_s = msg.stamp.sec + msg.stamp.nanosec * 1e-9
+        robot.orderer.add_fiducial(FiducialSighting(t_s, msg.col, msg.row, msg.x_m, msg.y_m,
+                                                    msg.theta_rad))
         self._feed(robot)
 
     # Processing ----------------------------------------------------------------------------------
@@ -311,27 +301,16 @@ class LocalizationNode(Node):
         f = robot.filter
         pose = f.pose
         t = f.t_s
-        msg = robot.msg
         stamp = seconds_to_stamp(t)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
         robot.fused.append((t, stamp, pose))
-        msg.pose.pose.position.x = pose.x
-        msg.pose.pose.position.y = pose.y
-        q = msg.pose.pose.orientation
-        q.z = math.sin(pose.theta / 2.0)
-        q.w = math.cos(pose.theta / 2.0)
-        fill_pose_covariance(msg, f.pose_covariance)
-        twist = msg.twist.twist
+        vx = vy = wz = 0.0
         if robot.last_pose_t is not None and t > robot.last_pose_t:
             dt = t - robot.last_pose_t
             body = pose.relative_to(robot.last_pose)
-            twist.linear.x = body.x / dt
-            twist.linear.y = body.y / dt
-            twist.angular.z = body.theta / dt
-        else:
-            twist.linear.x = twist.linear.y = twist.angular.z = 0.0
+            vx, vy, wz = body.x / dt, body.y / dt, body.theta / dt
         robot.last_pose, robot.last_pose_t = pose, t
-        robot.pub.publish(msg)
+        robot.pub.publish(robot.writer.serialize_covariance(
+            stamp[0], stamp[1], pose.x, pose.y, pose.theta, vx, vy, wz, f.pose_covariance.tolist()))
         now = time.monotonic()
         if now - self._tf_sent >= 1.0 / TF_RATE_HZ:
             self._tf_sent = now
