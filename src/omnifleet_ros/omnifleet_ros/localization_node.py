@@ -6,7 +6,9 @@ Topics, per robot (relative to the robot's namespace):
   fiducials          in   omnifleet_interfaces/FiducialSighting  floor codes (stamped at the frame)
   localization/pose  out  nav_msgs/Odometry        fused pose, frame ``map``, child
                                                    ``<robot>/base_link``, with the filter's pose
-                                                   covariance (x, y, yaw); twist from the encoders
+                                                   covariance (x, y, yaw); twist from the encoders;
+                                                   ``pose_rate_hz`` (25) a second of filter time,
+                                                   at most one per wheel reading
   odom               in   nav_msgs/Odometry        the bridge's wheel odometry (for map -> odom)
 And for all its robots together: /tf (20 Hz, one tf2_msgs/TFMessage): map -> <robot>/odom, the
 correction that composed with the bridge's odom -> base_link gives the fused pose, stamped with the
@@ -18,7 +20,7 @@ wheel radius scales may start from ``calibration_file`` (``omnifleet calibrate``
 of the messages are the filter's clock. A wheel reading waits (up to ``gyro_wait_s``) for the gyro
 message covering its time so that both describe the same interval. Parameters: robots (string[]),
 initial_poses (double[], x, y, theta per robot, map frame), noise_profile, calibration_file,
-gyro_wait_s, state_file. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
+gyro_wait_s, pose_rate_hz, state_file. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
 
 Restarts: with ``state_file`` (the launcher gives one) the node writes, every STATE_PERIOD_S, each
 robot's estimate with the encoder counts it was taken at (and the gyro bias and wheel radius
@@ -72,6 +74,10 @@ from omnifleet_ros.tf_publishing import (LISTENER_CHECK_S, TF_TOPIC, TransformsW
 
 POSE_TOPIC = 'localization/pose'
 STATE_PERIOD_S = 0.1        # how often the state file is written [s]
+# Fused poses a second (pose_rate_hz): the navigate servers' control ticks are 20 Hz and bring the pose
+# forward on the 50 Hz odometry; the fleet planner and task dispatcher supervise at 10 Hz or less.
+# One per wheel reading (50 Hz) was 150 deliveries a second per robot to those three.
+POSE_RATE_HZ = 25.0
 STATE_FIELDS = {'pose': 3, 't_s': 1, 'counts': 3, 'raw_minus_fed': 3, 'gyro_bias_rad_s': 1,
                 'radius_scale': 3}
 COUPLINGS_TOPIC = '/fleet/couplings'
@@ -89,6 +95,7 @@ class _Robot:
         self.filter = filt
         self.orderer = MeasurementOrderer(gyro_wait_s)
         self.last_pose_t: float | None = None
+        self.next_pose_t = -math.inf        # filter time of the next fused pose to publish [s]
         self.last_pose = pose
         self.pub = None
         self.writer = OdometryWriter('map', f'{frame}base_link')     # the fused pose's bytes
@@ -128,6 +135,13 @@ class LocalizationNode(Node):
         self.gyro_wait_s = self.declare_parameter(
             'gyro_wait_s', 0.2,
             ParameterDescriptor(description='longest wait of a wheel reading for its gyro [s]')).value
+        pose_rate = self.declare_parameter(
+            'pose_rate_hz', POSE_RATE_HZ,
+            ParameterDescriptor(description='fused poses published per second (at most one per '
+                                            'wheel reading) [Hz]')).value
+        if not (math.isfinite(pose_rate) and pose_rate > 0):
+            raise ValueError(f'pose_rate_hz: must be a finite number > 0, got {pose_rate}')
+        self.pose_period_s = 1.0 / pose_rate
         self.state_file = self.declare_parameter(
             'state_file', '',
             ParameterDescriptor(description='estimates kept for a restart (read at start when it '
@@ -284,7 +298,8 @@ class LocalizationNode(Node):
                     f'that agrees with it: the estimate moved {moved_m * 1000:.0f} mm and '
                     f'{math.degrees(turned_rad):.1f} deg')
             if isinstance(m, EncoderSample):
-                self._publish(robot)
+                if self._pose_due(robot, f.t_s):
+                    self._publish(robot)
                 if self.state_file:
                     robot.saved = {
                         'pose': [f.pose.x, f.pose.y, f.pose.theta], 't_s': [float(m.t_s)],
@@ -296,6 +311,17 @@ class LocalizationNode(Node):
                 and all(r.saved is not None for r in self.robots):
             self._last_save = time.monotonic()
             write_state(self.state_file, {'robots': {r.name: r.saved for r in self.robots}})
+
+    def _pose_due(self, robot: _Robot, t: float) -> bool:
+        """Whether the fused pose of filter time ``t`` is published: one every pose_period_s of
+        filter time on average (a reading up to a quarter period early counts, so that jitter in
+        the readings' stamps does not skip one)."""
+        period = self.pose_period_s
+        if t < robot.next_pose_t - 0.25 * period:
+            return False
+        robot.next_pose_t = robot.next_pose_t + period if t < robot.next_pose_t + period \
+            else t + period
+        return True
 
     def _publish(self, robot: _Robot) -> None:
         f = robot.filter

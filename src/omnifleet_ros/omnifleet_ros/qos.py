@@ -143,7 +143,7 @@ TOPICS: dict[str, Topic] = {
          'tasks': Qos(RELIABLE, VOLATILE, 5), 'dock': _NEWEST, 'ready': _NEWEST,
          'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
-        why='The followed pose (the localization\'s fused estimate), one per wheel sample: like '
+        why='The followed pose (the localization\'s fused estimate), 25 Hz (pose_rate_hz): like '
             'odom. The navigate server stops the robot on one older than pose_timeout_s (0.5 s); '
             'the fleet names a robot unresponsive 1.2 s after its last one.'),
     'wheel_states': Topic(
