@@ -9,7 +9,8 @@ Topics, per robot (relative to the robot's namespace):
                                                    covariance (x, y, yaw); twist from the encoders;
                                                    ``pose_rate_hz`` (25) a second of filter time,
                                                    at most one per wheel reading
-  odom               in   nav_msgs/Odometry        the bridge's wheel odometry (for map -> odom)
+  odom               in   nav_msgs/Odometry        the bridge's wheel odometry (for map -> odom;
+                                                   taken only while /tf has a subscriber)
 And for all its robots together: /tf (20 Hz, one tf2_msgs/TFMessage): map -> <robot>/odom, the
 correction that composed with the bridge's odom -> base_link gives the fused pose, stamped with the
 fused pose's stamp (the odometry of that same stamp); /diagnostics (1 Hz, and at once when a robot's
@@ -108,6 +109,8 @@ class _Robot:
         self.primed = False
         self.saved: dict | None = None     # the newest estimate with its counts, for the state file
         # map -> odom: the bridge's odometry (serialized) and the latest fused poses, matched by stamp.
+        self.odom_topic = ''
+        self.odom_sub = None                       # while /tf has a subscriber
         self.odom_raw: deque = deque(maxlen=50)    # serialized, decoded at the TF tick
         self.odom_at: dict[float, Pose2D] = {}      # header stamp [s] -> odometry pose
         self.odom_order: deque = deque()
@@ -184,8 +187,7 @@ class LocalizationNode(Node):
                              raw=True)
             qos.subscription(self, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials',
                              'localization', lambda m, r=robot: self._on_fiducial(r, m))
-            qos.subscription(self, Odometry, f'{prefix}odom', 'odom', 'localization',
-                             lambda data, r=robot: r.odom_raw.append(data), raw=True)
+            robot.odom_topic = f'{prefix}odom'
             self.robots.append(robot)
         self.by_name = {r.name: r for r in self.robots}
         self.wheel_angles: dict[str, np.ndarray] = {}      # latest of each robot (own and peers)
@@ -372,11 +374,29 @@ class LocalizationNode(Node):
         if changed:
             self.diagnostics.publish()
 
+    def _follow_odometry(self, follow: bool) -> None:
+        """Take the robots' odometry (for map -> odom) only while /tf has a subscriber: 50 messages
+        a second per robot that nothing else here needs."""
+        for robot in self.robots:
+            if follow and robot.odom_sub is None:
+                robot.odom_sub = qos.subscription(
+                    self, Odometry, robot.odom_topic, 'odom', 'localization',
+                    lambda data, r=robot: r.odom_raw.append(data), raw=True)
+            elif not follow and robot.odom_sub is not None:
+                self.destroy_subscription(robot.odom_sub)
+                robot.odom_sub = None
+                robot.odom_raw.clear()
+                robot.odom_at.clear()
+                robot.odom_order.clear()
+
     def _publish_tf(self, now: float) -> None:
         """One TFMessage: map -> odom of every robot with a newer fused pose."""
         if now - self._tf_checked >= LISTENER_CHECK_S:
             self._tf_checked = now
-            self._tf_listened = self.tf_pub.get_subscription_count() > 0
+            listened = self.tf_pub.get_subscription_count() > 0
+            if listened != self._tf_listened:
+                self._follow_odometry(listened)
+            self._tf_listened = listened
         if not self._tf_listened:
             return
         keys, stamps, transforms = [], [], []
