@@ -81,6 +81,7 @@ class WaypointController(ABC):
     def __init__(self, params: RobotParams = DEFAULT_ROBOT):
         self.params = params
         self.waypoints: list[Pose2D] = []
+        self._tail_m: list[float] = []       # path length from waypoint i to the last [m]
         self.start_pose = Pose2D()
         self.index = 0
         self.max_speed_mps = 0.2
@@ -98,6 +99,10 @@ class WaypointController(ABC):
             raise ValueError(f'earliest_arrival_s: need 0 or {len(waypoints)} entries, '
                              f'got {len(earliest_arrival_s)}')
         self.waypoints = list(waypoints)
+        tail = [0.0] * len(self.waypoints)
+        for j in range(len(self.waypoints) - 2, -1, -1):
+            tail[j] = tail[j + 1] + self.waypoints[j].distance_to(self.waypoints[j + 1])
+        self._tail_m = tail
         self.start_pose = pose
         self.index = 0
         self.max_speed_mps = max_speed_mps
@@ -125,11 +130,9 @@ class WaypointController(ABC):
         return signed_cross_track(pose, a, b)
 
     def distance_remaining(self, pose: Pose2D) -> float:
+        """Along the path: to the current target, then from waypoint to waypoint [m]."""
         i = min(self.index, len(self.waypoints) - 1)
-        d = pose.distance_to(self.waypoints[i])
-        for j in range(i + 1, len(self.waypoints)):
-            d += self.waypoints[j - 1].distance_to(self.waypoints[j])
-        return d
+        return pose.distance_to(self.waypoints[i]) + self._tail_m[i]
 
     def status(self, pose: Pose2D, done: bool) -> ControlStatus:
         return ControlStatus(self.index, self.cross_track(pose), self.distance_remaining(pose), done)

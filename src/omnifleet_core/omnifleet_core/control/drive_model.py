@@ -27,6 +27,11 @@ HELD_DUTY_MARGIN = 0.1
 HELD_FRACTION = 0.05
 
 
+def _clip_gains(gains: np.ndarray) -> np.ndarray:
+    """``np.clip(gains, *GAIN_RANGE)`` (the same values) without np.clip's Python-level dispatch."""
+    return np.minimum(np.maximum(gains, GAIN_RANGE[0]), GAIN_RANGE[1])
+
+
 class DriveIdentifier:
     """A bank of (tau, dead zone) models with per-wheel gains; see the module docstring."""
 
@@ -55,6 +60,14 @@ class DriveIdentifier:
         self.num = np.full((m, 3), prior_weight)  # gain RLS: prior gain 1 with this weight [rad^2]
         self.den = np.full((m, 3), prior_weight)
         self.cost = np.zeros(m)
+        # Per-model constants of observe() (the bank's columns, a tau of 0 divided as 1: its decay is
+        # then taken as 0), computed once: observe runs every control tick of every robot.
+        self._z = self.zones[:, None]
+        self._one_minus_z = 1.0 - self._z
+        self._tau = self.taus[:, None]
+        self._lagged = self._tau > 0
+        self._tau_safe = np.where(self._lagged, self._tau, 1.0)
+        self._held_duty = float(np.max(self.zones)) + HELD_DUTY_MARGIN
         self.samples = 0
         self.held = False
         self.held_samples = 0        # measurements ignored because the robot was held
@@ -69,7 +82,7 @@ class DriveIdentifier:
 
     @property
     def gains(self) -> np.ndarray:
-        return np.clip(self.num[self.best] / self.den[self.best], *GAIN_RANGE)
+        return _clip_gains(self.num[self.best] / self.den[self.best])
 
     def assume_at_rest(self) -> None:
         """The wheels are (now) standing still: a new run starts."""
@@ -80,12 +93,11 @@ class DriveIdentifier:
         (None when no measurement is usable: the models still advance)."""
         if dt_s <= 0:
             return
-        duty = np.clip(np.asarray(command_rad_s, dtype=float) / self.w0, -1.0, 1.0)[None, :]
-        z = self.zones[:, None]
-        target = np.sign(duty) * np.maximum(0.0, np.abs(duty) - z) / (1.0 - z) * self.w0
-        tau = self.taus[:, None]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            decay = np.where(tau > 0, np.exp(-dt_s / np.where(tau > 0, tau, 1.0)), 0.0)
+        duty = np.minimum(np.maximum(np.asarray(command_rad_s, dtype=float) / self.w0, -1.0),
+                          1.0)[None, :]
+        target = np.sign(duty) * np.maximum(0.0, np.abs(duty) - self._z) / self._one_minus_z * self.w0
+        tau = self._tau
+        decay = np.where(self._lagged, np.exp(-dt_s / self._tau_safe), 0.0)
         predicted = target * dt_s + (self.speed - target) * tau * (1.0 - decay)
         self.speed = target + (self.speed - target) * decay
         if measured_rad is None:
@@ -99,19 +111,19 @@ class DriveIdentifier:
             self.speed[:] = 0.0
             self.held_samples += 1
             return
-        gains = np.clip(self.num / self.den, *GAIN_RANGE)
+        gains = _clip_gains(self.num / self.den)
         residual = measured - gains * predicted
         # A re-localised pose (a jump) is no measurement of the wheels.
         best_pred = predicted[self.best]
-        if np.any(np.abs(residual[self.best]) > 0.5 * np.abs(best_pred) + 0.02):
+        if (np.abs(residual[self.best]) > 0.5 * np.abs(best_pred) + 0.02).any():
             return
-        self.cost = self.forgetting * self.cost + np.sum(residual ** 2, axis=1)
+        self.cost = self.forgetting * self.cost + (residual ** 2).sum(axis=1)
         excited = np.abs(predicted) > 0.03
         lam = self.forgetting
         self.num = np.where(excited, lam * self.num + measured * predicted, self.num)
         self.den = np.where(excited, lam * self.den + predicted ** 2, self.den)
         self.samples += 1
-        candidate = int(np.argmin(self.cost))
+        candidate = int(self.cost.argmin())
         if (candidate != self.best and self.samples >= self.min_samples
                 and self.cost[candidate] < self.switch_ratio * self.cost[self.best]
                 and self.cost[self.best] - self.cost[candidate] > self.min_evidence_rad2):
@@ -120,11 +132,11 @@ class DriveIdentifier:
     def _update_held(self, duty: np.ndarray, measured: np.ndarray, predicted: np.ndarray) -> bool:
         """Whether the wheels are held now: it starts when the driven wheels (beyond every dead zone)
         stand still, and ends when driven wheels turn or any wheel turns by 0.01 rad in a tick."""
-        driven = np.abs(duty) > float(np.max(self.zones)) + HELD_DUTY_MARGIN
+        driven = np.abs(duty) > self._held_duty
         if driven.any():
-            self.held = bool(np.all(np.abs(measured[driven])
-                                    < HELD_FRACTION * np.abs(predicted[driven])))
-        elif np.any(np.abs(measured) > 0.01):
+            self.held = bool((np.abs(measured[driven])
+                              < HELD_FRACTION * np.abs(predicted[driven])).all())
+        elif (np.abs(measured) > 0.01).any():
             self.held = False
         return self.held
 

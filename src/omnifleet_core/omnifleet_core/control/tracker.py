@@ -245,8 +245,9 @@ class TrackerController(WaypointController):
                   ff_body[2])
         b_body = (c * corr_x + s * corr_y, -s * corr_x + c * corr_y, wz_corr)
         # 4./5. Wheel space: divide out the gains, scale the along-track part to the limit.
-        wa = inverse_kinematics(*a_body, self.params) / self.gains
-        wb = inverse_kinematics(*b_body, self.params) / self.gains
+        gains = self.gains
+        wa = inverse_kinematics(*a_body, self.params) / gains
+        wb = inverse_kinematics(*b_body, self.params) / gains
         scale, b_scale = self._saturation_scale(wa, wb)
         self._speed_scale = scale
         linear = scale * wa + b_scale * wb
@@ -300,11 +301,11 @@ class TrackerController(WaypointController):
         """Largest s in [0, 1] with |s wa + wb| <= limit on every wheel; if even wb alone exceeds the
         limit, (0, factor that brings wb within it)."""
         limit = self.wheel_limit_rad_s
-        peak_b = float(np.max(np.abs(wb)))
+        peak_b = float(np.abs(wb).max())
         if peak_b >= limit:
             return 0.0, limit / peak_b
         s = 1.0
-        for a, b in zip(wa, wb):
+        for a, b in zip(wa.tolist(), wb.tolist()):
             if abs(s * a + b) > limit:
                 bound = (math.copysign(limit, a) - b) / a     # where s a + b hits the limit
                 s = min(s, max(0.0, bound))
