@@ -23,7 +23,6 @@ import tempfile
 import time
 
 import rclpy
-from geometry_msgs.msg import Twist
 
 from omnifleet_core.estimation.measurements import GyroSample
 from omnifleet_core.geometry import Pose2D
@@ -49,8 +48,7 @@ def main(argv: list[str] | None = None) -> int:
                      '-p', f'initial_poses:={poses}', '-p', f'state_file:={state_file}'],
                domain_id=unique_domain_id())
     node = mock_bridge.MockBridge()
-    cmd = Twist()
-    cmd.angular.z = 0.5
+    cmd = (0.0, 0.0, 0.5)           # (linear.x, linear.y, angular.z), as read from a cmd_vel
     period = mock_bridge.STATE_PERIOD_S
     variants = {'state file every tick': (state_file, 0.0),
                 f'state file every {period:g} s when changed': (state_file, period),
