@@ -59,6 +59,7 @@ from omnifleet_core.estimation.ordering import MeasurementOrderer, counts_from_w
 from omnifleet_core.estimation.sim_source import WheelCalibration
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.sampling import RateDivider
 from omnifleet_core.sim.noise import load_noise_profile
 from omnifleet_core.state_file import read_state, write_state
 from omnifleet_core.description import planar_transform
@@ -90,13 +91,13 @@ RECENT_RELOCALIZATION_S = 10.0
 
 class _Robot:
     def __init__(self, name: str, frame: str, pose: Pose2D, filt: LocalizationFilter,
-                 gyro_wait_s: float):
+                 gyro_wait_s: float, pose_rate: RateDivider):
         self.name = name
         self.frame = frame
         self.filter = filt
         self.orderer = MeasurementOrderer(gyro_wait_s)
         self.last_pose_t: float | None = None
-        self.next_pose_t = -math.inf        # filter time of the next fused pose to publish [s]
+        self.pose_rate = pose_rate          # which wheel readings' fused poses are published
         self.last_pose = pose
         self.pub = None
         self.writer = OdometryWriter('map', f'{frame}base_link')     # the fused pose's bytes
@@ -142,9 +143,10 @@ class LocalizationNode(Node):
             'pose_rate_hz', POSE_RATE_HZ,
             ParameterDescriptor(description='fused poses published per second (at most one per '
                                             'wheel reading) [Hz]')).value
-        if not (math.isfinite(pose_rate) and pose_rate > 0):
-            raise ValueError(f'pose_rate_hz: must be a finite number > 0, got {pose_rate}')
-        self.pose_period_s = 1.0 / pose_rate
+        try:
+            RateDivider(pose_rate)
+        except ValueError as exc:
+            raise ValueError(f'pose_{exc}') from None
         self.state_file = self.declare_parameter(
             'state_file', '',
             ParameterDescriptor(description='estimates kept for a restart (read at start when it '
@@ -170,7 +172,7 @@ class LocalizationNode(Node):
                 filt = LocalizationFilter(start, st['t_s'][0], config, counts=tuple(st['counts']),
                                           **{**options, 'radius_scale': tuple(st['radius_scale'])},
                                           gyro_bias_rad_s=st['gyro_bias_rad_s'][0])
-            robot = _Robot(name, frame, start, filt, self.gyro_wait_s)
+            robot = _Robot(name, frame, start, filt, self.gyro_wait_s, RateDivider(pose_rate))
             if saved is not None:
                 # The filter's counts baseline, as the wheel angles they came from.
                 fed = np.array(saved[name]['counts'], dtype=float) * (
@@ -300,7 +302,7 @@ class LocalizationNode(Node):
                     f'that agrees with it: the estimate moved {moved_m * 1000:.0f} mm and '
                     f'{math.degrees(turned_rad):.1f} deg')
             if isinstance(m, EncoderSample):
-                if self._pose_due(robot, f.t_s):
+                if robot.pose_rate.due(f.t_s):
                     self._publish(robot)
                 if self.state_file:
                     robot.saved = {
@@ -313,17 +315,6 @@ class LocalizationNode(Node):
                 and all(r.saved is not None for r in self.robots):
             self._last_save = time.monotonic()
             write_state(self.state_file, {'robots': {r.name: r.saved for r in self.robots}})
-
-    def _pose_due(self, robot: _Robot, t: float) -> bool:
-        """Whether the fused pose of filter time ``t`` is published: one every pose_period_s of
-        filter time on average (a reading up to a quarter period early counts, so that jitter in
-        the readings' stamps does not skip one)."""
-        period = self.pose_period_s
-        if t < robot.next_pose_t - 0.25 * period:
-            return False
-        robot.next_pose_t = robot.next_pose_t + period if t < robot.next_pose_t + period \
-            else t + period
-        return True
 
     def _publish(self, robot: _Robot) -> None:
         f = robot.filter
