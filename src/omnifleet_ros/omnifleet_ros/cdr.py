@@ -61,57 +61,62 @@ def _align(offset: int, n: int) -> int:
     return offset + (-offset % n)
 
 
-def joint_positions_from_cdr(data: bytes) -> tuple[float, tuple[float, ...]]:
-    """(header stamp [s], positions) of a serialized sensor_msgs/JointState."""
+def read(data: bytes, msg_type, fast, slow):
+    """``fast(body, align8)`` on little-endian CDR bytes (:func:`cdr_body`); ``slow(message)`` on
+    rclpy's deserialization for any other encoding or a message ``fast`` finds truncated
+    (struct.error), so that rclpy says what is wrong with it."""
     found = cdr_body(data)
     if found is not None:
-        body, align8 = found
         try:
-            t, offset = read_header(body)
-            offset = _align(offset, 4)
-            names = U32.unpack_from(body, offset)[0]
-            offset += 4
-            for _ in range(names):
-                offset = _align(offset, 4)
-                offset += 4 + U32.unpack_from(body, offset)[0]
-            offset = _align(offset, 4)
-            count = U32.unpack_from(body, offset)[0]
-            offset = _align(offset + 4, align8) if count else offset + 4
-            if offset + 8 * count <= len(body):
-                return t, struct.unpack_from(f'<{count}d', body, offset)
+            return fast(*found)
         except struct.error:
             pass
-    msg = deserialize_message(bytes(data), JointState)
-    return (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
-            tuple(float(a) for a in msg.position))
+    return slow(deserialize_message(bytes(data), msg_type))
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _joint_positions(body, align8: int) -> tuple[float, tuple[float, ...]]:
+    t, offset = read_header(body)
+    offset = _align(offset, 4)
+    names = U32.unpack_from(body, offset)[0]
+    offset += 4
+    for _ in range(names):
+        offset = _align(offset, 4)
+        offset += 4 + U32.unpack_from(body, offset)[0]
+    offset = _align(offset, 4)
+    count = U32.unpack_from(body, offset)[0]
+    offset = _align(offset + 4, align8) if count else offset + 4
+    return t, struct.unpack_from(f'<{count}d', body, offset)
+
+
+def joint_positions_from_cdr(data: bytes) -> tuple[float, tuple[float, ...]]:
+    """(header stamp [s], positions) of a serialized sensor_msgs/JointState."""
+    return read(data, JointState, _joint_positions,
+                lambda msg: (_stamp_s(msg), tuple(float(a) for a in msg.position)))
+
+
+def _imu_yaw_rate(body, align8: int) -> tuple[float, float]:
+    t, offset = read_header(body)
+    # orientation (4 doubles), its covariance (9), then angular_velocity (x, y, z).
+    return t, _D3.unpack_from(body, _align(offset, align8) + 8 * 13)[2]
 
 
 def imu_yaw_rate_from_cdr(data: bytes) -> tuple[float, float]:
     """(header stamp [s], angular_velocity.z [rad/s]) of a serialized sensor_msgs/Imu."""
-    found = cdr_body(data)
-    if found is not None:
-        body, align8 = found
-        try:
-            t, offset = read_header(body)
-            # orientation (4 doubles), its covariance (9), then angular_velocity (x, y, z).
-            return t, _D3.unpack_from(body, _align(offset, align8) + 8 * 13)[2]
-        except struct.error:
-            pass
-    msg = deserialize_message(bytes(data), Imu)
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, msg.angular_velocity.z
+    return read(data, Imu, _imu_yaw_rate, lambda msg: (_stamp_s(msg), msg.angular_velocity.z))
+
+
+def _twist(body, _align8: int) -> tuple[float, float, float]:
+    lx, ly, _lz, _ax, _ay, az = _TWIST.unpack_from(body, 0)
+    return lx, ly, az
 
 
 def twist_from_cdr(data: bytes) -> tuple[float, float, float]:
     """(linear.x, linear.y, angular.z) of a serialized geometry_msgs/Twist."""
-    found = cdr_body(data)
-    if found is not None:
-        try:
-            lx, ly, _lz, _ax, _ay, az = _TWIST.unpack_from(found[0], 0)
-            return lx, ly, az
-        except struct.error:
-            pass
-    msg = deserialize_message(bytes(data), Twist)
-    return msg.linear.x, msg.linear.y, msg.angular.z
+    return read(data, Twist, _twist, lambda msg: (msg.linear.x, msg.linear.y, msg.angular.z))
 
 
 class CdrTemplate:

@@ -20,7 +20,8 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 
 from omnifleet_core.geometry import Pose2D
-from omnifleet_ros.cdr import U32 as _U32, cdr_body, read_header
+from omnifleet_ros import cdr
+from omnifleet_ros.cdr import U32 as _U32, read_header
 
 _POSE = struct.Struct('<7d')        # position x, y, z; orientation x, y, z, w
 
@@ -29,26 +30,25 @@ def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
-def odometry_pose_from_cdr(data: bytes) -> tuple[float, Pose2D]:
-    """(header stamp [s], planar pose) of a serialized nav_msgs/Odometry (its frames' own)."""
-    found = cdr_body(data)
-    if found is not None:
-        body, align8 = found
-        try:
-            t, offset = read_header(body)
-            offset += -offset % 4
-            offset += 4 + _U32.unpack_from(body, offset)[0]           # child_frame_id
-            offset += -offset % align8
-            x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(body, offset)
-        except struct.error:
-            pass                            # truncated: let rclpy say what is wrong with it
-        else:
-            return t, Pose2D(x, y, _yaw(qx, qy, qz, qw))
-    msg = deserialize_message(bytes(data), Odometry)
+def _odometry_pose(body, align8: int) -> tuple[float, Pose2D]:
+    t, offset = read_header(body)
+    offset += -offset % 4
+    offset += 4 + _U32.unpack_from(body, offset)[0]           # child_frame_id
+    offset += -offset % align8
+    x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(body, offset)
+    return t, Pose2D(x, y, _yaw(qx, qy, qz, qw))
+
+
+def _message_pose(msg: Odometry) -> tuple[float, Pose2D]:
     p = msg.pose.pose
     return (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
             Pose2D(p.position.x, p.position.y, _yaw(p.orientation.x, p.orientation.y,
                                                     p.orientation.z, p.orientation.w)))
+
+
+def odometry_pose_from_cdr(data: bytes) -> tuple[float, Pose2D]:
+    """(header stamp [s], planar pose) of a serialized nav_msgs/Odometry (its frames' own)."""
+    return cdr.read(data, Odometry, _odometry_pose, _message_pose)
 
 
 class PoseInbox:

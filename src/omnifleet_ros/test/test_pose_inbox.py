@@ -13,7 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
 
 from omnifleet_ros.conversions import odometry_to_pose, yaw_to_quaternion
-from omnifleet_ros import pose_inbox
+from omnifleet_ros import cdr
 from omnifleet_ros.pose_inbox import PoseInbox, odometry_pose_from_cdr
 from omnifleet_ros.testing import unique_domain_id
 
@@ -47,7 +47,7 @@ def test_the_cdr_reader_agrees_with_rclpy(x, y, yaw, frame, child, sec, nanosec)
 def test_the_fast_path_is_the_one_taken_and_a_truncated_message_is_an_error(monkeypatch):
     data = serialize_message(odometry(1.5, -2.0, 0.3, 'map', 'robot1/base_link', 3, 4))
     calls = []
-    monkeypatch.setattr(pose_inbox, 'deserialize_message', lambda *a: calls.append(a))
+    monkeypatch.setattr(cdr, 'deserialize_message', lambda *a: calls.append(a))
     stamp, pose = odometry_pose_from_cdr(data)
     assert calls == [], 'this middleware\'s encoding was not read directly'
     assert (pose.x, pose.y, stamp) == (1.5, -2.0, pytest.approx(3.000000004))
