@@ -13,7 +13,8 @@ straight from and into the bytes:
   which then says what is wrong with it;
 * :class:`CdrTemplate`: a message serialized once by rclpy with unique marker values in its varying
   fields; each message is then a copy of those bytes with the stamp and the values packed in at the
-  markers' offsets. The bytes are rclpy's own for the same message (test_cdr.py compares them).
+  markers' offsets. The bytes are those rclpy publishes for the same message (test_cdr.py decodes
+  them with rclpy and with the bag reader, rosbags).
 
 Subscriptions and publishers keep their topics, types and QoS (``raw=True`` on the reader's side).
 """
@@ -119,6 +120,13 @@ def twist_from_cdr(data: bytes) -> tuple[float, float, float]:
     return read(data, Twist, _twist, lambda msg: (msg.linear.x, msg.linear.y, msg.angular.z))
 
 
+def _decodes_to(data: bytes, msg) -> bool:
+    try:
+        return deserialize_message(data, type(msg)) == msg
+    except Exception:  # noqa: BLE001 - rclpy raises a plain exception for a truncated message
+        return False
+
+
 class CdrTemplate:
     """Serialized messages of one type in which only the header stamp and some doubles change.
 
@@ -127,6 +135,11 @@ class CdrTemplate:
 
     def __init__(self, msg, n_values: int, stamped: bool = True):
         data = serialize_message(msg)
+        # rclpy's serializer pads the end after an empty sequence of doubles (a JointState's effort)
+        # to 8 bytes, which its publish path does not, and a bag reader (rosbags: the demo's report)
+        # refuses the longer message: the template is the shortest prefix that is the same message.
+        while len(data) > 8 and _decodes_to(data[:len(data) - 4], msg):
+            data = data[:len(data) - 4]
         offsets = []
         for k in range(n_values):
             packed = _D.pack(marker(k))

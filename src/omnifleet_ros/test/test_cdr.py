@@ -10,6 +10,7 @@ from geometry_msgs.msg import Twist
 from hypothesis import given, settings, strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu, JointState
 
 from omnifleet_ros import cdr
@@ -17,6 +18,7 @@ from omnifleet_ros.cdr import imu_yaw_rate_from_cdr, joint_positions_from_cdr, t
 from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.robot_streams import RobotStreams
 
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 frames = st.text(alphabet='abcdefghijklmnopqrstuvwxyz0123456789_/', max_size=40)
 stamps = st.tuples(st.integers(0, 2 ** 31 - 1), st.integers(0, 999_999_999))
@@ -115,8 +117,12 @@ def test_the_bridge_streams_are_rclpys_bytes(frame, stamp, v):
     imu.angular_velocity.z = v[6]
     imu.angular_velocity_covariance[8] = abs(v[0])
     for sent, msg in ((streams.wheel_pub.sent, js), (streams.imu_pub.sent, imu)):
-        assert len(sent) == 1 and len(sent[0]) == len(serialize_message(msg))
-        assert deserialize_message(sent[0], type(msg)) == msg
+        assert len(sent) == 1 and deserialize_message(sent[0], type(msg)) == msg
+        # The bag reader of the demo's report takes them (it refuses a padded end).
+        back = TYPESTORE.deserialize_cdr(sent[0], f'sensor_msgs/msg/{type(msg).__name__}')
+        assert back.header.stamp.sec == sec and back.header.stamp.nanosec == nanosec
+    assert list(TYPESTORE.deserialize_cdr(streams.wheel_pub.sent[0],
+                                          'sensor_msgs/msg/JointState').position) == v[0:3]
 
 
 @settings(max_examples=100, deadline=None)
@@ -136,5 +142,6 @@ def test_the_fused_pose_with_its_covariance_is_rclpys(stamp, v, cov):
         for b, j in enumerate((0, 1, 5)):
             msg.pose.covariance[6 * i + j] = cov3[a][b]
     msg.pose.covariance[14] = msg.pose.covariance[21] = msg.pose.covariance[28] = 1e6
-    assert len(data) == len(serialize_message(msg))
     assert deserialize_message(data, Odometry) == msg
+    back = TYPESTORE.deserialize_cdr(data, 'nav_msgs/msg/Odometry')
+    assert back.pose.pose.position.x == v[0] and list(back.pose.covariance[:2]) == cov[:2]
