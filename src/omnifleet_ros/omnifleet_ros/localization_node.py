@@ -6,8 +6,11 @@ Topics, per robot (relative to the robot's namespace):
   fiducials          in   omnifleet_interfaces/FiducialSighting  floor codes (stamped at the frame)
   localization/pose  out  nav_msgs/Odometry        fused pose, frame ``map``, child
                                                    ``<robot>/base_link``, with the filter's pose
-                                                   covariance (x, y, yaw); twist from the encoders
-  odom               in   nav_msgs/Odometry        the bridge's wheel odometry (for map -> odom)
+                                                   covariance (x, y, yaw); twist from the encoders;
+                                                   ``pose_rate_hz`` (25) a second of filter time,
+                                                   at most one per wheel reading
+  odom               in   nav_msgs/Odometry        the bridge's wheel odometry (for map -> odom;
+                                                   taken only while /tf has a subscriber)
 And for all its robots together: /tf (20 Hz, one tf2_msgs/TFMessage): map -> <robot>/odom, the
 correction that composed with the bridge's odom -> base_link gives the fused pose, stamped with the
 fused pose's stamp (the odometry of that same stamp); /diagnostics (1 Hz, and at once when a robot's
@@ -18,7 +21,7 @@ wheel radius scales may start from ``calibration_file`` (``omnifleet calibrate``
 of the messages are the filter's clock. A wheel reading waits (up to ``gyro_wait_s``) for the gyro
 message covering its time so that both describe the same interval. Parameters: robots (string[]),
 initial_poses (double[], x, y, theta per robot, map frame), noise_profile, calibration_file,
-gyro_wait_s, state_file. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
+gyro_wait_s, pose_rate_hz, state_file. ``navigate_server`` follows the fused pose with ``pose_topic:=localization/pose``.
 
 Restarts: with ``state_file`` (the launcher gives one) the node writes, every STATE_PERIOD_S, each
 robot's estimate with the encoder counts it was taken at (and the gyro bias and wheel radius
@@ -56,6 +59,7 @@ from omnifleet_core.estimation.ordering import MeasurementOrderer, counts_from_w
 from omnifleet_core.estimation.sim_source import WheelCalibration
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.sampling import RateDivider
 from omnifleet_core.sim.noise import load_noise_profile
 from omnifleet_core.state_file import read_state, write_state
 from omnifleet_core.description import planar_transform
@@ -63,13 +67,19 @@ from omnifleet_ros.conversions import frame_prefix
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros import qos
+from omnifleet_ros.cdr import imu_yaw_rate_from_cdr, joint_positions_from_cdr
 from omnifleet_ros.node_runner import run_node
+from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.pose_inbox import odometry_pose_from_cdr
 from omnifleet_ros.tf_publishing import (LISTENER_CHECK_S, TF_TOPIC, TransformsWriter,
                                          correction, seconds_to_stamp)
 
 POSE_TOPIC = 'localization/pose'
 STATE_PERIOD_S = 0.1        # how often the state file is written [s]
+# Fused poses a second (pose_rate_hz): the navigate servers' control ticks are 20 Hz and bring the pose
+# forward on the 50 Hz odometry; the fleet planner and task dispatcher supervise at 10 Hz or less.
+# One per wheel reading (50 Hz) was 150 deliveries a second per robot to those three.
+POSE_RATE_HZ = 25.0
 STATE_FIELDS = {'pose': 3, 't_s': 1, 'counts': 3, 'raw_minus_fed': 3, 'gyro_bias_rad_s': 1,
                 'radius_scale': 3}
 COUPLINGS_TOPIC = '/fleet/couplings'
@@ -79,33 +89,18 @@ UNCERTAIN_SIGMA_M = 0.05    # position sigma above this: WARN
 RECENT_RELOCALIZATION_S = 10.0
 
 
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def fill_pose_covariance(msg: Odometry, P3) -> None:
-    """The 6x6 pose covariance (x, y, z, roll, pitch, yaw) from the 3x3 of (x, y, yaw)."""
-    cov = msg.pose.covariance          # a float64[36] numpy array: filled in place
-    index = (0, 1, 5)
-    for a in range(3):
-        for b in range(3):
-            cov[6 * index[a] + index[b]] = float(P3[a][b])
-    cov[14] = cov[21] = cov[28] = 1e6          # z, roll, pitch: not estimated
-
-
 class _Robot:
     def __init__(self, name: str, frame: str, pose: Pose2D, filt: LocalizationFilter,
-                 gyro_wait_s: float):
+                 gyro_wait_s: float, pose_rate: RateDivider):
         self.name = name
         self.frame = frame
         self.filter = filt
         self.orderer = MeasurementOrderer(gyro_wait_s)
         self.last_pose_t: float | None = None
+        self.pose_rate = pose_rate          # which wheel readings' fused poses are published
         self.last_pose = pose
         self.pub = None
-        self.msg = Odometry()          # reused for every pose (publish serializes at once)
-        self.msg.header.frame_id = 'map'
-        self.msg.child_frame_id = f'{frame}base_link'
+        self.writer = OdometryWriter('map', f'{frame}base_link')     # the fused pose's bytes
         self.raw_angles: np.ndarray | None = None   # last wheel_states positions [rad]
         self.fed_angles: np.ndarray | None = None   # what the filter was fed (cumulative) [rad]
         # While latched: the pair, this robot's rigid-motion wheels and the peer it is latched to.
@@ -115,6 +110,8 @@ class _Robot:
         self.primed = False
         self.saved: dict | None = None     # the newest estimate with its counts, for the state file
         # map -> odom: the bridge's odometry (serialized) and the latest fused poses, matched by stamp.
+        self.odom_topic = ''
+        self.odom_sub = None                       # while /tf has a subscriber
         self.odom_raw: deque = deque(maxlen=50)    # serialized, decoded at the TF tick
         self.odom_at: dict[float, Pose2D] = {}      # header stamp [s] -> odometry pose
         self.odom_order: deque = deque()
@@ -142,6 +139,14 @@ class LocalizationNode(Node):
         self.gyro_wait_s = self.declare_parameter(
             'gyro_wait_s', 0.2,
             ParameterDescriptor(description='longest wait of a wheel reading for its gyro [s]')).value
+        pose_rate = self.declare_parameter(
+            'pose_rate_hz', POSE_RATE_HZ,
+            ParameterDescriptor(description='fused poses published per second (at most one per '
+                                            'wheel reading) [Hz]')).value
+        try:
+            RateDivider(pose_rate)
+        except ValueError as exc:
+            raise ValueError(f'pose_{exc}') from None
         self.state_file = self.declare_parameter(
             'state_file', '',
             ParameterDescriptor(description='estimates kept for a restart (read at start when it '
@@ -167,7 +172,7 @@ class LocalizationNode(Node):
                 filt = LocalizationFilter(start, st['t_s'][0], config, counts=tuple(st['counts']),
                                           **{**options, 'radius_scale': tuple(st['radius_scale'])},
                                           gyro_bias_rad_s=st['gyro_bias_rad_s'][0])
-            robot = _Robot(name, frame, start, filt, self.gyro_wait_s)
+            robot = _Robot(name, frame, start, filt, self.gyro_wait_s, RateDivider(pose_rate))
             if saved is not None:
                 # The filter's counts baseline, as the wheel angles they came from.
                 fed = np.array(saved[name]['counts'], dtype=float) * (
@@ -175,14 +180,16 @@ class LocalizationNode(Node):
                 robot.fed_angles = fed
                 robot.raw_angles = fed + np.array(saved[name]['raw_minus_fed'], dtype=float)
             robot.pub = qos.publisher(self, Odometry, f'{prefix}{POSE_TOPIC}', 'pose')
+            # Raw: each message is read straight from its bytes (omnifleet_ros.cdr).
             qos.subscription(self, JointState, f'{prefix}wheel_states', 'wheel_states', 'localization',
-                             lambda m, r=robot: self._on_wheels(r, m))
+                             lambda data, r=robot: self._on_wheels(r, *joint_positions_from_cdr(data)),
+                             raw=True)
             qos.subscription(self, Imu, f'{prefix}imu', 'imu', 'localization',
-                             lambda m, r=robot: self._on_imu(r, m))
+                             lambda data, r=robot: self._on_imu(r, *imu_yaw_rate_from_cdr(data)),
+                             raw=True)
             qos.subscription(self, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials',
                              'localization', lambda m, r=robot: self._on_fiducial(r, m))
-            qos.subscription(self, Odometry, f'{prefix}odom', 'odom', 'localization',
-                             lambda data, r=robot: r.odom_raw.append(data), raw=True)
+            robot.odom_topic = f'{prefix}odom'
             self.robots.append(robot)
         self.by_name = {r.name: r for r in self.robots}
         self.wheel_angles: dict[str, np.ndarray] = {}      # latest of each robot (own and peers)
@@ -206,12 +213,12 @@ class LocalizationNode(Node):
                             f'{r.filter.pose.theta:.3f})' for r in self.robots))
 
     # Callbacks -----------------------------------------------------------------------------------
-    def _on_wheels(self, robot: _Robot, msg: JointState) -> None:
-        if len(msg.position) != 3 or not all(math.isfinite(a) for a in msg.position):
+    def _on_wheels(self, robot: _Robot, t_s: float, positions: tuple[float, ...]) -> None:
+        if len(positions) != 3 or not all(math.isfinite(a) for a in positions):
             self.get_logger().warning(f'{robot.name}: dropped a wheel_states message without 3 '
                                       f'finite positions', throttle_duration_sec=1.0)
             return
-        angles = np.array(msg.position, dtype=float)
+        angles = np.array(positions, dtype=float)
         self.wheel_angles[robot.name] = angles
         robot.wheels_received = time.monotonic()
         if robot.raw_angles is None:
@@ -230,14 +237,13 @@ class LocalizationNode(Node):
                                               throttle_duration_sec=1.0)
                 robot.fed_angles = robot.fed_angles + (angles - robot.raw_angles)
         robot.raw_angles = angles
-        robot.orderer.add_encoders(stamp_s(msg.header.stamp),
-                                   counts_from_wheel_angles(robot.fed_angles,
+        robot.orderer.add_encoders(t_s, counts_from_wheel_angles(robot.fed_angles,
                                                             DEFAULT_ROBOT.counts_per_rev))
         self._feed(robot)
 
-    def _on_peer_wheels(self, name: str, msg: JointState) -> None:
-        if len(msg.position) == 3 and all(math.isfinite(a) for a in msg.position):
-            self.wheel_angles[name] = np.array(msg.position, dtype=float)
+    def _on_peer_wheels(self, name: str, positions: tuple[float, ...]) -> None:
+        if len(positions) == 3 and all(math.isfinite(a) for a in positions):
+            self.wheel_angles[name] = np.array(positions, dtype=float)
 
     def _on_couplings(self, msg: Couplings) -> None:
         """Switch each robot of this node to (or back from) the rigid motion of its pair."""
@@ -267,17 +273,19 @@ class LocalizationNode(Node):
             if peer not in self.by_name and peer not in self._peer_subscriptions:
                 self._peer_subscriptions[peer] = qos.subscription(
                     self, JointState, f'/{peer}/wheel_states', 'wheel_states', 'peer',
-                    lambda m, n=peer: self._on_peer_wheels(n, m))
+                    lambda data, n=peer: self._on_peer_wheels(n, joint_positions_from_cdr(data)[1]),
+                    raw=True)
             self.get_logger().info(f'{robot.name}: latched in {pair}; localized on the pair\'s '
                                    f'rigid motion (its wheels and {peer}\'s)')
 
-    def _on_imu(self, robot: _Robot, msg: Imu) -> None:
-        robot.orderer.add_gyro(stamp_s(msg.header.stamp), msg.angular_velocity.z)
+    def _on_imu(self, robot: _Robot, t_s: float, rate_rad_s: float) -> None:
+        robot.orderer.add_gyro(t_s, rate_rad_s)
         self._feed(robot)
 
     def _on_fiducial(self, robot: _Robot, msg: FiducialSightingMsg) -> None:
-        robot.orderer.add_fiducial(FiducialSighting(stamp_s(msg.stamp), msg.col, msg.row, msg.x_m,
-                                                    msg.y_m, msg.theta_rad))
+        t_s = msg.stamp.sec + msg.stamp.nanosec * 1e-9
+        robot.orderer.add_fiducial(FiducialSighting(t_s, msg.col, msg.row, msg.x_m, msg.y_m,
+                                                    msg.theta_rad))
         self._feed(robot)
 
     # Processing ----------------------------------------------------------------------------------
@@ -294,7 +302,8 @@ class LocalizationNode(Node):
                     f'that agrees with it: the estimate moved {moved_m * 1000:.0f} mm and '
                     f'{math.degrees(turned_rad):.1f} deg')
             if isinstance(m, EncoderSample):
-                self._publish(robot)
+                if robot.pose_rate.due(f.t_s):
+                    self._publish(robot)
                 if self.state_file:
                     robot.saved = {
                         'pose': [f.pose.x, f.pose.y, f.pose.theta], 't_s': [float(m.t_s)],
@@ -311,27 +320,16 @@ class LocalizationNode(Node):
         f = robot.filter
         pose = f.pose
         t = f.t_s
-        msg = robot.msg
         stamp = seconds_to_stamp(t)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
         robot.fused.append((t, stamp, pose))
-        msg.pose.pose.position.x = pose.x
-        msg.pose.pose.position.y = pose.y
-        q = msg.pose.pose.orientation
-        q.z = math.sin(pose.theta / 2.0)
-        q.w = math.cos(pose.theta / 2.0)
-        fill_pose_covariance(msg, f.pose_covariance)
-        twist = msg.twist.twist
+        vx = vy = wz = 0.0
         if robot.last_pose_t is not None and t > robot.last_pose_t:
             dt = t - robot.last_pose_t
             body = pose.relative_to(robot.last_pose)
-            twist.linear.x = body.x / dt
-            twist.linear.y = body.y / dt
-            twist.angular.z = body.theta / dt
-        else:
-            twist.linear.x = twist.linear.y = twist.angular.z = 0.0
+            vx, vy, wz = body.x / dt, body.y / dt, body.theta / dt
         robot.last_pose, robot.last_pose_t = pose, t
-        robot.pub.publish(msg)
+        robot.pub.publish(robot.writer.serialize_covariance(
+            stamp[0], stamp[1], pose.x, pose.y, pose.theta, vx, vy, wz, f.pose_covariance.tolist()))
         now = time.monotonic()
         if now - self._tf_sent >= 1.0 / TF_RATE_HZ:
             self._tf_sent = now
@@ -367,11 +365,29 @@ class LocalizationNode(Node):
         if changed:
             self.diagnostics.publish()
 
+    def _follow_odometry(self, follow: bool) -> None:
+        """Take the robots' odometry (for map -> odom) only while /tf has a subscriber: 50 messages
+        a second per robot that nothing else here needs."""
+        for robot in self.robots:
+            if follow and robot.odom_sub is None:
+                robot.odom_sub = qos.subscription(
+                    self, Odometry, robot.odom_topic, 'odom', 'localization',
+                    lambda data, r=robot: r.odom_raw.append(data), raw=True)
+            elif not follow and robot.odom_sub is not None:
+                self.destroy_subscription(robot.odom_sub)
+                robot.odom_sub = None
+                robot.odom_raw.clear()
+                robot.odom_at.clear()
+                robot.odom_order.clear()
+
     def _publish_tf(self, now: float) -> None:
         """One TFMessage: map -> odom of every robot with a newer fused pose."""
         if now - self._tf_checked >= LISTENER_CHECK_S:
             self._tf_checked = now
-            self._tf_listened = self.tf_pub.get_subscription_count() > 0
+            listened = self.tf_pub.get_subscription_count() > 0
+            if listened != self._tf_listened:
+                self._follow_odometry(listened)
+            self._tf_listened = listened
         if not self._tf_listened:
             return
         keys, stamps, transforms = [], [], []

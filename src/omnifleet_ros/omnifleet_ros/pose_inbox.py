@@ -20,14 +20,9 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 
 from omnifleet_core.geometry import Pose2D
+from omnifleet_ros import cdr
+from omnifleet_ros.cdr import U32 as _U32, read_header
 
-# RTPS encapsulation identifiers (first two bytes, big-endian) of little-endian plain CDR, and the
-# largest alignment of a double in each: classic CDR (XCDR1) aligns 8-byte types to 8, XCDR2 to 4.
-_CDR_LE = 0x0001
-_CDR2_LE = 0x0007
-_MAX_ALIGN = {_CDR_LE: 8, _CDR2_LE: 4}
-_STAMP = struct.Struct('<iI')
-_U32 = struct.Struct('<I')
 _POSE = struct.Struct('<7d')        # position x, y, z; orientation x, y, z, w
 
 
@@ -35,27 +30,25 @@ def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
-def odometry_pose_from_cdr(data: bytes) -> tuple[float, Pose2D]:
-    """(header stamp [s], planar pose) of a serialized nav_msgs/Odometry (its frames' own)."""
-    if len(data) >= 4 and int.from_bytes(data[:2], 'big') in _MAX_ALIGN:
-        align8 = _MAX_ALIGN[int.from_bytes(data[:2], 'big')]
-        body = memoryview(data)[4:]
-        try:
-            sec, nanosec = _STAMP.unpack_from(body, 0)
-            offset = 8 + 4 + _U32.unpack_from(body, 8)[0]             # frame_id
-            offset += -offset % 4
-            offset += 4 + _U32.unpack_from(body, offset)[0]           # child_frame_id
-            offset += -offset % align8
-            x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(body, offset)
-        except struct.error:
-            pass                            # truncated: let rclpy say what is wrong with it
-        else:
-            return sec + nanosec * 1e-9, Pose2D(x, y, _yaw(qx, qy, qz, qw))
-    msg = deserialize_message(bytes(data), Odometry)
+def _odometry_pose(body, align8: int) -> tuple[float, Pose2D]:
+    t, offset = read_header(body)
+    offset += -offset % 4
+    offset += 4 + _U32.unpack_from(body, offset)[0]           # child_frame_id
+    offset += -offset % align8
+    x, y, _z, qx, qy, qz, qw = _POSE.unpack_from(body, offset)
+    return t, Pose2D(x, y, _yaw(qx, qy, qz, qw))
+
+
+def _message_pose(msg: Odometry) -> tuple[float, Pose2D]:
     p = msg.pose.pose
     return (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
             Pose2D(p.position.x, p.position.y, _yaw(p.orientation.x, p.orientation.y,
                                                     p.orientation.z, p.orientation.w)))
+
+
+def odometry_pose_from_cdr(data: bytes) -> tuple[float, Pose2D]:
+    """(header stamp [s], planar pose) of a serialized nav_msgs/Odometry (its frames' own)."""
+    return cdr.read(data, Odometry, _odometry_pose, _message_pose)
 
 
 class PoseInbox:
