@@ -46,9 +46,9 @@ pose too) within discovery_wait_s (20 s) of its start is accepted and planned on
 aborted ROBOT_UNRESPONSIVE naming them at that limit; until then the mission status on
 /diagnostics says 'discovering: ROBOT ... not seen yet', and the log says 'every robot seen (its
 pose and navigate server) T s after start' when discovery is complete.
-Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge or localization)
-and, while it has a goal, its navigate feedback (20 Hz); the verdict is taken at every supervision
-tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most timeout + one tick
+Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge, 25 Hz from
+the fused localization) and, while it has a goal, its navigate feedback (20 Hz); the verdict is
+taken at every supervision tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most timeout + one tick
 (1.3 s) after its last message, which leaves 0.7 s of the 2 s goal for delays of a busy machine. The
 poses are taken undeserialized (omnifleet_ros.pose_inbox) so that following 50 robots stays cheap and
 the supervision tick is not held up. Measured kill -> report (test_fleet_ros): 1.21 s and 1.26 s at
@@ -293,7 +293,8 @@ class FleetPlanner(Node):
         robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name, **ACTION_QOS),
                        Liveness(timeout_s=self.timeout_s), body=body)
         robot.path_pub = qos.publisher(self, Path, f'/{spec.name}/plan', 'plan')
-        # Every robot's 50 Hz pose: a copy and a liveness time per message, decoded when read.
+        # Every robot's pose (50 Hz odometry or 25 Hz fused): a copy and a liveness time per
+        # message, decoded when read.
         robot.inbox = PoseInbox(on_message=robot.liveness.on_pose)
         robot.subscription = qos.subscription(self, Odometry, spec.pose_topic,
                                               qos.pose_key(spec.pose_topic), 'fleet',
