@@ -46,13 +46,13 @@ pose too) within discovery_wait_s (20 s) of its start is accepted and planned on
 aborted ROBOT_UNRESPONSIVE naming them at that limit; until then the mission status on
 /diagnostics says 'discovering: ROBOT ... not seen yet', and the log says 'every robot seen (its
 pose and navigate server) T s after start' when discovery is complete.
-Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge, 25 Hz from
-the fused localization) and, while it has a goal, its navigate feedback (20 Hz); the verdict is
-taken at every supervision tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most timeout + one tick
-(1.3 s) after its last message, which leaves 0.7 s of the 2 s goal for delays of a busy machine. The
-poses are taken undeserialized (omnifleet_ros.pose_inbox) so that following 50 robots stays cheap and
-the supervision tick is not held up. Measured kill -> report (test_fleet_ros): 1.21 s and 1.26 s at
-load averages 25 and 10.
+Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge, 25 Hz from the
+fused localization) and, while it has a goal, its navigate feedback (20 Hz); the verdict is taken at
+every supervision tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most
+timeout + one tick (1.3 s) after its last message, which leaves 0.7 s of the 2 s goal for delays of
+a busy machine. The poses are taken undeserialized (omnifleet_ros.pose_inbox) so that following 50
+robots stays cheap and the supervision tick is not held up. Measured kill -> report
+(test_fleet_ros): 1.21 s and 1.26 s at load averages 25 and 10.
 
 Topics: ``/map`` (nav_msgs/OccupancyGrid, transient local), ``/<robot>/plan`` (nav_msgs/Path, map
 frame, stamped with the planned times), ``/fleet/markers`` (visualization_msgs/MarkerArray); in:
