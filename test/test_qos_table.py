@@ -153,10 +153,12 @@ def test_every_topic_of_a_launch_is_in_the_table_with_the_qos_the_table_gives():
             assert missing == [], f'topics the QoS table does not have: {missing}'
             assert wrong == [], '\n'.join(wrong)
             assert checked > 40, checked
-            # The recorder takes every topic with the table's recording QoS.
-            info = [i for i in probe.node.get_subscriptions_info_by_topic('/robot1/odom')
-                    if i.node_name == 'recorder']
-            assert info and seen(info[0].qos_profile) == want(qos.RECORD), info
+            # The recorder takes every topic with the table's recording QoS (it looks for new
+            # topics every 0.5 s: on a loaded machine its reader is discovered later than the rest).
+            info = probe.wait(lambda: [i for i in probe.node.get_subscriptions_info_by_topic(
+                '/robot1/odom') if i.node_name == 'recorder'] or None, 30,
+                'the recorder\'s reader of /robot1/odom')
+            assert seen(info[0].qos_profile) == want(qos.RECORD), info
         finally:
             probe.close()
 

@@ -92,7 +92,11 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None,
         executor, spin = make_executor(keep_going, lambda text: node.get_logger().error(text),
                                        events, stopped=lambda: bool(signals))
         executor.add_node(node)
-        print(f'{node.get_name()}: ready', flush=True)
+        # One write: print() writes the text and its newline apart, and with PYTHONUNBUFFERED (the
+        # launcher's children) a log line of another thread came between them once at load 28
+        # ('serial_bridge: ready[INFO] ...'): the launcher never saw the ready line.
+        sys.stdout.write(f'{node.get_name()}: ready\n')
+        sys.stdout.flush()
         spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
