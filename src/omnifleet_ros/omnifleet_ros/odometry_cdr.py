@@ -1,7 +1,7 @@
 """nav_msgs/Odometry of a planar robot written straight into its serialized (CDR) bytes.
 
 A simulator hosting many robots publishes an Odometry per robot per step (50 Hz), and the
-localization a fused pose per wheel reading; rclpy's own path (fill a Python message, convert it to
+localization a fused pose at pose_rate_hz (25 Hz); rclpy's own path (fill a Python message, convert it to
 C, serialize) costs about 40 us per message here, publishing ready bytes about 17 us (measured with
 two subscribers, bench notes in docs/scaling.md). :class:`OdometryWriter` keeps one serialized
 template per topic (omnifleet_ros.cdr.CdrTemplate: made by rclpy's serializer from a message whose
