@@ -3,7 +3,8 @@ localization, fleet planner, dock coordinator) with three robots on the default 
 
 robot2 docks to robot1 laterally; while latched, neither member takes goals of its own (its navigate
 server and /fleet/move say why), and /fleet/move plans the pair as one agent with the cells it covers:
-the pair carries down its aisle while robot3 crosses that aisle elsewhere. After the undock, each
+the pair carries down its aisle while robot3 crosses that aisle elsewhere, and its next carry is
+merged into the plan while robot3 moves. After the undock, each
 member's fused pose (localization/pose) agrees with the simulator's ground truth, and both are
 single agents of the fleet again. Ground truth is the simulator's /<robot>/ground_truth. Throughout, a
 CommanderWatch fails on two nodes driving one robot's cmd_vel at once (omnifleet_ros.commander_watch).
@@ -188,13 +189,45 @@ def test_fleet_moves_the_pair_as_one_agent_and_robot3_around_it(fleet):
     fleet.commanders.check()
 
 
+def test_the_pairs_goal_is_merged_while_robot3_moves(fleet):
+    """robot3 leaves for row 2 (crossing row 4 on the way); while it moves, the pair's next carry
+    down row 4 (1.5 m on, to x 7.25 m) is accepted, merged into the plan around robot3's path
+    (omnifleet_core.fleet.merge with footprints), and both arrive, apart on ground truth."""
+    fleet.reset_gap()
+    started = time.monotonic()
+    handle3 = fleet.spin_until(fleet.client.send_goal_async(fleet_goal({'robot3': (2.75, 1.25, 0.0)})),
+                               20.0)
+    assert handle3.accepted
+    result3 = handle3.get_result_async()
+    start3 = fleet.fresh_truth()['robot3']
+    fleet.spin_while_not(lambda: math.hypot(fleet.truth['robot3'].x - start3.x,
+                                            fleet.truth['robot3'].y - start3.y) > 0.2,
+                         30, 'robot3 did not start moving')
+    goal = fleet_goal({PAIR: (7.25, 2.25, -math.pi / 2)})
+    handle, response = fleet.send_and_wait(fleet.client, goal, 240)
+    assert handle.accepted, fleet.rejection(fleet.rejections, goal)
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    r3 = fleet.spin_until(result3, 240)
+    assert r3.status == GoalStatus.STATUS_SUCCEEDED, r3.result.error_msg
+    print(f'robot3 and the pair arrived {time.monotonic() - started:.1f} s after robot3\'s goal')
+    truths = fleet.fresh_truth()
+    t1, t2, t3 = truths['robot1'], truths['robot2'], truths['robot3']
+    mid = ((t1.x + t2.x) / 2, (t1.y + t2.y) / 2)
+    assert math.hypot(mid[0] - 7.25, mid[1] - 2.25) < 0.08, mid
+    assert math.hypot(t3.x - 2.75, t3.y - 1.25) < 0.08, t3
+    gaps = {m: fleet.min_gap_between('robot3', m) for m in ('robot1', 'robot2')}
+    assert all(math.isfinite(g) for g in gaps.values()), gaps
+    assert min(gaps.values()) > 0.45, gaps
+    fleet.commanders.check()
+
+
 def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_again(fleet):
     handle, response = fleet.send_and_wait(fleet.undock, Undock.Goal(coupled_name=PAIR,
                                                                      separation_m=0.15), 120)
     assert handle.accepted
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
     fleet.spin_for(1.0)
-    # The members moved 3 m latched (and robot2 0.15 m away): their fused poses stay on the truth.
+    # The members moved 4.5 m latched (and robot2 0.15 m away): their fused poses stay on the truth.
     # Before the fix the filters followed each member's own wheels, which slip against the latch,
     # and robot1's heading turned 30 deg in the demo's 4 m carry. Bound: the fused pose's accuracy
     # after a few metres of single-robot driving (bench/RESULTS.md, localization: a few cm; the

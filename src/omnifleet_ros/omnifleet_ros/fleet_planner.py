@@ -484,17 +484,6 @@ class FleetPlanner(Node):
     def _check_goal(self, goal) -> str | None:
         names = list(goal.robots)
         running = self._running()
-        if running is not None:
-            # Goals at any time: merged into the running plan (omnifleet_core.fleet.merge), which
-            # plans robots of one cell; a coupled pair's footprint is planned only on its own.
-            pairs = [n for n in names if n in self.robots and self.robots[n].body is not None]
-            pairs += [a.name for a in running.agents if self.robots.get(a.name) is not None
-                      and self.robots[a.name].body is not None]
-            if pairs:
-                busy = ', '.join(a.name for a in running.agents if not a.settled)
-                return (f'the fleet is running a goal for {busy} with the coupled pair '
-                        f'{pairs[0]}; a pair\'s goal is planned only while no other robot moves: '
-                        f'wait for it or cancel it first')
         goals = [(w.x, w.y, w.theta) for w in goal.goals]
         for i, n in enumerate(names[:len(self.robots) + 1]):
             if n in self.latched_in:
@@ -512,7 +501,9 @@ class FleetPlanner(Node):
                     for cell in self._cells_of(r):
                         occupied[cell] = n
                 elif n not in names:   # a robot of the running plan: where it will stay
-                    occupied[running.paths[i][-1]] = f'{n} (its fleet goal ends there)'
+                    end = running.paths[i][-1]
+                    for cell in (covered(end, self._footprint(r)) if r.body is not None else [end]):
+                        occupied[cell] = f'{n} (its fleet goal ends there)'
 
         agents = [n for n in self.robots if n not in self.latched_in]
         reason = check_move_request(names, goals, agents, self.fits,
@@ -599,9 +590,14 @@ class FleetPlanner(Node):
                 static += self._cells_of(r)
         static += self._dock_zones()
         t0 = time.perf_counter()
+        pairs = [PairFootprint(n, self._footprint(self.robots[n], w.theta))
+                 for n, w in zip(names, goal.goals) if self.robots[n].body is not None]
         if running is not None:
-            # Merged into the running plan: the moving robots keep their paths.
+            # Merged into the running plan: the moving robots keep their paths; a pair is planned
+            # on its footprint around them (and they around it) in space-time.
             execution = running
+            for pair in pairs:
+                execution.planner.add(pair)
             error = execution.merge(names, goals, [self.robots[n].pose for n in names], now,
                                     goal_id, min(limit, 2.0), static_blocked=static)
             if error:
@@ -616,12 +612,9 @@ class FleetPlanner(Node):
                 return Result(error_code=Result.PLANNING_FAILED,
                               error_msg=f'planning failed: {error}')
         else:
-            planner = grid_planner(self.fits, algorithm, limit)
-            pairs = [PairFootprint(n, self._footprint(self.robots[n], w.theta))
-                     for n, w in zip(names, goal.goals) if self.robots[n].body is not None]
-            if pairs:
-                planner = FootprintPlanner(self.fits, self.grid,
-                                           lambda g: grid_planner(g, algorithm, limit), pairs)
+            # A footprint planner even without pairs: a pair's goal may be merged later.
+            planner = FootprintPlanner(self.fits, self.grid,
+                                       lambda g: grid_planner(g, algorithm, limit), pairs)
             execution = FleetExecution(self.fits, names, goals,
                                        [self.robots[n].pose for n in names], planner,
                                        self.exec_params, static_blocked=static, tag=goal_id)

@@ -14,6 +14,11 @@ dependency order the actions:
   has left it, whatever the delays: the execution is collision- and deadlock-free for any timing
   (the graph of a valid plan is acyclic because every edge goes forward in planned time).
 
+An agent may cover several cells (a coupled pair, fleet/pairs.py: its cell and offsets from it). Then
+a move leaves the cells it covered only before and enters the cells it covers only after, and the
+type-2 dependencies are per cell entered: a pair never moves into a cell until every agent planned
+there earlier has left it, and the reverse.
+
 :class:`DependencyGraph` builds the graph; :class:`AdgState` tracks which actions are complete and
 how far each agent may go (its *release horizon*: the actions up to its next unmet dependency).
 """
@@ -65,29 +70,48 @@ class DependencyGraph:
     depends_on: list[list[tuple[tuple[int, int], ...]]] = field(default_factory=list)
 
     @classmethod
-    def from_paths(cls, paths: Sequence[Sequence[Cell]]) -> 'DependencyGraph':
+    def from_paths(cls, paths: Sequence[Sequence[Cell]],
+                   covers: Sequence[Sequence[Cell] | None] | None = None) -> 'DependencyGraph':
+        """The graph of ``paths``; ``covers[i]`` the cell offsets (dcol, drow) agent i covers
+        around its path's cell (None, or no ``covers``: its cell only)."""
         if any(len(p) == 0 for p in paths):
             raise ValueError('paths: every agent needs a path of at least one cell (its start)')
         starts = [(int(p[0][0]), int(p[0][1])) for p in paths]
         actions = [moves_from_path(i, p) for i, p in enumerate(paths)]
-        # For each cell, the departures from it in planned-time order: (time, agent, index).
+
+        def footprint(agent: int, cell: Cell) -> set[Cell]:
+            offsets = covers[agent] if covers is not None else None
+            if not offsets:
+                return {cell}
+            return {(cell[0] + dc, cell[1] + dr) for dc, dr in offsets}
+
+        # Per action the cells it enters; per cell the departures from it in planned-time order:
+        # (time, agent, index).
+        entering: list[list[set[Cell]]] = []
         leaving: dict[Cell, list[tuple[int, int, int]]] = {}
-        for acts in actions:
-            for a in acts:
-                leaving.setdefault(a.start, []).append((a.time, a.agent, a.index))
-        for events in leaving.values():
-            events.sort()
-        depends_on: list[list[tuple[tuple[int, int], ...]]] = []
         for acts in actions:
             per_agent = []
             for a in acts:
-                events = leaving.get(a.goal, [])
-                # Departures from a.goal planned no later than this entry: (t, agent, index) <= (a.time, inf).
-                upto = bisect_right(events, (a.time, len(paths), 1 << 30))
+                before, after = footprint(a.agent, a.start), footprint(a.agent, a.goal)
+                for c in before - after:
+                    leaving.setdefault(c, []).append((a.time, a.agent, a.index))
+                per_agent.append(after - before)
+            entering.append(per_agent)
+        for events in leaving.values():
+            events.sort()
+        depends_on: list[list[tuple[tuple[int, int], ...]]] = []
+        for acts, enters in zip(actions, entering):
+            per_agent = []
+            for a, cells in zip(acts, enters):
                 latest: dict[int, int] = {}
-                for _t, other, k in events[:upto]:
-                    if other != a.agent:
-                        latest[other] = max(latest.get(other, -1), k)
+                for cell in cells:
+                    events = leaving.get(cell, [])
+                    # Departures from the cell planned no later than this entry:
+                    # (t, agent, index) <= (a.time, inf).
+                    upto = bisect_right(events, (a.time, len(paths), 1 << 30))
+                    for _t, other, k in events[:upto]:
+                        if other != a.agent:
+                            latest[other] = max(latest.get(other, -1), k)
                 per_agent.append(tuple(sorted(latest.items())))
             depends_on.append(per_agent)
         return cls(starts, actions, depends_on)

@@ -248,9 +248,22 @@ class FleetExecution:
             bind([self.agents[i].name for i in indices])
         return self.planner(starts, goals, blocked)
 
+    def covers(self, added: Sequence['_Agent'] = ()) -> list | None:
+        """Per agent (then per ``added`` one) the cell offsets it covers (a coupled pair: the
+        planner's ``pairs``, fleet/pairs.py FootprintPlanner), or None when every agent covers its
+        cell only."""
+        pairs = getattr(self.planner, 'pairs', None) or {}
+        out = [pairs[a.name].offsets if a.name in pairs else None
+               for a in list(self.agents) + list(added)]
+        return out if any(out) else None
+
+    def _covered(self, i: int, cell: Cell, covers) -> list[Cell]:
+        offsets = covers[i] if covers is not None else None
+        return [(cell[0] + dc, cell[1] + dr) for dc, dr in offsets] if offsets else [cell]
+
     def _install(self, paths: list[list[Cell]], now_s: float) -> None:
         self.paths = [list(p) for p in paths]
-        self.graph = DependencyGraph.from_paths(self.paths)
+        self.graph = DependencyGraph.from_paths(self.paths, self.covers())
         self.state = AdgState(self.graph)
         self.plan_t0_s = now_s
         for a in self.agents:
@@ -324,7 +337,9 @@ class FleetExecution:
         try:
             m = merge_plan(self.grid, self.paths, self.state.completed, released, regoal, new,
                            now_step, self.static_blocked, time_limit_s,
-                           names=[a.name for a in self.agents] + [a.name for a in added])
+                           names=[a.name for a in self.agents] + [a.name for a in added],
+                           covers=self.covers(added),
+                           map_grid=getattr(self.planner, 'grid', None))
         except MergeError as exc:
             return str(exc)
         n_old = len(self.agents)
@@ -349,7 +364,7 @@ class FleetExecution:
             a.seq_final[a.seq] = False       # its running goal ends at its released cells now
         self.agents.extend(added)
         self.paths = m.paths
-        self.graph = DependencyGraph.from_paths(self.paths)
+        self.graph = DependencyGraph.from_paths(self.paths, self.covers())
         self.state = AdgState(self.graph)
         self.state.completed = list(m.completed)
         self.plan_t0_s += m.shift * step
@@ -416,19 +431,21 @@ class FleetExecution:
         assert self.state is not None
         blocked = set(self.static_blocked)
         movers: list[int] = []
+        covers = self.covers()
         for i, a in enumerate(self.agents):
             if a.arrived or a.failed_reason or (a.lost and not a.rejoin_pending):
-                blocked.add(self.state.cell(i))
+                blocked.update(self._covered(i, self.state.cell(i), covers))
                 if a.lost or a.goal_running:
                     # Its movement authority: every cell of the sub-path it was sent, which it may
                     # still be driving (lost: its goal arrived, only the answers were lost or late;
                     # failed at the time limit: it parks in one of them).
                     acts = self.graph.actions[i]
                     for k in range(self.state.completed[i], min(a.dispatched, len(acts))):
-                        blocked.add(acts[k].goal)
+                        blocked.update(self._covered(i, acts[k].goal, covers))
                 if a.failed_reason and a.pose is not None:
                     try:
-                        blocked.add(self.grid.world_to_cell(a.pose.x, a.pose.y))
+                        blocked.update(self._covered(
+                            i, self.grid.world_to_cell(a.pose.x, a.pose.y), covers))
                     except ValueError:
                         pass
             else:

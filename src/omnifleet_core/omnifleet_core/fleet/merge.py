@@ -17,6 +17,9 @@ remaining paths of the robots already moving, and the merged plan becomes the ne
   the new robot's search until that robot plans to leave it (so no complete or released action
   gains a dependency on a new robot: a robot may already be driving into that cell, or, behind its
   schedule, have passed it while the plan still has it ahead).
+* An agent that covers several cells (a coupled pair: ``covers``, fleet/pairs.py) is planned the
+  same way on the cells where it fits (every covered cell free on the map), and each reservation
+  is spread over the reference cells at which its footprint would touch the reserving agent's.
 * The executed history is trimmed first: every step before the earliest action that is not yet
   complete is dropped (those actions are complete, their dependencies are met for ever).
 
@@ -33,11 +36,14 @@ from typing import Sequence
 
 from omnifleet_core.planning import Grid
 from omnifleet_core.planning.distance import DistanceCache
-from omnifleet_core.planning.reservations import PlanningTimeout, ReservationTable
+from omnifleet_core.planning.reservations import INFINITY, PlanningTimeout, ReservationTable
 from omnifleet_core.planning.sipp import paper_priority_order, sipp_search
 from omnifleet_core.planning.validate import plan_violations
 
 from .adg import Cell, DependencyGraph, MoveAction, moves_from_path
+from .pairs import footprint_violations, pair_fits
+
+ONE_CELL = ((0, 0),)
 
 
 class MergeError(RuntimeError):
@@ -74,24 +80,47 @@ def _released_times(acts: list[MoveAction], done: int, upto: int):
         yield acts[k].goal, leave
 
 
-def _reserve(table: ReservationTable, index, path: list[Cell], origin: int, park: bool) -> None:
+def _reserve(table: ReservationTable, index, path: list[Cell], origin: int, park: bool,
+             shifts=ONE_CELL, grid: Grid | None = None) -> None:
     """Reserve ``path`` (global timesteps) in ``table`` (timesteps from ``origin``), padded by one
-    step either side of each occupancy; parked at its last cell for ever if ``park``."""
-    if park:
-        tail = path[origin:] if len(path) > origin else [path[-1]]
-        table.add_path([index(c) for c in tail])
-    else:
-        for t in range(origin, len(path) - 1):
-            if path[t + 1] != path[t]:
-                table.edges.add((t - origin, index(path[t]), index(path[t + 1])))
+    step either side of each occupancy; parked at its last cell for ever if ``park``. With
+    ``shifts`` (offsets, for an agent that covers several cells) every cell ``path[t] + shift``
+    inside ``grid`` is reserved instead (the padding rules out passing through each other)."""
+    if shifts == ONE_CELL:
+        if park:
+            tail = path[origin:] if len(path) > origin else [path[-1]]
+            table.add_path([index(c) for c in tail])
+        else:
+            for t in range(origin, len(path) - 1):
+                if path[t + 1] != path[t]:
+                    table.edges.add((t - origin, index(path[t]), index(path[t + 1])))
+        for t in range(max(origin - 1, 0), len(path)):
+            table.reserve(index(path[t]), (t - 1 - origin, t - origin, t + 1 - origin))
+        return
+
+    def shifted(cell: Cell):
+        for dc, dr in shifts:
+            c = (cell[0] + dc, cell[1] + dr)
+            if grid.in_bounds(c):
+                yield index(c)
+
     for t in range(max(origin - 1, 0), len(path)):
-        table.reserve(index(path[t]), (t - 1 - origin, t - origin, t + 1 - origin))
+        for k in shifted(path[t]):
+            table.reserve(k, (t - 1 - origin, t - origin, t + 1 - origin))
+    if park:
+        end = max(len(path) - 1 - origin, 0)
+        for k in shifted(path[-1]):
+            table.park[k] = min(table.park.get(k, INFINITY), end)
+            table._intervals.pop(k, None)
+        table.last_time = max(table.last_time, end)
 
 
 def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[int],
                released: Sequence[int], regoal: dict[int, Cell],
                new: Sequence[tuple[Cell, Cell]], now_step: int, static_blocked=(),
-               time_limit_s: float = 2.0, names: Sequence[str] | None = None) -> Merged:
+               time_limit_s: float = 2.0, names: Sequence[str] | None = None,
+               covers: Sequence[Sequence[Cell] | None] | None = None,
+               map_grid: Grid | None = None) -> Merged:
     """Merge goals into a running plan (see the module docstring).
 
     Args:
@@ -104,6 +133,9 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
         static_blocked: cells of robots outside the plan (obstacles for the robots planned now).
         time_limit_s: wall-clock bound on the planning.
         names: agent names (existing then new) for the messages.
+        covers: per agent (existing then new) the cell offsets it covers, for a coupled pair
+            (fleet/pairs.py); None: its cell only. ``map_grid``, the map, is then where a pair's fit
+            and its covered cells are checked.
     Raises:
         MergeError naming the agent when no merged plan was found.
     """
@@ -111,6 +143,13 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
     n_old = len(paths)
     total = n_old + len(new)
     label = (lambda i: names[i]) if names is not None else (lambda i: f'agent {i}')
+    offsets = [tuple(sorted(c)) if c else ONE_CELL
+               for c in (covers if covers is not None else [None] * total)]
+    if len(offsets) != total:
+        raise ValueError(f'covers: one per agent ({total}), got {len(offsets)}')
+    footprints = any(o != ONE_CELL for o in offsets)
+    if footprints and map_grid is None:
+        raise ValueError('covers: agents that cover several cells need the map_grid')
     old = [_cells(p) for p in paths]
     acts = [moves_from_path(i, p) for i, p in enumerate(old)]
     # 1. Trim the executed history.
@@ -145,42 +184,70 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
     # Actions each agent is released into (for the reservations): existing agents' kept actions.
     kept = {i: tacts[i] if i not in todo else tacts[i][:rel[i]] for i in range(n_old)}
     plan_grid = grid
+    mask = grid.blocked.copy()
+    for col, row in static_blocked:
+        if grid.in_bounds((col, row)):
+            mask[row, col] = True
+    for i in todo:                     # (a robot of the plan is never its own obstacle)
+        for c in (todo[i][0], todo[i][3]):
+            for dc, dr in offsets[i]:
+                cc = (c[0] + dc, c[1] + dr)
+                if grid.in_bounds(cc) and not grid.blocked[cc[1], cc[0]] and mask[cc[1], cc[0]]:
+                    raise MergeError(f'{label(i)}: cell {cc} is taken by a robot outside the plan', i)
     if static_blocked:
-        mask = grid.blocked.copy()
-        for col, row in static_blocked:
-            if grid.in_bounds((col, row)):
-                mask[row, col] = True
-        for i in todo:                 # (a robot of the plan is never its own obstacle)
-            for c in (todo[i][0], todo[i][3]):
-                if grid.in_bounds(c) and not grid.blocked[c[1], c[0]] and mask[c[1], c[0]]:
-                    raise MergeError(f'{label(i)}: cell {c} is taken by a robot outside the plan', i)
         plan_grid = Grid(mask, cell_size_m=grid.cell_size_m, name=grid.name)
     index = plan_grid.index
-    table_nb = plan_grid.neighbour_table()
-    cache = DistanceCache(plan_grid)
     w = plan_grid.width
+    searches: dict[tuple, tuple] = {}   # offsets -> (neighbour table, distance cache) of its fit
+
+    def search_grid(i: int):
+        key = offsets[i]
+        if key not in searches:
+            g = plan_grid if key == ONE_CELL else pair_fits(map_grid, key, static_blocked)
+            searches[key] = (g, g.neighbour_table(), DistanceCache(g))
+        g, table_nb, cache = searches[key]
+        if key != ONE_CELL:
+            for what, c in (('start', todo[i][0]), ('goal', todo[i][3])):
+                if not g.is_free(c):
+                    raise MergeError(f'{label(i)} does not fit at its {what} cell {c} (it covers '
+                                     f'{[(c[0] + dc, c[1] + dr) for dc, dr in key]} there)', i)
+        return table_nb, cache
+
+    def shifts(i: int, j: int):
+        """Reference-cell offsets of agent i at which its footprint touches agent j's cell."""
+        if offsets[i] == ONE_CELL and offsets[j] == ONE_CELL:
+            return ONE_CELL
+        return tuple(sorted({(cj[0] - ci[0], cj[1] - ci[1])
+                             for ci in offsets[i] for cj in offsets[j]}))
 
     def plan_one(i: int) -> list[Cell] | None:
         start, origin, _prefix, goal = todo[i]
+        table_nb, cache = search_grid(i)
         table = ReservationTable()
         exact_at_start = False
         for j in range(total):
             if j == i:
                 continue
+            sh = shifts(i, j)
             p = final[j]
             if p is not None:           # fixed, or planned already: its whole path, parked
                 try:
-                    _reserve(table, index, p, origin, park=True)
+                    _reserve(table, index, p, origin, True, sh, grid)
                 except ValueError:
                     raise MergeError(f'{label(i)}: two robots would end in one cell', i) from None
-                exact_at_start |= (p[origin] if origin < len(p) else p[-1]) == start
+                q = p[origin] if origin < len(p) else p[-1]
             else:                       # not planned yet: the part it is committed to
-                _reserve(table, index, todo[j][2], origin, park=False)
                 q = todo[j][2]
-                exact_at_start |= origin < len(q) and q[origin] == start
+                _reserve(table, index, q, origin, False, sh, grid)
+                q = q[origin] if origin < len(q) else None
+            exact_at_start |= q is not None and any((q[0] + dc, q[1] + dr) == start
+                                                    for dc, dr in sh)
             if j < n_old:
                 for cell, leave in _released_times(kept[j], 0, rel[j]):
-                    table.reserve(index(cell), range(0, leave - origin + 1))
+                    for dc, dr in sh:
+                        c = (cell[0] + dc, cell[1] + dr)
+                        if grid.in_bounds(c):
+                            table.reserve(index(c), range(0, leave - origin + 1))
         if exact_at_start:
             raise MergeError(f'{label(i)}: another robot is planned in its cell {start}', i)
         s = index(start)
@@ -221,10 +288,13 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
         raise MergeError(f'{label(i)}: no path to its goal {todo[i][3]} around the robots already '
                          f'moving', i)
     merged = [list(p) for p in final]
-    problems = plan_violations(grid, [p[0] for p in merged], [p[-1] for p in merged], merged, limit=3)
+    problems = plan_violations(map_grid if footprints else grid, [p[0] for p in merged],
+                               [p[-1] for p in merged], merged, limit=3)
+    if footprints:
+        problems += footprint_violations(map_grid, merged, offsets, limit=3)
     if problems:
         raise MergeError('the merged plan is not valid: ' + '; '.join(problems))
-    graph = DependencyGraph.from_paths(merged)
+    graph = DependencyGraph.from_paths(merged, offsets if footprints else None)
     if graph.find_cycle() is not None:
         raise MergeError('the merged plan has robots rotating in a closed loop (a dependency cycle)')
     done = comp + [0] * len(new)

@@ -104,6 +104,13 @@ class FootprintPlanner:
     def bind_agents(self, names: Sequence[str]) -> None:
         self._names = list(names)
 
+    def add(self, pair: PairFootprint) -> None:
+        """A pair joins (a goal merged into the running plan); a pair already known covers the
+        union of its old and new footprints (its path so far was planned on the old one)."""
+        old = self.pairs.get(pair.name)
+        self.pairs[pair.name] = pair if old is None else PairFootprint(
+            pair.name, old.offsets | pair.offsets)
+
     def __call__(self, starts: list[Cell], goals: list[Cell], blocked: set[Cell]) -> list[list[Cell]]:
         names = self._names if len(self._names) == len(starts) else [''] * len(starts)
         pair_idx = [i for i, n in enumerate(names) if n in self.pairs]
@@ -158,3 +165,44 @@ class FootprintPlanner:
                              f'{names[i]} has no way to {goals[i]}: '
                              f'{", ".join(in_way) or "other robots"} stand(s) in it or are sent '
                              f'there (a pair plans around the others\' start and goal cells)')
+
+
+def footprint_violations(grid: Grid, paths: Sequence[Sequence[Cell]],
+                         covers: Sequence[Iterable[Cell] | None], limit: int = 5) -> list[str]:
+    """What is wrong with a plan of agents that cover several cells (empty if nothing): ``paths``
+    of reference cells, one per timestep (an agent stays at its last cell after it); ``covers[i]``
+    the offsets agent i covers (None: its cell only). Every covered cell is inside ``grid`` (the
+    map) and free; no cell is covered by two agents at one timestep; no two agents each move into
+    cells the other covered the step before (they would pass through each other). Written apart
+    from the planners (the merge checks its result with it)."""
+    out: list[str] = []
+    offsets = [tuple(c) if c else ((0, 0),) for c in covers]
+    cells = [[(int(p[0]), int(p[1])) for p in path] for path in paths]
+
+    def at(i: int, t: int) -> frozenset[Cell]:
+        col, row = cells[i][min(t, len(cells[i]) - 1)]
+        return frozenset((col + dc, row + dr) for dc, dr in offsets[i])
+
+    horizon = max((len(c) for c in cells), default=0)
+    for t in range(horizon):
+        owner: dict[Cell, int] = {}
+        for i in range(len(cells)):
+            for c in at(i, t):
+                if len(offsets[i]) > 1 and not grid.is_free(c):
+                    out.append(f'agent {i}: t={t}: it covers cell {c}, which is not a free map cell')
+                elif c in owner:
+                    out.append(f'agents {owner[c]} and {i} both cover {c} at t={t}')
+                else:
+                    owner[c] = i
+                if len(out) >= limit:
+                    return out
+        if t + 1 >= horizon:
+            break
+        moving = [i for i in range(len(cells)) if at(i, t) != at(i, t + 1)]
+        for k, i in enumerate(moving):
+            for j in moving[k + 1:]:
+                if at(i, t + 1) & at(j, t) and at(j, t + 1) & at(i, t):
+                    out.append(f'agents {i} and {j} pass through each other at t={t}->{t + 1}')
+                    if len(out) >= limit:
+                        return out
+    return out
