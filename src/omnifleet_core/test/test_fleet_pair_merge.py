@@ -153,3 +153,40 @@ def test_pair_goals_merged_among_moving_robots_execute_without_footprint_conflic
 
 def test_pair_goals_are_merged_while_other_robots_move():
     assert sum(_run(seed)[3] for seed in range(6)) >= 6
+
+
+def test_latched_members_leave_the_plan_and_their_pair_is_merged_where_they_stood():
+    """robot1 and robot2 arrived at a pick-up in the running plan and latched there (robot3 still
+    moving): retired, they cover no cell, so the pair's carry from their cells is merged (before,
+    their parked cells clash with the pair's own); after
+    the undock the pair retires and a new goal for robot1 adds it afresh from its pose."""
+    planner = FootprintPlanner(FITS, MAP, lambda g: grid_planner(g, 'auto', 2.0), [])
+    ex = FleetExecution(FITS, ['robot1', 'robot2', 'robot3'],
+                        [pose(MAP, (8, 4)), pose(MAP, (9, 4)), pose(MAP, (20, 0))],
+                        [pose(MAP, (8, 2)), pose(MAP, (9, 6)), pose(MAP, (15, 8))], planner,
+                        ExecutionParams(step_duration_s=1.0), tag='fetch')
+    assert ex.plan(0.0) == ''
+    for i in (0, 1):                                   # both arrive (their poses complete the plan)
+        for cell in ex.paths[i][1:]:
+            ex.on_pose(i, pose(MAP, cell))
+        ex.agents[i].arrived = True
+    planner.add(PairFootprint(PAIR, ALONG_X))
+    refused = ex.merge([PAIR], [pose(MAP, (14, 4), -math.pi / 2)],
+                       [pose(MAP, (8, 4), -math.pi / 2)], 1.0, 'carry')
+    assert refused.startswith('robot1_robot2: '), refused
+    assert ex.retire('robot1') and ex.retire('robot2')
+    assert not ex.retire('robot3')                     # still on its way
+    assert ex.index('robot1') is None
+    assert ex.merge([PAIR], [pose(MAP, (14, 4), -math.pi / 2)], [pose(MAP, (8, 4), -math.pi / 2)],
+                    1.0, 'carry') == ''
+    assert ex.paths[ex.index(PAIR)][-1] == (14, 4)
+    i = ex.index(PAIR)
+    for cell in ex.paths[i][1:]:
+        ex.on_pose(i, pose(MAP, cell, -math.pi / 2))
+    ex.agents[i].arrived = True
+    assert ex.retire(PAIR)
+    assert ex.merge(['robot1'], [pose(MAP, (10, 2))], [pose(MAP, (13, 4))], 2.0, 'next') == ''
+    i = ex.index('robot1')
+    assert i == len(ex.agents) - 1 and ex.paths[i][0] == (13, 4) and ex.paths[i][-1] == (10, 2)
+    covers = ex.covers()
+    assert footprint_violations(MAP, ex.paths, covers) == []

@@ -303,11 +303,14 @@ class FleetPlanner(Node):
         return robot
 
     def _on_couplings(self, msg: Couplings) -> None:
-        """Latched pairs become agents (their members are not, meanwhile); released ones go."""
+        """Latched pairs become agents (their members are not, meanwhile); released ones go. The
+        running plan forgets the agents that change hands (FleetExecution.retire): the members
+        at the latch, a released pair once its goal is done."""
         self._couplings = msg
         current = {c.name: c for c in msg.pairs}
+        running = self._running()
         for name in [n for n, r in self.robots.items() if r.spec.members and n not in current]:
-            if self._running() is not None and self._running().index(name) is not None:
+            if running is not None and not running.retire(name):
                 continue                       # its mission ends first (its server is gone)
             robot = self.robots.pop(name)
             robot.client.destroy()
@@ -326,6 +329,11 @@ class FleetPlanner(Node):
             pair = self._add_agent(spec, body)
             if c.robot_a in self.robots and c.robot_b in self.robots:
                 pair.members = (self.robots[c.robot_a], self.robots[c.robot_b])
+            if running is not None:
+                for member in (c.robot_a, c.robot_b):
+                    if not running.retire(member):
+                        self.get_logger().warning(f'{name}: {member} latched while the plan has it '
+                                                  f'moving; it stays in the plan')
             self.get_logger().info(f'{name}: {c.robot_a} and {c.robot_b} latched; planned as one '
                                    f'agent until they undock')
         self.latched_in = {m: n for n, r in self.robots.items() for m in r.spec.members}

@@ -73,7 +73,8 @@ class DependencyGraph:
     def from_paths(cls, paths: Sequence[Sequence[Cell]],
                    covers: Sequence[Sequence[Cell] | None] | None = None) -> 'DependencyGraph':
         """The graph of ``paths``; ``covers[i]`` the cell offsets (dcol, drow) agent i covers
-        around its path's cell (None, or no ``covers``: its cell only)."""
+        around its path's cell (None, or no ``covers``: its cell only; empty: no cell, an agent
+        that left the plan)."""
         if any(len(p) == 0 for p in paths):
             raise ValueError('paths: every agent needs a path of at least one cell (its start)')
         starts = [(int(p[0][0]), int(p[0][1])) for p in paths]
@@ -81,7 +82,7 @@ class DependencyGraph:
 
         def footprint(agent: int, cell: Cell) -> set[Cell]:
             offsets = covers[agent] if covers is not None else None
-            if not offsets:
+            if offsets is None:
                 return {cell}
             return {(cell[0] + dc, cell[1] + dr) for dc, dr in offsets}
 

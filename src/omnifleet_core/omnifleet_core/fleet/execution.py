@@ -171,6 +171,7 @@ class _Agent:
     sent_s: float = math.nan      # when its newest goal was sent
     unanswered_since_s: float = math.nan   # the first send of the goals still unanswered
     unanswered_sends: int = 0     # goals sent since the last answer
+    retired: bool = False         # handed to another commander (see FleetExecution.retire)
 
     @property
     def lost(self) -> bool:
@@ -215,6 +216,8 @@ class FleetExecution:
         self._limits: dict[str, tuple[float, str]] = {}   # goal tag -> (deadline [s], its limit)
         self.expired: dict[str, str] = {}   # goal tag -> its time limit, once passed
         self._index: dict[str, int] = {}
+        self._index_key = (0, 0)
+        self._retired = 0
         self.preempted: dict[str, list[tuple[str, str]]] = {}   # old tag -> [(name, newer tag)]
 
     # ----- planning ------------------------------------------------------------------------------
@@ -250,16 +253,16 @@ class FleetExecution:
 
     def covers(self, added: Sequence['_Agent'] = ()) -> list | None:
         """Per agent (then per ``added`` one) the cell offsets it covers (a coupled pair: the
-        planner's ``pairs``, fleet/pairs.py FootprintPlanner), or None when every agent covers its
-        cell only."""
+        planner's ``pairs``, fleet/pairs.py FootprintPlanner; a retired agent: none), or None when
+        every agent covers its cell only."""
         pairs = getattr(self.planner, 'pairs', None) or {}
-        out = [pairs[a.name].offsets if a.name in pairs else None
+        out = [frozenset() if a.retired else pairs[a.name].offsets if a.name in pairs else None
                for a in list(self.agents) + list(added)]
-        return out if any(out) else None
+        return out if any(o is not None for o in out) else None
 
     def _covered(self, i: int, cell: Cell, covers) -> list[Cell]:
         offsets = covers[i] if covers is not None else None
-        return [(cell[0] + dc, cell[1] + dr) for dc, dr in offsets] if offsets else [cell]
+        return [cell] if offsets is None else [(cell[0] + dc, cell[1] + dr) for dc, dr in offsets]
 
     def _install(self, paths: list[list[Cell]], now_s: float) -> None:
         self.paths = [list(p) for p in paths]
@@ -278,9 +281,30 @@ class FleetExecution:
 
     def index(self, name: str) -> int | None:
         """The agent index of ``name`` (agents are only ever appended), or None."""
-        if len(self._index) != len(self.agents):
-            self._index = {a.name: i for i, a in enumerate(self.agents)}
+        if self._index_key != (len(self.agents), self._retired):
+            self._index = {a.name: i for i, a in enumerate(self.agents) if not a.retired}
+            self._index_key = (len(self.agents), self._retired)
         return self._index.get(name)
+
+    def retire(self, name: str) -> bool:
+        """Agent ``name``, arrived or failed, leaves the plan for another commander (its robot is
+        latched into a pair, or it is a pair that undocked): from now on it covers no cell, the
+        plan forgets it (``index`` no longer finds it), and a later goal for the name adds it
+        afresh from its pose. Returns False, changing nothing, if it is in the plan and not done
+        (moving, held, lost or with a goal running)."""
+        i = self.index(name)
+        if i is None:
+            return True
+        a = self.agents[i]
+        if not (a.arrived or a.failed_reason) or a.lost or a.goal_running:
+            return False
+        a.retired = True
+        self._retired += 1
+        completed = list(self.state.completed)
+        self.graph = DependencyGraph.from_paths(self.paths, self.covers())
+        self.state = AdgState(self.graph)
+        self.state.completed = completed
+        return True
 
     def merge(self, names: Sequence[str], goals: Sequence[Pose2D], poses: Sequence[Pose2D],
               now_s: float, tag: str = '', time_limit_s: float = 2.0,
@@ -339,7 +363,7 @@ class FleetExecution:
                            now_step, self.static_blocked, time_limit_s,
                            names=[a.name for a in self.agents] + [a.name for a in added],
                            covers=self.covers(added),
-                           map_grid=getattr(self.planner, 'grid', None))
+                           map_grid=getattr(self.planner, 'grid', self.grid))
         except MergeError as exc:
             return str(exc)
         n_old = len(self.agents)
@@ -433,6 +457,8 @@ class FleetExecution:
         movers: list[int] = []
         covers = self.covers()
         for i, a in enumerate(self.agents):
+            if a.retired:
+                continue
             if a.arrived or a.failed_reason or (a.lost and not a.rejoin_pending):
                 blocked.update(self._covered(i, self.state.cell(i), covers))
                 if a.lost or a.goal_running:

@@ -134,7 +134,8 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
         time_limit_s: wall-clock bound on the planning.
         names: agent names (existing then new) for the messages.
         covers: per agent (existing then new) the cell offsets it covers, for a coupled pair
-            (fleet/pairs.py); None: its cell only. ``map_grid``, the map, is then where a pair's fit
+            (fleet/pairs.py); None: its cell only; empty: none (an agent that left the plan, see
+            FleetExecution.retire). ``map_grid``, the map (default ``grid``), is where a pair's fit
             and its covered cells are checked.
     Raises:
         MergeError naming the agent when no merged plan was found.
@@ -143,13 +144,12 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
     n_old = len(paths)
     total = n_old + len(new)
     label = (lambda i: names[i]) if names is not None else (lambda i: f'agent {i}')
-    offsets = [tuple(sorted(c)) if c else ONE_CELL
+    offsets = [ONE_CELL if c is None else tuple(sorted(c))
                for c in (covers if covers is not None else [None] * total)]
     if len(offsets) != total:
         raise ValueError(f'covers: one per agent ({total}), got {len(offsets)}')
     footprints = any(o != ONE_CELL for o in offsets)
-    if footprints and map_grid is None:
-        raise ValueError('covers: agents that cover several cells need the map_grid')
+    map_grid = grid if map_grid is None else map_grid
     old = [_cells(p) for p in paths]
     acts = [moves_from_path(i, p) for i, p in enumerate(old)]
     # 1. Trim the executed history.
@@ -288,8 +288,9 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
         raise MergeError(f'{label(i)}: no path to its goal {todo[i][3]} around the robots already '
                          f'moving', i)
     merged = [list(p) for p in final]
-    problems = plan_violations(map_grid if footprints else grid, [p[0] for p in merged],
-                               [p[-1] for p in merged], merged, limit=3)
+    present = [p for p, o in zip(merged, offsets) if o]
+    problems = plan_violations(map_grid if footprints else grid, [p[0] for p in present],
+                               [p[-1] for p in present], present, limit=3)
     if footprints:
         problems += footprint_violations(map_grid, merged, offsets, limit=3)
     if problems:

@@ -171,12 +171,12 @@ def footprint_violations(grid: Grid, paths: Sequence[Sequence[Cell]],
                          covers: Sequence[Iterable[Cell] | None], limit: int = 5) -> list[str]:
     """What is wrong with a plan of agents that cover several cells (empty if nothing): ``paths``
     of reference cells, one per timestep (an agent stays at its last cell after it); ``covers[i]``
-    the offsets agent i covers (None: its cell only). Every covered cell is inside ``grid`` (the
+    the offsets agent i covers (None: its cell only; empty: none). Every covered cell is inside ``grid`` (the
     map) and free; no cell is covered by two agents at one timestep; no two agents each move into
     cells the other covered the step before (they would pass through each other). Written apart
     from the planners (the merge checks its result with it)."""
     out: list[str] = []
-    offsets = [tuple(c) if c else ((0, 0),) for c in covers]
+    offsets = [((0, 0),) if c is None else tuple(c) for c in covers]
     cells = [[(int(p[0]), int(p[1])) for p in path] for path in paths]
 
     def at(i: int, t: int) -> frozenset[Cell]:
