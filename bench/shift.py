@@ -111,10 +111,14 @@ def main(argv=None) -> int:
             if rec['state'] == 'failed':
                 why = re.sub(r'\(\d+, \d+\)|robot\d+|[\d.]+ s', '#', rec['error_msg'].split('; gave up')[0])
                 reasons[why] = reasons.get(why, 0) + 1
-        lines += ['Failures (robots, cells and times as #): '
-                  + '; '.join(f'{n} x "{why}"' for why, n in sorted(reasons.items(), key=lambda kv: -kv[1]))
-                  + (f". Not ended when the drain was over (canceled then): {len(f['unaccounted'])} "
-                     'tasks.' if f['unaccounted'] else '.'), '']
+        parts = []
+        if reasons:
+            parts.append('Failures (robots, cells and times as #): ' + '; '.join(
+                f'{n} x "{why}"' for why, n in sorted(reasons.items(), key=lambda kv: -kv[1])) + '.')
+        if f['unaccounted']:
+            parts.append(f"Not ended when the drain was over (canceled then): "
+                         f"{len(f['unaccounted'])} tasks.")
+        lines += [' '.join(parts), '']
     met = f['all_accounted'] and f['delivered'] == f['accepted'] and collisions.startswith('0 ')
     lines += [('The goal (every accepted task delivered, 0 collisions on ground truth) was met.' if met
                else 'The goal (every accepted task delivered, 0 collisions on ground truth) was NOT met '

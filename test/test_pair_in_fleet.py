@@ -190,15 +190,14 @@ def test_fleet_moves_the_pair_as_one_agent_and_robot3_around_it(fleet):
 
 
 def test_the_pairs_goal_is_merged_while_robot3_moves(fleet):
-    """robot3 leaves for row 2 (crossing row 4 on the way); while it moves, the pair's next carry
-    down row 4 (1.5 m on, to x 7.25 m) is accepted, merged into the plan around robot3's path
-    (omnifleet_core.fleet.merge with footprints), and both arrive, apart on ground truth."""
+    """robot3 leaves for row 12 (a long way, below row 4); while it moves, the pair's next carry down
+    row 4 (1.5 m on, to x 7.25 m) is accepted, merged into the plan around robot3's path
+    (omnifleet_core.fleet.merge with footprints), and arrives; robot3 moves on (the next test)."""
     fleet.reset_gap()
-    started = time.monotonic()
-    handle3 = fleet.spin_until(fleet.client.send_goal_async(fleet_goal({'robot3': (2.75, 1.25, 0.0)})),
+    handle3 = fleet.spin_until(fleet.client.send_goal_async(fleet_goal({'robot3': (6.25, 6.25, 0.0)})),
                                20.0)
     assert handle3.accepted
-    result3 = handle3.get_result_async()
+    fleet.robot3_result = handle3.get_result_async()
     start3 = fleet.fresh_truth()['robot3']
     fleet.spin_while_not(lambda: math.hypot(fleet.truth['robot3'].x - start3.x,
                                             fleet.truth['robot3'].y - start3.y) > 0.2,
@@ -207,21 +206,19 @@ def test_the_pairs_goal_is_merged_while_robot3_moves(fleet):
     handle, response = fleet.send_and_wait(fleet.client, goal, 240)
     assert handle.accepted, fleet.rejection(fleet.rejections, goal)
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
-    r3 = fleet.spin_until(result3, 240)
-    assert r3.status == GoalStatus.STATUS_SUCCEEDED, r3.result.error_msg
-    print(f'robot3 and the pair arrived {time.monotonic() - started:.1f} s after robot3\'s goal')
+    assert not fleet.robot3_result.done(), 'robot3 arrived first: the pair\'s goal was not merged'
     truths = fleet.fresh_truth()
-    t1, t2, t3 = truths['robot1'], truths['robot2'], truths['robot3']
+    t1, t2 = truths['robot1'], truths['robot2']
     mid = ((t1.x + t2.x) / 2, (t1.y + t2.y) / 2)
     assert math.hypot(mid[0] - 7.25, mid[1] - 2.25) < 0.08, mid
-    assert math.hypot(t3.x - 2.75, t3.y - 1.25) < 0.08, t3
-    gaps = {m: fleet.min_gap_between('robot3', m) for m in ('robot1', 'robot2')}
-    assert all(math.isfinite(g) for g in gaps.values()), gaps
-    assert min(gaps.values()) > 0.45, gaps
     fleet.commanders.check()
 
 
 def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_again(fleet):
+    # robot3 still moves (far from the pair, the previous test's goal) through the undock and the
+    # members' next goal: the pair leaves the running plan (FleetExecution.retire) as it undocks, and
+    # the members' goal is merged into that plan.
+    result3 = fleet.robot3_result
     handle, response = fleet.send_and_wait(fleet.undock, Undock.Goal(coupled_name=PAIR,
                                                                      separation_m=0.15), 120)
     assert handle.accepted
@@ -239,11 +236,19 @@ def test_after_undock_fused_poses_agree_with_the_truth_and_members_are_agents_ag
         assert pos < 0.03 and yaw < 1.5 * DEG, (r, pos, math.degrees(yaw))
     # Both are single agents again: the fleet moves them apart along the aisle.
     goal = fleet_goal({'robot1': (4.25, 2.25, -math.pi / 2), 'robot2': (7.25, 2.25, -math.pi / 2)})
+    assert not result3.done(), 'robot3 arrived before the members\' goal: it is not merged'
     handle, response = fleet.send_and_wait(fleet.client, goal, 180)
     assert handle.accepted, fleet.rejection(fleet.rejections, goal)
     assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    r3 = fleet.spin_until(result3, 180)
+    assert r3.status == GoalStatus.STATUS_SUCCEEDED, r3.result.error_msg
     truths = fleet.fresh_truth()
     for r, x in (('robot1', 4.25), ('robot2', 7.25)):
         t = truths[r]
         assert math.hypot(t.x - x, t.y - 2.25) < 0.08, (r, t)
+    assert math.hypot(truths['robot3'].x - 6.25, truths['robot3'].y - 6.25) < 0.08, truths['robot3']
+    # robot3 kept a cell from each member on ground truth since its goal of the previous test.
+    gaps = {m: fleet.min_gap_between('robot3', m) for m in ('robot1', 'robot2')}
+    assert all(math.isfinite(g) for g in gaps.values()), gaps
+    assert min(gaps.values()) > 0.45, gaps
     fleet.commanders.check()

@@ -184,6 +184,7 @@ def test_latched_members_leave_the_plan_and_their_pair_is_merged_where_they_stoo
     for cell in ex.paths[i][1:]:
         ex.on_pose(i, pose(MAP, cell, -math.pi / 2))
     ex.agents[i].arrived = True
+    ex.set_unresponsive(i, 'no pose for 1.2 s', 3.0)     # undocked: the pair's pose stream ended
     assert ex.retire(PAIR)
     assert ex.merge(['robot1'], [pose(MAP, (10, 2))], [pose(MAP, (13, 4))], 2.0, 'next') == ''
     i = ex.index('robot1')

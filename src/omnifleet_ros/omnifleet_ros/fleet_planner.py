@@ -816,7 +816,9 @@ class FleetPlanner(Node):
 
     def _on_answer(self, execution: FleetExecution, i: int, seq: int, token: int, sent: float,
                    future) -> None:
-        robot = self.robots[execution.agents[i].name]
+        robot = self.robots.get(execution.agents[i].name)
+        if robot is None:                   # a pair released since (FleetExecution.retire)
+            return
         try:
             handle = future.result()
         except Exception as exc:  # the transport failed: treat as a rejection
@@ -849,7 +851,9 @@ class FleetPlanner(Node):
                 lambda f, e=execution: self._on_result(e, i, seq, token, f))
 
     def _on_result(self, execution: FleetExecution, i: int, seq: int, token: int, future) -> None:
-        robot = self.robots[execution.agents[i].name]
+        robot = self.robots.get(execution.agents[i].name)
+        if robot is None:                   # a pair released since (FleetExecution.retire)
+            return
         if token == robot.sent:
             robot.liveness.on_goal_ended()
         if execution.finished:
@@ -881,7 +885,7 @@ class FleetPlanner(Node):
                                 step=done, steps=total)
             msg.progress = 1.0 if mission.execution.agents[i].arrived else (
                 done / total if total else 0.0)
-            pose = self.robots[name].pose
+            pose = self.robots[name].pose if name in self.robots else None
             if pose is not None:
                 msg.pose = pose_to_waypoint(pose)
             out.append(msg)
@@ -898,11 +902,11 @@ class FleetPlanner(Node):
         code, message = execution.error(mission.goal_id)
         result = Result(error_code=int(code), error_msg=message)
         for o in execution.outcomes(mission.goal_id):
-            robot = self.robots[o.name]
+            robot = self.robots.get(o.name)      # (a pair released since has gone)
             # An arrived robot's final pose is the one its navigate server judged the arrival on
             # (this node's latest odometry may be a few messages behind).
-            pose = robot.arrived_pose if (o.error_code == MissionError.NONE
-                                          and robot.arrived_pose is not None) else robot.pose
+            pose = None if robot is None else robot.arrived_pose if (
+                o.error_code == MissionError.NONE and robot.arrived_pose is not None) else robot.pose
             result.outcomes.append(RobotOutcome(
                 name=o.name, error_code=int(o.error_code), error_msg=o.error_msg,
                 final_pose=pose_to_waypoint(pose) if pose is not None else Waypoint()))
@@ -955,6 +959,8 @@ class FleetPlanner(Node):
         markers = MarkerArray()
         markers.markers.append(Marker(action=Marker.DELETEALL))
         for i, name in enumerate(a.name for a in execution.agents):
+            if execution.agents[i].retired or name not in self.robots:
+                continue                    # out of the plan: its robots have another commander
             path = Path()
             path.header.frame_id = 'map'
             path.header.stamp = now.to_msg()
@@ -993,6 +999,8 @@ class FleetPlanner(Node):
             return
         execution.cancel()
         for a in execution.agents:           # stop every robot of the plan where it is
+            if a.name not in self.robots:
+                continue
             handle = self.robots[a.name].handle
             if handle is not None:
                 handle.cancel_goal_async()

@@ -288,15 +288,16 @@ class FleetExecution:
 
     def retire(self, name: str) -> bool:
         """Agent ``name``, arrived or failed, leaves the plan for another commander (its robot is
-        latched into a pair, or it is a pair that undocked): from now on it covers no cell, the
-        plan forgets it (``index`` no longer finds it), and a later goal for the name adds it
-        afresh from its pose. Returns False, changing nothing, if it is in the plan and not done
-        (moving, held, lost or with a goal running)."""
+        latched into a pair, or it is a pair that undocked: its pose stream has ended, so it may
+        be unresponsive by now): from now on it covers no cell, the plan forgets it (``index`` no
+        longer finds it), and a later goal for the name adds it afresh from its pose. Returns
+        False, changing nothing, if it is in the plan and not done (moving, held, lost on its way,
+        or with a goal running)."""
         i = self.index(name)
         if i is None:
             return True
         a = self.agents[i]
-        if not (a.arrived or a.failed_reason) or a.lost or a.goal_running:
+        if not (a.arrived or a.failed_reason) or a.goal_running:
             return False
         a.retired = True
         self._retired += 1
