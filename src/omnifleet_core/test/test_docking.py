@@ -213,17 +213,37 @@ def test_coupled_pair_follows_the_square():
     assert run.metrics.final_position_error_m < 0.011
 
 
-def test_a_bump_before_the_first_tick_counts_as_a_miss():
+def test_bumps_are_detected_from_the_sensor_against_odometry():
+    from omnifleet_core.docking import BumpDetector
+    g = DockGeometry(DockMode.LATERAL)
+    docked = g.docked_offset
+    out = g.outward
+
+    def at(gap_m, across_m=0.0):
+        return Pose2D(docked.x + out[0] * gap_m + out[1] * across_m,
+                      docked.y + out[1] * gap_m - out[0] * across_m, docked.theta)
+    d = BumpDetector(g)
+    assert d.check(at(0.002), at(0.003)) is None              # sensor noise: no bump
+    assert d.check(at(0.10), at(0.12)) is None                # far from contact: not a rebound
+    bump = d.check(at(0.0, 0.008), at(0.010, 0.008))          # sprung back 1 cm at contact
+    assert bump is not None and abs(bump.jump_m - 0.010) < 1e-9 and d.bumps == 1
+    assert 'longitudinal error +8.0 mm' in bump.reason, bump.reason
+    assert d.check(at(0.0), at(0.012)) is None                # still the same contact
+    assert d.check(at(0.03), at(0.03)) is None                # backed off: separated
+    assert d.check(at(0.0), at(0.011)) is not None and d.bumps == 2
+
+
+def test_a_sensed_rebound_while_interlocking_is_a_miss():
     from omnifleet_core.docking import DockingSequence, RelativePoseReading
     g = DockGeometry(DockMode.LATERAL)
-    reading = [RelativePoseReading(0.0, Pose2D(0.03, 0.50, 0.0))]       # 5 cm off staging
-    seq = DockingSequence(g, bumps_before=2)
-    _, status = seq.update(0.0, None, reading, False, 3, 'heading error +2.00 deg (limit 1.0 deg)')
-    assert status.retry == 1 and status.state is DockState.STAGING
-    assert 'heading error +2.00 deg' in status.misses[0]
-    unknown = DockingSequence(g)                  # baseline taken at the first tick
-    _, status = unknown.update(0.0, None, reading, False, 3, '')
-    assert status.retry == 0
+    seq = DockingSequence(g)
+    seq.state = DockState.INTERLOCKING
+    seq.update(0.0, None, [RelativePoseReading(0.0, g.docked_offset)], False)
+    ux, uy = g.outward
+    back = Pose2D(g.docked_offset.x + 0.01 * ux, g.docked_offset.y + 0.01 * uy, g.docked_offset.theta)
+    _, status = seq.update(0.05, Pose2D(), [RelativePoseReading(0.05, back)], False)
+    assert status.retry == 1 and status.state is DockState.STAGING and seq.bumps == 1
+    assert 'pushed back 10.0 mm' in status.misses[0], status.misses
 
 
 def test_a_continued_push_after_a_bump_is_the_same_bump():

@@ -18,8 +18,10 @@ A dock runs in three stages:
   3. the fine stage (omnifleet_core/docking/sequence.py) on robot_b's wheel odometry (``odom_topic``)
      and its relative-pose sensor (/<robot_b>/dock_sensor, readings of robot_a's beacon), publishing
      /<robot_b>/cmd_vel at the control rate, until /<robot_b>/latch_engaged (std_msgs/Bool) is true;
-     a bump (simulation: /<robot_b>/latch_state counts them; hardware: an interlocking phase that
-     overruns) backs off to staging and retries.
+     a bump (seen as robot_b does on a robot: its relative-pose sensor shows it sprung back from
+     contact while its odometry did not move it, omnifleet_core/docking/bump.py) or an interlocking
+     phase that overruns backs off to staging and retries. Nothing simulator-only is read: the same
+     dock runs through mock_bridge and through serial_bridge and the firmware.
   A dock whose robot_b has no dock_sensor or no latch_engaged publisher is aborted (INVALID_GOAL,
   the missing sensor named) before stage 1: no robot moves.
 Coupled motion: one controller for the pair; the pair pose from the least-squares odometry of the six
@@ -53,7 +55,7 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
-from omnifleet_interfaces.msg import Coupling, Couplings, GoalRejection, LatchState, RobotModes
+from omnifleet_interfaces.msg import Coupling, Couplings, GoalRejection, RobotModes
 from omnifleet_interfaces.srv import ClaimRobots
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
@@ -115,7 +117,6 @@ class _Member:
         self.pose_inbox = PoseInbox()
         self.odom_inbox = self.pose_inbox      # a separate one when odom is not the pose topic
         self.wheel_inbox = MessageInbox(JointState)
-        self.latch = LatchState()                # simulation diagnostics (bumps), if published
         self.engaged = False                     # the latch sensor
         self.engaged_time = -math.inf
         self.odom_history = OdometryHistory(100)   # (header stamp [s], odom pose): 2 s at 50 Hz
@@ -268,8 +269,6 @@ class DockCoordinator(Node):
                          'dock', on_odom, callback_group=g, raw=True)
         qos.subscription(self, JointState, f'/{name}/wheel_states', 'wheel_states', 'dock',
                          m.wheel_inbox.on_raw, callback_group=g, raw=True)
-        qos.subscription(self, LatchState, f'/{name}/latch_state', 'latch_state', 'dock',
-                         lambda msg, m=m: setattr(m, 'latch', msg), callback_group=g)
         qos.subscription(self, Bool, f'/{name}/latch_engaged', 'latch_engaged', 'dock',
                          lambda msg, m=m: self._on_engaged(m, msg), callback_group=g)
         qos.subscription(self, PoseStamped, f'/{name}/dock_sensor', 'dock_sensor', 'dock',
@@ -481,7 +480,6 @@ class DockCoordinator(Node):
                                       f'the fine stage takes over')
         # 2. Arm the latch.
         d.stage = 'arming'
-        bumps_before = b.latch.bumps
         answer = await b.latch_client.call_async(SetBool.Request(data=True))
         if not answer.success:
             return self._dock_result(gh, d, DockError.LATCH_FAILED, answer.message)
@@ -490,8 +488,7 @@ class DockCoordinator(Node):
         d.sequence = DockingSequence(
             d.geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses,
                            sensor_timeout_s=float(self.sensor_timeout_s)),
-            AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT,
-            bumps_before=bumps_before)
+            AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT)
         b.readings.clear()
         d.t0 = time.monotonic()
         d.last_odom = b.odom
@@ -571,9 +568,7 @@ class DockCoordinator(Node):
         b.readings.clear()
         # Only a sensor state received after arming counts (an old one may predate a release).
         engaged = b.engaged and b.engaged_time > d.t0
-        latch = b.latch
-        cmd, status = d.sequence.update(now - d.t0, increment, readings, engaged, latch.bumps,
-                                        latch.last_bump_reason)
+        cmd, status = d.sequence.update(now - d.t0, increment, readings, engaged)
         previous = d.last_status
         d.last_status = status
         if previous is not None and status.retry > previous.retry:

@@ -1,6 +1,7 @@
 """Docking (pure Python): geometry, the relative-pose sensor, soft alignment, the latch, the retry
 sequence and the coupled pair's kinematics. See each module's docstring."""
 from omnifleet_core.docking.alignment import AlignerConfig, FineAligner, RelativePoseFilter
+from omnifleet_core.docking.bump import Bump, BumpConfig, BumpDetector
 from omnifleet_core.docking.coupled import (CoupledBody, LatchedMemberWheels, PairOdometry,
                                            dead_zone_inverse, member_twist)
 from omnifleet_core.docking.geometry import DockErrors, DockGeometry, DockMode, dock_mode
@@ -10,7 +11,7 @@ from omnifleet_core.docking.sensor import (RelativePoseReading, RelativePoseSens
 from omnifleet_core.docking.sequence import (DockError, DockingSequence, DockState, SequenceConfig,
                                              SequenceStatus)
 
-__all__ = ['AlignerConfig', 'FineAligner', 'RelativePoseFilter', 'CoupledBody', 'LatchedMemberWheels',
+__all__ = ['AlignerConfig', 'Bump', 'BumpConfig', 'BumpDetector', 'FineAligner', 'RelativePoseFilter', 'CoupledBody', 'LatchedMemberWheels',
            'PairOdometry',
            'dead_zone_inverse', 'member_twist', 'DockErrors', 'DockGeometry', 'DockMode', 'dock_mode',
            'CaptureEnvelope', 'ContactRecord', 'LatchEvent', 'SimulatedLatch', 'RelativePoseReading',

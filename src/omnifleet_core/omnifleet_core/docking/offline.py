@@ -80,9 +80,7 @@ def run_docking(mode: DockMode | int, first_stage_error: Pose2D, noise: str | No
         increment = pose_b.relative_to(last_odom)
         last_odom = pose_b
         readings = sensor.poll(plant.time_s, plant.true_pose(0), plant.true_pose(1))
-        bump_reason = latch.contacts[-1].reason if latch.contacts else ''
-        cmd, status = seq.update(plant.time_s - t0, increment, readings, latch.engaged, latch.bumps,
-                                 bump_reason)
+        cmd, status = seq.update(plant.time_s - t0, increment, readings, latch.engaged)
         if status.done:
             break
         plant.command(1, saturate_wheel_speeds(inverse_kinematics(cmd.vx, cmd.vy, cmd.wz, params),

@@ -9,13 +9,15 @@ States (the Dock action's feedback states, plus the two ends):
   INTERLOCKING  close in at the closing speed, still correcting, until the latch engages;
   COUPLED       latched: done, success;
   FAILED        with an error code (the Dock action's result codes) and a reason.
-A bump (the latch reports contact without engagement) or an interlocking phase that overruns backs
+A bump (docking/bump.py: the relative-pose sensor sees robot_b sprung back from contact, which its
+odometry did not see; the latch switch stayed open) or an interlocking phase that overruns backs
 robot_b off to staging (STAGING again, retry + 1); after ``max_retries`` retries the sequence fails
 with LATCH_FAILED and the last miss's reason. No reading for ``sensor_timeout_s`` fails it with
 ALIGNMENT_FAILED, as does an alignment that does not converge within ``align_timeout_s``.
 
 The sequence is pure: each control tick gives it the time, robot_b's odometry increment, the sensor
-readings that arrived and the latch's state; it returns robot_b's body twist.
+readings that arrived and the latch switch; it returns robot_b's body twist. It reads nothing a
+robot does not sense (no simulator state).
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ from typing import Sequence
 
 from omnifleet_core.control.base import ControlCommand
 from omnifleet_core.docking.alignment import AlignerConfig, FineAligner, RelativePoseFilter
+from omnifleet_core.docking.bump import BumpConfig, BumpDetector
 from omnifleet_core.docking.geometry import DockErrors, DockGeometry
 from omnifleet_core.docking.sensor import RelativePoseReading
 from omnifleet_core.geometry import Pose2D
@@ -99,20 +102,18 @@ class DockingSequence:
 
     def __init__(self, geometry: DockGeometry, config: SequenceConfig = SequenceConfig(),
                  aligner: AlignerConfig = AlignerConfig(), params: RobotParams = DEFAULT_ROBOT,
-                 filter_gain: float = 0.25, bumps_before: int | None = None):
-        """``bumps_before``: the latch's bump counter before it was armed (a contact between arming
-        and the first tick then counts as a miss); None = its value at the first tick."""
+                 filter_gain: float = 0.25, bump: BumpConfig = BumpConfig()):
         self.geometry = geometry
         self.config = config
         self.aligner = FineAligner(geometry, aligner, params)
         self.filter = RelativePoseFilter(filter_gain)
+        self.bump = BumpDetector(geometry, bump)
         self.state = DockState.STAGING
         self.retry = 0
         self.misses: list[str] = []
         self._t_start: float | None = None
         self._phase_start = 0.0
         self._settled = 0
-        self._bumps_seen: int | None = bumps_before
         self.status = SequenceStatus(DockState.STAGING, 0, None)
 
     @property
@@ -145,23 +146,31 @@ class DockingSequence:
         self._enter(DockState.STAGING, t_s)
         return None
 
+    @property
+    def bumps(self) -> int:
+        """The bumps detected so far."""
+        return self.bump.bumps
+
     def update(self, t_s: float, odom_increment: Pose2D | None,
-               readings: Sequence[RelativePoseReading], latch_engaged: bool, bumps: int,
-               bump_reason: str = '') -> tuple[ControlCommand, SequenceStatus]:
+               readings: Sequence[RelativePoseReading], latch_engaged: bool
+               ) -> tuple[ControlCommand, SequenceStatus]:
         """One control tick at time ``t_s`` [s]: robot_b's odometry pose change since the last tick
-        (its own frame), the sensor readings that arrived, the latch state (engaged, bump counter,
-        the last bump's reason)."""
+        (its own frame), the sensor readings that arrived (robot_b's pose in robot_a's frame, carried
+        to now by its odometry), the latch switch."""
         if self.state in (DockState.COUPLED, DockState.FAILED):
             return ControlCommand(), self.status
         c = self.config
         if self._t_start is None:
             self._t_start = t_s
             self._phase_start = t_s
-            if self._bumps_seen is None:
-                self._bumps_seen = bumps
         if odom_increment is not None:
             self.filter.predict(odom_increment)
+        bump = None
         for r in readings:
+            if self.state is DockState.INTERLOCKING and self.filter.pose is not None and bump is None:
+                bump = self.bump.check(self.filter.pose, r.pose)
+                if bump is not None:
+                    self.filter.reset()         # the pose jumped: start again from the readings
             self.filter.correct(r)
         est = self.filter.pose
         if latch_engaged:
@@ -170,10 +179,8 @@ class DockingSequence:
                                          self.aligner.errors(est) if est is not None else None,
                                          done=True, misses=list(self.misses))
             return ControlCommand(), self.status
-        if bumps > (self._bumps_seen or 0):
-            self._bumps_seen = bumps
-            failed = self._miss(f'bumped without latching: {bump_reason or "outside the capture envelope"}',
-                                t_s)
+        if bump is not None:
+            failed = self._miss(f'bumped without latching: {bump.reason}', t_s)
             if failed:
                 return failed
         last = self.filter.last_reading_s
