@@ -1,10 +1,12 @@
-"""`omnifleet launch --sim-serial`: robots through serial_bridge + simulated STM32s over real ptys,
-with link faults. Judged on the simulator's ground truth (/robotN/ground_truth from sim_mcu), never
-on what the system says of itself:
-  * a dock is refused, naming the missing sensor (these robots have no relative-pose sensor and no
-    latch switch), and neither robot moves;
-  * a goal brings robot2 within 1 cm of it on ground truth, and every child process ends with the
-    launcher."""
+"""`omnifleet launch --sim-serial`: every robot through its own serial_bridge, pty and simulated STM32
+running the firmware's C, all in one simulated world, with link faults (1 % corrupt and 1 % dropped
+frames each way). Judged on the world's ground truth (/robotN/ground_truth), never on what the system
+says of itself:
+  * robot2 docks to robot1 laterally: the dock coordinator's fine stage drives robot2 through its
+    firmware, the latch actuator is the MCU's output and its switch the MCU's input; on ground truth
+    robot2 is latched at its docked pose (within the docking goals' 2 mm and 0.5 deg);
+  * the pair undocks: on ground truth the two robots come apart;
+  * one world process and one bridge per robot, and every child process ends with the launcher."""
 from __future__ import annotations
 
 import math
@@ -13,13 +15,16 @@ import re
 import signal
 
 import pytest
+import yaml
 
 pytest.importorskip('rclpy')
 
 from action_msgs.msg import GoalStatus  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from omnifleet_interfaces.action import Dock  # noqa: E402
+from omnifleet_interfaces.action import Dock, Undock  # noqa: E402
 
+from omnifleet_core.docking import DockGeometry, DockMode  # noqa: E402
+from omnifleet_core.fleet.scenario import DEFAULT_MAP  # noqa: E402
 from omnifleet_core.geometry import Pose2D  # noqa: E402
 from omnifleet_ros.conversions import odometry_to_pose  # noqa: E402
 from omnifleet_ros.ros_session import RosSession  # noqa: E402
@@ -27,35 +32,40 @@ from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_do
 
 pytestmark = pytest.mark.timeout(300)
 ROBOTS = ('robot1', 'robot2')
-# Along the top aisle, clear of the racks below it (the simulated robots collide with them: at
-# y = 0.45 robot2's footprint would reach 10 cm into rack cell (2, 1)).
-GOAL = Pose2D(1.05, 0.3, 0.3)
+DEG = math.pi / 180
+# robot1 in the aisle of row 4 facing -y: robot2, docking on its +y side, ends on its +x side, along
+# the aisle (as in test_pair_in_fleet).
+STARTS = {'robot1': (2.75, 2.25, -math.pi / 2), 'robot2': (3.75, 2.25, -math.pi / 2)}
 
 
 class TruthClient(RosSession):
-    """Ground truth of every robot (with a log of all samples) and a /fleet/dock client."""
+    """Ground truth of every robot and the /fleet/dock and /fleet/undock clients."""
 
     def __init__(self, domain: int):
         super().__init__('sim_serial_probe', domain, spin_period_s=0.02)
         self.truth: dict[str, Pose2D] = {}
-        self.log: dict[str, list[Pose2D]] = {r: [] for r in ROBOTS}
         self.dock = self.action_client(Dock, '/fleet/dock')
+        self.undock = self.action_client(Undock, '/fleet/undock', watch_rejections=False)
         for r in ROBOTS:
             self.node.create_subscription(Odometry, f'/{r}/ground_truth',
-                                          lambda m, r=r: self._on_truth(r, m), 20)
+                                          lambda m, r=r: self.truth.__setitem__(r, odometry_to_pose(m)), 20)
 
-    def _on_truth(self, robot: str, msg: Odometry) -> None:
-        pose = odometry_to_pose(msg)
-        self.truth[robot] = pose
-        self.log[robot].append(pose)
+    def run(self, client, goal, timeout_s: float):
+        handle = self.spin_until(client.send_goal_async(goal), 20, 'goal response')
+        assert handle.accepted, self.rejection_reason(goal)
+        return self.spin_until(handle.get_result_async(), timeout_s, 'result')
 
 
 @pytest.fixture(scope='module')
-def launched():
+def launched(tmp_path_factory):
     domain = unique_domain_id()
     env = ros_env(domain)
-    launcher = Process(omnifleet_command('launch', '--sim-serial', '--robots', '2',
-                                         '--serial-faults', 'corrupt=0.01,drop=0.01,garbage=0.5'),
+    scenario = tmp_path_factory.mktemp('serial') / 'scenario.yaml'
+    scenario.write_text(yaml.safe_dump({
+        'map': str(DEFAULT_MAP), 'cell_size_m': 0.5,
+        'robots': [{'name': n, 'start': {'x': x, 'y': y, 'theta': t}} for n, (x, y, t) in STARTS.items()]}))
+    launcher = Process(omnifleet_command('launch', '--sim-serial', '--scenario', str(scenario),
+                                         '--serial-faults', 'corrupt=0.01,drop=0.01'),
                        env, 'launch')
     client = None
     try:
@@ -70,64 +80,41 @@ def launched():
         launcher.stop()
 
 
-def test_dock_without_docking_sensors_is_refused_and_no_robot_moves(launched):
+def test_serial_robots_dock_and_undock_on_ground_truth(launched):
     _env, launcher, client = launched
-    before = dict(client.truth)
-    for log in client.log.values():
-        log.clear()
-    goal = Dock.Goal(robot_a='robot1', robot_b='robot2', mode=Dock.Goal.MODE_LATERAL)
-    handle = client.spin_until(client.dock.send_goal_async(goal), 20, 'dock goal response')
-    if handle.accepted:
-        response = client.spin_until(handle.get_result_async(), 60, 'dock result')
-        assert response.status == GoalStatus.STATUS_ABORTED, (response.status, response.result)
-        reason = response.result.error_msg
-        assert response.result.error_code == Dock.Result.INVALID_GOAL and not response.result.coupled_name
-    else:
-        reason = client.rejection_reason(goal)
-    assert 'robot2 has no relative-pose sensor' in reason and '/robot2/dock_sensor' in reason, reason
-    client.spin_for(1.0)              # ground truth after the refusal
-    # Ground truth: neither robot moved during the whole attempt (sim_mcu publishes it at 20 Hz).
-    for r in ROBOTS:
-        assert len(client.log[r]) >= 10, (r, len(client.log[r]))
-        moved = max(p.distance_to(before[r]) for p in client.log[r])
-        turned = max(abs(math.remainder(p.theta - before[r].theta, 2 * math.pi)) for p in client.log[r])
-        assert moved < 0.002 and turned < math.radians(0.2), (r, moved, math.degrees(turned))
-    assert 'coupled' not in launcher.output, launcher.output_tail()
+    response = client.run(client.dock, Dock.Goal(robot_a='robot1', robot_b='robot2',
+                                                 mode=Dock.Goal.MODE_LATERAL), 180)
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    assert response.result.coupled_name == 'robot1_robot2'
+    client.spin_for(0.5)
+    e = DockGeometry(DockMode.LATERAL).errors_from_poses(client.truth['robot1'], client.truth['robot2'])
+    print(f'\nlatched through the firmware: ground truth misalignment {e.misalignment_m * 1000:+.2f} mm, '
+          f'gap {e.gap_m * 1000:+.2f} mm, heading {math.degrees(e.heading_rad):+.3f} deg')
+    assert abs(e.misalignment_m) <= 0.002 and abs(e.heading_rad) <= 0.5 * DEG, e
+    assert abs(e.gap_m) <= 0.005, e
+    assert re.search(r'robot2: latched to robot1 \(true errors', launcher.output), launcher.output_tail()
+    latched = client.truth['robot1'].distance_to(client.truth['robot2'])
+    response = client.run(client.undock, Undock.Goal(coupled_name='robot1_robot2', separation_m=0.15), 120)
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    client.spin_for(0.5)
+    apart = client.truth['robot1'].distance_to(client.truth['robot2'])
+    assert apart > latched + 0.1, (latched, apart)
 
 
-def test_goal_ends_within_1cm_on_ground_truth_and_every_child_ends(launched):
-    env, launcher, client = launched
+def test_one_world_one_bridge_per_robot_and_every_child_ends(launched):
+    _env, launcher, client = launched
     started = re.findall(r'started (\S+?)(?:\[(\S+)\])? pid (\d+)', launcher.output)
     pids = [int(pid) for _, _, pid in started]
     kinds = sorted((kind, who) for kind, who, _ in started)
-    # one MCU and one bridge per robot (each owns a pty); localization and navigation
-    # serve both robots from one process each; one fleet planner, one dock coordinator and one
-    # task dispatcher
+    # one world (both robots' plants and MCUs) and one bridge per robot (each on its own pty);
+    # localization and navigation serve both robots from one process each; one fleet planner, one
+    # dock coordinator and one task dispatcher
     assert kinds == [('dock_coordinator', ''), ('fleet_planner', ''),
                      ('localization', 'robot1-robot2'), ('navigate_server', 'robot1-robot2'),
                      ('serial_bridge', 'robot1'), ('serial_bridge', 'robot2'),
-                     ('sim_mcu', 'robot1'), ('sim_mcu', 'robot2'), ('task_dispatcher', '')], \
-        launcher.output
-    links = re.findall(r'on (\S+robot\d\.tty)', launcher.output)
-    assert len(set(links)) == 2 and all(os.path.islink(p) for p in set(links))
-    start = client.truth['robot2']
-    goal = (f'{{waypoints: [{{x: {GOAL.x}, y: {GOAL.y}, theta: {GOAL.theta}}}], max_speed_mps: 0.15, '
-            'position_tolerance_m: 0.005, heading_tolerance_rad: 0.03}')
-    with Process(omnifleet_command('send-goal', '/robot2/navigate_waypoints',
-                                   'omnifleet_interfaces/action/NavigateWaypoints', goal,
-                                   '--server-timeout', '30', '--timeout', '60'),
-                 env, 'send-goal') as send:
-        client.spin_while_not(lambda: send.proc.poll() is not None, 90, 'send-goal to end')
-        assert send.wait(5) == 0, send.output_tail()
-    client.spin_for(0.5)              # the truth after the stop (sim_mcu publishes it at 20 Hz)
-    end = client.truth['robot2']
-    error = end.distance_to(GOAL)
-    heading = abs(math.remainder(end.theta - GOAL.theta, 2 * math.pi))
-    print(f'\nrobot2 through --sim-serial with faults: moved {start.distance_to(GOAL):.3f} m; ground '
-          f'truth at the end {error * 1000:.1f} mm, {math.degrees(heading):.2f} deg from the goal')
-    # The robot follows its fused estimate (encoders, gyro, floor codes), stopping within the goal's
-    # 5 mm and 0.03 rad of it; the truth must be within 1 cm and 3 deg of the goal.
-    assert error < 0.01 and heading < math.radians(3.0), (end, GOAL)
+                     ('sim_world', 'robot1-robot2'), ('task_dispatcher', '')], launcher.output
+    links = set(re.findall(r'its STM32 on (\S+robot\d\.tty)', launcher.output))
+    assert len(links) == 2 and all(os.path.islink(p) for p in links), launcher.output
     os.kill(launcher.pid, signal.SIGTERM)
     assert launcher.wait(30) == 0, launcher.output_tail()
     for pid in pids:

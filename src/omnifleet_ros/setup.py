@@ -15,7 +15,6 @@ NODES = {
     'task_dispatcher': 'omnifleet_ros.task_dispatcher:main',
     'recorder': 'omnifleet_ros.recorder:main',
     'serial_bridge': 'omnifleet_ros.serial_bridge:main',
-    'sim_mcu': 'omnifleet_ros.sim_mcu:main',
     'contact_watch': 'omnifleet_ros.contact_watch:main',
     'omnifleet': 'omnifleet_ros.cli:main',
 }

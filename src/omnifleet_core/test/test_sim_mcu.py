@@ -134,14 +134,13 @@ def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
     from omnifleet_core.geometry import Pose2D
     from omnifleet_core.kinematics import inverse_kinematics
     from omnifleet_core.planning.grid import load_map
-    from omnifleet_core.sim.contacts import CollisionMonitor, ContactKind
+    from omnifleet_core.sim.contacts import ContactKind
     from omnifleet_core.sim.plant import Plant
 
     plant = Plant(Pose2D(0.75, 0.25, math.pi / 2), 'ideal_motor')      # the firmware's PID needs a motor lag
-    monitor = CollisionMonitor(plant.fleet, load_map(DEFAULT_MAP))
     counts_per_rad = 3960 / (2 * math.pi)
     targets = tuple(int(w * counts_per_rad) for w in inverse_kinematics(0.2, 0.0, 0.0))
-    with SimulatedMcu(plant, link_path=str(tmp_path / 'tty'), seed=1, contacts=monitor) as mcu:
+    with SimulatedMcu(plant, link_path=str(tmp_path / 'tty'), seed=1, grid=load_map(DEFAULT_MAP)) as mcu:
         with serial.Serial(mcu.port, 115200, timeout=0.01) as port:
             good = HelloFrame(1, 1e-4, 1e-3, 0.0, 1 / 7260, 6000.0, command_timeout_ms=200)
             _exchange(port, [good], 0, until=_has_ack)
@@ -150,9 +149,9 @@ def test_a_robot_driven_into_a_rack_through_the_mcu_stops_there(tmp_path):
             while time.monotonic() < end and (hit_s is None or time.monotonic() < hit_s + 1.0):
                 _exchange(port, [CommandFrame(seq, targets)], 0.05)
                 seq += 1
-                if hit_s is None and monitor.collisions:
+                if hit_s is None and mcu.world.contacts.collisions:
                     hit_s = time.monotonic()
-            [hit] = mcu.take_collisions()
+            [hit] = mcu.world.take_collisions()
             with mcu.lock:
                 pose = plant.true_pose()
     assert hit.kind is ContactKind.OBSTACLE and hit.cell == (1, 1)

@@ -1,4 +1,10 @@
-"""mock_bridge: the plant simulator as a node, standing in for the STM32 and the robot.
+"""mock_bridge: the simulated world as a node (omnifleet_core/sim/world.py), standing in for the robots.
+
+Each robot it hosts is driven one of two ways (parameter ``serial_links``): in-process, this node being
+its bridge (the topics below), or through a pty at its link path behind which a simulated STM32 runs the
+firmware's own C (omnifleet_core/sim/mcu.py; all of this world's boards in one thread), a
+``serial_bridge`` on that pty being its bridge (cmd_vel, odom, wheel_states, imu, latch, latch_engaged,
+its TF). Either way it is the same world: its contacts, its latch and dock sensor, its ground truth.
 
 Topics, per robot (relative to the robot's namespace):
   cmd_vel       in   geometry_msgs/Twist     body-frame twist [m/s, rad/s]; stale after cmd_timeout_s
@@ -27,7 +33,11 @@ Topics, per robot (relative to the robot's namespace):
 And for all hosted robots together: /tf (one tf2_msgs/TFMessage per step: each robot's
 <robot>/odom -> <robot>/base_link from its odometry and its wheel joints, stamped like odom),
 /tf_static (the sensor and latch links), /diagnostics (1 Hz: steps, dropped commands, latch).
-Docking in simulation: the two robots must be hosted by one mock_bridge process (one plant). An armed
+For a robot behind a serial link this node publishes only what the world knows and a robot's own
+electronics do not report: ground_truth, fiducials (a camera node's on a robot), dock_sensor (the dock
+beacon pair, read while the MCU's latch actuator is on), latch_state (simulation diagnostics); the
+latch's actuator is the MCU's output pin, its switch the MCU's input pin.
+Docking in simulation: the two robots must be hosted by one mock_bridge process (one world). An armed
 latch faces the nearest robot: LATERAL when on its +y side, LONGITUDINAL when behind it; at contact it
 engages only inside the capture envelope (omnifleet_core/docking/latch.py), otherwise the robots bump
 (this robot is pushed back 1 cm); once engaged the plant moves the pair rigidly (FleetPlant.couple).
@@ -44,7 +54,9 @@ cmd_vel that would push further into the contact is not obeyed (wheels held at z
 moves away is. A latched pair is no collision; a missed dock (the latch's bump) is one, of kind
 DOCKING, answered by the latch's rebound.
 
-Parameters: robots (string[]), initial_poses (double[], x, y, theta per robot, map frame), map
+Parameters: robots (string[]), serial_links (string[]: per robot the path of the pty symlink its
+simulated MCU creates, '' = driven in-process; empty = all in-process), serial_faults (the links'
+fault spec, omnifleet_core.sim.mcu.LinkFaults, e.g. "corrupt=0.01,drop=0.01"), initial_poses (double[], x, y, theta per robot, map frame), map
 (file; '' = none), cell_size_m (of a .map file, 0.5), noise_profile, seed, publish_rate_hz, cmd_timeout_s, speed_scales (double[], live),
 initial_odom_errors (double[], x, y, theta per robot: where each robot's odometry starts relative to
 its true initial pose, map frame; a robot that starts mislocalized, e.g. to produce first-stage docking
@@ -57,7 +69,8 @@ omnifleet_core.state_file; a fleet at rest writes nothing); a bridge started wit
 takes them from it instead of initial_poses (the launcher's restart): the robots stand where they
 were at most STATE_PERIOD_S before it died (2 cm at 0.2 m/s; exactly, if they stood still), wheels at
 rest, truth, odometry and encoder counts of one instant going on from there. Not kept: latches (a
-restarted bridge has every latch released), noise states.
+restarted bridge has every latch released), noise states. (Not with serial links: the odometry of
+those robots is their serial_bridge's.)
 """
 from __future__ import annotations
 
@@ -77,16 +90,14 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from omnifleet_core.estimation.measurements import FiducialSighting
-from omnifleet_core.docking import (DockGeometry, DockMode, LatchEvent, RelativePoseSensor,
-                                    SimulatedLatch)
+from omnifleet_core.docking import LatchEvent
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
 from omnifleet_core.odometry import WheelOdometry
 from omnifleet_core.robot import DEFAULT_ROBOT
-from omnifleet_core.sim import FleetPlant
-from omnifleet_core.sim.sensors import FleetSensors
+from omnifleet_core.sim.mcu import BoardLoop, LinkFaults, SimulatedMcu
+from omnifleet_core.sim.world import SimWorld
 from omnifleet_core.state_file import read_state, write_state
-from omnifleet_core.sim.contacts import CollisionMonitor
 from omnifleet_ros.collisions import CollisionReporter, declare_map
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
 from omnifleet_ros.diagnostics import OK, WARN, Diagnostics, status
@@ -109,34 +120,33 @@ def _descriptor(text: str) -> ParameterDescriptor:
 
 
 class _Robot:
-    def __init__(self, node: Node, name: str, prefix: str, frame: str, pose: Pose2D):
+    def __init__(self, node: Node, name: str, prefix: str, frame: str, pose: Pose2D, link: str):
         self.name = name
         self.frame = frame
+        self.link = link                     # '' = driven in-process, else its MCU's pty link
         self.odometry = WheelOdometry(DEFAULT_ROBOT, pose)
         self.last_cmd_time = -math.inf
         self.last_counts: np.ndarray | None = None
         self.bad_commands = 0
         self.bad_commands_reported = 0
-        self.streams = RobotStreams(node, prefix, frame, track_listeners=True)  # odom, wheel_states, imu
+        # odom, wheel_states, imu: this node's only for a robot it drives (else its serial_bridge's)
+        self.streams = RobotStreams(node, prefix, frame, track_listeners=True) if not link else None
         self.truth_pub = qos.publisher(node, Odometry, f'{prefix}ground_truth', 'ground_truth')
         self.fiducial_pub = qos.publisher(node, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials')
-        self.engaged_pub = qos.publisher(node, Bool, f'{prefix}latch_engaged', 'latch_engaged')
+        self.engaged_pub = (qos.publisher(node, Bool, f'{prefix}latch_engaged', 'latch_engaged')
+                            if not link else None)
         self.latch_pub = qos.publisher(node, LatchState, f'{prefix}latch_state', 'latch_state')
         self.sensor_pub = qos.publisher(node, PoseStamped, f'{prefix}dock_sensor', 'dock_sensor')
         self.truth_writer = OdometryWriter('map', f'{frame}base_link')
         # Topics nobody subscribes to are not built (checked every LISTENER_CHECK_S): in a large
         # fleet the evaluation-only ground truth, the imu without localization, and so on.
-        self.streams.watch(self.truth_pub, self.fiducial_pub)
-        self.listened = self.streams.listened
-        self.check_listeners = self.streams.check_listeners
-        # Docking latch (this robot carries it; the peer carries the receptacle and the beacon).
-        self.armed = False
-        self.latch: SimulatedLatch | None = None    # toward the robot it faces (peer, mode)
-        self.sensor: RelativePoseSensor | None = None
-        self.peer = ''
-        self.mode = 0
-        self.bumps_before = 0
-        self.last_bump_reason = ''
+        if self.streams is not None:
+            self.streams.watch(self.truth_pub, self.fiducial_pub)
+            self.listened = self.streams.listened
+            self.check_listeners = self.streams.check_listeners
+        else:
+            self.listened = lambda _pub: True
+            self.check_listeners = lambda: None
         self.reported_engaged = False
 
 
@@ -147,6 +157,12 @@ class MockBridge(Node):
             self, 'robot names hosted by this process; empty = one robot, this namespace')
         start = declare_initial_poses(self, robots,
                                       'x [m], y [m], theta [rad] per robot in the map frame')
+        links = list(self.declare_parameter(
+            'serial_links', Parameter.Type.STRING_ARRAY,
+            _descriptor('per robot: the pty symlink of its simulated MCU (firmware C), '
+                        '\'\' = driven in-process; empty = every robot in-process')).value or [])
+        spec = self.declare_parameter('serial_faults', '', _descriptor(
+            'fault spec of the serial links, e.g. corrupt=0.01,drop=0.01')).value
         profile = self.declare_parameter('noise_profile', 'realistic',
                                          _descriptor('plant noise profile (ideal, realistic)')).value
         seed = self.declare_parameter('seed', 0, _descriptor('simulator random seed')).value
@@ -164,6 +180,14 @@ class MockBridge(Node):
         self.state_file = self.declare_parameter(
             'state_file', '', _descriptor('the world state file (true poses, wheel angles, odometry; '
                                           'read at start when it exists, written every STATE_PERIOD_S)')).value
+        if links and len(links) != len(robots):
+            raise ValueError(f'serial_links: need one per robot ({len(robots)}; \'\' for a robot '
+                             f'driven in-process), got {len(links)}')
+        links = links or [''] * len(robots)
+        if any(links) and self.state_file:
+            raise ValueError('state_file: not with serial_links (those robots\' odometry is their '
+                             'serial_bridge\'s)')
+        faults = LinkFaults.parse(spec)
         saved = read_state(self.state_file, robots, {'truth': 3, 'wheel_angles': 3, 'odom': 3}) \
             if self.state_file else None
         self._state_saved: dict | None = None     # what the state file holds (None: not written)
@@ -180,15 +204,12 @@ class MockBridge(Node):
         if saved is not None:
             start = [Pose2D(*saved[n]['truth']) for n in robots]
             odom_start = [Pose2D(*saved[n]['odom']) for n in robots]
-        self.plant = FleetPlant(start, profile, seed=seed)
+        self.world = SimWorld(start, profile, seed=seed, grid=declare_map(self))
+        self.plant = self.world.plant
         if saved is not None:
             for i, n in enumerate(robots):
                 self.plant.wheel_angle[i] = saved[n]['wheel_angles']
-        self.contacts = CollisionMonitor(self.plant, declare_map(self))
         self.collisions = CollisionReporter(self, robots)
-        self._bumps: list = []          # the latches' bumps of this step, for the monitor
-        # Gyro and camera; the encoder counts are read at each tick (wheel_states).
-        self.sensors = FleetSensors(self.plant, encoder_rate_hz=0.0, gyro_means=True)
         p = self.plant.profile
         self._gyro_density = p.gyro_noise_density_rad_s_sqrt_hz
         self.robots: list[_Robot] = []
@@ -196,25 +217,37 @@ class MockBridge(Node):
         for i, name in enumerate(robots):
             prefix = '' if single else f'{name}/'
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
-            prefixes.append((frame, prefix))
-            robot = _Robot(self, name, prefix, frame, odom_start[i])
-            qos.subscription(self, Twist, f'{prefix}cmd_vel', 'cmd_vel', 'bridge',
-                             lambda data, i=i: self._on_cmd_vel(i, twist_from_cdr(data)), raw=True)
-            self.create_service(SetBool, f'{prefix}latch',
-                                lambda req, resp, i=i: self._on_latch(i, req, resp))
+            robot = _Robot(self, name, prefix, frame, odom_start[i], links[i])
+            if not links[i]:
+                prefixes.append((frame, prefix))
+                qos.subscription(self, Twist, f'{prefix}cmd_vel', 'cmd_vel', 'bridge',
+                                 lambda data, i=i: self._on_cmd_vel(i, twist_from_cdr(data)), raw=True)
+                self.create_service(SetBool, f'{prefix}latch',
+                                    lambda req, resp, i=i: self._on_latch(i, req, resp))
             self.robots.append(robot)
-        self.frames = RobotFrames(self, prefixes, DEFAULT_ROBOT)
+        self.driven = [i for i, r in enumerate(self.robots) if not r.link]   # in-process robots
+        self.frames = RobotFrames(self, prefixes, DEFAULT_ROBOT) if prefixes else None
+        # The serial robots' boards: the firmware's C behind a pty each, all in one thread that
+        # steps the world (then this node's timer only publishes it).
+        self.boards = [SimulatedMcu(world=self.world, index=i, faults=faults, seed=seed + i,
+                                    link_path=r.link, record_events=False)
+                       for i, r in enumerate(self.robots) if r.link]
+        self.board_loop = BoardLoop(self.world, self.boards) if self.boards else None
         self.steps = 0
         self.diagnostics = Diagnostics(self, self._statuses)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._apply_speed_scales(scales)
         self._last_step = time.monotonic()
-        self._clock_origin_ns = self.get_clock().now().nanoseconds
+        self._clock_origin_ns = self.get_clock().now().nanoseconds - int(round(self.world.time_s * 1e9))
         self._last_latch_publish = -math.inf
         self._last_listener_check = time.monotonic()
         self.create_timer(1.0 / rate, self._tick)
-        self.get_logger().info(f'simulating {len(robots)} robot(s) {robots} with noise profile '
-                               f'{profile!r}, seed {seed}')
+        if self.board_loop is not None:
+            self.board_loop.start()
+        self.get_logger().info(
+            f'simulating {len(robots)} robot(s) {robots} with noise profile {profile!r}, seed {seed}'
+            + ''.join(f'; {r.name} through its simulated MCU on {r.link}' for r in self.robots if r.link)
+            + (f' (faults {spec})' if spec and self.boards else ''))
         if saved is not None:
             self.get_logger().warning(
                 f'resumed the world of {self.state_file}: '
@@ -226,7 +259,8 @@ class MockBridge(Node):
             raise ValueError(f'speed_scales: need one per robot ({len(self.robots)}), got {len(scales)}')
         if any(not (s >= 0 and math.isfinite(s)) for s in scales):
             raise ValueError('speed_scales: each must be a finite number >= 0')
-        self.plant.speed_scale[:] = scales if scales else 1.0
+        with self.world.lock:
+            self.plant.speed_scale[:] = scales if scales else 1.0
 
     def _on_parameters(self, params) -> SetParametersResult:
         for p in params:
@@ -242,167 +276,117 @@ class MockBridge(Node):
         robot = self.robots[index]
         if not all(math.isfinite(c) for c in v):
             robot.bad_commands += 1
-            self.plant.stop(index)
+            with self.world.lock:
+                self.world.stop(index)
             self.get_logger().warning(f'{robot.name}: dropped a non-finite cmd_vel {v} '
                                       f'({robot.bad_commands} so far); wheels stopped',
                                       throttle_duration_sec=1.0)
             return
         wheels = saturate_wheel_speeds(inverse_kinematics(*v, DEFAULT_ROBOT), params=DEFAULT_ROBOT)
-        self.plant.command(index, self.contacts.gate(index, wheels))
+        with self.world.lock:
+            self.world.command(index, wheels)
         robot.last_cmd_time = time.monotonic()
 
     # Docking latch -------------------------------------------------------------------------------
     def _on_latch(self, index: int, request, response):
         """std_srvs/SetBool, as serial_bridge: true = engage (arm), false = release."""
         robot = self.robots[index]
-        if request.data:
-            robot.armed = True
-            if robot.sensor is None:
-                robot.sensor = RelativePoseSensor(self.seed * 1000 + index,
-                                                  start_time_s=self.plant.time_s)
-            response.message = f'{robot.name}: latch armed'
-        else:
-            robot.armed = False
-            if robot.latch is not None:
-                robot.bumps_before += robot.latch.bumps
-                robot.latch.release()
-            robot.latch = robot.sensor = None
-            robot.peer = ''
+        with self.world.lock:
+            self.world.set_latch(index, bool(request.data))
+        if not request.data:
             robot.reported_engaged = False
             self._publish_latch(index, self.get_clock().now().to_msg())
-            response.message = f'{robot.name}: latch released'
+        response.message = f'{robot.name}: latch {"armed" if request.data else "released"}'
         response.success = True
         self.get_logger().info(response.message)
         return response
 
-    def _candidate(self, index: int) -> tuple[int, int] | None:
-        """The robot whose docking side robot ``index`` faces, nearest first, and the dock mode:
-        LATERAL when it is on that robot's +y side, LONGITUDINAL when behind it (-x); else None."""
-        me = self.plant.true_pose(index)
-        best = None
-        for j in range(len(self.robots)):
-            if j == index:
-                continue
-            holder = self.plant.coupling_of(j)
-            if holder is not None and index not in (holder.a, holder.b):
-                continue
-            rel = me.relative_to(self.plant.true_pose(j))
-            d = math.hypot(rel.x, rel.y)
-            if best is None or d < best[0]:
-                best = (d, j, rel)
-        if best is None:
-            return None
-        _, j, rel = best
-        if rel.y > 0 and abs(rel.y) >= abs(rel.x):
-            return j, int(DockMode.LATERAL)
-        if rel.x < 0 and abs(rel.x) > abs(rel.y):
-            return j, int(DockMode.LONGITUDINAL)
-        return None
-
-    def _step_latches(self, stamp) -> None:
-        """After each plant step: contact (engage or bump) for armed latches, the relative-pose
-        sensor's readings, the latch topics."""
+    def _latch_news(self, stamp) -> None:
+        """After the world stepped: the latches' events logged, the dock sensors' readings and the
+        latch topics published."""
+        for news in self.world.take_latch_news():
+            robot, peer, e = self.robots[news.robot], self.robots[news.peer], news.record
+            if news.event is LatchEvent.ENGAGED:
+                self.get_logger().info(
+                    f'{robot.name}: latched to {peer.name} (true errors: misalignment '
+                    f'{e.errors.misalignment_m * 1000:+.2f} mm, gap '
+                    f'{e.errors.gap_m * 1000:+.2f} mm, heading '
+                    f'{math.degrees(e.errors.heading_rad):+.3f} deg, closing '
+                    f'{e.closing_speed_mps:.3f} m/s)')
+            else:
+                self.get_logger().warning(f'{robot.name}: bumped {peer.name} without '
+                                          f'latching: {e.reason}')
+        for r in self.world.take_readings():
+            msg = PoseStamped()
+            msg.header.stamp = self._stamp(r.reading.t_s)
+            msg.header.frame_id = f'{self.robots[r.beacon].frame}base_link'
+            msg.pose.position.x = float(r.reading.pose.x)
+            msg.pose.position.y = float(r.reading.pose.y)
+            msg.pose.orientation = yaw_to_quaternion(r.reading.pose.theta)
+            self.robots[r.robot].sensor_pub.publish(msg)
         everyone = time.monotonic() - self._last_latch_publish >= 1.0
         if everyone:
             self._last_latch_publish = time.monotonic()
         for i, robot in enumerate(self.robots):
-            if robot.armed and (robot.latch is None or not robot.latch.engaged):
-                candidate = self._candidate(i)
-                if candidate is None:
-                    pass
-                elif robot.latch is None or (robot.latch.a, int(robot.latch.geometry.mode)) != candidate:
-                    if robot.latch is not None:
-                        robot.bumps_before += robot.latch.bumps
-                    robot.latch = SimulatedLatch(self.plant, candidate[0], i,
-                                                 DockGeometry(DockMode(candidate[1])))
-                    robot.latch.arm()
-                    robot.bumps_logged = 0
-                    robot.peer, robot.mode = self.robots[candidate[0]].name, candidate[1]
-                if robot.latch is not None:
-                    event = robot.latch.update()
-                    if event is LatchEvent.ENGAGED:
-                        e = robot.latch.contacts[-1]
-                        self.get_logger().info(
-                            f'{robot.name}: latched to {robot.peer} (true errors: misalignment '
-                            f'{e.errors.misalignment_m * 1000:+.2f} mm, gap '
-                            f'{e.errors.gap_m * 1000:+.2f} mm, heading '
-                            f'{math.degrees(e.errors.heading_rad):+.3f} deg, closing '
-                            f'{e.closing_speed_mps:.3f} m/s)')
-                    elif event is LatchEvent.BUMPED:
-                        robot.last_bump_reason = robot.latch.contacts[-1].reason
-                        self._bumps.append((robot.latch.a, i, robot.latch.contacts[-1]))
-                        self.get_logger().warning(f'{robot.name}: bumped {robot.peer} without '
-                                                  f'latching: {robot.last_bump_reason}')
-            engaged = robot.latch is not None and robot.latch.engaged
-            if robot.sensor is not None and not engaged:
-                self._read_sensor(i, stamp)
+            slot = self.world.latches[i]
+            engaged = slot.engaged
             # Every step while docking; once engaged only on change and at 1 Hz.
-            if (robot.armed and not engaged) or engaged != robot.reported_engaged or everyone:
+            if (slot.armed and not engaged) or engaged != robot.reported_engaged or everyone:
                 robot.reported_engaged = engaged
                 self._publish_latch(i, stamp)
 
-    def _read_sensor(self, i: int, stamp) -> None:
-        """The relative-pose sensor of robot ``i`` reads the beacon of the nearest robot in range."""
-        robot = self.robots[i]
-        me = self.plant.true_pose(i)
-        near = min((j for j in range(len(self.robots)) if j != i),
-                   key=lambda j: me.distance_to(self.plant.true_pose(j)), default=None)
-        if near is None:
-            return
-        for reading in robot.sensor.poll(self.plant.time_s, self.plant.true_pose(near), me):
-            msg = PoseStamped()
-            msg.header.stamp = stamp
-            msg.header.frame_id = f'{self.robots[near].frame}base_link'
-            msg.pose.position.x = float(reading.pose.x)
-            msg.pose.position.y = float(reading.pose.y)
-            msg.pose.orientation = yaw_to_quaternion(reading.pose.theta)
-            robot.sensor_pub.publish(msg)
-
     def _publish_latch(self, i: int, stamp) -> None:
         robot = self.robots[i]
-        latch = robot.latch
-        engaged = latch is not None and latch.engaged
-        robot.engaged_pub.publish(Bool(data=engaged))
+        slot = self.world.latches[i]
+        if robot.engaged_pub is not None:
+            robot.engaged_pub.publish(Bool(data=slot.engaged))
         state = LatchState()
-        state.peer = robot.peer
-        state.mode = robot.mode
-        state.armed = robot.armed
-        state.engaged = engaged
-        state.bumps = robot.bumps_before + (latch.bumps if latch is not None else 0)
-        state.last_bump_reason = robot.last_bump_reason
+        state.peer = self.robots[slot.peer].name if slot.peer >= 0 else ''
+        state.mode = slot.mode
+        state.armed = slot.armed
+        state.engaged = slot.engaged
+        state.bumps = slot.bumps
+        state.last_bump_reason = slot.last_bump_reason
         state.fight_rad_s = float(self.plant.fight_rad_s(i))
         robot.latch_pub.publish(state)
 
+    def _stamp(self, t_plant_s: float):
+        """The ROS stamp of plant time ``t_plant_s``: the simulated robots' clock (their plant time
+        from a fixed origin), so that intervals between stamps are the intervals the sensors measured."""
+        return Time(nanoseconds=self._clock_origin_ns + int(round(t_plant_s * 1e9))).to_msg()
+
     def _tick(self) -> None:
+        with self.world.lock:
+            self._tick_locked()
+
+    def _tick_locked(self) -> None:
         now = time.monotonic()
-        # The world runs in real time, as a robot's does while its computer is busy: the plant
-        # advances by the time since the last tick, in chunks of at most MAX_STEP_S, each with the
-        # wheels stopped for robots whose command is older than cmd_timeout_s at its end. (Capping
-        # the step, as before, made the robots of a loaded machine slower than their commands, and
-        # the controllers then over-drove them.) A stall beyond MAX_STALL_S (a paused process)
-        # pauses the world.
         elapsed = dt = min(now - self._last_step, MAX_STALL_S)
         self._last_step = now
-        chunks = max(1, math.ceil(elapsed / MAX_STEP_S - 1e-9))
-        h = elapsed / chunks
-        for k in range(chunks):
-            chunk_end = now - elapsed + (k + 1) * h
-            for i, robot in enumerate(self.robots):
-                if chunk_end - robot.last_cmd_time > self.cmd_timeout_s:
-                    self.plant.stop(i)
-            before = self.contacts.snapshot()
-            self.plant.step(h)
-            # Stamps on the simulated robot's clock (its plant time from a fixed origin), so
-            # intervals between stamps are the intervals the sensors measured.
-            stamp = Time(nanoseconds=self._clock_origin_ns
-                         + int(round(self.plant.time_s * 1e9))).to_msg()
-            bumps = []
-            if k == chunks - 1:
-                self._step_latches(stamp)
-                bumps, self._bumps = self._bumps, []
-            for collision in self.contacts.after_step(before, bumps):
-                self.collisions.report(collision, Time(nanoseconds=self._clock_origin_ns + int(
-                    round(collision.t_s * 1e9))).to_msg())
+        if self.board_loop is not None:
+            # The boards' thread steps the world; the robots driven here stop on a stale command.
+            for i in self.driven:
+                if now - self.robots[i].last_cmd_time > self.cmd_timeout_s:
+                    self.world.stop(i)
+        else:
+            # The world runs in real time, as a robot's does while its computer is busy: the plant
+            # advances by the time since the last tick, in chunks of at most MAX_STEP_S, each with the
+            # wheels stopped for robots whose command is older than cmd_timeout_s at its end. (Capping
+            # the step, as before, made the robots of a loaded machine slower than their commands,
+            # and the controllers then over-drove them.) A stall beyond MAX_STALL_S (a paused
+            # process) pauses the world.
+            chunks = max(1, math.ceil(elapsed / MAX_STEP_S - 1e-9))
+            h = elapsed / chunks
+            for k in range(chunks):
+                chunk_end = now - elapsed + (k + 1) * h
+                for i in self.driven:
+                    if chunk_end - self.robots[i].last_cmd_time > self.cmd_timeout_s:
+                        self.world.stop(i)
+                self.world.step(h)
+        stamp = self._stamp(self.world.time_s)
+        self._latch_news(stamp)
+        for collision in self.world.take_collisions():
+            self.collisions.report(collision, self._stamp(collision.t_s))
         if now - self._last_listener_check >= LISTENER_CHECK_S:
             self._last_listener_check = now
             for robot in self.robots:
@@ -411,23 +395,26 @@ class MockBridge(Node):
         self.steps += 1
         poses, angles = [], []
         for i, robot in enumerate(self.robots):
-            counts = np.asarray(self.plant.encoder_counts(i), dtype=float)
-            pose = robot.odometry.update(counts, dt)
-            poses.append(pose)
-            angles.append(counts * rad_per_count)
-            robot.streams.odometry(stamp, pose, robot.odometry.twist, robot.odometry.distance_m)
             if robot.listened(robot.truth_pub):
                 truth = self.plant.true_pose(i)
                 robot.truth_pub.publish(robot.truth_writer.serialize(
                     stamp.sec, stamp.nanosec, float(truth.x), float(truth.y), float(truth.theta),
                     0.0, 0.0, 0.0, 0.0, 0.0))
+            self._publish_sensors(i, robot, stamp)
+            if robot.streams is None:
+                continue
+            counts = np.asarray(self.plant.encoder_counts(i), dtype=float)
+            pose = robot.odometry.update(counts, dt)
+            poses.append(pose)
+            angles.append(counts * rad_per_count)
+            robot.streams.odometry(stamp, pose, robot.odometry.twist, robot.odometry.distance_m)
             if robot.listened(robot.streams.wheel_pub):
                 speeds = ((counts - robot.last_counts) * (rad_per_count / dt)
                           if robot.last_counts is not None and dt > 0 else (0.0, 0.0, 0.0))
                 robot.streams.wheels(stamp, counts * rad_per_count, speeds)
             robot.last_counts = counts
-            self._publish_sensors(i, robot, stamp)
-        self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
+        if self.frames is not None:
+            self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
         if self.state_file and now - self._state_time >= STATE_PERIOD_S:
             self._state_time = now
             self._save_state()
@@ -449,39 +436,32 @@ class MockBridge(Node):
         """Per robot: OK while stepping; WARN when it dropped a non-finite cmd_vel since the last."""
         now = time.monotonic()
         out = []
-        for robot in self.robots:
-            dropped = robot.bad_commands - robot.bad_commands_reported
-            robot.bad_commands_reported = robot.bad_commands
-            latch = robot.latch
-            level, text = (WARN, f'dropped {dropped} non-finite cmd_vel') if dropped else (
-                OK, 'simulating')
-            out.append(status(self, 'mock_bridge', 'simulator', level, text, robot.name, {
-                'steps': self.steps, 'bad_cmd_vel': robot.bad_commands,
-                'cmd_vel_age_s': f'{now - robot.last_cmd_time:.2f}',
-                'latch_armed': robot.armed,
-                'latch_engaged': latch is not None and latch.engaged,
-                'latch_bumps': robot.bumps_before + (latch.bumps if latch is not None else 0)}))
+        with self.world.lock:
+            for i, robot in enumerate(self.robots):
+                dropped = robot.bad_commands - robot.bad_commands_reported
+                robot.bad_commands_reported = robot.bad_commands
+                slot = self.world.latches[i]
+                level, text = (WARN, f'dropped {dropped} non-finite cmd_vel') if dropped else (
+                    OK, f'simulating (its MCU on {robot.link})' if robot.link else 'simulating')
+                out.append(status(self, 'mock_bridge', 'simulator', level, text, robot.name, {
+                    'steps': self.steps, 'bad_cmd_vel': robot.bad_commands,
+                    'cmd_vel_age_s': f'{now - robot.last_cmd_time:.2f}',
+                    'latch_armed': slot.armed, 'latch_engaged': slot.engaged,
+                    'latch_bumps': slot.bumps}))
         return out
 
     def _publish_sensors(self, index: int, robot: _Robot, stamp) -> None:
-        """The gyro and camera measurements of this tick, stamped on the ROS clock."""
-        now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-        plant_now = self.plant.time_s
-
-        def to_stamp(t_plant: float):
-            ns = now_ns - int(round((plant_now - t_plant) * 1e9))
-            return Time(nanoseconds=ns).to_msg()
+        """The gyro (of a robot driven here: a board reads its own) and camera measurements of this
+        tick, stamped on the ROS clock."""
         # Taken in any case, so that the queues are drained.
-        measurements = self.sensors.take(index)        # the fiducial sightings
-        gyro = self.sensors.take_gyro_mean(index)       # the gyro samples' mean rate, their period
-        if not (robot.listened(robot.streams.imu_pub) or robot.listened(robot.fiducial_pub)):
-            return
+        measurements = self.world.sensors.take(index)          # the fiducial sightings
+        gyro = self.world.sensors.take_gyro_mean(index) if robot.streams is not None else None
         for m in measurements:
             if isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
-                msg = FiducialSightingMsg(stamp=to_stamp(m.t_s), col=m.col, row=m.row,
+                msg = FiducialSightingMsg(stamp=self._stamp(m.t_s), col=m.col, row=m.row,
                                           x_m=m.x_m, y_m=m.y_m, theta_rad=m.theta_rad)
                 robot.fiducial_pub.publish(msg)
-        if gyro is not None:
+        if gyro is not None and robot.listened(robot.streams.imu_pub):
             rate, period = gyro
             # Stamped with the tick, like wheel_states: the message stands for the interval since
             # the previous one (its samples end at most one gyro period earlier). The variance:
@@ -489,8 +469,11 @@ class MockBridge(Node):
             robot.streams.gyro(stamp, rate, self._gyro_density ** 2 / period)
 
     def shutdown_hook(self) -> None:
-        for i in range(len(self.robots)):
-            self.plant.stop(i)
+        if self.board_loop is not None:
+            self.board_loop.stop()
+        with self.world.lock:
+            for i in range(len(self.robots)):
+                self.world.stop(i)
 
 
 def main(argv=None) -> int:

@@ -1,8 +1,11 @@
-"""The launcher's ``--sim-serial`` robots: per robot a ``sim_mcu`` (the plant behind a simulated STM32
-on a pty) and a ``serial_bridge`` on that pty, instead of ``mock_bridge``. The topics above the bridge
-are the same (cmd_vel, odom, wheel_states; ground_truth from sim_mcu), so navigate_server and the fleet
-are unchanged. These robots have no docking sensors (no latch switch on the simulated MCU, no
-dock_sensor): the dock coordinator refuses to dock them, saying so. ``--serial-faults`` is the LinkFaults spec, e.g. ``corrupt=0.01,drop=0.01,garbage=0.5``.
+"""The launcher's ``--sim-serial`` robots: one simulated world (``mock_bridge`` with ``serial_links``)
+in which every robot is driven by its own simulated STM32 running the firmware's C behind its own pty,
+and per robot a ``serial_bridge`` on that pty, instead of ``mock_bridge`` driving them in-process. The
+topics above the bridges are the same (cmd_vel, odom, wheel_states, imu, latch, latch_engaged from
+serial_bridge; ground_truth, fiducials, dock_sensor from the world), so navigate_server, the fleet and
+the dock coordinator are unchanged: the robots meet, collide and dock in that one world, the latch
+actuator and switch being the MCU's pins. ``--serial-faults`` is the LinkFaults spec, e.g.
+``corrupt=0.01,drop=0.01,garbage=0.5``.
 """
 from __future__ import annotations
 
@@ -20,34 +23,36 @@ def _ros_list(values) -> str:
 
 
 def serial_robot_children(names: list[str], poses: dict, args, map_path: str = '',
-                          cell_size_m: float = 0.5) -> list:
-    """ChildSpecs for ``sim_mcu`` + ``serial_bridge`` of every robot (one pair per robot); each
-    simulated robot collides with the blocked cells and the edge of ``map_path`` (if given)."""
+                          cell_size_m: float = 0.5, tag: str = '') -> list:
+    """ChildSpecs: the world of every robot of ``names`` (one process; each robot's simulated MCU on
+    its pty) and one ``serial_bridge`` per robot; the robots collide with the blocked cells and the
+    edge of ``map_path`` (if given) and with each other. ``tag``: the world node's name suffix."""
     from omnifleet_ros.supervisor import ChildSpec
     faults = getattr(args, 'serial_faults', '') or ''
     LinkFaults.parse(faults)        # a bad spec fails here, naming the key, before anything starts
     link_dir = Path(tempfile.mkdtemp(prefix='omnifleet-serial-'))
     atexit.register(shutil.rmtree, link_dir, True)
-    specs = []
-    for i, name in enumerate(names):
-        link = link_dir / f'{name}.tty'
+    links = [str(link_dir / f'{name}.tty') for name in names]
+    flat = [float(c) for name in names for c in poses[name]]
+    tag = tag or (names[0] if len(names) == 1 else f'{names[0]}-{names[-1]}')
+    world = [sys.executable, '-m', 'omnifleet_ros.mock_bridge', '--ros-args',
+             '-r', f'__node:=sim_world_{tag.replace("-", "_")}', '-p', f'robots:={_ros_list(names)}',
+             '-p', f'initial_poses:={_ros_list(flat)}', '-p', f'serial_links:={_ros_list(links)}',
+             '-p', f'noise_profile:={args.noise}', '-p', f'seed:={args.seed}',
+             '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}']
+    if map_path:
+        world += ['-p', f'map:={map_path}', '-p', f'cell_size_m:={float(cell_size_m)}']
+    if faults:                  # an empty `-p serial_faults:=` is not a valid ROS argument
+        world += ['-p', f'serial_faults:={faults}']
+    specs = [ChildSpec(f'sim_world[{tag}]', world,
+                       'simulated world of ' + ', '.join(f'{n} (its STM32 on {link})'
+                                                         for n, link in zip(names, links))
+                       + (f' (faults {faults})' if faults else ''))]
+    for name, link in zip(names, links):
         pose = _ros_list(float(c) for c in poses[name])
-        argv = [sys.executable, '-m', 'omnifleet_ros.sim_mcu', '--ros-args', '-r', f'__ns:=/{name}',
-                '-p', f'link:={link}', '-p', f'noise_profile:={args.noise}',
-                '-p', f'seed:={args.seed + i}', '-p', f'initial_pose:={pose}']
-        if map_path:
-            argv += ['-p', f'map:={map_path}', '-p', f'cell_size_m:={float(cell_size_m)}']
-        if faults:                  # an empty `-p faults:=` is not a valid ROS argument
-            argv += ['-p', f'faults:={faults}']
-        specs.append(ChildSpec(
-            f'sim_mcu[{name}]', argv,
-            f'simulated STM32 of {name} on {link}' + (f' (faults {faults})' if faults else '')))
         specs.append(ChildSpec(
             f'serial_bridge[{name}]',
             [sys.executable, '-m', 'omnifleet_ros.serial_bridge', '--ros-args', '-r', f'__ns:=/{name}',
-             '-p', f'port:={link}', '-p', f'initial_pose:={pose}',
-             # The simulated MCU has no latch switch (and no node publishes dock_sensor): the
-             # bridge does not claim a latch sensor, and a dock is refused for want of sensors.
-             '-p', 'latch_sensor:=false'],
+             '-p', f'port:={link}', '-p', f'initial_pose:={pose}'],
             f'serial bridge of {name}'))
     return specs

@@ -19,6 +19,15 @@ The latch: ENGAGE/RELEASE switch the actuator (LatchState.ACTUATOR_ON, the firmw
 LatchState.ENGAGED is the latch switch, ``latch_sensor()`` when one is given, else never set (no switch
 fitted reads open, as on the board): an armed actuator alone never reports the latch engaged.
 
+The board drives one robot of a simulated world (sim/world.py: ``SimWorld``, its robot ``index``):
+its duties go to that robot's motors, its encoders and gyro are that robot's, the latch actuator arms
+that robot's latch and the latch switch reads whether it holds the robot it faces, so a board's robot
+docks, collides and is seen like any other robot of the world. Without a world it gets one of its own
+(one robot: ``plant``, ``grid`` the map it collides with). Every board of a world runs in one thread
+(``BoardLoop``), which steps the world at the boards' control steps in time order: no robot's encoders
+are read, nor its duty changed, at a time the world has already passed by more than a board's
+millisecond tick.
+
 The wheel PID needs a motor with lag to control: a plant whose noise profile has no motor time
 constant (``ideal``) is refused; ``ideal_motor`` is the ideal drive with the nominal motor lag.
 
@@ -53,12 +62,10 @@ from typing import Callable
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.protocol import CommandFrame, FrameType, LatchCommand, StreamDecoder
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
-from omnifleet_core.estimation.measurements import FiducialSighting, GyroSample
 from omnifleet_core.sim import firmware_logic
 from omnifleet_core.sim.firmware_logic import DRIVE_RUN, FRAME_COMMAND, FRAME_HELLO, WD_TIMEOUT, FirmwareBoard
-from omnifleet_core.sim.contacts import CollisionMonitor
 from omnifleet_core.sim.plant import Plant
-from omnifleet_core.sim.sensors import FleetSensors
+from omnifleet_core.sim.world import SimWorld
 
 # The board's periods (firmware/src/hw/main.c, board.c), on the MCU clock [us].
 TICK_US = 1000              # SysTick: the command watchdog and drive mode
@@ -144,10 +151,23 @@ class SimulatedMcu:
                  link_path: str | None = None, params: RobotParams = DEFAULT_ROBOT,
                  latch_sensor: Callable[[], bool] | None = None, record_events: bool = True,
                  firmware: str | os.PathLike | None = None, uart_pacing: bool = False,
-                 contacts: CollisionMonitor | None = None):
-        self.plant = plant if plant is not None else Plant(Pose2D(), 'ideal_motor', seed=seed, params=params)
-        if self.plant.profile.motor_time_constant_s <= 0:
-            raise ValueError(f'SimulatedMcu: noise profile {self.plant.profile.name!r} has no motor lag '
+                 world: SimWorld | None = None, index: int = 0, grid=None):
+        """``world`` and ``index``: the robot of a shared world this board drives (its ``plant``
+        is then None); without them the board has a world of its own, of ``plant`` (default: one
+        robot at the origin, ``ideal_motor``) against ``grid``."""
+        if world is None:
+            self.plant = plant if plant is not None else Plant(Pose2D(), 'ideal_motor', seed=seed,
+                                                               params=params)
+            world = SimWorld(plant=self.plant.fleet, seed=seed, grid=grid)
+            self._own_loop = True
+        else:
+            self.plant = None
+            self._own_loop = False
+        self.world = world
+        self.index = index
+        profile = world.plant.profile
+        if profile.motor_time_constant_s <= 0:
+            raise ValueError(f'SimulatedMcu: noise profile {profile.name!r} has no motor lag '
                              f'(motor_time_constant_s 0): the firmware\'s wheel PID cannot control a motor '
                              f'that follows its duty at once; use e.g. \'ideal_motor\' or \'realistic\'')
         self.params = params
@@ -160,11 +180,10 @@ class SimulatedMcu:
         self._next_garbage_us: float | None = None
         self._out_index = 0                      # frames the MCU tried to send, for their fates
         self.link_path = link_path
-        self.latch_sensor = latch_sensor
+        # The latch switch: the world's latch of this robot, unless a test wires its own.
+        self.latch_sensor = latch_sensor if latch_sensor is not None else (
+            lambda: world.latch_engaged(index))
         self.record_events = record_events
-        # The robot against the map (sim/contacts.py): its collisions since take_collisions().
-        self.contacts = contacts
-        self._collisions: list = []
         self.device_id = 0x51000000 | (seed & 0xFFFFFF)
         self.gyro_ok = True                      # False: the gyro does not answer (GYRO_FAULT)
         self.stats = McuStats()
@@ -173,9 +192,8 @@ class SimulatedMcu:
         self.applied_s: list[float] = []         # and when (time.monotonic(), mapped from the MCU clock)
         self.applied_us: list[int] = []          # and when on the MCU clock (us since its boot)
         self.genuine: set[tuple] = set()         # every COMMAND the host really sent (pre-fault)
-        self._lock = threading.RLock()
-        self._thread: threading.Thread | None = None
-        self._running = False
+        self._lock = world.lock
+        self._loop: BoardLoop | None = None
         self._master: int | None = None
         self._slave: int | None = None
         self._slave_name = ''
@@ -184,14 +202,7 @@ class SimulatedMcu:
         self._last_wake_s = time.monotonic()
         self._vanished_until: float | None = None
         self._hung_until_us: int | None = None
-        # The gyro as the plant's sensor model has it (bias, noise per the noise profile).
-        self._sensors = FleetSensors(self.plant.fleet, seed=seed, encoder_rate_hz=0.0)
-        self._gyro_samples: list[tuple[float, float]] = []     # (rate [rad/s], period [s])
-        self._gyro_rad_s = 0.0
-        # Floor-code camera sightings (not part of the MCU: a camera node would publish them). Kept
-        # only when collect_fiducials is set; take them with take_fiducials().
-        self.collect_fiducials = False
-        self._fiducials: list[FiducialSighting] = []
+        self._gyro_rad_s = 0.0          # the gyro's last mean rate (the world's sensor model)
         self._boot(time.monotonic(), by_iwdg=False)
 
     # Lifecycle -----------------------------------------------------------------------------------
@@ -202,7 +213,8 @@ class SimulatedMcu:
 
     @property
     def lock(self) -> threading.RLock:
-        """Held by the simulation thread while it steps; hold it to read the plant consistently."""
+        """The world's lock, held by the simulation thread while it steps; hold it to read the
+        plant consistently."""
         return self._lock
 
     @property
@@ -211,19 +223,17 @@ class SimulatedMcu:
         return self.link_path or self._slave_name
 
     def start(self) -> 'SimulatedMcu':
-        self._open_pty()
-        self._running = True
-        self._started_s = time.monotonic()
-        self._thread = threading.Thread(target=self._run, name='simulated-mcu', daemon=True)
-        self._thread.start()
+        """Open the pty and run the board (in a loop of its own, for a board with its own world;
+        a shared world's boards are started together by their ``BoardLoop``)."""
+        if not self._own_loop:
+            raise RuntimeError('SimulatedMcu.start: a board of a shared world runs in its BoardLoop')
+        self._loop = BoardLoop(self.world, [self]).start()
         return self
 
     def stop(self) -> None:
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        self._close_pty()
+        if self._loop is not None:
+            self._loop.stop()
+            self._loop = None
 
     def __enter__(self) -> 'SimulatedMcu':
         return self.start()
@@ -296,7 +306,6 @@ class SimulatedMcu:
         self.boot_s = now
         self._offset_s = now                     # time.monotonic() at MCU time 0 (see _advance)
         self._clock_us = 0                       # the MCU clock: us since boot (as far as simulated)
-        self._plant_us = 0                       # the plant has been stepped up to this MCU time
         self._next_tick_us = TICK_US
         self._last_control_us = 0
         self._hung_until_us = None
@@ -338,53 +347,41 @@ class SimulatedMcu:
         """The drive mode the firmware puts on the motor driver: 'coast', 'run' or 'brake'."""
         return ('coast', 'run', 'brake')[self._outputs[0]]
 
-    def take_fiducials(self) -> tuple[list[FiducialSighting], float]:
-        """The camera sightings since the last call (times on the plant clock) and the plant time now."""
-        with self._lock:
-            out, self._fiducials = self._fiducials, []
-            return out, self.plant.time_s
-
-    def take_collisions(self) -> list:
-        """The collisions (sim/contacts.py) since the last call."""
-        with self._lock:
-            out, self._collisions = self._collisions, []
-            return out
-
     def events_of(self, kind: str) -> list[McuEvent]:
         return [e for e in self.events if e.kind == kind]
 
     # The hardware around the logic ---------------------------------------------------------------
     def _plant_counts(self) -> list[int]:
-        return [int(math.floor(float(c))) for c in self.plant.encoder_counts()]
+        return [int(math.floor(float(c))) for c in self.world.plant.encoder_counts(self.index)]
 
     def _raw_counts(self) -> tuple[int, int, int]:
         """The three 16-bit timer counters (TIM2/3/4 in encoder mode)."""
         return tuple((a - b) & 0xFFFF for a, b in zip(self._plant_counts(), self._count_base))
 
+    def _world_s(self, t_us: float) -> float:
+        """The world's plant time at MCU time ``t_us``."""
+        return self._offset_s + t_us * 1e-6 - self.world.clock_offset_s
+
+    def _us_at(self, world_s: float) -> int:
+        """The MCU time [us] at the world's plant time ``world_s``."""
+        return int(math.floor((world_s + self.world.clock_offset_s - self._offset_s) * 1e6))
+
+    def _next_step_us(self) -> int:
+        """When this board next touches the world: its next control step, or its IWDG reset."""
+        if self._hung_until_us is not None:
+            return self._hung_until_us
+        return self._last_control_us + CONTROL_PERIOD_US
+
     def _plant_to(self, t_us: int) -> None:
-        """Step the plant (with the outputs on the pins now) up to MCU time ``t_us``."""
-        dt = (t_us - self._plant_us) * 1e-6
-        if dt <= 0:
-            return
-        before = self.contacts.snapshot() if self.contacts is not None else None
-        self.plant.step(dt)
-        self._plant_us = t_us
-        if before is not None:
-            self._collisions += self.contacts.after_step(before)
-        for m in self._sensors.take(0):
-            if isinstance(m, GyroSample):
-                self._gyro_samples.append((m.rate_rad_s, m.period_s))
-            elif isinstance(m, FiducialSighting) and self.collect_fiducials:
-                self._fiducials.append(m)
+        """The world (with the outputs on the pins now) up to MCU time ``t_us`` (nothing when another
+        board's step took it there already)."""
+        self.world.step_to(self._world_s(t_us))
 
     def _apply_outputs(self) -> None:
         """board_apply_outputs: the duty to the motor model (zero unless running), the latch pin."""
-        mode, duty, _ = self._outputs
-        duty = duty if mode == DRIVE_RUN else (0.0, 0.0, 0.0)
-        if self.contacts is not None:   # not into the rack it touches (the duty as the speed it asks)
-            w0 = self.params.no_load_speed_rad_s
-            duty = [w / w0 for w in self.contacts.gate(0, [d * w0 for d in duty])]
-        self.plant.drive(duty)
+        mode, duty, latch_on = self._outputs
+        self.world.drive(self.index, duty if mode == DRIVE_RUN else (0.0, 0.0, 0.0))
+        self.world.set_latch(self.index, bool(latch_on))
 
     def _outputs_changed(self, t_us: int) -> None:
         out = self.board.outputs()
@@ -394,10 +391,9 @@ class SimulatedMcu:
             self._apply_outputs()
 
     def _gyro_mrad_s(self) -> int:
-        if self._gyro_samples:          # the mean rate since the last STATE frame
-            angle = sum(rate * period for rate, period in self._gyro_samples)
-            self._gyro_rad_s = angle / sum(period for _, period in self._gyro_samples)
-            self._gyro_samples.clear()
+        mean = self.world.sensors.take_gyro_mean(self.index)   # since the last STATE frame
+        if mean is not None:
+            self._gyro_rad_s = mean[0]
         return int(round(self._gyro_rad_s * 1000))
 
     def _latch_sensed(self) -> bool:
@@ -410,37 +406,7 @@ class SimulatedMcu:
             t = time.monotonic() if t_us is None else self._monotonic(t_us)
             self.events.append(McuEvent(t, kind, detail))
 
-    # The main loop -------------------------------------------------------------------------------
-    def _run(self) -> None:
-        while self._running:
-            now = time.monotonic()
-            with self._lock:
-                self._scheduled_faults(now)
-                if self._vanished_until is not None:
-                    if now >= self._vanished_until:
-                        self._vanished_until = None
-                        self._open_pty()
-                        self._event('reappear')
-                    else:
-                        self._advance(now)
-                        self._sleep(LOOP_WAIT_S)
-                        continue
-                master = self._master
-            try:
-                readable, _, _ = select.select([master], [], [], LOOP_WAIT_S)
-            except (OSError, ValueError):
-                readable = []
-            now = time.monotonic()
-            with self._lock:
-                if self._master is None or self._master != master:
-                    continue
-                if readable:
-                    self._read(now)
-                self._advance(now)
-
-    def _sleep(self, seconds: float) -> None:
-        time.sleep(seconds)
-
+    # The main loop (run by BoardLoop) -------------------------------------------------------------
     def _scheduled_faults(self, now: float) -> None:
         t = now - self._started_s
         f = self.faults
@@ -511,17 +477,15 @@ class SimulatedMcu:
         return block
 
     def _advance(self, now: float) -> None:
-        """Run the board up to ``now``: received bytes, 1 kHz ticks and 100 Hz control steps in MCU
-        time order, then the transmit line and the garbage injection."""
+        """Run the board up to ``now`` (time.monotonic())."""
         gap_s = now - self._last_wake_s
         self._last_wake_s = now
-        target = self._mcu_us(now)
-        if target - self._clock_us > MAX_STEP_US:
-            # The thread was stopped (a suspended process, a very loaded machine): the MCU clock falls
-            # behind real time rather than catching up on a long gap in one go. (Shorter gaps are
-            # simulated; what the host sent meanwhile is spread over them: see _read.)
-            self._offset_s += (target - self._clock_us - MAX_STEP_US) * 1e-6
-            target = self._clock_us + MAX_STEP_US
+        self._run_to(self._mcu_us(now), gap_s)
+
+    def _run_to(self, target: int, gap_s: float = 0.0) -> None:
+        """Run the board up to MCU time ``target``: received bytes, 1 kHz ticks and 100 Hz control
+        steps in MCU time order, then the transmit line and the garbage injection. ``gap_s``: how long
+        the simulation thread slept before this wake-up (reported with a watchdog timeout)."""
         while True:
             rx_due = self._rx_due()
             t = min(self._next_tick_us, rx_due)
@@ -530,9 +494,10 @@ class SimulatedMcu:
             self._clock_us = int(t)
             if self._hung_until_us is not None:
                 if t >= self._hung_until_us:
-                    self._plant_to(self._hung_until_us)
-                    self._boot(self._monotonic(self._hung_until_us), by_iwdg=True)
-                    return self._advance(now)
+                    hung = self._hung_until_us
+                    self._plant_to(hung)
+                    self._boot(self._monotonic(hung), by_iwdg=True)
+                    return self._run_to(target - hung, gap_s)     # the new clock starts at the reset
                 self._rx.clear()                 # a hung loop reads nothing (the DMA ring overruns)
                 self._next_tick_us += TICK_US
                 continue
@@ -664,6 +629,96 @@ class SimulatedMcu:
             self.stats.bytes_out += os.write(self._master, data)
         except (BlockingIOError, InterruptedError, OSError):
             pass        # nobody reading (buffer full) or the port is gone: the bytes are lost
+
+
+class BoardLoop:
+    """The simulated boards of one world, in one thread: it reads their ptys and runs them on the
+    world's clock (plant time = time.monotonic() - ``world.clock_offset_s``), stepping the world
+    itself at every board's control step, in time order; a board's output change between two
+    control steps (a received command, the watchdog) steps it to that moment. A wake-up simulates at
+    most ``MAX_STEP_US`` (a stopped thread: the world's clock falls behind real time, every board's
+    with it, rather than catching up in one go)."""
+
+    def __init__(self, world: SimWorld, boards: list[SimulatedMcu]):
+        self.world = world
+        self.boards = list(boards)
+        self._running = False
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> 'BoardLoop':
+        now = time.monotonic()
+        with self.world.lock:
+            self.world.clock_offset_s = now - self.world.time_s
+            for b in self.boards:
+                b._open_pty()
+                b._started_s = now
+        self._running = True
+        self._thread = threading.Thread(target=self._run, name='simulated-mcus', daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        with self.world.lock:
+            for b in self.boards:
+                b._close_pty()
+
+    def _run(self) -> None:
+        while self._running:
+            now = time.monotonic()
+            masters: dict[int, SimulatedMcu] = {}
+            with self.world.lock:
+                for b in self.boards:
+                    b._scheduled_faults(now)
+                    if b._vanished_until is not None and now >= b._vanished_until:
+                        b._vanished_until = None
+                        b._open_pty()
+                        b._event('reappear')
+                    if b._vanished_until is None and b._master is not None:
+                        masters[b._master] = b
+            try:
+                readable, _, _ = select.select(list(masters), [], [], LOOP_WAIT_S)
+            except (OSError, ValueError):
+                readable = []
+            if not masters:
+                time.sleep(LOOP_WAIT_S)
+            now = time.monotonic()
+            with self.world.lock:
+                for fd in readable:
+                    b = masters[fd]
+                    if b._master == fd:
+                        b._read(now)
+                self.advance(now)
+
+    def advance(self, now: float) -> None:
+        """Run every board and the world up to ``now`` (time.monotonic())."""
+        world = self.world
+        target = now - world.clock_offset_s
+        behind = target - world.time_s - MAX_STEP_US * 1e-6
+        if behind > 0:
+            world.clock_offset_s += behind
+            for b in self.boards:
+                b._offset_s += behind
+            target -= behind
+        gaps = [now - b._last_wake_s for b in self.boards]
+        while True:
+            due = [(b._world_s(b._next_step_us()), b) for b in self.boards]
+            first = min(t for t, _ in due)
+            if first > target:
+                break
+            # Everything before the earliest step, then the world to it, then that step.
+            for (t, b), gap in zip(due, gaps):
+                b._run_to((b._next_step_us() if t == first else b._us_at(first)) - 1, gap)
+            world.step_to(first)
+            for (t, b), gap in zip(due, gaps):
+                if t == first:
+                    b._run_to(b._next_step_us(), gap)
+        for b, gap in zip(self.boards, gaps):
+            b._run_to(b._us_at(target), gap)
+            b._last_wake_s = now
 
 
 @dataclass

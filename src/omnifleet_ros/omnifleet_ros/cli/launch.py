@@ -9,8 +9,9 @@ their own namespaces /robot1, /robot2, ...), and one ``dock_coordinator`` (/flee
 prints a line containing ``ready`` once every node is up and every robot's action server and odometry
 are visible over DDS, and ends every child process on Ctrl-C or SIGTERM. ``--group-size K`` hosts K
 robots per process (default 25: one timer stepping many robots scales best here, and two robots can
-only dock when one simulator process hosts both). ``--sim-serial`` runs each
-robot through ``serial_bridge`` and a simulated STM32 on a pty instead (omnifleet_ros.sim_serial).
+only dock when one simulator process hosts both). ``--sim-serial`` runs every robot through its own
+``serial_bridge`` and its own simulated STM32 running the firmware's C on its own pty, all in one
+simulated world (omnifleet_ros.sim_serial): they meet, collide and dock as with ``--sim``.
 
 The fleet: the launcher also starts one ``fleet_planner`` (``/fleet/move``) and one
 ``task_dispatcher`` (``/fleet/task``, the task queue) on the map (and waits for /fleet/move and
@@ -34,8 +35,8 @@ the fleet planner gets, also with ``--no-fleet``) and with each other; each coll
 says how many there were when it stops (``[launch] stopping: N collision(s) in simulation``).
 
 Split deployment (a computer per robot and a central one): ``--role robot --robot robot1`` starts
-that robot's share only (its simulator hosting it alone, or with ``--sim-serial`` its sim_mcu and
-serial_bridge; its localization with ``--localization fused``; its navigate server; node names end in
+that robot's share only (its simulator hosting it alone, or with ``--sim-serial`` its world with
+its simulated MCU and its serial_bridge; its localization with ``--localization fused``; its navigate server; node names end in
 the robot's name) and prints ``ready`` once its navigate server says on /diagnostics that it holds a
 pose; ``--role fleet`` starts the fleet planner, the task dispatcher, the dashboard if asked and
 ``contact_watch`` (contacts between robots, whose simulators are now apart, seen on their ground
@@ -144,7 +145,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     robots_here = role != 'fleet'
     if getattr(args, 'sim_serial', False) and robots_here:
         from omnifleet_ros.sim_serial import serial_robot_children
-        specs += serial_robot_children(names, poses, args, map_path, cell_size_m)
+        specs += serial_robot_children(names, poses, args, map_path, cell_size_m,
+                                       names[0] if role == 'robot' else '')
     for g, members in enumerate(groups(names, size) if robots_here else []):
         if role == 'robot':
             g = members[0]          # node names mock_bridge_robot1, ...: one robot per machine
