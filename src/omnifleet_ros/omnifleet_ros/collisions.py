@@ -1,7 +1,7 @@
 """The simulators' collisions as ROS: the ``map`` parameter, the /sim/collisions events and the log line.
 
-Used by mock_bridge (every robot it hosts: map and robot-robot contacts) and sim_mcu (one robot:
-map contacts only). Geometry and response: omnifleet_core/sim/contacts.py.
+Used by mock_bridge (the simulated world: every robot it hosts, driven in-process or by a simulated
+MCU; map and robot-robot contacts). Geometry and response: omnifleet_core/sim/contacts.py.
 """
 from __future__ import annotations
 

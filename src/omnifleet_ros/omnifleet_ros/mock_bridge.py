@@ -238,7 +238,10 @@ class MockBridge(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self._apply_speed_scales(scales)
         self._last_step = time.monotonic()
-        self._clock_origin_ns = self.get_clock().now().nanoseconds - int(round(self.world.time_s * 1e9))
+        # Stamps: the ROS time of the real moment a plant instant is simulated at (the world's clock,
+        # which falls behind real time only across a stall, for the whole world alike).
+        self._ros_minus_monotonic_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
+        self.world.clock_offset_s = self._last_step - self.world.time_s
         self._last_latch_publish = -math.inf
         self._last_listener_check = time.monotonic()
         self.create_timer(1.0 / rate, self._tick)
@@ -351,9 +354,12 @@ class MockBridge(Node):
         robot.latch_pub.publish(state)
 
     def _stamp(self, t_plant_s: float):
-        """The ROS stamp of plant time ``t_plant_s``: the simulated robots' clock (their plant time
-        from a fixed origin), so that intervals between stamps are the intervals the sensors measured."""
-        return Time(nanoseconds=self._clock_origin_ns + int(round(t_plant_s * 1e9))).to_msg()
+        """The ROS stamp of plant time ``t_plant_s`` on the world's clock (plant time plus its offset
+        to time.monotonic()): intervals between stamps are the intervals the sensors measured, and a
+        robot's serial_bridge, which maps its MCU's clock (the same world clock) to the host's, stamps
+        the same instant alike."""
+        return Time(nanoseconds=self._ros_minus_monotonic_ns
+                    + int(round((self.world.clock_offset_s + t_plant_s) * 1e9))).to_msg()
 
     def _tick(self) -> None:
         with self.world.lock:
@@ -362,6 +368,8 @@ class MockBridge(Node):
     def _tick_locked(self) -> None:
         now = time.monotonic()
         elapsed = dt = min(now - self._last_step, MAX_STALL_S)
+        if self.board_loop is None:
+            self.world.clock_offset_s += (now - self._last_step) - elapsed    # a stall's lost time
         self._last_step = now
         if self.board_loop is not None:
             # The boards' thread steps the world; the robots driven here stop on a stale command.

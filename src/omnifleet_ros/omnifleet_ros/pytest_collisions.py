@@ -1,6 +1,6 @@
 """A pytest plugin: a test fails on any collision in simulation that it did not expect.
 
-Every simulator (mock_bridge, sim_mcu) logs a line per collision (omnifleet_core/sim/contacts.py);
+The simulator (mock_bridge, also under --sim-serial) logs a line per collision (omnifleet_core/sim/contacts.py);
 every ``omnifleet_ros.testing.Process`` collects its output. After each test's call, the collision
 lines printed since the previous check (the test's own fixtures' start-up included) are matched
 against the test's ``@pytest.mark.expected_collisions(regex, ...)``; any other fails the test,

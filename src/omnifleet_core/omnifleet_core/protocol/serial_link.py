@@ -13,6 +13,7 @@ from typing import Callable, Sequence
 
 import serial
 
+from omnifleet_core.loop_thread import LoopThread
 from omnifleet_core.protocol.frames import LatchCommand
 from omnifleet_core.protocol.host_link import HostLink, LinkState, OdometryUpdate
 
@@ -106,20 +107,14 @@ class LinkDriver:
         self.on_write = on_write
         self.clock = clock
         self.lock = threading.Lock()        # guards self.link
-        self._thread: threading.Thread | None = None
-        self._running = False
+        self._loop = LoopThread('serial-link', self._pass)
 
     def start(self) -> 'LinkDriver':
-        self._running = True
-        self._thread = threading.Thread(target=self._run, name='serial-link', daemon=True)
-        self._thread.start()
+        self._loop.start()
         return self
 
     def stop(self) -> None:
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._loop.stop()
         self.transport.close()
 
     def set_wheel_speeds(self, wheel_speeds_rad_s: Sequence[float],
@@ -139,36 +134,36 @@ class LinkDriver:
         if data and self.transport.write(data) and self.on_write is not None:
             self.on_write(data, now)
 
-    def _run(self) -> None:
-        while self._running:
-            before = self.link.state
-            if not self.transport.is_open:
-                now = self.clock()
-                if self.link.state is not LinkState.DISCONNECTED:
-                    # Closed by a failed write, not seen by a read: the link must still hear it.
-                    with self.lock:
-                        self.link.on_close(now)
-                if self.transport.try_open(now):
-                    with self.lock:
-                        self._write(self.link.on_open(now), now)
-                else:
-                    time.sleep(0.02)
-                self._notify(before)
-                continue
-            data = self.transport.read()
+    def _pass(self) -> None:
+        """One pass of the read loop: (re)open the port, or read, feed the link and poll it."""
+        before = self.link.state
+        if not self.transport.is_open:
             now = self.clock()
-            updates = []
-            with self.lock:
-                if data is None:
+            if self.link.state is not LinkState.DISCONNECTED:
+                # Closed by a failed write, not seen by a read: the link must still hear it.
+                with self.lock:
                     self.link.on_close(now)
-                else:
-                    if data:
-                        updates = self.link.on_bytes(data, now)
-                    self._write(self.link.poll(now), now)
-            if self.on_update is not None:
-                for update in updates:
-                    self.on_update(update)
+            if self.transport.try_open(now):
+                with self.lock:
+                    self._write(self.link.on_open(now), now)
+            else:
+                time.sleep(0.02)
             self._notify(before)
+            return
+        data = self.transport.read()
+        now = self.clock()
+        updates = []
+        with self.lock:
+            if data is None:
+                self.link.on_close(now)
+            else:
+                if data:
+                    updates = self.link.on_bytes(data, now)
+                self._write(self.link.poll(now), now)
+        if self.on_update is not None:
+            for update in updates:
+                self.on_update(update)
+        self._notify(before)
 
     def _notify(self, before: LinkState) -> None:
         after = self.link.state

@@ -16,8 +16,9 @@ on the robot. On purpose unlike the board: braking and coasting both put zero du
 a frame which does not fit, like board_uart_write).
 
 The latch: ENGAGE/RELEASE switch the actuator (LatchState.ACTUATOR_ON, the firmware's output);
-LatchState.ENGAGED is the latch switch, ``latch_sensor()`` when one is given, else never set (no switch
-fitted reads open, as on the board): an armed actuator alone never reports the latch engaged.
+LatchState.ENGAGED is the latch switch: ``latch_sensor()`` when one is given, else the world's latch
+of this robot (closed while it holds the robot it faces, sim/world.py): an armed actuator alone never
+reports the latch engaged. The actuator arms the world's latch of this robot, and releases it.
 
 The board drives one robot of a simulated world (sim/world.py: ``SimWorld``, its robot ``index``):
 its duties go to that robot's motors, its encoders and gyro are that robot's, the latch actuator arms
@@ -59,7 +60,9 @@ import tty
 from dataclasses import dataclass
 from typing import Callable
 
+from omnifleet_core.fair_lock import FairLock
 from omnifleet_core.geometry import Pose2D
+from omnifleet_core.loop_thread import LoopThread
 from omnifleet_core.protocol import CommandFrame, FrameType, LatchCommand, StreamDecoder
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.sim import firmware_logic
@@ -212,7 +215,7 @@ class SimulatedMcu:
         return self._slave_name
 
     @property
-    def lock(self) -> threading.RLock:
+    def lock(self) -> FairLock:
         """The world's lock, held by the simulation thread while it steps; hold it to read the
         plant consistently."""
         return self._lock
@@ -642,8 +645,7 @@ class BoardLoop:
     def __init__(self, world: SimWorld, boards: list[SimulatedMcu]):
         self.world = world
         self.boards = list(boards)
-        self._running = False
-        self._thread: threading.Thread | None = None
+        self._loop = LoopThread('simulated-mcus', self._pass)
 
     def start(self) -> 'BoardLoop':
         now = time.monotonic()
@@ -652,46 +654,45 @@ class BoardLoop:
             for b in self.boards:
                 b._open_pty()
                 b._started_s = now
-        self._running = True
-        self._thread = threading.Thread(target=self._run, name='simulated-mcus', daemon=True)
-        self._thread.start()
+                if b._clock_us == 0:
+                    # Powered on together: one control phase for all, one world step per 10 ms.
+                    b._offset_s = b.boot_s = b._last_wake_s = now
+        self._loop.start()
         return self
 
     def stop(self) -> None:
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        self._loop.stop()
         with self.world.lock:
             for b in self.boards:
                 b._close_pty()
 
-    def _run(self) -> None:
-        while self._running:
-            now = time.monotonic()
-            masters: dict[int, SimulatedMcu] = {}
-            with self.world.lock:
-                for b in self.boards:
-                    b._scheduled_faults(now)
-                    if b._vanished_until is not None and now >= b._vanished_until:
-                        b._vanished_until = None
-                        b._open_pty()
-                        b._event('reappear')
-                    if b._vanished_until is None and b._master is not None:
-                        masters[b._master] = b
-            try:
-                readable, _, _ = select.select(list(masters), [], [], LOOP_WAIT_S)
-            except (OSError, ValueError):
-                readable = []
-            if not masters:
-                time.sleep(LOOP_WAIT_S)
-            now = time.monotonic()
-            with self.world.lock:
-                for fd in readable:
-                    b = masters[fd]
-                    if b._master == fd:
-                        b._read(now)
-                self.advance(now)
+    def _pass(self) -> None:
+        """One pass: the scheduled faults, the ports' bytes (waiting at most LOOP_WAIT_S for them),
+        then every board and the world up to now."""
+        now = time.monotonic()
+        masters: dict[int, SimulatedMcu] = {}
+        with self.world.lock:
+            for b in self.boards:
+                b._scheduled_faults(now)
+                if b._vanished_until is not None and now >= b._vanished_until:
+                    b._vanished_until = None
+                    b._open_pty()
+                    b._event('reappear')
+                if b._vanished_until is None and b._master is not None:
+                    masters[b._master] = b
+        try:
+            readable, _, _ = select.select(list(masters), [], [], LOOP_WAIT_S)
+        except (OSError, ValueError):
+            readable = []
+        if not masters:
+            time.sleep(LOOP_WAIT_S)
+        now = time.monotonic()
+        with self.world.lock:
+            for fd in readable:
+                b = masters[fd]
+                if b._master == fd:
+                    b._read(now)
+            self.advance(now)
 
     def advance(self, now: float) -> None:
         """Run every board and the world up to ``now`` (time.monotonic())."""

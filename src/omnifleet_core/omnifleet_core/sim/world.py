@@ -24,7 +24,6 @@ serialises the world between the threads that drive it (a simulated MCU's loop, 
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import dataclass
 from typing import Sequence
@@ -34,6 +33,7 @@ import numpy as np
 from omnifleet_core.docking.geometry import DockGeometry, DockMode
 from omnifleet_core.docking.latch import ContactRecord, LatchEvent, SimulatedLatch
 from omnifleet_core.docking.sensor import RelativePoseReading, RelativePoseSensor
+from omnifleet_core.fair_lock import FairLock
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.sim.contacts import CollisionMonitor
@@ -92,7 +92,7 @@ class SimWorld:
                                                                  params=params)
         self.params = self.plant.params
         self.seed = seed
-        self.lock = threading.RLock()
+        self.lock = FairLock()             # reentrant, first come first served (fair_lock.py)
         # time.monotonic() at plant time 0, for whoever runs the world in real time (BoardLoop).
         self.clock_offset_s = time.monotonic() - self.plant.time_s
         self.contacts = CollisionMonitor(self.plant, grid, params=self.params)

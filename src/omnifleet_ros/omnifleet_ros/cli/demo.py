@@ -8,6 +8,8 @@ Phase 1, the warehouse mission, on the default warehouse map (0.5 m cells) with 
 Phase 2, the paper's experiment: one robot drives the report's 2 m square with the report's
 go-to-pose controller (`seed`) and with ours (`tracker`), each on a freshly launched robot of the
 same seed on an open floor (the square would cross the warehouse's racks), for Table 5.1.
+``--sim-serial`` runs both phases with every robot through its own serial_bridge, pty and simulated
+STM32 running the firmware's C, in one simulated world (``launch --sim-serial``): docking included.
 The simulator's collisions (/sim/collisions in every bag) are counted in the report and printed at
 the end; any collision fails the demo.
 ``--shift [MINUTES]`` (default 3) runs a continuous shift instead: ``--robots`` (default 8) robots on
@@ -41,6 +43,11 @@ CARRIES = [('robot1', 'robot2', True, (6.9, 2.25, -math.pi / 2)),
            ('robot3', 'robot4', False, (8.1, 4.25, 0.0))]
 
 
+def _sim_flag(args) -> str:
+    """The launcher's simulation mode: in-process robots, or every robot through serial and firmware."""
+    return '--sim-serial' if getattr(args, 'sim_serial', False) else '--sim'
+
+
 def add_arguments(parser) -> None:
     parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
     parser.add_argument('--seed', type=int, default=1, help='simulator seed (default 1)')
@@ -48,6 +55,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--domain-id', type=int, default=-1,
                         help='ROS_DOMAIN_ID for the run (default: one no other demo, test or '
                              'benchmark on this machine holds, so the demo never talks to them)')
+    parser.add_argument('--sim-serial', action='store_true',
+                        help='every robot through serial_bridge and a simulated STM32 running the '
+                             'firmware C on its own pty, in one simulated world')
     parser.add_argument('--skip-warehouse', action='store_true', help='only the paper\'s square')
     parser.add_argument('--skip-square', action='store_true', help='only the warehouse mission')
     parser.add_argument('--shift', nargs='?', const=3.0, type=float, default=None, metavar='MINUTES',
@@ -142,7 +152,7 @@ def run_warehouse(run_dir: Path, args, domain: int, mission: dict) -> bool:
         'map': str(DEFAULT_MAP), 'cell_size_m': 0.5,
         'robots': [{'name': n, 'start': {'x': x, 'y': y, 'theta': t}}
                    for n, (x, y, t) in STARTS.items()]}, sort_keys=False))
-    argv = ['launch', '--sim', '--scenario', str(scenario), '--noise', args.noise,
+    argv = ['launch', _sim_flag(args), '--scenario', str(scenario), '--noise', args.noise,
             '--seed', str(args.seed), '--record', str(run_dir / 'bag_warehouse')]
     if args.dashboard is not None:
         argv += ['--dashboard', str(args.dashboard)]
@@ -224,7 +234,7 @@ def run_square(run_dir: Path, args, domain: int, mission: dict) -> bool:
     ok = True
     for controller in ('seed', 'tracker'):
         bag = f'bag_square_{controller}'
-        argv = ['launch', '--sim', '--scenario', str(floor), '--no-fleet', '--noise', args.noise,
+        argv = ['launch', _sim_flag(args), '--scenario', str(floor), '--no-fleet', '--noise', args.noise,
                 '--seed', str(args.seed), '--record', str(run_dir / bag)]
         try:
             with _launched(argv, domain, 120, MissionClient) as (_, client):

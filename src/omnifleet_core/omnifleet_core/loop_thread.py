@@ -1,0 +1,31 @@
+"""A background loop: a daemon thread that runs one pass of a loop body after another until stopped
+(the serial link driver's read loop, the simulated boards' loop)."""
+from __future__ import annotations
+
+import threading
+from typing import Callable
+
+
+class LoopThread:
+    def __init__(self, name: str, body: Callable[[], None], join_timeout_s: float = 2.0):
+        self.name = name
+        self.body = body
+        self.join_timeout_s = join_timeout_s
+        self.running = False
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        self.running = True
+        self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Let the current pass end, then the thread (waiting at most ``join_timeout_s``)."""
+        self.running = False
+        if self._thread is not None:
+            self._thread.join(timeout=self.join_timeout_s)
+            self._thread = None
+
+    def _run(self) -> None:
+        while self.running:
+            self.body()
