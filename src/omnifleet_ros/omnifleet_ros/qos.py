@@ -176,8 +176,9 @@ TOPICS: dict[str, Topic] = {
         why='The latch sensor: state, the newest is what counts.'),
     'latch_state': Topic(
         '/{robot}/latch_state', Qos(RELIABLE, VOLATILE, 10),
-        {'dock': _NEWEST, 'view': Qos(RELIABLE, VOLATILE, 5)},
-        why='The simulated latch\'s state: the newest is what counts.'),
+        {'view': Qos(RELIABLE, VOLATILE, 5)},
+        why='The simulated latch\'s state (diagnostics; the dock coordinator reads the latch switch): '
+            'the newest is what counts.'),
     'dock_sensor': Topic(
         '/{robot}/dock_sensor', Qos(RELIABLE, VOLATILE, 10),
         {'dock': Qos(RELIABLE, VOLATILE, 10)},
