@@ -1,6 +1,6 @@
 """`omnifleet launch --sim-serial`: every robot through its own serial_bridge, pty and simulated STM32
 running the firmware's C, all in one simulated world, with link faults (1 % corrupt and 1 % dropped
-frames each way). Judged on the world's ground truth (/robotN/ground_truth), never on what the system
+frames each way, bursts of garbage toward the hosts at 0.5 per second). Judged on the world's ground truth (/robotN/ground_truth), never on what the system
 says of itself:
   * robot2 docks to robot1 laterally: the dock coordinator's fine stage drives robot2 through its
     firmware, the latch actuator is the MCU's output and its switch the MCU's input; on ground truth
@@ -65,7 +65,7 @@ def launched(tmp_path_factory):
         'map': str(DEFAULT_MAP), 'cell_size_m': 0.5,
         'robots': [{'name': n, 'start': {'x': x, 'y': y, 'theta': t}} for n, (x, y, t) in STARTS.items()]}))
     launcher = Process(omnifleet_command('launch', '--sim-serial', '--scenario', str(scenario),
-                                         '--serial-faults', 'corrupt=0.01,drop=0.01'),
+                                         '--serial-faults', 'corrupt=0.01,drop=0.01,garbage=0.5'),
                        env, 'launch')
     client = None
     try:

@@ -25,9 +25,10 @@ its duties go to that robot's motors, its encoders and gyro are that robot's, th
 that robot's latch and the latch switch reads whether it holds the robot it faces, so a board's robot
 docks, collides and is seen like any other robot of the world. Without a world it gets one of its own
 (one robot: ``plant``, ``grid`` the map it collides with). Every board of a world runs in one thread
-(``BoardLoop``), which steps the world at the boards' control steps in time order: no robot's encoders
-are read, nor its duty changed, at a time the world has already passed by more than a board's
-millisecond tick.
+(``BoardLoop``), which steps the world to each board's control step, in time order, before that step
+reads the encoders and sets the duties; an output change between control steps (a command's enable or
+brake, the watchdog braking) takes effect when the world gets there, at most one control period
+(10 ms) late when another board's change moved the world on first.
 
 The wheel PID needs a motor with lag to control: a plant whose noise profile has no motor time
 constant (``ideal``) is refused; ``ideal_motor`` is the ideal drive with the nominal motor lag.
@@ -77,7 +78,7 @@ IWDG_TIMEOUT_US = 100000    # the independent watchdog (board_iwdg_start)
 UART_BYTE_US = 10 / 115200 * 1e6    # 8N1: 10 bit times per byte
 UART_TX_QUEUE = 255         # board_uart_write's ring holds TX_SIZE - 1 bytes
 LOOP_WAIT_S = 0.002         # how long the simulation thread waits for pty bytes between steps
-MAX_STEP_US = 250_000        # the most MCU time one wake-up simulates (see _advance)
+MAX_STEP_US = 250_000        # the most MCU time one wake-up simulates (see BoardLoop.advance)
 
 
 @dataclass
@@ -307,7 +308,7 @@ class SimulatedMcu:
         rest_us = max(0.0, self._outage_us[1] - max(self._mcu_us(now), self._outage_us[0]))
         self._outage_us = (0.0, rest_us)
         self.boot_s = now
-        self._offset_s = now                     # time.monotonic() at MCU time 0 (see _advance)
+        self._offset_s = now                     # time.monotonic() at MCU time 0 (BoardLoop shifts it)
         self._clock_us = 0                       # the MCU clock: us since boot (as far as simulated)
         self._next_tick_us = TICK_US
         self._last_control_us = 0
