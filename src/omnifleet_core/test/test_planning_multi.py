@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from omnifleet_core.planning import (Grid, PlanningError, Problem, check_plan, parse_movingai_map,
-                                     plan_paths, plan_violations, sum_of_costs_lower_bound)
+                                     plan_paths, plan_violations, sum_of_costs_lower_bound, trim_path)
 
 ALGORITHMS = ['paper', 'sipp', 'lacam', 'auto']
 
@@ -166,14 +166,18 @@ def test_lns_refinement_keeps_plan_valid_and_never_worse():
     order = rng.permutation(len(free))
     starts = [free[k] for k in order[:40]]
     goals = [free[k] for k in order[40:80]]
-    first = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=5)
-    refined = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=5, refine_time_s=0.5)
-    assert first.solved and refined.solved
-    check_plan(grid, starts, goals, refined.paths)
-    assert refined.stats['first_sum_of_costs'] == first.sum_of_costs   # same seed, same first plan
-    assert refined.sum_of_costs < first.sum_of_costs                    # LaCAM's first plan is loose
-    assert refined.sum_of_costs >= sum_of_costs_lower_bound(grid, starts, goals)
-    assert refined.stats['lns_accepted'] >= 1
+    # the pure-Python LaCAM's first plan is loose; LNS (what plan_paths runs after sipp and paper)
+    from omnifleet_core.planning.clock import now
+    from omnifleet_core.planning.lacam import plan_lacam
+    from omnifleet_core.planning.lns import improve_plan
+    first = [trim_path(p, g) for p, g in zip(plan_lacam(grid, starts, goals, deadline=now() + 5), goals)]
+    stats = {}
+    refined = improve_plan(grid, starts, goals, first, now() + 0.5, stats=stats)
+    check_plan(grid, starts, goals, refined)
+    cost = sum(len(p) - 1 for p in refined)
+    assert cost < sum(len(p) - 1 for p in first)
+    assert cost >= sum_of_costs_lower_bound(grid, starts, goals)
+    assert stats['lns_accepted'] >= 1
 
 
 def test_distance_prefetch_stops_at_deadline():

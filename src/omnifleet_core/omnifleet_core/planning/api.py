@@ -10,8 +10,8 @@ from .clock import now, use_clock
 from .distance import DistanceCache, connected_components, exact_heuristic_affordable
 from .errors import PlanningError, Problem, check_request
 from .grid import Cell, Grid
-from .lacam import plan_lacam
 from .lns import improve_plan
+from .native import load as load_native, plan_lacam_native
 from .prioritized import plan_paper_prioritized
 from .sipp import plan_prioritized_sipp
 
@@ -21,7 +21,7 @@ class Algorithm(str, Enum):
 
     PAPER = 'paper'   # the seed report: one priority order, space-time A* (Manhattan)
     SIPP = 'sipp'     # prioritized planning with SIPP and priority restarts until the time limit
-    LACAM = 'lacam'   # LaCAM configuration search with PIBT (complete)
+    LACAM = 'lacam'   # LaCAM* configuration search with PIBT, compiled core (complete, anytime)
     AUTO = 'auto'     # sipp for 70 % of the time limit, then lacam for the rest
 
 
@@ -92,8 +92,12 @@ def plan_paths(grid: Grid, starts, goals, algorithm: str | Algorithm = DEFAULT_A
     an error: the result has ``solved=False`` and a message.
 
     ``refine_time_s`` > 0: once a plan is found, spend up to that long (never past the time limit)
-    lowering its sum of costs by large neighbourhood search (:mod:`.lns`); the plan stays valid.
-    ``stats['first_solution_s']`` is the time to the first plan.
+    lowering its sum of costs; the plan stays valid. A plan of the ``lacam`` algorithm is improved
+    inside the compiled core (LaCAM* search and iterative refinement), any other plan by large
+    neighbourhood search (:mod:`.lns`). ``stats['first_solution_s']`` is the time to the first plan.
+
+    ``lacam`` and ``auto`` run LaCAM* in the compiled core (:mod:`.native`); a missing or stale build
+    raises :class:`.native.NativeCoreError` before planning starts.
 
     ``distance_cache``: a :class:`DistanceCache` of this same grid kept by the caller between calls, so
     that the BFS tables of goals used before are not computed again (a fleet serving fixed stations).
@@ -125,12 +129,20 @@ def _plan_paths(grid, starts, goals, algorithm, time_limit_s, seed, refine_time_
     if distance_cache is not None and distance_cache.grid is not grid:
         raise PlanningError(Problem.BAD_REQUEST, None, 'distance_cache was made for another grid object')
     cache = distance_cache if distance_cache is not None else DistanceCache(grid)
+    if algo in (Algorithm.LACAM, Algorithm.AUTO):
+        load_native()
+    refined_inside = False
     if algo is Algorithm.PAPER:
         paths = plan_paper_prioritized(grid, starts, goals, deadline, stats=stats)
     elif algo is Algorithm.SIPP:
         paths = plan_prioritized_sipp(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
     elif algo is Algorithm.LACAM:
-        paths = plan_lacam(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
+        t_lacam = now()
+        paths = plan_lacam_native(grid, starts, goals, deadline, refine_time_s, seed=seed, stats=stats)
+        refined_inside = paths is not None and refine_time_s > 0
+        if refined_inside:
+            stats['first_solution_s'] = t_lacam - t0 + stats['lacam_first_solution_s']
+            stats['first_sum_of_costs'] = stats['lacam_first_sum_of_costs']
     else:
         if exact_heuristic_affordable(grid, len(starts)):
             cache.prefetch(goals, deadline)  # both stages use the distance tables: they do not count in the split
@@ -138,7 +150,7 @@ def _plan_paths(grid, starts, goals, algorithm, time_limit_s, seed, refine_time_
         paths = plan_prioritized_sipp(grid, starts, goals, first, cache=cache, seed=seed, stats=stats)
         stats['solved_by'] = 'sipp'
         if paths is None:
-            paths = plan_lacam(grid, starts, goals, deadline, cache=cache, seed=seed, stats=stats)
+            paths = plan_lacam_native(grid, starts, goals, deadline, seed=seed, stats=stats)
             stats['solved_by'] = 'lacam' if paths is not None else None
     runtime = now() - t0
     if paths is None:
@@ -153,8 +165,8 @@ def _plan_paths(grid, starts, goals, algorithm, time_limit_s, seed, refine_time_
             why += f'; robot {stats["failed_robot"]} could not be planned'
         return PlanResult(False, algo.value, runtime_s=runtime, message=why, stats=stats)
     paths = [trim_path(p, g) for p, g in zip(paths, goals)]
-    stats['first_solution_s'] = runtime
-    if refine_time_s > 0:
+    stats.setdefault('first_solution_s', runtime)
+    if refine_time_s > 0 and not refined_inside:
         before = sum(len(p) - 1 for p in paths)
         paths = improve_plan(grid, starts, goals, paths, min(deadline, now() + refine_time_s),
                              cache=cache, seed=seed, stats=stats)

@@ -30,3 +30,8 @@ def use_clock(clock: Callable[[], float] | None) -> Iterator[None]:
         yield
     finally:
         _clock.reset(token)
+
+
+def current_clock() -> Callable[[], float]:
+    """The clock function :func:`now` reads in the current context."""
+    return _clock.get()

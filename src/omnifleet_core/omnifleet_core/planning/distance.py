@@ -1,4 +1,7 @@
-"""Breadth-first distances on the 4-connected grid: heuristics, lower bounds and reachability."""
+"""Breadth-first distances on the 4-connected grid: heuristics, lower bounds and reachability.
+
+:class:`DistanceCache` computes its tables in the compiled core (:mod:`.native`);
+:func:`bfs_distances` is the pure-Python reference the tests compare it with."""
 from __future__ import annotations
 
 import array
@@ -6,6 +9,7 @@ from collections import deque
 
 from .clock import now
 from .grid import Cell, Grid
+from .native import bfs_tables, load
 
 UNREACHABLE = -1
 
@@ -31,63 +35,27 @@ def bfs_distances(grid: Grid, source: Cell) -> list[int]:
     return dist
 
 
-_csr_matrix = _shortest_path = None
-_COMPILED_LOADED = False
-
-
 def load_compiled() -> bool:
-    """Import scipy's compiled BFS (scipy.sparse.csgraph) now; True when it is there. The first
-    table computed loads it too; a planner that times its first plan calls this before (the fleet
-    planner at start, the benchmarks). Not at module import: every node that only needs the grid
-    (the simulators, the navigate servers) would pay its 0.5 s of CPU at each start."""
-    global _csr_matrix, _shortest_path, _COMPILED_LOADED
-    if not _COMPILED_LOADED:
-        _COMPILED_LOADED = True
-        try:
-            from scipy.sparse import csr_matrix
-            from scipy.sparse.csgraph import shortest_path
-        except ImportError:  # pragma: no cover - scipy is in requirements.txt; pure Python gives the same numbers
-            return False
-        _csr_matrix, _shortest_path = csr_matrix, shortest_path
-    return _shortest_path is not None
-
-_BATCH_VALUES = 4_000_000
-"""At most this many distances (float64) are computed in one compiled call."""
+    """Load the compiled planning core (:mod:`.native`) now, so that its import is not inside the
+    first timed plan (the fleet planner at start, the benchmarks). True when loaded; raises
+    :class:`.native.NativeCoreError` when it is missing or stale."""
+    load()
+    return True
 
 
-class _CsgraphBFS:
-    """The same distances from scipy's compiled breadth-first search (scipy.sparse.csgraph)."""
+class _CompiledBFS:
+    """The same distances from the compiled core's breadth-first search."""
 
-    def __init__(self, grid: Grid):
-        import numpy as np
-
-        table = grid.neighbour_table()
-        rows = [u for u, nb in enumerate(table) for _ in nb]
-        cols = [v for nb in table for v in nb]
-        n = len(table)
-        self._np = np
-        self._matrix = _csr_matrix((np.ones(len(rows), dtype=np.float64), (rows, cols)), shape=(n, n))
-
-    def many(self, sources: list[int]) -> list[list[int]]:
-        np = self._np
-        out: list[list[int]] = []
-        n = self._matrix.shape[0]
-        step = max(1, _BATCH_VALUES // max(1, n))
-        for k in range(0, len(sources), step):
-            d = _shortest_path(self._matrix, method='D', unweighted=True, indices=sources[k:k + step])
-            d = np.atleast_2d(d)
-            d[np.isinf(d)] = UNREACHABLE
-            # compact int32 arrays: 4 bytes a cell instead of a list of Python ints
-            out.extend(array.array('i', row.tobytes()) for row in d.astype(np.int32))
-        return out
-
-
-class _PythonBFS:
     def __init__(self, grid: Grid):
         self.grid = grid
 
-    def many(self, sources: list[int]) -> list[list[int]]:
-        return [bfs_distances(self.grid, self.grid.cell_of(s)) for s in sources]
+    def many(self, sources: list[int]) -> list:
+        # compact int32 arrays: 4 bytes a cell instead of a list of Python ints
+        return [array.array('i', row.tobytes()) for row in bfs_tables(self.grid, sources)]
+
+
+_BATCH_VALUES = 4_000_000
+"""At most this many distances are computed in one compiled call (between two deadline checks)."""
 
 
 class DistanceCache:
@@ -135,7 +103,7 @@ class DistanceCache:
         if not keys:
             return True
         if self._bfs is None:
-            self._bfs = _CsgraphBFS(self.grid) if load_compiled() else _PythonBFS(self.grid)
+            self._bfs = _CompiledBFS(self.grid)
         batch = max(1, min(16, _BATCH_VALUES // max(1, self.grid.width * self.grid.height)))
         for k in range(0, len(keys), batch):
             if deadline is not None and now() > deadline:
