@@ -1,10 +1,11 @@
 cmake_minimum_required(VERSION 3.16)
 project(omnifleet_native CXX)
 
-# The compiled planning core: one Python extension module, omnifleet_native, installed into the
-# package's Python path (lib/pythonX.Y/site-packages). omnifleet_core.planning.native loads it and
+# The compiled planning core: the Python package omnifleet_native (omnifleet_native/__init__.py) with
+# the extension module omnifleet_native._core, installed into PYTHON_INSTALL_DIR. omnifleet_core.planning.native loads it and
 # refuses a build whose SOURCE_HASH differs from the sources beside it (a stale build).
 find_package(ament_cmake REQUIRED)
+find_package(ament_cmake_python REQUIRED)
 find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
 
 # pybind11: Debian/ROS (apt install pybind11-dev) ships its CMake config; the PyPI wheel
@@ -39,13 +40,12 @@ foreach(f ${CORE_SOURCES})
 endforeach()
 string(SHA256 SOURCE_HASH "${ALL_HASHES}")
 
-pybind11_add_module(omnifleet_native ${CORE_SOURCES})
-target_compile_definitions(omnifleet_native PRIVATE OMNIFLEET_NATIVE_SOURCE_HASH="${SOURCE_HASH}")
-target_compile_options(omnifleet_native PRIVATE -O2 -Wall -Wextra)
+pybind11_add_module(omnifleet_native_core NO_EXTRAS ${CORE_SOURCES})
+set_target_properties(omnifleet_native_core PROPERTIES OUTPUT_NAME _core)
+target_compile_definitions(omnifleet_native_core PRIVATE OMNIFLEET_NATIVE_SOURCE_HASH="${SOURCE_HASH}")
+target_compile_options(omnifleet_native_core PRIVATE -O2 -Wall -Wextra)
 
-execute_process(COMMAND "${Python3_EXECUTABLE}" -c
-                "import sys; print(f'lib/python{sys.version_info[0]}.{sys.version_info[1]}/site-packages')"
-                OUTPUT_VARIABLE PY_SITE OUTPUT_STRIP_TRAILING_WHITESPACE)
-install(TARGETS omnifleet_native LIBRARY DESTINATION "${PY_SITE}")
+ament_python_install_package(omnifleet_native)   # also registers the PYTHONPATH environment hook
+install(TARGETS omnifleet_native_core LIBRARY DESTINATION "${PYTHON_INSTALL_DIR}/omnifleet_native")
 
 ament_package()

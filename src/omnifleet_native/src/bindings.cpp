@@ -1,4 +1,4 @@
-// Python bindings of the planning core (module omnifleet_native); omnifleet_core.planning.native is
+// Python bindings of the planning core (module omnifleet_native._core); omnifleet_core.planning.native is
 // the only caller. The GIL is released while the core runs.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -78,6 +78,7 @@ py::dict lacam(py::array_t<uint8_t, py::array::c_style | py::array::forcecast> f
   out["refine_rounds"] = r.refine_rounds;
   out["refine_improvements"] = r.refine_improvements;
   out["scatter_s"] = r.scatter_s;
+  out["teardown_s"] = r.teardown_s;
   out["stop"] = r.stop;
   const py::ssize_t T = (py::ssize_t)r.configs.size(), N = (py::ssize_t)starts.size();
   py::array_t<int32_t> configs({T, N});
@@ -90,7 +91,7 @@ py::dict lacam(py::array_t<uint8_t, py::array::c_style | py::array::forcecast> f
 
 }  // namespace
 
-PYBIND11_MODULE(omnifleet_native, m) {
+PYBIND11_MODULE(_core, m) {
   m.doc() = "omnifleet's compiled planning core (C++17): BFS tables, PIBT, LaCAM* with refinement";
   m.attr("SOURCE_HASH") = OMNIFLEET_NATIVE_SOURCE_HASH;
   m.def("bfs_tables", &bfs_tables, py::arg("free_cells"), py::arg("width"), py::arg("height"), py::arg("sources"),

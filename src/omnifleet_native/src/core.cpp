@@ -92,9 +92,10 @@ float rand01(std::mt19937 &mt) { return std::uniform_real_distribution<float>(0.
 // Collision table: who is where when, for the space-utilisation paths and the refiner.
 struct CollisionTable {
   std::vector<std::vector<std::vector<int>>> body;  // cell -> time -> agents
+  std::vector<std::vector<int>> times;              // cell -> the times it is occupied, sorted (repeats kept)
   std::vector<std::vector<int>> last;               // cell -> arrival times of agents that stay there
   long collisions = 0;
-  explicit CollisionTable(int cells) : body(cells), last(cells) {}
+  explicit CollisionTable(int cells) : body(cells), times(cells), last(cells) {}
 
   int cost(int from, int to, int t_from) const {
     const int t_to = t_from + 1;
@@ -119,6 +120,8 @@ struct CollisionTable {
       auto &b = body[v];
       if ((int)b.size() <= t) b.resize(t + 1);
       b[t].push_back(i);
+      auto &ts = times[v];
+      ts.insert(std::upper_bound(ts.begin(), ts.end(), t), t);
     }
     last[path.back()].push_back(T);
     const auto &b = body[path.back()];
@@ -131,6 +134,9 @@ struct CollisionTable {
       auto &e = body[path[t]][t];
       auto it = std::find(e.begin(), e.end(), i);
       if (it != e.end()) e.erase(it);
+      auto &ts = times[path[t]];
+      auto at = std::lower_bound(ts.begin(), ts.end(), t);
+      if (at != ts.end() && *at == t) ts.erase(at);
       if (t > 0) collisions -= cost(path[t - 1], path[t], t - 1);
     }
     auto &l = last[path.back()];
@@ -360,8 +366,8 @@ struct PIBT {
 };
 
 // ---------------------------------------------------------------------------------------------
-// SIPP minimising path loss (steps not spent resting at the goal) against a collision table, with
-// an upper bound on f: the refiner's single-agent planner.
+// SIPP minimising the final arrival time at the goal against a collision table, with an upper bound
+// on f: the refiner's single-agent planner.
 std::vector<int> sipp(const Graph &g, int i, int s, int goal, const DistTable &D, const CollisionTable &CT,
                       const Deadline &deadline, int f_upper) {
   using SI = std::pair<int, int>;
@@ -370,12 +376,10 @@ std::vector<int> sipp(const Graph &g, int i, int s, int goal, const DistTable &D
     auto it = table.find(v);
     if (it != table.end()) return it->second;
     auto &out = table[v];
-    const auto &entry = CT.body[v];
     const auto &el = CT.last[v];
     const int t_last = el.empty() ? INT_MAX : *std::min_element(el.begin(), el.end());
     int start = 0;
-    for (int t = 0; t < (int)entry.size(); ++t) {
-      if (entry[t].empty()) continue;
+    for (int t : CT.times[v]) {  // occupied times, sorted
       if (start <= t - 1) out.push_back({start, t - 1});
       start = t + 1;
       if (t_last == t) break;
@@ -430,15 +434,10 @@ std::vector<int> sipp(const Graph &g, int i, int s, int goal, const DistTable &D
         if (si.second <= n.t0) continue;
         int t_arrive = INT_MAX;
         const int lo = std::max(n.t, si.first - 1), hi = std::min(n.t1, si.second - 1);
-        if (n.v != goal) {
-          for (int t = lo; t <= hi; ++t)
-            if (CT.cost(n.v, u, t) == 0) { t_arrive = t + 1; break; }
-        } else {
-          for (int t = hi; t >= lo; --t)
-            if (CT.cost(n.v, u, t) == 0) { t_arrive = t + 1; break; }
-        }
+        for (int t = lo; t <= hi; ++t)
+          if (CT.cost(n.v, u, t) == 0) { t_arrive = t + 1; break; }
         if (t_arrive == INT_MAX) continue;
-        const int gv = n.g + (n.v != goal ? t_arrive - n.t : 1);
+        const int gv = t_arrive;  // cost = arrival time: the sum of costs that plan_paths reports
         const int fv = gv + D.get(i, u);
         if (fv > f_upper) continue;
         auto e = best_g.find({u, si.first});
@@ -451,16 +450,11 @@ std::vector<int> sipp(const Graph &g, int i, int s, int goal, const DistTable &D
   return path;
 }
 
-int path_loss(const std::vector<int> &p) {
-  const int goal = p.back();
-  int c = 0;
-  for (size_t t = 1; t < p.size(); ++t)
-    if (p[t - 1] != goal || p[t] != goal) ++c;
-  return c;
-}
+// a path trimmed to its final arrival: its cost is its length
+int path_cost(const std::vector<int> &p) { return (int)p.size() - 1; }
 
 // One round of iterative refinement (LaCAM3): agents in random groups; a group is re-planned one by
-// one with SIPP around everyone else and kept when its loss does not grow.
+// one with SIPP around everyone else and kept when its sum of costs does not grow.
 std::vector<Config> refine(const Graph &g, const std::vector<int> &starts, const std::vector<int> &goals,
                            const DistTable &D, const std::vector<Config> &plan, const Deadline &deadline,
                            std::mt19937 &mt) {
@@ -484,7 +478,7 @@ std::vector<Config> refine(const Graph &g, const std::vector<int> &starts, const
     int old_cost = 0, new_cost = 0;
     for (int a = 0; a < group; ++a) {
       const int i = order[k * group + a];
-      old_cost += path_loss(paths[i]);
+      old_cost += path_cost(paths[i]);
       CT.clear(i, paths[i]);
     }
     std::vector<std::vector<int>> fresh(group);
@@ -493,7 +487,7 @@ std::vector<Config> refine(const Graph &g, const std::vector<int> &starts, const
       const int i = order[k * group + a];
       fresh[a] = sipp(g, i, starts[i], goals[i], D, CT, deadline, old_cost - new_cost - 1);
       if (fresh[a].empty()) { ok = false; break; }
-      new_cost += path_loss(fresh[a]);
+      new_cost += path_cost(fresh[a]);
       CT.enroll(i, fresh[a]);
     }
     for (int a = 0; a < group; ++a) {
@@ -517,9 +511,9 @@ std::vector<Config> refine(const Graph &g, const std::vector<int> &starts, const
 // ---------------------------------------------------------------------------------------------
 // LaCAM*: high-level nodes are configurations, each with a breadth-first tree of low-level
 // constraints; PIBT generates a successor under each constraint set.
-struct LNode {
-  std::vector<int> who, where;
-  int depth() const { return (int)who.size(); }
+struct LNode {  // "agent who goes to cell where", chained to its parent's constraints; kept in an arena
+  const LNode *parent;
+  int who, where, depth;
 };
 
 struct HNode {
@@ -529,8 +523,13 @@ struct HNode {
   long g, h, f;
   std::vector<float> priorities;
   std::vector<int> order;
-  std::queue<std::unique_ptr<LNode>> tree;
+  std::vector<const LNode *> tree;  // breadth-first queue of constraint sets, from tree_head on
+  size_t tree_head = 0;
 };
+
+// Freeing the search graph costs about 1.2-1.5 us per configuration (measured: 30204 in 0.037 s CPU on
+// warehouse-10-20-10-2-1 with 100 agents); the search keeps twice that in hand before its deadline.
+constexpr double TEARDOWN_PER_NODE_S = 2e-6;
 
 struct Planner {
   const Graph &G;
@@ -545,7 +544,8 @@ struct Planner {
   std::vector<std::unique_ptr<PIBT>> pibts;
   std::unordered_map<Config, HNode *, ConfigHash> explored;
   std::deque<HNode *> open;
-  std::vector<std::unique_ptr<HNode>> storage;
+  std::deque<HNode> storage;
+  std::deque<LNode> lnodes;
   HNode *H_init = nullptr, *H_goal = nullptr;
   Config goal_cfg;
   Result res;
@@ -569,8 +569,8 @@ struct Planner {
   }
 
   HNode *make_node(const Config &Q, HNode *parent, long g) {
-    storage.emplace_back(new HNode());
-    HNode *H = storage.back().get();
+    storage.emplace_back();
+    HNode *H = &storage.back();
     H->C = Q;
     H->parent = parent;
     H->g = g;
@@ -578,7 +578,8 @@ struct Planner {
     H->f = H->g + H->h;
     H->priorities.resize(N);
     H->order.resize(N);
-    H->tree.emplace(new LNode());
+    lnodes.push_back({nullptr, -1, -1, 0});
+    H->tree.push_back(&lnodes.back());
     if (parent) {
       H->neighbor.push_back(parent);
       parent->neighbor.push_back(H);
@@ -596,12 +597,15 @@ struct Planner {
   }
 
   // next low-level node of H, expanding the constraint tree one level
-  std::unique_ptr<LNode> next_constraint(HNode *H) {
-    if (H->tree.empty()) return nullptr;
-    std::unique_ptr<LNode> L = std::move(H->tree.front());
-    H->tree.pop();
-    if (L->depth() < N) {
-      const int i = H->order[L->depth()];
+  const LNode *next_constraint(HNode *H) {
+    if (H->tree_head >= H->tree.size()) {
+      std::vector<const LNode *>().swap(H->tree);
+      H->tree_head = 0;
+      return nullptr;
+    }
+    const LNode *L = H->tree[H->tree_head++];
+    if (L->depth < N) {
+      const int i = H->order[L->depth];
       const int here = H->C[i];
       int cands[5];
       int K = G.degree(here);
@@ -609,12 +613,8 @@ struct Planner {
       cands[K++] = here;
       std::shuffle(cands, cands + K, mt);
       for (int k = 0; k < K; ++k) {
-        auto child = std::make_unique<LNode>();
-        child->who = L->who;
-        child->where = L->where;
-        child->who.push_back(i);
-        child->where.push_back(cands[k]);
-        H->tree.push(std::move(child));
+        lnodes.push_back({L, i, cands[k], L->depth + 1});
+        H->tree.push_back(&lnodes.back());
       }
     }
     return L;
@@ -626,7 +626,7 @@ struct Planner {
     Config Q(N);
     for (int k = 0; k < std::max(1, runs) && k < (int)pibts.size(); ++k) {
       std::fill(Q.begin(), Q.end(), -1);
-      for (int d = 0; d < L.depth(); ++d) Q[L.who[d]] = L.where[d];
+      for (const LNode *c = &L; c->depth > 0; c = c->parent) Q[c->who] = c->where;
       if (!pibts[k]->step(H->C, Q, H->order)) continue;
       const long f = edge_cost(H->C, Q) + heuristic(Q);
       if (f < best_f) {
@@ -696,6 +696,22 @@ struct Planner {
     return c;
   }
 
+  // The search's cost is the sum of loss (LaCAM*'s edge costs); the plan returned is the one of least
+  // sum of costs seen, from the search (when its goal node got cheaper) or from the refiner.
+  std::vector<Config> best_plan;
+  long best_soc = LONG_MAX, goal_g_seen = LONG_MAX;
+
+  void take_search_plan() {
+    if (!H_goal || H_goal->g >= goal_g_seen) return;
+    goal_g_seen = H_goal->g;
+    auto plan = backtrack(H_goal);
+    const long soc = sum_of_costs(plan);
+    if (soc < best_soc) {
+      best_soc = soc;
+      best_plan = std::move(plan);
+    }
+  }
+
   double elapsed() const { return deadline.clock.now() - t_start; }
 
   Result run() {
@@ -716,18 +732,27 @@ struct Planner {
     while (!open.empty()) {
       ++res.iterations;
       const double t = deadline.clock.now();
-      if (t >= deadline.at) { res.stop = "deadline"; break; }
+      // stop early enough that freeing the search graph fits in the limit too
+      const double reserve = TEARDOWN_PER_NODE_S * (double)storage.size();
+      if (t >= deadline.at - reserve) { res.stop = "deadline"; break; }
       if (H_goal) {
-        if (t >= refine_deadline) { res.stop = "refine time"; break; }
+        if (t >= refine_deadline - reserve) { res.stop = "refine time"; break; }
         // iterative refinement, interleaved with the search by CPU share
         search_time += t - slice_start;
         if (opt.refiner && refine_time <= search_time * opt.refine_share / (1 - opt.refine_share)) {
           Deadline rd{deadline.clock, refine_deadline};
-          const long before = H_goal->g;
-          auto better = refine(G, starts, goals, D, backtrack(H_goal), rd, mt);
-          apply(better);
-          ++res.refine_rounds;
-          if (H_goal->g < before) ++res.refine_improvements;
+          take_search_plan();
+          auto better = refine(G, starts, goals, D, best_plan, rd, mt);
+          if (!better.empty()) {
+            ++res.refine_rounds;
+            const long soc = sum_of_costs(better);
+            if (soc < best_soc) {
+              best_soc = soc;
+              best_plan = better;
+              ++res.refine_improvements;
+            }
+            apply(better);  // the search may build on it too
+          }
           const double t2 = deadline.clock.now();
           refine_time += t2 - t;
           slice_start = t2;
@@ -745,13 +770,15 @@ struct Planner {
         H_goal = H;
         res.first_solution_s = elapsed();
         res.first_loss = H->g;
-        res.first_soc = sum_of_costs(backtrack(H));
+        best_plan = backtrack(H);
+        best_soc = res.first_soc = sum_of_costs(best_plan);
+        goal_g_seen = H->g;
         slice_start = deadline.clock.now();
         refine_deadline = std::min(deadline.at, slice_start + refine_s);
         if (!opt.star || refine_s <= 0) { res.stop = "first solution"; break; }
         continue;
       }
-      auto L = next_constraint(H);
+      const LNode *L = next_constraint(H);
       if (!L) {
         if (H == open.front()) open.pop_front();
         else open.erase(std::find(open.begin(), open.end(), H));
@@ -773,8 +800,9 @@ struct Planner {
     }
     res.configurations = (long)explored.size();
     if (H_goal) {
+      take_search_plan();
       res.solved = true;
-      res.configs = backtrack(H_goal);
+      res.configs = best_plan;
     }
     return res;
   }
@@ -784,8 +812,15 @@ struct Planner {
 
 Result lacam(const Graph &g, const std::vector<int> &starts, const std::vector<int> &goals,
              const Deadline &deadline, double refine_s, unsigned seed, const Options &opt) {
-  Planner planner(g, starts, goals, deadline, refine_s, seed, opt);
-  return planner.run();
+  Result res;
+  double t_end;
+  {
+    Planner planner(g, starts, goals, deadline, refine_s, seed, opt);
+    res = planner.run();
+    t_end = deadline.clock.now();
+  }
+  res.teardown_s = deadline.clock.now() - t_end;
+  return res;
 }
 
 }  // namespace ofn

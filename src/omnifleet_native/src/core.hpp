@@ -49,10 +49,10 @@ struct Options {
   bool scatter = true;       // space-utilisation guidance (SUO) for PIBT
   int scatter_margin = 10;   // SUO: allowed detour over the shortest path
   int pibt_num = 1;          // Monte-Carlo: PIBT runs per successor, best f kept (1 before the first solution)
-  int pibt_num_star = 4;     // ... after the first solution
+  int pibt_num_star = 2;     // ... after the first solution
   bool star = true;          // LaCAM*: keep searching after the first solution (anytime)
   bool refiner = true;       // iterative refinement of the best solution (SIPP on agent groups)
-  double refine_share = 0.5; // fraction of the time after the first solution given to the refiner
+  double refine_share = 0.8; // fraction of the time after the first solution given to the refiner
   double random_insert_init = 0.1;  // LaCAM*: probability to re-insert the start node on a known config
   double random_insert_open = 0.01; // LaCAM*: probability to expand a random OPEN node
 };
@@ -68,7 +68,8 @@ struct Result {
   long first_soc = -1;           // sum of costs (final arrival times) of the first solution
   long refine_rounds = 0;
   long refine_improvements = 0;
-  double scatter_s = 0;
+  double scatter_s = 0;           // computing the space-utilisation paths
+  double teardown_s = 0;          // freeing the search graph after the search
   std::string stop;
 };
 

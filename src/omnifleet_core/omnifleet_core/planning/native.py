@@ -116,6 +116,7 @@ def plan_lacam_native(grid: Grid, starts: list[Cell], goals: list[Cell], deadlin
         stats['lacam_configurations'] = out['configurations']
         stats['lacam_core'] = 'native'
         stats['lacam_stop'] = out['stop']
+        stats['lacam_scatter_s'] = out['scatter_s']
         if out['solved']:
             stats['lacam_first_solution_s'] = out['first_solution_s']
             stats['lacam_first_sum_of_costs'] = out['first_sum_of_costs']
@@ -124,5 +125,6 @@ def plan_lacam_native(grid: Grid, starts: list[Cell], goals: list[Cell], deadlin
     if not out['solved']:
         return None
     w = grid.width
-    configs = out['configs']
-    return [[(int(v) % w, int(v) // w) for v in configs[:, i]] for i in range(configs.shape[1])]
+    configs = out['configs'].T                     # (robots, timesteps) flat indices
+    cols, rows = (configs % w).tolist(), (configs // w).tolist()
+    return [list(zip(c, r)) for c, r in zip(cols, rows)]
