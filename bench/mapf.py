@@ -126,8 +126,8 @@ def refine(grid, starts, goals, first, refine_time_s: float, time_limit_s: float
     return PlanResult(True, first.algorithm, paths, first.runtime_s + spent, sum(costs), max(costs), '', stats)
 
 
-def run_suite(suite, planners, time_limit_s: float, data: Path, clock: str = 'cpu', log=print) -> dict:
-    results: dict = {}
+def instances(suite, data: Path):
+    """(map name, scenario, N, grid, starts, goals, LB) for every instance of ``suite``."""
     for map_name, scens, counts in suite:
         grid = load_map(data / f'{map_name}.map')
         for scen in scens:
@@ -135,31 +135,36 @@ def run_suite(suite, planners, time_limit_s: float, data: Path, clock: str = 'cp
                 agents = load_scenario(data / f'{scen}.scen', n)
                 starts = [a.start for a in agents]
                 goals = [a.goal for a in agents]
-                lb = sum_of_costs_lower_bound(grid, starts, goals)
-                first = None
-                for planner in planners:
-                    wall0 = time.perf_counter()
-                    if planner.refine_time_s > 0 and first is not None and first.algorithm == planner.algorithm:
-                        # same algorithm and seed: the first plan is the one just made; refine it
-                        res = refine(grid, starts, goals, first, planner.refine_time_s, time_limit_s, clock)
-                    else:
-                        res = plan_paths(grid, starts, goals, algorithm=planner.algorithm,
-                                         time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s,
-                                         clock=CLOCKS[clock])
-                        if planner.refine_time_s == 0:
-                            first = res
-                    wall = time.perf_counter() - wall0 + (first.stats.get('wall_s', 0.0)
-                                                          if planner.refine_time_s > 0 and first else 0.0)
-                    res.stats['wall_s'] = wall
-                    if res.solved:
-                        check_plan(grid, starts, goals, res.paths)
-                    run = Run(res.solved, res.runtime_s, wall,
-                              res.sum_of_costs / lb if res.solved else float('nan'), res.makespan)
-                    results.setdefault((map_name, n, planner.label), []).append(run)
-                    how = res.stats.get('solved_by', '')
-                    log(f'{map_name:24s} {scen[-12:]:>12s} N={n:4d} {planner.label:16s} '
-                        f'{"ok " if res.solved else "--"} {res.runtime_s:7.3f} s {clock} (wall {wall:6.3f} s) '
-                        f'soc/lb {run.ratio:6.4f} makespan {res.makespan:4d} {how}')
+                yield map_name, scen, n, grid, starts, goals, sum_of_costs_lower_bound(grid, starts, goals)
+
+
+def run_suite(suite, planners, time_limit_s: float, data: Path, clock: str = 'cpu', log=print) -> dict:
+    results: dict = {}
+    for map_name, scen, n, grid, starts, goals, lb in instances(suite, data):
+        first = None
+        for planner in planners:
+            wall0 = time.perf_counter()
+            if planner.refine_time_s > 0 and first is not None and first.algorithm == planner.algorithm:
+                # same algorithm and seed: the first plan is the one just made; refine it
+                res = refine(grid, starts, goals, first, planner.refine_time_s, time_limit_s, clock)
+            else:
+                res = plan_paths(grid, starts, goals, algorithm=planner.algorithm,
+                                 time_limit_s=time_limit_s, refine_time_s=planner.refine_time_s,
+                                 clock=CLOCKS[clock])
+                if planner.refine_time_s == 0:
+                    first = res
+            wall = time.perf_counter() - wall0 + (first.stats.get('wall_s', 0.0)
+                                                  if planner.refine_time_s > 0 and first else 0.0)
+            res.stats['wall_s'] = wall
+            if res.solved:
+                check_plan(grid, starts, goals, res.paths)
+            run = Run(res.solved, res.runtime_s, wall,
+                      res.sum_of_costs / lb if res.solved else float('nan'), res.makespan)
+            results.setdefault((map_name, n, planner.label), []).append(run)
+            how = res.stats.get('solved_by', '')
+            log(f'{map_name:24s} {scen[-12:]:>12s} N={n:4d} {planner.label:16s} '
+                f'{"ok " if res.solved else "--"} {res.runtime_s:7.3f} s {clock} (wall {wall:6.3f} s) '
+                f'soc/lb {run.ratio:6.4f} makespan {res.makespan:4d} {how}')
     return results
 
 
@@ -176,30 +181,23 @@ class AnytimeRun:
 def run_lacam_suite(suite, time_limit_s: float, data: Path, clock: str = 'cpu', log=print) -> dict:
     """LaCAM* of the compiled core on every instance, improving its plan until the time limit."""
     results: dict = {}
-    for map_name, scens, counts in suite:
-        grid = load_map(data / f'{map_name}.map')
-        for scen in scens:
-            for n in counts:
-                agents = load_scenario(data / f'{scen}.scen', n)
-                starts = [a.start for a in agents]
-                goals = [a.goal for a in agents]
-                lb = sum_of_costs_lower_bound(grid, starts, goals)
-                wall0 = time.perf_counter()
-                res = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=time_limit_s,
-                                 refine_time_s=time_limit_s, clock=CLOCKS[clock])
-                wall = time.perf_counter() - wall0
-                nan = float('nan')
-                if res.solved:
-                    check_plan(grid, starts, goals, res.paths)
-                    run = AnytimeRun(True, res.stats['first_solution_s'], res.stats['first_sum_of_costs'] / lb,
-                                     res.sum_of_costs / lb, res.runtime_s, wall)
-                else:
-                    run = AnytimeRun(False, res.runtime_s, nan, nan, res.runtime_s, wall)
-                results.setdefault((map_name, n), []).append(run)
-                log(f'{map_name:24s} {scen[-12:]:>12s} N={n:4d} {"ok " if res.solved else "--"} first '
-                    f'{run.first_s:7.3f} s soc/lb first {run.first_ratio:6.4f} end {run.ratio:6.4f} '
-                    f'({res.runtime_s:.2f} s {clock}, wall {wall:.2f} s; refine rounds '
-                    f'{res.stats.get("lacam_refine_rounds", 0)}, iterations {res.stats.get("lacam_iterations")})')
+    for map_name, scen, n, grid, starts, goals, lb in instances(suite, data):
+        wall0 = time.perf_counter()
+        res = plan_paths(grid, starts, goals, algorithm='lacam', time_limit_s=time_limit_s,
+                         refine_time_s=time_limit_s, clock=CLOCKS[clock])
+        wall = time.perf_counter() - wall0
+        nan = float('nan')
+        if res.solved:
+            check_plan(grid, starts, goals, res.paths)
+            run = AnytimeRun(True, res.stats['first_solution_s'], res.stats['first_sum_of_costs'] / lb,
+                             res.sum_of_costs / lb, res.runtime_s, wall)
+        else:
+            run = AnytimeRun(False, res.runtime_s, nan, nan, res.runtime_s, wall)
+        results.setdefault((map_name, n), []).append(run)
+        log(f'{map_name:24s} {scen[-12:]:>12s} N={n:4d} {"ok " if res.solved else "--"} first '
+            f'{run.first_s:7.3f} s soc/lb first {run.first_ratio:6.4f} end {run.ratio:6.4f} '
+            f'({res.runtime_s:.2f} s {clock}, wall {wall:.2f} s; refine rounds '
+            f'{res.stats.get("lacam_refine_rounds", 0)}, iterations {res.stats.get("lacam_iterations")})')
     return results
 
 

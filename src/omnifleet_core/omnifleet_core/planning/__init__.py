@@ -1,4 +1,4 @@
-"""Fleet path planning on 4-connected grids (pure Python, no ROS).
+"""Fleet path planning on 4-connected grids (no ROS; hot loops in the compiled core, :mod:`.native`).
 
 The fleet planner node calls one function::
 
@@ -23,11 +23,13 @@ distance_cache=None) -> PlanResult``
 - ``grid``: :class:`Grid`; ``starts``, ``goals``: one cell ``(col, row)`` = ``(x, y)`` per robot (ints).
 - ``algorithm`` (:class:`Algorithm` or its value): ``'paper'`` the seed report's prioritized planner
   (closest robot first, space-time A*); ``'sipp'`` prioritized planning with safe-interval path planning
-  and priority restarts until the time limit; ``'lacam'`` LaCAM/PIBT configuration search (complete);
-  ``'auto'`` (default) sipp for 70 % of the time, then lacam.
+  and priority restarts until the time limit; ``'lacam'`` LaCAM*/PIBT configuration search in the
+  compiled core (complete); ``'auto'`` (default) sipp for 70 % of the time, then lacam.
 - ``time_limit_s`` [s]: wall-clock bound on the whole call (nothing runs past it by more than one search
-  step). ``refine_time_s`` [s]: after the first plan, up to this long (within the limit) of LNS
-  improvement of its sum of costs. ``seed``: for the randomized parts (results are reproducible).
+  step). ``refine_time_s`` [s]: after the first plan, up to this long (within the limit) of
+  improvement of its sum of costs (LaCAM* and refinement in the core for ``'lacam'``, LNS otherwise).
+  ``seed``: for the randomized parts (results are reproducible, except a ``'lacam'`` plan refined for
+  ``refine_time_s`` > 0: its search and refinement take turns by time).
   Keep the same ``grid`` object between calls (its neighbour table is cached) and pass
   ``distance_cache=DistanceCache(grid)`` (kept too) to reuse the BFS tables of goals seen before.
 - Result (:class:`PlanResult`): ``solved``; ``paths[i]`` = robot i's cells, one per timestep from t = 0

@@ -1,5 +1,8 @@
 """LaCAM: lazy constraints addition search over joint configurations, with PIBT as its successor generator.
 
+The pure-Python reference: ``plan_paths`` runs LaCAM* in the compiled core (:mod:`.native`); this
+module is what the tests compare the core with, and its PIBT is the lifelong planner's.
+
 Okumura, "LaCAM: Search-Based Algorithm for Quick Multi-Agent Pathfinding", AAAI 2023, and
 Okumura et al., "Priority Inheritance with Backtracking for Iterative Multi-agent Path Finding"
 (PIBT), AIJ 2022. Written from the papers' pseudocode.
@@ -18,8 +21,7 @@ branching cell and exchange there, instead of pushing each other back and forth.
 Strength and limit (bench/mapf.py): on dense open maps (random-32-32-20 with 200 robots) it finds a
 plan in a fraction of a second where prioritized planning fails, at a higher sum of costs; in the
 warehouse maps' one-cell corridors greedy PIBT can cycle (two robots needing the same corridor in the
-same direction), and resolving that needs many search iterations, which Python makes slow. That is
-why ``auto`` tries prioritized SIPP first.
+same direction), and resolving that needs many search iterations, which Python makes slow.
 """
 from __future__ import annotations
 
