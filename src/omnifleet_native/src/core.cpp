@@ -205,7 +205,10 @@ struct Scatter {
         for (int v : used) parent[v] = -2;
         used.clear();
       }
-      if (expired) break;
+      if (expired) {
+        if (best.empty()) best = paths;  // the first round cut short: the paths made so far still guide
+        break;
+      }
       best = paths;
       if (CT.collisions == 0 || CT.collisions >= last_collisions) break;
       last_collisions = CT.collisions;
@@ -454,7 +457,8 @@ std::vector<int> sipp(const Graph &g, int i, int s, int goal, const DistTable &D
 int path_cost(const std::vector<int> &p) { return (int)p.size() - 1; }
 
 // One round of iterative refinement (LaCAM3): agents in random groups; a group is re-planned one by
-// one with SIPP around everyone else and kept when its sum of costs does not grow.
+// one with SIPP around everyone else and kept when its sum of costs does not grow. At the deadline
+// the round ends early with the groups done so far.
 std::vector<Config> refine(const Graph &g, const std::vector<int> &starts, const std::vector<int> &goals,
                            const DistTable &D, const std::vector<Config> &plan, const Deadline &deadline,
                            std::mt19937 &mt) {
@@ -474,7 +478,7 @@ std::vector<Config> refine(const Graph &g, const std::vector<int> &starts, const
   std::shuffle(order.begin(), order.end(), mt);
   const int group = std::max(1, std::min(std::uniform_int_distribution<int>(1, 30)(mt), N / 4));
   for (int k = 0; (k + 1) * group <= N; ++k) {
-    if (deadline.expired()) return {};
+    if (deadline.expired()) break;  // every group so far is kept or restored: the paths stay a plan
     int old_cost = 0, new_cost = 0;
     for (int a = 0; a < group; ++a) {
       const int i = order[k * group + a];
@@ -530,6 +534,12 @@ struct HNode {
 // Freeing the search graph costs about 1.2-1.5 us per configuration (measured: 30204 in 0.037 s CPU on
 // warehouse-10-20-10-2-1 with 100 agents); the search keeps twice that in hand before its deadline.
 constexpr double TEARDOWN_PER_NODE_S = 2e-6;
+// ... and its distance tables: 0.07 s for 2000 agents x 39 k cells (warehouse-20-40-10-2-2).
+constexpr double TABLE_TEARDOWN_PER_ENTRY_S = 1.5e-9;
+// A refinement round past its deadline still frees its collision table (agents x timesteps entries):
+// measured 0.2 s over an 8 s limit for 2000 agents x 500 steps on warehouse-20-40-10-2-2, so it ends
+// 0.2 us per entry early.
+constexpr double REFINE_TEARDOWN_PER_ENTRY_S = 2e-7;
 
 struct Planner {
   const Graph &G;
@@ -727,21 +737,24 @@ struct Planner {
       pibts.emplace_back(new PIBT(G, D, goals, scatter.get(), opt.swap, (unsigned)(mt() + k)));
     H_init = make_node(starts, nullptr, 0);
     open.push_front(H_init);
+    const double table_teardown = TABLE_TEARDOWN_PER_ENTRY_S * (double)N * (double)G.cells;
     double search_time = 0, refine_time = 0;
     double slice_start = 0;
     while (!open.empty()) {
       ++res.iterations;
       const double t = deadline.clock.now();
       // stop early enough that freeing the search graph fits in the limit too
-      const double reserve = TEARDOWN_PER_NODE_S * (double)storage.size();
+      const double reserve = TEARDOWN_PER_NODE_S * (double)storage.size() + table_teardown;
       if (t >= deadline.at - reserve) { res.stop = "deadline"; break; }
       if (H_goal) {
         if (t >= refine_deadline - reserve) { res.stop = "refine time"; break; }
         // iterative refinement, interleaved with the search by CPU share
         search_time += t - slice_start;
         if (opt.refiner && refine_time <= search_time * opt.refine_share / (1 - opt.refine_share)) {
-          Deadline rd{deadline.clock, refine_deadline};
           take_search_plan();
+          // the round ends early enough for freeing its collision table too
+          Deadline rd{deadline.clock, refine_deadline - reserve -
+                                          REFINE_TEARDOWN_PER_ENTRY_S * (double)N * (double)best_plan.size()};
           auto better = refine(G, starts, goals, D, best_plan, rd, mt);
           if (!better.empty()) {
             ++res.refine_rounds;
@@ -751,7 +764,8 @@ struct Planner {
               best_plan = better;
               ++res.refine_improvements;
             }
-            apply(better);  // the search may build on it too
+            // the search may build on it too (not after the time is up: that costs O(T N log N))
+            if (deadline.clock.now() < refine_deadline - reserve) apply(better);
           }
           const double t2 = deadline.clock.now();
           refine_time += t2 - t;
