@@ -40,7 +40,7 @@ from omnifleet_core.planning.lifelong import load_instance, run_lifelong  # noqa
 from omnifleet_core.planning.distance import load_compiled  # noqa: E402
 from omnifleet_core.planning.lifelong_check import check_lifelong  # noqa: E402
 
-load_compiled()          # scipy's BFS, loaded before the first timed plan
+load_compiled()          # the compiled core, loaded before the first timed plan
 
 DATA_REL = Path('..') / 'shared' / 'data' / 'lifelong'
 CLOCKS = {'cpu': time.process_time, 'wall': time.perf_counter}

@@ -243,7 +243,7 @@ class FleetPlanner(Node):
                              f'm/s, got {self.max_speed_mps}')
         self.grid = layout.grid
         self.fits = self.grid.inflated(self.footprint_m)
-        load_compiled()           # scipy's BFS now, not in the first goal's planning time
+        load_compiled()           # the compiled core now, not in the first goal's planning time
         if step <= 0:
             step = self.grid.cell_size_m / self.max_speed_mps * 1.25
         self.exec_params = ExecutionParams(step_duration_s=step, follow_plan_timing=timing,

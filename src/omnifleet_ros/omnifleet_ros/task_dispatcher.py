@@ -122,7 +122,7 @@ class TaskDispatcher(Node):
         self.grid = layout.grid
         self.fits = self.grid.inflated(layout.footprint_m)
         self.cache = DistanceCache(self.fits)
-        load_compiled()           # scipy's BFS now, not in the first task's allocation
+        load_compiled()           # the compiled core now, not in the first task's allocation
         self.allocator = (TaskAllocator(self.fits, self.cache) if allocator == 'nearest'
                           else BaselineAllocator())
         self.queue = TaskQueue()
