@@ -52,7 +52,7 @@ struct Options {
   int pibt_num_star = 2;     // ... after the first solution
   bool star = true;          // LaCAM*: keep searching after the first solution (anytime)
   bool refiner = true;       // iterative refinement of the best solution (SIPP on agent groups)
-  double refine_share = 0.8; // fraction of the time after the first solution given to the refiner
+  double refine_share = 0.9; // fraction of the time after the first solution given to the refiner
   double random_insert_init = 0.1;  // LaCAM*: probability to re-insert the start node on a known config
   double random_insert_open = 0.01; // LaCAM*: probability to expand a random OPEN node
 };
