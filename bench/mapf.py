@@ -244,13 +244,19 @@ def lacam_goal_check(results: dict) -> str:
     return '\n'.join(out)
 
 
-def write_lacam(args, suite, results, elapsed: float, load_before: float, complete: bool) -> None:
-    from _results import write_section
-
-    cmd = 'python3 bench/mapf.py --part lacam' + (f' --time-limit {args.time_limit:g}' if args.time_limit != 10.0 else '') \
+def command_and_status(args, suite, complete: bool, part: str = '') -> tuple[str, str]:
+    """The command that makes a section, and the note of a partial run ('' when complete)."""
+    cmd = f'python3 bench/mapf.py{part}' + (f' --time-limit {args.time_limit:g}' if args.time_limit != 10.0 else '') \
         + (f' --clock {args.clock}' if args.clock != 'cpu' else '')
     status = '' if complete else (f'**Partial run** (interrupted or still running): maps done so far: '
                                   f'{", ".join(m for m, _s, _n in suite)}.\n\n')
+    return cmd, status
+
+
+def write_lacam(args, suite, results, elapsed: float, load_before: float, complete: bool) -> None:
+    from _results import write_section
+
+    cmd, status = command_and_status(args, suite, complete, ' --part lacam')
     text = (f'## MAPF: LaCAM* of the compiled core on the instances of issue 16\n\n{status}'
             f'Command: `. scripts/env.sh && {cmd}` (data `{DATA_REL}/` from the repository root). '
             f'`plan_paths(grid, starts, goals, algorithm=\'lacam\', time_limit_s={args.time_limit:g}, '
@@ -366,10 +372,7 @@ def write(args, suite, results, elapsed: float, load_before: float, complete: bo
 
     body = table(results, suite, PLANNERS, args.clock)
     goals = goal_check(results)
-    cmd = 'python3 bench/mapf.py' + (f' --time-limit {args.time_limit:g}' if args.time_limit != 10.0 else '') \
-        + (f' --clock {args.clock}' if args.clock != 'cpu' else '')
-    status = '' if complete else (f'**Partial run** (interrupted or still running): maps done so far: '
-                                  f'{", ".join(m for m, _s, _n in suite)}.\n\n')
+    cmd, status = command_and_status(args, suite, complete)
     text = (f'## MAPF: the paper\'s prioritized planner vs ours\n\n{status}'
             f'Command: `. scripts/env.sh && {cmd}` (data `{DATA_REL}/` from the repository root). '
             f'Time limit {args.time_limit:g} s per instance and planner, measured on the {args.clock} clock '
