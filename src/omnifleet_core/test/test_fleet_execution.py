@@ -196,7 +196,9 @@ def test_a_robot_that_comes_back_rejoins_the_mission():
             f.dead.add(0)
             m.set_unresponsive(0, 'no pose for 1.6 s', f.t)
             events.append(('lost', f.t))
-        elif len(events) == 1 and f.t > 8.0:
+        elif len(events) == 1 and f.t > 8.0 and m.replans >= 1:
+            # Back once robot2 has been re-planned around it (when that comes depends on where
+            # the plan has robot2 wait).
             f.dead.discard(0)
             f.goal[0] = None
             m.set_unresponsive(0, '', f.t)
@@ -205,7 +207,7 @@ def test_a_robot_that_comes_back_rejoins_the_mission():
     fleet.run(on_tick=flap)
     assert len(events) == 2
     assert m.error() == (MissionError.NONE, '')
-    assert m.replans >= 1
+    assert m.replans >= 2          # around the lost robot, then with it back
     assert fleet.min_gap_m > 2 * FOOTPRINT_M
 
 
