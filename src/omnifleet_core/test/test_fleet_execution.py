@@ -661,3 +661,21 @@ def test_execution_params_refuse_bad_supervision_values():
                          ({'mission_time_margin_s': math.inf}, 'mission_time_margin_s')):
         with pytest.raises(ValueError, match=name):
             ExecutionParams(**kwargs)
+
+
+def test_a_goal_walled_off_by_robots_outside_the_plan_says_so_and_is_transient():
+    """robot2 stands in the corridor (outside the plan): robot1 has no way through it now, which is
+    not the map's fault; the error says so, and the task runner retries it after a back-off
+    (fleet/task_run.TRANSIENT_FAILURES) rather than failing the task. Off the map's reach, the
+    error stays 'goal unreachable'."""
+    from omnifleet_core.fleet.task_run import TRANSIENT_FAILURES
+    m = mission_for(CORRIDOR, [centre(CORRIDOR, 0, 1)], [centre(CORRIDOR, 6, 1)])
+    m.static_blocked = {(3, 1)}
+    error = m.plan(0.0)
+    assert error == ('robot1: no path to its goal (6, 1) around the robots standing outside the '
+                     'plan (the map has one)')
+    assert any(t in error for t in TRANSIENT_FAILURES)
+    walled = parse_movingai_map('type octile\nheight 1\nwidth 5\nmap\n..@..\n', cell_size_m=0.5)
+    m = mission_for(walled, [centre(walled, 0, 0)], [centre(walled, 4, 0)])
+    m.static_blocked = {(1, 0)}
+    assert m.plan(0.0).startswith('robot1: goal unreachable from the start')

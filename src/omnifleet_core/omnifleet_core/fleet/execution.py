@@ -34,6 +34,8 @@ from typing import Callable, Sequence
 
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Grid, PlanningError
+from omnifleet_core.planning.distance import DistanceCache
+from omnifleet_core.planning.errors import Problem
 
 from .adg import AdgState, Cell, DependencyGraph
 from .merge import MergeError, merge_plan
@@ -234,6 +236,12 @@ class FleetExecution:
         except PlanningError as exc:
             who = f'{self.agents[exc.robot].name}: ' if exc.robot is not None else ''
             self.planning_error = f'{who}{exc.problem.value}: {exc.detail}'
+            i = exc.robot
+            if (exc.problem is Problem.GOAL_UNREACHABLE and i is not None and self.static_blocked
+                    and DistanceCache(self.grid).to(goals[i])[self.grid.index(starts[i])] >= 0):
+                # Walled off by robots standing outside the plan, not by the map: for now.
+                self.planning_error = (f'{who}no path to its goal {goals[i]} around the robots '
+                                       f'standing outside the plan (the map has one)')
         except RuntimeError as exc:
             self.planning_error = str(exc)
         if self.planning_error:

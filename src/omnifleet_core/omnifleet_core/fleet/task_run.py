@@ -23,12 +23,12 @@ import enum
 from dataclasses import dataclass
 
 # Failures that say the way is blocked now, not that the goal is wrong: a FleetMove that found no
-# path around the robots already moving, or whose cell a robot outside the plan holds (a docked pair
-# waiting for its carry; omnifleet_core.fleet.merge), a dock or undock that a robot is in the way of
-# (the fleet planner's claim). (Re-queued at once, a task used its 3 attempts within 0.4 s in a shift
-# of 8 robots.)
-TRANSIENT_FAILURES = ('around the robots already moving', 'is taken by a robot outside the plan',
-                      'is in the way of')
+# path around the robots already moving or standing outside the plan (omnifleet_core.fleet.merge and
+# execution), or whose cell a robot outside the plan holds (a docked pair waiting for its carry), a
+# dock or undock that a robot is in the way of (the fleet planner's claim). (Re-queued at once, a
+# task used its 3 attempts within 0.4 s in a shift of 8 robots.)
+TRANSIENT_FAILURES = ('around the robots already moving', 'around the robots standing outside the plan',
+                      'is taken by a robot outside the plan', 'is in the way of')
 TRANSIENT_BACKOFF_S = 2.0
 RETRY_S = 0.5       # a refused or blocked step is sent again after this long
 
