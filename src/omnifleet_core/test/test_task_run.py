@@ -101,3 +101,13 @@ def test_a_clear_step_that_failed_waits_and_one_that_succeeded_sends_the_step():
     assert decision.next is Next.WAIT and run.retry_at == 3.0 + RETRY_S
     assert run.steps[run.index][0] == 'carry'
     assert end(run, 'clear', True).next is Next.DRIVE and run.steps[run.index][0] == 'carry'
+
+
+def test_a_docked_pairs_carry_whose_start_another_robot_is_planned_through_waits_docked():
+    """A robot of the plan planned through a cell the pair covers at its start, now: the carry is
+    sent again after a back-off with the pair docked (undocking would re-queue a loaded task)."""
+    run = docked_run()
+    why = ('planning failed: robot1_robot2: another robot is planned in its cell (5, 10)')
+    decision = end(run, 'carry', False, why, now=20.0)
+    assert decision.next is Next.WAIT and run.retry_at == 20.0 + TRANSIENT_BACKOFF_S
+    assert run.pair == 'robot1_robot2' and run.steps[run.index][0] == 'carry'

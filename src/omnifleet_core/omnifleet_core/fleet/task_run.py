@@ -24,11 +24,13 @@ from dataclasses import dataclass
 
 # Failures that say the way is blocked now, not that the goal is wrong: a FleetMove that found no
 # path around the robots already moving or standing outside the plan (omnifleet_core.fleet.merge and
-# execution), or whose cell a robot outside the plan holds (a docked pair waiting for its carry), a
-# dock or undock that a robot is in the way of (the fleet planner's claim). (Re-queued at once, a
-# task used its 3 attempts within 0.4 s in a shift of 8 robots.)
+# execution), whose cell a robot outside the plan holds (a docked pair waiting for its carry) or a
+# robot of the plan is planned in now (a pair's footprint at its start), a dock or undock that a
+# robot is in the way of (the fleet planner's claim). (Re-queued at once, a task used its 3 attempts
+# within 0.4 s in a shift of 8 robots.)
 TRANSIENT_FAILURES = ('around the robots already moving', 'around the robots standing outside the plan',
-                      'is taken by a robot outside the plan', 'is in the way of')
+                      'is taken by a robot outside the plan', 'another robot is planned in its cell',
+                      'is in the way of')
 TRANSIENT_BACKOFF_S = 2.0
 RETRY_S = 0.5       # a refused or blocked step is sent again after this long
 
