@@ -39,6 +39,7 @@ from omnifleet_core.planning.errors import Problem
 
 from .adg import AdgState, Cell, DependencyGraph
 from .merge import MergeError, merge_plan
+from .pairs import covered
 
 Planner = Callable[[list[Cell], list[Cell], set[Cell]], list[list[Cell]]]
 """``planner(starts, goals, blocked_cells) -> paths``: plans agents on the fleet's grid with extra
@@ -270,12 +271,18 @@ class FleetExecution:
 
     def _covered(self, i: int, cell: Cell, covers) -> list[Cell]:
         offsets = covers[i] if covers is not None else None
-        return [cell] if offsets is None else [(cell[0] + dc, cell[1] + dr) for dc, dr in offsets]
+        return [cell] if offsets is None else covered(cell, offsets)
+
+    def _set_graph(self, completed: Sequence[int] | None = None) -> None:
+        """The dependency graph of ``paths`` on the agents' footprints, with ``completed`` actions."""
+        self.graph = DependencyGraph.from_paths(self.paths, self.covers())
+        self.state = AdgState(self.graph)
+        if completed is not None:
+            self.state.completed = list(completed)
 
     def _install(self, paths: list[list[Cell]], now_s: float) -> None:
         self.paths = [list(p) for p in paths]
-        self.graph = DependencyGraph.from_paths(self.paths, self.covers())
-        self.state = AdgState(self.graph)
+        self._set_graph()
         self.plan_t0_s = now_s
         for a in self.agents:
             a.dispatched = -1
@@ -309,10 +316,7 @@ class FleetExecution:
             return False
         a.retired = True
         self._retired += 1
-        completed = list(self.state.completed)
-        self.graph = DependencyGraph.from_paths(self.paths, self.covers())
-        self.state = AdgState(self.graph)
-        self.state.completed = completed
+        self._set_graph(self.state.completed)
         return True
 
     def merge(self, names: Sequence[str], goals: Sequence[Pose2D], poses: Sequence[Pose2D],
@@ -397,9 +401,7 @@ class FleetExecution:
             a.seq_final[a.seq] = False       # its running goal ends at its released cells now
         self.agents.extend(added)
         self.paths = m.paths
-        self.graph = DependencyGraph.from_paths(self.paths, self.covers())
-        self.state = AdgState(self.graph)
-        self.state.completed = list(m.completed)
+        self._set_graph(m.completed)
         self.plan_t0_s += m.shift * step
         self._settled_since_s = None
         for a in self.agents[n_old:]:
