@@ -80,13 +80,39 @@ def test_missed_step_time_limit_makes_everyone_wait():
     assert all(p == [p[0]] * 21 for p in doc['paths'])
 
 
-def test_planner_step_interface():
+@pytest.mark.parametrize('core', ['native', 'python'])
+def test_planner_step_interface(core):
     grid = parse_movingai_map(WAREHOUSE)
-    planner = LifelongPlanner(grid)
+    planner = LifelongPlanner(grid, core=core)
     pos = [(0, 0), (1, 0)]
     moves = planner.step(pos, [(2, 0), None])  # the idle agent makes room
     assert moves == [(1, 0), (2, 0)]
     assert planner.step(pos, [(2, 0), None], deadline=-1.0) is None
+
+
+@pytest.mark.parametrize('rule', ['fixed', 'free'])
+def test_the_compiled_step_matches_the_python_reference(rule):
+    # Same rules, different random streams: both runs valid, and neither does more than 10 % worse.
+    grid, starts, tasks = instance(25, 5000)
+    native, _ = run_checked(grid, starts, tasks, 250, rule, core='native')
+    python, _ = run_checked(grid, starts, tasks, 250, rule, core='python')
+    assert native.timeouts == python.timeouts == 0
+    assert 0.9 <= native.tasks_completed / python.tasks_completed <= 1 / 0.9
+    late = [a for a in native.assignments if a.completed_step is None and a.assigned_step < 150]
+    assert late == []
+
+
+def test_the_compiled_step_refuses_bad_cells():
+    grid = parse_movingai_map(WAREHOUSE)
+    planner = LifelongPlanner(grid, core='native')
+    with pytest.raises(ValueError, match='two agents in cell'):
+        planner.step([(0, 0), (0, 0)], [None, None])
+    with pytest.raises(ValueError, match='goals: cell 22 is not a free cell'):
+        planner.step([(0, 0)], [(1, 1)])            # (1, 1) is a shelf
+    with pytest.raises(ValueError, match='goals: 1 given for 2 agents'):
+        planner.step([(0, 0), (1, 0)], [None])
+    with pytest.raises(ValueError, match="core: expected 'native' or 'python'"):
+        LifelongPlanner(grid, core='fortran')
 
 
 def test_fixed_allocator_follows_file_order():

@@ -3,6 +3,6 @@
 Called only through ``omnifleet_core.planning.native``, which checks ``SOURCE_HASH`` against the
 sources in ../src (see there).
 """
-from ._core import SOURCE_HASH, bfs_tables, lacam
+from ._core import SOURCE_HASH, Lifelong, bfs_tables, lacam
 
-__all__ = ['SOURCE_HASH', 'bfs_tables', 'lacam']
+__all__ = ['SOURCE_HASH', 'Lifelong', 'bfs_tables', 'lacam']

@@ -4,6 +4,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <memory>
 #include <stdexcept>
 
 #include "core.hpp"
@@ -89,6 +90,52 @@ py::dict lacam(py::array_t<uint8_t, py::array::c_style | py::array::forcecast> f
   return out;
 }
 
+// The lifelong planner over one grid (cells checked at every step: a bad cell is a ValueError, never a
+// read out of the tables).
+class Lifelong {
+ public:
+  Lifelong(py::array_t<uint8_t, py::array::c_style | py::array::forcecast> free_cells, int width, int height,
+           unsigned seed) {
+    if (width <= 0 || height <= 0 || free_cells.size() != (py::ssize_t)width * height)
+      throw std::invalid_argument("free_cells must hold width * height cells");
+    core_ = std::make_unique<ofn::Lifelong>(free_cells.data(), width, height, seed);
+  }
+
+  py::tuple step(const std::vector<int> &positions, const std::vector<int> &goals) {
+    if (positions.size() != goals.size())
+      throw std::invalid_argument("goals: " + std::to_string(goals.size()) + " given for " +
+                                  std::to_string(positions.size()) + " agents");
+    const ofn::Graph &g = core_->graph();
+    check_cells(g, positions, "positions");
+    std::vector<char> seen(g.cells, 0);
+    for (int v : positions) {
+      if (seen[v]) throw std::invalid_argument("positions: two agents in cell " + std::to_string(v));
+      seen[v] = 1;
+    }
+    for (int v : goals)
+      if (v != -1 && (v < 0 || v >= g.cells || !g.free[v]))
+        throw std::invalid_argument("goals: cell " + std::to_string(v) + " is not a free cell (or -1)");
+    std::vector<int> next;
+    bool ok;
+    {
+      py::gil_scoped_release release;
+      ok = core_->step(positions, goals, next);
+    }
+    return py::make_tuple(ok, next);
+  }
+
+  void prefetch(const std::vector<int> &goals) {
+    check_cells(core_->graph(), goals, "goals");
+    py::gil_scoped_release release;
+    core_->prefetch(goals);
+  }
+
+  size_t tables() const { return core_->tables(); }
+
+ private:
+  std::unique_ptr<ofn::Lifelong> core_;
+};
+
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
@@ -102,4 +149,12 @@ PYBIND11_MODULE(_core, m) {
         "LaCAM* from starts to goals (flat cell indices) within budget_s seconds on the process CPU clock "
         "(cpu_clock) or the monotonic wall clock; after the first solution it improves the plan for up to "
         "refine_s more seconds. Returns a dict with 'solved', 'configs' (T, N) and search statistics.");
+  py::class_<Lifelong>(m, "Lifelong", "Lifelong one-step PIBT on one grid (flat cell indices)")
+      .def(py::init<py::array_t<uint8_t, py::array::c_style | py::array::forcecast>, int, int, unsigned>(),
+           py::arg("free_cells"), py::arg("width"), py::arg("height"), py::arg("seed"))
+      .def("step", &Lifelong::step, py::arg("positions"), py::arg("goals"),
+           "(ok, next cells) for agents at positions with goals (-1 = idle); ok false: PIBT could not complete "
+           "the step and every agent waits")
+      .def("prefetch", &Lifelong::prefetch, py::arg("goals"), "make the distance tables to these cells now")
+      .def_property_readonly("tables", &Lifelong::tables, "distance tables kept");
 }

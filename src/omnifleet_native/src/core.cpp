@@ -67,15 +67,25 @@ namespace {
 
 constexpr int NO_AGENT = -1;
 
-// Distances of every agent's goal to every cell (an agent's goal table; goals are distinct).
+// Distances of every agent's goal to every cell (an agent's goal table). Either it owns one table per
+// agent (LaCAM: goals are distinct and fixed) or it points into tables kept elsewhere (the lifelong
+// planner's cache: `rows` is set before each step).
 struct DistTable {
   int cells;
   std::vector<int32_t> data;
-  DistTable(const Graph &g, const std::vector<int> &goals) : cells(g.cells), data((size_t)goals.size() * g.cells) {
+  std::vector<const int32_t *> rows;  // agent -> its table
+  DistTable(const Graph &g, const std::vector<int> &goals)
+      : cells(g.cells), data((size_t)goals.size() * g.cells), rows(goals.size()) {
     std::vector<int> queue;
-    for (size_t i = 0; i < goals.size(); ++i) bfs(g, goals[i], data.data() + i * (size_t)cells, queue);
+    for (size_t i = 0; i < goals.size(); ++i) {
+      rows[i] = data.data() + i * (size_t)cells;
+      bfs(g, goals[i], data.data() + i * (size_t)cells, queue);
+    }
   }
-  int get(int i, int v) const { return data[(size_t)i * cells + v]; }
+  explicit DistTable(int cells_) : cells(cells_) {}
+  DistTable(const DistTable &) = delete;  // rows point into data
+  DistTable &operator=(const DistTable &) = delete;
+  int get(int i, int v) const { return rows[i][v]; }
 };
 
 struct ConfigHash {
@@ -835,6 +845,83 @@ Result lacam(const Graph &g, const std::vector<int> &starts, const std::vector<i
   }
   res.teardown_s = deadline.clock.now() - t_end;
   return res;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Lifelong one-step PIBT: the rules of omnifleet_core.planning.lifelong.LifelongPlanner (the Python
+// reference; its docstring gives the why of each), with the tables and the agents' priorities kept here.
+struct Lifelong::Impl {
+  Graph g;
+  std::mt19937 mt;
+  std::unordered_map<int, std::vector<int32_t>> tables;  // goal cell -> BFS distances to it
+  std::vector<int> queue;
+  std::vector<int> last_goal;  // per agent: its goal at the previous step (-1 idle, -2 none yet)
+  std::vector<long> age;       // steps since it got that goal
+  std::vector<float> tie;      // fixed with the goal
+  std::vector<int> targets;
+  std::vector<float> prio;
+  std::vector<int> order;
+  DistTable D;
+  std::unique_ptr<PIBT> pibt;
+  float span;
+
+  Impl(const uint8_t *free_cells, int w, int h, unsigned seed)
+      : g(free_cells, w, h), mt(seed), D(w * h), span((float)(w + h) * 4.0f) {}
+
+  const int32_t *table(int goal) {
+    auto it = tables.find(goal);
+    if (it == tables.end()) {
+      it = tables.emplace(goal, std::vector<int32_t>(g.cells)).first;
+      bfs(g, goal, it->second.data(), queue);
+    }
+    return it->second.data();
+  }
+
+  bool step(const std::vector<int> &q_from, const std::vector<int> &goals, std::vector<int> &q_to) {
+    const int n = (int)q_from.size();
+    if ((int)last_goal.size() != n) {
+      last_goal.assign(n, -2);
+      age.assign(n, 0);
+      tie.assign(n, 0.f);
+      targets.assign(n, -1);
+      prio.assign(n, 0.f);
+      D.rows.assign(n, nullptr);
+      pibt = std::make_unique<PIBT>(g, D, targets, nullptr, false, (unsigned)mt());
+    }
+    for (int i = 0; i < n; ++i) {
+      const int goal = goals[i];
+      const int32_t *t = table(goal >= 0 ? goal : q_from[i]);
+      D.rows[i] = t;
+      if (goal != last_goal[i]) {
+        last_goal[i] = goal;
+        age[i] = 0;
+        tie[i] = std::min(0.99f, (float)t[q_from[i]] / span) + 0.0099f * rand01(mt);
+      } else {
+        ++age[i];
+      }
+      targets[i] = goal >= 0 ? goal : q_from[i];
+      prio[i] = goal >= 0 ? (float)age[i] + tie[i] : -1.0f + tie[i] / 10.0f;
+    }
+    order.resize(n);
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return prio[a] > prio[b]; });
+    q_to.assign(n, -1);
+    if (pibt->step(q_from, q_to, order)) return true;
+    q_to = q_from;  // PIBT could not complete the step: every agent waits
+    return false;
+  }
+};
+
+Lifelong::Lifelong(const uint8_t *free_cells, int width, int height, unsigned seed)
+    : impl(new Impl(free_cells, width, height, seed)) {}
+Lifelong::~Lifelong() = default;
+const Graph &Lifelong::graph() const { return impl->g; }
+size_t Lifelong::tables() const { return impl->tables.size(); }
+void Lifelong::prefetch(const std::vector<int> &goals) {
+  for (int v : goals) impl->table(v);
+}
+bool Lifelong::step(const std::vector<int> &q_from, const std::vector<int> &goals, std::vector<int> &q_to) {
+  return impl->step(q_from, goals, q_to);
 }
 
 }  // namespace ofn

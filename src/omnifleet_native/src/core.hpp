@@ -10,6 +10,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -77,5 +78,24 @@ struct Result {
 // and the refiner improve the plan for `refine_s` seconds after the first one (never past the deadline).
 Result lacam(const Graph &g, const std::vector<int> &starts, const std::vector<int> &goals,
              const Deadline &deadline, double refine_s, unsigned seed, const Options &opt);
+
+// Lifelong one-step PIBT (omnifleet_core.planning.lifelong.LifelongPlanner's rules: priorities by the
+// steps since an agent got its goal, no swap manoeuvre, idle agents only make room). Keep one object for
+// a run: the distance tables to the goal cells seen and each agent's priority persist between steps.
+class Lifelong {
+ public:
+  Lifelong(const uint8_t *free_cells, int width, int height, unsigned seed);
+  ~Lifelong();
+  // q_from: each agent's cell (distinct free cells); goals: each agent's goal cell, -1 for an idle agent.
+  // Fills q_to with the next cells; false if PIBT could not complete the step (then q_to = q_from).
+  bool step(const std::vector<int> &q_from, const std::vector<int> &goals, std::vector<int> &q_to);
+  void prefetch(const std::vector<int> &goals);  // make the distance tables to these cells now
+  const Graph &graph() const;
+  size_t tables() const;  // distance tables kept
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl;
+};
 
 }  // namespace ofn

@@ -114,10 +114,21 @@ class LifelongPlanner:
     """One-step PIBT for agents whose goals may change at any step (see the module docstring).
 
     ``step`` keeps, per agent, how long it has had its current goal; keep one object for the run.
+    ``core``: 'native' (default) runs the step in the compiled planning core (:mod:`.native`, the same
+    rules, its own distance tables and random stream); 'python' is the reference written here, which
+    the tests compare the core against.
     """
 
-    def __init__(self, grid: Grid, cache: DistanceCache | None = None, seed: int = 0):
+    def __init__(self, grid: Grid, cache: DistanceCache | None = None, seed: int = 0, core: str = 'native'):
+        if core not in ('native', 'python'):
+            raise ValueError(f"core: expected 'native' or 'python', got {core!r}")
         self.grid = grid
+        self.core = core
+        if core == 'native':
+            from . import native
+            self._native = native.load().Lifelong(native.free_cells(grid), grid.width, grid.height,
+                                                  int(seed) & 0xFFFFFFFF)
+            return
         self.cache = cache if cache is not None else DistanceCache(grid)
         if self.cache.grid is not grid:
             raise ValueError('cache: made for another grid object')
@@ -141,12 +152,23 @@ class LifelongPlanner:
         n = len(positions)
         if len(goals) != n:
             raise ValueError(f'goals: {len(goals)} given for {n} agents')
+        q_from = [grid.index(p) for p in positions]
+        goal_idx = [grid.index(g) if g is not None else None for g in goals]
+        if self.core == 'native':
+            _ok, q_to = self._native.step(q_from, [-1 if g is None else g for g in goal_idx])
+        else:
+            q_to = self._python_step(tuple(q_from), goal_idx, positions, goals)
+        if deadline is not None and now() > deadline:
+            return None
+        return [grid.cell_of(v) for v in q_to]
+
+    def _python_step(self, q_from: tuple[int, ...], goal_idx: list[int | None], positions: list[Cell],
+                     goals: list[Cell | None]) -> tuple[int, ...]:
+        n = len(q_from)
         if len(self._goals) != n:
             self._goals = [None] * n
             self._age = [0] * n
             self._tie = [0.0] * n
-        q_from = tuple(grid.index(p) for p in positions)
-        goal_idx = [grid.index(g) if g is not None else None for g in goals]
         need = [g for g, gi in zip(goals, goal_idx) if gi is not None]
         need += [p for p, gi in zip(positions, goal_idx) if gi is None]
         self.cache.prefetch(need)
@@ -174,11 +196,14 @@ class LifelongPlanner:
         pibt.dists = dists
         pibt.goals = tuple(targets)
         q_to = pibt.step(q_from, order, ())
-        if q_to is None:
-            q_to = q_from  # PIBT could not complete the step: everyone waits (never seen so far)
-        if deadline is not None and now() > deadline:
-            return None
-        return [grid.cell_of(v) for v in q_to]
+        return q_from if q_to is None else q_to  # None: PIBT could not complete the step: all wait
+
+    def prefetch(self, goals: list[Cell]) -> None:
+        """Make the distance tables to ``goals`` now (before the steps that need them)."""
+        if self.core == 'native':
+            self._native.prefetch([self.grid.index(g) for g in goals])
+        else:
+            self.cache.prefetch(goals)
 
 
 # ----- a whole run -----------------------------------------------------------------------------------
@@ -249,13 +274,14 @@ PREFETCH_BUDGET = 20_000_000
 
 def run_lifelong(grid: Grid, starts: list[Cell], tasks: list[Cell], steps: int, assignment: str = 'fixed',
                  reveal: int | None = None, step_time_limit_s: float = 1.0, seed: int = 0,
-                 clock: Callable[[], float] | None = None) -> LifelongResult:
+                 clock: Callable[[], float] | None = None, core: str = 'native') -> LifelongResult:
     """Play ``steps`` steps of the lifelong instance (agents at ``starts``, errands ``tasks`` in order).
 
     Each step: the allocator completes and hands out tasks, :class:`LifelongPlanner` plans the step;
     if both together take longer than ``step_time_limit_s`` on ``clock`` (default wall-clock), every
     agent waits that step and it counts as a timeout. Completions at the final positions (step ``steps``)
-    count. Raises :class:`LifelongInputError` for a bad instance or argument.
+    count. ``core``: the planner's (:class:`LifelongPlanner`). Raises :class:`LifelongInputError` for a
+    bad instance or argument.
     """
     if not (isinstance(steps, int) and steps >= 1):
         raise LifelongInputError(f'steps: must be an integer >= 1, got {steps!r}')
@@ -272,14 +298,16 @@ def run_lifelong(grid: Grid, starts: list[Cell], tasks: list[Cell], steps: int, 
     with use_clock(clock):
         t0 = now()
         cache = DistanceCache(grid)
+        planner = LifelongPlanner(grid, cache, seed=seed, core=core)
         distinct = list(dict.fromkeys(tasks))
         if len(distinct) * grid.width * grid.height <= PREFETCH_BUDGET:
             cache.prefetch(distinct)
+            if core == 'native':
+                planner.prefetch(distinct)
         try:
             allocator = make_allocator(assignment, grid, tasks, len(starts), reveal, cache)
         except ValueError as exc:
             raise LifelongInputError(str(exc)) from None
-        planner = LifelongPlanner(grid, cache, seed=seed)
         preprocessing = now() - t0
         positions = list(starts)
         paths = [[p] for p in positions]

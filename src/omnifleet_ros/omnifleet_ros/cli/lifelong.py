@@ -32,6 +32,9 @@ def add_arguments(parser) -> None:
                              'file order (the 2023 rule; default); free: matched among the visible tasks '
                              'by travel distance from where each agent will be free')
     parser.add_argument('--seed', type=int, default=0, help='seed of the planner\'s tie-breaking (default 0)')
+    parser.add_argument('--core', choices=['native', 'python'], default='native',
+                        help='the step planner: native = the compiled planning core (default), python = the '
+                             'reference implementation (same rules, slower)')
     parser.add_argument('--json', required=True, type=Path, metavar='OUT', help='write the run here')
 
 
@@ -49,7 +52,8 @@ def run(args) -> int:
             raise LifelongInputError(f'--team: must be >= 1, got {args.team}')
         grid, starts, tasks = load_instance(args.map, args.agents, args.tasks, args.team)
         result = run_lifelong(grid, starts, tasks, args.steps, assignment=args.assignment,
-                              reveal=args.reveal, step_time_limit_s=args.step_time_limit, seed=args.seed)
+                              reveal=args.reveal, step_time_limit_s=args.step_time_limit, seed=args.seed,
+                              core=args.core)
     except LifelongInputError as exc:
         print(f'omnifleet lifelong: error: {exc}', file=sys.stderr)
         return 2
