@@ -1,7 +1,8 @@
 """A task's steps and what the end of each does next (omnifleet_core.fleet.task_run)."""
 from __future__ import annotations
 
-from omnifleet_core.fleet.task_run import (RETRY_S, TRANSIENT_BACKOFF_S, Next, TaskRun,
+from omnifleet_core.fleet.task_run import (RETRY_S, STRANDED_FIRST_S, STRANDED_MAX_S,
+                                           TRANSIENT_BACKOFF_S, Next, StrandedPairs, TaskRun,
                                            step_ended)
 
 PAIR_STEPS = [('move', {'robot1': (1.25, 1.25, 0.0), 'robot2': (2.25, 1.25, 0.0)}),
@@ -111,3 +112,32 @@ def test_a_docked_pairs_carry_whose_start_another_robot_is_planned_through_waits
     decision = end(run, 'carry', False, why, now=20.0)
     assert decision.next is Next.WAIT and run.retry_at == 20.0 + TRANSIENT_BACKOFF_S
     assert run.pair == 'robot1_robot2' and run.steps[run.index][0] == 'carry'
+
+
+def test_a_pair_left_docked_is_undocked_again_with_a_growing_back_off():
+    stranded = StrandedPairs()
+    stranded.add('robot1_robot2', 'the latch did not open', 100.0)
+    coupled = {'robot1_robot2'}
+    assert stranded.due(100.0 + STRANDED_FIRST_S - 0.1, coupled) == []
+    t = 100.0 + STRANDED_FIRST_S
+    assert stranded.due(t, coupled) == ['robot1_robot2']
+    assert stranded.due(t + 100, coupled) == []          # in flight: not sent twice
+    waits = []
+    for _ in range(6):
+        line = stranded.ended('robot1_robot2', False, 'the latch did not open', t)
+        assert 'still docked' in line and 'the latch did not open' in line
+        entry = stranded.pairs['robot1_robot2']
+        waits.append(entry.retry_at - t)
+        t = entry.retry_at
+        assert stranded.due(t, coupled) == ['robot1_robot2']
+    assert waits == [10.0, 20.0, 40.0, STRANDED_MAX_S, STRANDED_MAX_S, STRANDED_MAX_S]
+    assert stranded.ended('robot1_robot2', True, '', t).startswith('robot1_robot2 undocked at retry 7')
+    assert stranded.pairs == {} and stranded.due(t + 1000, coupled) == []
+
+
+def test_a_stranded_pair_that_is_no_longer_coupled_is_forgotten():
+    stranded = StrandedPairs()
+    stranded.add('robot1_robot2', 'the latch did not open', 0.0)
+    stranded.add('', 'no pair', 0.0)                      # nothing to retry
+    assert stranded.due(STRANDED_FIRST_S, set()) == []   # undocked by someone else meanwhile
+    assert stranded.pairs == {}

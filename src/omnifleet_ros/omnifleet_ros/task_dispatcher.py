@@ -21,7 +21,9 @@ busy (one FleetMove at a time, or the robot is moving for another goal) is sent 
 one rejected for another reason is sent again up to ``max_rejections`` times, then the task is re-queued.
 A step that fails re-queues the task (its robot keeps no task; a docked pair is undocked first, and
 a failed undock at the drop-off ends the task delivered, saying the pair stays docked: the steps and
-what each one's end does next are omnifleet_core.fleet.task_run); after ``max_attempts`` starts the
+what each one's end does next are omnifleet_core.fleet.task_run); a pair a task left docked is sent
+``/fleet/undock`` again after 5 s, then after a back-off doubling up to 60 s, until it comes apart
+(task_run.StrandedPairs, logged at each retry); after ``max_attempts`` starts the
 task fails with the last reason. A robot the fleet reports unresponsive while it serves a task (its nodes
 died) loses the task: it is re-queued at once and taken by another robot (never silently dropped).
 
@@ -53,7 +55,8 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalRespons
 from rclpy.node import Node
 
 from omnifleet_core.fleet.modes import Mode
-from omnifleet_core.fleet.task_run import RETRY_S, Decision, Next, TaskRun, step_ended
+from omnifleet_core.fleet.task_run import (RETRY_S, Decision, Next, StrandedPairs, TaskRun,
+                                          step_ended)
 from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
                                         TaskError, TaskQueue, TaskSpec, TaskState, check_task,
                                         pair_site_cells, partner_cell, travel_remaining)
@@ -128,6 +131,7 @@ class TaskDispatcher(Node):
         self.queue = TaskQueue()
         self.goals: dict[str, _Goal] = {}
         self.runs: dict[str, TaskRun] = {}
+        self.stranded = StrandedPairs()
         self.modes: dict = {}
         self.modes_heard = False
         self.rejection_reasons: dict[str, str] = {}   # FleetMove fingerprint -> reason
@@ -236,6 +240,7 @@ class TaskDispatcher(Node):
         self._allocate(now)
         for task_id in list(self.runs):
             self._drive(task_id, now)
+        self._retry_stranded(now)
         self._send_feedback()
         self._publish_queue()
 
@@ -330,11 +335,46 @@ class TaskDispatcher(Node):
                 run.handle.cancel_goal_async()
             self._requeue(task.id, why, now, lost=name)
 
+    def _retry_stranded(self, now: float) -> None:
+        """Undock again the pairs tasks left docked, when their back-off has passed."""
+        if not self.stranded.pairs or not self.modes_heard or not self.undock_client.server_is_ready():
+            return
+        coupled = {m.pair for m in self.modes.values() if m.mode is Mode.COUPLED and m.pair}
+        for pair in self.stranded.due(now, coupled):
+            future = self.undock_client.send_goal_async(Undock.Goal(coupled_name=pair))
+            future.add_done_callback(lambda f, pair=pair: self._on_stranded_answer(pair, f))
+
+    def _on_stranded_answer(self, pair: str, future) -> None:
+        try:
+            handle = future.result()
+        except Exception as exc:  # the server vanished
+            self._stranded_ended(pair, False, f'undock: {exc}')
+            return
+        if not handle.accepted:
+            self._stranded_ended(pair, False, 'the undock was refused')
+            return
+        handle.get_result_async().add_done_callback(lambda f: self._on_stranded_result(pair, f))
+
+    def _on_stranded_result(self, pair: str, future) -> None:
+        try:
+            response = future.result()
+            ok = response.status == GoalStatus.STATUS_SUCCEEDED
+            why = response.result.error_msg or f'status {response.status}'
+        except Exception as exc:  # the server vanished mid-goal
+            ok, why = False, f'undock: {exc}'
+        self._stranded_ended(pair, ok, why)
+
+    def _stranded_ended(self, pair: str, ok: bool, why: str) -> None:
+        line = self.stranded.ended(pair, ok, why, time.monotonic())
+        if line:
+            (self.get_logger().info if ok else self.get_logger().warning)(line)
+
     def _requeue(self, task_id: str, reason: str, now: float, lost: str = '') -> None:
         run = self.runs.pop(task_id, None)
         task = self.queue.get(task_id)
         if run is not None and run.pair and not lost:
             reason += f' (the pair {run.pair} stays docked)'
+            self.stranded.add(run.pair, reason, now)
         if task.attempts >= self.max_attempts:
             self._end(task_id, TaskState.FAILED, f'{reason}; gave up after {task.attempts} '
                                                  f'attempt(s)', now)
@@ -572,6 +612,7 @@ class TaskDispatcher(Node):
             self._end(task_id, TaskState.CANCELED, decision.reason, now)
         elif decision.next is Next.DELIVERED:
             self.get_logger().warning(f'task {task_id[:8]}: {decision.reason}')
+            self.stranded.add(run.pair, decision.reason, now)
             self._end(task_id, TaskState.DELIVERED, decision.reason, now)
         else:                               # ADVANCED: on to the next step
             if task.state is TaskState.TO_PICKUP and (kind == 'dock' or not task.spec.needs_pair):

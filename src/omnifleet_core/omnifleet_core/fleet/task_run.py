@@ -13,7 +13,8 @@ robots moved off a pair's way) is sent in front of a step without being one of t
   would stay coupled, and the task's next robots blocked by them), then re-queued;
 - a failed undock at the drop-off ends the task delivered, saying so: the load is at its drop-off,
   and the pair stays docked (a re-queued task would send other robots to fetch a load that is
-  already delivered);
+  already delivered); the dispatcher keeps such a pair in :class:`StrandedPairs` and tries its
+  undock again, with a growing back-off, until it comes apart (its robots are of no use docked);
 - a task canceled while its pair is docked is undocked first, then ends canceled.
 Times are the caller's monotonic clock [s].
 """
@@ -130,3 +131,54 @@ def _failed(run: TaskRun, kind: str, why: str, now: float, max_rejections: int,
         return Decision(Next.WAIT, f'{run.requeue_reason}; undocking {run.pair} before it is '
                                    f're-queued')
     return Decision(Next.REQUEUE, f'its {kind} failed: {why}', lost)
+
+
+STRANDED_FIRST_S = 5.0      # the first undock retry of a pair left docked, after this long
+STRANDED_MAX_S = 60.0       # the back-off between retries doubles up to this
+
+
+@dataclass
+class _Stranded:
+    reason: str
+    retry_at: float
+    attempts: int = 0
+    in_flight: bool = False
+
+
+class StrandedPairs:
+    """Pairs a task left docked (their undock failed): each is undocked again after a back-off
+    (STRANDED_FIRST_S, doubling up to STRANDED_MAX_S) until an undock succeeds or the pair is gone."""
+
+    def __init__(self) -> None:
+        self.pairs: dict[str, _Stranded] = {}
+
+    def add(self, pair: str, reason: str, now: float) -> None:
+        if pair and pair not in self.pairs:
+            self.pairs[pair] = _Stranded(reason, now + STRANDED_FIRST_S)
+
+    def due(self, now: float, coupled: set[str]) -> list[str]:
+        """The pairs to send an undock now (marked in flight); pairs no longer ``coupled`` (the
+        names of the latched pairs now) are forgotten."""
+        for pair in [p for p in self.pairs if p not in coupled and not self.pairs[p].in_flight]:
+            del self.pairs[pair]
+        out = []
+        for pair, entry in self.pairs.items():
+            if not entry.in_flight and now >= entry.retry_at:
+                entry.in_flight = True
+                out.append(pair)
+        return out
+
+    def ended(self, pair: str, succeeded: bool, why: str, now: float) -> str:
+        """An undock sent by :meth:`due` ended; returns the line to log."""
+        entry = self.pairs.get(pair)
+        if entry is None:
+            return ''
+        if succeeded:
+            del self.pairs[pair]
+            return f'{pair} undocked at retry {entry.attempts + 1} (left docked: {entry.reason})'
+        entry.attempts += 1
+        entry.in_flight = False
+        wait = min(STRANDED_MAX_S, STRANDED_FIRST_S * 2 ** entry.attempts)
+        entry.retry_at = now + wait
+        entry.reason = why
+        return f'{pair} is still docked: undock retry {entry.attempts} failed ({why}); again in {wait:.0f} s'
