@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from omnifleet_core.fleet.zones import (BODY_CLEARANCE_M, body_cells, disc_cells, dock_zone,
-                                        intruders, swept_cells)
-from omnifleet_core.planning import Grid
+                                        intruders, path_cells, swept_cells)
+from omnifleet_core.planning import DistanceCache, Grid, parse_movingai_map
 
 GRID = Grid(np.zeros((13, 25), dtype=bool), cell_size_m=0.5)
 R = 0.15
@@ -76,3 +76,16 @@ def test_every_cell_a_robot_overlaps_is_among_its_body_cells(dx, dy):
         for rr in (0.5 * R, 0.99 * R):
             px, py = x + rr * math.cos(k * math.pi / 36), y + rr * math.sin(k * math.pi / 36)
             assert GRID.world_to_cell(px, py) in cells, (px, py, cells)
+
+
+def test_the_path_cells_of_a_move_are_one_shortest_path_and_a_pairs_are_widened():
+    # racks on row 1 except at columns 0 and 4: from (1, 0) to (1, 2) the way is round column 0
+    grid = parse_movingai_map('type octile\nheight 3\nwidth 5\nmap\n.....\n.@@@.\n.....\n')
+    cache = DistanceCache(grid)
+    assert path_cells(grid, cache, (1, 0), (1, 2)) == {(1, 0), (0, 0), (0, 1), (0, 2), (1, 2)}
+    assert path_cells(grid, cache, (3, 2), (3, 2)) == {(3, 2)}
+    wide = path_cells(grid, cache, (0, 2), (4, 2), axis=(0, 1))   # a pair across the bottom aisle
+    assert {(c, 2) for c in range(5)} | {(c, 1) for c in range(5)} | {(c, 3) for c in range(5)} == wide
+    assert path_cells(grid, cache, (9, 9), (1, 2)) == set()          # off the map
+    walled = parse_movingai_map('type octile\nheight 3\nwidth 3\nmap\n...\n@@@\n...\n')
+    assert path_cells(walled, DistanceCache(walled), (0, 0), (0, 2)) == set()   # unreachable

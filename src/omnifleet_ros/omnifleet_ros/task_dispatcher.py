@@ -55,12 +55,12 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalRespons
 from rclpy.node import Node
 
 from omnifleet_core.fleet.modes import Mode
-from omnifleet_core.fleet.task_run import (RETRY_S, Decision, Next, StrandedPairs, TaskRun,
+from omnifleet_core.fleet.task_run import (RETRY_S, WALLED_IN, Decision, Next, StrandedPairs, TaskRun,
                                           step_ended)
 from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
                                         TaskError, TaskQueue, TaskSpec, TaskState, check_task,
                                         pair_site_cells, partner_cell, travel_remaining)
-from omnifleet_core.fleet.zones import body_cells, dock_zone
+from omnifleet_core.fleet.zones import body_cells, dock_zone, path_cells
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.planning.distance import DistanceCache, load_compiled
 from omnifleet_core.validation import guarded, require_parameters
@@ -408,8 +408,13 @@ class TaskDispatcher(Node):
                                                f'{run.rejections} times: {reason}', now)
                         return
         kind, payload = run.steps[run.index]
-        blockers = self._in_the_way(task, kind) if kind in ('carry', 'dock', 'undock') else {}
-        if blockers:        # idle robots parked on the pair's way: moved aside first, on their own
+        if kind in ('carry', 'dock', 'undock'):
+            blockers = self._in_the_way(task, kind)
+        elif kind == 'move' and WALLED_IN in run.last_reason:
+            blockers = self._in_the_way(task, kind, payload)
+        else:
+            blockers = {}
+        if blockers:        # idle robots parked on the way: moved aside first, on their own
             kind, payload = 'clear', blockers
         run.token = next(self._tokens)      # unique across runs: a re-queued task's old goal is stale
         token = run.token
@@ -474,14 +479,22 @@ class TaskDispatcher(Node):
         return [] if pose is None else body_cells(self.grid, pose.x, pose.y,
                                                   DEFAULT_ROBOT.footprint_radius_m)
 
-    def _in_the_way(self, task: Task, kind: str = 'carry') -> dict:
-        """{robot: spare point} for the idle robots without a task standing where a pair task's
-        next step needs room. A dock or an undock: the cells robot_b sweeps between the two robots
+    def _in_the_way(self, task: Task, kind: str = 'carry', moves: dict | None = None) -> dict:
+        """{robot: spare point} for the idle robots without a task standing where a task's next
+        step needs room. A dock or an undock: the cells robot_b sweeps between the two robots
         (the fleet planner refuses the step while any robot stands there). A carry: a shortest path
         of cells from the pick-up to the drop-off, each with its neighbours along the pair's long axis
         (the fleet plans a pair around the other robots' cells, and a pair, three cells long, cannot
-        pass a robot in a one-cell aisle)."""
-        if kind in ('dock', 'undock'):
+        pass a robot in a one-cell aisle). A move (``moves``: {robot: (x, y, theta)}) the fleet found
+        no path for around the robots standing outside the plan: a shortest path of cells on the map
+        from each robot to its goal."""
+        if kind == 'move':
+            swept = set()
+            for name, (x, y, _t) in (moves or {}).items():
+                start = self._cell_of(name)
+                if start is not None:
+                    swept |= path_cells(self.fits, self.cache, start, self.grid.world_to_cell(x, y))
+        elif kind in ('dock', 'undock'):
             a, b = (self.inboxes[n].pose if n in self.inboxes else None for n in task.robots[:2])
             if a is None or b is None:
                 return {}
@@ -510,21 +523,8 @@ class TaskDispatcher(Node):
     def _carry_cells(self, task: Task) -> set:
         """The cells a pair task's carry sweeps (see _in_the_way)."""
         step = partner_cell((0, 0), task.spec.pickup[2])
-        axis = (step[0] // 2, step[1] // 2)
-        table = self.cache.to(task.dropoff_cell)
-        cell, swept = task.pickup_cell, set()
-        while True:
-            swept.update({cell, (cell[0] + axis[0], cell[1] + axis[1]),
-                          (cell[0] - axis[0], cell[1] - axis[1])})
-            d = table[self.fits.index(cell)]
-            if d <= 0:
-                break
-            nxt = [(cell[0] + dc, cell[1] + dr) for dc, dr in ((1, 0), (-1, 0), (0, 1), (0, -1))]
-            nxt = [c for c in nxt if self.fits.in_bounds(c) and table[self.fits.index(c)] == d - 1]
-            if not nxt:
-                break
-            cell = nxt[0]
-        return swept
+        return path_cells(self.fits, self.cache, task.pickup_cell, task.dropoff_cell,
+                          (step[0] // 2, step[1] // 2))
 
     def _nearest_spare(self, cell, used):
         table = self.cache.to(cell)

@@ -29,7 +29,8 @@ from dataclasses import dataclass
 # robot of the plan is planned in now (a pair's footprint at its start), a dock or undock that a
 # robot is in the way of (the fleet planner's claim). (Re-queued at once, a task used its 3 attempts
 # within 0.4 s in a shift of 8 robots.)
-TRANSIENT_FAILURES = ('around the robots already moving', 'around the robots standing outside the plan',
+WALLED_IN = 'around the robots standing outside the plan'   # the dispatcher clears the way of idle robots
+TRANSIENT_FAILURES = ('around the robots already moving', WALLED_IN,
                       'is taken by a robot outside the plan', 'another robot is planned in its cell',
                       'is in the way of')
 TRANSIENT_BACKOFF_S = 2.0

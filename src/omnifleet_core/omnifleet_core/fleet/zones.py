@@ -130,3 +130,26 @@ def intruders(zone: Iterable[Cell], bodies: Mapping[str, Iterable[Cell]],
         if hit and name not in skip:
             out[name] = hit
     return out
+
+
+def path_cells(grid: Grid, cache, start: Cell, goal: Cell, axis: Cell = (0, 0)) -> set[Cell]:
+    """The cells of one shortest path on ``grid`` from ``start`` to ``goal`` (``cache``: a
+    DistanceCache of ``grid``), each with its neighbours at +-``axis`` (a (dcol, drow) step: a pair's
+    long axis; (0, 0) for one robot). Empty when either cell is off the grid or the goal is
+    unreachable; the cells up to where the path ends otherwise."""
+    if not (grid.in_bounds(start) and grid.in_bounds(goal)):
+        return set()
+    table = cache.to(goal)
+    if table[grid.index(start)] < 0:
+        return set()
+    cell, swept = start, set()
+    while True:
+        swept.update({cell, (cell[0] + axis[0], cell[1] + axis[1]), (cell[0] - axis[0], cell[1] - axis[1])})
+        d = table[grid.index(cell)]
+        if d <= 0:
+            return swept
+        nxt = [(cell[0] + dc, cell[1] + dr) for dc, dr in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+        nxt = [c for c in nxt if grid.in_bounds(c) and table[grid.index(c)] == d - 1]
+        if not nxt:
+            return swept
+        cell = nxt[0]
