@@ -7,8 +7,9 @@ signal only asks the spin loop to stop (between callbacks, within 0.1 s): rclpy'
 invalidate the context under a running callback, whose publish then fails with a traceback. A
 second signal interrupts at once.
 
-The executor: a node started with ``run_node(..., events=True)`` (the fleet's high-rate nodes:
-bridges, navigate servers, localization, fleet planner, dock coordinator) spins on rclpy's
+The executor: a node started with ``run_node(..., events=True)`` (the nodes that follow high-rate
+streams: bridges, navigate servers, localization, fleet planner, dock coordinator, task dispatcher)
+spins on rclpy's
 EventsExecutor where rclpy has it, with its tasks run by omnifleet_ros.events_executor (rclpy's own
 busy-loops while a coroutine waits), driven by ``spin_once`` in a loop; others on the
 SingleThreadedExecutor. Measured here (50

@@ -727,7 +727,7 @@ class TaskDispatcher(Node):
 
 
 def main(argv=None) -> int:
-    return run_node(TaskDispatcher, argv, keep_going=True)
+    return run_node(TaskDispatcher, argv, keep_going=True, events=True)
 
 
 if __name__ == '__main__':
