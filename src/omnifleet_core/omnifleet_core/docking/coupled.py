@@ -10,7 +10,9 @@ twist gives its three wheel speeds, and all six agree with the one rigid motion:
 fight (``rigid_residual_rad_s`` is 0 up to rounding).
 
 ``PairOdometry`` estimates the pair's pose from all six encoder increments: the least-squares rigid
-displacement of the pair (the same fit the simulator uses for the motion).
+displacement of the pair (the same fit the simulator uses for the motion); given the rotation from a
+gyro (docking/gyro.py: the wheels cannot see the turn of a pair whose estimated body is slightly off
+its true one), the translation only.
 
 ``LatchedMemberWheels`` gives a latched member's localization the wheel increments that describe how
 the member really moved: while latched, its own three wheels do not (wheels whose speeds disagree
@@ -169,10 +171,17 @@ class PairOdometry:
         self.body = body
         self.pose = pose
         self.in_radians = in_radians
-        self._fit = np.linalg.pinv(body.rigid_matrix())
+        rigid = body.rigid_matrix()
+        self._fit = np.linalg.pinv(rigid)
+        self._fit_translation = np.linalg.pinv(rigid[:, :2])
+        self._rotation_column = rigid[:, 2]
         self._last = np.concatenate([np.asarray(counts_a, float), np.asarray(counts_b, float)])
 
-    def update(self, counts_a: Sequence[float], counts_b: Sequence[float]) -> Pose2D:
+    def update(self, counts_a: Sequence[float], counts_b: Sequence[float],
+               rotation_rad: float | None = None) -> Pose2D:
+        """The pose after the increments since the last update. ``rotation_rad``: the pair's
+        rotation over them from a gyro (docking/gyro.py); the translation is then the least-squares
+        fit of the six wheels given that rotation. Without it, the fit's own rotation."""
         counts = np.concatenate([np.asarray(counts_a, float), np.asarray(counts_b, float)])
         if self.in_radians:
             dphi = counts - self._last
@@ -181,7 +190,12 @@ class PairOdometry:
             dphi = np.array([wrap_count_delta(c, p) for c, p in zip(counts, self._last)]) \
                 * rad_per_count
         self._last = counts
-        dx, dy, dth = self._fit @ (dphi * self.body.params.wheel_radius_m)
+        rim = dphi * self.body.params.wheel_radius_m
+        if rotation_rad is None:
+            dx, dy, dth = self._fit @ rim
+        else:
+            dth = float(rotation_rad)
+            dx, dy = self._fit_translation @ (rim - self._rotation_column * dth)
         self.pose = integrate_body_displacement(self.pose, float(dx), float(dy), float(dth))
         return self.pose
 

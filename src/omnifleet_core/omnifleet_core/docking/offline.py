@@ -8,9 +8,13 @@ kinematics gives the wheel speeds, and the plant runs the period (in 5 ms steps 
 contact), the simulated latch checking for contact after each. The run ends latched, failed, or at ``timeout_s``. Ground-truth
 errors are those at the moment of latching.
 
-``run_coupled_path``: a latched pair (exactly docked) follows waypoints for its reference point with
-one controller; the pair pose comes from ``PairOdometry`` over all six encoders; each member's wheel
-speeds come from the pair twist at its offset (``CoupledBody.member_commands``).
+``run_coupled_path``: a latched pair follows waypoints for its reference point with one controller;
+the pair pose comes from ``PairOdometry`` over all six encoders (with ``gyro``: its rotation from
+robot_a's gyro, docking/gyro.py, the bias estimated over ``standstill_s`` of standing before the
+path, as robot_a stands through its dock); each member's wheel speeds come from the pair twist at
+its offset (``CoupledBody.member_commands``). The pair's body is the nominal docked one; the plant's
+true body is that composed with ``body_error`` (robot_b's true pose in its estimated one: what the
+latch froze against what the relative-pose sensor estimated).
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ from omnifleet_core.control.base import make_controller
 from omnifleet_core.docking.alignment import AlignerConfig
 from omnifleet_core.docking.coupled import CoupledBody, PairOdometry
 from omnifleet_core.docking.geometry import DockErrors, DockGeometry, DockMode
+from omnifleet_core.docking.gyro import GyroBias, Standstill
 from omnifleet_core.docking.latch import LatchEvent, SimulatedLatch
 from omnifleet_core.docking.sensor import RelativePoseSensor
 from omnifleet_core.docking.sequence import DockError, DockingSequence, DockState, SequenceConfig
@@ -33,6 +38,7 @@ from omnifleet_core.odometry import WheelOdometry
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.sim.noise import NoiseProfile, load_noise_profile
 from omnifleet_core.sim.plant import FleetPlant
+from omnifleet_core.sim.sensors import FleetSensors
 from omnifleet_core.tracking import TrackingMetrics, compute_metrics, TrackingSample
 
 
@@ -110,21 +116,44 @@ class CoupledRun:
     metrics: TrackingMetrics
     fight_rms_rad_s: float       # RMS over the run of the plant's per-step fight figure
     fight_max_rad_s: float
+    truth: Pose2D                # the pair's true pose at the end (robot_a's true pose, estimated body)
+    estimate: Pose2D             # its estimated pose then
+    gyro_bias_sigma_rad_s: float | None = None   # the bias estimate's sigma at the path's start
 
 
 def run_coupled_path(waypoints: Sequence[Pose2D], mode: DockMode | int = DockMode.LATERAL,
                      noise: str | NoiseProfile = 'realistic', seed: int = 0,
                      controller: str = 'tracker', params: RobotParams = DEFAULT_ROBOT,
                      max_speed_mps: float = 0.2, position_tolerance_m: float = 0.01,
-                     heading_tolerance_rad: float = 0.02, timeout_s: float = 200.0) -> CoupledRun:
+                     heading_tolerance_rad: float = 0.02, timeout_s: float = 200.0,
+                     body_error: Pose2D = Pose2D(), gyro: bool = False,
+                     standstill_s: float = 0.0) -> CoupledRun:
     """The pair's reference point follows ``waypoints[1:]`` from ``waypoints[0]``."""
     profile = load_noise_profile(noise) if isinstance(noise, str) else noise
     geometry = DockGeometry(mode, params)
     body = CoupledBody.docked(geometry)
     start = waypoints[0]
     pa, pb = body.member_poses(start)
-    plant = FleetPlant([pa, pb], profile, seed, params)
+    plant = FleetPlant([pa, pb.compose(body_error)], profile, seed, params)
     coupling = plant.couple(0, 1)
+    period = params.control_period_s
+    sensors = FleetSensors(plant, encoder_rate_hz=0.0, gyro_means=True) if gyro else None
+    bias = GyroBias() if gyro else None
+    still = Standstill()
+
+    def rotation() -> float | None:
+        """The gyro's bias-corrected rotation over the last period, or None without the gyro."""
+        if sensors is None:
+            return None
+        sensors.take(0)                            # the camera's sightings: not used here
+        standing = still.update(plant.time_s, np.concatenate([plant.encoder_counts(0),
+                                                              plant.encoder_counts(1)]))
+        mean = sensors.take_gyro_mean(0)
+        return 0.0 if mean is None else bias.rotation(mean[0], mean[1], standing)
+    t_stand = plant.time_s
+    while plant.time_s - t_stand < standstill_s - 1e-9:
+        plant.step(period)
+        rotation()
     options = {}
     if controller == 'tracker':
         # The drive's lag is the same for the pair; the dead zone is compensated per member wheel
@@ -135,13 +164,13 @@ def run_coupled_path(waypoints: Sequence[Pose2D], mode: DockMode | int = DockMod
     ctrl = make_controller(controller, params, **options)
     ctrl.start(list(waypoints[1:]), start, max_speed_mps, position_tolerance_m, heading_tolerance_rad)
     odom = PairOdometry(body, start, plant.encoder_counts(0), plant.encoder_counts(1))
-    period = params.control_period_s
+    bias_sigma = bias.sigma_rad_s if bias is not None else None
     samples: list[TrackingSample] = []
     reached = False
     t0 = plant.time_s
     while plant.time_s - t0 < timeout_s:
         t = plant.time_s - t0
-        pose = odom.update(plant.encoder_counts(0), plant.encoder_counts(1))
+        pose = odom.update(plant.encoder_counts(0), plant.encoder_counts(1), rotation())
         cmd, status = ctrl.update(pose, t, period)
         truth = body.pair_pose_from_a(plant.true_pose(0))
         samples.append(TrackingSample(t, truth, pose, pose, status.target_index, (0.0, 0.0, 0.0),
@@ -157,7 +186,10 @@ def run_coupled_path(waypoints: Sequence[Pose2D], mode: DockMode | int = DockMod
     plant.stop(1)
     metrics = compute_metrics(samples, list(waypoints))
     rms = math.sqrt(coupling.fight_sum_sq / coupling.fight_samples) if coupling.fight_samples else 0.0
-    return CoupledRun(reached, samples[-1].t_s, metrics, rms, coupling.fight_max_rad_s)
+    if sensors is not None:
+        sensors.detach()
+    return CoupledRun(reached, samples[-1].t_s, metrics, rms, coupling.fight_max_rad_s,
+                      body.pair_pose_from_a(plant.true_pose(0)), odom.pose, bias_sigma)
 
 
 def random_first_stage_errors(n: int, seed: int = 0, position_m: float = 0.10,
