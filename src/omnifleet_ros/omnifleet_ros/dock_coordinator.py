@@ -1,12 +1,13 @@
-"""dock_coordinator: docks two robots (/fleet/dock), serves the latched pair as one body, undocks them.
+"""dock_coordinator: docks two robots (/fleet/dock), is the latched pair's bridge, undocks them.
 
 Actions:
   /fleet/dock    omnifleet_interfaces/action/Dock    robot_b docks to robot_a (MODE_LATERAL: beside it
                                                       on its +y side; MODE_LONGITUDINAL: behind it)
   /fleet/undock  omnifleet_interfaces/action/Undock  release a pair, separate, give both robots back
-  /<a>_<b>/navigate_waypoints  omnifleet_interfaces/action/NavigateWaypoints, while the pair is latched:
-                 the same interface as one robot, for the pair's reference point (midway between the
-                 centres, robot_a's heading); also publishes the pair's pose on /<a>_<b>/odom.
+A latched pair is a robot: this node is its bridge (/<a>_<b>/cmd_vel in, each member's cmd_vel out;
+/<a>_<b>/odom out, the pose of its reference point, midway between the centres, robot_a's heading),
+and the navigate server that hosts robot_a serves /<a>_<b>/navigate_waypoints for it (from
+/fleet/couplings); the dock succeeds once that server is visible.
 Topic /fleet/couplings (omnifleet_interfaces/Couplings, transient local): every latched pair, sent
 when one latches or is released (localization feeds a latched member the pair's rigid motion; the
 fleet planner plans a pair as one agent).
@@ -24,9 +25,14 @@ A dock runs in three stages:
      dock runs through mock_bridge and through serial_bridge and the firmware.
   A dock whose robot_b has no dock_sensor or no latch_engaged publisher is aborted (INVALID_GOAL,
   the missing sensor named) before stage 1: no robot moves.
-Coupled motion: one controller for the pair; the pair pose from the least-squares odometry of the six
-wheels (/<robot>/wheel_states); each member's cmd_vel is the pair twist at its own offset
-(omnifleet_core/docking/coupled.py), pre-compensated for the wheels' PWM dead zone.
+The pair's bridge: each member's cmd_vel is the pair's twist at its own offset
+(omnifleet_core/docking/coupled.py), pre-compensated for the wheels' PWM dead zone (parameter
+pwm_dead_zone; default the nominal robot's); while latched nothing else drives the members. Its odom:
+the least-squares fit of the six wheels (/<robot>/wheel_states) for the translation, robot_a's z gyro
+(/<robot_a>/imu, followed from the dock on) for the rotation, its bias learned while robot_a stands
+(through the whole dock, and whenever the pair stands: omnifleet_core/docking/gyro.py); without a
+gyro message for pose_timeout_s, the wheels' rotation. With a fused ``pose_topic`` the pair's pose is
+its members' fused poses instead.
 
 TF: while latched, the pair's frame ``<a>_<b>/base_link`` (its reference point, robot_a's heading)
 hangs from ``<robot_a>/base_link`` on /tf, stamped with robot_a's odometry (one TFMessage per control
@@ -46,7 +52,6 @@ navigate goals (staging, separation) carry ``commander: dock_coordinator``. With
 """
 from __future__ import annotations
 
-import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -63,40 +68,37 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 from tf2_msgs.msg import TFMessage
 
-from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
                                     DockingSequence, DockState, PairOdometry, RelativePoseReading,
-                                    SequenceConfig, dock_mode)
+                                    SequenceConfig, GyroBias, Standstill, dock_mode)
 from omnifleet_core.fleet.modes import DOCKER, Mode
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.fleet.requests import check_dock_request, check_undock_request
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.description import planar_transform
 from omnifleet_core.validation import guarded, require_parameters
-from omnifleet_ros.conversions import (pose_to_waypoint, quaternion_to_yaw,
-                                       waypoint_to_pose)
+from omnifleet_ros.conversions import pose_to_waypoint, quaternion_to_yaw
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
+from omnifleet_ros.cdr import imu_yaw_rate_from_cdr
 from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.msg_yaml import goal_fingerprint
-from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
 from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_TOPIC, goal_id_hex,
                                        modes_from_msg)
 from omnifleet_ros.tf_publishing import TF_TOPIC, seconds_to_stamp, transform_stamped
-from omnifleet_ros.waypoint_run import WaypointRun
 from omnifleet_ros import qos
 from omnifleet_ros.qos import ACTION_QOS
 
 NavResult = NavigateWaypoints.Result
 # Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
 PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
-                    'pwm_dead_zone': (0.0, 0.5, ''), 'motor_time_constant_s': (0.0, 1.0, 's'),
+                    'pwm_dead_zone': (0.0, 0.5, ''),
                     'max_retries': (0, 100, ''),
                     'staging_speed_mps': (0.0, DEFAULT_ROBOT.max_linear_speed_m_s, 'm/s', True),
                     'sensor_timeout_s': (0.0, 60.0, 's', True)}
@@ -122,6 +124,15 @@ class _Member:
         self.odom_history = OdometryHistory(100)   # (header stamp [s], odom pose): 2 s at 50 Hz
         self.readings: list[tuple[float, float, str, Pose2D]] = []  # (arrival, stamp, frame, pose)
         self.busy = ''                                       # '', 'docking', or the pair's name
+        # The z gyro (robot_a of a dock, from its dock on): its messages since the last tick, its
+        # bias (learned while it stands), the rotation measured since the pair odometry took it.
+        self.imu: list[tuple[float, float]] = []             # (stamp [s], mean rate [rad/s])
+        self.imu_sub = None
+        self.imu_stamp = math.nan
+        self.imu_received = -math.inf
+        self.gyro: GyroBias | None = None
+        self.still = Standstill()
+        self.rotation = 0.0
         self.cmd_pub = None
         self.nav = None
         self.latch_client = None
@@ -169,11 +180,11 @@ class _Pair:
     geometry: DockGeometry
     body: CoupledBody
     odometry: PairOdometry
-    server: object = None
     odom_pub: object = None
     odom_writer: OdometryWriter | None = None
-    reject_pub: object = None
-    run: WaypointRun | None = None
+    cmd_sub: object = None
+    forwarding: bool = True          # its cmd_vel drives the members (off from an undock's start)
+    commanded_s: float = -math.inf   # when its last nonzero cmd_vel came [s, monotonic]
 
 
 class DockCoordinator(Node):
@@ -193,13 +204,11 @@ class DockCoordinator(Node):
         self.odom_topic = param('odom_topic', 'odom', 'wheel odometry topic (fine-stage increments)')
         rate = param('control_rate_hz', 20.0, 'fine alignment and coupled control rate [Hz]')
         self.pose_timeout_s = param('pose_timeout_s', 0.5, 'a pose older than this is stale [s]')
-        # Defaults: the robot's closed loop through its firmware's PID (RobotParams.drive_lag_s,
-        # drive_dead_zone), which a real robot has; the launcher gives the mock bridge's open-loop
-        # plant its noise profile's figures.
+        # Default: the robot's closed loop through its firmware's PID (RobotParams.drive_dead_zone),
+        # which a real robot has; the launcher gives the mock bridge's open-loop plant its noise
+        # profile's figure.
         self.pwm_dead_zone = param('pwm_dead_zone', float(DEFAULT_ROBOT.drive_dead_zone),
                                    'the drive\'s PWM dead zone, pre-compensated (0 for ideal drives)')
-        self.motor_time_constant_s = param('motor_time_constant_s', float(DEFAULT_ROBOT.drive_lag_s),
-                                           'the drive\'s motor lag, for the pair\'s tracker [s]')
         self.max_retries = param('max_retries', 3, 'latch attempts after the first before failing')
         self.staging_speed_mps = param('staging_speed_mps', 0.15, 'speed of the staging move [m/s]')
         self.sensor_timeout_s = param('sensor_timeout_s', 2.0,
@@ -211,15 +220,10 @@ class DockCoordinator(Node):
         ).value or [])
         require_parameters({'control_rate_hz': rate, 'pose_timeout_s': self.pose_timeout_s,
                             'pwm_dead_zone': self.pwm_dead_zone,
-                            'motor_time_constant_s': self.motor_time_constant_s,
                             'max_retries': self.max_retries, 'staging_speed_mps': self.staging_speed_mps,
                             'sensor_timeout_s': self.sensor_timeout_s}, PARAMETER_RANGES)
         self.require_fleet = param('require_fleet', False,
                                    'a fleet planner is configured: dock only with its /fleet/claim')
-        self.controllers = controller_names()
-        self.default_controller = param('default_controller',
-                                        'tracker' if 'tracker' in self.controllers else 'seed',
-                                        'controller of the coupled pair when a goal names none')
         self.members: dict[str, _Member] = {}
         self.dockings: dict[str, _Docking] = {}          # by robot_b's name
         self.pairs: dict[str, _Pair] = {}
@@ -356,6 +360,7 @@ class DockCoordinator(Node):
             return self._dock_result(gh, None, DockError.INVALID_GOAL,
                                      f'{a.name if a.busy else b.name} became busy')
         a.busy = b.busy = 'docking'
+        self._watch_gyro(a)               # robot_a stands through the dock: its gyro's bias is learned
         geometry = DockGeometry(dock_mode(goal.mode), DEFAULT_ROBOT)
         d = _Docking(gh, a, b, geometry)
         goal_id = goal_id_hex(gh)
@@ -500,7 +505,7 @@ class DockCoordinator(Node):
                                         [b.name, a.name], name)
             if refused:                   # latched all the same: the couplings tell the fleet
                 self.get_logger().warning(f'{name}: the fleet refused the coupled mode: {refused}')
-            return self._couple(d, status)
+            return await self._couple(d, status)
         return self._dock_result(gh, d, status.error_code, status.message, status)
 
     def _dock_feedback(self, d: _Docking, state: DockState, retry: int, errors) -> None:
@@ -591,8 +596,41 @@ class DockCoordinator(Node):
         moved = m.odom_history.moved_since(stamp_s)
         return moved if moved is not None else Pose2D()
 
-    # Coupled pair --------------------------------------------------------------------------------
-    def _couple(self, d: _Docking, status):
+    # Gyro --------------------------------------------------------------------------------------
+    def _watch_gyro(self, m: _Member) -> None:
+        """Follow robot ``m``'s z gyro (/<m>/imu) from now on: the heading rate of the pair it
+        will be robot_a of (docking/gyro.py); its bias is learned whenever it stands."""
+        if m.imu_sub is not None:
+            return
+
+        def on_imu(data: bytes, m=m) -> None:
+            m.imu.append(imu_yaw_rate_from_cdr(data))
+            m.imu_received = time.monotonic()
+            del m.imu[:-100]
+        m.gyro = GyroBias()
+        m.imu_sub = qos.subscription(self, Imu, f'/{m.name}/imu', 'imu', 'dock', on_imu,
+                                     callback_group=self.group, raw=True)
+
+    def _gyro_tick(self, m: _Member, now: float) -> None:
+        """Integrate robot ``m``'s gyro messages of this tick (standing: its wheels still for 0.5 s,
+        the bias is learned instead)."""
+        angles = m.wheel_angles
+        standing = angles is not None and m.still.update(now, angles)
+        for stamp, rate in m.imu:
+            if math.isfinite(m.imu_stamp):
+                m.rotation += m.gyro.rotation(rate, stamp - m.imu_stamp, standing)
+            m.imu_stamp = stamp
+        m.imu.clear()
+
+    def _gyro_live(self, m: _Member) -> bool:
+        return m.gyro is not None and time.monotonic() - m.imu_received <= self.pose_timeout_s
+
+    # Coupled pair: its bridge ------------------------------------------------------------------
+    async def _couple(self, d: _Docking, status):
+        """Latched: the pair becomes a robot. Its bridge (here) turns /<pair>/cmd_vel into each
+        member's command at its offset and publishes /<pair>/odom; the navigate server that hosts
+        robot_a serves /<pair>/navigate_waypoints from /fleet/couplings on; the dock succeeds once
+        that server is visible."""
         a, b = d.a, d.b
         name = coupled_name(a.name, b.name)
         relative = d.sequence.estimate or d.geometry.docked_offset
@@ -602,106 +640,76 @@ class DockCoordinator(Node):
         angles_b = b.wheel_angles or [0.0] * 3
         pair = _Pair(name, a, b, d.geometry, body,
                      PairOdometry(body, start, angles_a, angles_b, in_radians=True))
+        a.rotation = 0.0
         pair.odom_pub = qos.publisher(self, Odometry, f'/{name}/odom', 'odom')
         pair.odom_writer = OdometryWriter('map' if self.pose_topic != self.odom_topic else 'odom',
                                           f'{name}/base_link')
-        pair.reject_pub = qos.publisher(self, GoalRejection, f'/{name}/navigate_waypoints/rejections',
-                                        'navigate_rejections')
-        pair.server = ActionServer(
-            self, NavigateWaypoints, f'/{name}/navigate_waypoints',
-            execute_callback=functools.partial(self._execute_pair, pair),
-            goal_callback=functools.partial(self._on_pair_goal, pair),
-            handle_accepted_callback=functools.partial(self._on_pair_accepted, pair),
-            cancel_callback=lambda _gh: CancelResponse.ACCEPT, callback_group=self.group,
-            **ACTION_QOS)
+        pair.cmd_sub = qos.subscription(self, Twist, f'/{name}/cmd_vel', 'cmd_vel', 'bridge',
+                                        lambda msg, p=pair: self._on_pair_cmd(p, msg),
+                                        callback_group=self.group)
         self.pairs[name] = pair
         a.busy = b.busy = name
         self._publish_couplings()
+        nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints',
+                           callback_group=self.group, **ACTION_QOS)
+        for _ in range(100):
+            if nav.server_is_ready():
+                break
+            await self._wait(0.05)
+        if nav.server_is_ready():
+            await self._wait(0.25)          # its first poses (the bridge publishes at the tick rate)
+        else:
+            self.get_logger().warning(f'{name}: no navigate server serves /{name}/navigate_waypoints '
+                                      f'within 5 s (is one hosting {a.name} running?)')
+        nav.destroy()
         result = self._dock_result(d.goal_handle, d, DockError.NONE, '', status, name)
+        gyro = (f'; {a.name}\'s gyro bias {a.gyro.bias_rad_s * 1e3:+.3f} mrad/s +- '
+                f'{a.gyro.sigma_rad_s * 1e3:.3f}' if self._gyro_live(a) else
+                f'; no gyro of {a.name}: heading from the wheels')
         self.get_logger().info(f'{name}: coupled (robot_b at {relative.x:+.4f}, {relative.y:+.4f} m, '
                                f'{math.degrees(relative.theta):+.3f} deg from robot_a; '
-                               f'{status.retry} retries)')
+                               f'{status.retry} retries{gyro})')
         return result
 
-    def _on_pair_goal(self, pair: _Pair, goal) -> GoalResponse:
-        reason = guarded(validate_goal, goal, DEFAULT_ROBOT, self.controllers)
-        if reason is None and not (self._fresh(pair.a) and self._fresh(pair.b)):
-            reason = f'no pose of {pair.a.name} or {pair.b.name}: are their bridges running?'
-        if reason is None:
-            return GoalResponse.ACCEPT
-        return self._reject(pair.reject_pub, f'/{pair.name}/navigate_waypoints', goal, reason)
-
-    def _on_pair_accepted(self, pair: _Pair, gh) -> None:
-        if pair.run is not None and not pair.run.finished:
-            self._finish_pair(pair, NavResult.PREEMPTED, 'preempted by a newer goal', 'abort')
-        gh.execute()
-
-    async def _execute_pair(self, pair: _Pair, gh):
-        goal = gh.request
-        name = goal.controller or self.default_controller
-        options = {}
-        if name == 'tracker':
-            options = {'motor_time_constant_s': float(self.motor_time_constant_s),
-                       'pwm_dead_zone': 0.0, 'adapt_wheel_gains': False, 'identify_drive': False}
-        controller = make_controller(name, DEFAULT_ROBOT, **options)
-        waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
-        pose = self._pair_pose(pair)
-        pair.run, length = WaypointRun.start(gh, controller, goal, pose, waypoints)
-        self.get_logger().info(f'{pair.name}: following {len(waypoints)} waypoints ({length:.2f} m) '
-                               f'with {controller.name} as one body')
-        return await pair.run.future
+    def _on_pair_cmd(self, pair: _Pair, msg: Twist) -> None:
+        """The pair's twist -> each member's, rigid for the pair's body, pre-compensated for the
+        wheels' PWM dead zone (one commander per robot: while latched only this drives them)."""
+        if not pair.forwarding or self.pairs.get(pair.name) is not pair:
+            return
+        twist = (msg.linear.x, msg.linear.y, msg.angular.z)
+        if any(twist):
+            pair.commanded_s = time.monotonic()
+        ta, tb = pair.body.member_commands(twist, float(self.pwm_dead_zone))
+        for member, t in ((pair.a, ta), (pair.b, tb)):
+            out = Twist()
+            out.linear.x, out.linear.y, out.angular.z = t
+            member.cmd_pub.publish(out)
 
     def _pair_pose(self, pair: _Pair) -> Pose2D:
         """The pair's pose: from its members' fused map poses when ``pose_topic`` is a fused pose
-        (they hold gyro and fiducials; the six-wheel odometry alone drifts about 1 % of the
-        distance, 28 mm in the demo's 4 m carry), else the six-wheel odometry."""
+        (they hold gyro and fiducials), else the six-wheel odometry turned by robot_a's gyro."""
         if self.pose_topic != self.odom_topic and pair.a.pose is not None and pair.b.pose is not None:
             return pair.body.pair_pose(pair.a.pose, pair.b.pose)
         return pair.odometry.pose
 
-    def _pair_tick(self, pair: _Pair, now: float) -> None:
-        if pair.a.wheel_angles is not None and pair.b.wheel_angles is not None:
-            pair.odometry.update(pair.a.wheel_angles, pair.b.wheel_angles)
-            stamp, pose = self.get_clock().now().to_msg(), self._pair_pose(pair)
-            pair.odom_pub.publish(pair.odom_writer.serialize(
-                stamp.sec, stamp.nanosec, pose.x, pose.y, pose.theta, 0.0, 0.0, 0.0, 1e-6, 1e-6))
-        run = pair.run
-        if run is None or run.finished:
+    def _pair_tick(self, pair: _Pair) -> None:
+        a, b = pair.a, pair.b
+        if a.wheel_angles is None or b.wheel_angles is None:
             return
-        gh = run.goal_handle
-        if gh.is_cancel_requested:
-            self._finish_pair(pair, NavResult.CANCELED, 'canceled', 'canceled')
-            return
-        if not (self._fresh(pair.a) and self._fresh(pair.b)):
-            self._finish_pair(pair, NavResult.POSE_STALE, 'a member\'s pose is stale: pair stopped',
-                              'abort')
-            return
-        late = run.timed_out(now, self._pair_pose(pair))
-        if late:
-            self._finish_pair(pair, NavResult.TIMEOUT, f'{late}: pair stopped', 'abort')
-            return
-        pose = self._pair_pose(pair)
-        command, status = run.step(pose, now)
-        if status.done:
-            self._finish_pair(pair, NavResult.NONE, '', 'succeed')
-            return
-        ta, tb = pair.body.member_commands((command.vx, command.vy, command.wz),
-                                           float(self.pwm_dead_zone))
-        for member, t in ((pair.a, ta), (pair.b, tb)):
-            twist = Twist()
-            twist.linear.x, twist.linear.y, twist.angular.z = t
-            member.cmd_pub.publish(twist)
-        gh.publish_feedback(run.feedback(pose, status))
+        rotation = None
+        if self._gyro_live(a):
+            rotation, a.rotation = a.rotation, 0.0
+        pair.odometry.update(a.wheel_angles, b.wheel_angles, rotation)
+        if not (self._fresh(a) and self._fresh(b)):
+            return          # no pose of the pair: its navigate server stops it
+        stamp, pose = self.get_clock().now().to_msg(), self._pair_pose(pair)
+        pair.odom_pub.publish(pair.odom_writer.serialize(
+            stamp.sec, stamp.nanosec, pose.x, pose.y, pose.theta, 0.0, 0.0, 0.0, 1e-6, 1e-6))
 
-    def _finish_pair(self, pair: _Pair, code: int, message: str, transition: str) -> None:
-        run = pair.run
+    def _close_bridge(self, pair: _Pair) -> None:
+        pair.forwarding = False
         pair.a.cmd_pub.publish(Twist())
         pair.b.cmd_pub.publish(Twist())
-        result = run.result(code, message, self._pair_pose(pair))
-        self.get_logger().info(f'{pair.name}: goal ended: {message or "arrived"} (max deviation '
-                               f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s, '
-                               f'{run.samples} control ticks, longest {run.max_dt * 1000:.0f} ms)')
-        run.end(transition, result)
 
     # Undock --------------------------------------------------------------------------------------
     def _on_undock_goal(self, goal) -> GoalResponse:
@@ -744,16 +752,16 @@ class DockCoordinator(Node):
                 await self._claim([a.name, b.name], Mode.IDLE, goal_id)
 
     async def _undock(self, gh, goal, pair: _Pair, result):
-        if pair.run is not None and not pair.run.finished:
-            self._finish_pair(pair, NavResult.PREEMPTED, 'the pair is undocking', 'abort')
+        self._close_bridge(pair)        # the pair stops; its navigate server's goal ends released
         self._undock_feedback(gh, 'releasing', pair)
         answer = await pair.b.latch_client.call_async(SetBool.Request(data=False))
         if not answer.success:
+            pair.forwarding = True          # still latched: still a robot
             result.error_code, result.error_msg = Undock.Result.RELEASE_FAILED, answer.message
             gh.abort()
             return result
         # The latch is open: the pair is no longer one body.
-        pair.server.destroy()
+        self.destroy_subscription(pair.cmd_sub)
         self.destroy_publisher(pair.odom_pub)
         del self.pairs[pair.name]
         self._publish_couplings()
@@ -805,10 +813,13 @@ class DockCoordinator(Node):
     # Timer ---------------------------------------------------------------------------------------
     def _tick(self) -> None:
         now = time.monotonic()
+        for m in self.members.values():
+            if m.gyro is not None:
+                self._gyro_tick(m, now)
         for d in list(self.dockings.values()):
             self._dock_tick(d, now)
         for pair in list(self.pairs.values()):
-            self._pair_tick(pair, now)
+            self._pair_tick(pair)
         self._publish_pair_frames()
 
     def _publish_pair_frames(self) -> None:
@@ -838,11 +849,17 @@ class DockCoordinator(Node):
             out.append(status(self, 'dock_coordinator', 'dock', level, text, d.b.name, values))
         for pair in self.pairs.values():
             fresh = self._fresh(pair.a) and self._fresh(pair.b)
-            goal = 'active' if pair.run is not None and not pair.run.finished else 'idle'
+            a = pair.a
+            moving = time.monotonic() - pair.commanded_s < 1.0
+            values = {'robot_a': a.name, 'robot_b': pair.b.name,
+                      'driven': 'yes' if moving else 'no',
+                      'heading_from': 'gyro of ' + a.name if self._gyro_live(a) else 'wheels'}
+            if a.gyro is not None:
+                values.update(gyro_bias_rad_s=f'{a.gyro.bias_rad_s:.6f}',
+                              gyro_bias_sigma_rad_s=f'{a.gyro.sigma_rad_s:.6f}')
             out.append(status(self, 'dock_coordinator', 'pair', OK if fresh else ERROR,
-                              f'latched, goal {goal}' if fresh else 'a member\'s pose is stale',
-                              pair.name, {'robot_a': pair.a.name, 'robot_b': pair.b.name,
-                                          'goal': goal}))
+                              'latched, ' + ('driven' if moving else 'standing') if fresh else
+                              'a member\'s pose is stale', pair.name, values))
         values = {'docking': ', '.join(f'{d.b.name}->{d.a.name}: {d.stage}'
                                        for d in self.dockings.values()) or 'none',
                   'pairs': ', '.join(self.pairs) or 'none',

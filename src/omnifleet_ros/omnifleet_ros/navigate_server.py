@@ -16,6 +16,12 @@ refused while
 the control tick finds the pose stale (not for the wait of poses queued behind a burst of goals).
 One process can host many robots (parameter ``robots``), all stepped by one timer.
 
+A latched pair is a robot: while ``/fleet/couplings`` lists a pair whose robot_a this process hosts,
+it serves ``/<pair>/navigate_waypoints`` the same way, following ``/<pair>/odom`` and publishing
+``/<pair>/cmd_vel``, which the pair's bridge (dock_coordinator) turns into its members' commands; the
+members' own servers refuse goals meanwhile. Released, the pair's server goes (a running goal ends
+PREEMPTED).
+
 One commander per robot: while the fleet planner publishes the robots' modes (``/fleet/robot_modes``,
 see docs/commanders.md), a goal whose ``commander`` is not the owner of its robot's mode is rejected
 with the mode as the reason (e.g. a user's direct goal while the fleet moves the robot or while it
@@ -101,6 +107,8 @@ class _Robot:
         self._forward: Pose2D | None = None
         self._lag = 0.0
         self.behind_since = math.nan  # monotonic time since which the pose lags beyond the limit
+        self.is_pair = False          # a latched pair (served while latched, from /fleet/couplings)
+        self.subscriptions: list = []
 
     @property
     def pose(self) -> Pose2D | None:
@@ -193,35 +201,55 @@ class NavigateServer(Node):
         self.params = DEFAULT_ROBOT
         self.robots: list[_Robot] = []
         for name in robots:
-            prefix = '' if single else f'{name}/'
-            robot = _Robot(name)
-            robot.action_name = f'{self.get_namespace().rstrip("/")}/{prefix}navigate_waypoints'
-            robot.cmd_pub = qos.publisher(self, Twist, f'{prefix}cmd_vel', 'cmd_vel')
-            robot.reject_pub = qos.publisher(self, GoalRejection,
-                                             f'{prefix}navigate_waypoints/rejections',
-                                             'navigate_rejections')
-            # Raw: a 50 Hz pose stream costs one copy per message, the pose is decoded per tick.
-            qos.subscription(self, Odometry, f'{prefix}{pose_topic}', qos.pose_key(pose_topic),
-                             'follower', robot.inbox.on_raw, raw=True)
-            if pose_topic != 'odom':
-                robot.odom = OdometryHistory(ODOM_HISTORY)
-                qos.subscription(self, Odometry, f'{prefix}odom', 'odom', 'follower',
-                                 robot.odom.on_raw, raw=True)
-            qos.subscription(self, Bool, f'{prefix}latch_engaged', 'latch_engaged', 'follower',
-                             lambda msg, r=robot: setattr(r, 'latched', bool(msg.data)))
-            robot.server = ActionServer(
-                self, NavigateWaypoints, f'{prefix}navigate_waypoints',
-                execute_callback=functools.partial(self._execute, robot),
-                goal_callback=lambda goal, r=robot: self._on_goal(r, goal),
-                handle_accepted_callback=lambda gh, r=robot: self._on_accepted(r, gh),
-                cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_QOS)
-            self.robots.append(robot)
+            self.robots.append(self._serve(name, '' if single else f'{name}/', pose_topic))
+        self.pairs: dict[str, _Robot] = {}     # latched pairs whose robot_a is hosted here
         # A pair's robot_a carries no latch sensor: it learns that it is latched from the couplings.
         qos.subscription(self, Couplings, '/fleet/couplings', 'couplings', 'follower',
                          self._on_couplings)
         qos.subscription(self, RobotModes, MODES_TOPIC, 'robot_modes', 'follower', self._on_modes)
         self.create_timer(1.0 / rate, self._tick)
         self.diagnostics = Diagnostics(self, self._statuses)
+
+    def _serve(self, name: str, prefix: str, pose_topic: str, pair: bool = False) -> _Robot:
+        """A robot's (or a latched pair's) server, publishers and subscriptions under ``prefix``."""
+        robot = _Robot(name)
+        robot.is_pair = pair
+        robot.action_name = (prefix if prefix.startswith('/') else
+                             f'{self.get_namespace().rstrip("/")}/{prefix}') + 'navigate_waypoints'
+        robot.cmd_pub = qos.publisher(self, Twist, f'{prefix}cmd_vel', 'cmd_vel')
+        robot.reject_pub = qos.publisher(self, GoalRejection,
+                                         f'{prefix}navigate_waypoints/rejections',
+                                         'navigate_rejections')
+        # Raw: a 50 Hz pose stream costs one copy per message, the pose is decoded per tick.
+        robot.subscriptions.append(qos.subscription(
+            self, Odometry, f'{prefix}{pose_topic}', qos.pose_key(pose_topic), 'follower',
+            robot.inbox.on_raw, raw=True))
+        if pose_topic != 'odom':
+            robot.odom = OdometryHistory(ODOM_HISTORY)
+            robot.subscriptions.append(qos.subscription(
+                self, Odometry, f'{prefix}odom', 'odom', 'follower', robot.odom.on_raw, raw=True))
+        if not pair:
+            robot.subscriptions.append(qos.subscription(
+                self, Bool, f'{prefix}latch_engaged', 'latch_engaged', 'follower',
+                lambda msg, r=robot: setattr(r, 'latched', bool(msg.data))))
+        robot.server = ActionServer(
+            self, NavigateWaypoints, f'{prefix}navigate_waypoints',
+            execute_callback=functools.partial(self._execute, robot),
+            goal_callback=lambda goal, r=robot: self._on_goal(r, goal),
+            handle_accepted_callback=lambda gh, r=robot: self._on_accepted(r, gh),
+            cancel_callback=lambda _gh: CancelResponse.ACCEPT, **ACTION_QOS)
+        return robot
+
+    def _unserve(self, robot: _Robot) -> None:
+        if robot.run is not None and not robot.run.finished:
+            self._finish(robot, Result.PREEMPTED, f'{robot.name} was released: pair stopped',
+                         'abort')
+        robot.server.destroy()
+        for sub in robot.subscriptions:
+            self.destroy_subscription(sub)
+        self.destroy_publisher(robot.cmd_pub)
+        self.destroy_publisher(robot.reject_pub)
+        self.robots.remove(robot)
 
     # Callbacks -----------------------------------------------------------------------------------
     def _on_couplings(self, msg: Couplings) -> None:
@@ -231,6 +259,16 @@ class NavigateServer(Node):
             if robot.pair and robot.run is not None and not robot.run.finished:
                 self._finish(robot, Result.PREEMPTED, f'latched in {robot.pair}: robot stopped',
                              'abort')
+        # A latched pair is a robot: served here when its robot_a is, on the pose its bridge
+        # (dock_coordinator) publishes on /<pair>/odom from the members' sensors.
+        hosted = {r.name for r in self.robots if not r.is_pair}
+        latched = {c.name for c in msg.pairs if c.robot_a in hosted}
+        for name in [n for n in self.pairs if n not in latched]:
+            self._unserve(self.pairs.pop(name))
+        for name in sorted(latched - set(self.pairs)):
+            self.pairs[name] = self._serve(name, f'/{name}/', 'odom', pair=True)
+            self.robots.append(self.pairs[name])
+            self.get_logger().info(f'{name}: latched, serving /{name}/navigate_waypoints')
 
     def _on_modes(self, msg: RobotModes) -> None:
         modes = modes_from_msg(msg)
@@ -286,7 +324,13 @@ class NavigateServer(Node):
         # identification (lag, dead zone, wheel gains) then carries over from goal to goal.
         controller = robot.controllers.get(name)
         if controller is None:
-            options = self.drive_options if name == 'tracker' else {}
+            options = {}
+            if name == 'tracker':
+                # A pair: the lag is its members'; the dead zone is compensated per member wheel by
+                # the pair's bridge; gain adaptation and drive identification model one robot's
+                # three wheels, so they are off.
+                options = dict(self.drive_options, pwm_dead_zone=0.0, adapt_wheel_gains=False,
+                               identify_drive=False) if robot.is_pair else self.drive_options
             controller = robot.controllers[name] = make_controller(name, self.params, **options)
         pose = robot.pose
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]

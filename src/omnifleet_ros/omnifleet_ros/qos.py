@@ -155,10 +155,11 @@ TOPICS: dict[str, Topic] = {
             '4 s of them for a busy executor; the dock coordinator reads only the newest.'),
     'imu': Topic(
         '/{robot}/imu', Qos(RELIABLE, VOLATILE, 10),
-        {'localization': _EVERY, 'calibration': _EVERY},
+        {'localization': _EVERY, 'calibration': _EVERY, 'dock': _EVERY},
         overridable=True,
-        why='The z gyro (a mean rate per message): the localization integrates each one, so it '
-            'keeps a deep queue; no deadline (the simulated gyro publishes at its own rate).'),
+        why='The z gyro (a mean rate per message): the localization and a latched pair\'s bridge '
+            '(robot_a\'s, from its dock on) integrate each one, so they keep a deep queue; no '
+            'deadline (the simulated gyro publishes at its own rate).'),
     'ground_truth': Topic(
         '/{robot}/ground_truth', _STREAM,
         {'contacts': Qos(RELIABLE, VOLATILE, 10), 'judge': Qos(RELIABLE, VOLATILE, 50),

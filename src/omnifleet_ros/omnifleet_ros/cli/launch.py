@@ -208,8 +208,10 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
     # small fleet; in a larger one it follows a robot from its first dock on (a few seconds of
     # discovery then), which keeps those streams off the wire for robots that never dock.
     watched = names if len(names) <= DOCK_WATCH_MAX_ROBOTS else []
+    # The pair's bridge pre-compensates the wheels' dead zone; the pair's tracker (in the navigate
+    # server) has the drive's lag.
     dock = [sys.executable, '-m', 'omnifleet_ros.dock_coordinator', '--ros-args',
-            *drive_arguments(drive)]
+            *drive_arguments({'pwm_dead_zone': drive['pwm_dead_zone']})]
     if watched:
         dock += ['-p', f'robots:={_ros_list(watched)}']
     if not getattr(args, 'no_fleet', False):
