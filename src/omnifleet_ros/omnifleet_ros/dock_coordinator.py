@@ -222,6 +222,8 @@ class DockCoordinator(Node):
                             'pwm_dead_zone': self.pwm_dead_zone,
                             'max_retries': self.max_retries, 'staging_speed_mps': self.staging_speed_mps,
                             'sensor_timeout_s': self.sensor_timeout_s}, PARAMETER_RANGES)
+        self.pair_gyro = param('pair_gyro', True, 'a latched pair\'s rotation from robot_a\'s z gyro '
+                               '(false: from its six wheels, for a robot without one)')
         self.require_fleet = param('require_fleet', False,
                                    'a fleet planner is configured: dock only with its /fleet/claim')
         self.members: dict[str, _Member] = {}
@@ -600,7 +602,7 @@ class DockCoordinator(Node):
     def _watch_gyro(self, m: _Member) -> None:
         """Follow robot ``m``'s z gyro (/<m>/imu) from now on: the heading rate of the pair it
         will be robot_a of (docking/gyro.py); its bias is learned whenever it stands."""
-        if m.imu_sub is not None:
+        if m.imu_sub is not None or not self.pair_gyro:
             return
 
         def on_imu(data: bytes, m=m) -> None:
