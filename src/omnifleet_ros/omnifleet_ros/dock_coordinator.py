@@ -74,8 +74,9 @@ from std_srvs.srv import SetBool
 from tf2_msgs.msg import TFMessage
 
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
-                                    DockingSequence, DockState, PairOdometry, RelativePoseReading,
+                                    DockingSequence, PairOdometry, RelativePoseReading,
                                     SequenceConfig, GyroBias, Standstill, dock_mode)
+from omnifleet_core.docking.procedure import FINE, DockProcedure, Stage
 from omnifleet_core.fleet.modes import DOCKER, Mode
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.fleet.requests import check_dock_request, check_undock_request
@@ -163,13 +164,11 @@ class _Docking:
     a: _Member
     b: _Member
     geometry: DockGeometry
-    stage: str = 'staging'                 # staging (navigation) -> arming -> fine
+    procedure: DockProcedure
     nav_handle: object = None
-    sequence: DockingSequence | None = None
-    future: Future = field(default_factory=Future)
+    future: Future = field(default_factory=Future)    # set when the fine stage ends
     t0: float = 0.0
     last_odom: Pose2D | None = None
-    last_status: object = None
 
 
 @dataclass
@@ -180,6 +179,7 @@ class _Pair:
     geometry: DockGeometry
     body: CoupledBody
     odometry: PairOdometry
+    procedure: DockProcedure
     odom_pub: object = None
     odom_writer: OdometryWriter | None = None
     cmd_sub: object = None
@@ -364,7 +364,12 @@ class DockCoordinator(Node):
         a.busy = b.busy = 'docking'
         self._watch_gyro(a)               # robot_a stands through the dock: its gyro's bias is learned
         geometry = DockGeometry(dock_mode(goal.mode), DEFAULT_ROBOT)
-        d = _Docking(gh, a, b, geometry)
+        misses = 1 if b.name in self.inject_miss_robots else 0
+        sequence = DockingSequence(
+            geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses,
+                                     sensor_timeout_s=float(self.sensor_timeout_s)),
+            AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT)
+        d = _Docking(gh, a, b, geometry, DockProcedure(sequence, b.name))
         goal_id = goal_id_hex(gh)
         claimed = False
         try:
@@ -431,32 +436,17 @@ class DockCoordinator(Node):
         # Up to 5 s for first poses: a robot not watched from the start (parameter robots) is
         # subscribed to on first use, and discovery over DDS takes a moment on a busy machine.
         for _ in range(50):
-            if self._fresh(a) and self._fresh(b) and b.odom is not None \
-                    and b.nav.server_is_ready() and b.latch_client.service_is_ready() \
-                    and self._missing_sensor(b) is None:
+            if self._unresponsive(a, b) is None and self._missing_sensor(b) is None:
                 break
             await self._wait(0.1)
         # Before anything moves: without its relative-pose sensor or its latch switch robot_b could
         # neither align nor know it latched (a latch that "engages" unsensed is a false success).
-        missing = self._missing_sensor(b)
-        if missing is not None:
-            return self._dock_result(gh, d, DockError.INVALID_GOAL,
-                                     f'{missing}: cannot dock; no robot was moved')
-        for m in (a, b):
-            if not self._fresh(m):
-                return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                         f'no pose of {m.name} on /{m.name}/{self.pose_topic}')
-        if b.odom is None:
-            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                     f'no odometry of {b.name} on /{b.name}/{self.odom_topic}')
-        if not b.nav.server_is_ready():
-            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                     f'/{b.name}/navigate_waypoints is not available')
-        if not b.latch_client.service_is_ready():
-            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                     f'/{b.name}/latch is not available (no latch on {b.name}?)')
+        proc = d.procedure
+        out = proc.checked(self._missing_sensor(b), self._unresponsive(a, b))
+        if out is not None:
+            return self._dock_result(gh, d, out.code, out.message)
         # 1. Staging: the coarse approach with robot_b's own navigation.
-        self._dock_feedback(d, DockState.STAGING, 0, None)
+        self._dock_feedback(d)
         staging = d.geometry.staging_pose(a.pose)
         nav_goal = NavigateWaypoints.Goal()
         nav_goal.waypoints = [pose_to_waypoint(staging)]
@@ -467,53 +457,61 @@ class DockCoordinator(Node):
         nav_goal.commander = DOCKER
         handle = await b.nav.send_goal_async(nav_goal)
         if not handle.accepted:
-            return self._dock_result(gh, d, DockError.STAGING_FAILED,
-                                     f'{b.name} rejected the staging goal (see '
+            out = proc.staging_ended(False, math.inf, False, f'it rejected the staging goal (see '
                                      f'/{b.name}/navigate_waypoints/rejections)')
+            return self._dock_result(gh, d, out.code, out.message)
         d.nav_handle = handle
         response = await handle.get_result_async()
         d.nav_handle = None
         if gh.is_cancel_requested:
-            return self._dock_result(gh, d, DockError.CANCELED, 'canceled')
-        if response.status != GoalStatus.STATUS_SUCCEEDED:
-            near = b.pose is not None and b.pose.distance_to(staging) <= 0.10
-            if not near or response.result.error_code != NavResult.TIMEOUT:
-                return self._dock_result(gh, d, DockError.STAGING_FAILED,
-                                         f'{b.name} did not reach its staging pose: '
-                                         f'{response.result.error_msg or response.status}')
-            # Settling timed out close to staging: within the sensor's reach, the fine stage goes on.
-            self.get_logger().warning(f'{b.name}: staging move timed out '
-                                      f'{b.pose.distance_to(staging) * 1000:.0f} mm from staging; '
-                                      f'the fine stage takes over')
+            out = proc.cancel()
+            return self._dock_result(gh, d, out.code, out.message)
+        ok = response.status == GoalStatus.STATUS_SUCCEEDED
+        distance = b.pose.distance_to(staging) if b.pose is not None else math.inf
+        out = proc.staging_ended(ok, distance, response.result.error_code == NavResult.TIMEOUT,
+                                 response.result.error_msg or str(response.status))
+        if out is not None:
+            return self._dock_result(gh, d, out.code, out.message)
+        if not ok:
+            self.get_logger().warning(f'{b.name}: {proc.transitions[-1][2]}')
         # 2. Arm the latch.
-        d.stage = 'arming'
         answer = await b.latch_client.call_async(SetBool.Request(data=True))
-        if not answer.success:
-            return self._dock_result(gh, d, DockError.LATCH_FAILED, answer.message)
-        # 3. Fine stage, stepped by the control timer.
-        misses = 1 if b.name in self.inject_miss_robots else 0
-        d.sequence = DockingSequence(
-            d.geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses,
-                           sensor_timeout_s=float(self.sensor_timeout_s)),
-            AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT)
+        out = proc.armed(answer.success, answer.message)
+        if out is not None:
+            return self._dock_result(gh, d, out.code, out.message)
+        # 3. Fine stage, stepped by the control timer until the procedure latches or ends.
         b.readings.clear()
         d.t0 = time.monotonic()
         d.last_odom = b.odom
-        d.stage = 'fine'
-        status = await d.future
-        if status.state is DockState.COUPLED:
+        out = await d.future
+        if proc.stage is Stage.LATCHED:
             name = coupled_name(a.name, b.name)
             refused = await self._claim([a.name, b.name], Mode.COUPLED, goal_id_hex(gh),
                                         [b.name, a.name], name)
             if refused:                   # latched all the same: the couplings tell the fleet
                 self.get_logger().warning(f'{name}: the fleet refused the coupled mode: {refused}')
-            return await self._couple(d, status)
-        return self._dock_result(gh, d, status.error_code, status.message, status)
+            return await self._couple(d)
+        return self._dock_result(gh, d, out.code, out.message, proc.status)
 
-    def _dock_feedback(self, d: _Docking, state: DockState, retry: int, errors) -> None:
+    def _unresponsive(self, a: _Member, b: _Member) -> str | None:
+        """Why robot_a or robot_b cannot dock now (no pose, no odometry, no server), or None."""
+        for m in (a, b):
+            if not self._fresh(m):
+                return f'no pose of {m.name} on /{m.name}/{self.pose_topic}'
+        if b.odom is None:
+            return f'no odometry of {b.name} on /{b.name}/{self.odom_topic}'
+        if not b.nav.server_is_ready():
+            return f'/{b.name}/navigate_waypoints is not available'
+        if not b.latch_client.service_is_ready():
+            return f'/{b.name}/latch is not available (no latch on {b.name}?)'
+        return None
+
+    def _dock_feedback(self, d: _Docking) -> None:
+        status = d.procedure.status
         fb = Dock.Feedback()
-        fb.state = int(state)
-        fb.retry = retry
+        fb.state = int(d.procedure.feedback_state)
+        fb.retry = status.retry
+        errors = status.errors
         if errors is not None:
             fb.lateral_error_m = float(errors.lateral_m)
             fb.longitudinal_error_m = float(errors.longitudinal_m)
@@ -534,7 +532,7 @@ class DockCoordinator(Node):
                 result.heading_error_rad = float(status.errors.heading_rad)
         if d is not None and code != DockError.NONE:
             d.b.cmd_pub.publish(Twist())
-            if d.stage in ('arming', 'fine') and d.b.latch_client.service_is_ready():
+            if d.procedure.latch_armed and d.b.latch_client.service_is_ready():
                 d.b.latch_client.call_async(SetBool.Request(data=False))
         if code not in (DockError.NONE, DockError.CANCELED) and d is not None:
             self.last_failure = f'{d.a.name}_{d.b.name}: {DockError(code).name}: {message}'
@@ -549,48 +547,47 @@ class DockCoordinator(Node):
         return result
 
     def _dock_tick(self, d: _Docking, now: float) -> None:
-        gh, b = d.goal_handle, d.b
-        if gh.is_cancel_requested and d.stage == 'staging' and d.nav_handle is not None:
+        gh, b, proc = d.goal_handle, d.b, d.procedure
+        if gh.is_cancel_requested and proc.stage is Stage.STAGING and d.nav_handle is not None:
             d.nav_handle.cancel_goal_async()
             d.nav_handle = None
             return
-        if d.stage != 'fine' or d.future.done():
+        if proc.stage not in FINE or d.future.done():
             return
         if gh.is_cancel_requested:
-            b.cmd_pub.publish(Twist())
-            d.future.set_result(_ended(d, DockError.CANCELED, 'canceled'))
-            return
-        if not self._fresh(b):
-            b.cmd_pub.publish(Twist())
-            d.future.set_result(_ended(d, DockError.ROBOT_UNRESPONSIVE,
-                                       f'no pose of {b.name} for {now - b.pose_time:.2f} s'))
-            return
-        increment = b.odom.relative_to(d.last_odom)
-        d.last_odom = b.odom
-        beacon = f'{d.a.name}/base_link'
-        # A reading is robot_b's pose at its stamp: carry it forward by robot_b's odometry since then
-        # (the bridge's clock stamps both), so that late readings do not pull the estimate back.
-        readings = [RelativePoseReading(t - d.t0, p.compose(self._moved_since(b, stamp)))
-                    for t, stamp, frame, p in b.readings if frame == beacon]
-        b.readings.clear()
-        # Only a sensor state received after arming counts (an old one may predate a release).
-        engaged = b.engaged and b.engaged_time > d.t0
-        cmd, status = d.sequence.update(now - d.t0, increment, readings, engaged)
-        previous = d.last_status
-        d.last_status = status
-        if previous is not None and status.retry > previous.retry:
-            self.get_logger().warning(f'dock {d.a.name}_{b.name}: {status.misses[-1]}; backing off '
-                                      f'to staging (retry {status.retry} of {self.max_retries})')
-        if previous is None or previous.state != status.state:
-            self.get_logger().info(f'dock {d.a.name}_{b.name}: {status.state.name.lower()}')
-        if status.done:
-            b.cmd_pub.publish(Twist())
-            d.future.set_result(status)
-            return
-        twist = Twist()
-        twist.linear.x, twist.linear.y, twist.angular.z = cmd.vx, cmd.vy, cmd.wz
-        b.cmd_pub.publish(twist)
-        self._dock_feedback(d, status.state, status.retry, status.errors)
+            out = proc.cancel()
+        elif not self._fresh(b):
+            out = proc.lost(f'no pose of {b.name} for {now - b.pose_time:.2f} s')
+        else:
+            increment = b.odom.relative_to(d.last_odom)
+            d.last_odom = b.odom
+            beacon = f'{d.a.name}/base_link'
+            # A reading is robot_b's pose at its stamp: carry it forward by robot_b's odometry since
+            # then (the bridge's clock stamps both), so that late readings do not pull the estimate
+            # back.
+            readings = [RelativePoseReading(t - d.t0, p.compose(self._moved_since(b, stamp)))
+                        for t, stamp, frame, p in b.readings if frame == beacon]
+            b.readings.clear()
+            # Only a sensor state received after arming counts (an old one may predate a release).
+            engaged = b.engaged and b.engaged_time > d.t0
+            seen = len(proc.transitions)
+            cmd = proc.tick(now - d.t0, increment, readings, engaged)
+            for _frm, to, why in proc.transitions[seen:]:
+                if to is Stage.BACKING_OFF:
+                    self.get_logger().warning(
+                        f'dock {d.a.name}_{b.name}: {why}; backing off to staging (retry '
+                        f'{proc.status.retry} of {self.max_retries})')
+                else:
+                    self.get_logger().info(f'dock {d.a.name}_{b.name}: {to.value}')
+            out = proc.outcome
+            if out is None:
+                twist = Twist()
+                twist.linear.x, twist.linear.y, twist.angular.z = cmd.vx, cmd.vy, cmd.wz
+                b.cmd_pub.publish(twist)
+                self._dock_feedback(d)
+                return
+        b.cmd_pub.publish(Twist())
+        d.future.set_result(out)
 
     @staticmethod
     def _moved_since(m: _Member, stamp_s: float) -> Pose2D:
@@ -628,20 +625,21 @@ class DockCoordinator(Node):
         return m.gyro is not None and time.monotonic() - m.imu_received <= self.pose_timeout_s
 
     # Coupled pair: its bridge ------------------------------------------------------------------
-    async def _couple(self, d: _Docking, status):
+    async def _couple(self, d: _Docking):
         """Latched: the pair becomes a robot. Its bridge (here) turns /<pair>/cmd_vel into each
         member's command at its offset and publishes /<pair>/odom; the navigate server that hosts
         robot_a serves /<pair>/navigate_waypoints from /fleet/couplings on; the dock succeeds once
         that server is visible."""
         a, b = d.a, d.b
         name = coupled_name(a.name, b.name)
-        relative = d.sequence.estimate or d.geometry.docked_offset
+        status = d.procedure.status
+        relative = d.procedure.sequence.estimate or d.geometry.docked_offset
         body = CoupledBody.from_relative(relative, DEFAULT_ROBOT)
         start = body.pair_pose_from_a(a.pose)
         angles_a = a.wheel_angles or [0.0] * 3
         angles_b = b.wheel_angles or [0.0] * 3
         pair = _Pair(name, a, b, d.geometry, body,
-                     PairOdometry(body, start, angles_a, angles_b, in_radians=True))
+                     PairOdometry(body, start, angles_a, angles_b, in_radians=True), d.procedure)
         a.rotation = 0.0
         pair.odom_pub = qos.publisher(self, Odometry, f'/{name}/odom', 'odom')
         pair.odom_writer = OdometryWriter('map' if self.pose_topic != self.odom_topic else 'odom',
@@ -754,10 +752,13 @@ class DockCoordinator(Node):
                 await self._claim([a.name, b.name], Mode.IDLE, goal_id)
 
     async def _undock(self, gh, goal, pair: _Pair, result):
+        proc = pair.procedure
+        proc.release()
         self._close_bridge(pair)        # the pair stops; its navigate server's goal ends released
         self._undock_feedback(gh, 'releasing', pair)
         answer = await pair.b.latch_client.call_async(SetBool.Request(data=False))
-        if not answer.success:
+        proc.released(answer.success, answer.message)
+        if proc.stage is Stage.LATCHED:
             pair.forwarding = True          # still latched: still a robot
             result.error_code, result.error_msg = Undock.Result.RELEASE_FAILED, answer.message
             gh.abort()
@@ -788,10 +789,11 @@ class DockCoordinator(Node):
                     break
                 await self._wait(0.2)
             response = await handle.get_result_async() if handle.accepted else None
-            if response is None or response.status != GoalStatus.STATUS_SUCCEEDED:
+            proc.separated(response is not None and response.status == GoalStatus.STATUS_SUCCEEDED,
+                           response.result.error_msg if response else 'goal rejected')
+            if proc.stage is not Stage.UNDOCKED:
                 result.error_code = Undock.Result.RELEASE_FAILED
-                result.error_msg = (f'released, but {b.name} did not separate: '
-                                    f'{response.result.error_msg if response else "goal rejected"}')
+                result.error_msg = proc.outcome.message
                 gh.abort()
                 return result
             self._undock_feedback(gh, 'done', pair)
@@ -840,14 +842,14 @@ class DockCoordinator(Node):
     def _statuses(self):
         out = []
         for d in self.dockings.values():
-            retry = d.last_status.retry if d.last_status is not None else 0
-            values = {'robot_a': d.a.name, 'stage': d.stage, 'retry': retry}
+            retry, stage = d.procedure.status.retry, d.procedure.stage.value
+            values = {'robot_a': d.a.name, 'stage': stage, 'retry': retry}
             if not (self._fresh(d.a) and self._fresh(d.b)):
-                level, text = ERROR, f'docking to {d.a.name} ({d.stage}): a pose is stale'
+                level, text = ERROR, f'docking to {d.a.name} ({stage}): a pose is stale'
             elif retry:
-                level, text = WARN, f'docking to {d.a.name} ({d.stage}), retry {retry}'
+                level, text = WARN, f'docking to {d.a.name} ({stage}), retry {retry}'
             else:
-                level, text = OK, f'docking to {d.a.name} ({d.stage})'
+                level, text = OK, f'docking to {d.a.name} ({stage})'
             out.append(status(self, 'dock_coordinator', 'dock', level, text, d.b.name, values))
         for pair in self.pairs.values():
             fresh = self._fresh(pair.a) and self._fresh(pair.b)
@@ -862,7 +864,7 @@ class DockCoordinator(Node):
             out.append(status(self, 'dock_coordinator', 'pair', OK if fresh else ERROR,
                               'latched, ' + ('driven' if moving else 'standing') if fresh else
                               'a member\'s pose is stale', pair.name, values))
-        values = {'docking': ', '.join(f'{d.b.name}->{d.a.name}: {d.stage}'
+        values = {'docking': ', '.join(f'{d.b.name}->{d.a.name}: {d.procedure.stage.value}'
                                        for d in self.dockings.values()) or 'none',
                   'pairs': ', '.join(self.pairs) or 'none',
                   'last_failure': self.last_failure or 'none'}
@@ -879,14 +881,6 @@ class DockCoordinator(Node):
 
 def _stamp_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
-
-
-def _ended(d: _Docking, code: DockError, message: str):
-    """A final sequence status for an end decided outside the sequence (cancel, stale pose)."""
-    from omnifleet_core.docking import SequenceStatus
-    status = d.last_status
-    return SequenceStatus(DockState.FAILED, status.retry if status else 0,
-                          status.errors if status else None, code, message, True)
 
 
 def main(argv=None) -> int:
