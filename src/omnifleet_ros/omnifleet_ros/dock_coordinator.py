@@ -11,28 +11,21 @@ and the navigate server that hosts robot_a serves /<a>_<b>/navigate_waypoints fo
 Topic /fleet/couplings (omnifleet_interfaces/Couplings, transient local): every latched pair, sent
 when one latches or is released (localization feeds a latched member the pair's rigid motion; the
 fleet planner plans a pair as one agent).
-A dock runs in three stages:
-  1. staging: robot_b's own navigate_waypoints server brings it to the staging pose (15 cm before
-     contact), computed from robot_a's pose on ``pose_topic`` (the coarse first stage);
-  2. the latch of robot_b is armed (/<robot_b>/latch, std_srvs/SetBool, served by its bridge:
-     serial_bridge on hardware, mock_bridge in simulation);
-  3. the fine stage (omnifleet_core/docking/sequence.py) on robot_b's wheel odometry (``odom_topic``)
-     and its relative-pose sensor (/<robot_b>/dock_sensor, readings of robot_a's beacon), publishing
-     /<robot_b>/cmd_vel at the control rate, until /<robot_b>/latch_engaged (std_msgs/Bool) is true;
-     a bump (seen as robot_b does on a robot: its relative-pose sensor shows it sprung back from
-     contact while its odometry did not move it, omnifleet_core/docking/bump.py) or an interlocking
-     phase that overruns backs off to staging and retries. Nothing simulator-only is read: the same
-     dock runs through mock_bridge and through serial_bridge and the firmware.
-  A dock whose robot_b has no dock_sensor or no latch_engaged publisher is aborted (INVALID_GOAL,
-  the missing sensor named) before stage 1: no robot moves.
-The pair's bridge: each member's cmd_vel is the pair's twist at its own offset
-(omnifleet_core/docking/coupled.py), pre-compensated for the wheels' PWM dead zone (parameter
-pwm_dead_zone; default the nominal robot's); while latched nothing else drives the members. Its odom:
-the least-squares fit of the six wheels (/<robot>/wheel_states) for the translation, robot_a's z gyro
-(/<robot_a>/imu, followed from the dock on) for the rotation, its bias learned while robot_a stands
-(through the whole dock, and whenever the pair stands: omnifleet_core/docking/gyro.py); without a
-gyro message for pose_timeout_s, the wheels' rotation. With a fused ``pose_topic`` the pair's pose is
-its members' fused poses instead.
+The dock and the undock follow the procedure's state machine (omnifleet_core/docking/procedure.py:
+checking, staging, arming, aligning, interlocking, backing_off, latched, undocking, separating); this
+node does what each stage asks: the staging move with robot_b's own navigate_waypoints (to 15 cm
+before contact, from robot_a's pose on ``pose_topic``), the latch (/<robot_b>/latch, std_srvs/SetBool,
+served by its bridge), the fine stage's ticks (robot_b's wheel odometry on ``odom_topic``, its
+relative-pose sensor /<robot_b>/dock_sensor, its latch switch /<robot_b>/latch_engaged; the twist on
+/<robot_b>/cmd_vel), the release and the separation move. Bumps are seen as robot_b senses them
+(docking/bump.py); nothing simulator-only is read, so the same dock runs through mock_bridge and
+through serial_bridge and the firmware. A robot_b without dock_sensor or latch_engaged publishers is
+refused (INVALID_GOAL, the sensor named) before anything moves.
+The pair's bridge (omnifleet_ros/pair_bridge.py, hosted here while latched): each member's cmd_vel
+is the pair's twist at its own offset, pre-compensated for the wheels' PWM dead zone (parameter
+pwm_dead_zone; default the nominal robot's). Its odom: the six wheels' fit for the translation,
+robot_a's z gyro (/<robot_a>/imu, followed from the dock on; parameter pair_gyro) for the rotation,
+or with a fused ``pose_topic`` the members' fused poses.
 
 TF: while latched, the pair's frame ``<a>_<b>/base_link`` (its reference point, robot_a's heading)
 hangs from ``<robot_a>/base_link`` on /tf, stamped with robot_a's odometry (one TFMessage per control
@@ -68,14 +61,14 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 from tf2_msgs.msg import TFMessage
 
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
-                                    DockingSequence, PairOdometry, RelativePoseReading,
-                                    SequenceConfig, GyroBias, Standstill, dock_mode)
+                                    DockingSequence, RelativePoseReading,
+                                    SequenceConfig, dock_mode)
 from omnifleet_core.docking.procedure import FINE, DockProcedure, Stage
 from omnifleet_core.fleet.modes import DOCKER, Mode
 from omnifleet_core.geometry import Pose2D
@@ -85,8 +78,7 @@ from omnifleet_core.description import planar_transform
 from omnifleet_core.validation import guarded, require_parameters
 from omnifleet_ros.conversions import pose_to_waypoint, quaternion_to_yaw
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
-from omnifleet_ros.cdr import imu_yaw_rate_from_cdr
-from omnifleet_ros.odometry_cdr import OdometryWriter
+from omnifleet_ros.pair_bridge import GyroFeed, PairBridge
 from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
@@ -125,15 +117,7 @@ class _Member:
         self.odom_history = OdometryHistory(100)   # (header stamp [s], odom pose): 2 s at 50 Hz
         self.readings: list[tuple[float, float, str, Pose2D]] = []  # (arrival, stamp, frame, pose)
         self.busy = ''                                       # '', 'docking', or the pair's name
-        # The z gyro (robot_a of a dock, from its dock on): its messages since the last tick, its
-        # bias (learned while it stands), the rotation measured since the pair odometry took it.
-        self.imu: list[tuple[float, float]] = []             # (stamp [s], mean rate [rad/s])
-        self.imu_sub = None
-        self.imu_stamp = math.nan
-        self.imu_received = -math.inf
-        self.gyro: GyroBias | None = None
-        self.still = Standstill()
-        self.rotation = 0.0
+        self.gyro: GyroFeed | None = None    # its z gyro, robot_a of a dock's, from its dock on
         self.cmd_pub = None
         self.nav = None
         self.latch_client = None
@@ -178,13 +162,8 @@ class _Pair:
     b: _Member
     geometry: DockGeometry
     body: CoupledBody
-    odometry: PairOdometry
     procedure: DockProcedure
-    odom_pub: object = None
-    odom_writer: OdometryWriter | None = None
-    cmd_sub: object = None
-    forwarding: bool = True          # its cmd_vel drives the members (off from an undock's start)
-    commanded_s: float = -math.inf   # when its last nonzero cmd_vel came [s, monotonic]
+    bridge: PairBridge
 
 
 class DockCoordinator(Node):
@@ -595,59 +574,26 @@ class DockCoordinator(Node):
         moved = m.odom_history.moved_since(stamp_s)
         return moved if moved is not None else Pose2D()
 
-    # Gyro --------------------------------------------------------------------------------------
+    # Coupled pair ------------------------------------------------------------------------------
     def _watch_gyro(self, m: _Member) -> None:
-        """Follow robot ``m``'s z gyro (/<m>/imu) from now on: the heading rate of the pair it
-        will be robot_a of (docking/gyro.py); its bias is learned whenever it stands."""
-        if m.imu_sub is not None or not self.pair_gyro:
-            return
+        """Follow robot ``m``'s z gyro from now on: the heading rate of the pair it will be robot_a
+        of; its bias is learned whenever it stands (through the whole dock)."""
+        if m.gyro is None and self.pair_gyro:
+            m.gyro = GyroFeed(self, m.name, self.group)
 
-        def on_imu(data: bytes, m=m) -> None:
-            m.imu.append(imu_yaw_rate_from_cdr(data))
-            m.imu_received = time.monotonic()
-            del m.imu[:-100]
-        m.gyro = GyroBias()
-        m.imu_sub = qos.subscription(self, Imu, f'/{m.name}/imu', 'imu', 'dock', on_imu,
-                                     callback_group=self.group, raw=True)
-
-    def _gyro_tick(self, m: _Member, now: float) -> None:
-        """Integrate robot ``m``'s gyro messages of this tick (standing: its wheels still for 0.5 s,
-        the bias is learned instead)."""
-        angles = m.wheel_angles
-        standing = angles is not None and m.still.update(now, angles)
-        for stamp, rate in m.imu:
-            if math.isfinite(m.imu_stamp):
-                m.rotation += m.gyro.rotation(rate, stamp - m.imu_stamp, standing)
-            m.imu_stamp = stamp
-        m.imu.clear()
-
-    def _gyro_live(self, m: _Member) -> bool:
-        return m.gyro is not None and time.monotonic() - m.imu_received <= self.pose_timeout_s
-
-    # Coupled pair: its bridge ------------------------------------------------------------------
     async def _couple(self, d: _Docking):
-        """Latched: the pair becomes a robot. Its bridge (here) turns /<pair>/cmd_vel into each
-        member's command at its offset and publishes /<pair>/odom; the navigate server that hosts
-        robot_a serves /<pair>/navigate_waypoints from /fleet/couplings on; the dock succeeds once
-        that server is visible."""
+        """Latched: the pair becomes a robot with its own bridge (omnifleet_ros/pair_bridge.py);
+        the navigate server that hosts robot_a serves /<pair>/navigate_waypoints from
+        /fleet/couplings on; the dock succeeds once that server is visible."""
         a, b = d.a, d.b
         name = coupled_name(a.name, b.name)
         status = d.procedure.status
         relative = d.procedure.sequence.estimate or d.geometry.docked_offset
         body = CoupledBody.from_relative(relative, DEFAULT_ROBOT)
-        start = body.pair_pose_from_a(a.pose)
-        angles_a = a.wheel_angles or [0.0] * 3
-        angles_b = b.wheel_angles or [0.0] * 3
-        pair = _Pair(name, a, b, d.geometry, body,
-                     PairOdometry(body, start, angles_a, angles_b, in_radians=True), d.procedure)
-        a.rotation = 0.0
-        pair.odom_pub = qos.publisher(self, Odometry, f'/{name}/odom', 'odom')
-        pair.odom_writer = OdometryWriter('map' if self.pose_topic != self.odom_topic else 'odom',
-                                          f'{name}/base_link')
-        pair.cmd_sub = qos.subscription(self, Twist, f'/{name}/cmd_vel', 'cmd_vel', 'bridge',
-                                        lambda msg, p=pair: self._on_pair_cmd(p, msg),
-                                        callback_group=self.group)
-        self.pairs[name] = pair
+        bridge = PairBridge(self, name, a, b, body, float(self.pwm_dead_zone),
+                            self.pose_topic != self.odom_topic, self._fresh, self.pose_timeout_s,
+                            self.group)
+        self.pairs[name] = _Pair(name, a, b, d.geometry, body, d.procedure, bridge)
         a.busy = b.busy = name
         self._publish_couplings()
         nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints',
@@ -663,53 +609,13 @@ class DockCoordinator(Node):
                                       f'within 5 s (is one hosting {a.name} running?)')
         nav.destroy()
         result = self._dock_result(d.goal_handle, d, DockError.NONE, '', status, name)
-        gyro = (f'; {a.name}\'s gyro bias {a.gyro.bias_rad_s * 1e3:+.3f} mrad/s +- '
-                f'{a.gyro.sigma_rad_s * 1e3:.3f}' if self._gyro_live(a) else
+        gyro = (f'; {a.name}\'s gyro bias {a.gyro.bias.bias_rad_s * 1e3:+.3f} mrad/s +- '
+                f'{a.gyro.bias.sigma_rad_s * 1e3:.3f}' if bridge.gyro_live else
                 f'; no gyro of {a.name}: heading from the wheels')
         self.get_logger().info(f'{name}: coupled (robot_b at {relative.x:+.4f}, {relative.y:+.4f} m, '
                                f'{math.degrees(relative.theta):+.3f} deg from robot_a; '
                                f'{status.retry} retries{gyro})')
         return result
-
-    def _on_pair_cmd(self, pair: _Pair, msg: Twist) -> None:
-        """The pair's twist -> each member's, rigid for the pair's body, pre-compensated for the
-        wheels' PWM dead zone (one commander per robot: while latched only this drives them)."""
-        if not pair.forwarding or self.pairs.get(pair.name) is not pair:
-            return
-        twist = (msg.linear.x, msg.linear.y, msg.angular.z)
-        if any(twist):
-            pair.commanded_s = time.monotonic()
-        ta, tb = pair.body.member_commands(twist, float(self.pwm_dead_zone))
-        for member, t in ((pair.a, ta), (pair.b, tb)):
-            out = Twist()
-            out.linear.x, out.linear.y, out.angular.z = t
-            member.cmd_pub.publish(out)
-
-    def _pair_pose(self, pair: _Pair) -> Pose2D:
-        """The pair's pose: from its members' fused map poses when ``pose_topic`` is a fused pose
-        (they hold gyro and fiducials), else the six-wheel odometry turned by robot_a's gyro."""
-        if self.pose_topic != self.odom_topic and pair.a.pose is not None and pair.b.pose is not None:
-            return pair.body.pair_pose(pair.a.pose, pair.b.pose)
-        return pair.odometry.pose
-
-    def _pair_tick(self, pair: _Pair) -> None:
-        a, b = pair.a, pair.b
-        if a.wheel_angles is None or b.wheel_angles is None:
-            return
-        rotation = None
-        if self._gyro_live(a):
-            rotation, a.rotation = a.rotation, 0.0
-        pair.odometry.update(a.wheel_angles, b.wheel_angles, rotation)
-        if not (self._fresh(a) and self._fresh(b)):
-            return          # no pose of the pair: its navigate server stops it
-        stamp, pose = self.get_clock().now().to_msg(), self._pair_pose(pair)
-        pair.odom_pub.publish(pair.odom_writer.serialize(
-            stamp.sec, stamp.nanosec, pose.x, pose.y, pose.theta, 0.0, 0.0, 0.0, 1e-6, 1e-6))
-
-    def _close_bridge(self, pair: _Pair) -> None:
-        pair.forwarding = False
-        pair.a.cmd_pub.publish(Twist())
-        pair.b.cmd_pub.publish(Twist())
 
     # Undock --------------------------------------------------------------------------------------
     def _on_undock_goal(self, goal) -> GoalResponse:
@@ -754,18 +660,17 @@ class DockCoordinator(Node):
     async def _undock(self, gh, goal, pair: _Pair, result):
         proc = pair.procedure
         proc.release()
-        self._close_bridge(pair)        # the pair stops; its navigate server's goal ends released
+        pair.bridge.stop()              # the pair stops; its navigate server's goal ends released
         self._undock_feedback(gh, 'releasing', pair)
         answer = await pair.b.latch_client.call_async(SetBool.Request(data=False))
         proc.released(answer.success, answer.message)
         if proc.stage is Stage.LATCHED:
-            pair.forwarding = True          # still latched: still a robot
+            pair.bridge.forwarding = True   # still latched: still a robot
             result.error_code, result.error_msg = Undock.Result.RELEASE_FAILED, answer.message
             gh.abort()
             return result
         # The latch is open: the pair is no longer one body.
-        self.destroy_subscription(pair.cmd_sub)
-        self.destroy_publisher(pair.odom_pub)
+        pair.bridge.destroy()
         del self.pairs[pair.name]
         self._publish_couplings()
         a, b = pair.a, pair.b
@@ -819,11 +724,11 @@ class DockCoordinator(Node):
         now = time.monotonic()
         for m in self.members.values():
             if m.gyro is not None:
-                self._gyro_tick(m, now)
+                m.gyro.tick(now, m.wheel_angles)
         for d in list(self.dockings.values()):
             self._dock_tick(d, now)
         for pair in list(self.pairs.values()):
-            self._pair_tick(pair)
+            pair.bridge.tick()
         self._publish_pair_frames()
 
     def _publish_pair_frames(self) -> None:
@@ -853,17 +758,10 @@ class DockCoordinator(Node):
             out.append(status(self, 'dock_coordinator', 'dock', level, text, d.b.name, values))
         for pair in self.pairs.values():
             fresh = self._fresh(pair.a) and self._fresh(pair.b)
-            a = pair.a
-            moving = time.monotonic() - pair.commanded_s < 1.0
-            values = {'robot_a': a.name, 'robot_b': pair.b.name,
-                      'driven': 'yes' if moving else 'no',
-                      'heading_from': 'gyro of ' + a.name if self._gyro_live(a) else 'wheels'}
-            if a.gyro is not None:
-                values.update(gyro_bias_rad_s=f'{a.gyro.bias_rad_s:.6f}',
-                              gyro_bias_sigma_rad_s=f'{a.gyro.sigma_rad_s:.6f}')
+            values = {'robot_a': pair.a.name, 'robot_b': pair.b.name, **pair.bridge.status_values()}
+            text = 'latched, ' + ('driven' if values['driven'] == 'yes' else 'standing')
             out.append(status(self, 'dock_coordinator', 'pair', OK if fresh else ERROR,
-                              'latched, ' + ('driven' if moving else 'standing') if fresh else
-                              'a member\'s pose is stale', pair.name, values))
+                              text if fresh else 'a member\'s pose is stale', pair.name, values))
         values = {'docking': ', '.join(f'{d.b.name}->{d.a.name}: {d.procedure.stage.value}'
                                        for d in self.dockings.values()) or 'none',
                   'pairs': ', '.join(self.pairs) or 'none',
