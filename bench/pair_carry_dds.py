@@ -2,7 +2,7 @@
 truth, with the pair's heading from robot_a's gyro (the default) and, for comparison, from the six
 wheels alone (dock_coordinator parameter pair_gyro false).
 
-    . scripts/env.sh && python3 bench/pair_carry_dds.py [--seed 3]
+    . scripts/env.sh && python3 bench/pair_carry_dds.py [--seed 3 5]
 
 Real processes: mock_bridge (2 robots, noise `realistic`, no map), navigate_server and
 dock_coordinator following the wheel odometry (what `launch --localization odom` runs; the drive
@@ -113,28 +113,29 @@ def run(gyro: bool, seed: int) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seed', type=int, default=3)
+    parser.add_argument('--seed', type=int, nargs='+', default=[3, 5])
     parser.add_argument('--no-write', action='store_true')
     args = parser.parse_args(argv)
     load = Path('/proc/loadavg').read_text().split()[0]
     t0 = time.monotonic()
-    runs = [run(False, args.seed), run(True, args.seed)]
+    runs = [(seed, run(gyro, seed)) for seed in args.seed for gyro in (False, True)]
     wall = time.monotonic() - t0
-    rows = ['| pair heading from | carry ended | dock [s] | carry [s] | true heading at start / end '
+    rows = ['| seed | pair heading from | carry ended | dock [s] | carry [s] | true heading at start / end '
             '[deg] | estimated heading at end [deg] | position error at end [mm] '
-            '| largest distance from the line [mm] |', '|' + '---|' * 8]
-    for r in runs:
+            '| largest distance from the line [mm] |', '|' + '---|' * 9]
+    for seed, r in runs:
         ended = 'arrived' if r['status'] == GoalStatus.STATUS_SUCCEEDED else r['message']
-        rows.append(f'| {"six wheels + gyro of robot1" if r["gyro"] else "six wheels"} | {ended} | '
+        rows.append(f'| {seed} | {"six wheels + gyro of robot1" if r["gyro"] else "six wheels"} | {ended} | '
                     f'{r["dock_s"]:.0f} | {r["carry_s"]:.0f} | {r["start_heading_deg"]:+.2f} / '
                     f'{r["heading_deg"]:+.2f} | {r["estimate_deg"]:+.2f} | {r["position_mm"]:.0f} | '
                     f'{r["lateral_max_mm"]:.0f} |')
-    command = 'python3 bench/pair_carry_dds.py' + (f' --seed {args.seed}' if args.seed != 3 else '')
+    command = 'python3 bench/pair_carry_dds.py' + (
+        ' --seed ' + ' '.join(map(str, args.seed)) if args.seed != [3, 5] else '')
     body = '\n'.join([
         '## pair_carry_dds: a latched pair\'s 8 m carry over DDS on odometry only',
         '',
         f'Command: `. scripts/env.sh && {command}` ({wall:.0f} s wall, load {load} before).',
-        'mock_bridge (noise `realistic`, seed shown), navigate_server and dock_coordinator on the '
+        'mock_bridge (noise `realistic`, seeds as shown), navigate_server and dock_coordinator on the '
         'wheel odometry (as `launch --localization odom`); robot2 docks laterally to robot1, then the '
         'pair goes 8 m along +x at 0.2 m/s on /robot1_robot2/navigate_waypoints. Ground truth; the '
         'pair\'s heading goal is 0.',
