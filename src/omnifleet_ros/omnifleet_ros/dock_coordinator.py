@@ -1,32 +1,31 @@
-"""dock_coordinator: docks two robots (/fleet/dock), serves the latched pair as one body, undocks them.
+"""dock_coordinator: docks two robots (/fleet/dock), is the latched pair's bridge, undocks them.
 
 Actions:
   /fleet/dock    omnifleet_interfaces/action/Dock    robot_b docks to robot_a (MODE_LATERAL: beside it
                                                       on its +y side; MODE_LONGITUDINAL: behind it)
   /fleet/undock  omnifleet_interfaces/action/Undock  release a pair, separate, give both robots back
-  /<a>_<b>/navigate_waypoints  omnifleet_interfaces/action/NavigateWaypoints, while the pair is latched:
-                 the same interface as one robot, for the pair's reference point (midway between the
-                 centres, robot_a's heading); also publishes the pair's pose on /<a>_<b>/odom.
+A latched pair is a robot: this node is its bridge (/<a>_<b>/cmd_vel in, each member's cmd_vel out;
+/<a>_<b>/odom out, the pose of its reference point, midway between the centres, robot_a's heading),
+and the navigate server that hosts robot_a serves /<a>_<b>/navigate_waypoints for it (from
+/fleet/couplings); the dock succeeds once that server is visible.
 Topic /fleet/couplings (omnifleet_interfaces/Couplings, transient local): every latched pair, sent
 when one latches or is released (localization feeds a latched member the pair's rigid motion; the
 fleet planner plans a pair as one agent).
-A dock runs in three stages:
-  1. staging: robot_b's own navigate_waypoints server brings it to the staging pose (15 cm before
-     contact), computed from robot_a's pose on ``pose_topic`` (the coarse first stage);
-  2. the latch of robot_b is armed (/<robot_b>/latch, std_srvs/SetBool, served by its bridge:
-     serial_bridge on hardware, mock_bridge in simulation);
-  3. the fine stage (omnifleet_core/docking/sequence.py) on robot_b's wheel odometry (``odom_topic``)
-     and its relative-pose sensor (/<robot_b>/dock_sensor, readings of robot_a's beacon), publishing
-     /<robot_b>/cmd_vel at the control rate, until /<robot_b>/latch_engaged (std_msgs/Bool) is true;
-     a bump (seen as robot_b does on a robot: its relative-pose sensor shows it sprung back from
-     contact while its odometry did not move it, omnifleet_core/docking/bump.py) or an interlocking
-     phase that overruns backs off to staging and retries. Nothing simulator-only is read: the same
-     dock runs through mock_bridge and through serial_bridge and the firmware.
-  A dock whose robot_b has no dock_sensor or no latch_engaged publisher is aborted (INVALID_GOAL,
-  the missing sensor named) before stage 1: no robot moves.
-Coupled motion: one controller for the pair; the pair pose from the least-squares odometry of the six
-wheels (/<robot>/wheel_states); each member's cmd_vel is the pair twist at its own offset
-(omnifleet_core/docking/coupled.py), pre-compensated for the wheels' PWM dead zone.
+The dock and the undock follow the procedure's state machine (omnifleet_core/docking/procedure.py:
+checking, staging, arming, aligning, interlocking, backing_off, latched, undocking, separating); this
+node does what each stage asks: the staging move with robot_b's own navigate_waypoints (to 15 cm
+before contact, from robot_a's pose on ``pose_topic``), the latch (/<robot_b>/latch, std_srvs/SetBool,
+served by its bridge), the fine stage's ticks (robot_b's wheel odometry on ``odom_topic``, its
+relative-pose sensor /<robot_b>/dock_sensor, its latch switch /<robot_b>/latch_engaged; the twist on
+/<robot_b>/cmd_vel), the release and the separation move. Bumps are seen as robot_b senses them
+(docking/bump.py); nothing simulator-only is read, so the same dock runs through mock_bridge and
+through serial_bridge and the firmware. A robot_b without dock_sensor or latch_engaged publishers is
+refused (INVALID_GOAL, the sensor named) before anything moves.
+The pair's bridge (omnifleet_ros/pair_bridge.py, hosted here while latched): each member's cmd_vel
+is the pair's twist at its own offset, pre-compensated for the wheels' PWM dead zone (parameter
+pwm_dead_zone; default the nominal robot's). Its odom: the six wheels' fit for the translation,
+robot_a's z gyro (/<robot_a>/imu, followed from the dock on; parameter pair_gyro) for the rotation,
+or with a fused ``pose_topic`` the members' fused poses.
 
 TF: while latched, the pair's frame ``<a>_<b>/base_link`` (its reference point, robot_a's heading)
 hangs from ``<robot_a>/base_link`` on /tf, stamped with robot_a's odometry (one TFMessage per control
@@ -46,7 +45,6 @@ navigate goals (staging, separation) carry ``commander: dock_coordinator``. With
 """
 from __future__ import annotations
 
-import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -68,35 +66,32 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 from tf2_msgs.msg import TFMessage
 
-from omnifleet_core.control import controller_names, make_controller
 from omnifleet_core.docking import (AlignerConfig, CoupledBody, DockError, DockGeometry,
-                                    DockingSequence, DockState, PairOdometry, RelativePoseReading,
+                                    DockingSequence, RelativePoseReading,
                                     SequenceConfig, dock_mode)
+from omnifleet_core.docking.procedure import FINE, DockProcedure, Stage
 from omnifleet_core.fleet.modes import DOCKER, Mode
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.fleet.requests import check_dock_request, check_undock_request
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.description import planar_transform
 from omnifleet_core.validation import guarded, require_parameters
-from omnifleet_ros.conversions import (pose_to_waypoint, quaternion_to_yaw,
-                                       waypoint_to_pose)
+from omnifleet_ros.conversions import pose_to_waypoint, quaternion_to_yaw
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
-from omnifleet_ros.odometry_cdr import OdometryWriter
+from omnifleet_ros.pair_bridge import GyroFeed, PairBridge
 from omnifleet_ros.msg_yaml import goal_fingerprint
-from omnifleet_ros.navigate_server import validate_goal
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import MessageInbox, OdometryHistory, PoseInbox
 from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_TOPIC, goal_id_hex,
                                        modes_from_msg)
 from omnifleet_ros.tf_publishing import TF_TOPIC, seconds_to_stamp, transform_stamped
-from omnifleet_ros.waypoint_run import WaypointRun
 from omnifleet_ros import qos
 from omnifleet_ros.qos import ACTION_QOS
 
 NavResult = NavigateWaypoints.Result
 # Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
 PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
-                    'pwm_dead_zone': (0.0, 0.5, ''), 'motor_time_constant_s': (0.0, 1.0, 's'),
+                    'pwm_dead_zone': (0.0, 0.5, ''),
                     'max_retries': (0, 100, ''),
                     'staging_speed_mps': (0.0, DEFAULT_ROBOT.max_linear_speed_m_s, 'm/s', True),
                     'sensor_timeout_s': (0.0, 60.0, 's', True)}
@@ -122,6 +117,7 @@ class _Member:
         self.odom_history = OdometryHistory(100)   # (header stamp [s], odom pose): 2 s at 50 Hz
         self.readings: list[tuple[float, float, str, Pose2D]] = []  # (arrival, stamp, frame, pose)
         self.busy = ''                                       # '', 'docking', or the pair's name
+        self.gyro: GyroFeed | None = None    # its z gyro, robot_a of a dock's, from its dock on
         self.cmd_pub = None
         self.nav = None
         self.latch_client = None
@@ -152,13 +148,11 @@ class _Docking:
     a: _Member
     b: _Member
     geometry: DockGeometry
-    stage: str = 'staging'                 # staging (navigation) -> arming -> fine
+    procedure: DockProcedure
     nav_handle: object = None
-    sequence: DockingSequence | None = None
-    future: Future = field(default_factory=Future)
+    future: Future = field(default_factory=Future)    # set when the fine stage ends
     t0: float = 0.0
     last_odom: Pose2D | None = None
-    last_status: object = None
 
 
 @dataclass
@@ -168,12 +162,8 @@ class _Pair:
     b: _Member
     geometry: DockGeometry
     body: CoupledBody
-    odometry: PairOdometry
-    server: object = None
-    odom_pub: object = None
-    odom_writer: OdometryWriter | None = None
-    reject_pub: object = None
-    run: WaypointRun | None = None
+    procedure: DockProcedure
+    bridge: PairBridge
 
 
 class DockCoordinator(Node):
@@ -193,13 +183,11 @@ class DockCoordinator(Node):
         self.odom_topic = param('odom_topic', 'odom', 'wheel odometry topic (fine-stage increments)')
         rate = param('control_rate_hz', 20.0, 'fine alignment and coupled control rate [Hz]')
         self.pose_timeout_s = param('pose_timeout_s', 0.5, 'a pose older than this is stale [s]')
-        # Defaults: the robot's closed loop through its firmware's PID (RobotParams.drive_lag_s,
-        # drive_dead_zone), which a real robot has; the launcher gives the mock bridge's open-loop
-        # plant its noise profile's figures.
+        # Default: the robot's closed loop through its firmware's PID (RobotParams.drive_dead_zone),
+        # which a real robot has; the launcher gives the mock bridge's open-loop plant its noise
+        # profile's figure.
         self.pwm_dead_zone = param('pwm_dead_zone', float(DEFAULT_ROBOT.drive_dead_zone),
                                    'the drive\'s PWM dead zone, pre-compensated (0 for ideal drives)')
-        self.motor_time_constant_s = param('motor_time_constant_s', float(DEFAULT_ROBOT.drive_lag_s),
-                                           'the drive\'s motor lag, for the pair\'s tracker [s]')
         self.max_retries = param('max_retries', 3, 'latch attempts after the first before failing')
         self.staging_speed_mps = param('staging_speed_mps', 0.15, 'speed of the staging move [m/s]')
         self.sensor_timeout_s = param('sensor_timeout_s', 2.0,
@@ -211,15 +199,12 @@ class DockCoordinator(Node):
         ).value or [])
         require_parameters({'control_rate_hz': rate, 'pose_timeout_s': self.pose_timeout_s,
                             'pwm_dead_zone': self.pwm_dead_zone,
-                            'motor_time_constant_s': self.motor_time_constant_s,
                             'max_retries': self.max_retries, 'staging_speed_mps': self.staging_speed_mps,
                             'sensor_timeout_s': self.sensor_timeout_s}, PARAMETER_RANGES)
+        self.pair_gyro = param('pair_gyro', True, 'a latched pair\'s rotation from robot_a\'s z gyro '
+                               '(false: from its six wheels, for a robot without one)')
         self.require_fleet = param('require_fleet', False,
                                    'a fleet planner is configured: dock only with its /fleet/claim')
-        self.controllers = controller_names()
-        self.default_controller = param('default_controller',
-                                        'tracker' if 'tracker' in self.controllers else 'seed',
-                                        'controller of the coupled pair when a goal names none')
         self.members: dict[str, _Member] = {}
         self.dockings: dict[str, _Docking] = {}          # by robot_b's name
         self.pairs: dict[str, _Pair] = {}
@@ -356,8 +341,14 @@ class DockCoordinator(Node):
             return self._dock_result(gh, None, DockError.INVALID_GOAL,
                                      f'{a.name if a.busy else b.name} became busy')
         a.busy = b.busy = 'docking'
+        self._watch_gyro(a)               # robot_a stands through the dock: its gyro's bias is learned
         geometry = DockGeometry(dock_mode(goal.mode), DEFAULT_ROBOT)
-        d = _Docking(gh, a, b, geometry)
+        misses = 1 if b.name in self.inject_miss_robots else 0
+        sequence = DockingSequence(
+            geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses,
+                                     sensor_timeout_s=float(self.sensor_timeout_s)),
+            AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT)
+        d = _Docking(gh, a, b, geometry, DockProcedure(sequence, b.name))
         goal_id = goal_id_hex(gh)
         claimed = False
         try:
@@ -424,32 +415,17 @@ class DockCoordinator(Node):
         # Up to 5 s for first poses: a robot not watched from the start (parameter robots) is
         # subscribed to on first use, and discovery over DDS takes a moment on a busy machine.
         for _ in range(50):
-            if self._fresh(a) and self._fresh(b) and b.odom is not None \
-                    and b.nav.server_is_ready() and b.latch_client.service_is_ready() \
-                    and self._missing_sensor(b) is None:
+            if self._unresponsive(a, b) is None and self._missing_sensor(b) is None:
                 break
             await self._wait(0.1)
         # Before anything moves: without its relative-pose sensor or its latch switch robot_b could
         # neither align nor know it latched (a latch that "engages" unsensed is a false success).
-        missing = self._missing_sensor(b)
-        if missing is not None:
-            return self._dock_result(gh, d, DockError.INVALID_GOAL,
-                                     f'{missing}: cannot dock; no robot was moved')
-        for m in (a, b):
-            if not self._fresh(m):
-                return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                         f'no pose of {m.name} on /{m.name}/{self.pose_topic}')
-        if b.odom is None:
-            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                     f'no odometry of {b.name} on /{b.name}/{self.odom_topic}')
-        if not b.nav.server_is_ready():
-            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                     f'/{b.name}/navigate_waypoints is not available')
-        if not b.latch_client.service_is_ready():
-            return self._dock_result(gh, d, DockError.ROBOT_UNRESPONSIVE,
-                                     f'/{b.name}/latch is not available (no latch on {b.name}?)')
+        proc = d.procedure
+        out = proc.checked(self._missing_sensor(b), self._unresponsive(a, b))
+        if out is not None:
+            return self._dock_result(gh, d, out.code, out.message)
         # 1. Staging: the coarse approach with robot_b's own navigation.
-        self._dock_feedback(d, DockState.STAGING, 0, None)
+        self._dock_feedback(d)
         staging = d.geometry.staging_pose(a.pose)
         nav_goal = NavigateWaypoints.Goal()
         nav_goal.waypoints = [pose_to_waypoint(staging)]
@@ -460,53 +436,61 @@ class DockCoordinator(Node):
         nav_goal.commander = DOCKER
         handle = await b.nav.send_goal_async(nav_goal)
         if not handle.accepted:
-            return self._dock_result(gh, d, DockError.STAGING_FAILED,
-                                     f'{b.name} rejected the staging goal (see '
+            out = proc.staging_ended(False, math.inf, False, f'it rejected the staging goal (see '
                                      f'/{b.name}/navigate_waypoints/rejections)')
+            return self._dock_result(gh, d, out.code, out.message)
         d.nav_handle = handle
         response = await handle.get_result_async()
         d.nav_handle = None
         if gh.is_cancel_requested:
-            return self._dock_result(gh, d, DockError.CANCELED, 'canceled')
-        if response.status != GoalStatus.STATUS_SUCCEEDED:
-            near = b.pose is not None and b.pose.distance_to(staging) <= 0.10
-            if not near or response.result.error_code != NavResult.TIMEOUT:
-                return self._dock_result(gh, d, DockError.STAGING_FAILED,
-                                         f'{b.name} did not reach its staging pose: '
-                                         f'{response.result.error_msg or response.status}')
-            # Settling timed out close to staging: within the sensor's reach, the fine stage goes on.
-            self.get_logger().warning(f'{b.name}: staging move timed out '
-                                      f'{b.pose.distance_to(staging) * 1000:.0f} mm from staging; '
-                                      f'the fine stage takes over')
+            out = proc.cancel()
+            return self._dock_result(gh, d, out.code, out.message)
+        ok = response.status == GoalStatus.STATUS_SUCCEEDED
+        distance = b.pose.distance_to(staging) if b.pose is not None else math.inf
+        out = proc.staging_ended(ok, distance, response.result.error_code == NavResult.TIMEOUT,
+                                 response.result.error_msg or str(response.status))
+        if out is not None:
+            return self._dock_result(gh, d, out.code, out.message)
+        if not ok:
+            self.get_logger().warning(f'{b.name}: {proc.transitions[-1][2]}')
         # 2. Arm the latch.
-        d.stage = 'arming'
         answer = await b.latch_client.call_async(SetBool.Request(data=True))
-        if not answer.success:
-            return self._dock_result(gh, d, DockError.LATCH_FAILED, answer.message)
-        # 3. Fine stage, stepped by the control timer.
-        misses = 1 if b.name in self.inject_miss_robots else 0
-        d.sequence = DockingSequence(
-            d.geometry, SequenceConfig(max_retries=int(self.max_retries), miss_attempts=misses,
-                           sensor_timeout_s=float(self.sensor_timeout_s)),
-            AlignerConfig(pwm_dead_zone=float(self.pwm_dead_zone)), DEFAULT_ROBOT)
+        out = proc.armed(answer.success, answer.message)
+        if out is not None:
+            return self._dock_result(gh, d, out.code, out.message)
+        # 3. Fine stage, stepped by the control timer until the procedure latches or ends.
         b.readings.clear()
         d.t0 = time.monotonic()
         d.last_odom = b.odom
-        d.stage = 'fine'
-        status = await d.future
-        if status.state is DockState.COUPLED:
+        out = await d.future
+        if proc.stage is Stage.LATCHED:
             name = coupled_name(a.name, b.name)
             refused = await self._claim([a.name, b.name], Mode.COUPLED, goal_id_hex(gh),
                                         [b.name, a.name], name)
             if refused:                   # latched all the same: the couplings tell the fleet
                 self.get_logger().warning(f'{name}: the fleet refused the coupled mode: {refused}')
-            return self._couple(d, status)
-        return self._dock_result(gh, d, status.error_code, status.message, status)
+            return await self._couple(d)
+        return self._dock_result(gh, d, out.code, out.message, proc.status)
 
-    def _dock_feedback(self, d: _Docking, state: DockState, retry: int, errors) -> None:
+    def _unresponsive(self, a: _Member, b: _Member) -> str | None:
+        """Why robot_a or robot_b cannot dock now (no pose, no odometry, no server), or None."""
+        for m in (a, b):
+            if not self._fresh(m):
+                return f'no pose of {m.name} on /{m.name}/{self.pose_topic}'
+        if b.odom is None:
+            return f'no odometry of {b.name} on /{b.name}/{self.odom_topic}'
+        if not b.nav.server_is_ready():
+            return f'/{b.name}/navigate_waypoints is not available'
+        if not b.latch_client.service_is_ready():
+            return f'/{b.name}/latch is not available (no latch on {b.name}?)'
+        return None
+
+    def _dock_feedback(self, d: _Docking) -> None:
+        status = d.procedure.status
         fb = Dock.Feedback()
-        fb.state = int(state)
-        fb.retry = retry
+        fb.state = int(d.procedure.feedback_state)
+        fb.retry = status.retry
+        errors = status.errors
         if errors is not None:
             fb.lateral_error_m = float(errors.lateral_m)
             fb.longitudinal_error_m = float(errors.longitudinal_m)
@@ -527,7 +511,7 @@ class DockCoordinator(Node):
                 result.heading_error_rad = float(status.errors.heading_rad)
         if d is not None and code != DockError.NONE:
             d.b.cmd_pub.publish(Twist())
-            if d.stage in ('arming', 'fine') and d.b.latch_client.service_is_ready():
+            if d.procedure.latch_armed and d.b.latch_client.service_is_ready():
                 d.b.latch_client.call_async(SetBool.Request(data=False))
         if code not in (DockError.NONE, DockError.CANCELED) and d is not None:
             self.last_failure = f'{d.a.name}_{d.b.name}: {DockError(code).name}: {message}'
@@ -542,48 +526,47 @@ class DockCoordinator(Node):
         return result
 
     def _dock_tick(self, d: _Docking, now: float) -> None:
-        gh, b = d.goal_handle, d.b
-        if gh.is_cancel_requested and d.stage == 'staging' and d.nav_handle is not None:
+        gh, b, proc = d.goal_handle, d.b, d.procedure
+        if gh.is_cancel_requested and proc.stage is Stage.STAGING and d.nav_handle is not None:
             d.nav_handle.cancel_goal_async()
             d.nav_handle = None
             return
-        if d.stage != 'fine' or d.future.done():
+        if proc.stage not in FINE or d.future.done():
             return
         if gh.is_cancel_requested:
-            b.cmd_pub.publish(Twist())
-            d.future.set_result(_ended(d, DockError.CANCELED, 'canceled'))
-            return
-        if not self._fresh(b):
-            b.cmd_pub.publish(Twist())
-            d.future.set_result(_ended(d, DockError.ROBOT_UNRESPONSIVE,
-                                       f'no pose of {b.name} for {now - b.pose_time:.2f} s'))
-            return
-        increment = b.odom.relative_to(d.last_odom)
-        d.last_odom = b.odom
-        beacon = f'{d.a.name}/base_link'
-        # A reading is robot_b's pose at its stamp: carry it forward by robot_b's odometry since then
-        # (the bridge's clock stamps both), so that late readings do not pull the estimate back.
-        readings = [RelativePoseReading(t - d.t0, p.compose(self._moved_since(b, stamp)))
-                    for t, stamp, frame, p in b.readings if frame == beacon]
-        b.readings.clear()
-        # Only a sensor state received after arming counts (an old one may predate a release).
-        engaged = b.engaged and b.engaged_time > d.t0
-        cmd, status = d.sequence.update(now - d.t0, increment, readings, engaged)
-        previous = d.last_status
-        d.last_status = status
-        if previous is not None and status.retry > previous.retry:
-            self.get_logger().warning(f'dock {d.a.name}_{b.name}: {status.misses[-1]}; backing off '
-                                      f'to staging (retry {status.retry} of {self.max_retries})')
-        if previous is None or previous.state != status.state:
-            self.get_logger().info(f'dock {d.a.name}_{b.name}: {status.state.name.lower()}')
-        if status.done:
-            b.cmd_pub.publish(Twist())
-            d.future.set_result(status)
-            return
-        twist = Twist()
-        twist.linear.x, twist.linear.y, twist.angular.z = cmd.vx, cmd.vy, cmd.wz
-        b.cmd_pub.publish(twist)
-        self._dock_feedback(d, status.state, status.retry, status.errors)
+            out = proc.cancel()
+        elif not self._fresh(b):
+            out = proc.lost(f'no pose of {b.name} for {now - b.pose_time:.2f} s')
+        else:
+            increment = b.odom.relative_to(d.last_odom)
+            d.last_odom = b.odom
+            beacon = f'{d.a.name}/base_link'
+            # A reading is robot_b's pose at its stamp: carry it forward by robot_b's odometry since
+            # then (the bridge's clock stamps both), so that late readings do not pull the estimate
+            # back.
+            readings = [RelativePoseReading(t - d.t0, p.compose(self._moved_since(b, stamp)))
+                        for t, stamp, frame, p in b.readings if frame == beacon]
+            b.readings.clear()
+            # Only a sensor state received after arming counts (an old one may predate a release).
+            engaged = b.engaged and b.engaged_time > d.t0
+            seen = len(proc.transitions)
+            cmd = proc.tick(now - d.t0, increment, readings, engaged)
+            for _frm, to, why in proc.transitions[seen:]:
+                if to is Stage.BACKING_OFF:
+                    self.get_logger().warning(
+                        f'dock {d.a.name}_{b.name}: {why}; backing off to staging (retry '
+                        f'{proc.status.retry} of {self.max_retries})')
+                else:
+                    self.get_logger().info(f'dock {d.a.name}_{b.name}: {to.value}')
+            out = proc.outcome
+            if out is None:
+                twist = Twist()
+                twist.linear.x, twist.linear.y, twist.angular.z = cmd.vx, cmd.vy, cmd.wz
+                b.cmd_pub.publish(twist)
+                self._dock_feedback(d)
+                return
+        b.cmd_pub.publish(Twist())
+        d.future.set_result(out)
 
     @staticmethod
     def _moved_since(m: _Member, stamp_s: float) -> Pose2D:
@@ -591,117 +574,48 @@ class DockCoordinator(Node):
         moved = m.odom_history.moved_since(stamp_s)
         return moved if moved is not None else Pose2D()
 
-    # Coupled pair --------------------------------------------------------------------------------
-    def _couple(self, d: _Docking, status):
+    # Coupled pair ------------------------------------------------------------------------------
+    def _watch_gyro(self, m: _Member) -> None:
+        """Follow robot ``m``'s z gyro from now on: the heading rate of the pair it will be robot_a
+        of; its bias is learned whenever it stands (through the whole dock)."""
+        if m.gyro is None and self.pair_gyro:
+            m.gyro = GyroFeed(self, m.name, self.group)
+
+    async def _couple(self, d: _Docking):
+        """Latched: the pair becomes a robot with its own bridge (omnifleet_ros/pair_bridge.py);
+        the navigate server that hosts robot_a serves /<pair>/navigate_waypoints from
+        /fleet/couplings on; the dock succeeds once that server is visible."""
         a, b = d.a, d.b
         name = coupled_name(a.name, b.name)
-        relative = d.sequence.estimate or d.geometry.docked_offset
+        status = d.procedure.status
+        relative = d.procedure.sequence.estimate or d.geometry.docked_offset
         body = CoupledBody.from_relative(relative, DEFAULT_ROBOT)
-        start = body.pair_pose_from_a(a.pose)
-        angles_a = a.wheel_angles or [0.0] * 3
-        angles_b = b.wheel_angles or [0.0] * 3
-        pair = _Pair(name, a, b, d.geometry, body,
-                     PairOdometry(body, start, angles_a, angles_b, in_radians=True))
-        pair.odom_pub = qos.publisher(self, Odometry, f'/{name}/odom', 'odom')
-        pair.odom_writer = OdometryWriter('map' if self.pose_topic != self.odom_topic else 'odom',
-                                          f'{name}/base_link')
-        pair.reject_pub = qos.publisher(self, GoalRejection, f'/{name}/navigate_waypoints/rejections',
-                                        'navigate_rejections')
-        pair.server = ActionServer(
-            self, NavigateWaypoints, f'/{name}/navigate_waypoints',
-            execute_callback=functools.partial(self._execute_pair, pair),
-            goal_callback=functools.partial(self._on_pair_goal, pair),
-            handle_accepted_callback=functools.partial(self._on_pair_accepted, pair),
-            cancel_callback=lambda _gh: CancelResponse.ACCEPT, callback_group=self.group,
-            **ACTION_QOS)
-        self.pairs[name] = pair
+        bridge = PairBridge(self, name, a, b, body, float(self.pwm_dead_zone),
+                            self.pose_topic != self.odom_topic, self._fresh, self.pose_timeout_s,
+                            self.group)
+        self.pairs[name] = _Pair(name, a, b, d.geometry, body, d.procedure, bridge)
         a.busy = b.busy = name
         self._publish_couplings()
+        nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints',
+                           callback_group=self.group, **ACTION_QOS)
+        for _ in range(100):
+            if nav.server_is_ready():
+                break
+            await self._wait(0.05)
+        if nav.server_is_ready():
+            await self._wait(0.25)          # its first poses (the bridge publishes at the tick rate)
+        else:
+            self.get_logger().warning(f'{name}: no navigate server serves /{name}/navigate_waypoints '
+                                      f'within 5 s (is one hosting {a.name} running?)')
+        nav.destroy()
         result = self._dock_result(d.goal_handle, d, DockError.NONE, '', status, name)
+        gyro = (f'; {a.name}\'s gyro bias {a.gyro.bias.bias_rad_s * 1e3:+.3f} mrad/s +- '
+                f'{a.gyro.bias.sigma_rad_s * 1e3:.3f}' if bridge.gyro_live else
+                f'; no gyro of {a.name}: heading from the wheels')
         self.get_logger().info(f'{name}: coupled (robot_b at {relative.x:+.4f}, {relative.y:+.4f} m, '
                                f'{math.degrees(relative.theta):+.3f} deg from robot_a; '
-                               f'{status.retry} retries)')
+                               f'{status.retry} retries{gyro})')
         return result
-
-    def _on_pair_goal(self, pair: _Pair, goal) -> GoalResponse:
-        reason = guarded(validate_goal, goal, DEFAULT_ROBOT, self.controllers)
-        if reason is None and not (self._fresh(pair.a) and self._fresh(pair.b)):
-            reason = f'no pose of {pair.a.name} or {pair.b.name}: are their bridges running?'
-        if reason is None:
-            return GoalResponse.ACCEPT
-        return self._reject(pair.reject_pub, f'/{pair.name}/navigate_waypoints', goal, reason)
-
-    def _on_pair_accepted(self, pair: _Pair, gh) -> None:
-        if pair.run is not None and not pair.run.finished:
-            self._finish_pair(pair, NavResult.PREEMPTED, 'preempted by a newer goal', 'abort')
-        gh.execute()
-
-    async def _execute_pair(self, pair: _Pair, gh):
-        goal = gh.request
-        name = goal.controller or self.default_controller
-        options = {}
-        if name == 'tracker':
-            options = {'motor_time_constant_s': float(self.motor_time_constant_s),
-                       'pwm_dead_zone': 0.0, 'adapt_wheel_gains': False, 'identify_drive': False}
-        controller = make_controller(name, DEFAULT_ROBOT, **options)
-        waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
-        pose = self._pair_pose(pair)
-        pair.run, length = WaypointRun.start(gh, controller, goal, pose, waypoints)
-        self.get_logger().info(f'{pair.name}: following {len(waypoints)} waypoints ({length:.2f} m) '
-                               f'with {controller.name} as one body')
-        return await pair.run.future
-
-    def _pair_pose(self, pair: _Pair) -> Pose2D:
-        """The pair's pose: from its members' fused map poses when ``pose_topic`` is a fused pose
-        (they hold gyro and fiducials; the six-wheel odometry alone drifts about 1 % of the
-        distance, 28 mm in the demo's 4 m carry), else the six-wheel odometry."""
-        if self.pose_topic != self.odom_topic and pair.a.pose is not None and pair.b.pose is not None:
-            return pair.body.pair_pose(pair.a.pose, pair.b.pose)
-        return pair.odometry.pose
-
-    def _pair_tick(self, pair: _Pair, now: float) -> None:
-        if pair.a.wheel_angles is not None and pair.b.wheel_angles is not None:
-            pair.odometry.update(pair.a.wheel_angles, pair.b.wheel_angles)
-            stamp, pose = self.get_clock().now().to_msg(), self._pair_pose(pair)
-            pair.odom_pub.publish(pair.odom_writer.serialize(
-                stamp.sec, stamp.nanosec, pose.x, pose.y, pose.theta, 0.0, 0.0, 0.0, 1e-6, 1e-6))
-        run = pair.run
-        if run is None or run.finished:
-            return
-        gh = run.goal_handle
-        if gh.is_cancel_requested:
-            self._finish_pair(pair, NavResult.CANCELED, 'canceled', 'canceled')
-            return
-        if not (self._fresh(pair.a) and self._fresh(pair.b)):
-            self._finish_pair(pair, NavResult.POSE_STALE, 'a member\'s pose is stale: pair stopped',
-                              'abort')
-            return
-        late = run.timed_out(now, self._pair_pose(pair))
-        if late:
-            self._finish_pair(pair, NavResult.TIMEOUT, f'{late}: pair stopped', 'abort')
-            return
-        pose = self._pair_pose(pair)
-        command, status = run.step(pose, now)
-        if status.done:
-            self._finish_pair(pair, NavResult.NONE, '', 'succeed')
-            return
-        ta, tb = pair.body.member_commands((command.vx, command.vy, command.wz),
-                                           float(self.pwm_dead_zone))
-        for member, t in ((pair.a, ta), (pair.b, tb)):
-            twist = Twist()
-            twist.linear.x, twist.linear.y, twist.angular.z = t
-            member.cmd_pub.publish(twist)
-        gh.publish_feedback(run.feedback(pose, status))
-
-    def _finish_pair(self, pair: _Pair, code: int, message: str, transition: str) -> None:
-        run = pair.run
-        pair.a.cmd_pub.publish(Twist())
-        pair.b.cmd_pub.publish(Twist())
-        result = run.result(code, message, self._pair_pose(pair))
-        self.get_logger().info(f'{pair.name}: goal ended: {message or "arrived"} (max deviation '
-                               f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s, '
-                               f'{run.samples} control ticks, longest {run.max_dt * 1000:.0f} ms)')
-        run.end(transition, result)
 
     # Undock --------------------------------------------------------------------------------------
     def _on_undock_goal(self, goal) -> GoalResponse:
@@ -744,17 +658,19 @@ class DockCoordinator(Node):
                 await self._claim([a.name, b.name], Mode.IDLE, goal_id)
 
     async def _undock(self, gh, goal, pair: _Pair, result):
-        if pair.run is not None and not pair.run.finished:
-            self._finish_pair(pair, NavResult.PREEMPTED, 'the pair is undocking', 'abort')
+        proc = pair.procedure
+        proc.release()
+        pair.bridge.stop()              # the pair stops; its navigate server's goal ends released
         self._undock_feedback(gh, 'releasing', pair)
         answer = await pair.b.latch_client.call_async(SetBool.Request(data=False))
-        if not answer.success:
+        proc.released(answer.success, answer.message)
+        if proc.stage is Stage.LATCHED:
+            pair.bridge.forwarding = True   # still latched: still a robot
             result.error_code, result.error_msg = Undock.Result.RELEASE_FAILED, answer.message
             gh.abort()
             return result
         # The latch is open: the pair is no longer one body.
-        pair.server.destroy()
-        self.destroy_publisher(pair.odom_pub)
+        pair.bridge.destroy()
         del self.pairs[pair.name]
         self._publish_couplings()
         a, b = pair.a, pair.b
@@ -778,10 +694,11 @@ class DockCoordinator(Node):
                     break
                 await self._wait(0.2)
             response = await handle.get_result_async() if handle.accepted else None
-            if response is None or response.status != GoalStatus.STATUS_SUCCEEDED:
+            proc.separated(response is not None and response.status == GoalStatus.STATUS_SUCCEEDED,
+                           response.result.error_msg if response else 'goal rejected')
+            if proc.stage is not Stage.UNDOCKED:
                 result.error_code = Undock.Result.RELEASE_FAILED
-                result.error_msg = (f'released, but {b.name} did not separate: '
-                                    f'{response.result.error_msg if response else "goal rejected"}')
+                result.error_msg = proc.outcome.message
                 gh.abort()
                 return result
             self._undock_feedback(gh, 'done', pair)
@@ -805,10 +722,13 @@ class DockCoordinator(Node):
     # Timer ---------------------------------------------------------------------------------------
     def _tick(self) -> None:
         now = time.monotonic()
+        for m in self.members.values():
+            if m.gyro is not None:
+                m.gyro.tick(now, m.wheel_angles)
         for d in list(self.dockings.values()):
             self._dock_tick(d, now)
         for pair in list(self.pairs.values()):
-            self._pair_tick(pair, now)
+            pair.bridge.tick()
         self._publish_pair_frames()
 
     def _publish_pair_frames(self) -> None:
@@ -827,23 +747,22 @@ class DockCoordinator(Node):
     def _statuses(self):
         out = []
         for d in self.dockings.values():
-            retry = d.last_status.retry if d.last_status is not None else 0
-            values = {'robot_a': d.a.name, 'stage': d.stage, 'retry': retry}
+            retry, stage = d.procedure.status.retry, d.procedure.stage.value
+            values = {'robot_a': d.a.name, 'stage': stage, 'retry': retry}
             if not (self._fresh(d.a) and self._fresh(d.b)):
-                level, text = ERROR, f'docking to {d.a.name} ({d.stage}): a pose is stale'
+                level, text = ERROR, f'docking to {d.a.name} ({stage}): a pose is stale'
             elif retry:
-                level, text = WARN, f'docking to {d.a.name} ({d.stage}), retry {retry}'
+                level, text = WARN, f'docking to {d.a.name} ({stage}), retry {retry}'
             else:
-                level, text = OK, f'docking to {d.a.name} ({d.stage})'
+                level, text = OK, f'docking to {d.a.name} ({stage})'
             out.append(status(self, 'dock_coordinator', 'dock', level, text, d.b.name, values))
         for pair in self.pairs.values():
             fresh = self._fresh(pair.a) and self._fresh(pair.b)
-            goal = 'active' if pair.run is not None and not pair.run.finished else 'idle'
+            values = {'robot_a': pair.a.name, 'robot_b': pair.b.name, **pair.bridge.status_values()}
+            text = 'latched, ' + ('driven' if values['driven'] == 'yes' else 'standing')
             out.append(status(self, 'dock_coordinator', 'pair', OK if fresh else ERROR,
-                              f'latched, goal {goal}' if fresh else 'a member\'s pose is stale',
-                              pair.name, {'robot_a': pair.a.name, 'robot_b': pair.b.name,
-                                          'goal': goal}))
-        values = {'docking': ', '.join(f'{d.b.name}->{d.a.name}: {d.stage}'
+                              text if fresh else 'a member\'s pose is stale', pair.name, values))
+        values = {'docking': ', '.join(f'{d.b.name}->{d.a.name}: {d.procedure.stage.value}'
                                        for d in self.dockings.values()) or 'none',
                   'pairs': ', '.join(self.pairs) or 'none',
                   'last_failure': self.last_failure or 'none'}
@@ -860,14 +779,6 @@ class DockCoordinator(Node):
 
 def _stamp_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
-
-
-def _ended(d: _Docking, code: DockError, message: str):
-    """A final sequence status for an end decided outside the sequence (cancel, stale pose)."""
-    from omnifleet_core.docking import SequenceStatus
-    status = d.last_status
-    return SequenceStatus(DockState.FAILED, status.retry if status else 0,
-                          status.errors if status else None, code, message, True)
 
 
 def main(argv=None) -> int:
