@@ -99,6 +99,29 @@ def test_staging_that_ends_near_goes_on_far_fails_and_arming_can_fail():
     assert far.proc.armed(True) is out and far.proc.stage is Stage.FAILED
 
 
+def test_staging_stopped_on_a_stale_pose_is_sent_again_up_to_its_limit():
+    bench = Bench(arm=False)
+    bench.proc.checked()
+    stale = 'the pose was 1.28 s behind the odometry for 2.02 s (limit 0.5 s): robot stopped'
+    for k in range(1, 4):
+        assert bench.proc.staging_ended(False, 0.4, False, stale, pose_stale=True) is None
+        assert bench.proc.stage is Stage.STAGING and bench.proc.staging_attempts == k
+        assert bench.proc.transitions[-1][2] == f'staging again ({k} of 3): {stale}'
+    # a fourth stale stop ends it, with the reason
+    out = bench.proc.staging_ended(False, 0.4, False, stale, pose_stale=True)
+    assert bench.proc.stage is Stage.FAILED and out.code is DockError.STAGING_FAILED
+    assert out.message == f'robot2 did not reach its staging pose: {stale}'
+    # a retried staging that then arrives goes on to arming
+    late = Bench(arm=False)
+    late.proc.checked()
+    assert late.proc.staging_ended(False, 0.4, False, stale, pose_stale=True) is None
+    assert late.proc.staging_ended(True, 0.0, False) is None and late.proc.stage is Stage.ARMING
+    # other failures are not retried
+    blocked = Bench(arm=False)
+    blocked.proc.checked()
+    assert blocked.proc.staging_ended(False, 0.4, False, 'preempted').code is DockError.STAGING_FAILED
+
+
 def test_an_interlock_that_overruns_backs_off_and_retries_until_the_limit():
     b = Bench(SequenceConfig(max_retries=1, interlock_margin_s=1.0))
     b.run_until(Stage.BACKING_OFF)                         # no latch: the overrun is a miss

@@ -89,6 +89,8 @@ from omnifleet_ros import qos
 from omnifleet_ros.qos import ACTION_QOS
 
 NavResult = NavigateWaypoints.Result
+STALE_WAIT_S = 10.0   # a staging move stopped on a stale pose: re-sent once the pose is fresh, within [s]
+CAUGHT_UP_S = 0.3     # a fused pose this close behind the odometry is caught up [s]
 # Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
 PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
                     'pwm_dead_zone': (0.0, 0.5, ''),
@@ -286,6 +288,15 @@ class DockCoordinator(Node):
     def _fresh(self, m: _Member) -> bool:
         return time.monotonic() - m.pose_time <= self.pose_timeout_s
 
+    def _caught_up(self, m: _Member) -> bool:
+        """Fresh, and (a fused pose) stamped within CAUGHT_UP_S of the newest odometry."""
+        if not self._fresh(m):
+            return False
+        if m.odom_inbox is m.pose_inbox:
+            return True
+        lag = m.odom_inbox.stamp_s - m.pose_inbox.stamp_s
+        return not lag > CAUGHT_UP_S        # nan (no odometry yet) counts as caught up
+
     # Dock ----------------------------------------------------------------------------------------
     def _reject(self, pub, action: str, goal, reason: str) -> GoalResponse:
         self.get_logger().warning(f'{action}: rejected a goal: {reason}')
@@ -426,33 +437,44 @@ class DockCoordinator(Node):
             return self._dock_result(gh, d, out.code, out.message)
         # 1. Staging: the coarse approach with robot_b's own navigation.
         self._dock_feedback(d)
-        staging = d.geometry.staging_pose(a.pose)
-        nav_goal = NavigateWaypoints.Goal()
-        nav_goal.waypoints = [pose_to_waypoint(staging)]
-        nav_goal.max_speed_mps = float(self.staging_speed_mps)
-        # Coarse: the fine stage servoes to staging on the relative-pose sensor anyway.
-        nav_goal.position_tolerance_m = 0.02
-        nav_goal.heading_tolerance_rad = 0.05
-        nav_goal.commander = DOCKER
-        handle = await b.nav.send_goal_async(nav_goal)
-        if not handle.accepted:
-            out = proc.staging_ended(False, math.inf, False, f'it rejected the staging goal (see '
-                                     f'/{b.name}/navigate_waypoints/rejections)')
-            return self._dock_result(gh, d, out.code, out.message)
-        d.nav_handle = handle
-        response = await handle.get_result_async()
-        d.nav_handle = None
-        if gh.is_cancel_requested:
-            out = proc.cancel()
-            return self._dock_result(gh, d, out.code, out.message)
-        ok = response.status == GoalStatus.STATUS_SUCCEEDED
-        distance = b.pose.distance_to(staging) if b.pose is not None else math.inf
-        out = proc.staging_ended(ok, distance, response.result.error_code == NavResult.TIMEOUT,
-                                 response.result.error_msg or str(response.status))
-        if out is not None:
-            return self._dock_result(gh, d, out.code, out.message)
-        if not ok:
-            self.get_logger().warning(f'{b.name}: {proc.transitions[-1][2]}')
+        while True:
+            staging = d.geometry.staging_pose(a.pose)
+            nav_goal = NavigateWaypoints.Goal()
+            nav_goal.waypoints = [pose_to_waypoint(staging)]
+            nav_goal.max_speed_mps = float(self.staging_speed_mps)
+            # Coarse: the fine stage servoes to staging on the relative-pose sensor anyway.
+            nav_goal.position_tolerance_m = 0.02
+            nav_goal.heading_tolerance_rad = 0.05
+            nav_goal.commander = DOCKER
+            handle = await b.nav.send_goal_async(nav_goal)
+            if not handle.accepted:
+                out = proc.staging_ended(False, math.inf, False, f'it rejected the staging goal (see '
+                                         f'/{b.name}/navigate_waypoints/rejections)')
+                return self._dock_result(gh, d, out.code, out.message)
+            d.nav_handle = handle
+            response = await handle.get_result_async()
+            d.nav_handle = None
+            if gh.is_cancel_requested:
+                out = proc.cancel()
+                return self._dock_result(gh, d, out.code, out.message)
+            ok = response.status == GoalStatus.STATUS_SUCCEEDED
+            distance = b.pose.distance_to(staging) if b.pose is not None else math.inf
+            out = proc.staging_ended(ok, distance, response.result.error_code == NavResult.TIMEOUT,
+                                     response.result.error_msg or str(response.status),
+                                     pose_stale=response.result.error_code == NavResult.POSE_STALE)
+            if out is not None:
+                return self._dock_result(gh, d, out.code, out.message)
+            if not ok:
+                self.get_logger().warning(f'{b.name}: {proc.transitions[-1][2]}')
+            if proc.stage is not Stage.STAGING:
+                break
+            # Stopped on a stale or lagging pose: again once robot_b's pose is fresh and caught up
+            # with its odometry (waiting up to STALE_WAIT_S; a pose still stale then gets the
+            # staging goal refused, which ends the dock with the reason).
+            for _ in range(int(STALE_WAIT_S / 0.1)):
+                if self._caught_up(b) or gh.is_cancel_requested:
+                    break
+                await self._wait(0.1)
         # 2. Arm the latch.
         answer = await b.latch_client.call_async(SetBool.Request(data=True))
         out = proc.armed(answer.success, answer.message)

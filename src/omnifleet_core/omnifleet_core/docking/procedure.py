@@ -7,8 +7,9 @@ it sends the goals and service calls the stage asks for and reports what came ba
                   -> STAGING, or FAILED (INVALID_GOAL for a missing sensor, ROBOT_UNRESPONSIVE)
                   before anything moves;
   STAGING       robot_b's own navigation to the staging pose (the coarse stage): ``staging_ended``
-                  -> ARMING (arrived, or timed out settling within ``staging_near_m``), or FAILED
-                  (STAGING_FAILED);
+                  -> ARMING (arrived, or timed out settling within ``staging_near_m``), STAGING
+                  again (its navigation stopped it on a stale or lagging pose: sent again once poses
+                  are fresh, up to ``staging_retries`` times), or FAILED (STAGING_FAILED);
   ARMING        robot_b's latch armed: ``armed`` -> ALIGNING, or FAILED (LATCH_FAILED);
   ALIGNING      soft alignment on the relative-pose sensor and robot_b's odometry (the fine stage,
                   ``DockingSequence``), stepped by ``tick``: -> INTERLOCKING;
@@ -68,10 +69,12 @@ class DockProcedure:
     """robot_b docking to robot_a (``robot_b`` names it in the messages), then undocking."""
 
     def __init__(self, sequence: DockingSequence, robot_b: str = 'robot_b',
-                 staging_near_m: float = 0.10):
+                 staging_near_m: float = 0.10, staging_retries: int = 3):
         self.sequence = sequence
         self.robot_b = robot_b
         self.staging_near_m = staging_near_m
+        self.staging_retries = staging_retries
+        self.staging_attempts = 0           # staging goals sent again after a stale pose
         self.stage = Stage.CHECKING
         self.outcome: Outcome | None = None
         self.transitions: list[tuple[Stage, Stage, str]] = []
@@ -119,11 +122,20 @@ class DockProcedure:
         return None
 
     def staging_ended(self, succeeded: bool, distance_m: float, timed_out: bool,
-                      message: str = '') -> Outcome | None:
-        """robot_b's staging move ended (``distance_m`` from the staging pose then). None: the
-        latch is to be armed next."""
+                      message: str = '', pose_stale: bool = False) -> Outcome | None:
+        """robot_b's staging move ended (``distance_m`` from the staging pose then; ``pose_stale``:
+        its navigation stopped it because its pose went stale or lagged). None: the latch is to be
+        armed next, or (``stage`` still STAGING) the staging move is to be sent again once robot_b's
+        pose is fresh: a machine that stalls for a second stops a robot, which is right, and the
+        dock goes on late instead of failing."""
         if not self._expect(Stage.STAGING):
             return self.outcome
+        if not succeeded and pose_stale and self.staging_attempts < self.staging_retries:
+            self.staging_attempts += 1
+            self.transitions.append((Stage.STAGING, Stage.STAGING,
+                                     f'staging again ({self.staging_attempts} of '
+                                     f'{self.staging_retries}): {message}'))
+            return None
         if succeeded:
             self._go(Stage.ARMING, 'at staging')
         elif timed_out and distance_m <= self.staging_near_m:
