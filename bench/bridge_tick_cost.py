@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
                 used = 0.0
                 for _ in range(args.ticks):
                     for i in range(args.robots):
-                        node._on_cmd_vel(i, cmd)
+                        node.robots[i].bridge.on_cmd_vel(cmd)
                     time.sleep(0.02)
                     t0 = time.process_time()
                     node._tick()

@@ -3,7 +3,7 @@
 Latency is measured from a new command to its COMMAND frame arriving at the simulated MCU's end of
 the pseudo-terminal (one monotonic clock, one machine):
   * in-process: ``LinkDriver.set_wheel_speeds`` -> pty (codec, locking, pyserial write);
-  * ROS: ``cmd_vel`` published by this process -> serial_bridge process over DDS -> pty.
+  * ROS: ``cmd_vel`` published by this process -> bridge process (serial driver) over DDS -> pty.
 Each command carries distinct wheel targets, so its frame is recognised among the 50 Hz repeats.
 The byte rate is what crossed the pty at the nominal frame rates (COMMAND 50 Hz, STATE 100 Hz),
 compared with 115200 baud 8N1 (11520 bytes/s each way). The pty has no baud limit itself: the
@@ -97,8 +97,8 @@ def ros_latency(n: int, tmp: Path) -> dict:
     mcu = SimulatedMcu(seed=2, link_path=str(tmp / 'ros.tty')).start()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONUNBUFFERED='1')
-    proc = subprocess.Popen([sys.executable, '-m', 'omnifleet_ros.serial_bridge', '--ros-args',
-                             '-p', f'port:={mcu.port}'], env=env, stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, '-m', 'omnifleet_ros.bridge', '--ros-args',
+                             '-p', 'driver:=serial', '-p', f'port:={mcu.port}'], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     lines: list[str] = []
     threading.Thread(target=lambda: lines.extend(line.rstrip() for line in proc.stdout), daemon=True).start()
@@ -113,7 +113,7 @@ def ros_latency(n: int, tmp: Path) -> dict:
         while time.monotonic() < deadline and pub.get_subscription_count() == 0:
             executor.spin_once(timeout_sec=0.05)
         if pub.get_subscription_count() == 0:
-            raise RuntimeError('serial_bridge never subscribed to cmd_vel:\n' + '\n'.join(lines))
+            raise RuntimeError('the bridge never subscribed to cmd_vel:\n' + '\n'.join(lines))
         time.sleep(0.5)
         lat = []
         for i in range(n):
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         '| --- | --- | --- | --- | --- | --- |',
         f'| in-process: LinkDriver.set_wheel_speeds -> frame at the pty | {inproc["n"]}/{n} | '
         f'{ms(inproc["median"])} | {ms(inproc["p90"])} | {ms(inproc["p99"])} | {ms(inproc["max"])} |',
-        f'| ROS: cmd_vel publish -> serial_bridge -> frame at the pty | {ros["n"]}/{n} | '
+        f'| ROS: cmd_vel publish -> bridge -> frame at the pty | {ros["n"]}/{n} | '
         f'{ms(ros["median"])} | {ms(ros["p90"])} | {ms(ros["p99"])} | {ms(ros["max"])} |',
     ]
     link = [

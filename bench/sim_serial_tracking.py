@@ -5,7 +5,7 @@ Per seed, the square runs twice over ROS 2 (one robot, open floor of 5 x 5 m, fr
 comparison is of the bridges and what is behind them):
   * `omnifleet launch --sim`: mock_bridge drives the open-loop plant; the launcher gives the navigate
     server the profile's motor lag and dead zone to compensate;
-  * `omnifleet launch --sim-serial`: serial_bridge over a pty to the simulated MCU that runs the
+  * `omnifleet launch --sim-serial`: the bridge (serial driver) over a pty to the simulated MCU that runs the
     firmware's C (its wheel PID closes the loop on the same plant); the launcher gives the navigate
     server the robot's identified closed loop (RobotParams.drive_lag_s, drive_dead_zone).
 Each run is omnifleet_ros.goal_run's (launch, send the goal, record /robot1/ground_truth), judged by
@@ -87,7 +87,7 @@ def section(results: dict, seeds: list[int], command: str, started: str, load_be
         'RMSE and time over the motion, from leaving the start to coming to rest). `--sim`: mock_bridge, '
         'open-loop plant; the navigate server compensates the profile\'s lag '
         f'{profile.motor_time_constant_s * 1000:.0f} ms and dead zone {profile.pwm_dead_zone:.2f}. '
-        '`--sim-serial`: serial_bridge, pty, the firmware\'s C with its wheel PID on the same plant; the '
+        '`--sim-serial`: bridge (serial driver), pty, the firmware\'s C with its wheel PID on the same plant; the '
         f'navigate server compensates the identified closed loop ({DEFAULT_ROBOT.drive_lag_s * 1000:.0f} ms, '
         f'dead zone {DEFAULT_ROBOT.drive_dead_zone:.2f}; section drive_identification).',
         '',

@@ -1,4 +1,4 @@
-"""`omnifleet launch --sim-serial`: every robot through its own serial_bridge, pty and simulated STM32
+"""`omnifleet launch --sim-serial`: every robot through its own bridge (serial driver), pty and simulated STM32
 running the firmware's C, all in one simulated world, with link faults (1 % corrupt and 1 % dropped
 frames each way, bursts of garbage toward the hosts at 0.5 per second). Judged on the world's ground truth (/robotN/ground_truth), never on what the system
 says of itself:
@@ -109,10 +109,10 @@ def test_one_world_one_bridge_per_robot_and_every_child_ends(launched):
     # one world (both robots' plants and MCUs) and one bridge per robot (each on its own pty);
     # localization and navigation serve both robots from one process each; one fleet planner, one
     # dock coordinator and one task dispatcher
-    assert kinds == [('dock_coordinator', ''), ('fleet_planner', ''),
-                     ('localization', 'robot1-robot2'), ('navigate_server', 'robot1-robot2'),
-                     ('serial_bridge', 'robot1'), ('serial_bridge', 'robot2'),
-                     ('sim_world', 'robot1-robot2'), ('task_dispatcher', '')], launcher.output
+    assert kinds == [('bridge', 'robot1'), ('bridge', 'robot2'), ('dock_coordinator', ''),
+                     ('fleet_planner', ''), ('localization', 'robot1-robot2'),
+                     ('navigate_server', 'robot1-robot2'), ('sim_world', 'robot1-robot2'),
+                     ('task_dispatcher', '')], launcher.output
     links = set(re.findall(r'its STM32 on (\S+robot\d\.tty)', launcher.output))
     assert len(links) == 2 and all(os.path.islink(p) for p in links), launcher.output
     os.kill(launcher.pid, signal.SIGTERM)

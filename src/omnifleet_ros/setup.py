@@ -14,7 +14,7 @@ NODES = {
     'dock_coordinator': 'omnifleet_ros.dock_coordinator:main',
     'task_dispatcher': 'omnifleet_ros.task_dispatcher:main',
     'recorder': 'omnifleet_ros.recorder:main',
-    'serial_bridge': 'omnifleet_ros.serial_bridge:main',
+    'bridge': 'omnifleet_ros.bridge:main',
     'contact_watch': 'omnifleet_ros.contact_watch:main',
     'omnifleet': 'omnifleet_ros.cli:main',
 }

@@ -3,7 +3,7 @@
 Publishes ``cmd_vel`` (geometry_msgs/Twist, repeated at 20 Hz so the bridge's command timeout does not
 stop it) and collects ``wheel_states`` (sensor_msgs/JointState), ``imu`` (sensor_msgs/Imu) and, when
 the robot has a floor camera, ``fiducials`` (omnifleet_interfaces/FiducialSighting), all relative to
-the robot's namespace. The same calls work against ``serial_bridge`` (hardware) and ``mock_bridge``.
+the robot's namespace. The same calls work against ``bridge`` (hardware) and ``mock_bridge``.
 Time is the messages' stamps; ``advance`` waits in wall time while spinning.
 """
 from __future__ import annotations

@@ -72,7 +72,7 @@ def run_goal_on_launch(mode: Sequence[str], scenario: str | Path, goal: str, *, 
                        env, 'launch')
     ctx = rclpy.Context()
     run = GoalRun()
-    link_status = f'{robot}/serial_bridge: link'
+    link_status = f'{robot}/bridge: link'
 
     def on_truth(msg) -> None:
         run.track.append(odometry_to_pose(msg))

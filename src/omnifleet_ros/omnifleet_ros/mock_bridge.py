@@ -1,13 +1,16 @@
 """mock_bridge: the simulated world as a node (omnifleet_core/sim/world.py), standing in for the robots.
 
-Each robot it hosts is driven one of two ways (parameter ``serial_links``): in-process, this node being
-its bridge (the topics below), or through a pty at its link path behind which a simulated STM32 runs the
-firmware's own C (omnifleet_core/sim/mcu.py; all of this world's boards in one thread), a
-``serial_bridge`` on that pty being its bridge (cmd_vel, odom, wheel_states, imu, latch, latch_engaged,
-its TF). Either way it is the same world: its contacts, its latch and dock sensor, its ground truth.
+Each robot it hosts is driven one of two ways (parameter ``serial_links``): in-process, this node
+hosting its bridge (omnifleet_ros.bridge.RobotBridge over the simulated driver of
+omnifleet_core/sim/driver.py: cmd_vel, odom, wheel_states, imu, latch, latch_engaged, its TF, built by
+the same code as on hardware), or through a pty at its link path behind which a simulated STM32 runs
+the firmware's own C (omnifleet_core/sim/mcu.py; all of this world's boards in one thread), a
+``bridge`` process with the serial driver on that pty being its bridge. Either way it is the same
+world: its contacts, its latch and dock sensor, its ground truth.
 
 Topics, per robot (relative to the robot's namespace):
   cmd_vel       in   geometry_msgs/Twist     body-frame twist [m/s, rad/s]; stale after cmd_timeout_s
+                                             (of real time, checked at every plant chunk)
   odom          out  nav_msgs/Odometry       wheel odometry from the simulated encoder counts
                                              (frame <robot>/odom, child <robot>/base_link)
   wheel_states  out  sensor_msgs/JointState  wheel angles [rad] and speeds [rad/s] from the counts
@@ -19,10 +22,9 @@ Topics, per robot (relative to the robot's namespace):
   fiducials     out  omnifleet_interfaces/FiducialSighting  floor codes seen by the simulated
                                              camera, stamped at the camera frame, sent when they
                                              arrive (the profile's latency later)
-  latch         srv  std_srvs/SetBool        docking latch, as serial_bridge: true = engage (arm),
+  latch         srv  std_srvs/SetBool        docking latch (the bridge's): true = engage (arm),
                                              false = release
-  latch_engaged out  std_msgs/Bool           the latch sensor, as serial_bridge (each step while armed
-                                             and not engaged, else on change and at 1 Hz)
+  latch_engaged out  std_msgs/Bool           the latch switch (the bridge's): on change and at 1 Hz
   latch_state   out  omnifleet_interfaces/LatchState  simulation diagnostics of the latch: the robot
                                              it faces, mode, bumps and their reasons, the pair's fight
   dock_sensor   out  geometry_msgs/PoseStamped  while armed, not engaged: the relative-pose sensor
@@ -32,7 +34,8 @@ Topics, per robot (relative to the robot's namespace):
   robot_description out std_msgs/String (latched) the robot's URDF (omnifleet_core.description)
 And for all hosted robots together: /tf (one tf2_msgs/TFMessage per step: each robot's
 <robot>/odom -> <robot>/base_link from its odometry and its wheel joints, stamped like odom),
-/tf_static (the sensor and latch links), /diagnostics (1 Hz: steps, dropped commands, latch).
+/tf_static (the sensor and latch links), /diagnostics (1 Hz: each in-process robot's bridge status
+'<robot>/bridge: link', and 'mock_bridge: world').
 For a robot behind a serial link this node publishes only what the world knows and a robot's own
 electronics do not report: ground_truth, fiducials (a camera node's on a robot), dock_sensor (the dock
 beacon pair, read while the MCU's latch actuator is on), latch_state (simulation diagnostics); the
@@ -70,15 +73,14 @@ takes them from it instead of initial_poses (the launcher's restart): the robots
 were at most STATE_PERIOD_S before it died (2 cm at 0.2 m/s; exactly, if they stood still), wheels at
 rest, truth, odometry and encoder counts of one instant going on from there. Not kept: latches (a
 restarted bridge has every latch released), noise states. (Not with serial links: the odometry of
-those robots is their serial_bridge's.)
+those robots is their bridge's.)
 """
 from __future__ import annotations
 
 import math
 import time
 
-import numpy as np
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.msg import LatchState
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -86,33 +88,27 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from omnifleet_interfaces.msg import FiducialSighting as FiducialSightingMsg
-from std_msgs.msg import Bool
-from std_srvs.srv import SetBool
 
 from omnifleet_core.estimation.measurements import FiducialSighting
 from omnifleet_core.docking import LatchEvent
 from omnifleet_core.geometry import Pose2D
-from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
-from omnifleet_core.odometry import WheelOdometry
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.sim.driver import RealTimeStepper, SimDriver
 from omnifleet_core.sim.mcu import BoardLoop, LinkFaults, SimulatedMcu
 from omnifleet_core.sim.world import SimWorld
 from omnifleet_core.state_file import read_state, write_state
+from omnifleet_ros.bridge import RobotBridge
 from omnifleet_ros.collisions import CollisionReporter, declare_map
 from omnifleet_ros.conversions import frame_prefix, yaw_to_quaternion
-from omnifleet_ros.diagnostics import OK, WARN, Diagnostics, status
+from omnifleet_ros.diagnostics import OK, Diagnostics, status
 from omnifleet_ros.hosted_robots import declare_initial_poses, declare_robots
 from omnifleet_ros import qos
-from omnifleet_ros.cdr import twist_from_cdr
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
-from omnifleet_ros.robot_streams import RobotStreams
 from omnifleet_ros.tf_publishing import RobotFrames
 
 LISTENER_CHECK_S = 0.5      # how often each robot's publishers look for subscribers [s]
 STATE_PERIOD_S = 0.1        # how often the state file is written while the world changes [s]
-MAX_STEP_S = 0.1            # the plant steps at most this much at once: the command timeout's grain [s]
-MAX_STALL_S = 5.0           # a longer stall of this process pauses the simulated world [s]
 
 
 def _descriptor(text: str) -> ParameterDescriptor:
@@ -120,34 +116,34 @@ def _descriptor(text: str) -> ParameterDescriptor:
 
 
 class _Robot:
-    def __init__(self, node: Node, name: str, prefix: str, frame: str, pose: Pose2D, link: str):
+    """What the world publishes of one robot, and its bridge when it is driven in-process."""
+
+    def __init__(self, node: Node, name: str, prefix: str, frame: str, link: str):
         self.name = name
         self.frame = frame
         self.link = link                     # '' = driven in-process, else its MCU's pty link
-        self.odometry = WheelOdometry(DEFAULT_ROBOT, pose)
-        self.last_cmd_time = -math.inf
-        self.last_counts: np.ndarray | None = None
-        self.bad_commands = 0
-        self.bad_commands_reported = 0
-        # odom, wheel_states, imu: this node's only for a robot it drives (else its serial_bridge's)
-        self.streams = RobotStreams(node, prefix, frame, track_listeners=True) if not link else None
+        self.driver: SimDriver | None = None
+        self.bridge: RobotBridge | None = None
         self.truth_pub = qos.publisher(node, Odometry, f'{prefix}ground_truth', 'ground_truth')
         self.fiducial_pub = qos.publisher(node, FiducialSightingMsg, f'{prefix}fiducials', 'fiducials')
-        self.engaged_pub = (qos.publisher(node, Bool, f'{prefix}latch_engaged', 'latch_engaged')
-                            if not link else None)
         self.latch_pub = qos.publisher(node, LatchState, f'{prefix}latch_state', 'latch_state')
         self.sensor_pub = qos.publisher(node, PoseStamped, f'{prefix}dock_sensor', 'dock_sensor')
         self.truth_writer = OdometryWriter('map', f'{frame}base_link')
-        # Topics nobody subscribes to are not built (checked every LISTENER_CHECK_S): in a large
-        # fleet the evaluation-only ground truth, the imu without localization, and so on.
-        if self.streams is not None:
-            self.streams.watch(self.truth_pub, self.fiducial_pub)
-            self.listened = self.streams.listened
-            self.check_listeners = self.streams.check_listeners
-        else:
-            self.listened = lambda _pub: True
-            self.check_listeners = lambda: None
-        self.reported_engaged = False
+        self.listened = lambda _pub: True
+        self.check_listeners = lambda: None
+        self.reported_latch = (False, False)     # (armed, engaged) as last on latch_state
+
+    def drive(self, node: Node, driver: SimDriver, prefix: str) -> None:
+        """Be this robot's bridge, over ``driver``. Topics nobody subscribes to are not built
+        (checked every LISTENER_CHECK_S): in a large fleet the evaluation-only ground truth, the imu
+        without localization, and so on."""
+        self.driver = driver
+        self.bridge = RobotBridge(node, driver, self.name, prefix, self.frame, DEFAULT_ROBOT,
+                                  track_listeners=True)
+        streams = self.bridge.streams
+        streams.watch(self.truth_pub, self.fiducial_pub)
+        self.listened = streams.listened
+        self.check_listeners = streams.check_listeners
 
 
 class MockBridge(Node):
@@ -168,7 +164,7 @@ class MockBridge(Node):
         seed = self.declare_parameter('seed', 0, _descriptor('simulator random seed')).value
         rate = self.declare_parameter('publish_rate_hz', 50.0,
                                       _descriptor('odometry publish and plant step rate [Hz]')).value
-        self.cmd_timeout_s = self.declare_parameter(
+        cmd_timeout_s = self.declare_parameter(
             'cmd_timeout_s', 0.5, _descriptor('stop the wheels when cmd_vel is older [s]')).value
         scales = self.declare_parameter(
             'speed_scales', Parameter.Type.DOUBLE_ARRAY,
@@ -186,7 +182,7 @@ class MockBridge(Node):
         links = links or [''] * len(robots)
         if any(links) and self.state_file:
             raise ValueError('state_file: not with serial_links (those robots\' odometry is their '
-                             'serial_bridge\'s)')
+                             'bridge\'s)')
         faults = LinkFaults.parse(spec)
         saved = read_state(self.state_file, robots, {'truth': 3, 'wheel_angles': 3, 'odom': 3}) \
             if self.state_file else None
@@ -210,22 +206,17 @@ class MockBridge(Node):
             for i, n in enumerate(robots):
                 self.plant.wheel_angle[i] = saved[n]['wheel_angles']
         self.collisions = CollisionReporter(self, robots)
-        p = self.plant.profile
-        self._gyro_density = p.gyro_noise_density_rad_s_sqrt_hz
         self.robots: list[_Robot] = []
         prefixes = []
         for i, name in enumerate(robots):
             prefix = '' if single else f'{name}/'
             frame = frame_prefix(self.get_namespace()) if single else f'{name}/'
-            robot = _Robot(self, name, prefix, frame, odom_start[i], links[i])
+            robot = _Robot(self, name, prefix, frame, links[i])
             if not links[i]:
                 prefixes.append((frame, prefix))
-                qos.subscription(self, Twist, f'{prefix}cmd_vel', 'cmd_vel', 'bridge',
-                                 lambda data, i=i: self._on_cmd_vel(i, twist_from_cdr(data)), raw=True)
-                self.create_service(SetBool, f'{prefix}latch',
-                                    lambda req, resp, i=i: self._on_latch(i, req, resp))
+                robot.drive(self, SimDriver(self.world, i, odom_start[i], cmd_timeout_s), prefix)
             self.robots.append(robot)
-        self.driven = [i for i, r in enumerate(self.robots) if not r.link]   # in-process robots
+        self.driven = [r for r in self.robots if r.driver is not None]    # in-process robots
         self.frames = RobotFrames(self, prefixes, DEFAULT_ROBOT) if prefixes else None
         # The serial robots' boards: the firmware's C behind a pty each, all in one thread that
         # steps the world (then this node's timer only publishes it).
@@ -237,11 +228,13 @@ class MockBridge(Node):
         self.diagnostics = Diagnostics(self, self._statuses)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._apply_speed_scales(scales)
-        self._last_step = time.monotonic()
+        # The world runs in real time (omnifleet_core.sim.driver.RealTimeStepper), stepped by this
+        # node's timer, or by the boards' thread when there are boards.
+        self.stepper = RealTimeStepper(self.world, [r.driver for r in self.driven],
+                                       stepped_elsewhere=self.board_loop is not None)
         # Stamps: the ROS time of the real moment a plant instant is simulated at (the world's clock,
         # which falls behind real time only across a stall, for the whole world alike).
         self._ros_minus_monotonic_ns = self.get_clock().now().nanoseconds - time.monotonic_ns()
-        self.world.clock_offset_s = self._last_step - self.world.time_s
         self._last_latch_publish = -math.inf
         self._last_listener_check = time.monotonic()
         self.create_timer(1.0 / rate, self._tick)
@@ -274,39 +267,10 @@ class MockBridge(Node):
                     return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def _on_cmd_vel(self, index: int, v: tuple[float, float, float]) -> None:
-        """A body twist (linear.x, linear.y, angular.z of a cmd_vel)."""
-        robot = self.robots[index]
-        if not all(math.isfinite(c) for c in v):
-            robot.bad_commands += 1
-            with self.world.lock:
-                self.world.stop(index)
-            self.get_logger().warning(f'{robot.name}: dropped a non-finite cmd_vel {v} '
-                                      f'({robot.bad_commands} so far); wheels stopped',
-                                      throttle_duration_sec=1.0)
-            return
-        wheels = saturate_wheel_speeds(inverse_kinematics(*v, DEFAULT_ROBOT), params=DEFAULT_ROBOT)
-        with self.world.lock:
-            self.world.command(index, wheels)
-        robot.last_cmd_time = time.monotonic()
-
     # Docking latch -------------------------------------------------------------------------------
-    def _on_latch(self, index: int, request, response):
-        """std_srvs/SetBool, as serial_bridge: true = engage (arm), false = release."""
-        robot = self.robots[index]
-        with self.world.lock:
-            self.world.set_latch(index, bool(request.data))
-        if not request.data:
-            robot.reported_engaged = False
-            self._publish_latch(index, self.get_clock().now().to_msg())
-        response.message = f'{robot.name}: latch {"armed" if request.data else "released"}'
-        response.success = True
-        self.get_logger().info(response.message)
-        return response
-
     def _latch_news(self, stamp) -> None:
         """After the world stepped: the latches' events logged, the dock sensors' readings and the
-        latch topics published."""
+        latch_state diagnostics published."""
         for news in self.world.take_latch_news():
             robot, peer, e = self.robots[news.robot], self.robots[news.peer], news.record
             if news.event is LatchEvent.ENGAGED:
@@ -332,17 +296,15 @@ class MockBridge(Node):
             self._last_latch_publish = time.monotonic()
         for i, robot in enumerate(self.robots):
             slot = self.world.latches[i]
-            engaged = slot.engaged
-            # Every step while docking; once engaged only on change and at 1 Hz.
-            if (slot.armed and not engaged) or engaged != robot.reported_engaged or everyone:
-                robot.reported_engaged = engaged
-                self._publish_latch(i, stamp)
+            now = (slot.armed, slot.engaged)
+            # Every step while docking; else on change and at 1 Hz.
+            if (slot.armed and not slot.engaged) or now != robot.reported_latch or everyone:
+                robot.reported_latch = now
+                self._publish_latch(i)
 
-    def _publish_latch(self, i: int, stamp) -> None:
+    def _publish_latch(self, i: int) -> None:
         robot = self.robots[i]
         slot = self.world.latches[i]
-        if robot.engaged_pub is not None:
-            robot.engaged_pub.publish(Bool(data=slot.engaged))
         state = LatchState()
         state.peer = self.robots[slot.peer].name if slot.peer >= 0 else ''
         state.mode = slot.mode
@@ -356,8 +318,8 @@ class MockBridge(Node):
     def _stamp(self, t_plant_s: float):
         """The ROS stamp of plant time ``t_plant_s`` on the world's clock (plant time plus its offset
         to time.monotonic()): intervals between stamps are the intervals the sensors measured, and a
-        robot's serial_bridge, which maps its MCU's clock (the same world clock) to the host's, stamps
-        the same instant alike."""
+        robot's bridge on its MCU's serial link, which maps the MCU's clock (the same world clock) to
+        the host's, stamps the same instant alike."""
         return Time(nanoseconds=self._ros_minus_monotonic_ns
                     + int(round((self.world.clock_offset_s + t_plant_s) * 1e9))).to_msg()
 
@@ -367,30 +329,7 @@ class MockBridge(Node):
 
     def _tick_locked(self) -> None:
         now = time.monotonic()
-        elapsed = dt = min(now - self._last_step, MAX_STALL_S)
-        if self.board_loop is None:
-            self.world.clock_offset_s += (now - self._last_step) - elapsed    # a stall's lost time
-        self._last_step = now
-        if self.board_loop is not None:
-            # The boards' thread steps the world; the robots driven here stop on a stale command.
-            for i in self.driven:
-                if now - self.robots[i].last_cmd_time > self.cmd_timeout_s:
-                    self.world.stop(i)
-        else:
-            # The world runs in real time, as a robot's does while its computer is busy: the plant
-            # advances by the time since the last tick, in chunks of at most MAX_STEP_S, each with the
-            # wheels stopped for robots whose command is older than cmd_timeout_s at its end. (Capping
-            # the step, as before, made the robots of a loaded machine slower than their commands,
-            # and the controllers then over-drove them.) A stall beyond MAX_STALL_S (a paused
-            # process) pauses the world.
-            chunks = max(1, math.ceil(elapsed / MAX_STEP_S - 1e-9))
-            h = elapsed / chunks
-            for k in range(chunks):
-                chunk_end = now - elapsed + (k + 1) * h
-                for i in self.driven:
-                    if chunk_end - self.robots[i].last_cmd_time > self.cmd_timeout_s:
-                        self.world.stop(i)
-                self.world.step(h)
+        dt = self.stepper.advance(now)
         stamp = self._stamp(self.world.time_s)
         self._latch_news(stamp)
         for collision in self.world.take_collisions():
@@ -399,7 +338,6 @@ class MockBridge(Node):
             self._last_listener_check = now
             for robot in self.robots:
                 robot.check_listeners()
-        rad_per_count = 2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev
         self.steps += 1
         poses, angles = [], []
         for i, robot in enumerate(self.robots):
@@ -408,19 +346,13 @@ class MockBridge(Node):
                 robot.truth_pub.publish(robot.truth_writer.serialize(
                     stamp.sec, stamp.nanosec, float(truth.x), float(truth.y), float(truth.theta),
                     0.0, 0.0, 0.0, 0.0, 0.0))
-            self._publish_sensors(i, robot, stamp)
-            if robot.streams is None:
+            self._publish_fiducials(i, robot)
+            if robot.driver is None:
                 continue
-            counts = np.asarray(self.plant.encoder_counts(i), dtype=float)
-            pose = robot.odometry.update(counts, dt)
-            poses.append(pose)
-            angles.append(counts * rad_per_count)
-            robot.streams.odometry(stamp, pose, robot.odometry.twist, robot.odometry.distance_m)
-            if robot.listened(robot.streams.wheel_pub):
-                speeds = ((counts - robot.last_counts) * (rad_per_count / dt)
-                          if robot.last_counts is not None and dt > 0 else (0.0, 0.0, 0.0))
-                robot.streams.wheels(stamp, counts * rad_per_count, speeds)
-            robot.last_counts = counts
+            update = robot.driver.sample(dt)
+            robot.bridge.publish(update, stamp)
+            poses.append(update.pose)
+            angles.append(update.wheel_angles_rad)
         if self.frames is not None:
             self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
         if self.state_file and now - self._state_time >= STATE_PERIOD_S:
@@ -431,7 +363,7 @@ class MockBridge(Node):
         """Write the world to the state file, unless it holds this world already."""
         robots = {}
         for i, robot in enumerate(self.robots):
-            truth, odom = self.plant.true_pose(i), robot.odometry.pose
+            truth, odom = self.plant.true_pose(i), robot.driver.odometry.pose
             robots[robot.name] = {
                 'truth': [float(truth.x), float(truth.y), float(truth.theta)],
                 'wheel_angles': [float(a) for a in self.plant.wheel_angle[i]],
@@ -441,40 +373,22 @@ class MockBridge(Node):
             self._state_saved = robots
 
     def _statuses(self):
-        """Per robot: OK while stepping; WARN when it dropped a non-finite cmd_vel since the last."""
-        now = time.monotonic()
-        out = []
+        """The world's (OK while stepping), then each in-process robot's bridge's."""
         with self.world.lock:
-            for i, robot in enumerate(self.robots):
-                dropped = robot.bad_commands - robot.bad_commands_reported
-                robot.bad_commands_reported = robot.bad_commands
-                slot = self.world.latches[i]
-                level, text = (WARN, f'dropped {dropped} non-finite cmd_vel') if dropped else (
-                    OK, f'simulating (its MCU on {robot.link})' if robot.link else 'simulating')
-                out.append(status(self, 'mock_bridge', 'simulator', level, text, robot.name, {
-                    'steps': self.steps, 'bad_cmd_vel': robot.bad_commands,
-                    'cmd_vel_age_s': f'{now - robot.last_cmd_time:.2f}',
-                    'latch_armed': slot.armed, 'latch_engaged': slot.engaged,
-                    'latch_bumps': slot.bumps}))
-        return out
+            world = status(self, 'mock_bridge', 'world', OK,
+                           f'simulating {len(self.robots)} robot(s)', '',
+                           {'steps': self.steps, 'robots': len(self.robots),
+                            'through_serial': ','.join(r.name for r in self.robots if r.link)})
+            return [world] + [r.bridge.status() for r in self.driven]
 
-    def _publish_sensors(self, index: int, robot: _Robot, stamp) -> None:
-        """The gyro (of a robot driven here: a board reads its own) and camera measurements of this
-        tick, stamped on the ROS clock."""
-        # Taken in any case, so that the queues are drained.
-        measurements = self.world.sensors.take(index)          # the fiducial sightings
-        gyro = self.world.sensors.take_gyro_mean(index) if robot.streams is not None else None
-        for m in measurements:
+    def _publish_fiducials(self, index: int, robot: _Robot) -> None:
+        """The camera measurements of this tick, stamped on the ROS clock (taken in any case, so
+        that the queue is drained; the gyro is its driver's, or its board's)."""
+        for m in self.world.sensors.take(index):
             if isinstance(m, FiducialSighting) and robot.listened(robot.fiducial_pub):
                 msg = FiducialSightingMsg(stamp=self._stamp(m.t_s), col=m.col, row=m.row,
                                           x_m=m.x_m, y_m=m.y_m, theta_rad=m.theta_rad)
                 robot.fiducial_pub.publish(msg)
-        if gyro is not None and robot.listened(robot.streams.imu_pub):
-            rate, period = gyro
-            # Stamped with the tick, like wheel_states: the message stands for the interval since
-            # the previous one (its samples end at most one gyro period earlier). The variance:
-            # white noise of a mean over `period`; the bias (turn-on, random walk) comes on top.
-            robot.streams.gyro(stamp, rate, self._gyro_density ** 2 / period)
 
     def shutdown_hook(self) -> None:
         if self.board_loop is not None:

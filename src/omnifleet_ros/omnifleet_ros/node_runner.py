@@ -94,7 +94,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None,
         executor.add_node(node)
         # One write: print() writes the text and its newline apart, and with PYTHONUNBUFFERED (the
         # launcher's children) a log line of another thread came between them once at load 28
-        # ('serial_bridge: ready[INFO] ...'): the launcher never saw the ready line.
+        # ('bridge: ready[INFO] ...'): the launcher never saw the ready line.
         sys.stdout.write(f'{node.get_name()}: ready\n')
         sys.stdout.flush()
         spin()

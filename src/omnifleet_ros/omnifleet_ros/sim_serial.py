@@ -1,9 +1,9 @@
 """The launcher's ``--sim-serial`` robots: one simulated world (``mock_bridge`` with ``serial_links``)
 in which every robot is driven by its own simulated STM32 running the firmware's C behind its own pty,
-and per robot a ``serial_bridge`` on that pty, instead of ``mock_bridge`` driving them in-process. The
-topics above the bridges are the same (cmd_vel, odom, wheel_states, imu, latch, latch_engaged from
-serial_bridge; ground_truth, fiducials, dock_sensor from the world), so navigate_server, the fleet and
-the dock coordinator are unchanged: the robots meet, collide and dock in that one world, the latch
+and per robot a ``bridge`` with the serial driver on that pty, instead of ``mock_bridge`` driving them
+in-process. The topics above the bridges are the same (cmd_vel, odom, wheel_states, imu, latch,
+latch_engaged from the bridge; ground_truth, fiducials, dock_sensor from the world), so
+navigate_server, the fleet and the dock coordinator are unchanged: the robots meet, collide and dock in that one world, the latch
 actuator and switch being the MCU's pins. ``--serial-faults`` is the LinkFaults spec, e.g.
 ``corrupt=0.01,drop=0.01,garbage=0.5``.
 """
@@ -25,7 +25,7 @@ def _ros_list(values) -> str:
 def serial_robot_children(names: list[str], poses: dict, args, map_path: str = '',
                           cell_size_m: float = 0.5, tag: str = '') -> list:
     """ChildSpecs: the world of every robot of ``names`` (one process; each robot's simulated MCU on
-    its pty) and one ``serial_bridge`` per robot; the robots collide with the blocked cells and the
+    its pty) and one ``bridge`` (serial driver) per robot; the robots collide with the blocked cells and the
     edge of ``map_path`` (if given) and with each other. ``tag``: the world node's name suffix."""
     from omnifleet_ros.supervisor import ChildSpec
     faults = getattr(args, 'serial_faults', '') or ''
@@ -51,8 +51,8 @@ def serial_robot_children(names: list[str], poses: dict, args, map_path: str = '
     for name, link in zip(names, links):
         pose = _ros_list(float(c) for c in poses[name])
         specs.append(ChildSpec(
-            f'serial_bridge[{name}]',
-            [sys.executable, '-m', 'omnifleet_ros.serial_bridge', '--ros-args', '-r', f'__ns:=/{name}',
-             '-p', f'port:={link}', '-p', f'initial_pose:={pose}'],
+            f'bridge[{name}]',
+            [sys.executable, '-m', 'omnifleet_ros.bridge', '--ros-args', '-r', f'__ns:=/{name}',
+             '-p', 'driver:=serial', '-p', f'port:={link}', '-p', f'initial_pose:={pose}'],
             f'serial bridge of {name}'))
     return specs

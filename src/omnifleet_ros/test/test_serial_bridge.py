@@ -1,7 +1,7 @@
-"""serial_bridge as a real process over DDS, talking to the simulated STM32 on a pty.
+"""The bridge with the serial driver as a real process over DDS, talking to the simulated STM32 on a pty.
 
-The simulated MCU runs in this test process (it is pure Python); the bridge is started with
-``python -m omnifleet_ros.serial_bridge`` in its own ROS domain and ended by its pid.
+The simulated MCU runs in this test process (the firmware's C behind a pty); the bridge is started
+with ``python -m omnifleet_ros.bridge -p driver:=serial`` in its own ROS domain and ended by its pid.
 """
 from __future__ import annotations
 
@@ -35,8 +35,8 @@ class Bridge:
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                    PYTHONUNBUFFERED='1')
         self.proc = subprocess.Popen(
-            [sys.executable, '-m', 'omnifleet_ros.serial_bridge', '--ros-args', '-r', f'__ns:=/{namespace}',
-             '-p', f'port:={port}', '-p', 'initial_pose:=[1.0, 2.0, 0.5]'],
+            [sys.executable, '-m', 'omnifleet_ros.bridge', '--ros-args', '-r', f'__ns:=/{namespace}',
+             '-p', 'driver:=serial', '-p', f'port:={port}', '-p', 'initial_pose:=[1.0, 2.0, 0.5]'],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
         self.lines: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
@@ -48,12 +48,12 @@ class Bridge:
     def wait_ready(self, timeout_s: float = 30.0) -> None:
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            if any('serial_bridge: ready' in line for line in self.lines):
+            if any('bridge: ready' in line for line in self.lines):
                 return
             if self.proc.poll() is not None:
                 break
             time.sleep(0.05)
-        raise RuntimeError('serial_bridge did not start:\n' + '\n'.join(self.lines))
+        raise RuntimeError('bridge did not start:\n' + '\n'.join(self.lines))
 
     def stop(self) -> None:
         if self.proc.poll() is None:
@@ -88,7 +88,7 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
     node.create_subscription(Imu, '/robot1/imu', imus.append, 50)
     node.create_subscription(DiagnosticArray, '/diagnostics',
                              lambda m: diags.extend((time.monotonic(), s) for s in m.status
-                                                    if s.name == 'robot1/serial_bridge: link'), 50)
+                                                    if s.name == 'robot1/bridge: link'), 50)
     latch: list[bool] = []
     node.create_subscription(Bool, '/robot1/latch_engaged', lambda m: latch.append(m.data), 10)
     latch_srv = node.create_client(SetBool, '/robot1/latch')
@@ -108,7 +108,7 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         deadline = time.monotonic() + 45        # DDS discovery can be slow on a loaded machine
         while time.monotonic() < deadline and not (odoms and diags and diags[-1][1].level == DiagnosticStatus.OK):
             executor.spin_once(timeout_sec=0.05)
-        assert odoms and diags, 'no odom or diagnostics from serial_bridge:\n' + '\n'.join(bridge.lines)
+        assert odoms and diags, 'no odom or diagnostics from the bridge:\n' + '\n'.join(bridge.lines)
         first = odoms[-1]
         assert first.header.frame_id == 'robot1/odom' and first.child_frame_id == 'robot1/base_link'
         assert (first.pose.pose.position.x, first.pose.pose.position.y) == pytest.approx((1.0, 2.0))
@@ -118,6 +118,20 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         twist.linear.x, twist.angular.z = 0.12, 0.3
         spin_for(2.0, twist)
         spin_for(0.8)                     # no cmd_vel: zeroed after 0.5 s
+        # The bridge's driver zeroes the targets 0.5 s after the last cmd_vel it received (bounded
+        # wait: on a loaded machine the last cmd_vel and the MCU's thread both come late).
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and mcu.applied[-1].targets_counts_s != (0, 0, 0):
+            spin_for(0.05)
+        assert mcu.applied[-1].targets_counts_s == (0, 0, 0) and not mcu.applied[-1].brake
+        # The firmware's PID brings the wheels to rest against the motors' lag; at a zero target it
+        # hunts by about a count per control step (the quantized speed it measures): 0.05 rad/s is
+        # 1.5 mm/s at the rim.
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and max(abs(w) for w in mcu.plant.wheel_speeds) >= 0.05:
+            spin_for(0.05)
+        assert max(abs(w) for w in mcu.plant.wheel_speeds) < 0.05, mcu.plant.wheel_speeds
+        spin_for(0.2)                     # the odometry of the robot at rest
         o = odoms[-1]
         true = mcu.plant.true_pose()
         # Odometry (odom frame, started at 1, 2, 0.5) moved like the truth (map frame, started at 0).
@@ -127,14 +141,6 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         assert moved_odom == pytest.approx(moved_true, abs=0.005)
         yaw = 2 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w) - 0.5
         assert yaw == pytest.approx(true.theta - start_true.theta, abs=0.01)
-        assert mcu.applied[-1].targets_counts_s == (0, 0, 0) and not mcu.applied[-1].brake
-        # The firmware's PID brings the wheels to rest against the motors' lag; at a zero target it
-        # hunts by about a count per control step (the quantized speed it measures): 0.05 rad/s is
-        # 1.5 mm/s at the rim.
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and max(abs(w) for w in mcu.plant.wheel_speeds) >= 0.05:
-            spin_for(0.05)
-        assert max(abs(w) for w in mcu.plant.wheel_speeds) < 0.05, mcu.plant.wheel_speeds
         assert wheels and [n for n in wheels[-1].name] == ['robot1/wheel1', 'robot1/wheel2', 'robot1/wheel3']
         assert imus and any(abs(m.angular_velocity.z - 0.3) < 0.02 for m in imus)
 
@@ -186,3 +192,60 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         bridge.stop()
         mcu.stop()
     assert bridge.proc.returncode is not None
+
+
+@pytest.mark.timeout(120)
+def test_the_same_bridge_with_the_sim_driver():
+    """``driver:=sim``: the same node over a simulated robot of its own: odom from its encoders,
+    the link status with the sim driver, the latch service, and a non-finite cmd_vel dropped."""
+    from omnifleet_ros.diagnostics import level_value
+    from omnifleet_ros.ros_session import RosSession
+    from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
+    domain = unique_domain_id()
+    bridge = Process(node_command('bridge', '-r', '__ns:=/robot1', '-p', 'driver:=sim',
+                                  '-p', 'noise_profile:=ideal', '-p', 'initial_pose:=[1.0, 2.0, 0.5]'),
+                     ros_env(domain), 'bridge')
+    session = None
+    try:
+        bridge.wait_for_line(r'bridge: ready', 60)
+        session = RosSession('sim_bridge_probe', domain)
+        node = session.node
+        odoms: list[Odometry] = []
+        diags: list[DiagnosticStatus] = []
+        latch: list[bool] = []
+        node.create_subscription(Odometry, '/robot1/odom', odoms.append, 50)
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diags.extend(
+            s for s in m.status if s.name == 'robot1/bridge: link'), 50)
+        node.create_subscription(Bool, '/robot1/latch_engaged', lambda m: latch.append(m.data), 10)
+        pub = node.create_publisher(Twist, '/robot1/cmd_vel', 10)
+        session.spin_while_not(lambda: odoms and diags and pub.get_subscription_count() > 0, 30,
+                               'odom, diagnostics and cmd_vel of the sim bridge')
+        assert (odoms[-1].pose.pose.position.x, odoms[-1].pose.pose.position.y) == pytest.approx((1.0, 2.0))
+        values = {kv.key: kv.value for kv in diags[-1].values}
+        assert level_value(diags[-1].level) == 0 and values['driver'] == 'sim', diags[-1]
+        twist = Twist()
+        twist.linear.x = 0.1                   # along its heading 0.5 rad
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            pub.publish(twist)
+            session.spin_for(0.05)
+        session.spin_for(0.7)                  # stopped 0.5 s after the last cmd_vel
+        o = odoms[-1].pose.pose.position
+        moved = math.hypot(o.x - 1.0, o.y - 2.0)
+        assert 0.08 < moved < 0.2, moved
+        assert math.atan2(o.y - 2.0, o.x - 1.0) == pytest.approx(0.5, abs=0.02)
+        client = node.create_client(SetBool, '/robot1/latch')
+        assert client.wait_for_service(timeout_sec=10)
+        answer = session.spin_until(client.call_async(SetBool.Request(data=True)), 10, 'latch')
+        assert answer.success, answer.message
+        session.spin_while_not(lambda: latch, 5, 'latch_engaged (at 1 Hz)')
+        assert latch[-1] is False                       # armed, facing nobody: the switch is open
+        bad = Twist()
+        bad.linear.x = math.nan
+        pub.publish(bad)
+        session.spin_while_not(lambda: level_value(diags[-1].level) == 1, 5, 'WARN after a NaN cmd_vel')
+        assert int({kv.key: kv.value for kv in diags[-1].values}['bad_cmd_vel']) == 1
+    finally:
+        if session is not None:
+            session.close()
+        assert bridge.stop(timeout_s=10) == 0

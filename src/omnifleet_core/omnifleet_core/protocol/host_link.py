@@ -1,4 +1,4 @@
-"""The host side of the serial link, free of I/O and of ROS: what ``serial_bridge`` does with bytes.
+"""The host side of the serial link, free of I/O and of ROS: what the bridge's serial driver does with bytes.
 
 ``HostLink`` turns received bytes into odometry and link state, and produces the bytes to send:
 HELLO with retry until acknowledged (an acknowledgement of any HELLO of the current handshake counts:
@@ -56,9 +56,13 @@ class HostLinkConfig:
     kp: float = 2.0e-4                      # duty per count/s
     ki: float = 2.0e-3                      # duty per count
     kd: float = 0.0
+    # The host's own command timeout: wheel targets not renewed for this long become zero [s]
+    # (the bridge's cmd_timeout_s; inf = held until changed).
+    targets_hold_s: float = math.inf
 
     def __post_init__(self) -> None:
-        for name in ('stale_after_s', 'command_period_s', 'hello_retry_s', 'hello_slow_retry_s'):
+        for name in ('stale_after_s', 'command_period_s', 'hello_retry_s', 'hello_slow_retry_s',
+                     'targets_hold_s'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'HostLinkConfig.{name} must be > 0, got {getattr(self, name)}')
         if not 10 <= self.command_timeout_ms <= 1000:
@@ -183,6 +187,7 @@ class HostLink:
         self._hello_tries = 0
         self._last_command_s = -math.inf
         self._targets = (0, 0, 0)
+        self._targets_s = -math.inf         # when the targets were set
         self._latch = LatchCommand.HOLD
         self._odom_counts: list[float] | None = None     # unwrapped counts fed to WheelOdometry
         self._wheel_angle = [0.0, 0.0, 0.0]
@@ -333,6 +338,7 @@ class HostLink:
         """New wheel targets [rad/s]: returns a COMMAND frame to send right away (empty if not
         configured). The targets are saturated at the robot's wheel-speed limit by one common factor."""
         self._targets = wheel_targets_counts_s(wheel_speeds_rad_s, self.config)
+        self._targets_s = now_s
         if latch is not LatchCommand.HOLD:
             self._latch = latch     # kept until the opposite command
         return self._send_command(now_s) if self.configured else b''
@@ -345,8 +351,12 @@ class HostLink:
         return self._send_command(now_s) if self.configured else b''
 
     def poll(self, now_s: float) -> bytes:
-        """Call often (50 Hz or more): staleness, HELLO retries, the periodic COMMAND."""
+        """Call often (50 Hz or more): staleness, HELLO retries, the targets' hold time, the periodic
+        COMMAND."""
         out = b''
+        if now_s - self._targets_s > self.config.targets_hold_s and self._targets != (0, 0, 0):
+            self._targets = (0, 0, 0)       # not renewed (the commander is gone): zero, sent now
+            self._last_command_s = -math.inf
         if self.state is LinkState.DISCONNECTED:
             return out
         if (self.state is LinkState.OK and self.last_state_host_s is not None

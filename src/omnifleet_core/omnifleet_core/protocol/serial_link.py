@@ -3,7 +3,7 @@
 ``SerialTransport`` opens the port, reopens it every ``reopen_period_s`` after it vanished (give it the
 stable ``/dev/serial/by-id/...`` path), and turns every I/O error into "closed". ``LinkDriver`` reads
 bytes, feeds the link, polls it every few milliseconds (HELLO retries, staleness, the 50 Hz COMMAND) and
-calls back with each odometry update. ``serial_bridge`` is a thin ROS shell around ``LinkDriver``.
+calls back with each odometry update. ``SerialDriver`` (serial_driver.py) wraps it as a ``RobotDriver`` for the bridge node.
 """
 from __future__ import annotations
 

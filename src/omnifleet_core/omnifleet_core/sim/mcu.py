@@ -9,7 +9,7 @@ motors and encoders (the plant, driven by the PID's duty), the gyro, the latch s
 (power-on or IWDG), and the main loop's timing, on the simulation clock: the MCU clock is the time since
 boot, the logic is polled at every millisecond and stepped every 10 ms of it, so the board's periods
 hold however the thread is scheduled (a starved thread catches up in order). So the real
-``serial_bridge`` opens the pty like a serial port and runs against the firmware it will run against
+bridge (its serial driver) opens the pty like a serial port and runs against the firmware it will run against
 on the robot. On purpose unlike the board: braking and coasting both put zero duty on the motor model
 (a first-order lag, see plant.py), and the pty carries bytes at once unless ``uart_pacing`` is set
 (then each byte takes the 86.8 us of 115200 8N1 each way, through a 256-byte transmit queue that drops

@@ -8,7 +8,7 @@ and back, spin both ways, with stops) runs through the localization filter, whic
 wheel radius scale factors and the gyro bias on line; the result is printed and saved (YAML, or JSON
 when the file name ends in .json) for `omnifleet track --calibration FILE` and the localization
 node's ``calibration_file``. Without ``--robot`` it drives the simulator in process; with ``--robot NS``
-it drives a running robot (serial_bridge on hardware, or mock_bridge) over its ROS topics (cmd_vel
+it drives a running robot (its bridge on hardware, or mock_bridge) over its ROS topics (cmd_vel
 out; wheel_states, imu, fiducials in). Give it about 1 m of free floor around the start; the pattern
 returns to where it started. Either way the pattern talks to the robot only through
 ``CalibrationRobot`` (command a twist, let time pass, take the measurements).

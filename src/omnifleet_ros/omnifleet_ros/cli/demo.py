@@ -8,7 +8,7 @@ Phase 1, the warehouse mission, on the default warehouse map (0.5 m cells) with 
 Phase 2, the paper's experiment: one robot drives the report's 2 m square with the report's
 go-to-pose controller (`seed`) and with ours (`tracker`), each on a freshly launched robot of the
 same seed on an open floor (the square would cross the warehouse's racks), for Table 5.1.
-``--sim-serial`` runs both phases with every robot through its own serial_bridge, pty and simulated
+``--sim-serial`` runs both phases with every robot through its own bridge (serial driver), pty and simulated
 STM32 running the firmware's C, in one simulated world (``launch --sim-serial``): docking included.
 The simulator's collisions (/sim/collisions in every bag) are counted in the report and printed at
 the end; any collision fails the demo.
@@ -56,7 +56,7 @@ def add_arguments(parser) -> None:
                         help='ROS_DOMAIN_ID for the run (default: one no other demo, test or '
                              'benchmark on this machine holds, so the demo never talks to them)')
     parser.add_argument('--sim-serial', action='store_true',
-                        help='every robot through serial_bridge and a simulated STM32 running the '
+                        help='every robot through its bridge (serial driver) and a simulated STM32 running the '
                              'firmware C on its own pty, in one simulated world')
     parser.add_argument('--skip-warehouse', action='store_true', help='only the paper\'s square')
     parser.add_argument('--skip-square', action='store_true', help='only the warehouse mission')

@@ -10,7 +10,7 @@ prints a line containing ``ready`` once every node is up and every robot's actio
 are visible over DDS, and ends every child process on Ctrl-C or SIGTERM. ``--group-size K`` hosts K
 robots per process (default 25: one timer stepping many robots scales best here, and two robots can
 only dock when one simulator process hosts both). ``--sim-serial`` runs every robot through its own
-``serial_bridge`` and its own simulated STM32 running the firmware's C on its own pty, all in one
+``bridge`` (serial driver) and its own simulated STM32 running the firmware's C on its own pty, all in one
 simulated world (omnifleet_ros.sim_serial): they meet, collide and dock as with ``--sim``.
 
 The fleet: the launcher also starts one ``fleet_planner`` (``/fleet/move``) and one
@@ -36,7 +36,7 @@ says how many there were when it stops (``[launch] stopping: N collision(s) in s
 
 Split deployment (a computer per robot and a central one): ``--role robot --robot robot1`` starts
 that robot's share only (its simulator hosting it alone, or with ``--sim-serial`` its world with
-its simulated MCU and its serial_bridge; its localization with ``--localization fused``; its navigate server; node names end in
+its simulated MCU and its bridge; its localization with ``--localization fused``; its navigate server; node names end in
 the robot's name) and prints ``ready`` once its navigate server says on /diagnostics that it holds a
 pose; ``--role fleet`` starts the fleet planner, the task dispatcher, the dashboard if asked and
 ``contact_watch`` (contacts between robots, whose simulators are now apart, seen on their ground
@@ -70,7 +70,7 @@ def add_arguments(parser) -> None:
     mode.add_argument('--sim', action='store_true',
                       help='simulated robots (the plant simulator stands in for the hardware)')
     mode.add_argument('--sim-serial', action='store_true',
-                      help='each robot through serial_bridge and a simulated STM32 on a pty')
+                      help='each robot through its bridge (serial driver) and a simulated STM32 on a pty')
     parser.add_argument('--serial-faults', default='', metavar='SPEC',
                         help='with --sim-serial: link faults, e.g. corrupt=0.01,drop=0.01,garbage=0.5')
     parser.add_argument('--robots', type=int, default=1,
