@@ -24,10 +24,7 @@ from std_msgs.msg import Bool  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
 from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu  # noqa: E402
-
-
-def _domain_id() -> int:
-    return 1 + (os.getpid() * 13 + 101) % 200
+from omnifleet_ros.testing import unique_domain_id  # noqa: E402
 
 
 class Bridge:
@@ -67,7 +64,7 @@ class Bridge:
 
 @pytest.mark.timeout(120)
 def test_serial_bridge_drives_and_reports_the_link(tmp_path):
-    domain = _domain_id()
+    domain = unique_domain_id()
     switch_closed = threading.Event()      # the latch switch wired to the simulated MCU
     mcu = SimulatedMcu(faults=LinkFaults(corrupt=0.01, drop=0.01), seed=7,
                        link_path=str(tmp_path / 'usb-omnifleet-mcu'),
@@ -200,7 +197,7 @@ def test_the_same_bridge_with_the_sim_driver():
     the link status with the sim driver, the latch service, and a non-finite cmd_vel dropped."""
     from omnifleet_ros.diagnostics import level_value
     from omnifleet_ros.ros_session import RosSession
-    from omnifleet_ros.testing import Process, node_command, ros_env, unique_domain_id
+    from omnifleet_ros.testing import Process, node_command, ros_env
     domain = unique_domain_id()
     bridge = Process(node_command('bridge', '-r', '__ns:=/robot1', '-p', 'driver:=sim',
                                   '-p', 'noise_profile:=ideal', '-p', 'initial_pose:=[1.0, 2.0, 0.5]'),
