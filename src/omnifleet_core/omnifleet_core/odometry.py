@@ -55,7 +55,7 @@ class WheelOdometry:
         ``dt_s`` [s] is the time since the previous counts, used only for the twist estimate.
         The first call only takes the baseline.
         """
-        counts = tuple(float(c) for c in counts)
+        counts = tuple(map(float, counts))
         if len(counts) != 3:
             raise ValueError(f'expected 3 encoder counts, got {len(counts)}')
         if self._last_counts is None:

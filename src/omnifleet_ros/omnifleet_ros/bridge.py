@@ -8,7 +8,8 @@ message below is built here, once, whatever drives the robot. Topics (relative t
 namespace):
 
   cmd_vel       in   geometry_msgs/Twist          body-frame twist [m/s, rad/s]; inverse kinematics to
-                                                  wheel speeds [rad/s], saturated by one common factor;
+                                                  wheel speeds [rad/s], which the driver saturates by
+                                                  one common factor;
                                                   the driver commands zero when it is older than
                                                   cmd_timeout_s; a non-finite one is dropped (wheels
                                                   stopped, counted, WARN in the diagnostics)
@@ -62,7 +63,7 @@ from std_srvs.srv import SetBool
 
 from omnifleet_core.driver import DriverUpdate, LinkState, RobotDriver
 from omnifleet_core.geometry import Pose2D
-from omnifleet_core.kinematics import inverse_kinematics, saturate_wheel_speeds
+from omnifleet_core.kinematics import inverse_kinematics
 from omnifleet_core.robot import RobotParams
 from omnifleet_ros import qos
 from omnifleet_ros.cdr import twist_from_cdr
@@ -123,8 +124,7 @@ class RobotBridge:
                                            f'({self.bad_cmd_vel} so far); wheels stopped',
                                            throttle_duration_sec=1.0)
             return
-        self.driver.set_wheel_speeds(saturate_wheel_speeds(inverse_kinematics(*v, self.params),
-                                                           params=self.params))
+        self.driver.set_wheel_speeds(inverse_kinematics(*v, self.params))   # saturated by the driver
 
     def _on_latch(self, request, response):
         engage = bool(request.data)
@@ -158,8 +158,9 @@ class RobotBridge:
         streams.odometry(stamp, u.pose, u.twist, u.distance_m)
         streams.wheels(stamp, u.wheel_angles_rad, u.wheel_speeds_rad_s)
         if self._gyro_period > 0:
-            streams.gyro(stamp, self._gyro_angle / self._gyro_period,
-                         self.driver.gyro_variance(self._gyro_period))
+            if streams.listened(streams.imu_pub):
+                streams.gyro(stamp, self._gyro_angle / self._gyro_period,
+                             self.driver.gyro_variance(self._gyro_period))
             self._gyro_angle = self._gyro_period = 0.0
         return True
 

@@ -21,8 +21,6 @@ import math
 import time
 from typing import Sequence
 
-import numpy as np
-
 from omnifleet_core.driver import DriverUpdate, LinkState, UpdateCallback
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import saturate_wheel_speeds
@@ -51,7 +49,7 @@ class SimDriver:
         self.last_command_s = -math.inf         # time.monotonic() of the last wheel command
         self._rad_per_count = 2.0 * math.pi / world.params.counts_per_rev
         self._gyro_density = world.plant.profile.gyro_noise_density_rad_s_sqrt_hz
-        self._last_counts: np.ndarray | None = None
+        self._last_counts: list[float] | None = None
         self._on_update: UpdateCallback | None = None
 
     # RobotDriver ---------------------------------------------------------------------------------
@@ -100,14 +98,17 @@ class SimDriver:
     def sample(self, dt_s: float) -> DriverUpdate:
         """After the world stepped (``dt_s`` since the previous sample; its lock held): the update of
         this instant, delivered to the callback and returned."""
-        world, i = self.world, self.index
-        counts = np.asarray(world.plant.encoder_counts(i), dtype=float)
+        world, i, k = self.world, self.index, self._rad_per_count
+        counts = world.plant.encoder_counts(i).tolist()     # 3 Python numbers: cheaper than numpy here
         pose = self.odometry.update(counts, dt_s)
         last, self._last_counts = self._last_counts, counts
-        speeds = ((counts - last) * (self._rad_per_count / dt_s)
-                  if last is not None and dt_s > 0 else _ZERO)
+        if last is not None and dt_s > 0:
+            f = k / dt_s
+            speeds = [(c - p) * f for c, p in zip(counts, last)]
+        else:
+            speeds = _ZERO
         gyro = world.sensors.take_gyro_mean(i)
-        update = DriverUpdate(pose, self.odometry.twist, counts * self._rad_per_count, speeds,
+        update = DriverUpdate(pose, self.odometry.twist, [c * k for c in counts], speeds,
                               self.odometry.distance_m, world.clock_offset_s + world.time_s,
                               *(gyro or (0.0, 0.0)), latch_engaged=world.latch_engaged(i))
         if self._on_update is not None:
