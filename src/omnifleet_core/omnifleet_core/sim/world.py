@@ -1,7 +1,7 @@
 """The simulated world: every robot's plant, their contacts, the docking latches and the dock sensors.
 
 One ``SimWorld`` holds the robots of a simulation, however each is driven: in-process by wheel speed
-commands (:meth:`command`, what mock_bridge does with a cmd_vel) or by PWM duties from a simulated
+commands (:meth:`command`: the simulated driver of sim/driver.py) or by PWM duties from a simulated
 motor controller running the firmware's C (:meth:`drive`, sim/mcu.py behind a pty). What a robot does
 to the world is the same either way:
 
