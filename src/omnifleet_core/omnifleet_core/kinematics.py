@@ -39,7 +39,8 @@ def forward_kinematics(wheel_speeds: Sequence[float],
     """Body twist (vx, vy [m/s], wz [rad/s]) from wheel angular speeds [rad/s] (or, equally, a body
     displacement (dx, dy [m], dtheta [rad]) from wheel angle increments [rad])."""
     r, L = params.wheel_radius_m, params.wheel_base_m
-    u1, u2, u3 = (r * float(w) for w in wheel_speeds)
+    w1, w2, w3 = wheel_speeds
+    u1, u2, u3 = r * float(w1), r * float(w2), r * float(w3)
     return ((2.0 * u1 - u2 - u3) / 3.0, (u2 - u3) / (2.0 * _S), (u1 + u2 + u3) / (3.0 * L))
 
 

@@ -62,7 +62,9 @@ class WheelOdometry:
             self._last_counts = counts
             return self.pose
         rad_per_count = 2.0 * math.pi / self.params.counts_per_rev
-        dphi = [wrap_count_delta(c, p) * rad_per_count for c, p in zip(counts, self._last_counts)]
+        half = COUNTER_MODULUS // 2         # wrap_count_delta, inline: this runs per robot per tick
+        dphi = [((c - p + half) % COUNTER_MODULUS - half) * rad_per_count
+                for c, p in zip(counts, self._last_counts)]
         self._last_counts = counts
         dx, dy, dth = forward_kinematics(dphi, self.params)
         self.pose = integrate_body_displacement(self.pose, dx, dy, dth)
