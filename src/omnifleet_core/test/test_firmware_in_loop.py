@@ -2,7 +2,7 @@
 a different command-watchdog bound (compiled with -DCMD_WATCHDOG_TIMEOUT_MS=300) changes when the
 simulated wheels brake after the link goes quiet; the shipped build brakes them 100 ms after the last
 valid command. Measured on the plant's wheel speeds (ground truth), through the pty and the host link
-as serial_bridge runs it."""
+as the bridge's serial driver runs it."""
 from __future__ import annotations
 
 import math
