@@ -1,4 +1,4 @@
-"""Fault tests of the serial link over a real pseudo-terminal: the host link (as serial_bridge runs it)
+"""Fault tests of the serial link over a real pseudo-terminal: the host link (as the bridge's serial driver runs it)
 against the simulated STM32, with corrupted and dropped frames, garbage, an outage, the port vanishing
 and an MCU reboot. Each scenario runs a few seconds of real time."""
 from __future__ import annotations

@@ -19,7 +19,7 @@ served by its bridge), the fine stage's ticks (robot_b's wheel odometry on ``odo
 relative-pose sensor /<robot_b>/dock_sensor, its latch switch /<robot_b>/latch_engaged; the twist on
 /<robot_b>/cmd_vel), the release and the separation move. Bumps are seen as robot_b senses them
 (docking/bump.py); nothing simulator-only is read, so the same dock runs through mock_bridge and
-through serial_bridge and the firmware. A robot_b without dock_sensor or latch_engaged publishers is
+through the bridge's serial driver and the firmware. A robot_b without dock_sensor or latch_engaged publishers is
 refused (INVALID_GOAL, the sensor named) before anything moves.
 The pair's bridge (omnifleet_ros/pair_bridge.py, hosted here while latched): each member's cmd_vel
 is the pair's twist at its own offset, pre-compensated for the wheels' PWM dead zone (parameter
