@@ -14,10 +14,11 @@ from omnifleet_core.sim.mcu import UART_BYTE_US, LinkFaults, SimulatedMcu, frame
 
 def _exchange(port, frames, seconds, until=None):
     """Send frames, collect what comes back for ``seconds``, or until ``until(frames_so_far)`` holds
-    (then at most 3 s: the simulated MCU is a thread on a shared machine)."""
+    (then at most 15 s: the simulated MCU is a thread on a shared machine; at load 30 the 3 s this
+    waited before did not cover the reboot's first STATE)."""
     dec = StreamDecoder(accept=[FrameType.STATE, FrameType.HELLO_ACK])
     out = []
-    end = time.monotonic() + (3.0 if until else seconds)
+    end = time.monotonic() + (15.0 if until else seconds)
     for f in frames:
         port.write(encode_frame(f))
     while time.monotonic() < end:
