@@ -646,7 +646,11 @@ class BoardLoop:
     def __init__(self, world: SimWorld, boards: list[SimulatedMcu]):
         self.world = world
         self.boards = list(boards)
-        self._loop = LoopThread('simulated-mcus', self._pass)
+        # The boards stand in for microcontrollers with a CPU of their own: on a loaded host their
+        # thread is raised above the rest (it sleeps in select between passes) so that their periods
+        # are kept. (At normal priority, in a 4-worker suite at load 43, the MCU reboot and driving
+        # checks of test_serial_link_faults and test_driver failed: the boards ran late.)
+        self._loop = LoopThread('simulated-mcus', self._pass, priority_boost=10)
 
     def start(self) -> 'BoardLoop':
         now = time.monotonic()
