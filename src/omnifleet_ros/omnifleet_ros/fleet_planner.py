@@ -597,12 +597,6 @@ class FleetPlanner(Node):
                     and (running is None or running.index(n) is None)):
                 static += self._cells_of(r)
         static += self._dock_zones()
-        # A robot of this goal stands where it stands: a body beside it that overlaps its cell (or a
-        # dock's zone over it) must not make its own start an obstacle ('start ... is a blocked
-        # cell' failed a task of the 20-robot shift). It only leaves that cell.
-        own = {self.grid.world_to_cell(p.x, p.y) for p in (self.robots[n].pose for n in names)
-               if p is not None}
-        static = [c for c in static if c not in own]
         t0 = time.perf_counter()
         pairs = [PairFootprint(n, self._footprint(self.robots[n], w.theta))
                  for n, w in zip(names, goal.goals) if self.robots[n].body is not None]
