@@ -117,6 +117,18 @@ def run():
                 result['dashboard_after_s'] = time.monotonic() - t_kill
                 break
         result['dashboard'] = state
+        # robot1 is not robot2's bridge: its health is its own. On a loaded machine its own pose can
+        # go stale for a moment too (robot1 ERROR with robot2 in a fresh-clone suite at load 20), so
+        # it is judged over the next 5 s: at OK or WARN at some time while robot2 stays at ERROR.
+        result['robot1_levels'] = []
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            health = {r['name']: (r.get('diagnostics') or {}).get('level')
+                      for r in _dashboard_state(port)['robots']}
+            result['robot1_levels'].append((health.get('robot1'), health.get('robot2')))
+            if health.get('robot1') in ('OK', 'WARN') and health.get('robot2') == 'ERROR':
+                break
+            session.spin_for(0.1)
         session.close()
         session = None
         launcher.proc.send_signal(signal.SIGINT)      # the recorder closes the bag
@@ -141,8 +153,8 @@ def test_killing_a_bridge_turns_its_robot_to_error_within_2_s(run):
     assert run['error_after_s'] < 2.0, (run['error_after_s'], run['error_status'])
     assert 'dashboard_after_s' in run, f'dashboard never showed robot2 at ERROR: {run["dashboard"]}'
     assert run['dashboard_after_s'] < 2.0, run['dashboard_after_s']
-    health = {r['name']: (r.get('diagnostics') or {}).get('level') for r in run['dashboard']['robots']}
-    assert health.get('robot1') in ('OK', 'WARN'), health
+    assert run['robot1_levels'][-1][0] in ('OK', 'WARN') and run['robot1_levels'][-1][1] == 'ERROR', (
+        f'(robot1, robot2) levels on the dashboard over 5 s: {run["robot1_levels"]}')
 
 
 def test_the_bag_holds_tf_descriptions_and_diagnostics(run):
