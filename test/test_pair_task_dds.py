@@ -12,6 +12,8 @@ Judged on ground truth (/robotN/ground_truth), never on what the fleet says of i
 - the docked pair's centre (midway between the two robots) stood on the drop-off cell's centre within
   DROP_TOL_M, the two never apart between the dock and there (carried as one body); after the task
   is delivered the robots are apart (undocked: more than 0.32 m), robot_a where the pair stopped;
+- then both robots are parked on their cells' centres (within AT_M: the task dispatcher sends each
+  back to its cell's centre; off it, a robot's body covers a neighbour's cell);
 - /sim/collisions (transient local) holds no collision, and the collisions plugin sees none;
 - the result says delivered, by the two robots, with its timings in order.
 """
@@ -111,6 +113,7 @@ def test_a_pair_task_is_staged_docked_carried_and_undocked_on_ground_truth(fleet
     assert handle.accepted, client.rejection_reason(goal, 5.0)
     response = client.spin_until(handle.get_result_async(), 200, 'the pair task\'s result')
     client.spin_for(0.5)            # the last ground truth after the undock
+    delivered = time.monotonic()
     r = response.result
     states = [f.state for _, f in client.timed_feedback]
     assert response.status == GoalStatus.STATUS_SUCCEEDED, (r.state, r.error_msg, states)
@@ -149,11 +152,19 @@ def test_a_pair_task_is_staged_docked_carried_and_undocked_on_ground_truth(fleet
     assert widest <= DOCKED_M[1], f'the pair came apart on its way: {widest:.3f} m'
     # Then undocked: robot_b drove off sideways, robot_a stayed where the pair set the load down.
     dropped = dict(samples)[at_drop[0]]
-    end = samples[-1][1]
+    end = [p for t, p in samples if t <= delivered][-1]
     assert gap(end[robot_a], end[robot_b]) > DOCKED_M[1], f'still docked: {end}'
     assert gap(end[robot_a], dropped[robot_a]) < DROP_TOL_M, (end[robot_a], dropped[robot_a])
     closest = min(gap(centre(p), DROP) for t, p in samples if t >= at_drop[0]
                   and gap(p[robot_a], p[robot_b]) <= DOCKED_M[1])
+
+    def off_centre(name):
+        x, y = client.here(name)
+        cx, cy = cell(math.floor(x / 0.5), math.floor(y / 0.5))
+        return math.hypot(x - cx, y - cy)
+
+    client.spin_while_not(lambda: all(off_centre(n) < AT_M for n in NAMES), 40,
+                          'both robots parked on their cells\' centres after the undock')
     assert not client.collisions, [c.description for c in client.collisions]
     print(f'pair task: {robot_a}+{robot_b} staged after {staged - since:.1f} s, docked after '
           f'{docked - since:.1f} s, at the drop-off after {at_drop[0] - since:.1f} s; result: assigned '

@@ -23,7 +23,9 @@ A step that fails re-queues the task (its robot keeps no task; a docked pair is 
 a failed undock at the drop-off ends the task delivered, saying the pair stays docked: the steps and
 what each one's end does next are omnifleet_core.fleet.task_run); a pair a task left docked is sent
 ``/fleet/undock`` again after 5 s, then after a back-off doubling up to 60 s, until it comes apart
-(task_run.StrandedPairs, logged at each retry); after ``max_attempts`` starts the
+(task_run.StrandedPairs, logged at each retry). Both robots of an undock stand off their cells'
+centres: each is sent a FleetMove to its own cell's centre, one at a time, before it takes a task
+(omnifleet_core.fleet.parking). After ``max_attempts`` starts the
 task fails with the last reason. A robot the fleet reports unresponsive while it serves a task (its nodes
 died) loses the task: it is re-queued at once and taken by another robot (never silently dropped).
 
@@ -55,6 +57,7 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalRespons
 from rclpy.node import Node
 
 from omnifleet_core.fleet.modes import Mode
+from omnifleet_core.fleet.parking import Parking
 from omnifleet_core.fleet.task_run import (RETRY_S, WALLED_IN, Decision, Next, StrandedPairs, TaskRun,
                                           step_ended)
 from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
@@ -132,6 +135,7 @@ class TaskDispatcher(Node):
         self.goals: dict[str, _Goal] = {}
         self.runs: dict[str, TaskRun] = {}
         self.stranded = StrandedPairs()
+        self.parking = Parking(DEFAULT_ROBOT.footprint_radius_m)
         self.modes: dict = {}
         self.modes_heard = False
         self.rejection_reasons: dict[str, str] = {}   # FleetMove fingerprint -> reason
@@ -241,6 +245,7 @@ class TaskDispatcher(Node):
         for task_id in list(self.runs):
             self._drive(task_id, now)
         self._retry_stranded(now)
+        self._park(now)
         self._send_feedback()
         self._publish_queue()
 
@@ -249,7 +254,7 @@ class TaskDispatcher(Node):
         verdict on a robot it just released comes a tick later)."""
         mode = self.modes.get(name)
         return (mode is not None and mode.mode is Mode.IDLE and not mode.owner and name not in busy
-                and now - self.inboxes[name].received_s < HEARD_S and self._cell_of(name) is not None)
+                and not self.parking.holds(name) and now - self.inboxes[name].received_s < HEARD_S and self._cell_of(name) is not None)
 
     def _busy(self) -> set:
         busy = set(self.queue.busy_robots())
@@ -365,7 +370,53 @@ class TaskDispatcher(Node):
         self._stranded_ended(pair, ok, why)
 
     def _stranded_ended(self, pair: str, ok: bool, why: str) -> None:
+        members = self.stranded.members(pair)
         line = self.stranded.ended(pair, ok, why, time.monotonic())
+        if line:
+            (self.get_logger().info if ok else self.get_logger().warning)(line)
+        if ok:
+            self.parking.add(reversed(members), time.monotonic())
+
+    # ----- parking robots an undock left off their cells' centres -------------------------------
+    def _park(self, now: float) -> None:
+        for line in self.parking.expired(now):
+            self.get_logger().warning(line)
+        if not self.parking.waiting or not self.move_client.server_is_ready():
+            return
+        poses = {n: self.inboxes[n].pose for n in self.names if self.inboxes[n].pose is not None}
+        busy = self._busy()
+        chosen = self.parking.next(
+            now, {n: (p.x, p.y) for n, p in poses.items()},
+            lambda xy: self.grid.cell_to_world(self.grid.world_to_cell(*xy)),
+            lambda n: (self.modes.get(n) is not None and self.modes[n].mode is Mode.IDLE
+                       and not self.modes[n].owner and n not in busy))
+        if chosen is None:
+            return
+        name, (x, y) = chosen
+        goal = FleetMove.Goal(robots=[name], goals=[Waypoint(x=float(x), y=float(y),
+                                                             theta=float(poses[name].theta))])
+        self.get_logger().info(f'{name} is sent to its cell\'s centre ({x:.2f}, {y:.2f})')
+        self.move_client.send_goal_async(goal).add_done_callback(
+            lambda f: self._on_park_answer(name, f))
+
+    def _on_park_answer(self, name: str, future) -> None:
+        handle = future.result() if future.exception() is None else None
+        if handle is None or not handle.accepted:
+            self._park_ended(name, False, 'the FleetMove was refused')
+            return
+        handle.get_result_async().add_done_callback(lambda f: self._on_park_result(name, f))
+
+    def _on_park_result(self, name: str, future) -> None:
+        try:
+            response = future.result()
+            ok = response.status == GoalStatus.STATUS_SUCCEEDED
+            why = response.result.error_msg or f'status {response.status}'
+        except Exception as exc:  # the server vanished mid-goal
+            ok, why = False, f'park: {exc}'
+        self._park_ended(name, ok, why)
+
+    def _park_ended(self, name: str, ok: bool, why: str) -> None:
+        line = self.parking.ended(name, ok, why, time.monotonic())
         if line:
             (self.get_logger().info if ok else self.get_logger().warning)(line)
 
@@ -374,7 +425,7 @@ class TaskDispatcher(Node):
         task = self.queue.get(task_id)
         if run is not None and run.pair and not lost:
             reason += f' (the pair {run.pair} stays docked)'
-            self.stranded.add(run.pair, reason, now)
+            self.stranded.add(run.pair, reason, now, task.robots)
         if task.attempts >= self.max_attempts:
             self._end(task_id, TaskState.FAILED, f'{reason}; gave up after {task.attempts} '
                                                  f'attempt(s)', now)
@@ -595,6 +646,8 @@ class TaskDispatcher(Node):
                else run.last_reason or f'status {status}')
         lost = '' if succeeded else self._lost_robot(task, result)
         coupled = result.coupled_name if succeeded and kind == 'dock' else ''
+        if succeeded and kind == 'undock':      # robot_b first: it separated outward
+            self.parking.add(reversed(task.robots[:2]), now)
         self._act(task_id, task, kind, step_ended(run, kind, succeeded, why, now,
                                                   self.max_rejections, lost, coupled), now)
 
@@ -612,7 +665,7 @@ class TaskDispatcher(Node):
             self._end(task_id, TaskState.CANCELED, decision.reason, now)
         elif decision.next is Next.DELIVERED:
             self.get_logger().warning(f'task {task_id[:8]}: {decision.reason}')
-            self.stranded.add(run.pair, decision.reason, now)
+            self.stranded.add(run.pair, decision.reason, now, task.robots)
             self._end(task_id, TaskState.DELIVERED, decision.reason, now)
         else:                               # ADVANCED: on to the next step
             if task.state is TaskState.TO_PICKUP and (kind == 'dock' or not task.spec.needs_pair):

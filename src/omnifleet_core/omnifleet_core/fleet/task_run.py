@@ -142,6 +142,7 @@ STRANDED_MAX_S = 60.0       # the back-off between retries doubles up to this
 class _Stranded:
     reason: str
     retry_at: float
+    members: tuple = ()          # the pair's robots (robot_a, robot_b)
     attempts: int = 0
     in_flight: bool = False
 
@@ -153,9 +154,14 @@ class StrandedPairs:
     def __init__(self) -> None:
         self.pairs: dict[str, _Stranded] = {}
 
-    def add(self, pair: str, reason: str, now: float) -> None:
+    def add(self, pair: str, reason: str, now: float, members=()) -> None:
         if pair and pair not in self.pairs:
-            self.pairs[pair] = _Stranded(reason, now + STRANDED_FIRST_S)
+            self.pairs[pair] = _Stranded(reason, now + STRANDED_FIRST_S, tuple(members))
+
+    def members(self, pair: str) -> tuple:
+        """The robots of ``pair`` as added (empty if unknown)."""
+        entry = self.pairs.get(pair)
+        return entry.members if entry else ()
 
     def due(self, now: float, coupled: set[str]) -> list[str]:
         """The pairs to send an undock now (marked in flight); pairs no longer ``coupled`` (the
