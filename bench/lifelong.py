@@ -6,7 +6,8 @@ Data: ``../shared/data/lifelong/`` relative to the repository root (see its READ
 - ``fixed`` / ``free``: :func:`omnifleet_core.planning.lifelong.run_lifelong` (one-step PIBT, the step
   time limit applied on the benchmark's clock, a late step makes every agent wait);
 - ``batch``: every agent gets a task (file order), all are planned at once with the one-shot planner
-  :func:`omnifleet_core.planning.plan_paths` (``auto``), the agents follow the plan until all are done,
+  :func:`omnifleet_core.planning.plan_paths` (``lacam``, the compiled core: complete, and the fastest
+  one-shot planner here at 200 agents; ``--batch-algorithm``), the agents follow the plan until all are done,
   then the next batch. plan_paths needs distinct goals, so a task whose cell repeats one already in the
   batch waits for the next batch (first in line), and an agent already standing on a task's cell takes
   that task. Planning time
@@ -17,12 +18,18 @@ Every run's document passes the independent validator (:mod:`omnifleet_core.plan
 the batch baseline without an allocation rule). Results go to bench/RESULTS.md, section ``lifelong``,
 rewritten after every run (an interrupted run leaves what it measured).
 
+``free`` against ``fixed`` is judged over the same steps: the tasks each completed by the step at which
+the first of the two ran out of the file's tasks (all steps if neither did). On warehouse_small the
+file's 20000 tasks fall on 382 cells, and ``free`` at 100 and 200 agents hands them all out within a
+few hundred steps; its throughput over 5000 steps is then the file's size, not the planner's rate.
+
     python3 bench/lifelong.py                      # full run: N = 50, 100, 200, 5000 steps
     python3 bench/lifelong.py --quick              # N = 50, 300 steps, no RESULTS.md update
 """
 from __future__ import annotations
 
 import argparse
+import bisect
 import os
 import platform
 import statistics
@@ -60,6 +67,10 @@ class Run:
     wall_s: float
     extra: dict = field(default_factory=dict)
 
+    def completed_by(self, step: int) -> int:
+        """Tasks completed at or before ``step``."""
+        return bisect.bisect_right(self.extra['completed_steps'], step)
+
     @property
     def rate_while_tasks_last(self) -> float:
         """Tasks completed per step over the steps before the task file ran out (all steps if never)."""
@@ -75,6 +86,7 @@ def percentiles(values: list[float]) -> dict:
 
 
 def run_batches(grid, starts, tasks, steps: int, step_time_limit_s: float, clock, batch_time_limit_s: float,
+                algorithm: str,
                 log=print) -> dict:
     """The one-batch-at-a-time baseline (see the module docstring); returns a lifelong JSON document."""
     n = len(starts)
@@ -109,7 +121,7 @@ def run_batches(grid, starts, tasks, steps: int, step_time_limit_s: float, clock
         goals = [tasks[chosen[i]] if i in chosen else positions[i] for i in range(n)]
         seed = 0
         while True:
-            res = plan_paths(grid, positions, goals, algorithm='auto', time_limit_s=batch_time_limit_s,
+            res = plan_paths(grid, positions, goals, algorithm=algorithm, time_limit_s=batch_time_limit_s,
                              seed=seed, distance_cache=cache, clock=clock)
             plan_times.append(res.runtime_s)
             lost = int(res.runtime_s // step_time_limit_s)  # full step limits spent: everyone waits
@@ -157,6 +169,7 @@ def one_run(data: Path, team: int, mode: str, args) -> Run:
     wall0 = time.perf_counter()
     if mode == 'batch':
         doc = run_batches(grid, starts, tasks, args.steps, args.step_time_limit, clock, args.batch_time_limit,
+                          args.batch_algorithm,
                           log=(lambda *_a: None) if not args.verbose else print)
         reveal, rule = 0, None
     else:
@@ -168,7 +181,8 @@ def one_run(data: Path, team: int, mode: str, args) -> Run:
     check_lifelong(grid.blocked, starts, tasks, doc, rule, reveal)
     assigned = {a['task']: a for a in doc['assignments']}
     out = assigned[len(tasks) - 1]['assigned_step'] if len(assigned) == len(tasks) else None
-    extra = {'validated': True}
+    extra = {'validated': True, 'completed_steps': sorted(a['completed_step'] for a in doc['assignments']
+                                                          if a['completed_step'] is not None)}
     if out is not None:
         extra['completed_by_out'] = sum(1 for a in doc['assignments']
                                         if a['completed_step'] is not None and a['completed_step'] <= out)
@@ -206,13 +220,13 @@ def goals(runs: list[Run], limit_s: float) -> str:
     for team in sorted({r.team for r in runs}):
         fixed, free = by.get((team, 'fixed')), by.get((team, 'free'))
         if fixed and free:
-            ratio = free.throughput / fixed.throughput if fixed.throughput else float('inf')
-            rate = free.rate_while_tasks_last / fixed.rate_while_tasks_last if fixed.rate_while_tasks_last \
-                else float('inf')
-            capped = ' (free ran out of tasks: the file has 20000)' if free.tasks_out_step is not None else ''
-            out.append(f'- free >= 1.1 x fixed, N = {team}: throughput ratio {ratio:.2f}{capped}, '
-                       f'ratio of the rates while tasks last {rate:.2f}: '
-                       f'**{"met" if ratio >= 1.1 else "NOT met"}**')
+            window = min(r.tasks_out_step if r.tasks_out_step is not None else r.steps for r in (fixed, free))
+            a, b = free.completed_by(window), fixed.completed_by(window)
+            ratio = a / b if b else float('inf')
+            whole = free.throughput / fixed.throughput if fixed.throughput else float('inf')
+            out.append(f'- free >= 1.1 x fixed, N = {team}: over steps 0-{window} (until the first of the two '
+                       f'ran out of tasks) free completed {a} tasks, fixed {b}: ratio {ratio:.2f} '
+                       f'(over all {fixed.steps} steps {whole:.2f}): **{"met" if ratio >= 1.1 else "NOT met"}**')
     return '\n'.join(out)
 
 
@@ -222,7 +236,8 @@ def write(args, runs: list[Run], elapsed: float, load_before: tuple, complete: b
     cmd = 'python3 bench/lifelong.py' + ''.join(
         f' {flag} {value}' for flag, value, default in (
             ('--steps', args.steps, 5000), ('--step-time-limit', args.step_time_limit, 1.0),
-            ('--clock', args.clock, 'cpu'), ('--jobs', args.jobs, 1)) if value != default)
+            ('--clock', args.clock, 'cpu'), ('--jobs', args.jobs, 1),
+            ('--batch-algorithm', args.batch_algorithm, 'lacam')) if value != default)
     status = '' if complete else '**Partial run** (interrupted or still running): the rows so far.\n\n'
     load_now = os.getloadavg()
     text = (f'## lifelong: lifelong MAPF on warehouse_small (League of Robot Runners 2023 instance)\n\n{status}'
@@ -235,10 +250,12 @@ def write(args, runs: list[Run], elapsed: float, load_before: tuple, complete: b
             f'allocation plus the PIBT step. fixed = the 2023 rule (agent i starts with task i, a '
             f'finishing agent takes the next task in file order); free = optimal matching of all agents to '
             f'the next 1.5 N tasks by distance from where each agent will be free; batch = all agents get '
-            f'a task, plan_paths (auto, {args.batch_time_limit:g} s limit) plans them at once, wait until '
+            f'a task, plan_paths ({args.batch_algorithm}, {args.batch_time_limit:g} s limit) plans them at once, wait until '
             f'all are done, repeat (its timeouts = steps waited while planning, one per full step limit '
             f'spent). "tasks/step while tasks last" divides the tasks completed by then by the step at '
-            f'which the last of the file\'s 20000 tasks was handed out, when that happened. Every run '
+            f'which the last of the file\'s 20000 tasks was handed out, when that happened (the file\'s tasks fall '
+            f'on 382 cells: free hands them out fast); free is judged against fixed over the same steps, '
+            f'the tasks each completed until the first of the two ran out. Every run '
             f'passed the independent validator (lifelong_check). Ran {elapsed:.0f} s wall on '
             f'{platform.machine()} with {os.cpu_count()} cores, load average (1/5/15 min) '
             f'{load_before[0]:.1f}/{load_before[1]:.1f}/{load_before[2]:.1f} at the start and '
@@ -263,6 +280,8 @@ def main(argv=None) -> int:
     parser.add_argument('--step-time-limit', type=float, default=1.0, help='[s] per step')
     parser.add_argument('--batch-time-limit', type=float, default=30.0,
                         help='[s] plan_paths time limit of one batch of the baseline (default 30)')
+    parser.add_argument('--batch-algorithm', default='lacam',
+                        help='plan_paths algorithm of the batch baseline (default lacam)')
     parser.add_argument('--clock', choices=sorted(CLOCKS), default='cpu')
     parser.add_argument('--jobs', type=int, default=1, help='runs in parallel (default 1)')
     parser.add_argument('--verbose', action='store_true')
