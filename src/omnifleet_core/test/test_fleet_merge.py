@@ -251,3 +251,24 @@ def test_preempted_robot_is_reported_on_the_older_goal_and_the_others_carry_on()
     assert outs['robot1'].error_msg == 'robot1 preempted by a newer fleet goal (fleet goal new)'
     assert [a.name for a in ex.agents if a.tag == 'old'] == ['robot2']
     assert not ex.tag_done('old', 0.0)
+
+
+# Robot A drove along row 0 (its plan passes (3, 0) at step 3); robot B, behind its schedule, has
+# not made its first move yet, so the plan keeps its history from step 0. At step 10 an idle robot
+# standing in (3, 0) joins the plan.
+ROW_A = [(c, 0) for c in range(7)]
+LATE_B = [(0, 2), (1, 2), (2, 2)]
+
+
+def test_a_new_robot_may_stand_where_a_robot_of_the_plan_passed_before_it_joined():
+    merged = merge_plan(OPEN, [ROW_A, LATE_B], completed=[6, 0], released=[6, 1], regoal={},
+                        new=[((3, 0), (3, 1))], now_step=10)
+    assert merged.shift == 0 and merged.paths[2][-1] == (3, 1)
+
+
+def test_a_new_robot_standing_where_a_late_robot_has_yet_to_pass_is_refused_for_now():
+    # A has made only two of its moves: it is still to enter (3, 0), planned at step 3 (before now).
+    with pytest.raises(MergeError, match=r'agent 2: another robot is planned in its cell \(3, 0\) '
+                                         r'\(agent 0, behind its schedule, has yet to pass it\)'):
+        merge_plan(OPEN, [ROW_A, LATE_B], completed=[2, 0], released=[2, 1], regoal={},
+                   new=[((3, 0), (3, 1))], now_step=10)

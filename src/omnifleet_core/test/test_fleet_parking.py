@@ -69,10 +69,11 @@ def test_a_failed_move_is_retried_after_a_while_and_given_up_after_its_attempts(
     for attempt in range(1, ATTEMPTS + 1):
         assert park.next(now, POSES, centre_of, ready)[0] == 'robot6'
         line = park.ended('robot6', False, 'no path', now)
-        assert f'park move {attempt} failed (no path)' in line
-        assert park.next(now + RETRY_S / 2, POSES, centre_of, ready) is None
-        now += RETRY_S
-    lines = park.expired(now)
+        wait = RETRY_S * attempt                 # the back-off grows with the failures
+        assert line == f'robot6: park move {attempt} failed (no path); again in {wait:.0f} s'
+        assert park.next(now + wait - 0.1, POSES, centre_of, ready) is None
+        now += wait
+    lines = park.expired(min(now, GIVE_UP_S - 1))
     assert len(lines) == 1 and lines[0].startswith(f'robot6 stays off its cell\'s centre: {ATTEMPTS}')
     assert not park.holds('robot6')
 

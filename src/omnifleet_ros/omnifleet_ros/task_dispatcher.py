@@ -372,8 +372,7 @@ class TaskDispatcher(Node):
     def _stranded_ended(self, pair: str, ok: bool, why: str) -> None:
         members = self.stranded.members(pair)
         line = self.stranded.ended(pair, ok, why, time.monotonic())
-        if line:
-            (self.get_logger().info if ok else self.get_logger().warning)(line)
+        self._log(line, ok)
         if ok:
             self.parking.add(reversed(members), time.monotonic())
 
@@ -416,9 +415,15 @@ class TaskDispatcher(Node):
         self._park_ended(name, ok, why)
 
     def _park_ended(self, name: str, ok: bool, why: str) -> None:
-        line = self.parking.ended(name, ok, why, time.monotonic())
-        if line:
-            (self.get_logger().info if ok else self.get_logger().warning)(line)
+        self._log(self.parking.ended(name, ok, why, time.monotonic()), ok)
+
+    def _log(self, line: str, ok: bool) -> None:
+        """``line`` (if any) as info if ``ok``, else as a warning (rclpy refuses one call site
+        logging at two severities)."""
+        if line and ok:
+            self.get_logger().info(line)
+        elif line:
+            self.get_logger().warning(line)
 
     def _requeue(self, task_id: str, reason: str, now: float, lost: str = '') -> None:
         run = self.runs.pop(task_id, None)

@@ -115,6 +115,39 @@ def _reserve(table: ReservationTable, index, path: list[Cell], origin: int, park
         table.last_time = max(table.last_time, end)
 
 
+def _covered(cell: Cell, offsets) -> set[Cell]:
+    return {(cell[0] + dc, cell[1] + dr) for dc, dr in offsets}
+
+
+def _check_late_passes(merged: list, offsets: list, completed: list, n_old: int, now_local: int,
+                       label) -> None:
+    """Raise MergeError if an agent of the plan, behind its schedule, has yet to enter a cell a new
+    agent stands in: its action is planned before now, when the new agent was not in the plan, so
+    the dependency graph would not make it wait for the new agent to leave."""
+    for i in range(n_old, len(merged)):
+        start = merged[i][0]
+        here = _covered(start, offsets[i])
+        for j in range(n_old):
+            if not offsets[j]:
+                continue
+            for a in moves_from_path(j, merged[j])[completed[j]:]:
+                if a.time >= now_local:
+                    break
+                if here & (_covered(a.goal, offsets[j]) - _covered(a.start, offsets[j])):
+                    raise MergeError(f'{label(i)}: another robot is planned in its cell {start} '
+                                     f'({label(j)}, behind its schedule, has yet to pass it)', i)
+
+
+def _violations(grid: Grid, map_grid: Grid, footprints: bool, paths: list, offsets: list) -> list[str]:
+    """The independent validators' findings on ``paths`` (at most 3 of each kind)."""
+    present = [p for p, o in zip(paths, offsets) if o]
+    problems = plan_violations(map_grid if footprints else grid, [p[0] for p in present],
+                               [p[-1] for p in present], present, limit=3)
+    if footprints:
+        problems += footprint_violations(map_grid, paths, offsets, limit=3)
+    return problems
+
+
 def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[int],
                released: Sequence[int], regoal: dict[int, Cell],
                new: Sequence[tuple[Cell, Cell]], now_step: int, static_blocked=(),
@@ -288,11 +321,15 @@ def merge_plan(grid: Grid, paths: Sequence[Sequence[Cell]], completed: Sequence[
         raise MergeError(f'{label(i)}: no path to its goal {todo[i][3]} around the robots already '
                          f'moving', i)
     merged = [list(p) for p in final]
-    present = [p for p, o in zip(merged, offsets) if o]
-    problems = plan_violations(map_grid if footprints else grid, [p[0] for p in present],
-                               [p[-1] for p in present], present, limit=3)
-    if footprints:
-        problems += footprint_violations(map_grid, merged, offsets, limit=3)
+    _check_late_passes(merged, offsets, comp, n_old, now_local, label)
+    # A new agent's path stands at its start from step 0, but it joined the plan only now: the
+    # agents of the plan are checked over their whole paths, and every agent from now on (before
+    # now, a robot of the plan may have passed the cell a new one stands in today).
+    problems = _violations(grid, map_grid, footprints, merged[:n_old], offsets[:n_old])
+    if not problems:
+        problems = _violations(grid, map_grid, footprints,
+                               [p[now_local:] if len(p) > now_local else [p[-1]] for p in merged],
+                               offsets)
     if problems:
         raise MergeError('the merged plan is not valid: ' + '; '.join(problems))
     graph = DependencyGraph.from_paths(merged, offsets if footprints else None)

@@ -23,8 +23,9 @@ Point = tuple[float, float]
 AT_CENTRE_M = 0.03      # closer than this to its cell's centre a robot is parked (the fleet's
                         # execution centre_tolerance_m)
 CLEARANCE_M = 0.05      # a centre is clear when every other robot is two footprints plus this away
-RETRY_S = 2.0           # a park move refused or failed is sent again after this long
-ATTEMPTS = 4            # park moves per robot before it is given up (released as it stands)
+RETRY_S = 2.0           # a park move refused or failed is sent again after this long times the
+                        # failures so far (the fleet may refuse it while robots pass)
+ATTEMPTS = 6            # park moves per robot before it is given up (released as it stands)
 GIVE_UP_S = 60.0        # a robot still unparked this long after its undock is given up
 
 
@@ -91,5 +92,5 @@ class Parking:
         if succeeded:
             del self.waiting[name]
             return f'{name} parked at its cell\'s centre'
-        w.retry_at = now + RETRY_S
-        return f'{name}: park move {w.attempts} failed ({why}); again in {RETRY_S:.0f} s'
+        w.retry_at = now + RETRY_S * w.attempts
+        return f'{name}: park move {w.attempts} failed ({why}); again in {RETRY_S * w.attempts:.0f} s'
