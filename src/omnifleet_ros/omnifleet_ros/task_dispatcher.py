@@ -452,6 +452,8 @@ class TaskDispatcher(Node):
             return
         if run.index >= len(run.steps):
             return
+        if any(set(task.robots) & set(other.evicted) for other in self.runs.values() if other is not run):
+            return          # moved aside for another task's step: its own step waits for that move
         if run.refused:     # the last send was refused: its reason has come by now (or never will)
             reason = self.rejection_reasons.get(run.refused, '')
             run.refused = ''
@@ -565,7 +567,8 @@ class TaskDispatcher(Node):
         for name, cell in standing.items():
             mode = self.modes.get(name)
             if (cell is None or not swept.intersection(self._body(name)) or name in task.robots
-                    or name in busy or mode is None or mode.mode is not Mode.IDLE or mode.owner):
+                    or (name in busy and not self._held_up(name)) or mode is None
+                    or mode.mode is not Mode.IDLE or mode.owner):
                 continue
             spot = self._nearest_spare(cell, used)
             if spot is not None:
@@ -575,6 +578,16 @@ class TaskDispatcher(Node):
                 self.get_logger().info(f'task {task.id[:8]}: {name} moves aside to {spot} for the '
                                        f'pair\'s {kind}')
         return out
+
+    def _held_up(self, name: str) -> bool:
+        """``name`` serves a single-robot task that stands between its steps, its last move failed
+        for now (blocked): it may be moved aside for another task's step like an idle robot (two
+        such tasks otherwise wait on each other for ever: in a 20-robot shift a loaded robot stood
+        in the way of a pair's dock while the staged pair walled in its way to the drop-off)."""
+        task = self.queue.busy_robots().get(name)
+        run = self.runs.get(task.id) if task is not None else None
+        return (run is not None and not task.spec.needs_pair and run.transient > 0 and not run.sent
+                and run.handle is None and not run.canceling)
 
     def _carry_cells(self, task: Task) -> set:
         """The cells a pair task's carry sweeps (see _in_the_way)."""
