@@ -346,28 +346,34 @@ class TaskDispatcher(Node):
             return
         coupled = {m.pair for m in self.modes.values() if m.mode is Mode.COUPLED and m.pair}
         for pair in self.stranded.due(now, coupled):
-            future = self.undock_client.send_goal_async(Undock.Goal(coupled_name=pair))
-            future.add_done_callback(lambda f, pair=pair: self._on_stranded_answer(pair, f))
+            self._send(self.undock_client, Undock.Goal(coupled_name=pair), 'undock',
+                       lambda ok, why, pair=pair: self._stranded_ended(pair, ok, why))
 
-    def _on_stranded_answer(self, pair: str, future) -> None:
-        try:
-            handle = future.result()
-        except Exception as exc:  # the server vanished
-            self._stranded_ended(pair, False, f'undock: {exc}')
-            return
-        if not handle.accepted:
-            self._stranded_ended(pair, False, 'the undock was refused')
-            return
-        handle.get_result_async().add_done_callback(lambda f: self._on_stranded_result(pair, f))
+    @staticmethod
+    def _send(client, goal, what: str, ended) -> None:
+        """Send ``goal`` on ``client``; ``ended(succeeded, why)`` when it is refused, its server
+        vanishes or it ends."""
+        def answered(future):
+            try:
+                handle = future.result()
+            except Exception as exc:  # the server vanished
+                ended(False, f'{what}: {exc}')
+                return
+            if not handle.accepted:
+                ended(False, f'the {what} was refused')
+                return
+            handle.get_result_async().add_done_callback(finished)
 
-    def _on_stranded_result(self, pair: str, future) -> None:
-        try:
-            response = future.result()
-            ok = response.status == GoalStatus.STATUS_SUCCEEDED
-            why = response.result.error_msg or f'status {response.status}'
-        except Exception as exc:  # the server vanished mid-goal
-            ok, why = False, f'undock: {exc}'
-        self._stranded_ended(pair, ok, why)
+        def finished(future):
+            try:
+                response = future.result()
+                ok = response.status == GoalStatus.STATUS_SUCCEEDED
+                why = response.result.error_msg or f'status {response.status}'
+            except Exception as exc:  # the server vanished mid-goal
+                ok, why = False, f'{what}: {exc}'
+            ended(ok, why)
+
+        client.send_goal_async(goal).add_done_callback(answered)
 
     def _stranded_ended(self, pair: str, ok: bool, why: str) -> None:
         members = self.stranded.members(pair)
@@ -395,27 +401,8 @@ class TaskDispatcher(Node):
         goal = FleetMove.Goal(robots=[name], goals=[Waypoint(x=float(x), y=float(y),
                                                              theta=float(poses[name].theta))])
         self.get_logger().info(f'{name} is sent to its cell\'s centre ({x:.2f}, {y:.2f})')
-        self.move_client.send_goal_async(goal).add_done_callback(
-            lambda f: self._on_park_answer(name, f))
-
-    def _on_park_answer(self, name: str, future) -> None:
-        handle = future.result() if future.exception() is None else None
-        if handle is None or not handle.accepted:
-            self._park_ended(name, False, 'the FleetMove was refused')
-            return
-        handle.get_result_async().add_done_callback(lambda f: self._on_park_result(name, f))
-
-    def _on_park_result(self, name: str, future) -> None:
-        try:
-            response = future.result()
-            ok = response.status == GoalStatus.STATUS_SUCCEEDED
-            why = response.result.error_msg or f'status {response.status}'
-        except Exception as exc:  # the server vanished mid-goal
-            ok, why = False, f'park: {exc}'
-        self._park_ended(name, ok, why)
-
-    def _park_ended(self, name: str, ok: bool, why: str) -> None:
-        self._log(self.parking.ended(name, ok, why, time.monotonic()), ok)
+        self._send(self.move_client, goal, 'park move',
+                   lambda ok, why: self._log(self.parking.ended(name, ok, why, time.monotonic()), ok))
 
     def _log(self, line: str, ok: bool) -> None:
         """``line`` (if any) as info if ``ok``, else as a warning (rclpy refuses one call site
