@@ -2,8 +2,8 @@
 
     . scripts/env.sh && python3 bench/fuzz_goals.py [--scale 5] [--no-write]
 
-Runs the test file with ``OMNIFLEET_FUZZ_SCALE`` (the suite's example counts times ``--scale``;
-1 is the suite's own run, at least 2000 goals) against one launched simulated fleet of 2 robots
+Runs the test file with ``OMNIFLEET_FUZZ_SCALE`` (the base example counts times ``--scale``; 1
+sends at least 2000 goals, the suite runs 0.25) against one launched simulated fleet of 2 robots
 and its dashboard, and writes the `fuzz_goals` section of bench/RESULTS.md: goals per action server
 and outcome, HTTP answers of the dashboard, node deaths and unanswered goals (both must be 0: the
 test fails otherwise), the wall time and the load average.

@@ -5,10 +5,13 @@ published reason; the dashboard answers 200, 400 or 422 with a message), and eve
 launcher started is alive at the end.
 
 Hypothesis runs derandomized (the same goals every run), without shrinking, in batches of goals
-sent at once. Goals a robot's server would accept (it has no map) are sent to the robot's own cell,
-so that the accepted-and-canceled ones never add up to a drift into a rack or the other robot.
-``OMNIFLEET_FUZZ_SCALE`` multiplies the number of examples (bench/fuzz_goals.py runs a larger
-suite); ``OMNIFLEET_FUZZ_COUNTS=FILE`` writes the counts as JSON.
+sent at once; each server first gets one explicit batch of the most hostile goals (NaN and infinite
+floats, the largest finite ones, lists over the limit, 5000-character strings, 400 robots, unknown
+and repeated names) and one goal it accepts. Goals a robot's server would accept (it has no map)
+are sent to the robot's own cell, so that the accepted-and-canceled ones never add up to a drift
+into a rack or the other robot. ``OMNIFLEET_FUZZ_SCALE`` multiplies the number of generated
+examples: the suite runs 0.25 of the base counts (about 600 goals), bench/fuzz_goals.py runs
+``--scale`` times them (1: over 2000 goals); ``OMNIFLEET_FUZZ_COUNTS=FILE`` writes the counts as JSON.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings, strategies as st
+from hypothesis import HealthCheck, Phase, example, given, settings, strategies as st
 from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, NavigateWaypoints, Undock
 from omnifleet_interfaces.msg import Waypoint
 
@@ -32,7 +35,8 @@ from omnifleet_ros.testing import unique_domain_id
 from goal_probe import (ROBOTS, GoalProbe, dead_nodes, free_port, launch_fleet, post,
                         wait_for_dashboard)
 
-SCALE = float(os.environ.get('OMNIFLEET_FUZZ_SCALE', '1'))
+# The suite's share of the base example counts below (bench/fuzz_goals.py: --scale of them).
+SCALE = float(os.environ.get('OMNIFLEET_FUZZ_SCALE', '0.25'))
 # Goals per generated example, sent at once: at most 10, the depth of an action server's goal
 # service queue (rclpy's default services QoS, KEEP_LAST 10; with 15 in flight at once, 4 went
 # unanswered by a busy navigate server); the dashboard takes 5 at once (its HTTP server's listen
@@ -146,6 +150,71 @@ def to_json(body) -> str:
     return json.dumps(body)
 
 
+# ----- explicit batches: the most hostile goals, sent every run ------------------------------------
+NAN, INF, HUGE, LONG = math.nan, math.inf, sys.float_info.max, 'r' * 5000
+TOO_MANY = [Waypoint(x=0.75, y=0.25)] * (NavigateWaypoints.Goal.MAX_WAYPOINTS + 1)
+
+
+def hostile_navigate(robot: str) -> list:
+    x, y = HOME[robot]
+    home = [Waypoint(x=x, y=y, theta=0.5)]
+    goals = [NavigateWaypoints.Goal(waypoints=[Waypoint(x=NAN, y=y, theta=0.0)]),
+             NavigateWaypoints.Goal(waypoints=[Waypoint(x=INF, y=-INF, theta=NAN)]),
+             NavigateWaypoints.Goal(waypoints=TOO_MANY),
+             NavigateWaypoints.Goal(waypoints=[]),
+             NavigateWaypoints.Goal(waypoints=home, max_speed_mps=NAN),
+             NavigateWaypoints.Goal(waypoints=home, max_speed_mps=HUGE, controller=LONG),
+             NavigateWaypoints.Goal(waypoints=home, position_tolerance_m=-INF,
+                                    heading_tolerance_rad=NAN),
+             NavigateWaypoints.Goal(waypoints=home, earliest_arrival_s=[NAN, -1e308]),
+             NavigateWaypoints.Goal(waypoints=home, controller='\u202e'),
+             NavigateWaypoints.Goal(waypoints=home)]                    # accepted, canceled
+    return [at_home(g, robot) for g in goals]
+
+
+HOSTILE_FLEET = [
+    FleetMove.Goal(robots=['robot9'], goals=[Waypoint(x=0.25, y=0.25)]),
+    FleetMove.Goal(robots=[f'robot{i}' for i in range(400)], goals=[Waypoint(x=0.25, y=0.25)]),
+    FleetMove.Goal(robots=['robot1', 'robot1'], goals=[Waypoint(x=0.25, y=0.25)] * 2),
+    FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=NAN, y=INF, theta=-INF)]),
+    FleetMove.Goal(robots=['robot1'], goals=TOO_MANY),
+    FleetMove.Goal(robots=[LONG], goals=[Waypoint(x=0.25, y=0.25)]),
+    FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=0.25, y=0.25)], algorithm=LONG),
+    FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=0.25, y=0.25)], planning_time_limit_s=NAN),
+    FleetMove.Goal(robots=['robot1', 'robot2'], goals=[Waypoint(x=HUGE, y=-HUGE)] * 2,
+                   planning_time_limit_s=-INF),
+    FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=0.25, y=0.25, theta=0.5)])]
+HOSTILE_DOCK = [Dock.Goal(robot_a='robot1', robot_b='robot1'),
+                Dock.Goal(robot_a='robot9', robot_b='robot2', mode=255),
+                Dock.Goal(robot_a='', robot_b=LONG),
+                Dock.Goal(robot_a='robot1', robot_b='robot2', mode=200),
+                Dock.Goal(robot_a='../robot1', robot_b='\u202e')] * 2
+HOSTILE_UNDOCK = [Undock.Goal(coupled_name='robot1_robot2', separation_m=NAN),
+                  Undock.Goal(coupled_name='robot1_robot2', separation_m=-INF),
+                  Undock.Goal(coupled_name='robot1_robot2', separation_m=HUGE),
+                  Undock.Goal(coupled_name=LONG, separation_m=0.1),
+                  Undock.Goal(coupled_name='robot1_robot9', separation_m=0.1)]
+HOSTILE_TASKS = [
+    ExecuteTask.Goal(pickup=Waypoint(x=NAN, y=1.0), dropoff=Waypoint(x=2.0, y=1.0)),
+    ExecuteTask.Goal(pickup=Waypoint(x=1.0, y=1.0), dropoff=Waypoint(x=INF, y=-INF)),
+    ExecuteTask.Goal(pickup=Waypoint(x=HUGE, y=HUGE), dropoff=Waypoint(x=-HUGE, y=1.0)),
+    ExecuteTask.Goal(pickup=Waypoint(x=1.0, y=1.0), dropoff=Waypoint(x=1.0, y=1.0)),
+    ExecuteTask.Goal(pickup=Waypoint(x=-1.0, y=1.0), dropoff=Waypoint(x=2.0, y=1.0)),
+    ExecuteTask.Goal(pickup=Waypoint(x=1.0, y=1.0), dropoff=Waypoint(x=2.0, y=1.0),
+                     earliest_start_s=NAN),
+    ExecuteTask.Goal(pickup=Waypoint(x=1.0, y=1.0), dropoff=Waypoint(x=2.0, y=1.0),
+                     earliest_start_s=INF, priority=-2 ** 31),
+    ExecuteTask.Goal(pickup=Waypoint(x=1.0, y=1.0), dropoff=Waypoint(x=2.0, y=1.0), name=LONG),
+    ExecuteTask.Goal(pickup=Waypoint(x=1.0, y=1.0, theta=NAN), dropoff=Waypoint(x=2.0, y=1.0),
+                     needs_pair=True),
+    ExecuteTask.Goal(pickup=Waypoint(x=1.0, y=1.0), dropoff=Waypoint(x=2.0, y=1.0),
+                     priority=2 ** 31 - 1, needs_pair=True, name='\u202e')]
+HOSTILE_BODIES = [{'robot': 'robot1', 'x': NAN, 'y': 0.25}, {'robot': 'robot2', 'x': INF, 'y': -INF},
+                  {'robot': 'robot9', 'x': 0.25, 'y': 0.25}, {'robot': LONG, 'x': 0.25, 'y': 0.25},
+                  {'robot': 'robot1', 'x': '0.25', 'y': [0.25]}, {'robot': 'robot1', 'x': HUGE, 'y': -HUGE},
+                  {'x': 0.25, 'y': 0.25}, [], None, {'robot': 'robot1', 'x': 0.25, 'y': 0.25}]
+
+
 # ----- the fleet -------------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def fleet():
@@ -177,6 +246,7 @@ def test_navigate_servers(fleet, robot):
     probe = fleet[0]
 
     @examples(30)
+    @example(hostile_navigate(robot))
     @given(st.lists(navigate_goals(robot), min_size=BATCH, max_size=BATCH))
     def run(goals):
         run_batch(probe, f'/{robot}/navigate_waypoints', goals)
@@ -187,6 +257,7 @@ def test_fleet_move(fleet):
     probe = fleet[0]
 
     @examples(40)
+    @example(HOSTILE_FLEET)
     @given(st.lists(fleet_goals, min_size=BATCH, max_size=BATCH))
     def run(goals):
         run_batch(probe, '/fleet/move', goals)
@@ -197,6 +268,7 @@ def test_dock_and_undock(fleet):
     probe = fleet[0]
 
     @examples(30)
+    @example(HOSTILE_DOCK, HOSTILE_UNDOCK)
     @given(st.lists(dock_goals, min_size=BATCH, max_size=BATCH),
            st.lists(undock_goals, min_size=BATCH // 2, max_size=BATCH // 2))
     def run(docks, undocks):
@@ -218,6 +290,7 @@ def test_task(fleet):
     probe = fleet[0]
 
     @examples(30)
+    @example(HOSTILE_TASKS)
     @given(st.lists(task_goals, min_size=BATCH, max_size=BATCH))
     def run(goals):
         run_batch(probe, '/fleet/task', goals)
@@ -235,6 +308,7 @@ def test_dashboard(fleet):
         return status, answer
 
     @examples(60)
+    @example(HOSTILE_BODIES)
     @given(st.lists(dashboard_bodies, min_size=BATCH, max_size=BATCH))
     def run(bodies):
         for status, answer in pool.map(one, bodies):
