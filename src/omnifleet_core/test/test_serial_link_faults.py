@@ -231,13 +231,22 @@ def test_mcu_reboot_rebaselines_without_a_jump(tmp_path):
 
 
 def test_everything_at_once(tmp_path):
-    """The issue's list in one run: 1 % corruption and drops, garbage, outage, vanish, reboot."""
-    faults = LinkFaults.parse('corrupt=0.01,drop=0.01,garbage=1,outage_at=1.0,outage_s=0.2,'
-                              'reboot_at=2.0,vanish_at=3.0,vanish_s=2.0')
+    """The issue's list in one run: 1 % corruption and drops and garbage throughout, an outage (on
+    the fault schedule), then a reboot, then the port vanishing for 2 s. Each fault comes once the
+    host has seen the one before (events, not times: with the reboot and the vanish scheduled 1 s
+    apart, a starved host at load 43 saw no frame between them and no reboot)."""
+    faults = LinkFaults.parse('corrupt=0.01,drop=0.01,garbage=1,outage_at=1.0,outage_s=0.2')
     with Run(tmp_path, faults, seed=9) as run:
-        run.drive(6.5)
         link = run.driver.link
+        run.drive_until(lambda: link.stats.stale_events >= 1 and link.state is LinkState.OK
+                        and run.mcu.events_of('outage'), 10.0)
+        run.drive(0.5)
+        run.mcu.reboot()
+        run.drive_until(lambda: link.stats.mcu_reboots >= 1 and link.state is LinkState.OK, 10.0)
+        run.drive(0.5)
+        run.mcu.vanish(2.0)
         run.drive_until(lambda: link.stats.port_opens >= 2 and link.state is LinkState.OK, 10.0)
+        run.drive(0.5)
         run.settle()
         link = run.driver.link
     run.assert_no_forged_command()
