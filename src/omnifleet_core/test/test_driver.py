@@ -132,8 +132,12 @@ def test_serial_driver_over_a_pty_against_the_firmware(tmp_path):
         assert _wait(lambda: got[-1].latch_engaged is True, 5)
         start_true = mcu.plant.true_pose()
         wheels = inverse_kinematics(*TWIST)
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:          # the navigate server's 20 Hz
+        # The navigate server's 20 Hz, for 1.5 s and until the robot truly moved 0.1 m (within
+        # 10 s): a starved host renews late, and the MCU's 0.1 s command watchdog brakes meanwhile
+        # (at load 43 it moved 53 mm in 1.5 s).
+        start = time.monotonic()
+        while time.monotonic() - start < 10 and (
+                time.monotonic() - start < 1.5 or _moved(start_true, mcu.plant.true_pose()) < 0.1):
             driver.set_wheel_speeds(wheels)
             time.sleep(0.05)
         # Not renewed: zero after targets_hold_s (0.3 s), then the PID brings the wheels to rest.
