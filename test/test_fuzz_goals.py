@@ -1,8 +1,21 @@
-"""Fuzz: generated goals (extreme floats, NaN, huge lists, odd strings, unknown robots) to every
-action server of one launched simulated fleet over DDS and to its dashboard over HTTP. Every goal
-is answered within a timeout (accepted, then canceled at once, or rejected with a non-empty
-published reason; the dashboard answers 200, 400 or 422 with a message), and every node the
-launcher started is alive at the end.
+"""Hostile goals to one launched simulated fleet (2 robots, the warehouse map, its dashboard), over
+DDS to every action server and over HTTP to the dashboard; every node the launcher started is
+alive after each test and at the end. One launch for the three parts, in this order:
+
+- Issue 12's reproductions of hostile values: each is rejected at once with the field and its
+  range. Before: FleetMove x = 1e308 killed the fleet planner with SIGSEGV (an OverflowError of
+  ``floor(1e308 / 0.5 m)`` escaping the goal callback, which rclpy's EventsExecutor does not
+  survive); NavigateWaypoints x = 1e308 was accepted; the dashboard's POST of it took the fleet
+  planner down; ``/fleet/dock`` with an unknown robot_b was accepted and aborted later; ``1e9`` in
+  a send-goal goal was the string '1e9'.
+- Bursts: a hundred goals sent at once to one action server, from one client, are each answered
+  (accepted, or rejected with its own reason). Before: rclpy's default service QoS keeps the last
+  10 requests and responses, so with more than 10 goals in flight some were never answered and
+  their clients waited for ever (seen by the goal fuzzer with 15 in flight); rejection reasons went
+  out on a depth-10 topic and were lost in bursts too.
+- Fuzz: generated goals (extreme floats, NaN, huge lists, odd strings, unknown robots). Every goal
+  is answered within a timeout (accepted, then canceled at once, or rejected with a non-empty
+  published reason; the dashboard answers 200, 400 or 422 with a message).
 
 Hypothesis runs derandomized (the same goals every run), without shrinking, in batches of goals
 sent at once; each server first gets one explicit batch of the most hostile goals (NaN and infinite
@@ -23,6 +36,9 @@ import time
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 
+import subprocess
+from types import SimpleNamespace
+
 import pytest
 from hypothesis import HealthCheck, Phase, example, given, settings, strategies as st
 from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, NavigateWaypoints, Undock
@@ -31,7 +47,7 @@ from omnifleet_interfaces.msg import Waypoint
 from omnifleet_core.control import controller_names
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.validation import check_navigate_goal
-from omnifleet_ros.testing import unique_domain_id
+from omnifleet_ros.testing import omnifleet_command, ros_env, unique_domain_id
 from goal_probe import (ROBOTS, GoalProbe, dead_nodes, free_port, launch_fleet, post,
                         wait_for_dashboard)
 
@@ -224,15 +240,120 @@ def fleet():
     try:
         probe.wait_ready()
         wait_for_dashboard(port, ROBOTS)
-        COUNTS['start'] = time.monotonic()
-        yield probe, launcher, pids, port
+        yield SimpleNamespace(probe=probe, launcher=launcher, pids=pids, domain=domain, port=port)
     finally:
         probe.close()
         launcher.stop(timeout_s=10)
-        print('launcher output:\n' + launcher.output_tail(60))
+        print('launcher output:\n' + launcher.output_tail(80))
 
 
+def assert_all_alive(fleet) -> None:
+    assert not dead_nodes(fleet.launcher, fleet.pids), dead_nodes(fleet.launcher, fleet.pids)
+
+
+# ----- issue 12's hostile values ---------------------------------------------------------------------
+def test_fleet_move_to_1e308_is_rejected_and_the_planner_lives(fleet):
+    probe = fleet.probe
+    goal = FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=1.0e308, y=0.25, theta=0.0)])
+    answer = probe.answer('/fleet/move', goal)
+    assert not answer.accepted
+    assert answer.reason == 'goals[0]: (1e+308, 0.25) m is outside the map (12.5 x 6.5 m)'
+    goal = FleetMove.Goal(robots=['robot1'], goals=[Waypoint(x=0.25, y=0.25, theta=1e308)])
+    assert probe.answer('/fleet/move', goal).reason.startswith(
+        'goals[0].theta: 1e+308 rad is outside two turns either way')
+    assert_all_alive(fleet)
+    # Still serving: a goal is answered (its own cell: accepted, then canceled at once).
+    assert probe.answer('/fleet/move', FleetMove.Goal(
+        robots=['robot1'], goals=[Waypoint(x=0.25, y=0.25, theta=0.0)])).accepted
+
+
+def test_navigate_to_1e308_is_rejected_at_the_goal_callback(fleet):
+    probe = fleet.probe
+    goal = NavigateWaypoints.Goal(waypoints=[Waypoint(x=1.0e308, y=0.25, theta=0.0)])
+    answer = probe.answer('/robot1/navigate_waypoints', goal)
+    assert not answer.accepted
+    assert answer.reason == 'waypoints[0].x: 1e+308 m is outside the workspace (-1000..1000 m)'
+    for fields, reason in [({'position_tolerance_m': 1e308}, 'position_tolerance_m: 1e+308 m'),
+                           ({'earliest_arrival_s': [1e308]}, 'earliest_arrival_s[0]: 1e+308 s'),
+                           ({'controller': 'x' * 5000}, "controller: unknown 'xxxx")]:
+        goal = NavigateWaypoints.Goal(waypoints=[Waypoint(x=0.75, y=0.25)], **fields)
+        answer = probe.answer('/robot2/navigate_waypoints', goal)
+        assert not answer.accepted and answer.reason.startswith(reason) and len(answer.reason) < 200
+    assert_all_alive(fleet)
+
+
+def test_dashboard_goal_to_1e308_is_http_400_with_the_reason(fleet):
+    status, answer = post(fleet.port, '/api/goal', '{"robot":"robot2","x":1e308,"y":0.25}')
+    assert status == 400 and answer['ok'] is False
+    assert answer['message'] == 'goal: (1e+308, 0.25) m is outside the map (12.5 x 6.5 m)'
+    status, answer = post(fleet.port, '/api/goal', '{"robot":"robot2","x":NaN,"y":0.25}')
+    assert status == 400 and answer['message'] == 'goal.x: not a finite number (nan)'
+    status, answer = post(fleet.port, '/api/goal', '[' * 2000 + ']' * 2000)
+    assert status == 400 and answer['message'].startswith('body: not JSON')
+    assert_all_alive(fleet)
+
+
+def test_dock_with_an_unknown_robot_is_rejected_at_once(fleet):
+    probe = fleet.probe
+    answer = probe.answer('/fleet/dock', Dock.Goal(robot_a='robot1', robot_b='robot9', mode=0))
+    assert not answer.accepted
+    assert answer.reason == "robot_b: unknown robot 'robot9'; known: robot1, robot2"
+    answer = probe.answer('/fleet/dock', Dock.Goal(robot_a='robot1', robot_b='r' * 500, mode=0))
+    assert not answer.accepted and answer.reason.startswith('robot_b: 500 characters is longer')
+    assert_all_alive(fleet)
+
+
+def test_send_goal_reads_1e9_as_a_number(fleet):
+    run = subprocess.run(omnifleet_command(
+        'send-goal', '/robot1/navigate_waypoints', 'omnifleet_interfaces/action/NavigateWaypoints',
+        '{waypoints: [{x: 1e9, y: 0.25, theta: 0.0}]}'), env=ros_env(fleet.domain),
+        capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert 'x: 1000000000.0' in run.stdout          # sent as a number, not as the text '1e9'
+    assert ('Goal was rejected: waypoints[0].x: 1e+09 m is outside the workspace (-1000..1000 m)'
+            in run.stdout)
+    assert_all_alive(fleet)
+
+
+# ----- bursts ----------------------------------------------------------------------------------------
+BURST = 100
+
+
+def test_a_hundred_navigate_goals_at_once_are_each_answered(fleet):
+    probe = fleet.probe
+    # Distinct goals, so that each rejection's reason is matched to its own goal.
+    bad = [NavigateWaypoints.Goal(waypoints=[Waypoint(x=2000.0 + i, y=0.25)]) for i in range(BURST)]
+    answers = probe.answer_all('/robot1/navigate_waypoints', bad, timeout_s=60.0)
+    assert [a.accepted for a in answers] == [False] * BURST
+    assert all(a.reason == f'waypoints[0].x: {2000 + i:g} m is outside the workspace (-1000..1000 m)'
+               for i, a in enumerate(answers)), [a.reason for a in answers[:3]]
+    # Goals the server can take (its own cell; each preempts the one before): each answered; under
+    # the burst a goal may find the robot's pose stale (the process is busy with goals), and then it
+    # is rejected with that reason, never left unanswered.
+    good = [NavigateWaypoints.Goal(waypoints=[Waypoint(x=0.25, y=0.25, theta=1e-4 * i)])
+            for i in range(BURST)]
+    answers = probe.answer_all('/robot1/navigate_waypoints', good, timeout_s=60.0)
+    assert any(a.accepted for a in answers)
+    assert {a.reason for a in answers if not a.accepted} <= {
+        'no pose for robot1 in the last 0.5 s: is its bridge running?'}
+    # And the server still serves one goal at a time as before.
+    assert probe.answer('/robot1/navigate_waypoints', good[0]).accepted
+    assert_all_alive(fleet)
+
+
+def test_a_hundred_fleet_goals_at_once_are_each_answered(fleet):
+    goals = [FleetMove.Goal(robots=[f'robot{10 + i}'], goals=[Waypoint(x=0.25, y=0.25)])
+             for i in range(BURST)]
+    answers = fleet.probe.answer_all('/fleet/move', goals, timeout_s=60.0)
+    assert [a.accepted for a in answers] == [False] * BURST
+    assert all(a.reason.startswith(f"robots[0]: unknown robot 'robot{10 + i}'")
+               for i, a in enumerate(answers)), [a.reason for a in answers[:3]]
+    assert_all_alive(fleet)
+
+
+# ----- fuzz ------------------------------------------------------------------------------------------
 def run_batch(probe: GoalProbe, action: str, goals: list) -> None:
+    COUNTS.setdefault('start', time.monotonic())
     for answer in probe.answer_all(action, goals):
         COUNTS['goals'] += 1
         COUNTS[f'{action} accepted' if answer.accepted else f'{action} rejected'] += 1
@@ -243,7 +364,7 @@ def run_batch(probe: GoalProbe, action: str, goals: list) -> None:
 
 @pytest.mark.parametrize('robot', ROBOTS)
 def test_navigate_servers(fleet, robot):
-    probe = fleet[0]
+    probe = fleet.probe
 
     @examples(30)
     @example(hostile_navigate(robot))
@@ -254,7 +375,7 @@ def test_navigate_servers(fleet, robot):
 
 
 def test_fleet_move(fleet):
-    probe = fleet[0]
+    probe = fleet.probe
 
     @examples(40)
     @example(HOSTILE_FLEET)
@@ -265,7 +386,7 @@ def test_fleet_move(fleet):
 
 
 def test_dock_and_undock(fleet):
-    probe = fleet[0]
+    probe = fleet.probe
 
     @examples(30)
     @example(HOSTILE_DOCK, HOSTILE_UNDOCK)
@@ -287,7 +408,7 @@ task_goals = st.builds(
 
 
 def test_task(fleet):
-    probe = fleet[0]
+    probe = fleet.probe
 
     @examples(30)
     @example(HOSTILE_TASKS)
@@ -298,7 +419,7 @@ def test_task(fleet):
 
 
 def test_dashboard(fleet):
-    port = fleet[3]
+    port = fleet.port
     pool = ThreadPoolExecutor(HTTP_AT_ONCE)
 
     def one(body):
@@ -324,14 +445,14 @@ def test_dashboard(fleet):
 
 
 def test_every_node_is_alive_and_every_goal_was_answered(fleet):
-    probe, launcher, pids, _ = fleet
-    assert not dead_nodes(launcher, pids), dead_nodes(launcher, pids)
+    probe = fleet.probe
+    assert_all_alive(fleet)
     # Each server still answers.
     assert not probe.answer('/fleet/move', FleetMove.Goal()).accepted
     assert not probe.answer('/robot1/navigate_waypoints', NavigateWaypoints.Goal()).accepted
     assert not probe.answer('/fleet/dock', Dock.Goal()).accepted
     assert not probe.answer('/fleet/task', ExecuteTask.Goal()).accepted   # pick-up equals drop-off
-    COUNTS['seconds'] = round(time.monotonic() - COUNTS.pop('start'), 1)
+    COUNTS['seconds'] = round(time.monotonic() - COUNTS.pop('start', time.monotonic()), 1)
     print(f'fuzz counts: {dict(COUNTS)}')
     path = os.environ.get('OMNIFLEET_FUZZ_COUNTS')
     if path:

@@ -23,7 +23,6 @@ LONG_FIRST = (
     'test/test_no_stuck_state.py',
     'test/test_diagnostics_bag.py',
     'test/test_pair_task_dds.py',
-    'test/test_hostile_values.py',
     'src/omnifleet_ros/test/test_docking_dds.py',
     'test/test_pair_in_fleet.py',
     'test/test_dashboard_fleet.py',

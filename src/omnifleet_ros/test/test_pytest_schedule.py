@@ -17,7 +17,7 @@ def test_every_listed_file_exists():
 
 def test_listed_files_rank_in_their_order_and_others_after():
     assert [file_rank(ROOT / f, ROOT) for f in LONG_FIRST] == list(range(len(LONG_FIRST)))
-    assert file_rank(ROOT / 'test' / 'test_goal_flood.py', ROOT) == len(LONG_FIRST)
+    assert file_rank(ROOT / 'test' / 'test_fleet_discovery.py', ROOT) == len(LONG_FIRST)
     assert file_rank(Path('/elsewhere/test/test_island_faults.py'), ROOT) == len(LONG_FIRST)
 
 
