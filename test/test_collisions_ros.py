@@ -47,7 +47,7 @@ class Watcher(RosSession):
 def test_a_robot_sent_through_a_rack_stops_at_it_and_the_collision_is_an_event(tmp_path):
     domain = unique_domain_id()
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--no-fleet',
-                                         '--noise', 'ideal', '--localization', 'odom',
+                                         '--no-docking', '--noise', 'ideal', '--localization', 'odom',
                                          '--record', str(tmp_path / 'bag')),
                        ros_env(domain), 'launch')
     client = None

@@ -13,7 +13,7 @@ from omnifleet_interfaces.action import FleetMove
 
 from omnifleet_ros.testing import unique_domain_id
 from fleet_client import FOOTPRINT_RADIUS_M, FleetClient
-from test_fleet_ros import assert_arrived, cell, launch_fleet
+from test_fleet_ros import MOVE_ONLY, assert_arrived, cell, launch_fleet
 
 Result = FleetMove.Result
 COLLISION_M = 2 * FOOTPRINT_RADIUS_M
@@ -24,7 +24,8 @@ pytestmark = pytest.mark.timeout(300)
 def fleet():
     domain = unique_domain_id()
     # robot1, robot2, robot3 at cells (0, 0), (1, 0), (2, 0) of the default warehouse; ideal plant.
-    launcher, _pids = launch_fleet(domain, '--robots', '3', '--noise', 'ideal', '--localization', 'odom')
+    launcher, _pids = launch_fleet(domain, '--robots', '3', '--noise', 'ideal', '--localization', 'odom',
+                                   *MOVE_ONLY)
     client = FleetClient(domain, ['robot1', 'robot2', 'robot3'])
     try:
         client.wait_ready()

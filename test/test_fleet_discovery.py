@@ -45,7 +45,7 @@ def test_a_goal_sent_before_the_planner_sees_its_robot_is_planned_once_it_does()
             handle = client.send(goal)
             assert handle.accepted, client.rejection_reason(goal)
             with Process(omnifleet_command('launch', '--sim', '--robots', '1', '--no-fleet',
-                                           '--localization', 'odom', '--noise', 'ideal',
+                                           '--no-docking', '--localization', 'odom', '--noise', 'ideal',
                                            '--no-respawn'), env, name='launch') as launch:
                 response = client.result(handle, 120)
                 seen = planner.wait_for_line(r'every robot seen .* ([0-9.]+) s after start', 10)

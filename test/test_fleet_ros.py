@@ -18,6 +18,8 @@ from fleet_client import FOOTPRINT_RADIUS_M, FleetClient
 
 Result = FleetMove.Result
 COLLISION_M = 2 * FOOTPRINT_RADIUS_M
+# FleetMove alone: no task dispatcher, no dock coordinator (two processes fewer to start and run).
+MOVE_ONLY = ('--no-tasks', '--no-docking')
 pytestmark = pytest.mark.timeout(400)
 
 # A junction of two corridors 7 cells long, with side pockets: four robots crossing it from the four
@@ -55,7 +57,7 @@ def warehouse():
     # Ideal plant: odometry is the truth, so every ground-truth figure here is the fleet's doing.
     # --no-respawn: test_killing_a_robot_mid_mission wants its robot to stay dead.
     launcher, pids = launch_fleet(domain, '--robots', '6', '--noise', 'ideal', '--localization', 'odom',
-                                  '--no-respawn', per_robot=True)
+                                  '--no-respawn', *MOVE_ONLY, per_robot=True)
     client = FleetClient(domain, names)
     try:
         client.wait_ready()
@@ -217,7 +219,7 @@ def test_corridor_crossings_and_a_junction_from_a_scenario_file(tmp_path):
     scenario.write_text('\n'.join(lines) + '\n')
     domain = unique_domain_id()
     launcher, _ = launch_fleet(domain, '--scenario', str(scenario), '--noise', 'ideal',
-                               '--localization', 'odom')
+                               '--localization', 'odom', *MOVE_ONLY)
     client = FleetClient(domain, list(starts))
     try:
         client.wait_ready()

@@ -133,9 +133,10 @@ def test_a_bad_role_combination_exits_2_naming_the_flag(args, message, capsys):
     assert message in capsys.readouterr().err
 
 
-def _specs(role: str, names: list[str]) -> dict[str, list[str]]:
-    args = argparse.Namespace(sim=True, sim_serial=False, noise='ideal', seed=0, group_size=0,
-                              controller='', localization='fused', bridge_rate=50.0, no_fleet=False)
+def _specs(role: str, names: list[str], **options) -> dict[str, list[str]]:
+    args = argparse.Namespace(**{**dict(sim=True, sim_serial=False, noise='ideal', seed=0,
+                                        group_size=0, controller='', localization='fused',
+                                        bridge_rate=50.0, no_fleet=False), **options})
     poses = {n: (0.25 + i * 0.5, 0.25, 0.0) for i, n in enumerate(names)}
     return {s.name: s.argv for s in launch.build_children(names, poses, args, 'm.map', 0.5, role=role)}
 
@@ -152,6 +153,20 @@ def test_each_role_starts_its_share_and_the_default_every_node():
     fleet = _specs('fleet', ['robot1', 'robot2'])
     assert sorted(fleet) == ['contact_watch', 'fleet_planner', 'task_dispatcher']
     assert 'robots:=[robot1, robot2]' in fleet['contact_watch']
+
+
+def test_no_tasks_and_no_docking_leave_out_the_dispatcher_and_the_coordinator_and_their_waits():
+    names = ['robot1', 'robot2']
+    assert sorted(_specs('all', names, no_tasks=True, no_docking=True)) == [
+        'fleet_planner', 'localization[robot1-robot2]', 'mock_bridge[robot1-robot2]',
+        'navigate_server[robot1-robot2]']
+    assert 'task_dispatcher' in _specs('all', names, no_docking=True)
+    assert 'dock_coordinator' in _specs('all', names, no_tasks=True)
+    base = dict(sim=True, sim_serial=False, no_fleet=False, localization='fused', robot='',
+                record='')
+    move_only = launch.readiness(argparse.Namespace(**base, no_tasks=True, no_docking=True), names,
+                                 'all')
+    assert (move_only.fleet, move_only.tasks, move_only.dock) == (True, False, False)
 
 
 def test_each_role_waits_for_what_it_needs_and_a_recording_launch_for_the_recorder():

@@ -15,7 +15,9 @@ simulated world (omnifleet_ros.sim_serial): they meet, collide and dock as with 
 
 The fleet: the launcher also starts one ``fleet_planner`` (``/fleet/move``) and one
 ``task_dispatcher`` (``/fleet/task``, the task queue) on the map (and waits for /fleet/move and
-/fleet/task before it prints ``ready``; ``--no-fleet`` leaves both out). It follows the same pose
+/fleet/task before it prints ``ready``; ``--no-fleet`` leaves both out, ``--no-tasks`` the
+dispatcher, ``--no-docking`` the dock coordinator: fewer processes where nobody uses them, e.g. in
+tests of FleetMove alone). It follows the same pose
 as the navigate servers (``--localization``). Robots come from ``--scenario FILE.yaml`` (map and
 start poses; see omnifleet_core.fleet.scenario) or ``--robots N`` on the default warehouse map
 (robot1 at (0.25, 0.25), then along +x on the top aisle's free cells, then the other aisles).
@@ -77,7 +79,12 @@ def add_arguments(parser) -> None:
                         help='number of robots on the default warehouse map (default 1)')
     parser.add_argument('--scenario', metavar='FILE.yaml', default='',
                         help='map and robots with their start poses (instead of --robots)')
-    parser.add_argument('--no-fleet', action='store_true', help='do not start the fleet planner')
+    parser.add_argument('--no-fleet', action='store_true',
+                        help='do not start the fleet planner (nor the task dispatcher)')
+    parser.add_argument('--no-tasks', action='store_true',
+                        help='do not start the task dispatcher (/fleet/task)')
+    parser.add_argument('--no-docking', action='store_true',
+                        help='do not start the dock coordinator (/fleet/dock, /fleet/undock)')
     parser.add_argument('--bridge-rate', type=float, default=50.0,
                         help='simulator step and odometry rate of the mock bridges [Hz] (default 50)')
     parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
@@ -190,6 +197,7 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
         if map_path:
             fleet += ['-p', f'map:={map_path}']
         specs.append(ChildSpec('fleet_planner', fleet, f'/fleet/move for {len(names)} robot(s)'))
+    if not getattr(args, 'no_fleet', False) and not getattr(args, 'no_tasks', False):
         tasks = [sys.executable, '-m', 'omnifleet_ros.task_dispatcher', '--ros-args',
                  '-p', f'robots:={_ros_list(names)}', '-p', f'pose_topic:={pose_topic(args)}',
                  '-p', f'cell_size_m:={float(cell_size_m)}']
@@ -203,6 +211,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                                [sys.executable, '-m', 'omnifleet_ros.contact_watch', '--ros-args',
                                 '-p', f'robots:={_ros_list(names)}'],
                                f'robot-robot contacts on the ground truth of {len(names)} robot(s)'))
+        return specs
+    if getattr(args, 'no_docking', False):
         return specs
     # The coordinator watches the robots' 50 Hz odometry and wheel states from the start only in a
     # small fleet; in a larger one it follows a robot from its first dock on (a few seconds of
@@ -227,14 +237,16 @@ class Readiness:
     """What a launch (or one role of a split deployment) waits for before it says ready.
 
     ``names``: the robots; ``followed``: the pose topic the navigate servers and the fleet follow
-    ('odom' or 'localization/pose'); ``fleet``: the fleet planner's /fleet/move and /fleet/task and
-    its pose of every robot; ``dock``: the /fleet/dock server (a split role has none);
+    ('odom' or 'localization/pose'); ``fleet``: the fleet planner's /fleet/move (and with ``tasks``
+    the dispatcher's /fleet/task) and its pose of every robot; ``dock``: the /fleet/dock server (a
+    split role has none);
     ``recorded``: topics the recorder must have subscribed (``launch --record``: the bag holds
     them from the ready line on); ``probe``: the probe node's name (unique per machine)."""
 
     names: tuple[str, ...]
     followed: str = 'odom'
     fleet: bool = False
+    tasks: bool = True
     dock: bool = True
     recorded: tuple[str, ...] = ()
     probe: str = 'omnifleet_launch_probe'
@@ -252,7 +264,8 @@ def readiness(args, names: list[str], role: str) -> Readiness:
             recorded += (COLLISIONS_TOPIC,)
     return Readiness(tuple(names), followed,
                      fleet=role == 'fleet' or (role == 'all' and not args.no_fleet),
-                     dock=role == 'all', recorded=recorded,
+                     tasks=not getattr(args, 'no_tasks', False),
+                     dock=role == 'all' and not getattr(args, 'no_docking', False), recorded=recorded,
                      probe='omnifleet_launch_probe' if role == 'all'
                      else f'omnifleet_launch_probe_{args.robot or "fleet"}')
 
@@ -308,7 +321,8 @@ def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
         servers = {}
         if spec.fleet:
             servers['/fleet/move'] = ActionClient(node, FleetMove, '/fleet/move')
-            servers['/fleet/task'] = ActionClient(node, ExecuteTask, '/fleet/task')
+            if spec.tasks:
+                servers['/fleet/task'] = ActionClient(node, ExecuteTask, '/fleet/task')
         if spec.dock:
             servers['/fleet/dock'] = ActionClient(node, Dock, '/fleet/dock')
         deadline = time.monotonic() + timeout_s
