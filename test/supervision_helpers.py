@@ -18,11 +18,12 @@ COLLISION_M = 2 * FOOTPRINT_RADIUS_M
 
 @contextlib.contextmanager
 def launched_two_robots(domain: int, tail_lines: int, prepare=None):
-    """Two ideal robots on odometry poses, launched; yields (client, launcher) once the fleet is
-    ready over DDS (``prepare(client)`` runs before that wait); ends both, printing the launcher's
-    last ``tail_lines`` lines."""
+    """Two ideal robots on odometry poses, launched without the task dispatcher (nobody here
+    sends tasks); yields (client, launcher) once the fleet is ready over DDS (``prepare(client)``
+    runs before that wait); ends both, printing the launcher's last ``tail_lines`` lines."""
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal',
-                                         '--localization', 'odom'), ros_env(domain), 'launch')
+                                         '--localization', 'odom', '--no-tasks'),
+                       ros_env(domain), 'launch')
     client = None
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 150)
