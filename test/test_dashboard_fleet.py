@@ -151,7 +151,8 @@ def test_without_a_fleet_the_dashboard_checks_and_routes_a_goal_on_its_map(tmp_p
     scenario.write_text(yaml.safe_dump({'map': str(DEFAULT_MAP), 'cell_size_m': 0.5, 'robots': [
         {'name': 'robot1', 'start': {'x': 0.25, 'y': 0.25, 'theta': 0.0}}]}))
     launcher = Process(omnifleet_command('launch', '--sim', '--scenario', str(scenario), '--no-fleet',
-                                         '--dashboard', str(port)), ros_env(domain), 'launch')
+                                         '--no-docking', '--dashboard', str(port)),
+                       ros_env(domain), 'launch')
     truth = None
     grid = load_map(DEFAULT_MAP, cell_size_m=0.5)
     try:
