@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from omnifleet_ros import pytest_schedule
 from omnifleet_ros.pytest_schedule import LONG_FIRST, file_rank
 
 pytest_plugins = ['pytester']
@@ -21,8 +22,11 @@ def test_listed_files_rank_in_their_order_and_others_after():
     assert file_rank(Path('/elsewhere/test/test_island_faults.py'), ROOT) == len(LONG_FIRST)
 
 
-def test_collection_puts_a_listed_file_first_and_keeps_the_order_within_files(pytester):
-    long_file = Path(LONG_FIRST[1])
+def test_collection_puts_a_listed_file_first_and_keeps_the_order_within_files(pytester, monkeypatch):
+    # A name of its own: pytester collects in this process, where a worker of the suite may have
+    # imported the real test modules of LONG_FIRST ("import file mismatch").
+    long_file = Path('sub/test_schedule_long.py')
+    monkeypatch.setattr(pytest_schedule, 'LONG_FIRST', ('sub/test_other.py', long_file.as_posix()))
     pytester.makepyfile(**{'test_a': 'def test_a1():\n    pass\n\ndef test_a2():\n    pass\n',
                            'test_z': 'def test_z1():\n    pass\n'})
     (pytester.path / long_file.parent).mkdir(parents=True)
