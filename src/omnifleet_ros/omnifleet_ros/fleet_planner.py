@@ -50,8 +50,9 @@ Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bri
 fused localization) and, while it has a goal, its navigate feedback (20 Hz); the verdict is taken at
 every supervision tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most
 timeout + one tick (1.3 s) after its last message, which leaves 0.7 s of the 2 s goal for delays of
-a busy machine. The poses are taken undeserialized (omnifleet_ros.pose_inbox) so that following 50
-robots stays cheap and the supervision tick is not held up. Measured kill -> report
+a busy machine. The poses are taken undeserialized and only when read, the newest at each tick with
+the arrival time the middleware recorded (omnifleet_ros.pose_inbox.PolledSubscription: no executor
+event per message), so that following 100 robots stays cheap and the supervision tick is not held up. Measured kill -> report
 (test_fleet_ros): 1.21 s and 1.26 s at load averages 25 and 10.
 
 Topics: ``/map`` (nav_msgs/OccupancyGrid, transient local), ``/<robot>/plan`` (nav_msgs/Path, map
@@ -147,7 +148,7 @@ class _Robot:
     spec: AgentSpec
     client: ActionClient
     liveness: Liveness
-    inbox: PoseInbox | None = None  # the newest pose (raw subscription, decoded when read)
+    inbox: PoseInbox | None = None  # the newest pose (polled subscription, decoded when read)
     path_pub: object = None
     handle: object = None           # goal handle of the last accepted navigate goal
     sent: int = 0                   # navigate goals sent (the last one's token)
@@ -293,12 +294,11 @@ class FleetPlanner(Node):
         robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name, **ACTION_QOS),
                        Liveness(timeout_s=self.timeout_s), body=body)
         robot.path_pub = qos.publisher(self, Path, f'/{spec.name}/plan', 'plan')
-        # Every robot's pose (50 Hz odometry or 25 Hz fused): a copy and a liveness time per
-        # message, decoded when read.
+        # Every robot's pose (50 Hz odometry or 25 Hz fused), the newest taken when read (each
+        # tick: its arrival time is the liveness time), decoded when used.
         robot.inbox = PoseInbox(on_message=robot.liveness.on_pose)
-        robot.subscription = qos.subscription(self, Odometry, spec.pose_topic,
-                                              qos.pose_key(spec.pose_topic), 'fleet',
-                                              robot.inbox.on_raw, raw=True)
+        robot.subscription = robot.inbox.follow(qos.polled_subscription(
+            self, Odometry, spec.pose_topic, qos.pose_key(spec.pose_topic), 'fleet'))
         self.robots[spec.name] = robot
         return robot
 
@@ -314,7 +314,7 @@ class FleetPlanner(Node):
                 continue                       # its mission ends first (its server is gone)
             robot = self.robots.pop(name)
             robot.client.destroy()
-            self.destroy_subscription(robot.subscription)
+            robot.subscription.destroy()
             self.destroy_publisher(robot.path_pub)
             self.get_logger().info(f'{name}: released; {", ".join(robot.spec.members)} are single '
                                    f'agents again')
@@ -682,6 +682,8 @@ class FleetPlanner(Node):
             # yet taken, so silence now says nothing about the robots. Judge again shortly.
             self._grace_until = now + 0.3
         self._last_tick = now
+        for robot in self.robots.values():
+            robot.inbox.poll()              # the poses arrived since the last tick: liveness
         self._pair_heartbeats()
         execution = self.execution
         changed = False

@@ -88,7 +88,7 @@ def validate_goal(goal, params: RobotParams, controllers: list[str]) -> str | No
 class _Robot:
     def __init__(self, name: str):
         self.name = name
-        self.inbox = PoseInbox()      # the newest pose, decoded when the control loop reads it
+        self.inbox = PoseInbox()      # the newest pose, taken and decoded when read
         self.run: WaypointRun | None = None
         self.cmd_pub = None
         self.reject_pub = None
@@ -109,6 +109,7 @@ class _Robot:
         self.behind_since = math.nan  # monotonic time since which the pose lags beyond the limit
         self.is_pair = False          # a latched pair (served while latched, from /fleet/couplings)
         self.subscriptions: list = []
+        self.polled: list = []        # its pose streams (pose_inbox.PolledSubscription)
 
     @property
     def pose(self) -> Pose2D | None:
@@ -220,14 +221,14 @@ class NavigateServer(Node):
         robot.reject_pub = qos.publisher(self, GoalRejection,
                                          f'{prefix}navigate_waypoints/rejections',
                                          'navigate_rejections')
-        # Raw: a 50 Hz pose stream costs one copy per message, the pose is decoded per tick.
-        robot.subscriptions.append(qos.subscription(
-            self, Odometry, f'{prefix}{pose_topic}', qos.pose_key(pose_topic), 'follower',
-            robot.inbox.on_raw, raw=True))
+        # Polled: a 50 Hz pose stream is taken when read (each control tick), as bytes with the
+        # middleware's arrival times, and the newest pose decoded once per tick.
+        robot.polled.append(robot.inbox.follow(qos.polled_subscription(
+            self, Odometry, f'{prefix}{pose_topic}', qos.pose_key(pose_topic), 'follower')))
         if pose_topic != 'odom':
             robot.odom = OdometryHistory(ODOM_HISTORY)
-            robot.subscriptions.append(qos.subscription(
-                self, Odometry, f'{prefix}odom', 'odom', 'follower', robot.odom.on_raw, raw=True))
+            robot.polled.append(robot.odom.follow(qos.polled_subscription(
+                self, Odometry, f'{prefix}odom', 'odom', 'follower')))
         if not pair:
             robot.subscriptions.append(qos.subscription(
                 self, Bool, f'{prefix}latch_engaged', 'latch_engaged', 'follower',
@@ -247,6 +248,8 @@ class NavigateServer(Node):
         robot.server.destroy()
         for sub in robot.subscriptions:
             self.destroy_subscription(sub)
+        for sub in robot.polled:
+            sub.destroy()
         self.destroy_publisher(robot.cmd_pub)
         self.destroy_publisher(robot.reject_pub)
         self.robots.remove(robot)

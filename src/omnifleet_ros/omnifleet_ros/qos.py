@@ -129,18 +129,19 @@ TOPICS: dict[str, Topic] = {
     'odom': Topic(
         '/{robot}/odom', _STREAM,
         {'localization': Qos(RELIABLE, VOLATILE, 50), 'follower': Qos(RELIABLE, VOLATILE, 10),
-         'fleet': Qos(RELIABLE, VOLATILE, 5), 'tasks': Qos(RELIABLE, VOLATILE, 5), 'dock': _NEWEST,
+         'fleet': _NEWEST, 'tasks': _NEWEST, 'dock': _NEWEST,
          'ready': _NEWEST, 'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The bridge\'s wheel odometry at 50 Hz (also the followed pose with --localization '
             'odom). Reliable as published so that every reader matches (a bag, a tool); readers '
             'keep shallow queues (Nav2\'s guidance, ros-navigation/navigation2#4888), the dock '
-            'coordinator and readiness only the newest. Deadline 0.5 s offered, the followers\' '
+            'coordinator, readiness, the fleet planner and the task dispatcher (which take the '
+            'newest when they read it: pose_inbox.PolledSubscription) only the newest. Deadline 0.5 s offered, the followers\' '
             'staleness limit; readers request none (the staleness is judged from receive times).'),
     'pose': Topic(
         '/{robot}/localization/pose', _STREAM,
-        {'follower': Qos(RELIABLE, VOLATILE, 10), 'fleet': Qos(RELIABLE, VOLATILE, 5),
-         'tasks': Qos(RELIABLE, VOLATILE, 5), 'dock': _NEWEST, 'ready': _NEWEST,
+        {'follower': Qos(RELIABLE, VOLATILE, 10), 'fleet': _NEWEST,
+         'tasks': _NEWEST, 'dock': _NEWEST, 'ready': _NEWEST,
          'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The followed pose (the localization\'s fused estimate), 25 Hz (pose_rate_hz): like '
@@ -332,6 +333,14 @@ def subscription(node, msg_type, name: str, key: str, reader: str, callback, **k
     t = _checked(key, name)
     return node.create_subscription(msg_type, name, callback, profile(key, reader),
                                     **_overriding(t), **kwargs)
+
+
+def polled_subscription(node, msg_type, name: str, key: str, reader: str):
+    """A pose_inbox.PolledSubscription (raw, served by no executor) with topic ``key``'s QoS for
+    reader ``reader``."""
+    from omnifleet_ros.pose_inbox import PolledSubscription
+    t = _checked(key, name)
+    return PolledSubscription(node, msg_type, name, profile(key, reader), **_overriding(t))
 
 
 def markdown_table() -> str:

@@ -140,9 +140,9 @@ class TaskDispatcher(Node):
         self._tokens = itertools.count(1)
         self.inboxes = {}
         for name in self.names:
-            self.inboxes[name] = PoseInbox()
-            qos.subscription(self, Odometry, f'/{name}/{pose_topic}', qos.pose_key(pose_topic),
-                             'tasks', self.inboxes[name].on_raw, raw=True)
+            self.inboxes[name] = PoseInbox()      # the newest pose, taken when read
+            self.inboxes[name].follow(qos.polled_subscription(
+                self, Odometry, f'/{name}/{pose_topic}', qos.pose_key(pose_topic), 'tasks'))
         qos.subscription(self, RobotModes, MODES_TOPIC, 'robot_modes', 'tasks', self._on_modes)
         qos.subscription(self, GoalRejection, '/fleet/move/rejections', 'fleet_rejections', 'client',
                          self._on_move_rejection)

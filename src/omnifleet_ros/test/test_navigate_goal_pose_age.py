@@ -7,6 +7,7 @@ pose inbox fed and aged by hand, so the outcome does not depend on timing."""
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
 import rclpy
@@ -32,11 +33,12 @@ def server():
         rclpy.shutdown()
 
 
-def _pose(robot) -> None:
+def _pose(robot, age_s: float = 0.0) -> None:
+    """The pose at (0.25, 0.25), arrived ``age_s`` ago."""
     msg = Odometry()
     msg.pose.pose.position.x, msg.pose.pose.position.y = 0.25, 0.25
     msg.pose.pose.orientation.w = 1.0
-    robot.inbox.on_raw(serialize_message(msg))
+    robot.inbox.on_raw(serialize_message(msg), time.monotonic() - age_s)
 
 
 def test_a_pose_queued_behind_a_burst_of_goals_is_not_stale_but_a_dead_bridge_is(server):
@@ -46,9 +48,9 @@ def test_a_pose_queued_behind_a_burst_of_goals_is_not_stale_but_a_dead_bridge_is
     _pose(robot)
     server._tick()
     assert not robot.pose_stale
-    # The newest pose was taken 0.8 s ago (> pose_timeout_s 0.5 s) while the process was busy with
-    # goals; the last tick saw it fresh: accepted.
-    robot.inbox.received_s -= 0.8
+    # The newest pose arrived 0.8 s ago (> pose_timeout_s 0.5 s) while the process was busy with
+    # goals; the last tick saw a fresh one: accepted.
+    _pose(robot, age_s=0.8)
     assert server._on_goal(robot, goal) == GoalResponse.ACCEPT
     # The tick now finds it stale (nothing came since): the bridge is gone, goals are refused.
     server._tick()
@@ -89,7 +91,7 @@ def test_a_pose_older_than_the_hold_limit_holds_the_robot_and_the_goal_goes_on(s
         server._tick()
     assert sent[-1].linear.x > 0.0
     # The pose is 0.3 s old (beyond pose_hold_s 0.2, within pose_timeout_s 0.5): held, not aborted.
-    robot.inbox.received_s -= 0.3
+    _pose(robot, age_s=0.3)
     server._tick()
     assert (sent[-1].linear.x, sent[-1].linear.y, sent[-1].angular.z) == (0.0, 0.0, 0.0)
     assert not robot.run.finished and robot.run.holds == 1
@@ -97,7 +99,7 @@ def test_a_pose_older_than_the_hold_limit_holds_the_robot_and_the_goal_goes_on(s
     robot.run.last_tick -= 0.05
     server._tick()
     assert sent[-1].linear.x > 0.0 and not robot.run.finished
-    robot.inbox.received_s -= 0.6        # beyond pose_timeout_s: stopped and aborted
+    _pose(robot, age_s=0.6)              # beyond pose_timeout_s: stopped and aborted
     server._tick()
     assert robot.run.finished and sent[-1].linear.x == 0.0
 

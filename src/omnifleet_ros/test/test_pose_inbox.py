@@ -1,4 +1,5 @@
-"""The raw-Odometry pose reader against rclpy's own serializer, and a raw subscription over DDS."""
+"""The raw-Odometry pose reader against rclpy's own serializer, and a raw subscription over DDS,
+served by an executor or polled."""
 from __future__ import annotations
 
 import math
@@ -14,7 +15,8 @@ from rclpy.serialization import serialize_message
 
 from omnifleet_ros.conversions import odometry_to_pose, yaw_to_quaternion
 from omnifleet_ros import cdr
-from omnifleet_ros.pose_inbox import PoseInbox, odometry_pose_from_cdr
+from omnifleet_ros.events_executor import PolledTasksEventsExecutor, events_executor_available
+from omnifleet_ros.pose_inbox import PolledSubscription, PoseInbox, odometry_pose_from_cdr
 from omnifleet_ros.testing import unique_domain_id
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
@@ -78,6 +80,49 @@ def test_a_raw_subscription_feeds_the_inbox_over_dds():
         assert inbox.pose.y == 2.0 and inbox.pose.theta == pytest.approx(-1.0)
         assert inbox.pose.x == pytest.approx(0.1 * inbox.stamp_s)
         assert len(heard) == inbox.count and heard[-1] == inbox.received_s
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+@pytest.mark.parametrize('events', [
+    pytest.param(True, marks=pytest.mark.skipif(not events_executor_available(),
+                                                reason='rclpy without the EventsExecutor')),
+    False])
+def test_a_polled_inbox_takes_the_newest_pose_when_read_and_no_executor_takes_it(events):
+    """The nodes' executor (either kind) spins the node (its other subscription gets every message) but never
+    takes the polled one; reading the inbox takes the newest of the messages meanwhile (a reader of
+    depth 1), stamped with its arrival time: between its publish and the read."""
+    context = Context()
+    rclpy.init(context=context, domain_id=unique_domain_id())
+    try:
+        node = rclpy.create_node('pose_inbox_test', context=context)
+        executor = (PolledTasksEventsExecutor if events else SingleThreadedExecutor)(context=context)
+        executor.add_node(node)
+        served = []
+        node.create_subscription(Odometry, 'odom', served.append, 10, raw=True)
+        heard = []
+        inbox = PoseInbox(on_message=heard.append)
+        polled = inbox.follow(PolledSubscription(node, Odometry, 'odom', 1))
+        assert polled.topic_name == '/odom'
+        pub = node.create_publisher(Odometry, 'odom', 10)
+        end = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 2 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert pub.get_subscription_count() == 2, 'the two subscriptions did not match in 10 s'
+        assert inbox.pose is None and inbox.count == 0
+        first_publish = time.monotonic()
+        for k in range(1, 6):
+            pub.publish(odometry(0.1 * k, 2.0, -1.0, 'robot1/odom', 'robot1/base_link', k, 0))
+        while len(served) < 5 and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert len(served) == 5, 'the served subscription did not get the 5 messages in 10 s'
+        time.sleep(0.01)                     # past POLL_GRAIN_S since the read above
+        assert inbox.stamp_s == 5.0 and inbox.pose.x == pytest.approx(0.5)
+        assert inbox.count == 1 and len(heard) == 1      # depth 1: the newest only
+        assert first_publish <= inbox.received_s <= time.monotonic()
+        assert heard[-1] == inbox.received_s
+        polled.destroy()
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
