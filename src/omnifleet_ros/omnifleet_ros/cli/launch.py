@@ -299,11 +299,21 @@ def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
         qos.subscription(node, DiagnosticArray, DIAGNOSTICS_TOPIC, 'diagnostics', 'view',
                          on_diagnostics)
         holders = ['navigate_server'] + (['fleet_planner'] if spec.fleet else [])
+        # One message of each stream proves it publishes: taken as bytes, and the stream's
+        # subscription is dropped once seen (100 robots' 50 Hz odometry taken one by one kept
+        # this probe from seeing 96 of them in 240 s at load 12-19).
+        streams = {}
+        done = []
+
+        def on_stream(_data, key) -> None:
+            if key not in seen:
+                seen.add(key)
+                done.append(streams.pop(key))
         for name in names:
             for topic in topics:
-                qos.subscription(node, Odometry, f'/{name}/{topic}',
-                                 qos.key_of(f'/{name}/{topic}') or 'pose', 'ready',
-                                 lambda _m, key=(name, topic): seen.add(key))
+                streams[(name, topic)] = qos.subscription(
+                    node, Odometry, f'/{name}/{topic}', qos.key_of(f'/{name}/{topic}') or 'pose',
+                    'ready', lambda data, key=(name, topic): on_stream(data, key), raw=True)
         clients = {n: ActionClient(node, NavigateWaypoints, f'/{n}/navigate_waypoints') for n in names}
         servers = {}
         if spec.fleet:
@@ -312,8 +322,14 @@ def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
         if spec.dock:
             servers['/fleet/dock'] = ActionClient(node, Dock, '/fleet/dock')
         deadline = time.monotonic() + timeout_s
+        judged = -math.inf
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
+            while done:
+                node.destroy_subscription(done.pop())
+            if time.monotonic() - judged < 0.1:      # what is missing: at most ten times a second
+                continue
+            judged = time.monotonic()
             missing = [f'/{n}/{t}' for n in names for t in topics if (n, t) not in seen]
             missing += [f'/{n}/navigate_waypoints' for n in names if not clients[n].server_is_ready()]
             missing += [f'a pose for {n} in the {k}' for n in names for k in holders
