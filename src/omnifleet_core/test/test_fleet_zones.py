@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from omnifleet_core.fleet.zones import (BODY_CLEARANCE_M, body_cells, disc_cells, dock_zone,
-                                        intruders, path_cells, swept_cells)
+                                        intruders, nearest_reachable_spare, path_cells, swept_cells)
 from omnifleet_core.planning import DistanceCache, Grid, parse_movingai_map
 
 GRID = Grid(np.zeros((13, 25), dtype=bool), cell_size_m=0.5)
@@ -89,3 +89,14 @@ def test_the_path_cells_of_a_move_are_one_shortest_path_and_a_pairs_are_widened(
     assert path_cells(grid, cache, (9, 9), (1, 2)) == set()          # off the map
     walled = parse_movingai_map('type octile\nheight 3\nwidth 3\nmap\n...\n@@@\n...\n')
     assert path_cells(walled, DistanceCache(walled), (0, 0), (0, 2)) == set()   # unreachable
+
+
+def test_the_nearest_reachable_spare_cell_is_not_behind_the_robots_around():
+    start = (5, 5)
+    walls = {(4, 5), (6, 5), (5, 4)}          # robots left, right and below: only up is open
+    assert nearest_reachable_spare(GRID, start, used={start}, walls=walls) == (5, 6)
+    walls.add((5, 6))                         # walled in: nowhere to go
+    assert nearest_reachable_spare(GRID, start, used={start}, walls=walls) is None
+    # Behind a used cell (a robot's goal) the search goes on.
+    assert nearest_reachable_spare(GRID, start, used={start, (5, 6)}, walls=walls - {(5, 6)}) \
+        in {(4, 6), (6, 6), (5, 7)}

@@ -102,6 +102,16 @@ def test_a_clear_step_that_failed_waits_and_one_that_succeeded_sends_the_step():
     assert decision.next is Next.WAIT and run.retry_at == 3.0 + RETRY_S
     assert run.steps[run.index][0] == 'carry'
     assert end(run, 'clear', True).next is Next.DRIVE and run.steps[run.index][0] == 'carry'
+    assert run.clear_failures == 0
+
+
+def test_failed_clear_steps_back_off_and_are_counted_until_the_step_advances():
+    run = docked_run()
+    for k in range(1, 4):
+        end(run, 'clear', False, 'no path', now=10.0)
+        assert run.clear_failures == k and run.retry_at == 10.0 + RETRY_S * k
+    end(run, 'carry', True)
+    assert run.clear_failures == 0 and run.steps[run.index][0] == 'undock'
 
 
 def test_a_docked_pairs_carry_whose_start_another_robot_is_planned_through_waits_docked():

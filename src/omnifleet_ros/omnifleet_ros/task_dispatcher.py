@@ -58,12 +58,12 @@ from rclpy.node import Node
 
 from omnifleet_core.fleet.modes import Mode
 from omnifleet_core.fleet.parking import Parking
-from omnifleet_core.fleet.task_run import (RETRY_S, WALLED_IN, Decision, Next, StrandedPairs, TaskRun,
-                                          step_ended)
+from omnifleet_core.fleet.task_run import (CLEAR_TRIES, RETRY_S, WALLED_IN, Decision, Next,
+                                          StrandedPairs, TaskRun, step_ended)
 from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
                                         TaskError, TaskQueue, TaskSpec, TaskState, check_task,
                                         pair_site_cells, partner_cell, travel_remaining)
-from omnifleet_core.fleet.zones import body_cells, dock_zone, path_cells
+from omnifleet_core.fleet.zones import body_cells, dock_zone, nearest_reachable_spare, path_cells
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.planning.distance import DistanceCache, load_compiled
 from omnifleet_core.validation import guarded, require_parameters
@@ -459,6 +459,8 @@ class TaskDispatcher(Node):
             blockers = self._in_the_way(task, kind, payload)
         else:
             blockers = {}
+        if run.clear_failures >= CLEAR_TRIES:
+            blockers = {}   # they cannot get out of the way: the step goes (and fails) without
         if blockers:        # idle robots parked on the way: moved aside first, on their own
             kind, payload = 'clear', blockers
         run.token = next(self._tokens)      # unique across runs: a re-queued task's old goal is stale
@@ -499,7 +501,7 @@ class TaskDispatcher(Node):
             mode = self.modes.get(name)
             if mode is None or mode.mode is not Mode.IDLE or mode.owner:
                 continue
-            spot = self._nearest_spare(cell, used)
+            spot = self._nearest_spare(name, cell, used)
             if spot is None:
                 continue
             used.add(spot)
@@ -557,7 +559,7 @@ class TaskDispatcher(Node):
                     or (name in busy and not self._held_up(name)) or mode is None
                     or mode.mode is not Mode.IDLE or mode.owner):
                 continue
-            spot = self._nearest_spare(cell, used)
+            spot = self._nearest_spare(name, cell, used)
             if spot is not None:
                 used.add(spot)
                 x, y = self.grid.cell_to_world(spot)
@@ -582,15 +584,11 @@ class TaskDispatcher(Node):
         return path_cells(self.fits, self.cache, task.pickup_cell, task.dropoff_cell,
                           (step[0] // 2, step[1] // 2))
 
-    def _nearest_spare(self, cell, used):
-        table = self.cache.to(cell)
-        best = None
-        for index, d in enumerate(table):
-            if d > 0:
-                c = self.fits.cell_of(index)
-                if c not in used and (best is None or d < best[0]):
-                    best = (d, c)
-        return best[1] if best else None
+    def _nearest_spare(self, name: str, cell, used):
+        """The nearest cell not in ``used`` that ``name``, standing in ``cell``, can reach around the
+        bodies of the other robots (zones.nearest_reachable_spare), or None."""
+        walls = {c for other in self.names if other != name for c in self._body(other)}
+        return nearest_reachable_spare(self.fits, cell, used, walls - {cell})
 
     def _on_answer(self, task_id: str, token: int, kind: str, goal, future) -> None:
         run = self.runs.get(task_id)

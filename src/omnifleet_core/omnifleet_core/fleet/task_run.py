@@ -35,6 +35,8 @@ TRANSIENT_FAILURES = ('around the robots already moving', WALLED_IN,
                       'is in the way of')
 TRANSIENT_BACKOFF_S = 2.0
 RETRY_S = 0.5       # a refused or blocked step is sent again after this long
+CLEAR_TRIES = 5     # failed clear moves in a row before the step goes without one (it may then
+                    # fail for now and, in the end, re-queue the task: new robots, a new way)
 
 
 @dataclass
@@ -55,6 +57,7 @@ class TaskRun:
     requeue_reason: str = ''         # a docked pair's step failed: undocking, then re-queued
     transient: int = 0               # transient failures so far (TRANSIENT_FAILURES)
     refused: str = ''                # fingerprint of the last FleetMove refused (reason not judged yet)
+    clear_failures: int = 0          # clear moves of the current step failed in a row
     last_reason: str = ''
 
     def undock_then_cancel(self, now: float) -> None:
@@ -93,9 +96,11 @@ def step_ended(run: TaskRun, kind: str, succeeded: bool, why: str, now: float,
                                        f'stopped)')
     if kind == 'clear':                     # the way is clear (or not yet): the step goes next
         if not succeeded:
+            run.clear_failures += 1
             run.last_reason = f'moving robots aside for the pair: {why}'
-            run.retry_at = now + RETRY_S
+            run.retry_at = now + RETRY_S * run.clear_failures
             return Decision(Next.WAIT, run.last_reason)
+        run.clear_failures = 0
         return Decision(Next.DRIVE)
     if not succeeded:
         return _failed(run, kind, why, now, max_rejections, lost)
@@ -106,6 +111,7 @@ def step_ended(run: TaskRun, kind: str, succeeded: bool, why: str, now: float,
         if run.requeue_reason:
             return Decision(Next.REQUEUE, run.requeue_reason + ' (the pair was undocked)')
     run.index += 1
+    run.clear_failures = 0
     if run.finish_canceled and run.index >= len(run.steps):
         return Decision(Next.CANCELED, 'canceled by its client (the pair undocked)')
     return Decision(Next.ADVANCED)

@@ -153,3 +153,25 @@ def path_cells(grid: Grid, cache, start: Cell, goal: Cell, axis: Cell = (0, 0)) 
         if not nxt:
             return swept
         cell = nxt[0]
+
+
+def nearest_reachable_spare(grid: Grid, start: Cell, used: set, walls: set) -> Cell | None:
+    """The nearest free cell of ``grid`` a robot in ``start`` can drive to without entering a cell
+    of ``walls`` (the bodies of the robots standing around it) and that is not in ``used``; None if
+    there is none. 4-connected breadth-first search: a spare cell behind other robots would be no
+    use to a robot walled in by them (its move there fails, and is sent again for ever)."""
+    if not grid.in_bounds(start):
+        return None
+    seen, frontier = {start}, [start]
+    while frontier:
+        nxt = []
+        for col, row in frontier:
+            for cell in ((col + 1, row), (col - 1, row), (col, row + 1), (col, row - 1)):
+                if cell in seen or cell in walls or not grid.is_free(cell):
+                    continue
+                if cell not in used:
+                    return cell
+                seen.add(cell)
+                nxt.append(cell)
+        frontier = nxt
+    return None
