@@ -249,12 +249,16 @@ class TaskDispatcher(Node):
         self._send_feedback()
         self._publish_queue()
 
-    def _robot_free(self, name: str, busy: set, now: float) -> bool:
-        """Idle for the fleet, holding no task of ours, and heard within HEARD_S (the fleet's own
-        verdict on a robot it just released comes a tick later)."""
+    def _idle(self, name: str) -> bool:
+        """The fleet holds ``name`` idle, with no other node commanding it (/fleet/robot_modes)."""
         mode = self.modes.get(name)
-        return (mode is not None and mode.mode is Mode.IDLE and not mode.owner and name not in busy
-                and not self.parking.holds(name) and now - self.inboxes[name].received_s < HEARD_S and self._cell_of(name) is not None)
+        return mode is not None and mode.mode is Mode.IDLE and not mode.owner
+
+    def _robot_free(self, name: str, busy: set, now: float) -> bool:
+        """Idle for the fleet, holding no task of ours, not waiting to be parked, and heard within
+        HEARD_S (the fleet's own verdict on a robot it just released comes a tick later)."""
+        return (self._idle(name) and name not in busy and not self.parking.holds(name)
+                and now - self.inboxes[name].received_s < HEARD_S and self._cell_of(name) is not None)
 
     def _busy(self) -> set:
         busy = set(self.queue.busy_robots())
@@ -393,8 +397,7 @@ class TaskDispatcher(Node):
         chosen = self.parking.next(
             now, {n: (p.x, p.y) for n, p in poses.items()},
             lambda xy: self.grid.cell_to_world(self.grid.world_to_cell(*xy)),
-            lambda n: (self.modes.get(n) is not None and self.modes[n].mode is Mode.IDLE
-                       and not self.modes[n].owner and n not in busy))
+            lambda n: self._idle(n) and n not in busy)
         if chosen is None:
             return
         name, (x, y) = chosen
@@ -496,10 +499,7 @@ class TaskDispatcher(Node):
         used = set(targets) | {c for c in standing.values() if c is not None} | self._task_cells()
         out = []
         for name, cell in standing.items():
-            if cell not in targets or name in robots or name in busy:
-                continue
-            mode = self.modes.get(name)
-            if mode is None or mode.mode is not Mode.IDLE or mode.owner:
+            if cell not in targets or name in robots or name in busy or not self._idle(name):
                 continue
             spot = self._nearest_spare(name, cell, used)
             if spot is None:
@@ -527,8 +527,9 @@ class TaskDispatcher(Node):
                                                   DEFAULT_ROBOT.footprint_radius_m)
 
     def _in_the_way(self, task: Task, kind: str = 'carry', moves: dict | None = None) -> dict:
-        """{robot: spare point} for the idle robots without a task standing where a task's next
-        step needs room. A dock or an undock: the cells robot_b sweeps between the two robots
+        """{robot: spare point} for the idle robots without a task (or held up between the steps of
+        a single-robot task, see _held_up) standing where a task's next step needs room. A dock or
+        an undock: the cells robot_b sweeps between the two robots
         (the fleet planner refuses the step while any robot stands there). A carry: a shortest path
         of cells from the pick-up to the drop-off, each with its neighbours along the pair's long axis
         (the fleet plans a pair around the other robots' cells, and a pair, three cells long, cannot
@@ -554,10 +555,8 @@ class TaskDispatcher(Node):
         used = swept | {c for c in standing.values() if c is not None} | self._task_cells()
         out = {}
         for name, cell in standing.items():
-            mode = self.modes.get(name)
             if (cell is None or not swept.intersection(self._body(name)) or name in task.robots
-                    or (name in busy and not self._held_up(name)) or mode is None
-                    or mode.mode is not Mode.IDLE or mode.owner):
+                    or (name in busy and not self._held_up(name)) or not self._idle(name)):
                 continue
             spot = self._nearest_spare(name, cell, used)
             if spot is not None:
