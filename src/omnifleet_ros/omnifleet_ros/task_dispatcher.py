@@ -56,6 +56,7 @@ from omnifleet_interfaces.msg import (GoalRejection, RobotModes, TaskQueue as Ta
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 
+from omnifleet_core.fleet.clearance import Clearance, Role, Standing, clearance
 from omnifleet_core.fleet.modes import Mode
 from omnifleet_core.fleet.parking import Parking
 from omnifleet_core.fleet.task_run import (CLEAR_TRIES, RETRY_S, WALLED_IN, Decision, Next,
@@ -92,6 +93,11 @@ BUSY_REASONS = ('the fleet is running a goal', 'busy with another fleet goal', '
 
 def _point(w: Waypoint) -> tuple:
     return (w.x, w.y, w.theta)
+
+
+def _between_steps(run: TaskRun | None) -> bool:
+    """The task's robots stand between two of its steps: no goal of it in flight or running."""
+    return run is not None and not run.sent and run.handle is None and not run.canceling
 
 
 @dataclass
@@ -457,21 +463,26 @@ class TaskDispatcher(Node):
                         return
         kind, payload = run.steps[run.index]
         if kind in ('carry', 'dock', 'undock'):
-            blockers = self._in_the_way(task, kind)
+            room = self._in_the_way(task, kind)
         elif kind == 'move' and WALLED_IN in run.last_reason:
-            blockers = self._in_the_way(task, kind, payload)
+            room = self._in_the_way(task, kind, payload)
         else:
-            blockers = {}
+            room = Clearance()
         if run.clear_failures >= CLEAR_TRIES:
-            blockers = {}   # they cannot get out of the way: the step goes (and fails) without
-        if blockers:        # idle robots parked on the way: moved aside first, on their own
-            kind, payload = 'clear', blockers
+            room = Clearance()  # they cannot get out of the way: the step goes (and fails) without
+        along = {name: self._where(name) for name in room.along}
+        if room.aside:          # robots standing on the way: moved aside first, in a move of their own
+            kind, payload = 'clear', {**room.aside, **along}
         run.token = next(self._tokens)      # unique across runs: a re-queued task's old goal is stale
         token = run.token
         run.sent = True
         if kind in ('move', 'carry', 'clear'):
             robots = dict(payload) if kind != 'carry' else {run.pair: payload}
-            run.evicted = tuple(blockers) if kind == 'clear' else tuple(self._make_room(task, robots))
+            if kind == 'clear':
+                run.evicted = tuple(robots)
+            else:
+                robots.update(along)        # a move's own walls come along (clearance, joint)
+                run.evicted = tuple(along) + tuple(self._make_room(task, robots))
             goal = FleetMove.Goal(robots=list(robots),
                                   goals=[Waypoint(x=float(x), y=float(y), theta=float(t))
                                          for x, y, t in robots.values()])
@@ -526,16 +537,17 @@ class TaskDispatcher(Node):
         return [] if pose is None else body_cells(self.grid, pose.x, pose.y,
                                                   DEFAULT_ROBOT.footprint_radius_m)
 
-    def _in_the_way(self, task: Task, kind: str = 'carry', moves: dict | None = None) -> dict:
-        """{robot: spare point} for the idle robots without a task (or held up between the steps of
-        a single-robot task, see _held_up) standing where a task's next step needs room. A dock or
-        an undock: the cells robot_b sweeps between the two robots
-        (the fleet planner refuses the step while any robot stands there). A carry: a shortest path
-        of cells from the pick-up to the drop-off, each with its neighbours along the pair's long axis
-        (the fleet plans a pair around the other robots' cells, and a pair, three cells long, cannot
-        pass a robot in a one-cell aisle). A move (``moves``: {robot: (x, y, theta)}) the fleet found
-        no path for around the robots standing outside the plan: a shortest path of cells on the map
-        from each robot to its goal."""
+    def _in_the_way(self, task: Task, kind: str = 'carry', moves: dict | None = None) -> Clearance:
+        """The robots standing where a task's next step needs room that move for it
+        (omnifleet_core.fleet.clearance: idle robots without a task, or held up between the steps of
+        a single-robot task (_held_up), go aside to a spare point; robots between their own task's
+        steps come along, each to where it stands). A dock or an undock needs the cells robot_b
+        sweeps between the two robots (the fleet planner refuses the step while any robot stands
+        there). A carry: a shortest path of cells from the pick-up to the drop-off, each with its
+        neighbours along the pair's long axis (the fleet plans a pair around the other robots'
+        cells, and a pair, three cells long, cannot pass a robot in a one-cell aisle). A move
+        (``moves``: {robot: (x, y, theta)}) the fleet found no path for around the robots standing
+        outside the plan: a shortest path of cells on the map from each robot to its goal."""
         if kind == 'move':
             swept = set()
             for name, (x, y, _t) in (moves or {}).items():
@@ -545,27 +557,53 @@ class TaskDispatcher(Node):
         elif kind in ('dock', 'undock'):
             a, b = (self.inboxes[n].pose if n in self.inboxes else None for n in task.robots[:2])
             if a is None or b is None:
-                return {}
+                return Clearance()
             swept = set(dock_zone(self.grid, (a.x, a.y), (b.x, b.y),
                                   DEFAULT_ROBOT.footprint_radius_m, undock=kind == 'undock'))
         else:
             swept = self._carry_cells(task)
-        busy = self._busy()
-        standing = {n: self._cell_of(n) for n in self.names}
-        used = swept | {c for c in standing.values() if c is not None} | self._task_cells()
+        standing = self._standing()
+        used = swept | {r.cell for r in standing.values()} | self._task_cells()
+        if task.spec.needs_pair and kind in ('move', 'dock'):
+            used |= self._carry_cells(task)     # nobody is sent aside onto the pair's way ahead
+        room = clearance(self.fits, swept, standing, used, exclude=set(task.robots) | set(moves or {}),
+                         joint=kind == 'move')
+        for name, spot in room.aside.items():
+            self.get_logger().info(f'task {task.id[:8]}: {name} moves aside to {spot} for its {kind}')
+            x, y = self.grid.cell_to_world(spot)
+            room.aside[name] = (x, y, 0.0)
+        if room.along:
+            self.get_logger().info(f'task {task.id[:8]}: {", ".join(room.along)} come(s) along '
+                                   f'(to where they stand) for its {kind}')
+        return room
+
+    def _standing(self) -> dict:
+        """{robot: clearance.Standing} for every robot with a pose: its cell, its body's cells and
+        whether it may be sent aside, may come along, or is fixed (see clearance.Role)."""
+        evicted = {n for run in self.runs.values() for n in run.evicted}
+        active = self.queue.busy_robots()
         out = {}
-        for name, cell in standing.items():
-            if (cell is None or not swept.intersection(self._body(name)) or name in task.robots
-                    or (name in busy and not self._held_up(name)) or not self._idle(name)):
+        for name in self.names:
+            cell = self._cell_of(name)
+            if cell is None:
                 continue
-            spot = self._nearest_spare(name, cell, used)
-            if spot is not None:
-                used.add(spot)
-                x, y = self.grid.cell_to_world(spot)
-                out[name] = (x, y, 0.0)
-                self.get_logger().info(f'task {task.id[:8]}: {name} moves aside to {spot} for the '
-                                       f'pair\'s {kind}')
+            task = active.get(name)
+            run = self.runs.get(task.id) if task is not None else None
+            if not self._idle(name) or name in evicted or self.parking.holds(name):
+                role = Role.FIXED
+            elif task is None or self._held_up(name):
+                role = Role.ASIDE
+            elif _between_steps(run):
+                role = Role.ALONG
+            else:
+                role = Role.FIXED
+            out[name] = Standing(cell, frozenset(self._body(name)), role)
         return out
+
+    def _where(self, name: str) -> tuple:
+        """(x, y, theta) where ``name`` stands (its latest pose)."""
+        pose = self.inboxes[name].pose
+        return (pose.x, pose.y, pose.theta)
 
     def _held_up(self, name: str) -> bool:
         """``name`` serves a single-robot task that stands between its steps, its last move failed
@@ -574,8 +612,7 @@ class TaskDispatcher(Node):
         in the way of a pair's dock while the staged pair walled in its way to the drop-off)."""
         task = self.queue.busy_robots().get(name)
         run = self.runs.get(task.id) if task is not None else None
-        return (run is not None and not task.spec.needs_pair and run.transient > 0 and not run.sent
-                and run.handle is None and not run.canceling)
+        return _between_steps(run) and not task.spec.needs_pair and run.transient > 0
 
     def _carry_cells(self, task: Task) -> set:
         """The cells a pair task's carry sweeps (see _in_the_way)."""

@@ -160,18 +160,29 @@ def nearest_reachable_spare(grid: Grid, start: Cell, used: set, walls: set) -> C
     of ``walls`` (the bodies of the robots standing around it) and that is not in ``used``; None if
     there is none. 4-connected breadth-first search: a spare cell behind other robots would be no
     use to a robot walled in by them (its move there fails, and is sent again for ever)."""
+    found = spare_route(grid, start, used, walls)
+    return found[-1] if found else None
+
+
+def spare_route(grid: Grid, start: Cell, used: set, walls: set) -> list[Cell]:
+    """The cells from ``start`` to the nearest reachable spare cell (see nearest_reachable_spare),
+    both ends included, on one shortest 4-connected route around ``walls``; [] if there is none."""
     if not grid.in_bounds(start):
-        return None
-    seen, frontier = {start}, [start]
+        return []
+    came_from, frontier = {start: start}, [start]
     while frontier:
         nxt = []
-        for col, row in frontier:
+        for here in frontier:
+            col, row = here
             for cell in ((col + 1, row), (col - 1, row), (col, row + 1), (col, row - 1)):
-                if cell in seen or cell in walls or not grid.is_free(cell):
+                if cell in came_from or cell in walls or not grid.is_free(cell):
                     continue
+                came_from[cell] = here
                 if cell not in used:
-                    return cell
-                seen.add(cell)
+                    route = [cell]
+                    while route[-1] != start:
+                        route.append(came_from[route[-1]])
+                    return route[::-1]
                 nxt.append(cell)
         frontier = nxt
-    return None
+    return []
