@@ -115,13 +115,16 @@ def test_failed_clear_steps_back_off_and_are_counted_until_the_step_advances():
 
 
 def test_a_docked_pairs_carry_whose_start_another_robot_is_planned_through_waits_docked():
-    """A robot of the plan planned through a cell the pair covers at its start, now: the carry is
-    sent again after a back-off with the pair docked (undocking would re-queue a loaded task)."""
-    run = docked_run()
-    why = ('planning failed: robot1_robot2: another robot is planned in its cell (5, 10)')
-    decision = end(run, 'carry', False, why, now=20.0)
-    assert decision.next is Next.WAIT and run.retry_at == 20.0 + TRANSIENT_BACKOFF_S
-    assert run.pair == 'robot1_robot2' and run.steps[run.index][0] == 'carry'
+    """A robot of the plan planned through a cell the pair covers at its start, now, or a robot
+    whose move has started that the merged plan would make wait for the pair: the carry is sent
+    again after a back-off with the pair docked (undocking would re-queue a loaded task)."""
+    for why in ('planning failed: robot1_robot2: another robot is planned in its cell (5, 10)',
+                'planning failed: robot4: its action 5, already released, would wait for '
+                'robot1_robot2'):
+        run = docked_run()
+        decision = end(run, 'carry', False, why, now=20.0)
+        assert decision.next is Next.WAIT and run.retry_at == 20.0 + TRANSIENT_BACKOFF_S, why
+        assert run.pair == 'robot1_robot2' and run.steps[run.index][0] == 'carry'
 
 
 def test_a_pair_left_docked_is_undocked_again_with_a_growing_back_off():

@@ -26,13 +26,16 @@ from dataclasses import dataclass
 # Failures that say the way is blocked now, not that the goal is wrong: a FleetMove that found no
 # path around the robots already moving or standing outside the plan (omnifleet_core.fleet.merge and
 # execution), whose cell a robot outside the plan holds (a docked pair waiting for its carry) or a
-# robot of the plan is planned in now (a pair's footprint at its start), a dock or undock that a
-# robot is in the way of (the fleet planner's claim). (Re-queued at once, a task used its 3 attempts
-# within 0.4 s in a shift of 8 robots.)
+# robot of the plan is planned in now (a pair's footprint at its start), whose merged plan would
+# make a robot's move that has already started wait for it (fleet.merge: once that move is done the
+# merge can go behind it), a dock or undock that a robot is in the way of (the fleet planner's
+# claim). (Re-queued at once, a task used its 3 attempts within 0.4 s in a shift of 8 robots; in a
+# 20-robot shift a docked pair's carry refused as 'already released, would wait for' the pair was
+# undocked and its task re-queued.)
 WALLED_IN = 'around the robots standing outside the plan'   # the dispatcher clears the way of idle robots
 TRANSIENT_FAILURES = ('around the robots already moving', WALLED_IN,
                       'is taken by a robot outside the plan', 'another robot is planned in its cell',
-                      'is in the way of')
+                      'already released, would wait for', 'is in the way of')
 TRANSIENT_BACKOFF_S = 2.0
 RETRY_S = 0.5       # a refused or blocked step is sent again after this long
 CLEAR_TRIES = 5     # failed clear moves in a row before the step goes without one (it may then
