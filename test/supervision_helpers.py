@@ -11,6 +11,8 @@ import time
 from action_msgs.msg import GoalStatus
 
 from fleet_client import FOOTPRINT_RADIUS_M, FleetClient
+from omnifleet_core.sim import truth_steps
+from omnifleet_ros.commander_watch import publisher_gid
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env
 
 COLLISION_M = 2 * FOOTPRINT_RADIUS_M
@@ -76,32 +78,21 @@ def wait_restarted(client: FleetClient, launcher: Process, name: str, since: int
     return int(m.group(1))
 
 
-class TruthSteps:
-    """The largest distance between consecutive ground-truth messages of each robot: a world
-    that did not survive a simulator restart shows as a jump. A tick moves a robot 5 mm; a
-    simulator stalled by a busy machine steps at most 0.2 s at once (5 cm at 0.25 m/s)."""
-
-    LIMIT_M = 0.08
+class TruthSteps(truth_steps.TruthSteps):
+    """The jumps in each robot's ground truth (omnifleet_core.sim.truth_steps), heard on the
+    client's node: a world that did not survive a simulator restart shows as one. Each message is
+    judged on its header stamp and its publisher's gid (a restarted simulator is a new one)."""
 
     def __init__(self, client: FleetClient):
         from nav_msgs.msg import Odometry
-        self.last: dict = {}
-        self.reset()
+        super().__init__()
         for name in client.robots:
             client.node.create_subscription(Odometry, f'/{name}/ground_truth',
-                                            lambda m, n=name: self._on(n, m), 100)
+                                            lambda m, info, n=name: self._on(n, m, info), 100)
 
-    def reset(self) -> None:
-        self.max_step_m = 0.0
-        self.where = None
-
-    def _on(self, name: str, msg) -> None:
-        p = msg.pose.pose.position
-        if name in self.last:
-            step = math.hypot(p.x - self.last[name][0], p.y - self.last[name][1])
-            if step > self.max_step_m:
-                self.max_step_m, self.where = step, (name, self.last[name], (p.x, p.y))
-        self.last[name] = (p.x, p.y)
+    def _on(self, name: str, msg, info) -> None:
+        p, stamp = msg.pose.pose.position, msg.header.stamp
+        self.add(name, publisher_gid(info), stamp.sec + stamp.nanosec * 1e-9, p.x, p.y)
 
 
 def wait_still(client: FleetClient, timeout_s: float = 40.0, window_s: float = 1.0,

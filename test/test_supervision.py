@@ -103,10 +103,10 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
     assert_at_goals(client, client.result(handle, 120), again)
     assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
     # The simulated world outlived a simulator restart: no robot jumped between two true poses.
-    assert client.steps.max_step_m < client.steps.LIMIT_M, (client.steps.max_step_m,
-                                                            client.steps.where)
+    assert client.steps.jumps == [], client.steps.jumps
     print(f'{node}: restarted (pid {new_pid}) and ready {restarted_s:.1f} s after the kill; the '
-          f'mission in progress: {outcome}; closest approach {client.min_gap_m:.3f} m')
+          f'mission in progress: {outcome}; closest approach {client.min_gap_m:.3f} m; longest '
+          f'ground-truth step {client.steps.max_step_m:.3f} m')
 
 
 def test_a_localization_killed_mid_mission_resumes_where_the_robot_is():

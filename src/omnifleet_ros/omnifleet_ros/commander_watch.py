@@ -23,6 +23,17 @@ from omnifleet_ros import qos
 HOLD_S = 1.0
 
 
+def publisher_gid(info) -> bytes:
+    """The DDS gid of the publisher of a message, from the MessageInfo rclpy gives a callback that
+    takes two arguments (message, info): what tells two publishers of one topic apart."""
+    gid = info.get('publisher_gid')
+    if gid is None:
+        raise RuntimeError('this rclpy gives no publisher_gid in MessageInfo: cannot tell '
+                           'publishers apart')
+    data = gid['data'] if isinstance(gid, dict) else gid
+    return bytes(data)
+
+
 @dataclass
 class _Event:
     stamp_ns: int       # the publisher's source timestamp
@@ -42,21 +53,12 @@ class CommanderWatch:
                              lambda msg, info, r=r: self._on_cmd(r, msg, info))
 
     def _on_cmd(self, robot: str, msg: Twist, info) -> None:
-        gid = self._gid(info)
+        gid = publisher_gid(info)
         moving = any(abs(v) > 1e-9 for v in (msg.linear.x, msg.linear.y, msg.angular.z))
         self.events[robot].append(_Event(int(info['source_timestamp']), gid, moving))
         if gid not in self._asked:          # a new publisher: look its node up once
             self._asked.add(gid)
             self._learn_names(robot)
-
-    @staticmethod
-    def _gid(info) -> bytes:
-        gid = info.get('publisher_gid')
-        if gid is None:
-            raise RuntimeError('this rclpy gives no publisher_gid in MessageInfo: cannot tell '
-                               'cmd_vel publishers apart')
-        data = gid['data'] if isinstance(gid, dict) else gid
-        return bytes(data)
 
     def _learn_names(self, robot: str) -> None:
         for info in self.node.get_publishers_info_by_topic(f'/{robot}/cmd_vel'):
