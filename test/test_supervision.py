@@ -67,6 +67,7 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
     pid = current_pid(launcher, node)
     os.kill(pid, signal.SIGKILL)
     killed = time.monotonic()
+    client.steps.killed_at(time.time())     # the stamps' clock (ROS time)
     new_pid = wait_restarted(client, launcher, node, since)
     restarted_s = time.monotonic() - killed
     assert new_pid != pid

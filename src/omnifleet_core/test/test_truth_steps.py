@@ -78,3 +78,15 @@ def test_each_robot_is_judged_on_its_own_samples_and_bad_limits_are_refused():
     for bad in (dict(speed_m_s=-1.0), dict(margin_m=math.nan), dict(resume_m=math.inf)):
         with pytest.raises(ValueError):
             TruthSteps(**bad)
+
+
+def test_the_last_samples_of_a_killed_simulator_the_judge_missed_widen_its_allowance():
+    # The judge heard the old simulator until 1.0 s; it was killed at 1.5 s: the robot may have
+    # driven 0.5 s on, unseen (0.19 m at the top speed), before the world was saved.
+    steps = TruthSteps()
+    _drive(steps, 'old', 0.0, 0.0, 1.0)
+    steps.killed_at(1.5)
+    steps.add('robot1', 'new', 4.0, 0.2 + 0.10, 1.0)     # resumed 10 cm on from the last heard
+    assert steps.jumps == []
+    steps.add('robot1', 'newer', 8.0, 0.3 + 0.08 + 0.01, 1.0)  # the kill long before: 8 cm only
+    assert len(steps.jumps) == 1 and 'allowed 0.080 m' in steps.jumps[0], steps.jumps

@@ -14,9 +14,10 @@ simulator gave it and the publisher (DDS writer) it came from, and tells the two
 * from a new writer (a restarted simulator), a step is a jump if it is longer than ``resume_m``:
   the world is gone while no simulator runs, so the stamps' gap (the restart) allows no motion, and
   a restarted simulator resumes the robots where the state file has them (at most 0.1 s of motion
-  before the old one died, 2 cm at 0.2 m/s). The judge hears the old writer until it dies (it
-  spins while the kill is made), so its last sample is the world's last one give or take a few
-  ticks.
+  before the old one died, 2 cm at 0.2 m/s). If the judge missed the old writer's last samples,
+  the motion they covered is unknown: a test that kills the simulator says when
+  (:meth:`TruthSteps.killed_at`), and the allowance grows by the top speed times the time from the
+  last sample heard to the kill (nothing when the judge heard the world up to its end).
 
 ``jumps`` lists each jump found since the last ``reset`` (a line each); ``max_step_m`` and
 ``where`` the longest step, whatever it allowed, for the test's printout.
@@ -52,7 +53,12 @@ class TruthSteps:
         self.margin_m = float(margin_m)
         self.resume_m = float(resume_m)
         self.last: dict[str, _Sample] = {}
+        self.killed_s = -math.inf
         self.reset()
+
+    def killed_at(self, stamp_s: float) -> None:
+        """The simulator was killed at ``stamp_s`` [s, the stamps' clock: ROS time] or before."""
+        self.killed_s = float(stamp_s)
 
     def reset(self) -> None:
         """Forget the jumps and the longest step found so far (not the robots' last samples)."""
@@ -63,7 +69,7 @@ class TruthSteps:
     def allowed_m(self, before: _Sample, after: _Sample) -> float:
         """The longest step from ``before`` to ``after`` that is no jump [m]."""
         if after.writer != before.writer:
-            return self.resume_m
+            return self.resume_m + self.speed_m_s * max(0.0, self.killed_s - before.stamp_s)
         return self.speed_m_s * max(0.0, after.stamp_s - before.stamp_s) + self.margin_m
 
     def add(self, robot: str, writer: Hashable, stamp_s: float, x: float, y: float) -> None:
