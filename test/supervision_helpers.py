@@ -78,6 +78,44 @@ def wait_restarted(client: FleetClient, launcher: Process, name: str, since: int
     return int(m.group(1))
 
 
+#: The statuses (on /diagnostics, 1 Hz) of the two readers of a robot's pose that a FleetMove needs:
+#: the fleet planner's (its liveness verdict) and the navigate server's (it refuses goals on a stale
+#: pose), each with the age of the newest pose it took.
+FLEET_READERS = ('fleet_planner: liveness', 'navigate_server: goal')
+
+
+def wait_fleet_hears(client: FleetClient, names: list[str], timeout_s: float = 60.0,
+                     fresh_s: float = 0.5) -> None:
+    """Wait until, for each robot, the fleet planner and the navigate server each say in a status
+    that arrives after this call that their newest pose is younger than ``fresh_s`` (the planner:
+    and that the robot is responsive): their own readers have the robot's pose stream, not only
+    the test's. Each DDS participant discovers a restarted publisher on its own."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from omnifleet_ros.diagnostics import LEVEL_NAMES, level_value
+    wanted = {f'{n}/{reader}': n for n in names for reader in FLEET_READERS}
+    last: dict[str, str] = {}
+    heard: set[str] = set()
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for s in msg.status:
+            if s.name not in wanted:
+                continue
+            age = next((v.value for v in s.values if v.key == 'pose_age_s'), 'never')
+            level = LEVEL_NAMES.get(level_value(s.level), 'ERROR')
+            last[s.name] = f'{level} {s.message!r}, pose age {age} s'
+            responsive = level == 'OK' or not s.name.endswith(FLEET_READERS[0])
+            if responsive and age != 'never' and float(age) < fresh_s:
+                heard.add(s.name)
+
+    sub = client.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 50)
+    try:
+        client.spin_while_not(lambda: heard >= set(wanted), timeout_s,
+                              lambda: f'a fresh pose of {names} in the statuses {sorted(wanted)} '
+                                      f'(last said: {last})')
+    finally:
+        client.node.destroy_subscription(sub)
+
+
 class TruthSteps(truth_steps.TruthSteps):
     """The jumps in each robot's ground truth (omnifleet_core.sim.truth_steps), heard on the
     client's node: a world that did not survive a simulator restart shows as one. Each message is

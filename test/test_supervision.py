@@ -17,8 +17,8 @@ from action_msgs.msg import GoalStatus
 from fleet_client import FleetClient
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
 from supervision_helpers import (COLLISION_M, TruthSteps, assert_at_goals, cell, current_pid,
-                                 send_until_accepted, wait_moving, wait_restarted, wait_still,
-                                 launched_two_robots)
+                                 launched_two_robots, send_until_accepted, wait_fleet_hears,
+                                 wait_moving, wait_restarted, wait_still)
 
 pytestmark = pytest.mark.timeout(300)
 NAMES = ['robot1', 'robot2']
@@ -87,6 +87,12 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
             return (f'no {pose_topic} after the restart: {heard}; (publishers of the pose, '
                     f'subscribers of wheel_states) per robot: {graph}')
         client.spin_while_not(lambda: all(c >= 25 for c in heard.values()), 60, missing)
+        # And the fleet's readers of it hear it, before the mission is judged and the next one
+        # sent: each participant discovers a restarted publisher on its own (the fleet planner, the
+        # navigate server and a third reader up to 2.4 s apart at load 6), and a navigate server
+        # still without a pose refuses the next FleetMove's goal.
+        wait_fleet_hears(client, names)
+        heard_s = time.monotonic() - killed
     if mission_ends:
         # The mission in progress ends (arrived, or failed / unresponsive with the reason).
         response = client.result(handle, 90)
@@ -105,7 +111,8 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
     assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
     # The simulated world outlived a simulator restart: no robot jumped between two true poses.
     assert client.steps.jumps == [], client.steps.jumps
-    print(f'{node}: restarted (pid {new_pid}) and ready {restarted_s:.1f} s after the kill; the '
+    print(f'{node}: restarted (pid {new_pid}) and ready {restarted_s:.1f} s after the kill'
+          f'{f" (its stream heard by the fleet {heard_s:.1f} s after)" if pose_topic else ""}; the '
           f'mission in progress: {outcome}; closest approach {client.min_gap_m:.3f} m; longest '
           f'ground-truth step {client.steps.max_step_m:.3f} m')
 

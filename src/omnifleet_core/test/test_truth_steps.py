@@ -1,5 +1,6 @@
-"""TruthSteps (omnifleet_core/sim/truth_steps.py): a jump in the ground truth is told from samples the
-judge missed by the simulator's stamps, and a restarted simulator that lost the world is caught."""
+"""TruthSteps (omnifleet_core/sim/truth_steps.py): a jump in the ground truth is told from samples
+the judge missed by the simulator's stamps, and a restarted simulator that lost the world is
+caught."""
 import math
 
 import pytest
@@ -9,8 +10,8 @@ from omnifleet_core.sim.truth_steps import TOP_SPEED_M_S, TruthSteps
 PERIOD_S = 0.02      # the simulator's 50 Hz
 
 
-def _drive(steps: TruthSteps, writer, t0: float, x0: float, duration_s: float, speed_m_s: float = 0.2,
-           missed=None) -> tuple[float, float]:
+def _drive(steps: TruthSteps, writer, t0: float, x0: float, duration_s: float,
+           speed_m_s: float = 0.2, missed=None) -> tuple[float, float]:
     """robot1 driving along x from ``x0`` at ``t0``, one sample a tick, except the ticks whose time
     falls in ``missed`` (start, end) [s]; returns (time, x) after the last tick."""
     t, x = t0, x0

@@ -32,7 +32,8 @@ from omnifleet_core.robot import DEFAULT_ROBOT
 
 #: The plant's top speed [m/s]: every wheel at its no-load speed, along the direction perpendicular
 #: to one wheel's drive axis (the other two carry the motion at cos 30 degrees): 0.39 m/s.
-TOP_SPEED_M_S = DEFAULT_ROBOT.no_load_speed_rad_s * DEFAULT_ROBOT.wheel_radius_m / math.cos(math.pi / 6)
+TOP_SPEED_M_S = (DEFAULT_ROBOT.no_load_speed_rad_s * DEFAULT_ROBOT.wheel_radius_m
+                 / math.cos(math.pi / 6))
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,8 @@ class _Sample:
 class TruthSteps:
     def __init__(self, speed_m_s: float = TOP_SPEED_M_S, margin_m: float = 0.08,
                  resume_m: float = 0.08):
-        for name, value in (('speed_m_s', speed_m_s), ('margin_m', margin_m), ('resume_m', resume_m)):
+        for name, value in (('speed_m_s', speed_m_s), ('margin_m', margin_m),
+                            ('resume_m', resume_m)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f'{name}: must be a finite number >= 0, got {value!r}')
         self.speed_m_s = float(speed_m_s)
@@ -87,5 +89,6 @@ class TruthSteps:
         if step > allowed:
             how = ('a restarted simulator' if sample.writer != before.writer else
                    f'{sample.stamp_s - before.stamp_s:.3f} s apart on the stamps')
-            self.jumps.append(f'{robot} jumped {step:.3f} m (allowed {allowed:.3f} m, {how}) from '
-                              f'({before.x:.3f}, {before.y:.3f}) to ({sample.x:.3f}, {sample.y:.3f})')
+            self.jumps.append(f'{robot} jumped {step:.3f} m (allowed {allowed:.3f} m, {how}) '
+                              f'from ({before.x:.3f}, {before.y:.3f}) '
+                              f'to ({sample.x:.3f}, {sample.y:.3f})')
