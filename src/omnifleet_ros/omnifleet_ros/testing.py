@@ -3,6 +3,10 @@
 Importable without rclpy. Every test gets its own ROS_DOMAIN_ID and discovery limited to this machine.
 Every ``Process`` is also watched for the simulators' collision lines (``new_collision_lines``; the
 pytest plugin omnifleet_ros.pytest_collisions fails a test on any it did not expect).
+``Process.stop`` ends every process the child started as well, whatever their process group (the
+launcher starts each node in a session of its own) and even once the child itself has exited (a
+launcher killed in its start-up leaves its nodes running): each ``Process`` marks its child's
+environment (``OMNIFLEET_TEST_PROCESS``), which every process started from it inherits.
 A domain is claimed with an exclusive lock on a file in the temporary directory, so that test runs in
 parallel on one machine (several checkouts, CI beside a developer) never share one: a shared domain
 would mix two runs' robot1 topics.
@@ -33,6 +37,8 @@ _HELD_MAX = 16
 # Every Process of this interpreter not yet fully checked for collisions (dropped once it has ended
 # and its last lines were checked).
 _PROCESSES: list = []
+MARKER = 'OMNIFLEET_TEST_PROCESS'      # in the environment of a Process's child and its descendants
+_MARKS = itertools.count()
 
 
 def unique_domain_id() -> int:
@@ -73,6 +79,8 @@ class Process:
         self.name = name or Path(args[0]).name
         self.lines: list[str] = []
         self._cond = threading.Condition()
+        self.mark = f'{os.getpid()}.{next(_MARKS)}'
+        env = {**(os.environ if env is None else env), MARKER: self.mark}
         self.proc = subprocess.Popen(args, env=env, cwd=cwd, stdout=subprocess.PIPE,
                                      stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
                                      stderr=subprocess.STDOUT, text=True, bufsize=1,
@@ -133,19 +141,38 @@ class Process:
     def wait(self, timeout_s: float) -> int:
         return self.proc.wait(timeout=timeout_s)
 
+    def descendants(self) -> list[int]:
+        """The live processes started from the child (its environment's mark), the child too."""
+        return marked_processes(self.mark)
+
     def stop(self, timeout_s: float = 5.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL to the process group, each after a grace period."""
+        """SIGINT, then SIGTERM, then SIGKILL, each after a grace period of ``timeout_s`` [s] that
+        ends when nothing is left: to the child's process group while the child runs (a launcher
+        then ends its nodes itself), and to every process started from it that outlives it
+        (:meth:`descendants`), until none is left. Returns the child's exit code."""
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            if self.proc.poll() is not None:
-                break
-            try:
-                os.killpg(self.pid, sig)
-            except ProcessLookupError:
-                break
+            if self.proc.poll() is None:
+                targets = [] if sig != signal.SIGKILL else self.descendants()
+                try:
+                    os.killpg(self.pid, sig)
+                except ProcessLookupError:
+                    pass
+            else:
+                targets = self.descendants()
+                if not targets:
+                    break
+            for pid in targets:
+                try:
+                    os.kill(pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + timeout_s
             try:
                 self.proc.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
                 continue
+            while self.descendants() and time.monotonic() < deadline:
+                time.sleep(0.05)
         self._reader.join(timeout=2.0)
         return self.proc.returncode
 
@@ -154,6 +181,23 @@ class Process:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def marked_processes(mark: str) -> list[int]:
+    """The pids of the live processes (this user's: /proc) whose environment has
+    ``OMNIFLEET_TEST_PROCESS=mark``; zombies have none."""
+    tag = f'\0{MARKER}={mark}\0'.encode()
+    found = []
+    for entry in os.scandir('/proc'):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry.name}/environ', 'rb') as f:
+                if tag in b'\0' + f.read():
+                    found.append(int(entry.name))
+        except OSError:           # ended meanwhile, or another user's
+            continue
+    return found
 
 
 def new_collision_lines() -> list[str]:
