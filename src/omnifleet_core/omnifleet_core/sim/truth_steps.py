@@ -1,9 +1,9 @@
 """Jumps in a robot's ground truth, judged on the simulator's own stamps (no rclpy).
 
 A simulated world that did not survive a simulator restart shows as a jump: the restarted simulator
-puts the robots somewhere they were not. A judge that listens to the ground truth may also miss
-samples (a starved process: the reliable writer keeps only its last 10, 0.2 s at 50 Hz), and a gap
-must not look like a jump. ``TruthSteps`` is fed each message as it arrives, with the stamp the
+puts the robots somewhere they were not. A judge that listens to the ground truth on a loaded
+machine may also miss samples (its reliable writer keeps only its last 10: 0.2 s at 50 Hz), and a
+gap must not look like a jump. ``TruthSteps`` is fed each message as it arrives, with the stamp the
 simulator gave it and the publisher (DDS writer) it came from, and tells the two apart:
 
 * from one writer (one simulator process), a step is a jump if it is longer than the robot can drive
@@ -45,6 +45,8 @@ class _Sample:
 
 
 class TruthSteps:
+    """The jumps in each robot's ground truth, fed message by message (module docstring)."""
+
     def __init__(self, speed_m_s: float = TOP_SPEED_M_S, margin_m: float = 0.08,
                  resume_m: float = 0.08):
         for name, value in (('speed_m_s', speed_m_s), ('margin_m', margin_m),
@@ -68,7 +70,7 @@ class TruthSteps:
         self.max_step_m = 0.0
         self.where: tuple | None = None
 
-    def allowed_m(self, before: _Sample, after: _Sample) -> float:
+    def _allowed_m(self, before: _Sample, after: _Sample) -> float:
         """The longest step from ``before`` to ``after`` that is no jump [m]."""
         if after.writer != before.writer:
             return self.resume_m + self.speed_m_s * max(0.0, self.killed_s - before.stamp_s)
@@ -85,7 +87,7 @@ class TruthSteps:
         step = math.hypot(sample.x - before.x, sample.y - before.y)
         if step > self.max_step_m:
             self.max_step_m, self.where = step, (robot, (before.x, before.y), (sample.x, sample.y))
-        allowed = self.allowed_m(before, sample)
+        allowed = self._allowed_m(before, sample)
         if step > allowed:
             how = ('a restarted simulator' if sample.writer != before.writer else
                    f'{sample.stamp_s - before.stamp_s:.3f} s apart on the stamps')
