@@ -38,8 +38,12 @@ _BAGS: dict[tuple[str, float], dict] = {}
 
 def read_bag(bag_dir: str | Path) -> dict:
     """Per topic, the samples: odometry as [t_ns, x, y, theta], joint states as [t_ns, v1, v2, v3],
-    collisions as [t_ns, {kind, robot, other, col, row, x, y, speed, description}]. A bag is read once
-    per process (cached by path and modification time)."""
+    collisions as [t_ns, {kind, robot, other, col, row, x, y, speed, description}]. Odometry's t_ns
+    is its header stamp (the instant it describes; the recording time where the stamp is zero), in
+    time order: the recorder writes what it receives, which in a 20-robot shift came 2-8 s after
+    the stamp, unevenly across topics, so two robots' poses at one recording time were seconds
+    apart. The others' t_ns is the recording time. A bag is read once per process (cached by path
+    and modification time)."""
     key = (str(Path(bag_dir).resolve()), Path(bag_dir).stat().st_mtime)
     if key not in _BAGS:
         _BAGS.clear()
@@ -57,7 +61,8 @@ def _read_bag(bag_dir: str | Path) -> dict:
             msg = reader.deserialize(raw, connection.msgtype)
             if connection.msgtype == 'nav_msgs/msg/Odometry':
                 p = msg.pose.pose
-                sample = [t_ns, p.position.x, p.position.y, _yaw(p.orientation)]
+                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                sample = [stamp or t_ns, p.position.x, p.position.y, _yaw(p.orientation)]
             elif connection.msgtype == 'sensor_msgs/msg/JointState':
                 sample = [t_ns, *[float(v) for v in msg.velocity[:3]]]
             elif connection.msgtype == 'nav_msgs/msg/Path':
@@ -74,6 +79,9 @@ def _read_bag(bag_dir: str | Path) -> dict:
                                  'origin': (info.origin.position.x, info.origin.position.y),
                                  'data': list(msg.data)}]
             streams.setdefault(connection.topic, []).append(sample)
+    for connection in wanted:
+        if connection.msgtype == 'nav_msgs/msg/Odometry' and connection.topic in streams:
+            streams[connection.topic].sort(key=lambda sample: sample[0])
     return streams
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+import numpy as np
 import pytest
 
 from omnifleet_ros.cli import report as report_cli
@@ -50,3 +51,42 @@ def test_a_dock_is_judged_on_ground_truth(b_pose, verdict):
     if b_pose is not None:
         streams['/robot2/ground_truth'] = [[90, *b_pose], [200, 9.0, 9.0, 0.0]]
     assert docked_on_truth(streams, event) == verdict
+
+
+
+def test_odometry_in_a_bag_is_timed_by_its_stamps(tmp_path):
+    """A recorder that falls behind writes poses seconds after the instant they describe, and
+    unevenly across topics (2-8 s in a 20-robot shift): the report times odometry by its header
+    stamp (the recording time where the stamp is zero), in stamp order."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from omnifleet_ros.report import read_bag
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / 'bag'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection('/robot1/ground_truth', 'nav_msgs/msg/Odometry', typestore=store)
+        for recorded_s, stamp_s, x in ((10, 6, 2.0), (11, 5, 1.0), (12, 0, 3.0)):
+            msg = _odometry(store, stamp_s * 1_000_000_000, x)
+            writer.write(conn, recorded_s * 1_000_000_000,
+                         store.serialize_cdr(msg, 'nav_msgs/msg/Odometry'))
+    samples = read_bag(bag)['/robot1/ground_truth']
+    assert [(s[0], s[1]) for s in samples] == [(5_000_000_000, 1.0), (6_000_000_000, 2.0),
+                                               (12_000_000_000, 3.0)]
+
+
+def _odometry(store, stamp_ns: int, x: float):
+    """A nav_msgs/Odometry of ``store`` at (x, 0) with identity orientation, stamped ``stamp_ns``."""
+    t = store.types
+    vector = t['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)
+    pose = t['geometry_msgs/msg/Pose'](position=t['geometry_msgs/msg/Point'](x=x, y=0.0, z=0.0),
+                                       orientation=t['geometry_msgs/msg/Quaternion'](
+                                           x=0.0, y=0.0, z=0.0, w=1.0))
+    return t['nav_msgs/msg/Odometry'](
+        header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](
+            sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000), frame_id='map'),
+        child_frame_id='base_link',
+        pose=t['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=np.zeros(36)),
+        twist=t['geometry_msgs/msg/TwistWithCovariance'](
+            twist=t['geometry_msgs/msg/Twist'](linear=vector, angular=vector),
+            covariance=np.zeros(36)))
