@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from omnifleet_core.fleet.zones import (BODY_CLEARANCE_M, body_cells, disc_cells, dock_zone,
-                                        intruders, nearest_reachable_spare, path_cells, swept_cells)
+                                        intruders, latched_pair_cells, nearest_reachable_spare,
+                                        path_cells, swept_cells)
 from omnifleet_core.planning import DistanceCache, Grid, parse_movingai_map
 
 GRID = Grid(np.zeros((13, 25), dtype=bool), cell_size_m=0.5)
@@ -32,9 +33,13 @@ def test_a_robot_off_its_cell_centre_takes_the_neighbour_it_overlaps():
     assert body_cells(GRID, x + 0.25 - R - BODY_CLEARANCE_M - 0.01, y, R) == [(8, 8)]
 
 
-def test_a_dock_zone_is_the_line_robot_b_sweeps_to_robot_a():
+def test_a_dock_zone_is_the_line_robot_b_sweeps_to_robot_a_and_the_latched_pairs_cells():
     a, b = centre(8, 8), centre(10, 8)
-    assert dock_zone(GRID, a, b, R) == [(8, 8), (9, 8), (10, 8)]
+    # The latched pair is planned at robot_a's cell's centre and covers (7, 8) too: a robot there
+    # would wall in the pair's carry (the 20-robot shift: robot4 at its pick-up beside robot_a).
+    assert latched_pair_cells(GRID, a, b, R) == [(7, 8), (8, 8), (9, 8)]
+    assert dock_zone(GRID, a, b, R) == [(7, 8), (8, 8), (9, 8), (10, 8)]
+    assert latched_pair_cells(GRID, a, a, R) == [] and latched_pair_cells(GRID, (-5, 0), b, R) == []
     # a diagonal approach sweeps the cells along the diagonal, not the whole box
     zone = dock_zone(GRID, centre(0, 0), centre(3, 3), R)
     assert {(0, 0), (1, 1), (2, 2), (3, 3)} <= set(zone) and (3, 0) not in zone and (0, 3) not in zone
@@ -43,7 +48,7 @@ def test_a_dock_zone_is_the_line_robot_b_sweeps_to_robot_a():
 def test_an_undock_zone_reaches_past_robot_b():
     a = centre(8, 8)
     b = (a[0] + 0.30, a[1])                      # docked: 0.30 m apart
-    assert dock_zone(GRID, a, b, R) == [(8, 8), (9, 8)]
+    assert dock_zone(GRID, a, b, R, undock=True) == [(8, 8), (9, 8)]
     far = (a[0] + 0.40, a[1])                    # robot_b's retreat reaches the next cell
     assert (10, 8) not in dock_zone(GRID, a, far, R)
     assert (10, 8) in dock_zone(GRID, a, far, R, undock=True)

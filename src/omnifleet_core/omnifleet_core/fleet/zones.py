@@ -113,10 +113,36 @@ def body_cells(grid: Grid, x_m: float, y_m: float, radius_m: float) -> list[Cell
 def dock_zone(grid: Grid, a_xy: Sequence[float], b_xy: Sequence[float], radius_m: float,
               undock: bool = False) -> list[Cell]:
     """The cells a dock of robot_b (at ``b_xy``) to robot_a (at ``a_xy``) needs free of other
-    robots: robot_b's body swept from where it stands to robot_a; for an undock (``undock``), on
-    past robot_b's position by :data:`UNDOCK_REACH_M`, where its retreat takes it."""
-    return swept_cells(grid, a_xy, b_xy, radius_m + BODY_CLEARANCE_M,
-                       beyond_m=UNDOCK_REACH_M if undock else 0.0)
+    robots: robot_b's body swept from where it stands to robot_a, and the cells the pair covers
+    once latched (see latched_pair_cells); for an undock (``undock``), robot_b's body swept on past
+    its position by :data:`UNDOCK_REACH_M`, where its retreat takes it."""
+    swept = swept_cells(grid, a_xy, b_xy, radius_m + BODY_CLEARANCE_M,
+                        beyond_m=UNDOCK_REACH_M if undock else 0.0)
+    if undock:
+        return swept
+    return sorted(set(swept).union(latched_pair_cells(grid, a_xy, b_xy, radius_m)))
+
+
+def latched_pair_cells(grid: Grid, a_xy: Sequence[float], b_xy: Sequence[float],
+                       radius_m: float) -> list[Cell]:
+    """The cells the pair of robot_a (at ``a_xy``, which a dock does not move) and robot_b (coming
+    from ``b_xy``) covers once latched (the two discs of ``radius_m`` touching), as the fleet plans
+    a pair (fleet/pairs.py): its reference point, midway between the two, at its cell's centre.
+    On the 0.5 m grid that is robot_a's cell and one neighbour on each side along the pair's axis:
+    a robot standing on the far side of robot_a would wall in the pair's carry. [] if the two
+    positions coincide or robot_a is off the map."""
+    (ax, ay), (bx, by) = (float(a_xy[0]), float(a_xy[1])), (float(b_xy[0]), float(b_xy[1]))
+    length = math.hypot(bx - ax, by - ay)
+    if not (math.isfinite(length) and length > 0.0 and math.isfinite(radius_m)):
+        return []
+    ux, uy = (bx - ax) / length, (by - ay) / length
+    try:
+        ref = grid.world_to_cell(ax + radius_m * ux, ay + radius_m * uy)
+    except ValueError:
+        return []
+    cx, cy = grid.cell_to_world(ref)
+    return swept_cells(grid, (cx - radius_m * ux, cy - radius_m * uy),
+                       (cx + radius_m * ux, cy + radius_m * uy), radius_m)
 
 
 def intruders(zone: Iterable[Cell], bodies: Mapping[str, Iterable[Cell]],
