@@ -427,11 +427,12 @@ class FleetPlanner(Node):
         if a is None or b is None or a.pose is None or b.pose is None:
             return (f'robots: no pose of {robots[0] if a is None or a.pose is None else robots[1]} '
                     f'yet'), []
-        zone = dock_zone(self.grid, (a.pose.x, a.pose.y), (b.pose.x, b.pose.y),
+        pa, pb = self._member_poses(a, b)
+        zone = dock_zone(self.grid, (pa.x, pa.y), (pb.x, pb.y),
                          b.spec.footprint_radius_m, undock=mode is Mode.UNDOCKING)
         if not zone:
-            return (f'robots: {robots[0]} at ({a.pose.x:.2f}, {a.pose.y:.2f}) m and {robots[1]} at '
-                    f'({b.pose.x:.2f}, {b.pose.y:.2f}) m are not both on the map'), []
+            return (f'robots: {robots[0]} at ({pa.x:.2f}, {pa.y:.2f}) m and {robots[1]} at '
+                    f'({pb.x:.2f}, {pb.y:.2f}) m are not both on the map'), []
         own = set(robots) | {n for n, r in self.robots.items() if set(r.spec.members) & set(robots)}
         bodies = {n: self._cells_of(r) for n, r in self.robots.items()
                   if n not in self.latched_in and r.pose is not None}
@@ -444,12 +445,25 @@ class FleetPlanner(Node):
         hit = intruders(zone, bodies, exclude=own)
         reasons = [f'{n} is in the way of {robots[1]} {what} {robots[0]} (it stands in or is planned '
                    f'through {cells})' for n, cells in sorted(hit.items())]
-        walls = [c for c in swept_cells(self.grid, (a.pose.x, a.pose.y), (b.pose.x, b.pose.y),
+        walls = [c for c in swept_cells(self.grid, (pa.x, pa.y), (pb.x, pb.y),
                                         b.spec.footprint_radius_m) if self.grid.blocked[c[1], c[0]]]
         if walls:
             reasons.append(f'the way of {robots[1]} {what} {robots[0]} crosses obstacle cell(s) '
                            f'{walls} of the map; bring {robots[1]} beside {robots[0]} first')
         return ('; '.join(reasons) or None), ([] if reasons else zone)
+
+    def _member_poses(self, a: _Robot, b: _Robot) -> tuple[Pose2D, Pose2D]:
+        """Where robot_a and robot_b stand: while they are latched, where their pair's own pose puts
+        them (the pair's odometry, from all six wheels, is what it drove by; each member's own wheel
+        odometry drifts while the two push each other: 12 cm across one 9 m carry of a 20-robot
+        shift, which made an undock's way cross a rack that it did not cross on ground truth, and
+        the pair stayed docked for good); else their own poses."""
+        pair = self.robots.get(self.latched_in.get(a.spec.name, ''))
+        if pair is not None and pair.body is not None and pair.inbox is not None \
+                and pair.inbox.pose is not None and b.spec.name in pair.spec.members:
+            member_a, member_b = pair.body.member_poses(pair.inbox.pose)
+            return (member_a, member_b) if pair.spec.members[0] == a.spec.name else (member_b, member_a)
+        return a.pose, b.pose
 
     # ----- inputs --------------------------------------------------------------------------------
     def _pair_heartbeats(self) -> None:
