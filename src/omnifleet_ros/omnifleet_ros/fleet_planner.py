@@ -46,8 +46,9 @@ pose too) within discovery_wait_s (20 s) of its start is accepted and planned on
 aborted ROBOT_UNRESPONSIVE naming them at that limit; until then the mission status on
 /diagnostics says 'discovering: ROBOT ... not seen yet', and the log says 'every robot seen (its
 pose and navigate server) T s after start' when discovery is complete.
-Detection margin: the heartbeats are the robot's pose stream (50 Hz from its bridge, 25 Hz from the
-fused localization) and, while it has a goal, its navigate feedback (20 Hz); the verdict is taken at
+Detection margin: the heartbeats are the robot's pose stream (its fleet copy, 10 Hz: the bridge's
+odometry or the fused pose, omnifleet_ros.pose_stream) and, while it has a goal, its navigate
+feedback (20 Hz); the verdict is taken at
 every supervision tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most
 timeout + one tick (1.3 s) after its last message, which leaves 0.7 s of the 2 s goal for delays of
 a busy machine. The poses are taken undeserialized and only when read, the newest at each tick with
@@ -57,12 +58,13 @@ event per message), so that following 100 robots stays cheap and the supervision
 
 Topics: ``/map`` (nav_msgs/OccupancyGrid, transient local), ``/<robot>/plan`` (nav_msgs/Path, map
 frame, stamped with the planned times), ``/fleet/markers`` (visualization_msgs/MarkerArray); in:
-``/<robot>/<pose_topic>`` (nav_msgs/Odometry, a map-aligned frame). ``/diagnostics`` (1 Hz, and at
+``/<robot>/<pose_topic>/fleet`` (nav_msgs/Odometry, a map-aligned frame: the 10 Hz fleet copy of
+the pose the navigate servers follow). ``/diagnostics`` (1 Hz, and at
 once when a verdict changes): each robot's liveness (ERROR while unresponsive) and the mission.
 
 Coupled pairs: ``/fleet/couplings`` (omnifleet_interfaces/Couplings, from dock_coordinator) names the
 docked pairs. While latched, a pair is one agent of the fleet (AgentSpec with its members): goals name
-it (``robot1_robot2``) and go to ``/<pair>/navigate_waypoints``, its pose is ``/<pair>/odom``, it is
+it (``robot1_robot2``) and go to ``/<pair>/navigate_waypoints``, its pose is ``/<pair>/odom/fleet``, it is
 planned on the cells it covers (omnifleet_core.fleet.pairs: its cell and the neighbours its members
 reach), others keep out of them; a goal naming a latched member alone is rejected with the pair's
 name. After the undock both members are single agents again.
@@ -118,6 +120,7 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.params import declare_fleet_layout, describe
 from omnifleet_ros.pose_inbox import PoseInbox
+from omnifleet_ros.pose_stream import fleet_topic
 from omnifleet_ros.robot_modes import (CLAIM_SERVICE, MODES_TOPIC, goal_id_hex,
                                        modes_msg)
 from omnifleet_ros import qos
@@ -286,7 +289,7 @@ class FleetPlanner(Node):
         self.diagnostics = Diagnostics(self, self._statuses)
         self.get_logger().info(
             f'fleet of {len(names)} robot(s) on {self.grid.name} ({self.grid.width} x '
-            f'{self.grid.height} cells of {self.grid.cell_size_m} m), poses from {pose_topic}, '
+            f'{self.grid.height} cells of {self.grid.cell_size_m} m), poses from {pose_topic}/fleet, '
             f'{step:.2f} s per plan step')
 
     # ----- agents --------------------------------------------------------------------------------
@@ -294,11 +297,13 @@ class FleetPlanner(Node):
         robot = _Robot(spec, ActionClient(self, NavigateWaypoints, spec.action_name, **ACTION_QOS),
                        Liveness(timeout_s=self.timeout_s), body=body)
         robot.path_pub = qos.publisher(self, Path, f'/{spec.name}/plan', 'plan')
-        # Every robot's pose (50 Hz odometry or 25 Hz fused), the newest taken when read (each
-        # tick: its arrival time is the liveness time), decoded when used.
+        # Every robot's pose (the 10 Hz fleet copy of its odometry or fused pose,
+        # omnifleet_ros.pose_stream), the newest taken when read (each tick: its arrival time is the
+        # liveness time), decoded when used.
         robot.inbox = PoseInbox(on_message=robot.liveness.on_pose)
+        key = qos.fleet_key(qos.pose_key(spec.pose_topic))
         robot.subscription = robot.inbox.follow(qos.polled_subscription(
-            self, Odometry, spec.pose_topic, qos.pose_key(spec.pose_topic), 'fleet'))
+            self, Odometry, fleet_topic(spec.pose_topic), key, 'fleet'))
         self.robots[spec.name] = robot
         return robot
 

@@ -8,7 +8,9 @@ Topics, per robot (relative to the robot's namespace):
                                                    ``<robot>/base_link``, with the filter's pose
                                                    covariance (x, y, yaw); twist from the encoders;
                                                    ``pose_rate_hz`` (25) a second of filter time,
-                                                   at most one per wheel reading
+                                                   at most one per wheel reading; and its fleet
+                                                   copy localization/pose/fleet (10 Hz,
+                                                   omnifleet_ros.pose_stream)
   odom               in   nav_msgs/Odometry        the bridge's wheel odometry (for map -> odom;
                                                    taken only while /tf has a subscriber)
 And for all its robots together: /tf (20 Hz, one tf2_msgs/TFMessage): map -> <robot>/odom, the
@@ -71,6 +73,7 @@ from omnifleet_ros.cdr import imu_yaw_rate_from_cdr, joint_positions_from_cdr
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.odometry_cdr import OdometryWriter
 from omnifleet_ros.pose_inbox import odometry_pose_from_cdr
+from omnifleet_ros.pose_stream import PosePublisher
 from omnifleet_ros.tf_publishing import (LISTENER_CHECK_S, TF_TOPIC, TransformsWriter,
                                          correction, seconds_to_stamp)
 
@@ -179,7 +182,7 @@ class LocalizationNode(Node):
                     2.0 * math.pi / DEFAULT_ROBOT.counts_per_rev)
                 robot.fed_angles = fed
                 robot.raw_angles = fed + np.array(saved[name]['raw_minus_fed'], dtype=float)
-            robot.pub = qos.publisher(self, Odometry, f'{prefix}{POSE_TOPIC}', 'pose')
+            robot.pub = PosePublisher(self, f'{prefix}{POSE_TOPIC}', 'pose')   # and its fleet copy
             # Raw: each message is read straight from its bytes (omnifleet_ros.cdr).
             qos.subscription(self, JointState, f'{prefix}wheel_states', 'wheel_states', 'localization',
                              lambda data, r=robot: self._on_wheels(r, *joint_positions_from_cdr(data)),
@@ -329,7 +332,8 @@ class LocalizationNode(Node):
             vx, vy, wz = body.x / dt, body.y / dt, body.theta / dt
         robot.last_pose, robot.last_pose_t = pose, t
         robot.pub.publish(robot.writer.serialize_covariance(
-            stamp[0], stamp[1], pose.x, pose.y, pose.theta, vx, vy, wz, f.pose_covariance.tolist()))
+            stamp[0], stamp[1], pose.x, pose.y, pose.theta, vx, vy, wz, f.pose_covariance.tolist()),
+            *stamp)
         now = time.monotonic()
         if now - self._tf_sent >= 1.0 / TF_RATE_HZ:
             self._tf_sent = now

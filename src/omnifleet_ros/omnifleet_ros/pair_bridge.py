@@ -7,7 +7,8 @@
                                                  all six wheels, pre-compensated for the PWM dead zone
   /<pair>/odom     out  nav_msgs/Odometry        the pair's reference point (midway between the
                                                  centres, robot_a's heading), each tick while both
-                                                 members' poses are fresh
+                                                 members' poses are fresh (and its fleet copy
+                                                 /<pair>/odom/fleet, omnifleet_ros.pose_stream)
 
 The pose: with a fused pose topic, the pair pose of the members' fused poses; on odometry only, the
 least-squares fit of the six wheels (both members' wheel_states) for the translation and robot_a's z
@@ -21,7 +22,6 @@ import time
 from typing import Callable
 
 from geometry_msgs.msg import Twist
-from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from omnifleet_core.docking import CoupledBody, GyroBias, PairOdometry, Standstill
@@ -29,6 +29,7 @@ from omnifleet_core.geometry import Pose2D
 from omnifleet_ros import qos
 from omnifleet_ros.cdr import imu_yaw_rate_from_cdr
 from omnifleet_ros.odometry_cdr import OdometryWriter
+from omnifleet_ros.pose_stream import PosePublisher
 
 
 class GyroFeed:
@@ -85,7 +86,7 @@ class PairBridge:
                                      b.wheel_angles or [0.0] * 3, in_radians=True)
         if a.gyro is not None:
             a.gyro.take_rotation()         # what it measured before the latch is not the pair's
-        self.odom_pub = qos.publisher(node, Odometry, f'/{name}/odom', 'odom')
+        self.odom = PosePublisher(node, f'/{name}/odom', 'odom')      # and its fleet copy
         self.odom_writer = OdometryWriter('map' if fused else 'odom', f'{name}/base_link')
         self.cmd_sub = qos.subscription(node, Twist, f'/{name}/cmd_vel', 'cmd_vel', 'bridge',
                                         self._on_cmd, callback_group=callback_group)
@@ -122,8 +123,9 @@ class PairBridge:
         if not (self.fresh(a) and self.fresh(b)):
             return          # no pose of the pair: its navigate server stops it
         stamp, pose = self.node.get_clock().now().to_msg(), self.pose
-        self.odom_pub.publish(self.odom_writer.serialize(
-            stamp.sec, stamp.nanosec, pose.x, pose.y, pose.theta, 0.0, 0.0, 0.0, 1e-6, 1e-6))
+        self.odom.publish(self.odom_writer.serialize(
+            stamp.sec, stamp.nanosec, pose.x, pose.y, pose.theta, 0.0, 0.0, 0.0, 1e-6, 1e-6),
+            stamp.sec, stamp.nanosec)
 
     def stop(self) -> None:
         """Stop forwarding (an undock begins): both members get a zero twist."""
@@ -134,7 +136,7 @@ class PairBridge:
     def destroy(self) -> None:
         self.stop()
         self.node.destroy_subscription(self.cmd_sub)
-        self.node.destroy_publisher(self.odom_pub)
+        self.odom.destroy()
 
     def status_values(self) -> dict:
         values = {'driven': 'yes' if time.monotonic() - self.commanded_s < 1.0 else 'no',

@@ -129,24 +129,33 @@ TOPICS: dict[str, Topic] = {
     'odom': Topic(
         '/{robot}/odom', _STREAM,
         {'localization': Qos(RELIABLE, VOLATILE, 50), 'follower': Qos(RELIABLE, VOLATILE, 10),
-         'fleet': _NEWEST, 'tasks': _NEWEST, 'dock': _NEWEST,
-         'ready': _NEWEST, 'view': Qos(RELIABLE, VOLATILE, 5)},
+         'dock': _NEWEST, 'ready': _NEWEST, 'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The bridge\'s wheel odometry at 50 Hz (also the followed pose with --localization '
             'odom). Reliable as published so that every reader matches (a bag, a tool); readers '
             'keep shallow queues (Nav2\'s guidance, ros-navigation/navigation2#4888), the dock '
-            'coordinator, readiness, the fleet planner and the task dispatcher (which take the '
-            'newest when they read it: pose_inbox.PolledSubscription) only the newest. Deadline 0.5 s offered, the followers\' '
-            'staleness limit; readers request none (the staleness is judged from receive times).'),
+            'coordinator and readiness only the newest. Deadline 0.5 s offered, the followers\' '
+            'staleness limit; readers request none (the staleness is judged from receive times). '
+            'The fleet planner and the task dispatcher follow its fleet copy (odom_fleet).'),
+    'odom_fleet': Topic(
+        '/{robot}/odom/fleet', _STREAM, {'fleet': _NEWEST, 'tasks': _NEWEST},
+        overridable=True,
+        why='The fleet copy of odom (omnifleet_ros.pose_stream): the same messages at 10 Hz of '
+            'their stamps, for the readers that act at 10 Hz or less and take the newest when they '
+            'read it (pose_inbox.PolledSubscription): 100 fewer deliveries a second per robot. '
+            'The fleet names a robot unresponsive 1.2 s after its last one.'),
     'pose': Topic(
         '/{robot}/localization/pose', _STREAM,
-        {'follower': Qos(RELIABLE, VOLATILE, 10), 'fleet': _NEWEST,
-         'tasks': _NEWEST, 'dock': _NEWEST, 'ready': _NEWEST,
+        {'follower': Qos(RELIABLE, VOLATILE, 10), 'dock': _NEWEST, 'ready': _NEWEST,
          'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The followed pose (the localization\'s fused estimate), 25 Hz (pose_rate_hz): like '
-            'odom. The navigate server stops the robot on one older than pose_timeout_s (0.5 s); '
-            'the fleet names a robot unresponsive 1.2 s after its last one.'),
+            'odom. The navigate server stops the robot on one older than pose_timeout_s (0.5 s). '
+            'The fleet planner and the task dispatcher follow its fleet copy (pose_fleet).'),
+    'pose_fleet': Topic(
+        '/{robot}/localization/pose/fleet', _STREAM, {'fleet': _NEWEST, 'tasks': _NEWEST},
+        overridable=True,
+        why='The fleet copy of the fused pose (omnifleet_ros.pose_stream), 10 Hz: like odom_fleet.'),
     'wheel_states': Topic(
         '/{robot}/wheel_states', _STREAM,
         {'localization': _EVERY, 'peer': Qos(RELIABLE, VOLATILE, 10), 'dock': _NEWEST,
@@ -298,6 +307,14 @@ def pose_key(pose_topic: str) -> str:
             return key
     raise ValueError(f'pose_topic: {pose_topic!r} has no QoS in omnifleet_ros/qos.py; a followed pose '
                      f'is odom or localization/pose')
+
+
+def fleet_key(key: str) -> str:
+    """The table key of the fleet copy (omnifleet_ros.pose_stream) of pose topic ``key``."""
+    try:
+        return {'odom': 'odom_fleet', 'pose': 'pose_fleet'}[key]
+    except KeyError:
+        raise ValueError(f'topic {key!r} has no fleet copy (odom and pose have)') from None
 
 
 def rejections_key(action: str) -> str:

@@ -1,5 +1,6 @@
 """The sensor streams of one robot's bridge, built in one place for the simulated and the serial
-bridge: ``odom`` (nav_msgs/Odometry, frame <ns>/odom, child <ns>/base_link), ``wheel_states``
+bridge: ``odom`` (nav_msgs/Odometry, frame <ns>/odom, child <ns>/base_link; and its fleet copy
+``odom/fleet``, omnifleet_ros.pose_stream), ``wheel_states``
 (sensor_msgs/JointState: wheel1..3 angle [rad] and speed [rad/s]) and ``imu`` (sensor_msgs/Imu: the
 gyro's mean yaw rate [rad/s] over the interval since the previous message; no orientation, no
 acceleration). Topics relative to ``prefix`` (a namespace, or '' for the node's own), QoS from
@@ -13,7 +14,6 @@ then, and asks :meth:`listened` before it computes what only a subscriber would 
 """
 from __future__ import annotations
 
-from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu, JointState
 
 from omnifleet_core.description import WHEEL_NAMES
@@ -22,6 +22,7 @@ from omnifleet_core.odometry import encoder_variances
 from omnifleet_ros import qos
 from omnifleet_ros.cdr import MARK_NANOSEC, MARK_SEC, CdrTemplate, marker
 from omnifleet_ros.odometry_cdr import OdometryWriter
+from omnifleet_ros.pose_stream import PosePublisher
 
 
 class RobotStreams:
@@ -30,7 +31,7 @@ class RobotStreams:
     def __init__(self, node, prefix: str, frame: str, track_listeners: bool = False):
         """``frame``: the robot's tf prefix ('robot1/' or '')."""
         self.track_listeners = track_listeners
-        self.odom_pub = qos.publisher(node, Odometry, f'{prefix}odom', 'odom')
+        self.odom = PosePublisher(node, f'{prefix}odom', 'odom')     # and its fleet copy
         self.wheel_pub = qos.publisher(node, JointState, f'{prefix}wheel_states', 'wheel_states')
         self.imu_pub = qos.publisher(node, Imu, f'{prefix}imu', 'imu')
         self._odom = OdometryWriter(f'{frame}odom', f'{frame}base_link')
@@ -49,7 +50,7 @@ class RobotStreams:
         imu.angular_velocity_covariance[8] = marker(1)
         self._imu = CdrTemplate(imu, 2)
         self._listened: dict[int, bool] = {}
-        self.publishers = [self.odom_pub, self.wheel_pub, self.imu_pub]
+        self.publishers = [self.odom.pub, self.odom.fleet_pub, self.wheel_pub, self.imu_pub]
         self.check_listeners()
 
     def watch(self, *publishers) -> None:
@@ -71,12 +72,13 @@ class RobotStreams:
     def odometry(self, stamp, pose: Pose2D, twist, distance_m: float) -> None:
         """Wheel odometry: ``pose`` in the odom frame, ``twist`` (vx, vy [m/s], wz [rad/s]) in the
         body frame, ``distance_m`` travelled so far (the covariance grows with it)."""
-        if not self.listened(self.odom_pub):
+        if not (self.listened(self.odom.pub) or self.listened(self.odom.fleet_pub)):
             return
         var_xy, var_yaw = encoder_variances(distance_m)
-        self.odom_pub.publish(self._odom.serialize(
+        self.odom.publish(self._odom.serialize(
             stamp.sec, stamp.nanosec, float(pose.x), float(pose.y), float(pose.theta),
-            float(twist[0]), float(twist[1]), float(twist[2]), var_xy, var_yaw))
+            float(twist[0]), float(twist[1]), float(twist[2]), var_xy, var_yaw),
+            stamp.sec, stamp.nanosec)
 
     def wheels(self, stamp, angles_rad, speeds_rad_s) -> None:
         if not self.listened(self.wheel_pub):

@@ -71,6 +71,7 @@ from omnifleet_ros.msg_yaml import goal_fingerprint
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.params import declare_fleet_layout, describe
 from omnifleet_ros.pose_inbox import PoseInbox
+from omnifleet_ros.pose_stream import fleet_topic
 from omnifleet_ros import qos
 from omnifleet_ros.qos import ACTION_QOS
 from omnifleet_ros.robot_modes import MODES_TOPIC, goal_id_hex, modes_from_msg
@@ -146,7 +147,8 @@ class TaskDispatcher(Node):
         for name in self.names:
             self.inboxes[name] = PoseInbox()      # the newest pose, taken when read
             self.inboxes[name].follow(qos.polled_subscription(
-                self, Odometry, f'/{name}/{pose_topic}', qos.pose_key(pose_topic), 'tasks'))
+                self, Odometry, fleet_topic(f'/{name}/{pose_topic}'),
+                qos.fleet_key(qos.pose_key(pose_topic)), 'tasks'))
         qos.subscription(self, RobotModes, MODES_TOPIC, 'robot_modes', 'tasks', self._on_modes)
         qos.subscription(self, GoalRejection, '/fleet/move/rejections', 'fleet_rejections', 'client',
                          self._on_move_rejection)
@@ -164,7 +166,7 @@ class TaskDispatcher(Node):
         self.create_timer(1.0 / rate, self._tick)
         self._publish_queue(force=True)
         self.get_logger().info(f'tasks for {len(self.names)} robot(s) on {self.grid.name}, allocator '
-                               f'{allocator}, poses from {pose_topic}')
+                               f'{allocator}, poses from {pose_topic}/fleet')
 
     # ----- inputs --------------------------------------------------------------------------------
     def _on_modes(self, msg: RobotModes) -> None:

@@ -10,6 +10,7 @@ would mix two runs' robot1 topics.
 from __future__ import annotations
 
 import collections
+import contextlib
 import fcntl
 import itertools
 import os
@@ -52,6 +53,24 @@ def unique_domain_id() -> int:
         return domain
     raise RuntimeError(f'every ROS domain id in {_DOMAIN_POOL.start}..{_DOMAIN_POOL.stop - 1} is held '
                        'by another test process on this machine')
+
+
+@contextlib.contextmanager
+def dds_node(name: str):
+    """(node, executor): a node in an rclpy context of its own on a domain no other test holds,
+    spun by a SingleThreadedExecutor of that context; the context is shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    context = Context()
+    rclpy.init(context=context, domain_id=unique_domain_id())
+    try:
+        node = rclpy.create_node(name, context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        yield node, executor
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def ros_env(domain_id: int, **extra: str) -> dict:
