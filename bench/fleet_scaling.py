@@ -84,6 +84,23 @@ print(json.dumps(out))
 '''
 
 
+REFERENCE_LOOP_N = 1_000_000   # iterations of the reference loop
+
+
+def reference_cpu_ms(repeats: int = 5) -> float:
+    """CPU time [ms] of a fixed pure-Python loop, the median of ``repeats``: how fast this (shared,
+    virtual) machine runs the same work at the moment. Rows of different runs compare only in its
+    light: the same code takes more CPU when the host is slower, whatever the load average says."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        s = 0
+        for i in range(REFERENCE_LOOP_N):
+            s += i * i % 7
+        times.append(1000.0 * (time.process_time() - t0))
+    return statistics.median(times)
+
+
 def pct(values, q):
     v = sorted(values)
     return v[min(len(v) - 1, int(round(q * (len(v) - 1))))] if v else math.nan
@@ -336,19 +353,24 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
     return row
 
 
+def _reference(row: dict) -> str:
+    return f'{row["reference_ms"]:.0f}' if 'reference_ms' in row else '-'
+
+
 def table(rows: list[dict]) -> str:
     head = ('| executor | localization | bridge rate [Hz] | robots | processes | '
             'load avg start / end | '
             'control rate mean / min of sampled [Hz] | '
             'cmd_vel period p50 / p99 / max [ms] | idle loop p99 / max [ms] | CPU [% of one core] | '
-            'CPU by process kind [%] | FleetMove -> first wheel motion, 3 goals [ms] | real time |\n'
-            '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n')
+            'CPU by process kind [%] | reference loop [ms CPU] | '
+            'FleetMove -> first wheel motion, 3 goals [ms] | real time |\n'
+            '| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n')
     lines = []
     for r in rows:
         if 'error' in r:
             lines.append(f'| {r["executor"]} | {r.get("localization", "")} | '
                          f'{r.get("bridge_hz", 50):g} | {r["robots"]} | - | '
-                         f'failed: {r["error"]} | | | | | | | no |')
+                         f'failed: {r["error"]} | | | | | | {_reference(r)} | | no |')
             continue
         lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
         if r.get('fleet_goal_failures'):
@@ -364,7 +386,8 @@ def table(rows: list[dict]) -> str:
             f'{r["processes"]} | '
             f'{r["load_start"]:.1f} / {r["load_end"]:.1f} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
-            f'{r["idle_p99_ms"]:.1f} / {r["idle_max_ms"]:.1f} | {r["cpu_pct"]:.0f} | {kinds} | {lat} | '
+            f'{r["idle_p99_ms"]:.1f} / {r["idle_max_ms"]:.1f} | {r["cpu_pct"]:.0f} | {kinds} | '
+            f'{_reference(r)} | {lat} | '
             f'{verdict} |')
     return head + '\n'.join(lines) + '\n'
 
@@ -413,7 +436,11 @@ def section(rows: list[dict], runs4: list[tuple], command: str, started_utc: str
             'drops its action clients, so the navigate feedback goes to the fleet planner only, '
             'as in operation). Idle loop: a plain Python 20 Hz sleep loop in its own process '
             'during the same window. CPU: user+system time of the launched processes over the '
-            'window (200 % = both cores), then split by process kind. Real time: mean rate '
+            'window (200 % = both cores), then split by process kind. Reference loop: the CPU '
+            f'time of {REFERENCE_LOOP_N:,} iterations of a fixed pure-Python loop (median of 5) in '
+            'the benchmark\'s process just before the row\'s launch: the same fleet takes more CPU '
+            'when this shared virtual machine runs slower, and the load average does not show it; '
+            'compare rows of different runs only with it. Real time: mean rate '
             '>= 19 Hz and p99 period <= idle p99 + 25 ms, and no load goal ended before the end '
             'of the window (the navigate servers\' log: how many, and the first reason). '
             'Latency: FleetMove of robot1 one cell, '
@@ -449,12 +476,14 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for executor, n, localization, bridge_hz in runs4:
         t0 = time.monotonic()
+        reference_ms = reference_cpu_ms()      # the machine's speed, before the launch loads it
         try:
             row = run_one(executor, n, args.window, localization, bridge_hz)
         except (RuntimeError, TimeoutError) as exc:
             print(f'{executor}:{n}:{localization}: {exc}', flush=True)     # every reason, in full
             row = {'executor': executor, 'robots': n, 'localization': localization,
                    'bridge_hz': bridge_hz, 'error': str(exc).splitlines()[0][:120]}
+        row['reference_ms'] = reference_ms
         rows.append(row)
         print(json.dumps(row), f'({time.monotonic() - t0:.0f} s)', flush=True)
     body = section(rows, runs4, command_line(args), started,

@@ -21,7 +21,8 @@ def _row(executor, n, localization, real_time, rate=19.9):
             'processes': 4, 'load_start': 1.2, 'load_end': 1.4, 'rate_hz': rate, 'rate_min_hz': rate - 0.1,
             'p50_ms': 50.0, 'p99_ms': 61.5, 'max_ms': 70.25, 'idle_p99_ms': 51.0, 'idle_max_ms': 52.0,
             'cpu_pct': 80.0, 'cpu_by_kind': {'mock_bridge': 30.0, 'navigate_server': 50.0},
-            'latency_s': [0.049, 0.047, 0.050], 'fleet_goal_failures': [], 'real_time': real_time}
+            'latency_s': [0.049, 0.047, 0.050], 'fleet_goal_failures': [], 'real_time': real_time,
+            'reference_ms': 48.4}
 
 
 def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
@@ -32,7 +33,7 @@ def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
     runs4 = [('events', 6, 'odom', 50.0), ('events', 12, 'odom', 50.0), ('events', 6, 'fused', 50.0)]
     rows = [_row('events', 6, 'odom', True), _row('events', 12, 'odom', False, rate=17.5),
             {'executor': 'events', 'robots': 6, 'localization': 'fused', 'bridge_hz': 50.0,
-             'error': 'FleetMove goal rejected'}]
+             'error': 'FleetMove goal rejected', 'reference_ms': 61.6}]
     args = argparse.Namespace(runs='events:6:odom,events:12:odom,events:6:fused', robots='10,25,50',
                               executors='default,events', window=5.0, localization='fused')
     command = fleet_scaling.command_line(args)
@@ -50,8 +51,11 @@ def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
     lines = [line for line in section.splitlines() if line.startswith('| events |')]
     assert len(lines) == 3, section
     assert lines[0].startswith('| events | odom | 50 | 6 | 4 | 1.2 / 1.4 | 19.90 / 19.80 | 50.0 / 61.5 / 70.2 |')
-    assert lines[0].endswith('| 49 / 47 / 50 | yes |') and lines[1].endswith('| no |')
-    assert 'failed: FleetMove goal rejected' in lines[2]
+    assert lines[0].endswith('| 48 | 49 / 47 / 50 | yes |') and lines[1].endswith('| no |')
+    assert 'failed: FleetMove goal rejected' in lines[2] and lines[2].endswith('| 62 | | no |')
+    header = section.split('\n| events |')[0].splitlines()[-2:]
+    assert all(line.count('|') == lines[0].count('|') for line in header + lines), section
+    assert 'Reference loop: the CPU time of 1,000,000 iterations' in section
     # The summary: the largest real-time fleet per configuration, from these rows only.
     assert ('Largest fleet in real time: events executor, odom localization, bridges at 50 Hz: 6 of '
             '[6, 12]; events executor, fused localization, bridges at 50 Hz: none of [6].') in section
