@@ -464,14 +464,14 @@ class TaskDispatcher(Node):
                                                f'{run.rejections} times: {reason}', now)
                         return
         kind, payload = run.steps[run.index]
-        if kind in ('carry', 'dock', 'undock'):
+        if run.clear_failures >= CLEAR_TRIES:
+            room = Clearance()  # they cannot get out of the way: the step goes (and fails) without
+        elif kind in ('carry', 'dock', 'undock'):
             room = self._in_the_way(task, kind)
         elif kind == 'move' and WALLED_IN in run.last_reason:
             room = self._in_the_way(task, kind, payload)
         else:
             room = Clearance()
-        if run.clear_failures >= CLEAR_TRIES:
-            room = Clearance()  # they cannot get out of the way: the step goes (and fails) without
         along = {name: self._where(name) for name in room.along}
         if room.aside:          # robots standing on the way: moved aside first, in a move of their own
             kind, payload = 'clear', {**room.aside, **along}
