@@ -679,3 +679,32 @@ def test_a_goal_walled_off_by_robots_outside_the_plan_says_so_and_is_transient()
     m = mission_for(walled, [centre(walled, 0, 0)], [centre(walled, 4, 0)])
     m.static_blocked = {(1, 0)}
     assert m.plan(0.0).startswith('robot1: goal unreachable from the start')
+
+
+def test_a_robot_sent_back_to_centre_completes_nothing_before_it_gets_there():
+    """Robot 1 leads down the corridor, robot 2 follows into the cell robot 1 leaves. Robot 1 stops
+    (its goal aborted for want of a pose) 0.10 m short of its next cell, its last poses unheard; its
+    goal is sent again from off-centre, so it first drives back to the centre of the cell it left,
+    which is robot 2's next cell. Robot 1's next poses (near its next cell) must not complete its move
+    and release robot 2 into that cell while robot 1 drives back into it (on DDS: the supervision
+    test's bridge kill, robots 0.30 m apart on ground truth)."""
+    starts = [centre(CORRIDOR, 2, 1), centre(CORRIDOR, 3, 1)]
+    goals = [centre(CORRIDOR, 0, 1), centre(CORRIDOR, 1, 1)]
+    m = mission_for(CORRIDOR, starts, goals)
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, starts)
+    stop_x = centre(CORRIDOR, 1, 1).x + 0.10
+    while fleet.pose[0].x > stop_x:
+        if fleet.pose[0].x < stop_x + 0.15:
+            fleet.deaf.add(0)           # its last poses before the stop are not heard
+        fleet.tick()
+        assert fleet.t < 30
+    seq = fleet.goal[0][0]
+    fleet.goal[0] = None                # stopped where it stands
+    fleet.deaf.clear()
+    assert m.state.completed[0] == 0
+    m.on_goal_result(0, seq, False, 'no pose for 0.51 s', transient=True)
+    m.on_fresh_pose(0)
+    fleet.run()
+    assert m.error() == (MissionError.NONE, '')
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M, fleet.min_gap_m

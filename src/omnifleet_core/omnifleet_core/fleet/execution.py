@@ -175,6 +175,7 @@ class _Agent:
     unanswered_since_s: float = math.nan   # the first send of the goals still unanswered
     unanswered_sends: int = 0     # goals sent since the last answer
     retired: bool = False         # handed to another commander (see FleetExecution.retire)
+    centring: Cell | None = None  # its running goal first takes it back to this cell's centre
 
     @property
     def lost(self) -> bool:
@@ -287,6 +288,7 @@ class FleetExecution:
         for a in self.agents:
             a.dispatched = -1
             a.sent_through = 0
+            a.centring = None
             # Action indices are per plan: what a goal sent under the old one covered means nothing
             # now (its result still ends the goal; the poses complete the new plan's actions).
             a.seq_through.clear()
@@ -544,10 +546,18 @@ class FleetExecution:
         a.pose = pose
         if self.state is None or a.rejoin_pending:
             return
+        r = self.params.arrive_radius_m
+        if a.centring is not None:
+            # Its goal takes it back to the centre of the cell it left first (a goal sent again, or
+            # after a re-plan, from off-centre): a robot that stopped near its next cell drives back
+            # through the cells behind it, so no action is complete before it has been there.
+            cx, cy = self.grid.cell_to_world(a.centring)
+            if math.hypot(pose.x - cx, pose.y - cy) >= r:
+                return
+            a.centring = None
         k = self.state.completed[i]
         limit = max(a.dispatched, 0)
         acts = self.graph.actions[i]
-        r = self.params.arrive_radius_m
         while k < limit:
             cx, cy = self.grid.cell_to_world(acts[k].goal)
             if math.hypot(pose.x - cx, pose.y - cy) >= r:
@@ -598,6 +608,7 @@ class FleetExecution:
         a.answered = True
         a.unanswered_sends = 0
         if succeeded:
+            a.centring = None
             through = a.seq_through.get(seq, 0)
             if self.state is not None and through > self.state.completed[i]:
                 self.state.complete(i, through)
@@ -796,9 +807,11 @@ class FleetExecution:
         step = self.params.step_duration_s
         first = a.dispatched < 0 and k0 == 0
         sx, sy = self.grid.cell_to_world(self.state.cell(i))
+        a.centring = None
         if (first and self._off_centre(i)) or k0 == through:
             waypoints.append((sx, sy, a.heading_rad))
             times.append(0.0)
+            a.centring = self.state.cell(i) if k0 < through else None
         for k in range(k0, through):
             cx, cy = self.grid.cell_to_world(acts[k].goal)
             waypoints.append((cx, cy, a.heading_rad))
