@@ -29,7 +29,10 @@ from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_do
 from omnifleet_ros.commander_watch import CommanderWatch
 from fleet_client import FleetClient
 
-pytestmark = pytest.mark.timeout(600)
+# The tests are one story on one launched fleet (docked, carried, merged, undocked): a re-run of one
+# would start from where the story went on, not from its own start, and fail for that (CI once showed
+# 'no docked pair' on a re-run, the first failure lost), so none is re-run.
+pytestmark = [pytest.mark.timeout(600), pytest.mark.flaky(reruns=0)]
 DEG = math.pi / 180
 ROBOTS = ['robot1', 'robot2', 'robot3']
 PAIR = 'robot1_robot2'
