@@ -20,6 +20,8 @@ Units and frames:
 * Odometry updates (:class:`DriverUpdate`), delivered to the ``on_update`` callback given at
   :meth:`RobotDriver.start`: one per odometry sample (a STATE frame at 100 Hz over serial; each world
   step in simulation), from the driver's thread (serial) or from whoever steps the world (simulation).
+* :meth:`RobotDriver.reseed_odometry`: the odometry goes on from a given pose (odom frame), its
+  counts baseline kept (omnifleet_core.odometry: ``WheelOdometry.reseed``); the next update reports it.
 * :attr:`RobotDriver.link_state`: ``LinkState`` of protocol/host_link.py (a simulated robot's link is
   always OK).
 """
@@ -73,6 +75,9 @@ class RobotDriver(Protocol):
 
     def set_latch(self, engage: bool) -> bool:
         """Engage (arm) or release the docking latch; False if it cannot be commanded now."""
+
+    def reseed_odometry(self, pose: Pose2D) -> Pose2D:
+        """The odometry goes on from ``pose`` (odom frame); returns the pose it replaced."""
 
     @property
     def link_state(self) -> LinkState:

@@ -48,6 +48,12 @@ def test_sim_driver_odometry_gyro_and_latch_follow_the_world():
     assert last.latch_engaged is False
     assert driver.set_latch(True) and world.latches[0].armed
     assert driver.set_latch(False) and not world.latches[0].armed
+    # A re-seed: the next update reports the seed, carried on by the motion since the last sample.
+    seed = Pose2D(last.pose.x + 0.05, last.pose.y - 0.03, last.pose.theta + 0.1)
+    assert driver.reseed_odometry(seed) == last.pose
+    world.step(0.02)
+    after = driver.sample(0.02)
+    assert after.pose.distance_to(seed.compose(world.true_pose(0).relative_to(truth))) < 1e-6
     # The command holds for command_timeout_s of real time, then the wheels stop.
     driver.expire(driver.last_command_s + 0.4)
     assert any(abs(w) > 0 for w in world.plant.commanded[0])
@@ -149,6 +155,12 @@ def test_serial_driver_over_a_pty_against_the_firmware(tmp_path):
         assert moved_true > 0.08
         assert _moved(Pose2D(1.0, 2.0, 0.5), last.pose) == pytest.approx(moved_true, abs=0.005)
         assert (last.pose.theta - 0.5) == pytest.approx(truth.theta - start_true.theta, abs=0.01)
+        # A re-seed (on the link thread's lock): the next STATE frames report it, the robot at rest.
+        seed = Pose2D(last.pose.x - 0.04, last.pose.y + 0.02, last.pose.theta - 0.05)
+        driver.reseed_odometry(seed)
+        seen = len(got)
+        assert _wait(lambda: len(got) > seen + 2, 5)
+        assert got[-1].pose.distance_to(seed) < 0.002 and abs(got[-1].pose.theta - seed.theta) < 0.002
         assert any(abs(u.gyro_z_rad_s - TWIST[2]) < 0.03 for u in got)
         assert all(u.gyro_period_s >= 0 for u in got) and sum(u.gyro_period_s for u in got) > 1.5
         assert 0 <= time.monotonic() - last.host_time_s < 1.0

@@ -8,7 +8,8 @@ from hypothesis import strategies as st
 
 from omnifleet_core.geometry import Pose2D, integrate_body_displacement, wrap_angle
 from omnifleet_core.kinematics import inverse_kinematics
-from omnifleet_core.odometry import WheelOdometry, wrap_count_delta
+from omnifleet_core.odometry import (MAX_SEED_JUMP_M, WheelOdometry, check_odometry_seed,
+                                    wrap_count_delta)
 from omnifleet_core.robot import RobotParams
 from omnifleet_core.sim import Plant
 
@@ -97,6 +98,60 @@ def test_reset_rebaselines():
     assert odo.pose == Pose2D(1.0, 2.0, 0.5)
     with pytest.raises(ValueError, match='3 encoder counts'):
         odo.update([1, 2])
+
+
+def test_a_reseed_keeps_the_counts_baseline_so_the_motion_after_it_goes_on_from_the_seed():
+    plant = Plant(profile='ideal')
+    odo, reference = WheelOdometry(P), WheelOdometry(P)
+    for o in (odo, reference):
+        o.update(plant.encoder_counts())
+    plant.command(inverse_kinematics(0.1, 0.0, 0.2, P))
+    for k in range(40):                      # 2 s; re-seeded halfway, between two updates
+        plant.step(0.05)
+        if k == 20:
+            drifted = odo.pose
+            seed = Pose2D(drifted.x + 0.12, drifted.y - 0.05, drifted.theta + 0.1)
+            assert odo.reseed(seed) == drifted
+            assert odo.pose == seed
+            at_seed = reference.pose
+        for o in (odo, reference):
+            o.update(plant.encoder_counts(), 0.05)
+    # The motion after the re-seed (its last 19 updates and the one it came before) is the
+    # reference's motion over the same counts, composed on the seed: nothing lost, nothing added.
+    moved = reference.pose.relative_to(at_seed)
+    expected = seed.compose(moved)
+    assert odo.pose.x == pytest.approx(expected.x, abs=1e-9)
+    assert odo.pose.y == pytest.approx(expected.y, abs=1e-9)
+    assert odo.pose.theta == pytest.approx(expected.theta, abs=1e-9)
+    assert odo.distance_m == pytest.approx(reference.distance_m)
+
+
+Q0 = (0.0, 0.0, 0.0, 1.0)             # yaw 0
+
+
+@pytest.mark.parametrize('position, quaternion, frame, why', [
+    ((math.nan, 2.0), Q0, 'robot1/odom', 'not a finite pose'),
+    ((1.0, math.inf), Q0, 'robot1/odom', 'not a finite pose'),
+    ((1.0, 2.0), (0.0, 0.0, math.nan, 1.0), 'robot1/odom', 'not a finite pose'),
+    ((1e308, 2.0), Q0, 'robot1/odom', 'a re-seed corrects drift'),
+    ((1.0 + MAX_SEED_JUMP_M * 1.01, 2.0), Q0, 'robot1/odom', 'a re-seed corrects drift'),
+    ((1.0, 2.0), Q0, 'robot2/odom', "is not this odometry's frame 'robot1/odom'"),
+    ((1.0, 2.0), Q0, 'map', "is not this odometry's frame"),
+    ((1.0, 2.0), (0.0, 0.0, 0.0, 0.0), 'robot1/odom', 'not a unit quaternion'),
+    ((1.0, 2.0), (0.0, 0.0, 0.0, 2.0), 'robot1/odom', 'not a unit quaternion'),
+    ((1.0, 2.0), (math.sin(0.1), 0.0, 0.0, math.cos(0.1)), 'robot1/odom', 'not a rotation about z'),
+])
+def test_a_malformed_reseed_is_refused_with_its_reason(position, quaternion, frame, why):
+    reason = check_odometry_seed(position, quaternion, frame, 'robot1/odom', Pose2D(1.0, 2.0, 0.0))
+    assert reason is not None and why in reason, reason
+
+
+def test_a_reseed_within_the_drift_bound_is_taken_but_not_before_any_odometry():
+    q = (0.0, 0.0, math.sin(0.3), math.cos(0.3))
+    assert check_odometry_seed((1.1, 1.9), q, 'robot1/odom', 'robot1/odom', Pose2D(1.0, 2.0, 0.0)) is None
+    assert check_odometry_seed((1.0 + 0.99 * MAX_SEED_JUMP_M, 2.0), q, 'robot1/odom', 'robot1/odom',
+                               Pose2D(1.0, 2.0, 0.0)) is None
+    assert 'no odometry yet' in check_odometry_seed((1.0, 2.0), q, 'robot1/odom', 'robot1/odom', None)
 
 
 def test_forward_speed_sign_convention():

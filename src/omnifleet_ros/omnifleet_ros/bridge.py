@@ -23,6 +23,14 @@ namespace):
                                                   nominal gyro)
 All three are stamped with the time the readings were taken (a serial MCU's clock mapped to the
 host's; the simulated world's clock).
+  set_odometry  in   geometry_msgs/PoseWithCovarianceStamped  a re-seed of the odometry: it goes on
+                                                  from this pose (frame <ns>/odom; the counts baseline
+                                                  kept, the covariance not used), e.g. the dock
+                                                  coordinator's at an undock (docs/commanders.md); one
+                                                  that is not finite, not in this robot's odom frame,
+                                                  not a rotation about z, or more than 1 m from the
+                                                  odometry (omnifleet_core.odometry) is refused with
+                                                  a logged reason and counted (WARN in the diagnostics)
   latch         srv  std_srvs/SetBool             docking latch: true = engage (arm), false = release;
                                                   fails while the driver cannot command the robot
   latch_engaged out  std_msgs/Bool                the latch switch (never the actuator's state), on
@@ -54,7 +62,7 @@ import threading
 import time
 
 import rclpy
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -64,10 +72,11 @@ from std_srvs.srv import SetBool
 from omnifleet_core.driver import DriverUpdate, LinkState, RobotDriver
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.kinematics import inverse_kinematics
+from omnifleet_core.odometry import check_odometry_seed
 from omnifleet_core.robot import RobotParams
 from omnifleet_ros import qos
 from omnifleet_ros.cdr import twist_from_cdr
-from omnifleet_ros.conversions import frame_prefix
+from omnifleet_ros.conversions import frame_prefix, quaternion_to_yaw
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.robot_streams import RobotStreams
@@ -107,8 +116,14 @@ class RobotBridge:
         qos.subscription(node, Twist, f'{prefix}cmd_vel', 'cmd_vel', 'bridge',
                          lambda data: self.on_cmd_vel(twist_from_cdr(data)), raw=True)
         node.create_service(SetBool, f'{prefix}latch', self._on_latch)
+        self.odom_frame = f'{frame}odom'
+        qos.subscription(node, PoseWithCovarianceStamped, f'{prefix}set_odometry', 'set_odometry',
+                         'bridge', self.on_set_odometry)
+        self.pose: Pose2D | None = None           # the odometry as last published
         self.bad_cmd_vel = 0
         self._bad_reported = 0
+        self.bad_seeds = 0
+        self._bad_seeds_reported = 0
         self.engaged: bool | None = None          # the latch switch, as last published
         self._gyro_angle = 0.0                    # rad, integrated since the last imu message
         self._gyro_period = 0.0                   # s
@@ -125,6 +140,24 @@ class RobotBridge:
                                            throttle_duration_sec=1.0)
             return
         self.driver.set_wheel_speeds(inverse_kinematics(*v, self.params))   # saturated by the driver
+
+    def on_set_odometry(self, msg: PoseWithCovarianceStamped) -> None:
+        """A re-seed of the odometry (module docstring), taken or refused with a logged reason."""
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        reason = check_odometry_seed((p.x, p.y), (q.x, q.y, q.z, q.w), msg.header.frame_id,
+                                     self.odom_frame, self.pose)
+        log = self.node.get_logger()
+        if reason is not None:
+            self.bad_seeds += 1
+            log.warning(f'{self.robot}: refused a re-seed of its odometry ({self.bad_seeds} so far): '
+                        f'{reason}')
+            return
+        seed = Pose2D(p.x, p.y, quaternion_to_yaw(q))
+        before = self.driver.reseed_odometry(seed)
+        log.info(f'{self.robot}: odometry re-seeded at ({seed.x:.4f}, {seed.y:.4f}, '
+                 f'{seed.theta:.4f}) from ({before.x:.4f}, {before.y:.4f}, {before.theta:.4f}): '
+                 f'moved {before.distance_to(seed) * 1000:.1f} mm, '
+                 f'{math.degrees(math.remainder(seed.theta - before.theta, math.tau)):+.2f} deg')
 
     def _on_latch(self, request, response):
         engage = bool(request.data)
@@ -155,6 +188,7 @@ class RobotBridge:
                 return False
             self._last_publish_s = now
         streams = self.streams
+        self.pose = u.pose
         streams.odometry(stamp, u.pose, u.twist, u.distance_m)
         streams.wheels(stamp, u.wheel_angles_rad, u.wheel_speeds_rad_s)
         if self._gyro_period > 0:
@@ -171,11 +205,15 @@ class RobotBridge:
         state = self.driver.link_state
         level, message = _LEVEL[state], f'{_MESSAGE[state]} ({self.driver.describe()})'
         dropped, self._bad_reported = self.bad_cmd_vel - self._bad_reported, self.bad_cmd_vel
+        refused, self._bad_seeds_reported = self.bad_seeds - self._bad_seeds_reported, self.bad_seeds
         if dropped and level == OK:
             level, message = WARN, f'dropped {dropped} non-finite cmd_vel ({self.driver.describe()})'
+        elif refused and level == OK:
+            level, message = WARN, (f'refused {refused} re-seed(s) of the odometry '
+                                    f'({self.driver.describe()})')
         return status(self.node, 'bridge', 'link', level, message, self.robot,
                       {'driver': self.driver.kind, 'bad_cmd_vel': self.bad_cmd_vel,
-                       **self.driver.diagnostic_values()})
+                       'bad_seeds': self.bad_seeds, **self.driver.diagnostic_values()})
 
 
 class Bridge(Node):

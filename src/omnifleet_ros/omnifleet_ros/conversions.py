@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from geometry_msgs.msg import Quaternion
+from geometry_msgs.msg import PoseWithCovarianceStamped, Quaternion
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.msg import Waypoint
 
@@ -24,6 +24,17 @@ def quaternion_to_yaw(q: Quaternion) -> float:
 def odometry_to_pose(msg: Odometry) -> Pose2D:
     p = msg.pose.pose
     return Pose2D(p.position.x, p.position.y, quaternion_to_yaw(p.orientation))
+
+
+def odometry_seed(frame_id: str, pose: Pose2D, stamp) -> PoseWithCovarianceStamped:
+    """A re-seed of a bridge's odometry (its ``set_odometry``): ``pose`` in frame ``frame_id`` (the
+    robot's ``<robot>/odom``), stamped ``stamp``; no covariance (the bridge does not use one)."""
+    msg = PoseWithCovarianceStamped()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose.x), float(pose.y)
+    msg.pose.pose.orientation = yaw_to_quaternion(float(pose.theta))
+    return msg
 
 
 def waypoint_to_pose(w: Waypoint) -> Pose2D:

@@ -36,6 +36,14 @@ Goals are validated in the goal callback; the reason of a rejection is published
 <action>/rejections (omnifleet_interfaces/GoalRejection). Parameters: see ``__init__``.
 The fleet planner (if running) plans a latched pair as one agent (it follows /fleet/couplings).
 
+Undock on odometry poses (``pose_topic`` is ``odom_topic``): once the latch is open, before the
+separation move, each member's odometry is re-seeded where the pair's pose puts it
+(/<member>/set_odometry, geometry_msgs/PoseWithCovarianceStamped in <member>/odom, served by its
+bridge; sent once, then waited for on its odometry, up to RESEED_WAIT_S): while latched its own
+wheels slipped against the latch and its odometry drifted with them; the pair's pose (all six wheels
+and robot_a's gyro) does not take that slip. With a fused ``pose_topic`` none is sent: the members' fused poses followed the
+pair's rigid motion all along (localization_node), and the odometry frame stays continuous.
+
 One commander per robot (docs/commanders.md): before it moves them, the coordinator claims both robots
 from the fleet planner (/fleet/claim, omnifleet_interfaces/ClaimRobots: docking, then coupled; at an
 undock, undocking) and gives them back (idle) when the dock fails, is canceled or the undock ends; a
@@ -50,7 +58,7 @@ import time
 from dataclasses import dataclass, field
 
 from action_msgs.msg import GoalStatus
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from omnifleet_interfaces.action import Dock, NavigateWaypoints, Undock
 from omnifleet_interfaces.msg import Coupling, Couplings, GoalRejection, RobotModes
@@ -76,7 +84,7 @@ from omnifleet_core.fleet.requests import check_dock_request, check_undock_reque
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.description import planar_transform
 from omnifleet_core.validation import guarded, require_parameters
-from omnifleet_ros.conversions import pose_to_waypoint, quaternion_to_yaw
+from omnifleet_ros.conversions import odometry_seed, pose_to_waypoint, quaternion_to_yaw
 from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.pair_bridge import GyroFeed, PairBridge
 from omnifleet_ros.msg_yaml import goal_fingerprint
@@ -91,6 +99,10 @@ from omnifleet_ros.qos import ACTION_QOS
 NavResult = NavigateWaypoints.Result
 STALE_WAIT_S = 10.0   # a staging move stopped on a stale pose: re-sent once the pose is fresh, within [s]
 CAUGHT_UP_S = 0.3     # a fused pose this close behind the odometry is caught up [s]
+RESEED_WAIT_S = 2.0   # an undock waits this long for the members' re-seeded odometry [s]
+# A member's odometry this close to its re-seed has taken it (the members stand: the pair stopped).
+RESEED_TOLERANCE_M = 0.005
+RESEED_TOLERANCE_RAD = 0.01
 # Where the coordinator's numeric parameters are correct: (low, high, unit[, low excluded]).
 PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
                     'pwm_dead_zone': (0.0, 0.5, ''),
@@ -123,6 +135,7 @@ class _Member:
         self.cmd_pub = None
         self.nav = None
         self.latch_client = None
+        self.seed_pub = None                 # its set_odometry, from its first latch on
 
     @property
     def pose(self) -> Pose2D | None:
@@ -618,6 +631,11 @@ class DockCoordinator(Node):
         self.pairs[name] = _Pair(name, a, b, d.geometry, body, d.procedure, bridge)
         a.busy = b.busy = name
         self._publish_couplings()
+        if self._reseeds():         # made now: discovered long before the undock needs them
+            for m in (a, b):
+                if m.seed_pub is None:
+                    m.seed_pub = qos.publisher(self, PoseWithCovarianceStamped,
+                                               f'/{m.name}/set_odometry', 'set_odometry')
         nav = ActionClient(self, NavigateWaypoints, f'/{name}/navigate_waypoints',
                            callback_group=self.group, **ACTION_QOS)
         for _ in range(100):
@@ -692,12 +710,15 @@ class DockCoordinator(Node):
             gh.abort()
             return result
         # The latch is open: the pair is no longer one body.
+        seeds = pair.body.member_poses(pair.bridge.pose)     # where the pair's pose puts them
         pair.bridge.destroy()
         del self.pairs[pair.name]
         self._publish_couplings()
         a, b = pair.a, pair.b
         a.busy = b.busy = 'undocking'
         try:
+            if self._reseeds():
+                await self._reseed(pair.name, [(a, seeds[0]), (b, seeds[1])])
             self._undock_feedback(gh, 'separating', pair)
             ux, uy = pair.geometry.outward
             c, s = math.cos(a.pose.theta), math.sin(a.pose.theta)
@@ -730,6 +751,36 @@ class DockCoordinator(Node):
             return result
         finally:
             a.busy = b.busy = ''
+
+    def _reseeds(self) -> bool:
+        """Whether an undock re-seeds the members' odometry: when their poses are their odometry
+        (module docstring)."""
+        return self.pose_topic == self.odom_topic
+
+    async def _reseed(self, pair: str, seeds: list[tuple[_Member, Pose2D]]) -> None:
+        """Re-seed each member's odometry at its pose (odom frame) and wait, up to RESEED_WAIT_S,
+        until its odometry reports it; a member whose odometry does not is logged, and the undock
+        goes on (on its drifted odometry, as without a re-seed)."""
+        stamp = self.get_clock().now().to_msg()
+        for m, pose in seeds:
+            drift = m.odom.distance_to(pose) if m.odom is not None else math.nan
+            self.get_logger().info(
+                f'{pair}: re-seeding {m.name}\'s odometry where the pair puts it: '
+                f'({pose.x:.4f}, {pose.y:.4f}, {pose.theta:.4f}), {drift * 1000:.1f} mm from its own')
+            m.seed_pub.publish(odometry_seed(f'{m.name}/odom', pose, stamp))
+
+        def pending() -> list[str]:
+            return [m.name for m, pose in seeds if m.odom is None
+                    or m.odom.distance_to(pose) > RESEED_TOLERANCE_M
+                    or abs(math.remainder(m.odom.theta - pose.theta, math.tau)) > RESEED_TOLERANCE_RAD]
+        for _ in range(int(RESEED_WAIT_S / 0.05)):
+            if not pending():
+                return
+            await self._wait(0.05)
+        for name in pending():
+            self.get_logger().warning(
+                f'{pair}: {name}\'s odometry did not take its re-seed within {RESEED_WAIT_S:g} s '
+                f'(its bridge logs why: /{name}/set_odometry); it goes on from its own odometry')
 
     def _publish_couplings(self) -> None:
         msg = Couplings(stamp=self.get_clock().now().to_msg())

@@ -181,6 +181,11 @@ TOPICS: dict[str, Topic] = {
         '/{robot}/fiducials', Qos(RELIABLE, VOLATILE, 10),
         {'localization': _EVERY, 'calibration': _EVERY},
         why='Marker sightings: rare and each one corrects the pose, so every one is kept.'),
+    'set_odometry': Topic(
+        '/{robot}/set_odometry', Qos(RELIABLE, VOLATILE, 10), {'bridge': Qos(RELIABLE, VOLATILE, 10)},
+        why='A re-seed of the bridge\'s odometry (the dock coordinator\'s, once per member at an '
+            'undock): an event, reliable so that it arrives; volatile, so that an old re-seed never '
+            'moves the odometry of a bridge that (re)joins later.'),
     'latch_engaged': Topic(
         '/{robot}/latch_engaged', Qos(RELIABLE, VOLATILE, 10),
         {'follower': Qos(RELIABLE, VOLATILE, 10), 'dock': _NEWEST},

@@ -1,8 +1,9 @@
 """Docking over real DDS between real processes: mock_bridge (4 simulated robots, noise `realistic`),
 navigate_server, dock_coordinator. Lateral and longitudinal docks from first-stage errors near
 +-10 cm / +-10 deg (each robot_b starts mislocalized, so its planned approach to staging ends off),
-a deliberate miss that retries and succeeds, the coupled pair on the 1 m square, undock, and both
-robots moving alone again. Ground truth comes from the simulator's /<robot>/ground_truth. Each dock
+a deliberate miss that retries and succeeds, the coupled pair on the 1 m square, undock (each
+member's odometry re-seeded from the pair's pose: on the truth again), and both robots moving alone
+again. Ground truth comes from the simulator's /<robot>/ground_truth. Each dock
 and the whole module: never two nodes driving one robot's cmd_vel at once (CommanderWatch)."""
 from __future__ import annotations
 
@@ -296,6 +297,17 @@ def test_undock_and_both_robots_move_alone_again(fleet):
         after = fleet.truth[b].relative_to(fleet.truth[a])
         gap = math.hypot(after.x, after.y) - math.hypot(before.x, before.y)
         assert 0.12 < gap < 0.18, gap
+        # Each member's odometry (its pose: odometry localization) is where it truly stands: at the
+        # release the coordinator re-seeded it where the pair's pose put it. Without that, robot2
+        # and robot4 kept the odometry errors they started with (ODOM_ERRORS, 5-11 cm), and every
+        # member the drift of its own wheels while latched. The robots stand (spin_for above).
+        for r in (a, b):
+            odom, truth = fleet.odom[r], fleet.truth[r]
+            error = odom.distance_to(truth)
+            yaw = abs(math.remainder(odom.theta - truth.theta, 2 * math.pi))
+            print(f'{name}: {r}\'s odometry after the undock is {error * 1000:.1f} mm, '
+                  f'{math.degrees(yaw):.2f} deg from the truth')
+            assert error < 0.02 and yaw < 1.0 * DEG, (r, error, math.degrees(yaw))
     # The pair's server is gone; each robot takes goals of its own again.
     fleet.spin_for(1.0)                         # fresh odometry after the separation moves
     starts = {r: fleet.truth[r] for r in ('robot1', 'robot2')}

@@ -195,6 +195,7 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
 def test_the_same_bridge_with_the_sim_driver():
     """``driver:=sim``: the same node over a simulated robot of its own: odom from its encoders,
     the link status with the sim driver, the latch service, and a non-finite cmd_vel dropped."""
+    from omnifleet_ros.conversions import odometry_to_pose
     from omnifleet_ros.diagnostics import level_value
     from omnifleet_ros.ros_session import RosSession
     from omnifleet_ros.testing import Process, node_command, ros_env
@@ -242,6 +243,29 @@ def test_the_same_bridge_with_the_sim_driver():
         pub.publish(bad)
         session.spin_while_not(lambda: level_value(diags[-1].level) == 1, 5, 'WARN after a NaN cmd_vel')
         assert int({kv.key: kv.value for kv in diags[-1].values}['bad_cmd_vel']) == 1
+        # Re-seeds of the odometry (set_odometry): malformed ones are refused (logged, counted, WARN),
+        # the bridge goes on; a good one moves the odometry to the seed (the robot stands).
+        from omnifleet_core.geometry import Pose2D
+        from omnifleet_ros.conversions import odometry_seed
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        seeds = node.create_publisher(PoseWithCovarianceStamped, '/robot1/set_odometry', 10)
+        session.spin_while_not(lambda: seeds.get_subscription_count() > 0, 10, 'set_odometry')
+        here = odometry_to_pose(odoms[-1])
+        stamp = node.get_clock().now().to_msg()
+        bad = [odometry_seed('robot1/odom', Pose2D(math.nan, here.y, here.theta), stamp),
+               odometry_seed('robot1/odom', Pose2D(1e308, here.y, here.theta), stamp),
+               odometry_seed('robot2/odom', Pose2D(here.x + 0.05, here.y, here.theta), stamp)]
+        for msg in bad:
+            seeds.publish(msg)
+        bridge.wait_for_line(r'robot1: refused a re-seed of its odometry \(3 so far\): frame', 10)
+        session.spin_while_not(lambda: int({kv.key: kv.value for kv in diags[-1].values}['bad_seeds'])
+                               == 3 and level_value(diags[-1].level) == 1, 5, 'WARN, 3 bad seeds')
+        assert odometry_to_pose(odoms[-1]).distance_to(here) < 1e-6
+        seed = Pose2D(here.x + 0.08, here.y - 0.04, here.theta + 0.2)
+        seeds.publish(odometry_seed('robot1/odom', seed, stamp))
+        session.spin_while_not(lambda: odometry_to_pose(odoms[-1]).distance_to(seed) < 1e-6, 5,
+                               'the odometry at its re-seed')
+        assert odometry_to_pose(odoms[-1]).theta == pytest.approx(seed.theta, abs=1e-6)
     finally:
         if session is not None:
             session.close()

@@ -58,6 +58,10 @@ class SerialDriver:
         self.driver.set_latch(LatchCommand.ENGAGE if engage else LatchCommand.RELEASE)
         return True
 
+    def reseed_odometry(self, pose: Pose2D) -> Pose2D:
+        with self.driver.lock:                 # the link thread integrates under it
+            return self.link.odometry.reseed(pose)
+
     @property
     def link_state(self) -> LinkState:
         return self.link.state

@@ -71,6 +71,10 @@ class SimDriver:
             self.world.set_latch(self.index, bool(engage))
         return True
 
+    def reseed_odometry(self, pose: Pose2D) -> Pose2D:
+        with self.world.lock:
+            return self.odometry.reseed(pose)
+
     @property
     def link_state(self) -> LinkState:
         return LinkState.OK
