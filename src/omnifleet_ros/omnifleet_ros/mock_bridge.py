@@ -22,6 +22,8 @@ Topics, per robot (relative to the robot's namespace):
   fiducials     out  omnifleet_interfaces/FiducialSighting  floor codes seen by the simulated
                                              camera, stamped at the camera frame, sent when they
                                              arrive (the profile's latency later)
+  set_odometry  in   geometry_msgs/PoseWithCovarianceStamped  a re-seed of the odometry (the
+                                             bridge's, omnifleet_ros.bridge: frame <robot>/odom)
   latch         srv  std_srvs/SetBool        docking latch (the bridge's): true = engage (arm),
                                              false = release
   latch_engaged out  std_msgs/Bool           the latch switch (the bridge's): on change and at 1 Hz

@@ -17,13 +17,15 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from geometry_msgs.msg import Twist  # noqa: E402
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 from std_msgs.msg import Bool  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
+from omnifleet_core.geometry import Pose2D  # noqa: E402
 from omnifleet_core.sim.mcu import LinkFaults, SimulatedMcu  # noqa: E402
+from omnifleet_ros.conversions import odometry_seed, odometry_to_pose  # noqa: E402
 from omnifleet_ros.testing import unique_domain_id  # noqa: E402
 
 
@@ -140,6 +142,19 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
         assert yaw == pytest.approx(true.theta - start_true.theta, abs=0.01)
         assert wheels and [n for n in wheels[-1].name] == ['robot1/wheel1', 'robot1/wheel2', 'robot1/wheel3']
         assert imus and any(abs(m.angular_velocity.z - 0.3) < 0.02 for m in imus)
+        # A re-seed of the odometry through the serial driver: the next odometry goes on from it (the
+        # robot at rest; the firmware's PID hunts by about a count, 0.05 mm at the rim).
+        seeds = node.create_publisher(PoseWithCovarianceStamped, '/robot1/set_odometry', 10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and seeds.get_subscription_count() == 0:
+            executor.spin_once(timeout_sec=0.05)
+        seed = Pose2D(o.pose.pose.position.x - 0.06, o.pose.pose.position.y + 0.03, 0.2)
+        seeds.publish(odometry_seed('robot1/odom', seed, node.get_clock().now().to_msg()))
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and odometry_to_pose(odoms[-1]).distance_to(seed) > 0.001:
+            executor.spin_once(timeout_sec=0.05)
+        assert odometry_to_pose(odoms[-1]).distance_to(seed) <= 0.001, odometry_to_pose(odoms[-1])
+        assert odometry_to_pose(odoms[-1]).theta == pytest.approx(0.2, abs=0.001)
 
         # An outage: the bridge reports the link stale, then OK again by itself.
         # (1 s: the bridge calls the link stale after 0.1 s; the rest is margin for a loaded machine.)
@@ -195,7 +210,6 @@ def test_serial_bridge_drives_and_reports_the_link(tmp_path):
 def test_the_same_bridge_with_the_sim_driver():
     """``driver:=sim``: the same node over a simulated robot of its own: odom from its encoders,
     the link status with the sim driver, the latch service, and a non-finite cmd_vel dropped."""
-    from omnifleet_ros.conversions import odometry_to_pose
     from omnifleet_ros.diagnostics import level_value
     from omnifleet_ros.ros_session import RosSession
     from omnifleet_ros.testing import Process, node_command, ros_env
@@ -245,9 +259,6 @@ def test_the_same_bridge_with_the_sim_driver():
         assert int({kv.key: kv.value for kv in diags[-1].values}['bad_cmd_vel']) == 1
         # Re-seeds of the odometry (set_odometry): malformed ones are refused (logged, counted, WARN),
         # the bridge goes on; a good one moves the odometry to the seed (the robot stands).
-        from omnifleet_core.geometry import Pose2D
-        from omnifleet_ros.conversions import odometry_seed
-        from geometry_msgs.msg import PoseWithCovarianceStamped
         seeds = node.create_publisher(PoseWithCovarianceStamped, '/robot1/set_odometry', 10)
         session.spin_while_not(lambda: seeds.get_subscription_count() > 0, 10, 'set_odometry')
         here = odometry_to_pose(odoms[-1])
