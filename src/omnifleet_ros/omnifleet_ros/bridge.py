@@ -26,7 +26,7 @@ host's; the simulated world's clock).
   set_odometry  in   geometry_msgs/PoseWithCovarianceStamped  a re-seed of the odometry: it goes on
                                                   from this pose (frame <ns>/odom; the counts baseline
                                                   kept, the covariance not used), e.g. the dock
-                                                  coordinator's at an undock (docs/commanders.md); one
+                                                  coordinator's at an undock (docs/docking.md, Undock); one
                                                   that is not finite, not in this robot's odom frame,
                                                   not a rotation about z, or more than 1 m from the
                                                   odometry (omnifleet_core.odometry) is refused with
