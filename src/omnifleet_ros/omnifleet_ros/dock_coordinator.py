@@ -41,8 +41,9 @@ separation move, each member's odometry is re-seeded where the pair's pose puts 
 (/<member>/set_odometry, geometry_msgs/PoseWithCovarianceStamped in <member>/odom, served by its
 bridge; sent once, then waited for on its odometry, up to RESEED_WAIT_S): while latched its own
 wheels slipped against the latch and its odometry drifted with them; the pair's pose (all six wheels
-and robot_a's gyro) does not take that slip. With a fused ``pose_topic`` none is sent: the members' fused poses followed the
-pair's rigid motion all along (localization_node), and the odometry frame stays continuous.
+and robot_a's gyro) does not take that slip. With a fused ``pose_topic`` none is sent: the members'
+fused poses followed the pair's rigid motion all along (localization_node), and the odometry frame
+stays continuous.
 
 One commander per robot (docs/commanders.md): before it moves them, the coordinator claims both robots
 from the fleet planner (/fleet/claim, omnifleet_interfaces/ClaimRobots: docking, then coupled; at an
