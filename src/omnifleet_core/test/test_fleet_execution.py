@@ -12,7 +12,7 @@ from omnifleet_core.fleet import (AgentState, ExecutionParams, FleetExecution, L
                                   check_move_request, default_scenario, grid_planner,
                                   load_fleet_scenario, ScenarioError)
 from omnifleet_core.geometry import Pose2D
-from omnifleet_core.planning import Grid, parse_movingai_map
+from omnifleet_core.planning import parse_movingai_map
 
 FOOTPRINT_M = 0.15
 DT_S = 0.05
@@ -707,4 +707,34 @@ def test_a_robot_sent_back_to_centre_completes_nothing_before_it_gets_there():
     m.on_fresh_pose(0)
     fleet.run()
     assert m.error() == (MissionError.NONE, '')
+    assert fleet.min_gap_m > 2 * FOOTPRINT_M, fleet.min_gap_m
+
+
+def test_a_re_plan_around_a_robot_lost_between_two_cells_keeps_off_both():
+    """The supervision tests' paused bridge (warehouse map, top aisle): robot 2 leads, robot 1
+    follows; robot 2 stops 0.2 m into its move (its goal aborted for want of a pose) and is lost;
+    robot 1 is heard again first, and the fleet re-plans it around robot 2. Robot 2's footprint
+    reaches into the cell it was moving into, robot 1's goal: the re-plan must keep off every cell
+    robot 2 may stand in, not only the one it left (on DDS robot 1 drove a 12-cell detour to its
+    goal and touched robot 2 there)."""
+    grid = default_scenario(2).grid
+    starts = [centre(grid, 0, 0), centre(grid, 1, 0)]
+    goals = [centre(grid, 2, 0), centre(grid, 3, 0)]
+    m = mission_for(grid, starts, goals)
+    assert m.plan(0.0) == ''
+    fleet = KinematicFleet(m, starts)
+    while fleet.pose[1].x < starts[1].x + 0.2:
+        fleet.tick()
+        assert fleet.t < 30
+    for i in (0, 1):                          # the bridge stops: both stand, their goals abort
+        if fleet.goal[i] is not None:
+            seq = fleet.goal[i][0]
+            fleet.goal[i] = None
+            m.on_goal_result(i, seq, False, 'no pose for 0.54 s', transient=True)
+        m.set_unresponsive(i, 'no pose for 1.3 s', fleet.t)
+    fleet.dead.add(1)                         # robot 2 stays unheard
+    m.set_unresponsive(0, '', fleet.t)
+    m.on_fresh_pose(0)
+    fleet.run()
+    assert m.replans >= 1
     assert fleet.min_gap_m > 2 * FOOTPRINT_M, fleet.min_gap_m

@@ -36,6 +36,7 @@ from omnifleet_core.geometry import Pose2D
 from omnifleet_core.planning import Grid, PlanningError
 from omnifleet_core.planning.distance import DistanceCache
 from omnifleet_core.planning.errors import Problem
+from omnifleet_core.robot import DEFAULT_ROBOT
 
 from .adg import AdgState, Cell, DependencyGraph
 from .merge import MergeError, merge_plan
@@ -81,6 +82,8 @@ class ExecutionParams:
             the cell it moves into [m] (it has then left the cell it came from by 0.5 m - this).
         centre_tolerance_m: a robot further than this from its start cell's centre is first sent to
             the centre [m].
+        footprint_radius_m: the robots' footprint radius [m]: a re-plan keeps off every cell an
+            unresponsive or failed robot's footprint reaches into where it was last seen.
         rejoin_wait_s: how long a mission whose other agents are done waits for a lost agent [s].
         max_goal_retries: navigate goals that fail (not preempted) are re-sent this often.
         answer_timeout_s: a navigate goal not answered within this is sent again [s]. Over one
@@ -96,6 +99,7 @@ class ExecutionParams:
     follow_plan_timing: bool = True
     arrive_radius_m: float = 0.12
     centre_tolerance_m: float = 0.03
+    footprint_radius_m: float = DEFAULT_ROBOT.footprint_radius_m
     rejoin_wait_s: float = 3.0
     max_goal_retries: int = 2
     answer_timeout_s: float = 10.0
@@ -103,7 +107,8 @@ class ExecutionParams:
     mission_time_margin_s: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ('step_duration_s', 'arrive_radius_m', 'centre_tolerance_m', 'answer_timeout_s'):
+        for name in ('step_duration_s', 'arrive_radius_m', 'centre_tolerance_m', 'answer_timeout_s',
+                     'footprint_radius_m'):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ValueError(f'{name}: must be a finite number > 0, got {v}')
@@ -475,18 +480,18 @@ class FleetExecution:
             if a.arrived or a.failed_reason or (a.lost and not a.rejoin_pending):
                 blocked.update(self._covered(i, self.state.cell(i), covers))
                 if a.lost or a.goal_running:
-                    # Its movement authority: every cell of the sub-path it was sent, which it may
-                    # still be driving (lost: its goal arrived, only the answers were lost or late;
-                    # failed at the time limit: it parks in one of them).
+                    # Its movement authority: every cell of the sub-path it was ever sent in this
+                    # plan, which it may still be driving or have stopped in (lost: its goal
+                    # arrived, only the answers were lost or late, or it ended for want of a pose
+                    # on the way; failed at the time limit: it parks in one of them).
                     acts = self.graph.actions[i]
-                    for k in range(self.state.completed[i], min(a.dispatched, len(acts))):
+                    for k in range(self.state.completed[i],
+                                   min(max(a.dispatched, a.sent_through), len(acts))):
                         blocked.update(self._covered(i, acts[k].goal, covers))
-                if a.failed_reason and a.pose is not None:
-                    try:
-                        blocked.update(self._covered(
-                            i, self.grid.world_to_cell(a.pose.x, a.pose.y), covers))
-                    except ValueError:
-                        pass
+                if (a.failed_reason or a.lost) and a.pose is not None:
+                    # Where it was last seen: a robot stopped between two cells stands in both.
+                    for c in self._cells_under(a.pose):
+                        blocked.update(self._covered(i, c, covers))
             else:
                 a.held_reason = ''
                 movers.append(i)
@@ -653,6 +658,19 @@ class FleetExecution:
                 a.dispatched = -1 if a.dispatched >= 0 else a.dispatched
                 return
             a.rejoin_pending = True
+
+    def _cells_under(self, pose: Pose2D) -> set[Cell]:
+        """The grid cells a robot's footprint (``params.footprint_radius_m``) at ``pose`` reaches
+        into (its bounding square's corners; none outside the map)."""
+        r = self.params.footprint_radius_m
+        cells = set()
+        for dx in (-r, r):
+            for dy in (-r, r):
+                try:
+                    cells.add(self.grid.world_to_cell(pose.x + dx, pose.y + dy))
+                except ValueError:
+                    pass
+        return cells
 
     def _where_the_graph_has_it(self, i: int) -> bool:
         """True if agent i's pose is within half a cell of its cell or of the cell it moves into."""
