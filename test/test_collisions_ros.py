@@ -34,9 +34,14 @@ class Watcher(RosSession):
         self.nav = self.action_client(NavigateWaypoints, '/robot2/navigate_waypoints')
         self.collisions: list[Collision] = []
         self.truth = []
+        self.truth_stamps = []      # [s] of the simulator's clock, one per self.truth entry
         self.node.create_subscription(Collision, TOPIC, self.collisions.append, QOS)
         self.node.create_subscription(Odometry, '/robot2/ground_truth',
-                                      lambda m: self.truth.append(odometry_to_pose(m)), 50)
+                                      self._on_truth, 50)
+
+    def _on_truth(self, m: Odometry) -> None:
+        self.truth.append(odometry_to_pose(m))
+        self.truth_stamps.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
 
     def goal(self, *points, speed: float = 0.15) -> NavigateWaypoints.Goal:
         return NavigateWaypoints.Goal(waypoints=[Waypoint(x=x, y=y, theta=0.0) for x, y in points],
@@ -76,9 +81,14 @@ def test_a_robot_sent_through_a_rack_stops_at_it_and_the_collision_is_an_event(t
         # Ground truth: robot2 stopped with its footprint touching the rack, and stays there while
         # its navigate server keeps driving it toward the goal beyond the rack.
         grid = load_map(DEFAULT_MAP)
-        seen = len(client.truth)
-        client.spin_while_not(lambda: len(client.truth) > seen + 50, 20, 'ground truth')
-        held = client.truth[seen:]
+        # The samples stamped after the touch (on a loaded machine this client may be seconds
+        # behind the simulator: a sample heard after the event can be one from before it).
+        touched_s = hit.stamp.sec + hit.stamp.nanosec * 1e-9
+
+        def after_touch():
+            return [p for p, t in zip(client.truth, client.truth_stamps) if t > touched_s + 0.1]
+        client.spin_while_not(lambda: len(after_touch()) > 50, 30, 'ground truth after the touch')
+        held = after_touch()
         gaps = map_clearance(grid, [p.x for p in held], [p.y for p in held], R)
         assert gaps.min() >= -1e-6 and gaps.max() <= 1e-3, (gaps.min(), gaps.max())
         assert max(p.distance_to(held[0]) for p in held) < 1e-4
