@@ -49,7 +49,9 @@ def test_record_a_goal_and_report_it(tmp_path, monkeypatch):
         events.append(dict(vars(event), label='L-path'))
         time.sleep(0.5)
     finally:
-        assert launcher.stop(timeout_s=10) == 0
+        # (not asserted here: a failure above would be hidden behind the stop's exit code)
+        stopped = launcher.stop(timeout_s=10)
+    assert stopped == 0, launcher.output_tail(40)
     assert 'recorder: wrote' in launcher.output
     assert '[launch] stopping: 0 collision(s) in simulation' in launcher.output
     with Reader(bag) as reader:

@@ -8,8 +8,14 @@ started again with the same argv, like ``respawn=True`` with ``respawn_delay`` i
 :class:`RestartPolicy` sets the delays (doubling from ``delay_s`` up to ``max_delay_s``; a child
 that ran ``stable_s`` starts over at ``delay_s``) and the limit (at most ``max_restarts`` within
 ``window_s``, then it stays down). Every death is logged with its exit code or signal, every restart
-with the new pid. ``stop_all`` ends every child by its pid (no restart then): SIGINT, then SIGTERM,
-then SIGKILL after grace periods.
+with the new pid. ``stop_all`` ends every child by its pid (no restart from its start on): SIGINT
+to each, SIGTERM to one still running after its grace (``ChildSpec.stop_grace_s``, else the stop's),
+SIGKILL ``kill_after_s`` later, each escalation logged with the child's name (``[launch] recorder
+(pid 4242) did not stop within 22 s; killed``, with what its kill loses); once ``hurried()`` is true
+(a second signal to the launcher) every child still running gets SIGTERM at once. It returns what was
+not clean (empty: every child ended by itself on SIGINT, with code 0 or killed by that SIGINT: a
+Python node still importing its modules). ``wait_ready`` gives up as
+soon as ``stopped()`` is true (``StopRequested``: a Ctrl-C during the start-up).
 """
 from __future__ import annotations
 
@@ -20,6 +26,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 from omnifleet_core.sim.contacts import parse_collision_line
 
@@ -85,14 +92,25 @@ def describe_exit(code: int) -> str:
     return f'exited with code {code}'
 
 
+KILL_AFTER_S = 2.0        # from SIGTERM to SIGKILL of a child that did not stop within its grace
+
+
+class StopRequested(Exception):
+    """A stop was asked for (a signal to the launcher) while waiting for the children."""
+
+
 @dataclass
 class ChildSpec:
-    """What to start: a name, the argv and a short description of what it runs."""
+    """What to start: a name, the argv and a short description of what it runs; ``stop_grace_s``:
+    its time to end after SIGINT (None: the stop's default), ``lost_if_killed``: what a SIGKILL of
+    it loses (said in the kill's log line)."""
 
     name: str
     argv: list[str]
     what: str = ''
     env: dict | None = None
+    stop_grace_s: float | None = None
+    lost_if_killed: str = ''
 
 
 @dataclass
@@ -105,6 +123,7 @@ class Child:
     tracker: RestartTracker | None = None
     restarting: bool = False         # dead, and a restart is pending
     gave_up: str = ''                # why it stays down
+    watcher: threading.Thread | None = None
 
     @property
     def pid(self) -> int:
@@ -134,7 +153,8 @@ class Supervisor:
     def start(self, spec: ChildSpec) -> Child:
         child = Child(spec, self._popen(spec), tracker=RestartTracker(self.policy))
         self.children.append(child)
-        threading.Thread(target=self._watch, args=(child,), daemon=True).start()
+        child.watcher = threading.Thread(target=self._watch, args=(child,), daemon=True)
+        child.watcher.start()
         self.say(f'[launch] started {spec.name} pid {child.pid}' + (f' ({spec.what})' if spec.what else ''))
         return child
 
@@ -197,11 +217,14 @@ class Supervisor:
         return all(c.proc.poll() is not None and not c.restarting and (c.gave_up or not self._armed)
                    for c in self.children)
 
-    def wait_ready(self, timeout_s: float) -> None:
-        """Wait for every child's ``ready`` line; raise naming the first that died or is late."""
+    def wait_ready(self, timeout_s: float, stopped: Callable[[], bool] = lambda: False) -> None:
+        """Wait for every child's ``ready`` line; raise naming the first that died or is late, or
+        StopRequested once ``stopped()`` is true (checked every 0.1 s)."""
         deadline = time.monotonic() + timeout_s
         for child in self.children:
             while not child.ready.wait(0.1):
+                if stopped():
+                    raise StopRequested(f'waiting for {child.spec.name} to be ready')
                 if child.proc.poll() is not None:
                     time.sleep(0.2)
                     raise RuntimeError(f'{child.spec.name} exited with code {child.proc.returncode} '
@@ -210,21 +233,63 @@ class Supervisor:
                     raise TimeoutError(f'{child.spec.name} not ready after {timeout_s} s:\n'
                                        + '\n'.join(child.tail))
 
-    def stop_all(self, grace_s: float = 5.0) -> None:
+    def _signal(self, child: Child, sig: signal.Signals) -> None:
+        try:
+            os.killpg(child.pid, sig)
+        except ProcessLookupError:
+            pass
+
+    def stop_all(self, grace_s: float = 5.0, kill_after_s: float = KILL_AFTER_S,
+                 hurried: Callable[[], bool] = lambda: False) -> list[str]:
+        """End every child (see the module docstring); returns what was not clean, one entry per
+        child ('navigate_server[robot1] killed after 7.0 s'), empty if every child ended by itself
+        on SIGINT (code 0, or killed by it). Takes at most the longest grace + 2 ``kill_after_s`` (a child that
+        outlives its SIGKILL that long, in uninterruptible sleep, is left) + 1 s for the last exit
+        lines."""
         with self._lock:
             self._stopping.set()
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-            alive = [c for c in self.children if c.proc.poll() is None]
+        start = time.monotonic()
+        stopping = [c for c in self.children if c.proc.poll() is None]
+        grace = {id(c): grace_s if c.spec.stop_grace_s is None else c.spec.stop_grace_s
+                 for c in stopping}
+        termed: dict[int, float] = {}     # id(child) -> when it got SIGTERM
+        killed: dict[int, float] = {}     # id(child) -> when it got SIGKILL
+        for child in stopping:
+            self._signal(child, signal.SIGINT)
+        while True:
+            now = time.monotonic()
+            alive = [c for c in stopping if c.proc.poll() is None
+                     and now - killed.get(id(c), now) < kill_after_s]
             if not alive:
-                return
+                break
+            hurry = hurried()
             for child in alive:
-                try:
-                    os.killpg(child.pid, sig)
-                except ProcessLookupError:
-                    pass
-            deadline = time.monotonic() + grace_s
-            for child in alive:
-                try:
-                    child.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
+                key = id(child)
+                if key not in termed and (hurry or now - start >= grace[key]):
+                    termed[key] = now
+                    why = ('a second signal to the launcher' if now - start < grace[key]
+                           else f'it did not stop within {grace[key]:g} s')
+                    self.say(f'[launch] {child.spec.name} (pid {child.pid}): SIGTERM ({why})')
+                    self._signal(child, signal.SIGTERM)
+                elif key in termed and key not in killed and now - termed[key] >= kill_after_s:
+                    killed[key] = now
+                    lost = f': {child.spec.lost_if_killed}' if child.spec.lost_if_killed else ''
+                    self.say(f'[launch] {child.spec.name} (pid {child.pid}) did not stop within '
+                             f'{now - start:.1f} s; killed{lost}')
+                    self._signal(child, signal.SIGKILL)
+            time.sleep(0.05)
+        lines_by = time.monotonic() + 1.0
+        for child in stopping:            # their exit lines (the watchers print them)
+            if child.watcher is not None:
+                child.watcher.join(timeout=max(0.0, lines_by - time.monotonic()))
+        problems = []
+        for child in stopping:
+            key, code = id(child), child.proc.poll()
+            if key in killed:
+                problems.append(f'{child.spec.name} killed after {killed[key] - start:.1f} s'
+                                + ('' if code is not None else ', and still running'))
+            elif key in termed:
+                problems.append(f'{child.spec.name} ended on SIGTERM ({describe_exit(code)})')
+            elif code not in (0, -signal.SIGINT):
+                problems.append(f'{child.spec.name} {describe_exit(code)}')
+        return problems

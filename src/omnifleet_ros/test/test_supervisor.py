@@ -1,5 +1,6 @@
 """The launcher's supervision without ROS: the restart policy (delays, back-off, limit) as a pure
-function of times, and the Supervisor restarting real (non-ROS) child processes."""
+function of times, the Supervisor restarting real (non-ROS) child processes, and its bounded stop
+(a child that ignores SIGINT and SIGTERM is killed after its grace, named in the log)."""
 from __future__ import annotations
 
 import io
@@ -11,8 +12,8 @@ import time
 
 import pytest
 
-from omnifleet_ros.supervisor import (ChildSpec, RestartPolicy, RestartTracker, Supervisor,
-                                      describe_exit)
+from omnifleet_ros.supervisor import (ChildSpec, RestartPolicy, RestartTracker, StopRequested,
+                                      Supervisor, describe_exit)
 
 
 def test_delays_double_up_to_the_maximum_then_the_limit_stops_restarts():
@@ -118,3 +119,70 @@ def test_no_restart_before_arm_nor_without_respawn_nor_while_stopping():
     sup.stop_all(grace_s=2.0)
     time.sleep(0.3)
     assert 'restarted' not in out.getvalue() and child.proc.poll() is not None
+
+
+POLITE = ("import signal, sys, time; signal.signal(signal.SIGINT, lambda *_: sys.exit(0)); "
+          "print('child: ready', flush=True); time.sleep(60)")
+STUBBORN = ("import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN); print('child: ready', flush=True); "
+            "time.sleep(60)")
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_a_child_that_ignores_sigint_and_sigterm_is_killed_after_its_grace_and_named():
+    out = io.StringIO()
+    sup = Supervisor(out=out)
+    polite = sup.start(ChildSpec('polite', [sys.executable, '-c', POLITE]))
+    stubborn = sup.start(ChildSpec('stubborn', [sys.executable, '-c', STUBBORN],
+                                   lost_if_killed='its file is not closed'))
+    sup.wait_ready(10.0)
+    sup.arm()
+    start = time.monotonic()
+    problems = sup.stop_all(grace_s=0.3, kill_after_s=0.3)
+    took = time.monotonic() - start
+    log = out.getvalue()
+    assert took < 2.0, (took, log)            # grace + kill_after + the exit lines
+    assert _gone(polite.pid) and _gone(stubborn.pid)
+    assert polite.proc.returncode == 0 and stubborn.proc.returncode == -signal.SIGKILL
+    assert f'stubborn (pid {stubborn.pid}): SIGTERM (it did not stop within 0.3 s)' in log
+    assert re.search(rf'stubborn \(pid {stubborn.pid}\) did not stop within 0\.\d s; killed: its '
+                     r'file is not closed', log), log
+    assert f'polite (pid {polite.pid}) exited with code 0' in log      # its exit line is out
+    assert len(problems) == 1 and problems[0].startswith('stubborn killed after 0.'), problems
+    assert 'restart' not in log
+
+
+def test_a_second_signal_ends_the_grace_at_once_and_a_clean_stop_has_no_problems():
+    out = io.StringIO()
+    sup = Supervisor(out=out)
+    stubborn = sup.start(ChildSpec('stubborn', [sys.executable, '-c', STUBBORN], stop_grace_s=60.0))
+    sup.wait_ready(10.0)
+    start = time.monotonic()
+    problems = sup.stop_all(grace_s=60.0, kill_after_s=0.3,
+                            hurried=lambda: time.monotonic() - start > 0.3)
+    assert time.monotonic() - start < 2.0, out.getvalue()
+    assert f'stubborn (pid {stubborn.pid}): SIGTERM (a second signal to the launcher)' in out.getvalue()
+    assert len(problems) == 1 and re.fullmatch(r'stubborn killed after 0\.\d s', problems[0]), problems
+    sup = Supervisor(out=io.StringIO())
+    sup.start(ChildSpec('polite', [sys.executable, '-c', POLITE]))
+    sup.wait_ready(10.0)
+    assert sup.stop_all(grace_s=5.0) == []
+
+
+def test_wait_ready_gives_up_once_a_stop_is_asked_for():
+    sup = Supervisor(out=io.StringIO())
+    sup.start(ChildSpec('mute', [sys.executable, '-c', 'import time; time.sleep(60)']))
+    start = time.monotonic()
+    try:
+        with pytest.raises(StopRequested, match='mute'):
+            sup.wait_ready(60.0, stopped=lambda: time.monotonic() - start > 0.2)
+        assert time.monotonic() - start < 2.0
+    finally:
+        sup.stop_all(grace_s=2.0)

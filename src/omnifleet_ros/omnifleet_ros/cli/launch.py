@@ -57,13 +57,16 @@ import shutil
 import signal
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
 
 COMMAND = 'launch'
 ROLES = ('all', 'robot', 'fleet')
 DOCK_WATCH_MAX_ROBOTS = 6     # above this, the dock coordinator follows a robot from its first dock
+RECORDER_STOP_GRACE_S = 20.0  # the recorder's time to close its bag after SIGINT
+EXIT_UNCLEAN_STOP = 3         # stopped, but a node had to be killed or failed, or the bag is not closed
 HELP = 'start simulated robots (mock bridge + navigate server per robot); prints "ready"'
 
 
@@ -106,6 +109,9 @@ def add_arguments(parser) -> None:
                         help='do not restart a node that dies (default: restart it, with back-off)')
     parser.add_argument('--ready-timeout', type=float, default=60.0,
                         help='seconds to wait for every node (default 60)')
+    parser.add_argument('--stop-grace', type=float, default=5.0, metavar='S',
+                        help='seconds each node has to end after SIGINT before SIGTERM, then SIGKILL '
+                             f'2 s later (default 5; the recorder {RECORDER_STOP_GRACE_S:g})')
     parser.add_argument('--role', choices=ROLES, default='all',
                         help='this machine\'s share of a split deployment: all (default: every node '
                              'here), robot (one robot: --robot NAME) or fleet (the fleet\'s nodes)')
@@ -270,19 +276,21 @@ def readiness(args, names: list[str], role: str) -> Readiness:
                      else f'omnifleet_launch_probe_{args.robot or "fleet"}')
 
 
-def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
+def wait_for_robots_over_dds(spec: Readiness, timeout_s: float,
+                             stopped: Callable[[], bool] = lambda: False) -> list[str]:
     """Wait until every robot's action server is visible, its odometry and followed pose topic
     publish, the servers of ``spec`` are visible, its navigate server (and with ``spec.fleet`` the
     fleet planner) says on /diagnostics that it holds a pose, and the recorder subscribes to each
     of ``spec.recorded``; returns what is missing. A goal sent once the launcher says ready then
     finds every robot with a pose where it is judged: seeing the pose topic here proves only that
-    it is published, not that those nodes hear it."""
+    it is published, not that those nodes hear it. Raises StopRequested once ``stopped()`` is true."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from omnifleet_interfaces.action import Dock, ExecuteTask, FleetMove, NavigateWaypoints
     from omnifleet_ros import qos
     from omnifleet_ros.diagnostics import ERROR, TOPIC as DIAGNOSTICS_TOPIC, level_value
+    from omnifleet_ros.supervisor import StopRequested
     from rclpy.action import ActionClient
     from rclpy.signals import SignalHandlerOptions
 
@@ -338,6 +346,8 @@ def wait_for_robots_over_dds(spec: Readiness, timeout_s: float) -> list[str]:
         deadline = time.monotonic() + timeout_s
         judged = -math.inf
         while time.monotonic() < deadline:
+            if stopped():
+                raise StopRequested('waiting for the robots over DDS')
             rclpy.spin_once(node, timeout_sec=0.1)
             while done:
                 node.destroy_subscription(done.pop())
@@ -379,9 +389,12 @@ def role_problem(args, names: list[str]) -> str:
 
 def run(args) -> int:
     from omnifleet_core.fleet import ScenarioError, default_scenario, load_fleet_scenario
-    from omnifleet_ros.supervisor import ChildSpec, RestartPolicy, Supervisor
+    from omnifleet_ros.supervisor import RestartPolicy, StopRequested, Supervisor
     if not math.isfinite(args.bridge_rate) or args.bridge_rate <= 0:
         print('--bridge-rate: must be > 0 Hz', file=sys.stderr)
+        return 2
+    if not math.isfinite(args.stop_grace) or args.stop_grace < 0:
+        print('--stop-grace: must be a finite number >= 0 s', file=sys.stderr)
         return 2
     if args.dashboard is not None and not 0 < args.dashboard < 65536:
         print(f'--dashboard: port must be in 1..65535, got {args.dashboard}', file=sys.stderr)
@@ -408,71 +421,101 @@ def run(args) -> int:
     # on this machine's /tmp disk), written at every simulator tick.
     shm = '/dev/shm' if os.path.isdir('/dev/shm') and os.access('/dev/shm', os.W_OK) else None
     state_dir = tempfile.mkdtemp(prefix='omnifleet-launch-state-', dir=shm)
-    stop = threading.Event()
+    # The handler only appends (no lock: an Event.set() here deadlocks the main thread when the
+    # signal lands while that thread holds the Event's lock inside Event.wait()); the waits of the
+    # start-up and the main loop check the list.
+    signals: list[int] = []
 
-    def on_signal(_signum, _frame):
-        stop.set()
+    def on_signal(signum, _frame):
+        signals.append(signum)
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     try:
-        for spec in build_children(here, poses, args, str(scenario.map_path), scenario.cell_size_m,
-                                   state_dir, role=role):
-            sup.start(spec)
-        if args.record:
-            # Every topic (robots, fleet map and plans, docking, localization): an empty list.
-            sup.start(ChildSpec('recorder', [sys.executable, '-m', 'omnifleet_ros.recorder',
-                                             '--ros-args', '-p', f'output:={args.record}'],
-                                f'rosbag2 MCAP of every topic to {args.record}'))
-        token = ''
-        if args.dashboard is not None:
-            from omnifleet_ros.dashboard_http import LOOPBACK_HOSTS
-            if args.dashboard_host not in LOOPBACK_HOSTS:      # beyond loopback: a token
-                token = secrets.token_urlsafe(18)
-            sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
-                                              '--ros-args', '-p', f'port:={args.dashboard}',
-                                              '-p', f'host:={args.dashboard_host}',
-                                              *(['-p', f'token:={token}'] if token else []),
-                                              '-p', f'pose_topic:={pose_topic(args)}',
-                                              # goals through the fleet, else checked on the map
-                                              '-p', f'fleet:={str(not args.no_fleet).lower()}',
-                                              '-p', f'map:={scenario.map_path}',
-                                              '-p', f'cell_size_m:={float(scenario.cell_size_m)}'],
-                                'web dashboard'))
-        sup.wait_ready(args.ready_timeout)
-        missing = wait_for_robots_over_dds(readiness(args, here, role), args.ready_timeout)
-        if missing:
-            sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
-                    f'{", ".join(missing)}')
-            return 1
-        if args.dashboard is not None:
-            host = 'localhost' if args.dashboard_host == '127.0.0.1' else args.dashboard_host
-            sup.say(f'[launch] dashboard: http://{host}:{args.dashboard}/'
-                    + (f'?token={token}' if token else ''))
-        fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
-        sup.arm()
-        domain = f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})'
-        if role == 'robot':
-            sup.say(f'[launch] ready: role robot {args.robot}: its simulated plant and '
-                    f'/{args.robot}/navigate_waypoints, holding its pose {domain}')
-        elif role == 'fleet':
-            sup.say(f'[launch] ready: role fleet of {len(names)} robot(s): {", ".join(names)}, '
-                    f'fleet planner /fleet/move on {scenario.map_path.name}, each robot\'s '
-                    f'navigate server and pose seen over DDS {domain}')
-        else:
-            sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
-                    f'{domain}')
-        while not stop.wait(0.2):
-            if sup.all_down():
-                sup.say('[launch] every child process has exited (and none is restarted)')
-                return 1
-        sup.say(f'[launch] stopping: {sup.collisions} collision(s) in simulation')
-        return 0
+        code = _supervise(args, sup, scenario, names, poses, here, role, state_dir,
+                          lambda: bool(signals))
+        if code is None:
+            sup.say(f'[launch] stopping: {sup.collisions} collision(s) in simulation')
+            code = 0
+    except StopRequested as exc:
+        sup.say(f'[launch] stopping during the start-up ({signal.Signals(signals[0]).name}; {exc})')
+        code = 128 + signals[0]
     except (RuntimeError, TimeoutError, ValueError) as exc:
         sup.say(f'[launch] error: {exc}')
-        return 1
+        code = 1
     finally:
-        # A recorder closing a long bag needs time (its index and metadata): a longer grace with
-        # --record (nodes that end promptly are not waited for).
-        sup.stop_all(grace_s=20.0 if args.record else 5.0)
+        problems = sup.stop_all(grace_s=args.stop_grace, hurried=lambda: len(signals) > 1)
         shutil.rmtree(state_dir, ignore_errors=True)
+    recorder = next((c for c in sup.children if c.spec.name == 'recorder'), None)
+    if recorder is not None and recorder.ready.is_set() and not (
+            Path(args.record) / 'metadata.yaml').exists():
+        problems.append(f'the bag {args.record} has no metadata.yaml (not closed)')
+    if problems:
+        sup.say(f'[launch] stopped, not clean: {"; ".join(problems)}')
+        return code if code == 1 else EXIT_UNCLEAN_STOP
+    if code != 1:
+        sup.say('[launch] stopped: every node ended on SIGINT with code 0')
+    return code
+
+
+def _supervise(args, sup, scenario, names, poses, here, role, state_dir,
+               stopped: Callable[[], bool]) -> int | None:
+    """Start the children, wait until they are ready, then supervise them until ``stopped()``
+    (None) or every child is down (1); 1 also when the robots are not all seen over DDS."""
+    from omnifleet_ros.supervisor import ChildSpec
+    for spec in build_children(here, poses, args, str(scenario.map_path), scenario.cell_size_m,
+                               state_dir, role=role):
+        sup.start(spec)
+    if args.record:
+        # Every topic (robots, fleet map and plans, docking, localization): an empty list. Closing
+        # a long bag takes time (its index and metadata): a longer grace.
+        sup.start(ChildSpec('recorder', [sys.executable, '-m', 'omnifleet_ros.recorder',
+                                         '--ros-args', '-p', f'output:={args.record}'],
+                            f'rosbag2 MCAP of every topic to {args.record}',
+                            stop_grace_s=max(RECORDER_STOP_GRACE_S, args.stop_grace),
+                            lost_if_killed=f'the bag {args.record} is not closed (no index, no '
+                                           'metadata.yaml: readers cannot open it)'))
+    token = ''
+    if args.dashboard is not None:
+        from omnifleet_ros.dashboard_http import LOOPBACK_HOSTS
+        if args.dashboard_host not in LOOPBACK_HOSTS:      # beyond loopback: a token
+            token = secrets.token_urlsafe(18)
+        sup.start(ChildSpec('dashboard', [sys.executable, '-m', 'omnifleet_ros.dashboard',
+                                          '--ros-args', '-p', f'port:={args.dashboard}',
+                                          '-p', f'host:={args.dashboard_host}',
+                                          *(['-p', f'token:={token}'] if token else []),
+                                          '-p', f'pose_topic:={pose_topic(args)}',
+                                          # goals through the fleet, else checked on the map
+                                          '-p', f'fleet:={str(not args.no_fleet).lower()}',
+                                          '-p', f'map:={scenario.map_path}',
+                                          '-p', f'cell_size_m:={float(scenario.cell_size_m)}'],
+                            'web dashboard'))
+    sup.wait_ready(args.ready_timeout, stopped)
+    missing = wait_for_robots_over_dds(readiness(args, here, role), args.ready_timeout, stopped)
+    if missing:
+        sup.say(f'[launch] error: not visible over DDS after {args.ready_timeout} s: '
+                f'{", ".join(missing)}')
+        return 1
+    if args.dashboard is not None:
+        host = 'localhost' if args.dashboard_host == '127.0.0.1' else args.dashboard_host
+        sup.say(f'[launch] dashboard: http://{host}:{args.dashboard}/'
+                + (f'?token={token}' if token else ''))
+    fleet = '' if args.no_fleet else f', fleet planner /fleet/move on {scenario.map_path.name}'
+    sup.arm()
+    domain = f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})'
+    if role == 'robot':
+        sup.say(f'[launch] ready: role robot {args.robot}: its simulated plant and '
+                f'/{args.robot}/navigate_waypoints, holding its pose {domain}')
+    elif role == 'fleet':
+        sup.say(f'[launch] ready: role fleet of {len(names)} robot(s): {", ".join(names)}, '
+                f'fleet planner /fleet/move on {scenario.map_path.name}, each robot\'s '
+                f'navigate server and pose seen over DDS {domain}')
+    else:
+        sup.say(f'[launch] ready: {len(names)} simulated robot(s): {", ".join(names)}{fleet} '
+                f'{domain}')
+    while not stopped():
+        time.sleep(0.1)          # (a signal interrupts it; the handler cannot set an Event)
+        if sup.all_down():
+            sup.say('[launch] every child process has exited (and none is restarted)')
+            return 1
+    return None
