@@ -32,6 +32,15 @@ fleet planner from the robots' topics; the simulator and the localization from t
 simulated world's true poses and encoder counts (the robots stand where they were, wheels at rest),
 and the localization's estimate with the encoder counts it was taken at.
 
+Stopping: SIGINT or SIGTERM, also during the start-up (the waits for ready give up on it), stops
+the launcher: no node is restarted from then on; each gets SIGINT, SIGTERM after its grace
+(``--stop-grace``, default 10 s; the recorder ``RECORDER_STOP_GRACE_S`` to close its bag), SIGKILL 2 s
+later, each escalation logged with the node's name (omnifleet_ros.supervisor); a second signal ends
+the graces at once. The launcher then ends within the longest grace + 5 s. Exit code: 0 when every
+node ended on SIGINT after ready (``[launch] stopped: every node ended on SIGINT with code 0``), 130 /
+143 for such a stop during the start-up, 1 on an error, ``EXIT_UNCLEAN_STOP`` (3) when a node had to
+be killed or failed, or the bag has no metadata.yaml (``[launch] stopped, not clean: ...``).
+
 Collisions: the simulators collide robots with the map's blocked cells and edge (the same map file
 the fleet planner gets, also with ``--no-fleet``) and with each other; each collision is logged and published on /sim/collisions, and the launcher
 says how many there were when it stops (``[launch] stopping: N collision(s) in simulation``).
@@ -109,9 +118,9 @@ def add_arguments(parser) -> None:
                         help='do not restart a node that dies (default: restart it, with back-off)')
     parser.add_argument('--ready-timeout', type=float, default=60.0,
                         help='seconds to wait for every node (default 60)')
-    parser.add_argument('--stop-grace', type=float, default=5.0, metavar='S',
+    parser.add_argument('--stop-grace', type=float, default=10.0, metavar='S',
                         help='seconds each node has to end after SIGINT before SIGTERM, then SIGKILL '
-                             f'2 s later (default 5; the recorder {RECORDER_STOP_GRACE_S:g})')
+                             f'2 s later (default 10; the recorder {RECORDER_STOP_GRACE_S:g})')
     parser.add_argument('--role', choices=ROLES, default='all',
                         help='this machine\'s share of a split deployment: all (default: every node '
                              'here), robot (one robot: --robot NAME) or fleet (the fleet\'s nodes)')
