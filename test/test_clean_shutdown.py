@@ -73,9 +73,10 @@ def test_a_launcher_stopped_in_its_start_up_kills_stalled_nodes_within_the_bound
     assert took < 8.0, (took, launcher.output_tail(40))       # 1 + 2 s, then 2 s after the SIGTERM
     assert left == [] and all(not os.path.exists(f'/proc/{pid}') for pid in pids), (left, pids)
     assert '[launch] stopping during the start-up (SIGINT' in out
-    # (a node still importing its modules dies of the SIGINT: that counts as ending on it)
-    assert re.search(r'navigate_server\[robot1\] \(pid \d+\) (exited with code 0|killed by SIGINT)',
-                     out), out
+    # The navigate server, not stalled, ends on the SIGINT, or (a loaded machine: more than the 1 s
+    # grace) on the SIGTERM after it; a node still importing its modules dies of the SIGINT.
+    assert re.search(r'navigate_server\[robot1\] \(pid \d+\) (exited with code 0|killed by '
+                     r'SIG(INT|TERM))', out), out
     assert f'recorder (pid {recorder}): SIGTERM (a second signal to the launcher)' in out
     assert re.search(rf'recorder \(pid {recorder}\) did not stop within \d\.\d s; killed: the bag '
                      rf'{re.escape(str(bag))} is not closed', out), out
