@@ -11,7 +11,7 @@ from hypothesis import given, settings, strategies as st
 from omnifleet_core.fleet.scenario import DEFAULT_MAP
 from omnifleet_core.fleet.tasks import (BaselineAllocator, pair_site_cells, RobotView, TaskAllocator, TaskError,
                                         TaskQueue, TaskSpec, TaskState, check_task, partner_cell,
-                                        travel_remaining)
+                                        pair_tasks_to_hold, travel_remaining)
 from omnifleet_core.planning import Grid, load_map
 from omnifleet_core.planning.distance import DistanceCache
 
@@ -259,6 +259,26 @@ def test_free_robots_wait_for_a_pair_task_at_the_head_of_the_queue():
     add(q, 'single', pick=(1, 0), drop=(3, 0))
     out = TaskAllocator(FITS, CACHE).allocate(q, [free('robot1', (0, 0))], 0.0)
     assert out.start == {} and out.reserve == {}
+
+
+def test_a_pair_task_whose_way_meets_an_active_pair_task_s_is_held():
+    ways = [('late', {(5, 8), (6, 8), (7, 8)}), ('apart', {(5, 2), (6, 2)}),
+            ('later', {(4, 8), (5, 8)})]
+    started = {'early': {(7, 8), (8, 8)}}
+    assert pair_tasks_to_hold(ways, started) == {'late': 'early', 'later': 'late'}
+    # none started: the first of two that meet goes first
+    assert pair_tasks_to_hold(ways, {}) == {'later': 'late'}
+
+
+def test_a_held_pair_task_at_the_head_does_not_hold_up_the_tasks_behind_it():
+    q = TaskQueue()
+    add(q, 'pair', pick=(12, 2, -math.pi / 2), drop=(12, 6, -math.pi / 2), needs_pair=True)
+    add(q, 'single', pick=(1, 0), drop=(3, 0))
+    robots = [free('robot1', (0, 0)), free('robot2', (11, 2)), free('robot3', (15, 2))]
+    out = TaskAllocator(FITS, CACHE).allocate(q, robots, 0.0, held={'pair'})
+    assert 'pair' not in out.start and out.start['single'] == ('robot1',)
+    base = BaselineAllocator().allocate(q, robots, 0.0, held={'pair'})
+    assert base.start == {'single': ('robot1',)}
 
 
 @settings(max_examples=60, deadline=None)

@@ -61,9 +61,10 @@ from omnifleet_core.fleet.modes import Mode
 from omnifleet_core.fleet.parking import Parking
 from omnifleet_core.fleet.task_run import (CLEAR_TRIES, RETRY_S, WALLED_IN, Decision, Next,
                                           StrandedPairs, TaskRun, step_ended)
-from omnifleet_core.fleet.tasks import (BaselineAllocator, RobotView, Task, TaskAllocator,
+from omnifleet_core.fleet.tasks import (ACTIVE, BaselineAllocator, RobotView, Task, TaskAllocator,
                                         TaskError, TaskQueue, TaskSpec, TaskState, check_task,
-                                        pair_site_cells, partner_cell, travel_remaining)
+                                        pair_site_cells, pair_tasks_to_hold, partner_cell,
+                                        travel_remaining)
 from omnifleet_core.fleet.zones import body_cells, dock_zone, nearest_reachable_spare, path_cells
 from omnifleet_core.robot import DEFAULT_ROBOT
 from omnifleet_core.planning.distance import DistanceCache, load_compiled
@@ -139,6 +140,8 @@ class TaskDispatcher(Node):
         self.allocator = (TaskAllocator(self.fits, self.cache) if allocator == 'nearest'
                           else BaselineAllocator())
         self.queue = TaskQueue()
+        self._ways: dict[str, set] = {}       # pair task id -> the cells its carry sweeps
+        self._held: dict[str, str] = {}       # pair task id -> the pair task it waits for
         self.goals: dict[str, _Goal] = {}
         self.runs: dict[str, TaskRun] = {}
         self.stranded = StrandedPairs()
@@ -290,7 +293,7 @@ class TaskDispatcher(Node):
                 task = active[name]
                 views.append(RobotView(name, cell, False, task.dropoff_cell,
                                        travel_remaining(self.cache, self.fits, task, cell)))
-        plan = self.allocator.allocate(self.queue, views, now)
+        plan = self.allocator.allocate(self.queue, views, now, self._pair_tasks_to_hold(now))
         before = [(t.id, t.state, t.robots) for t in self.queue.waiting()]
         self.queue.reserve(plan.reserve, now)
         for task_id, robots in plan.start.items():
@@ -300,6 +303,28 @@ class TaskDispatcher(Node):
                                    f'{task.attempts})')
         if before != [(t.id, t.state, t.robots) for t in self.queue.waiting()]:
             self._changed()
+
+    def _pair_tasks_to_hold(self, now: float) -> dict:
+        """{waiting pair task: the started pair task whose way it shares} (tasks.pair_tasks_to_hold),
+        each new wait logged once."""
+        pairs = [t for t in self.queue.open_tasks() if t.spec.needs_pair]
+        self._ways = {t.id: self._ways.get(t.id) or self._pair_way(t) for t in pairs}
+        waiting = [(t.id, self._ways[t.id]) for t in self.queue.waiting(now)
+                   if t.spec.needs_pair and not t.committed]
+        started = {t.id: self._ways[t.id] for t in pairs if t.committed or t.state in ACTIVE}
+        held = pair_tasks_to_hold(waiting, started)
+        for task_id, other in held.items():
+            if self._held.get(task_id) != other:
+                self.get_logger().info(
+                    f'task {task_id[:8]} waits for pair task {other[:8]}: their carries share the '
+                    f'way (a docked pair cannot pass another in an aisle)')
+        self._held = held
+        return held
+
+    def _pair_way(self, task: Task) -> set:
+        """The cells a pair task's dock and carry take: its pair sites and its carry's sweep."""
+        return self._carry_cells(task) | pair_site_cells(task.pickup_cell, task.spec.pickup[2],
+                                                         task.dropoff_cell, task.spec.dropoff[2])
 
     def _steps(self, task: Task) -> list:
         pick, drop = task.spec.pickup, task.spec.dropoff

@@ -29,13 +29,17 @@ robot always before a busy one. Free robots' matches start; busy robots' matches
 pick-up soonest (the smaller of the two robots' larger distance, then the sum); while a pair task heads
 the queue, free robots wait for it rather than take later tasks (no starvation of pairs).
 :class:`BaselineAllocator` is the obvious rule to measure against: the first free robot (fleet order)
-takes the oldest task (acceptance order), ignoring distance and priority.
+takes the oldest task (acceptance order), ignoring distance and priority. Both skip the tasks they
+are told to hold (``held``): a pair task whose carry shares its way with an active pair task's
+(:func:`pair_tasks_to_hold`) waits, queued, until that one is done, and does not hold up the tasks
+behind it meanwhile.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Collection, Sequence
 
 import numpy as np
 
@@ -426,6 +430,23 @@ def best_pair(cache: DistanceCache, grid: Grid, task: Task, free: list[RobotView
     return best[1] if best else None
 
 
+def pair_tasks_to_hold(waiting: Sequence[tuple[str, set]], started: dict[str, set]) -> dict[str, str]:
+    """{waiting pair task: the pair task it waits for}. ``waiting``: (task id, the cells its dock and
+    carry take) of the waiting pair tasks in serving order; ``started``: the same of the started
+    ones. A waiting pair task whose way shares a cell with a started one's, or with an earlier
+    waiting one's (the earlier one starts first, held or not), waits. A docked pair is two cells long and cannot
+    turn into a one-cell cross aisle: two pairs whose carries meet in one aisle cannot pass each
+    other (a 20-robot shift had two carries head-on in one aisle re-tried for 10 minutes)."""
+    out = {}
+    ahead = dict(started)
+    for task_id, way in waiting:
+        other = next((o for o, o_way in ahead.items() if way & o_way), None)
+        if other is not None:
+            out[task_id] = other
+        ahead[task_id] = way         # held or not, it goes before the later ones on its way
+    return out
+
+
 class TaskAllocator:
     """Distance- and priority-aware allocation with reservations (see the module docstring)."""
 
@@ -439,9 +460,11 @@ class TaskAllocator:
         self._priority_weight = cells                          # any priority step beats any distance
         self._busy_penalty = (MAX_PRIORITY + 2) * cells + 2 * cells  # and being free beats any priority
 
-    def allocate(self, queue: TaskQueue, robots: list[RobotView], now: float) -> Allocation:
+    def allocate(self, queue: TaskQueue, robots: list[RobotView], now: float,
+                 held: Collection[str] = ()) -> Allocation:
+        """The tasks to start and to reserve now; the task ids in ``held`` wait."""
         out = Allocation()
-        waiting = [t for t in queue.waiting(now) if not t.committed]
+        waiting = [t for t in queue.waiting(now) if not t.committed and t.id not in held]
         free = [r for r in robots if r.free]
         # Pair tasks at the head of the queue take two free robots (or hold them until two are free).
         while waiting and waiting[0].spec.needs_pair:
@@ -481,10 +504,12 @@ class BaselineAllocator:
     def __init__(self, grid: Grid | None = None, cache: DistanceCache | None = None):
         pass
 
-    def allocate(self, queue: TaskQueue, robots: list[RobotView], now: float) -> Allocation:
+    def allocate(self, queue: TaskQueue, robots: list[RobotView], now: float,
+                 held: Collection[str] = ()) -> Allocation:
         out = Allocation()
         free = [r.name for r in robots if r.free]
-        for task in sorted((t for t in queue.waiting(now) if not t.committed), key=lambda t: t.seq):
+        for task in sorted((t for t in queue.waiting(now) if not t.committed and t.id not in held),
+                           key=lambda t: t.seq):
             need = 2 if task.spec.needs_pair else 1
             if len(free) < need:
                 break
