@@ -41,6 +41,7 @@ from omnifleet_core.robot import DEFAULT_ROBOT
 from .adg import AdgState, Cell, DependencyGraph
 from .merge import MergeError, merge_plan
 from .pairs import covered
+from .zones import disc_cells
 
 Planner = Callable[[list[Cell], list[Cell], set[Cell]], list[list[Cell]]]
 """``planner(starts, goals, blocked_cells) -> paths``: plans agents on the fleet's grid with extra
@@ -490,7 +491,8 @@ class FleetExecution:
                         blocked.update(self._covered(i, acts[k].goal, covers))
                 if (a.failed_reason or a.lost) and a.pose is not None:
                     # Where it was last seen: a robot stopped between two cells stands in both.
-                    for c in self._cells_under(a.pose):
+                    for c in disc_cells(self.grid, a.pose.x, a.pose.y,
+                                        self.params.footprint_radius_m):
                         blocked.update(self._covered(i, c, covers))
             else:
                 a.held_reason = ''
@@ -658,19 +660,6 @@ class FleetExecution:
                 a.dispatched = -1 if a.dispatched >= 0 else a.dispatched
                 return
             a.rejoin_pending = True
-
-    def _cells_under(self, pose: Pose2D) -> set[Cell]:
-        """The grid cells a robot's footprint (``params.footprint_radius_m``) at ``pose`` reaches
-        into (its bounding square's corners; none outside the map)."""
-        r = self.params.footprint_radius_m
-        cells = set()
-        for dx in (-r, r):
-            for dy in (-r, r):
-                try:
-                    cells.add(self.grid.world_to_cell(pose.x + dx, pose.y + dy))
-                except ValueError:
-                    pass
-        return cells
 
     def _where_the_graph_has_it(self, i: int) -> bool:
         """True if agent i's pose is within half a cell of its cell or of the cell it moves into."""
