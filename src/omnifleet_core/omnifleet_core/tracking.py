@@ -24,6 +24,7 @@ against the followed estimate; the final position and heading errors are ground 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
@@ -222,6 +223,17 @@ def compute_metrics(samples: Sequence[TrackingSample], waypoints: Sequence[Pose2
         final_heading_error_rad=abs(wrap_angle(goal.theta - end.theta)))
 
 
+def _step_with_commands(plant: Plant, step_s: float,
+                        pending: deque[tuple[float, np.ndarray]]) -> None:
+    """Advance ``plant`` by ``step_s`` [s], applying each pending command when its time comes."""
+    end = plant.time_s + step_s
+    while plant.time_s < end - 1e-9:
+        while pending and pending[0][0] <= plant.time_s + 1e-9:
+            plant.command(pending.popleft()[1])
+        due = pending[0][0] if pending else end
+        plant.step(min(end, max(due, plant.time_s + 1e-3)) - plant.time_s)
+
+
 def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointController = 'seed',
                  noise: str | NoiseProfile = 'ideal', seed: int = 0,
                  params: RobotParams = DEFAULT_ROBOT, *, path_name: str = 'waypoints',
@@ -230,13 +242,17 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
                  earliest_arrival_s: Sequence[float] | None = None,
                  controller_options: dict | None = None, pose_source: PoseSource | None = None,
                  period_s: float | None = None, period_jitter_s: float = 0.0,
-                 timeout_s: float | None = None) -> TrackingRun:
+                 timeout_s: float | None = None, loop_delay_s: float = 0.0,
+                 tell_delay: bool = True) -> TrackingRun:
     """Run one robot from ``waypoints[0]`` through the rest; see the module docstring.
 
     ``controller`` is a name (built with ``make_controller``; the tracker gets the noise profile's
     nominal drive model unless ``controller_options`` says otherwise) or a ready controller.
     ``period_jitter_s`` [s] draws each control period uniformly from period +- jitter (a timer on a
-    busy computer); the controller always gets the measured dt.
+    busy computer); the controller always gets the measured dt. ``loop_delay_s`` [s] is a dead time
+    of the loop, half on the pose's way to the controller, half on the command's way to the wheels
+    (a loaded computer); the controller is told it (``loop_delay_s``, as navigate_server measures
+    it) unless ``tell_delay`` is False.
     """
     waypoints = list(waypoints)
     if len(waypoints) < 2:
@@ -250,6 +266,8 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
     period = params.control_period_s if period_s is None else period_s
     if not 0 <= period_jitter_s < period:
         raise ValueError(f'period_jitter_s must be in [0, {period}), got {period_jitter_s}')
+    if not (math.isfinite(loop_delay_s) and 0 <= loop_delay_s <= 10):
+        raise ValueError(f'loop_delay_s must be in [0, 10] s, got {loop_delay_s!r}')
     jitter = np.random.default_rng([seed, 1])
     limit = goal_time_limit_s(waypoints, max_speed_mps) if timeout_s is None else timeout_s
     start = waypoints[0]
@@ -269,10 +287,19 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
     t_prev = plant.time_s
     dt = period
     reached = False
+    seen: deque[tuple[float, Pose2D]] = deque()        # (plant time, estimate) on its way in
+    pending: deque[tuple[float, np.ndarray]] = deque()  # (plant time it acts, wheels) on its way out
     while True:
         t = plant.time_s - t_start
         odom_pose = odom.update(plant, dt)
         estimate = odom_pose if source is None else source.update(plant, dt)
+        if loop_delay_s > 0:
+            seen.append((plant.time_s, estimate))
+            while len(seen) > 1 and seen[1][0] <= plant.time_s - loop_delay_s / 2:
+                seen.popleft()
+            estimate = seen[0][1]
+            if tell_delay:
+                ctrl.loop_delay_s = loop_delay_s
         new_counts = plant.encoder_counts().astype(float)
         measured = tuple(float(v) for v in (new_counts - counts) * rad_per_count / dt) \
             if samples else (0.0, 0.0, 0.0)
@@ -287,9 +314,14 @@ def run_tracking(waypoints: Sequence[Pose2D], controller: str | WaypointControll
             break
         if t >= limit:
             break
-        plant.command(wheels)
-        plant.step(period + (jitter.uniform(-period_jitter_s, period_jitter_s)
-                             if period_jitter_s > 0 else 0.0))
+        step = period + (jitter.uniform(-period_jitter_s, period_jitter_s)
+                         if period_jitter_s > 0 else 0.0)
+        if loop_delay_s > 0:
+            pending.append((plant.time_s + loop_delay_s / 2, wheels))
+            _step_with_commands(plant, step, pending)
+        else:
+            plant.command(wheels)
+            plant.step(step)
         dt = plant.time_s - t_prev
         t_prev = plant.time_s
     run = TrackingRun(path=path_name, controller=getattr(ctrl, 'name', str(controller)),

@@ -284,3 +284,43 @@ def test_truth_figures_judge_the_moving_part_of_a_recorded_track():
         truth_figures(track, stamps[:-1], line)
     with pytest.raises(ValueError, match='never moved'):
         truth_figures([Pose2D(0, 0)] * 3, [0, 1, 2], line)
+
+
+# A serial robot's staging move on a machine at load 40 (CI): along the aisle of row 4 (0.5 m wide,
+# racks either side), facing across it, with the control loop's round trip at 0.4-1 s.
+AISLE = [Pose2D(3.75, 2.25, -math.pi / 2), Pose2D(3.20, 2.25, -math.pi / 2)]
+
+
+def _across_aisle_m(run) -> float:
+    return max(abs(s.truth.y - AISLE[0].y) for s in run.samples)
+
+
+@pytest.mark.parametrize('delay_s', [0.4, 0.6, 1.0])
+@pytest.mark.parametrize('seed', [0, 1])
+def test_a_tracker_told_of_a_long_loop_delay_slows_down_and_stays_in_its_aisle(delay_s, seed):
+    told = run_tracking(AISLE, 'tracker', 'realistic', seed, max_speed_mps=0.15,
+                        loop_delay_s=delay_s, period_jitter_s=0.02)
+    assert told.reached and _across_aisle_m(told) < 0.015, (told.reached, _across_aisle_m(told))
+    assert told.metrics.final_position_error_m < 0.03      # it stops on a pose that old
+    # Not told, the same loop swings the robot 0.1-0.2 m across the aisle (into the racks).
+    blind = run_tracking(AISLE, 'tracker', 'realistic', seed, max_speed_mps=0.15,
+                         loop_delay_s=delay_s, period_jitter_s=0.02, tell_delay=False)
+    assert _across_aisle_m(blind) > 0.08
+
+
+def test_a_short_loop_delay_changes_nothing():
+    for delay_s in (0.0, 0.2):
+        told = run_tracking(AISLE, 'tracker', 'realistic', 3, max_speed_mps=0.15, loop_delay_s=delay_s)
+        blind = run_tracking(AISLE, 'tracker', 'realistic', 3, max_speed_mps=0.15, loop_delay_s=delay_s,
+                             tell_delay=False)
+        assert [s.truth for s in told.samples] == [s.truth for s in blind.samples]
+
+
+def test_the_delay_scale_holds_gain_times_delay_beyond_the_margin():
+    ctrl = make_controller('tracker', DEFAULT_ROBOT, delay_margin_s=0.25)
+    for delay_s, scale in ((0.0, 1.0), (0.25, 1.0), (0.5, 0.5), (1.0, 0.25), (math.inf, 0.0),
+                           (math.nan, 0.0)):
+        ctrl.loop_delay_s = delay_s
+        assert ctrl.delay_scale == pytest.approx(scale)
+    with pytest.raises(ValueError, match='delay_margin_s'):
+        make_controller('tracker', DEFAULT_ROBOT, delay_margin_s=0.0)

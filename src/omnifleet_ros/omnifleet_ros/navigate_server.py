@@ -14,6 +14,9 @@ drives on a pose that old), one older than pose_timeout_s stops the robot and ab
 holds the robot the same way, and aborts the goal when that lasts pose_timeout_s; and a goal is
 refused while
 the control tick finds the pose stale (not for the wait of poses queued behind a burst of goals).
+Each tick tells the controller the loop's round trip (omnifleet_core.control.delay: twice the age
+of the reading the pose stands for, peak-held): on a loaded machine the tracker slows down and
+softens its feedback rather than oscillate (the goal's summary line says how far it slowed).
 One process can host many robots (parameter ``robots``), all stepped by one timer.
 
 A latched pair is a robot: while ``/fleet/couplings`` lists a pair whose robot_a this process hosts,
@@ -48,6 +51,7 @@ from rclpy.node import Node
 from std_msgs.msg import Bool
 
 from omnifleet_core.control import controller_names, make_controller
+from omnifleet_core.control.delay import LoopDelay
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT, RobotParams
 from omnifleet_core.validation import check_name, check_navigate_goal, guarded, require_parameters
@@ -107,6 +111,7 @@ class _Robot:
         self._forward: Pose2D | None = None
         self._lag = 0.0
         self.behind_since = math.nan  # monotonic time since which the pose lags beyond the limit
+        self.loop_delay = LoopDelay()   # the control loop's round trip, from the poses' ages
         self.is_pair = False          # a latched pair (served while latched, from /fleet/couplings)
         self.subscriptions: list = []
         self.polled: list = []        # its pose streams (pose_inbox.PolledSubscription)
@@ -144,6 +149,13 @@ class _Robot:
             self._lag = newest - stamp if moved is not None and math.isfinite(newest) else 0.0
             if moved is None and len(self.odom) and math.isfinite(newest) and newest > stamp:
                 self._lag = math.inf        # older than every odometry message kept
+
+    @property
+    def reading_stamp_s(self) -> float:
+        """The stamp [s, ROS clock] of the newest reading the pose stands for: the odometry's it
+        was brought forward to, else its own; nan before the first."""
+        lag = self.pose_lag_s
+        return self.inbox.stamp_s + (lag if math.isfinite(lag) else 0.0)
 
     @property
     def pose_time(self) -> float:
@@ -347,6 +359,7 @@ class NavigateServer(Node):
     # Control loop --------------------------------------------------------------------------------
     def _tick(self) -> None:
         now = time.monotonic()
+        ros_now = self.get_clock().now().nanoseconds * 1e-9
         changed = False
         for robot in self.robots:
             stale = now - robot.pose_time > self.pose_timeout_s
@@ -394,7 +407,8 @@ class NavigateServer(Node):
                 run.holds += 1
                 robot.cmd_pub.publish(Twist())
                 continue
-            command, status = run.step(robot.pose, now)
+            delay = robot.loop_delay.update(ros_now - robot.reading_stamp_s, now)
+            command, status = run.step(robot.pose, now, delay)
             if status.done:
                 self._finish(robot, Result.NONE, '', 'succeed')
                 continue
@@ -408,6 +422,9 @@ class NavigateServer(Node):
         robot.cmd_pub.publish(Twist())
         result = run.result(code, message, robot.pose)
         held = f', held {run.holds} tick(s) on an old pose' if run.holds else ''
+        if run.min_delay_scale < 1:
+            held += (f', slowed to {run.min_delay_scale * 100:.0f} % for a loop delay of up to '
+                     f'{run.max_delay:.2f} s')
         summary = (f'{robot.name}: goal ended: {message or "arrived"} (max deviation '
                    f'{result.max_deviation_m * 1000:.1f} mm, {result.duration_s:.1f} s{held})')
         # rclpy forbids one logging call site with two severities: two call sites.
@@ -428,7 +445,8 @@ class NavigateServer(Node):
             goal = 'active' if run is not None and not run.finished else 'idle'
             values = {'goal': goal, 'last_outcome': robot.last_outcome or 'none',
                       'pose_age_s': f'{age:.2f}' if math.isfinite(age) else 'never',
-                      'pose_timeout_s': self.pose_timeout_s, 'latched_in': robot.pair or 'none'}
+                      'pose_timeout_s': self.pose_timeout_s, 'latched_in': robot.pair or 'none',
+                      'loop_delay_s': f'{robot.loop_delay.value_s:.3f}'}
             if age > self.pose_timeout_s:
                 level, text = ERROR, ('no pose yet' if not math.isfinite(age) else
                                       f'pose stale ({age:.1f} s): goals refused')

@@ -32,6 +32,8 @@ class WaypointRun:
     sum_sq: float = 0.0         # sum of squared cross-track errors [m^2]
     max_dt: float = 0.0         # longest control period seen [s]
     holds: int = 0              # control ticks the robot was held on an old pose
+    max_delay: float = 0.0      # longest loop round trip the controller was told of [s]
+    min_delay_scale: float = 1.0  # the controller's lowest speed/gain factor for it (if it has one)
     finished: bool = False
 
     final: Pose2D | None = None  # the goal's last waypoint
@@ -56,13 +58,17 @@ class WaypointRun:
             return ''
         return f'not arrived after {self.timeout_s:.0f} s ({describe_miss(pose, self.final)})'
 
-    def step(self, pose: Pose2D, now: float):
+    def step(self, pose: Pose2D, now: float, loop_delay_s: float = 0.0):
         """One control period at monotonic time ``now``: (command, status) of the controller,
-        with the period and the cross-track error recorded."""
+        told the loop's round trip ``loop_delay_s`` [s] (control.delay), with the period, the
+        delay and the cross-track error recorded."""
         dt = now - self.last_tick
         self.last_tick = now
         self.max_dt = max(self.max_dt, dt)
+        self.controller.loop_delay_s = loop_delay_s
+        self.max_delay = max(self.max_delay, loop_delay_s)
         command, status = self.controller.update(pose, now - self.started, dt)
+        self.min_delay_scale = min(self.min_delay_scale, getattr(self.controller, 'delay_scale', 1.0))
         self.samples += 1
         self.max_dev = max(self.max_dev, abs(status.cross_track_error_m))
         self.sum_sq += status.cross_track_error_m ** 2

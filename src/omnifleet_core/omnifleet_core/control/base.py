@@ -88,6 +88,9 @@ class WaypointController(ABC):
         self.position_tolerance_m = 0.01
         self.heading_tolerance_rad = 0.02
         self.earliest_arrival_s: list[float] | None = None
+        # The control loop's round trip [s] (pose measured -> command acting) as the caller measures
+        # it; 0 = negligible. A controller may slow down and soften its feedback when it is long.
+        self.loop_delay_s = 0.0
 
     def start(self, waypoints: Sequence[Pose2D], pose: Pose2D, max_speed_mps: float = 0.2,
               position_tolerance_m: float = 0.01, heading_tolerance_rad: float = 0.02,

@@ -26,6 +26,10 @@ Each 50 ms tick, with the measured pose (x, y, theta) and dt:
      the correction (cross-track + heading); the along-track part alone is scaled down until every
      wheel is within its limit, and the reference slows by the same factor, so the robot slows down
      on the path instead of leaving it.
+  6. Loop delay: with a round trip ``loop_delay_s`` (set by the caller, control/delay.py) beyond
+     ``delay_margin_s``, the feedback gains and the speed are scaled by delay_margin_s / loop_delay_s
+     (``delay_scale``) and the drive identifier pauses: with k_cross 4/s a round trip of 0.4 s (a
+     serial robot on a machine at load 40) made the robot swing 0.1 m across an aisle.
 The target index advances when the robot passes the end of its segment (or is nearer the next segment
 once the reference is on it). Done: the reference rests on the last waypoint, the robot is within the
 position and heading tolerances, and it is within ``settle_m`` of the goal or has had ``settle_time_s``
@@ -62,10 +66,11 @@ class TrackerController(WaypointController):
                  identify_drive: bool = True, gain_forgetting: float = 0.995,
                  wheel_budget: float = 0.8,
                  max_lead_m: float = 0.02, stopped_speed_mps: float = 0.005,
-                 settle_m: float = 0.001, settle_time_s: float = 1.0):
+                 settle_m: float = 0.001, settle_time_s: float = 1.0,
+                 delay_margin_s: float = 0.25):
         super().__init__(params)
         for name, value in (('accel_mps2', accel_mps2), ('corner_jump_mps', corner_jump_mps),
-                            ('max_lead_m', max_lead_m)):
+                            ('max_lead_m', max_lead_m), ('delay_margin_s', delay_margin_s)):
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
         for name, value in (('k_along', k_along), ('k_cross', k_cross), ('k_heading', k_heading),
@@ -95,6 +100,7 @@ class TrackerController(WaypointController):
         self.stopped_speed_mps = stopped_speed_mps
         self.settle_m = settle_m
         self.settle_time_s = settle_time_s
+        self.delay_margin_s = delay_margin_s
         if usable_wheel_speed(params.max_wheel_speed_rad_s, pwm_dead_zone,
                               params.no_load_speed_rad_s) <= 0:
             raise ValueError('pwm_dead_zone leaves no usable wheel speed below the limit')
@@ -135,6 +141,16 @@ class TrackerController(WaypointController):
         dz = self.drive.dead_zone if hasattr(self, 'drive') else self.dead_zone
         return usable_wheel_speed(self.params.max_wheel_speed_rad_s, dz,
                                   self.params.no_load_speed_rad_s)
+
+    @property
+    def delay_scale(self) -> float:
+        """Factor in (0, 1] on the feedback gains and the speed for the measured loop delay: 1 up
+        to ``delay_margin_s`` of round trip, then ``delay_margin_s / loop_delay_s``. A feedback loop
+        of gain k [1/s] with a dead time tau oscillates as k tau nears pi/2 (k_cross 4/s: tau 0.4 s,
+        a loaded machine's serial robot): the product is held at its value at the margin."""
+        delay = self.loop_delay_s
+        return self.delay_margin_s / delay if math.isfinite(delay) and delay > self.delay_margin_s \
+            else (1.0 if math.isfinite(delay) else 0.0)
 
     def _observe_drive(self, pose: Pose2D, dt_s: float) -> None:
         """Feed the drive identifier last tick's wheel commands and the wheel angle increments
@@ -194,7 +210,10 @@ class TrackerController(WaypointController):
     def update(self, pose: Pose2D, t_s: float, dt_s: float) -> tuple[ControlCommand, ControlStatus]:
         profile = self.profile
         first = self._last_pose is None
-        self._observe_drive(pose, dt_s)
+        if self.delay_scale >= 1:
+            # The identifier pairs each tick's pose change with the command sent the tick before:
+            # with a longer dead time it would learn a wrong drive model (and keep it).
+            self._observe_drive(pose, dt_s)
         moving = self._last_pose is None or dt_s <= 0 or (
             pose.distance_to(self._last_pose) / dt_s > self.stopped_speed_mps
             or abs(wrap_angle(pose.theta - self._last_pose.theta)) * self.params.wheel_base_m / dt_s
@@ -208,6 +227,9 @@ class TrackerController(WaypointController):
         lead = self._along(seg0, ref_pose0, pose)
         lead_scale = max(0.0, min(1.0, 2.0 - lead / (0.5 * self.max_lead_m)))
         cap = self._timing_cap(t_s)
+        g = self.delay_scale
+        if g < 1:
+            cap = min(cap, g * self.max_speed_mps)
         if self._speed_scale < 1:
             cap = min(cap, self._speed_scale * self.ref.speed_mps)
         if lead_scale < 1:
@@ -231,14 +253,14 @@ class TrackerController(WaypointController):
         hold = min(2.0, max(0.5, dt_s / self.params.control_period_s)) * self.params.control_period_s \
             if dt_s > 0 else self.params.control_period_s
         ff_body, turn_mid = self._feedforward(pose, ref_pose, t_s, hold)
-        along_x = self.k_along * e_t * tangent[0]
-        along_y = self.k_along * e_t * tangent[1]
+        along_x = g * self.k_along * e_t * tangent[0]
+        along_y = g * self.k_along * e_t * tangent[1]
         if self._speed_scale >= 1 and dt_s > 0:
             self._integral += np.array([ex, ey, e_th]) * dt_s
             self._clamp_integral()
-        corr_x = -self.k_cross * e_n * tangent[1] + self.k_integral * self._integral[0]
-        corr_y = self.k_cross * e_n * tangent[0] + self.k_integral * self._integral[1]
-        wz_corr = self.k_heading * e_th + self.k_integral_heading * self._integral[2]
+        corr_x = g * (-self.k_cross * e_n * tangent[1] + self.k_integral * self._integral[0])
+        corr_y = g * (self.k_cross * e_n * tangent[0] + self.k_integral * self._integral[1])
+        wz_corr = g * (self.k_heading * e_th + self.k_integral_heading * self._integral[2])
         heading = pose.theta + turn_mid
         c, s = math.cos(heading), math.sin(heading)
         a_body = (ff_body[0] + c * along_x + s * along_y, ff_body[1] - s * along_x + c * along_y,
