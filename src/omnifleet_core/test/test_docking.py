@@ -266,3 +266,54 @@ def test_a_continued_push_after_a_bump_is_the_same_bump():
         plant.step(0.005)
         latch.update()
     assert latch.bumps == 2
+
+
+def _interlock(seq, g, speed_mps: float, until_s: float, dt_s: float = 0.05):
+    """Feed ``seq`` (interlocking from the staging standoff) a robot_b that closes in at
+    ``speed_mps``, sensor and odometry agreeing; the statuses, one per tick."""
+    from omnifleet_core.docking import RelativePoseReading
+    ux, uy = g.outward
+    d = g.docked_offset
+    c, s = math.cos(d.theta), math.sin(d.theta)
+    step = speed_mps * dt_s
+    odom = Pose2D(-(c * ux + s * uy) * step, -(-s * ux + c * uy) * step, 0.0)   # in robot_b's frame
+    out, t = [], 0.0
+    while t <= until_s:
+        gap = max(0.0005, g.staging_standoff_m - speed_mps * t)
+        at = Pose2D(d.x + gap * ux, d.y + gap * uy, d.theta)
+        _, status = seq.update(t, odom if t > 0 else None, [RelativePoseReading(t, at)], False)
+        out.append((t, status))
+        if status.state is not DockState.INTERLOCKING:
+            break
+        t += dt_s
+    return out
+
+
+def test_an_interlock_that_closes_in_slowly_is_given_the_time_and_a_stalled_one_misses():
+    from omnifleet_core.docking import DockingSequence
+    g = DockGeometry(DockMode.LATERAL)
+    config = SequenceConfig()
+    limit = g.staging_standoff_m / 0.035 + config.interlock_margin_s
+    # A third of the closing speed (a loaded computer's robot): still closing in at 1.5 x the limit.
+    seq = DockingSequence(g, config)
+    seq.state = DockState.INTERLOCKING
+    statuses = _interlock(seq, g, 0.035 / 3, 1.5 * limit)
+    assert all(s.state is DockState.INTERLOCKING for _, s in statuses), statuses[-1]
+    # Standing still (no closer for longer than the stall time): missed at the limit.
+    seq = DockingSequence(g, config)
+    seq.state = DockState.INTERLOCKING
+    t, status = _interlock(seq, g, 0.0, 2 * limit)[-1]
+    assert status.state is DockState.STAGING and status.retry == 1
+    assert limit < t <= limit + 0.1
+    assert re.search(r'no latch after \d+\.\d s of closing in \(estimated gap 1\d\d\.\d mm, not 5 mm '
+                     r'closer in the last 2 s\)', status.misses[0]), status.misses
+    # Creeping on without end: missed at interlock_limit_factor x the limit.
+    seq = DockingSequence(g, SequenceConfig(interlock_limit_factor=1.2))
+    seq.state = DockState.INTERLOCKING
+    t, status = _interlock(seq, g, 0.035 / 3, 2 * limit)[-1]
+    assert status.state is DockState.STAGING and 1.2 * limit < t <= 1.2 * limit + 0.1
+
+
+def test_a_bad_interlock_limit_factor_is_refused():
+    with pytest.raises(ValueError, match='interlock_limit_factor'):
+        SequenceConfig(interlock_limit_factor=0.5)

@@ -21,7 +21,7 @@ from omnifleet_core.geometry import Pose2D
 
 @dataclass(frozen=True)
 class BumpConfig:
-    jump_m: float = 0.005          # a reading this much farther out than predicted is a rebound
+    jump_m: float = 0.007          # a reading this much farther out than predicted is a rebound
     near_contact_m: float = 0.03   # only while the predicted gap is within this of contact
     separation_m: float = 0.02     # the next bump counts once the gap opened this far again
 
@@ -62,6 +62,6 @@ class BumpDetector:
             return None
         self._separated = False
         self.bumps += 1
-        why = self.envelope.miss_reason(before, 0.0) or 'estimated inside the capture envelope'
+        why = self.envelope.miss_reason(before, 0.0) or 'inside the capture envelope'
         return Bump(jump, before, f'the relative-pose sensor saw robot_b pushed back '
                                   f'{jump * 1000:.1f} mm at contact; estimated {why}')

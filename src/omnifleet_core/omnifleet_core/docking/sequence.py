@@ -10,9 +10,9 @@ States (the Dock action's feedback states, plus the two ends):
   COUPLED       latched: done, success;
   FAILED        with an error code (the Dock action's result codes) and a reason.
 A bump (docking/bump.py: the relative-pose sensor sees robot_b sprung back from contact, which its
-odometry did not see; the latch switch stayed open) or an interlocking phase that overruns backs
-robot_b off to staging (STAGING again, retry + 1); after ``max_retries`` retries the sequence fails
-with LATCH_FAILED and the last miss's reason. No reading for ``sensor_timeout_s`` fails it with
+odometry did not see; the latch switch stayed open) or an interlocking phase that overruns (its
+time, and beyond it no progress: SequenceConfig.interlock_*) backs robot_b off to staging (STAGING
+again, retry + 1); after ``max_retries`` retries the sequence fails with LATCH_FAILED and the last miss's reason. No reading for ``sensor_timeout_s`` fails it with
 ALIGNMENT_FAILED, as does an alignment that does not converge within ``align_timeout_s``.
 
 The sequence is pure: each control tick gives it the time, robot_b's odometry increment, the sensor
@@ -68,8 +68,14 @@ class SequenceConfig:
     settle_ticks: int = 3
     sensor_timeout_s: float = 1.0
     align_timeout_s: float = 30.0
-    # The interlocking phase may last this much longer than the standoff at the closing speed [s].
+    # The interlocking phase may last this much longer than the standoff at the closing speed [s],
+    # and beyond that for as long as the estimated gap keeps shrinking (by interlock_progress_m
+    # within interlock_stall_s: a loaded computer's robot closes in slower than commanded), up to
+    # interlock_limit_factor times that.
     interlock_margin_s: float = 4.0
+    interlock_progress_m: float = 0.005
+    interlock_stall_s: float = 2.0
+    interlock_limit_factor: float = 3.0
     # Fault injection (tests): the first ``miss_attempts`` attempts aim this far off across the axis.
     miss_attempts: int = 0
     miss_offset_m: float = 0.010
@@ -80,10 +86,13 @@ class SequenceConfig:
                              'settle_ticks >= 1')
         for name in ('staging_tolerance_m', 'staging_heading_tolerance_rad', 'align_tolerance_m',
                      'align_heading_tolerance_rad', 'sensor_timeout_s', 'align_timeout_s',
-                     'interlock_margin_s'):
+                     'interlock_margin_s', 'interlock_progress_m', 'interlock_stall_s'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f'SequenceConfig.{name} must be a finite number > 0, got {value!r}')
+        if not (math.isfinite(self.interlock_limit_factor) and self.interlock_limit_factor >= 1):
+            raise ValueError('SequenceConfig.interlock_limit_factor must be a finite number >= 1, '
+                             f'got {self.interlock_limit_factor!r}')
 
 
 @dataclass
@@ -114,6 +123,8 @@ class DockingSequence:
         self._t_start: float | None = None
         self._phase_start = 0.0
         self._settled = 0
+        self._closest_gap = math.inf     # interlocking: the smallest estimated gap so far [m]
+        self._closer_at = 0.0            # and when it last shrank by interlock_progress_m [s]
         self.status = SequenceStatus(DockState.STAGING, 0, None)
 
     @property
@@ -128,6 +139,25 @@ class DockingSequence:
         self.state = state
         self._phase_start = t_s
         self._settled = 0
+        self._closest_gap, self._closer_at = math.inf, t_s
+
+    def _interlock_overrun(self, t_s: float, gap_m: float) -> str:
+        """'' while the interlocking phase may go on; else why it overran."""
+        c = self.config
+        if gap_m <= self._closest_gap - c.interlock_progress_m or not math.isfinite(self._closest_gap):
+            self._closest_gap, self._closer_at = gap_m, t_s
+        limit = self.geometry.staging_standoff_m / self.aligner.config.closing_speed_mps \
+            + c.interlock_margin_s
+        spent = t_s - self._phase_start
+        if spent <= limit:
+            return ''
+        if spent > c.interlock_limit_factor * limit:
+            return f'no latch after {spent:.1f} s of closing in (estimated gap {gap_m * 1000:.1f} mm)'
+        if t_s - self._closer_at > c.interlock_stall_s:
+            return (f'no latch after {spent:.1f} s of closing in (estimated gap {gap_m * 1000:.1f} '
+                    f'mm, not {c.interlock_progress_m * 1000:.0f} mm closer in the last '
+                    f'{c.interlock_stall_s:.0f} s)')
+        return ''
 
     def _fail(self, code: DockError, message: str) -> tuple[ControlCommand, SequenceStatus]:
         self.state = DockState.FAILED
@@ -218,11 +248,9 @@ class DockingSequence:
                                   f'(misalignment {errors.misalignment_m * 1000:.1f} mm, heading '
                                   f'{math.degrees(errors.heading_rad):.2f} deg)')
         if self.state is DockState.INTERLOCKING:
-            limit = self.geometry.staging_standoff_m / self.aligner.config.closing_speed_mps \
-                + c.interlock_margin_s
-            if t_s - self._phase_start > limit:
-                failed = self._miss(f'no latch after {limit:.1f} s of closing in (estimated gap '
-                                    f'{errors.gap_m * 1000:.1f} mm)', t_s)
+            overrun = self._interlock_overrun(t_s, errors.gap_m)
+            if overrun:
+                failed = self._miss(overrun, t_s)
                 if failed:
                     return failed
         if self.state is DockState.INTERLOCKING:
