@@ -150,12 +150,16 @@ def test_a_pair_task_is_staged_docked_carried_and_undocked_on_ground_truth(fleet
     # Carried as one body: never apart between the dock and the drop-off.
     widest = max(gap(p[robot_a], p[robot_b]) for _, p in carried)
     assert widest <= DOCKED_M[1], f'the pair came apart on its way: {widest:.3f} m'
-    # Then undocked: robot_b drove off sideways, robot_a stayed where the pair set the load down.
-    # Judged when they came apart: the robots are parked on their cells' centres afterwards.
-    dropped = dict(samples)[at_drop[0]]
-    apart = next((p for t, p in samples if at_drop[0] < t <= delivered
-                  and gap(p[robot_a], p[robot_b]) > DOCKED_M[1]), None)
-    assert apart is not None, f'still docked: {samples[-1][1]}'
+    # Then undocked: robot_b drove off sideways, robot_a stayed where the pair set the load down
+    # (where the docked pair's centre came nearest the drop-off: the first sample within reach of
+    # it may be of the pair still settling, 25 mm away at load 40). Judged when they came apart:
+    # the robots are parked on their cells' centres afterwards.
+    apart_at = next((t for t, p in samples if at_drop[0] < t <= delivered
+                     and gap(p[robot_a], p[robot_b]) > DOCKED_M[1]), None)
+    assert apart_at is not None, f'still docked: {samples[-1][1]}'
+    apart = dict(samples)[apart_at]
+    dropped = min((p for t, p in samples if at_drop[0] <= t < apart_at),
+                  key=lambda p: gap(centre(p), DROP))
     assert gap(apart[robot_a], dropped[robot_a]) < DROP_TOL_M, (apart[robot_a], dropped[robot_a])
     closest = min(gap(centre(p), DROP) for t, p in samples if t >= at_drop[0]
                   and gap(p[robot_a], p[robot_b]) <= DOCKED_M[1])
