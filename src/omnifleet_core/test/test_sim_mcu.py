@@ -179,3 +179,24 @@ def test_uart_pacing_sends_at_115200_baud_through_a_256_byte_queue(tmp_path):
         os.close(fd)
     finally:
         mcu._close_pty()
+
+
+def test_the_command_line_mcu_ends_on_signals_sent_in_a_tight_loop(tmp_path):
+    """`python3 -m omnifleet_core.sim.mcu` ends promptly on SIGINT/SIGTERM however they land (its
+    handlers once called Event.set() while the main thread waited on that Event: a hang)."""
+    import signal
+    import subprocess
+    import sys
+    proc = subprocess.Popen([sys.executable, '-m', 'omnifleet_core.sim.mcu', '--link',
+                             str(tmp_path / 'mcu.tty')], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().startswith('simulated MCU on'), 'no start line'
+        for k in range(200):
+            if proc.poll() is not None:
+                break
+            proc.send_signal(signal.SIGINT if k % 2 else signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

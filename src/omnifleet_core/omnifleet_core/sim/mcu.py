@@ -55,7 +55,6 @@ import random
 import select
 import signal
 import sys
-import threading
 import time
 import tty
 from dataclasses import dataclass
@@ -769,14 +768,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
     plant = Plant(Pose2D(args.x, args.y, args.theta), args.profile, seed=args.seed)
     mcu = SimulatedMcu(plant, faults, seed=args.seed, link_path=args.link, record_events=False)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    # The handlers only record the signal: an Event.set() there would take the lock that the main
+    # thread's Event.wait() may be holding when the signal lands (a hang).
+    signals: list[int] = []
+    signal.signal(signal.SIGTERM, lambda signum, _frame: signals.append(signum))
+    signal.signal(signal.SIGINT, lambda signum, _frame: signals.append(signum))
     mcu.start()
     print(f'simulated MCU on {mcu.port}', flush=True)
     try:
-        while not stop.wait(0.5):
-            pass
+        while not signals:
+            time.sleep(0.1)
     finally:
         mcu.stop()
     return 0
