@@ -136,13 +136,14 @@ class Supervisor:
         self.echo = echo
         self.out = out
         self.policy = policy
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()       # the children's state
+        self._out_lock = threading.Lock()   # whole lines on out (a blocked out holds only this one)
         self._armed = False
         self._stopping = threading.Event()
         self.collisions = 0             # collision lines the children printed
 
     def say(self, text: str) -> None:
-        with self._lock:
+        with self._out_lock:
             print(text, file=self.out, flush=True)
 
     def _popen(self, spec: ChildSpec) -> subprocess.Popen:
