@@ -22,7 +22,15 @@ def test_no_stamp_decays_and_clocks_apart_count_zero():
     assert d.update(-3.0, 2.0) == pytest.approx(0.25)
 
 
+def test_an_unset_or_foreign_stamp_is_no_delay():
+    d = LoopDelay(max_age_s=5.0)
+    d.update(0.1, 0.0)
+    assert d.update(1.8e9, 0.0) == pytest.approx(0.2) and d.ignored == 1    # stamp 0
+    assert d.update(4.0, 0.0) == pytest.approx(8.0) and d.ignored == 1
+
+
 @pytest.mark.parametrize('bad', [0.0, -1.0, math.inf, math.nan])
-def test_a_bad_half_life_is_refused(bad):
-    with pytest.raises(ValueError, match='half_life_s'):
-        LoopDelay(bad)
+@pytest.mark.parametrize('name', ['half_life_s', 'max_age_s'])
+def test_a_bad_setting_is_refused(name, bad):
+    with pytest.raises(ValueError, match=name):
+        LoopDelay(**{name: bad})

@@ -407,7 +407,13 @@ class NavigateServer(Node):
                 run.holds += 1
                 robot.cmd_pub.publish(Twist())
                 continue
+            ignored = robot.loop_delay.ignored
             delay = robot.loop_delay.update(ros_now - robot.reading_stamp_s, now)
+            if ignored == 0 and robot.loop_delay.ignored == 1:
+                self.get_logger().warning(
+                    f'{robot.name}: its pose\'s stamp is {ros_now - robot.reading_stamp_s:.3g} s '
+                    f'behind this computer\'s clock (unstamped, or stamped on another clock): the '
+                    f'control loop\'s delay is not measured from it')
             command, status = run.step(robot.pose, now, delay)
             if status.done:
                 self._finish(robot, Result.NONE, '', 'succeed')

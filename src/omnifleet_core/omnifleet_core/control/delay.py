@@ -6,6 +6,8 @@ from the command it publishes to the wheels acting on it, goes through the same 
 same loaded machine and is not seen; it is taken to be as long. So the round trip is twice the
 age, held at its peak (one late pose means the next may be late too) and let down by half every
 ``half_life_s``. Controllers soften their feedback on it (``WaypointController.loop_delay_s``).
+An age beyond ``max_age_s`` is no delay but a stamp that says nothing of it (unset: 0, or another
+clock): it is counted in ``ignored`` and left out (the pose's arrival time still guards its age).
 """
 from __future__ import annotations
 
@@ -15,11 +17,14 @@ import math
 class LoopDelay:
     """Peak-held round-trip estimate [s] from pose ages [s], on a monotonic clock [s]."""
 
-    def __init__(self, half_life_s: float = 1.0):
-        if not (math.isfinite(half_life_s) and half_life_s > 0):
-            raise ValueError(f'half_life_s must be a finite number > 0, got {half_life_s!r}')
+    def __init__(self, half_life_s: float = 1.0, max_age_s: float = 5.0):
+        for name, value in (('half_life_s', half_life_s), ('max_age_s', max_age_s)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
         self.half_life_s = half_life_s
+        self.max_age_s = max_age_s
         self.value_s = 0.0
+        self.ignored = 0              # ages beyond max_age_s left out
         self._at_s = math.nan
 
     def update(self, age_s: float, now_s: float) -> float:
@@ -28,6 +33,8 @@ class LoopDelay:
         if math.isfinite(self._at_s) and now_s > self._at_s:
             self.value_s *= 0.5 ** ((now_s - self._at_s) / self.half_life_s)
         self._at_s = now_s
-        if math.isfinite(age_s):
+        if math.isfinite(age_s) and age_s > self.max_age_s:
+            self.ignored += 1
+        elif math.isfinite(age_s):
             self.value_s = max(self.value_s, 2.0 * max(0.0, age_s))
         return self.value_s
