@@ -225,8 +225,11 @@ def test_dashboard_in_headless_chromium():
     out = artifacts_dir()
     domain = unique_domain_id()
     port = free_port()
+    # No task dispatcher and no dock coordinator: the pair and the task queue below are the test's
+    # own publications (two processes fewer to start and run).
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(len(ROBOTS)),
-                                         '--dashboard', str(port)), ros_env(domain), 'launch')
+                                         '--no-tasks', '--no-docking', '--dashboard', str(port)),
+                       ros_env(domain), 'launch')
     truth = driver = None
     profile = tempfile.mkdtemp(prefix='omnifleet-chromium-')
     try:
