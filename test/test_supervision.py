@@ -122,8 +122,9 @@ def test_a_localization_killed_mid_mission_resumes_where_the_robot_is():
     stream ends), the restarted node's estimate starts from its state file plus the motion since,
     not from the launch's initial pose, and the next FleetMove succeeds on ground truth."""
     domain = unique_domain_id()
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', 'ideal'),
-                       ros_env(domain), 'launch')
+    # FleetMove alone (no task dispatcher, no dock coordinator: two processes fewer).
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', 'ideal',
+                                         '--no-tasks', '--no-docking'), ros_env(domain), 'launch')
     client = None
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 150)
