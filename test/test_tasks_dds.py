@@ -126,9 +126,10 @@ def wait_still(client, names, window_s=1.0, tol_m=0.003, timeout_s=30.0):
 @pytest.fixture(scope='module')
 def fleet():
     domain = unique_domain_id()
+    # No dock coordinator: none of these tasks needs a docked pair (test_pair_task_dds has those).
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2', '--noise', 'ideal',
                                          '--localization', 'odom', '--group-size', '1',
-                                         '--no-respawn'), ros_env(domain), 'launch')
+                                         '--no-respawn', '--no-docking'), ros_env(domain), 'launch')
     client = None
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 150)
