@@ -53,7 +53,9 @@ from island_deployment import (TRUTH, Deployment, adg_violations, assert_arrived
                                outside, plans_before, restore, stop_together)
 
 ROBOTS = ['robot1', 'robot2', 'robot3', 'robot4']
-COMMON = common_args(len(ROBOTS))
+# FleetMoves only: the fleet role without the task dispatcher (one process fewer, and none of its
+# pose subscriptions across the island's switch).
+COMMON = common_args(len(ROBOTS)) + ['--no-tasks']
 # The fleet names a silent robot unresponsive after 1.2 s (+ one 0.1 s tick); the issue asks for
 # 2 s; at load 10 a kill was reported in 2.9 s (test_fleet_ros): the bound holds at such loads.
 REPORT_BOUND_S = 5.0
