@@ -1,6 +1,6 @@
-"""The fleet over real DDS: the launcher starts simulated robots (simulator and navigate server
-processes, each for a group of robots) and the fleet planner; FleetMove goals move them. Collisions
-are judged on the simulator's ground truth: robot centres closer than two footprint radii (0.30 m)."""
+"""The fleet over real DDS: the launcher starts simulated robots (one process per robot part) and the
+fleet planner; FleetMove goals move them. Collisions are judged on the simulator's ground truth:
+robot centres closer than two footprint radii (0.30 m)."""
 from __future__ import annotations
 
 import math
@@ -38,22 +38,16 @@ map
 """
 
 
-def launch_fleet(domain: int, *args: str) -> tuple[Process, dict[str, int]]:
-    """The launcher (its grouping, or ``--group-size`` in ``args``) and the pid of each node it
-    started, by name (``mock_bridge[robot6]``)."""
-    launcher = Process(omnifleet_command('launch', '--sim', *args), ros_env(domain), 'launch')
+def launch_fleet(domain: int, *args: str, per_robot: bool = False) -> tuple[Process, dict[str, int]]:
+    """The launcher; ``per_robot``: one process per robot part (so that one robot can be killed),
+    else the launcher's grouping (all robots' simulators in one process: fewer processes to start
+    on a loaded machine)."""
+    grouping = ['--group-size', '1'] if per_robot else []
+    launcher = Process(omnifleet_command('launch', '--sim', *grouping, *args), ros_env(domain), 'launch')
     launcher.wait_for_line(r'\[launch\] ready: ', 150)
     pids = {m.group(1): int(m.group(2)) for m in
             re.finditer(r'started (\S+) pid (\d+)', launcher.output)}
     return launcher, pids
-
-
-# The module's six robots in two groups: robot1..robot5 share one simulator process and one navigate
-# server (bridge node mock_bridge_0), robot6 has its own two (mock_bridge_1), so that
-# test_killing_a_robot_mid_mission can kill that one robot's processes: 5 node processes, not the 13
-# of one process per robot part.
-GROUP_SIZE = 5
-VICTIM = 'robot6'
 
 
 @pytest.fixture(scope='module')
@@ -63,7 +57,7 @@ def warehouse():
     # Ideal plant: odometry is the truth, so every ground-truth figure here is the fleet's doing.
     # --no-respawn: test_killing_a_robot_mid_mission wants its robot to stay dead.
     launcher, pids = launch_fleet(domain, '--robots', '6', '--noise', 'ideal', '--localization', 'odom',
-                                  '--no-respawn', '--group-size', str(GROUP_SIZE), *MOVE_ONLY)
+                                  '--no-respawn', *MOVE_ONLY, per_robot=True)
     client = FleetClient(domain, names)
     try:
         client.wait_ready()
@@ -157,8 +151,7 @@ def test_two_robots_swap_places_in_a_dead_end(warehouse):
 
 def test_six_robots_cross_one_of_them_at_half_speed(warehouse):
     client, _, pids = warehouse
-    # robot3 at half speed (the third of the first group's bridge)
-    client.set_speed_scales('mock_bridge_0', [1.0, 1.0, 0.5, 1.0, 1.0])
+    client.set_speed_scales('mock_bridge_2', [0.5])          # robot3 at half speed
     try:
         # Every robot to the aisle below, in reverse order: they funnel through two cross aisles.
         goal = client.goal([f'robot{i}' for i in range(1, 7)],
@@ -170,7 +163,7 @@ def test_six_robots_cross_one_of_them_at_half_speed(warehouse):
         print(f'six robots crossed in {time.monotonic() - start:.1f} s; closest '
               f'{client.min_gap_m:.3f} m ({client.min_gap_pair})')
     finally:
-        client.set_speed_scales('mock_bridge_0', [1.0] * GROUP_SIZE)
+        client.set_speed_scales('mock_bridge_2', [1.0])
 
 
 def test_killing_a_robot_mid_mission_is_reported_by_name_promptly(warehouse):
@@ -183,7 +176,7 @@ def test_killing_a_robot_mid_mission_is_reported_by_name_promptly(warehouse):
     handle = client.send(goal)
     assert handle.accepted, client.rejection_reason(goal)
     client.spin_for(6.0)
-    victim = VICTIM             # the robot with processes of its own
+    victim = 'robot4'
     killed = time.monotonic()
     for part in ('mock_bridge', 'navigate_server'):
         os.killpg(pids[f'{part}[{victim}]'], signal.SIGKILL)
@@ -249,7 +242,7 @@ def test_a_fleet_goal_sent_the_moment_the_launcher_is_ready_is_accepted():
     # The demo's first step: a FleetMove as soon as the launcher prints ready (fused localization,
     # whose pose starts later than odometry). Every robot must then have a pose at the planner.
     domain = unique_domain_id()
-    launcher, _ = launch_fleet(domain, '--robots', '2', '--noise', 'ideal', *MOVE_ONLY)
+    launcher, _ = launch_fleet(domain, '--robots', '2', '--noise', 'ideal')
     client = FleetClient(domain, ['robot1', 'robot2'])
     try:
         client.spin_while_not(client.client.server_is_ready, 30, '/fleet/move not visible')
