@@ -408,10 +408,11 @@ class NavigateServer(Node):
                 robot.cmd_pub.publish(Twist())
                 continue
             ignored = robot.loop_delay.ignored
-            delay = robot.loop_delay.update(ros_now - robot.reading_stamp_s, now)
+            age = ros_now - robot.reading_stamp_s
+            delay = robot.loop_delay.update(age, now)
             if ignored == 0 and robot.loop_delay.ignored == 1:
                 self.get_logger().warning(
-                    f'{robot.name}: its pose\'s stamp is {ros_now - robot.reading_stamp_s:.3g} s '
+                    f'{robot.name}: its pose\'s stamp is {age:.3g} s '
                     f'behind this computer\'s clock (unstamped, or stamped on another clock): the '
                     f'control loop\'s delay is not measured from it')
             command, status = run.step(robot.pose, now, delay)

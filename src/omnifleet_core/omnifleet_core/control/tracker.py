@@ -210,7 +210,8 @@ class TrackerController(WaypointController):
     def update(self, pose: Pose2D, t_s: float, dt_s: float) -> tuple[ControlCommand, ControlStatus]:
         profile = self.profile
         first = self._last_pose is None
-        if self.delay_scale >= 1:
+        g = self.delay_scale
+        if g >= 1:
             # The identifier pairs each tick's pose change with the command sent the tick before:
             # with a longer dead time it would learn a wrong drive model (and keep it).
             self._observe_drive(pose, dt_s)
@@ -227,7 +228,6 @@ class TrackerController(WaypointController):
         lead = self._along(seg0, ref_pose0, pose)
         lead_scale = max(0.0, min(1.0, 2.0 - lead / (0.5 * self.max_lead_m)))
         cap = self._timing_cap(t_s)
-        g = self.delay_scale
         if g < 1:
             cap = min(cap, g * self.max_speed_mps)
         if self._speed_scale < 1:
