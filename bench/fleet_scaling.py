@@ -60,6 +60,7 @@ from omnifleet_core.fleet import default_scenario  # noqa: E402
 from omnifleet_core.geometry import Pose2D  # noqa: E402
 from omnifleet_core.robot import DEFAULT_ROBOT  # noqa: E402
 from omnifleet_core.sim.contacts import map_contacts  # noqa: E402
+from omnifleet_ros.events_executor import PolledTasksEventsExecutor  # noqa: E402
 from omnifleet_ros.qos import EVENT_DEPTH  # noqa: E402
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
 
@@ -125,7 +126,11 @@ class Probe:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('fleet_scaling_probe', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # The probe shares the machine with the fleet it measures: the SingleThreadedExecutor
+        # rebuilds its wait set of every entity (a hundred robots' clients and subscriptions) at each
+        # spin and took 30 % of a core during a 100-robot window.
+        self.executor = (PolledTasksEventsExecutor(context=self.context) if PolledTasksEventsExecutor
+                         else SingleThreadedExecutor(context=self.context))
         self.executor.add_node(self.node)
         self.cmd_times: dict[str, list[float]] = {n: [] for n in sampled}
         for n in sampled:
@@ -142,10 +147,9 @@ class Probe:
                     for n in names}
         # Each navigate server publishes the reason of a goal it rejects (a goal response has none).
         self.nav_rejections: dict[str, list[str]] = {n: [] for n in names}
-        for n in names:
-            self.node.create_subscription(
-                GoalRejection, f'/{n}/navigate_waypoints/rejections',
-                lambda m, n=n: self.nav_rejections[n].append(m.reason), EVENT_DEPTH)
+        self._nav_rejection_subs = [self.node.create_subscription(
+            GoalRejection, f'/{n}/navigate_waypoints/rejections',
+            lambda m, n=n: self.nav_rejections[n].append(m.reason), EVENT_DEPTH) for n in names]
 
     def _on_wheels(self, msg: JointState) -> None:
         if msg.velocity and max(abs(v) for v in msg.velocity) > 0.05:
@@ -207,6 +211,15 @@ class Probe:
                                          else 'no reason published') for n in refused)
         return f'{len(refused)} of the load\'s navigate goals rejected: {reasons}'
 
+    def drop_load_clients(self) -> None:
+        """Stop taking every robot's navigate feedback and rejections once the load's goals run
+        (the fleet planner, which sends the navigate goals in operation, still takes the feedback)."""
+        for client in self.nav.values():
+            client.destroy()
+        for sub in self._nav_rejection_subs:
+            self.node.destroy_subscription(sub)
+        self._nav_rejection_subs = []
+
     def close(self) -> None:
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
@@ -262,14 +275,15 @@ def kind_of(child: str) -> str:
 
 
 def run_one(executor: str, n: int, window_s: float, localization: str,
-            bridge_hz: float = 50.0) -> dict:
+            bridge_hz: float = 50.0, odom_hz: float = 0.0) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain, OMNIFLEET_EXECUTOR=executor)
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(n), '--noise', 'realistic',
                                          '--localization', localization, '--ready-timeout', '240',
-                                         '--bridge-rate', f'{bridge_hz:g}'),
+                                         '--bridge-rate', f'{bridge_hz:g}', '--odom-rate', f'{odom_hz:g}'),
                        env, 'launch')
-    row = {'executor': executor, 'robots': n, 'localization': localization, 'bridge_hz': bridge_hz}
+    row = {'executor': executor, 'robots': n, 'localization': localization, 'bridge_hz': bridge_hz,
+           'odom_hz': odom_hz}
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 300)
         children = {m.group(1): int(m.group(2))
@@ -307,10 +321,7 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
             refused = [name for name, h in zip(names, handles) if not probe.wait(h, 30).accepted]
             if refused:
                 raise RuntimeError(probe.load_rejections(refused))
-            # The goals run on; the probe stops taking every robot's 20 Hz feedback (the fleet
-            # planner, which sends the navigate goals in operation, still does).
-            for client in probe.nav.values():
-                client.destroy()
+            probe.drop_load_clients()
             t_sent = time.monotonic()
             probe.spin_for(3.0)
             idle = subprocess.Popen([sys.executable, '-c', IDLE_LOOP, str(PERIOD_S), str(window_s)],
@@ -319,8 +330,10 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
             row['load_start'] = load_average()
             start_cpu = cpu_seconds(pids)
             start_kind = {c: cpu_seconds([pid]) for c, pid in children.items()}
+            probe_cpu = time.process_time()
             probe.spin_for(window_s)
             w1 = time.monotonic()
+            row['probe_cpu_pct'] = 100.0 * (time.process_time() - probe_cpu) / (w1 - w0)
             row['load_end'] = load_average()
             row['cpu_pct'] = 100.0 * (cpu_seconds(pids) - start_cpu) / (w1 - w0)
             kinds: dict[str, float] = {}
@@ -358,7 +371,7 @@ def _reference(row: dict) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    head = ('| executor | localization | bridge rate [Hz] | robots | processes | '
+    head = ('| executor | localization | bridge step / odometry rate [Hz] | robots | processes | '
             'load avg start / end | '
             'control rate mean / min of sampled [Hz] | '
             'cmd_vel period p50 / p99 / max [ms] | idle loop p99 / max [ms] | CPU [% of one core] | '
@@ -369,7 +382,7 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         if 'error' in r:
             lines.append(f'| {r["executor"]} | {r.get("localization", "")} | '
-                         f'{r.get("bridge_hz", 50):g} | {r["robots"]} | - | '
+                         f'{_rates(r)} | {r["robots"]} | - | '
                          f'failed: {r["error"]} | | | | | | {_reference(r)} | | no |')
             continue
         lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
@@ -382,7 +395,7 @@ def table(rows: list[dict]) -> str:
             verdict += (f' ({len(r["load_goals_ended"])} load goal(s) ended early, first '
                         f'{r["load_goals_ended"][0][:80]})')
         lines.append(
-            f'| {r["executor"]} | {r["localization"]} | {r["bridge_hz"]:g} | {r["robots"]} | '
+            f'| {r["executor"]} | {r["localization"]} | {_rates(r)} | {r["robots"]} | '
             f'{r["processes"]} | '
             f'{r["load_start"]:.1f} / {r["load_end"]:.1f} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
@@ -392,15 +405,23 @@ def table(rows: list[dict]) -> str:
     return head + '\n'.join(lines) + '\n'
 
 
+def _rates(row: dict) -> str:
+    """The bridge column: '50' (step and odometry), '50 / 25' (odometry at 25 Hz)."""
+    hz, odom = row.get('bridge_hz', 50.0), row.get('odom_hz', 0.0)
+    return f'{hz:g}' if not odom or odom == hz else f'{hz:g} / {odom:g}'
+
+
 def summary(rows: list[dict], runs4: list[tuple]) -> str:
-    """'Largest fleet in real time' per configuration (executor, localization, bridge rate)."""
-    configs = list(dict.fromkeys((e, loc, hz) for e, _, loc, hz in runs4))
+    """'Largest fleet in real time' per configuration (executor, localization, bridge rates)."""
+    configs = list(dict.fromkeys((e, loc, hz, odom) for e, _, loc, hz, odom in runs4))
     parts = []
-    for e, loc, hz in configs:
-        mine = [r for r in rows if (r['executor'], r['localization'], r['bridge_hz']) == (e, loc, hz)]
+    for e, loc, hz, odom in configs:
+        mine = [r for r in rows if (r['executor'], r['localization'], r['bridge_hz'],
+                                    r.get('odom_hz', 0.0)) == (e, loc, hz, odom)]
         best = max([r['robots'] for r in mine if r.get('real_time')], default=0)
         tried = sorted({r['robots'] for r in mine})
-        parts.append(f'{e} executor, {loc} localization, bridges at {hz:g} Hz: '
+        rates = _rates({'bridge_hz': hz, 'odom_hz': odom})
+        parts.append(f'{e} executor, {loc} localization, bridges at {rates} Hz: '
                      f'{best or "none"} of {tried}')
     return '; '.join(parts)
 
@@ -455,8 +476,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--executors', default='default,events', help='default,events')
     parser.add_argument('--window', type=float, default=15.0, help='load measurement window [s]')
     parser.add_argument('--runs', default='',
-                        help='explicit EXECUTOR:N[:LOCALIZATION[:BRIDGE_HZ]] list instead of the '
-                             'cross product, e.g. default:50,events:50,events:25:fused,events:50:odom:25')
+                        help='explicit EXECUTOR:N[:LOCALIZATION[:BRIDGE_HZ[/ODOM_HZ]]] list instead of '
+                             'the cross product, e.g. default:50,events:50,events:25:fused,'
+                             'events:50:odom:25,events:100:odom:50/25 (the simulator steps at '
+                             'BRIDGE_HZ, the robots\' odometry, wheels and gyro at ODOM_HZ)')
     parser.add_argument('--localization', default='fused', choices=('fused', 'odom'),
                         help='the launcher\'s --localization (default fused)')
     parser.add_argument('--quick', action='store_true', help='do not write bench/RESULTS.md')
@@ -467,22 +490,24 @@ def main(argv: list[str] | None = None) -> int:
 
     def parse_run(spec: str):
         parts = spec.split(':')
+        rates = (parts[3] if len(parts) > 3 else '50').split('/')
         return (parts[0], int(parts[1]), parts[2] if len(parts) > 2 else args.localization,
-                float(parts[3]) if len(parts) > 3 else 50.0)
+                float(rates[0]), float(rates[1]) if len(rates) > 1 else 0.0)
     runs4 = ([parse_run(r) for r in args.runs.split(',')] if args.runs
-             else [(e, n, args.localization, 50.0) for e in args.executors.split(',') for n in sizes])
+             else [(e, n, args.localization, 50.0, 0.0) for e in args.executors.split(',')
+                   for n in sizes])
     load_before = load_average()
     started = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
     rows = []
-    for executor, n, localization, bridge_hz in runs4:
+    for executor, n, localization, bridge_hz, odom_hz in runs4:
         t0 = time.monotonic()
         reference_ms = reference_cpu_ms()      # the machine's speed, before the launch loads it
         try:
-            row = run_one(executor, n, args.window, localization, bridge_hz)
+            row = run_one(executor, n, args.window, localization, bridge_hz, odom_hz)
         except (RuntimeError, TimeoutError) as exc:
             print(f'{executor}:{n}:{localization}: {exc}', flush=True)     # every reason, in full
             row = {'executor': executor, 'robots': n, 'localization': localization,
-                   'bridge_hz': bridge_hz, 'error': str(exc).splitlines()[0][:120]}
+                   'bridge_hz': bridge_hz, 'odom_hz': odom_hz, 'error': str(exc).splitlines()[0][:120]}
         row['reference_ms'] = reference_ms
         rows.append(row)
         print(json.dumps(row), f'({time.monotonic() - t0:.0f} s)', flush=True)

@@ -48,7 +48,7 @@ aborted ROBOT_UNRESPONSIVE naming them at that limit; until then the mission sta
 pose and navigate server) T s after start' when discovery is complete.
 Detection margin: the heartbeats are the robot's pose stream (its fleet copy, 10 Hz: the bridge's
 odometry or the fused pose, omnifleet_ros.pose_stream) and, while it has a goal, its navigate
-feedback (20 Hz); the verdict is taken at
+feedback (10 Hz); the verdict is taken at
 every supervision tick (10 Hz) and sent in feedback at once, so a dead robot is reported at most
 timeout + one tick (1.3 s) after its last message, which leaves 0.7 s of the 2 s goal for delays of
 a busy machine. The poses are taken undeserialized and only when read, the newest at each tick with

@@ -4,7 +4,7 @@ For each robot (relative to its namespace): serves ``navigate_waypoints``
 (omnifleet_interfaces/action/NavigateWaypoints), reads the pose on ``odom`` (parameter pose_topic,
 nav_msgs/Odometry; a fused pose topic such as ``localization/pose`` is brought forward to the newest
 ``odom`` by the motion odometry measured since its stamp), runs the chosen controller at 20 Hz with each tick's measured dt and publishes
-``cmd_vel`` (geometry_msgs/Twist, body frame). Feedback every tick. Goals are validated in the goal
+``cmd_vel`` (geometry_msgs/Twist, body frame). Feedback at feedback_rate_hz (10 Hz) while driving. Goals are validated in the goal
 callback; a rejected goal's reason is published on ``navigate_waypoints/rejections``
 (omnifleet_interfaces/GoalRejection) because a ROS 2 goal response carries none. A new goal preempts
 the running one (which ends aborted with error_code PREEMPTED); cancel stops the robot; a pose older
@@ -62,14 +62,15 @@ from omnifleet_ros.diagnostics import ERROR, OK, WARN, Diagnostics, status
 from omnifleet_ros.node_runner import run_node
 from omnifleet_ros.pose_inbox import OdometryHistory, PoseInbox
 from omnifleet_ros.robot_modes import MODES_TOPIC, modes_from_msg
-from omnifleet_ros.waypoint_run import WaypointRun
+from omnifleet_ros.waypoint_run import FEEDBACK_RATE_HZ, WaypointRun
 from omnifleet_ros import qos
 from omnifleet_ros.qos import ACTION_QOS
 
 Result = NavigateWaypoints.Result
 # Where the server's numeric parameters are correct: (low, high, unit[, low excluded]).
 ODOM_HISTORY = 64      # odometry messages kept to bring a late fused pose forward (1.3 s at 50 Hz)
-PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'pose_timeout_s': (0.0, 60.0, 's', True),
+PARAMETER_RANGES = {'control_rate_hz': (1.0, 200.0, 'Hz'), 'feedback_rate_hz': (0.1, 200.0, 'Hz'),
+                    'pose_timeout_s': (0.0, 60.0, 's', True),
                     'pose_lag_limit_s': (0.0, 1.2, 's', True),     # within ODOM_HISTORY's 1.28 s
                     'pose_hold_s': (0.0, 60.0, 's', True),
                     'drive_motor_time_constant_s': (0.0, 1.0, 's'), 'drive_pwm_dead_zone': (0.0, 0.5, '')}
@@ -192,6 +193,9 @@ class NavigateServer(Node):
                 ParameterDescriptor(description='PWM dead zone fraction the tracker inverts')).value,
         }
         rate = self.declare_parameter('control_rate_hz', 20.0).value
+        self.feedback_rate_hz = self.declare_parameter(
+            'feedback_rate_hz', FEEDBACK_RATE_HZ,
+            ParameterDescriptor(description='navigate feedback of a running goal [Hz]')).value
         self.pose_timeout_s = self.declare_parameter(
             'pose_timeout_s', 0.5,
             ParameterDescriptor(description='stop and abort when the pose is older than this [s]')
@@ -207,7 +211,8 @@ class NavigateServer(Node):
                                             'this far behind it; further behind, the robot is held '
                                             '(and the goal aborted after pose_timeout_s) [s]')
         ).value
-        require_parameters({'control_rate_hz': rate, 'pose_timeout_s': self.pose_timeout_s,
+        require_parameters({'control_rate_hz': rate, 'feedback_rate_hz': self.feedback_rate_hz,
+                            'pose_timeout_s': self.pose_timeout_s,
                             'pose_hold_s': self.pose_hold_s, 'pose_lag_limit_s': self.pose_lag_limit_s,
                             **{f'drive_{k}': v for k, v in self.drive_options.items()}},
                            PARAMETER_RANGES)
@@ -349,7 +354,8 @@ class NavigateServer(Node):
             controller = robot.controllers[name] = make_controller(name, self.params, **options)
         pose = robot.pose
         waypoints = [waypoint_to_pose(w) for w in goal.waypoints]
-        run, length = WaypointRun.start(goal_handle, controller, goal, pose, waypoints)
+        run, length = WaypointRun.start(goal_handle, controller, goal, pose, waypoints,
+                                        self.feedback_rate_hz)
         robot.run = run
         robot.commander = goal.commander
         self.get_logger().info(f'{robot.name}: following {len(waypoints)} waypoints '
@@ -422,7 +428,8 @@ class NavigateServer(Node):
             twist = Twist()
             twist.linear.x, twist.linear.y, twist.angular.z = command.vx, command.vy, command.wz
             robot.cmd_pub.publish(twist)
-            gh.publish_feedback(run.feedback(robot.pose, status))
+            if run.feedback_due(now):
+                gh.publish_feedback(run.feedback(robot.pose, status))
 
     def _finish(self, robot: _Robot, code: int, message: str, transition: str) -> None:
         run = robot.run

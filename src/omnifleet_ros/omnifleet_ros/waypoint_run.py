@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from omnifleet_interfaces.action import NavigateWaypoints
 from rclpy.task import Future
@@ -16,8 +16,13 @@ from rclpy.task import Future
 from omnifleet_core.control.base import describe_miss, goal_time_limit_s
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.paths import path_length_m
+from omnifleet_core.sampling import RateDivider
 from omnifleet_ros.conversions import pose_to_waypoint
 
+# Feedback of a running goal [Hz]: its followers (the fleet planner's liveness, 1.2 s without it;
+# a user's send_goal --feedback) need a few a second, and each message is a DDS delivery to every
+# action client: at the control rate (20 Hz) a 100-robot fleet sent the fleet planner 2000 a second.
+FEEDBACK_RATE_HZ = 10.0
 
 @dataclass
 class WaypointRun:
@@ -37,20 +42,28 @@ class WaypointRun:
     finished: bool = False
 
     final: Pose2D | None = None  # the goal's last waypoint
+    feedback_rate: RateDivider = field(default_factory=lambda: RateDivider(FEEDBACK_RATE_HZ))
 
     @classmethod
-    def start(cls, goal_handle, controller, goal, pose: Pose2D,
-              waypoints: list[Pose2D]) -> tuple['WaypointRun', float]:
+    def start(cls, goal_handle, controller, goal, pose: Pose2D, waypoints: list[Pose2D],
+              feedback_rate_hz: float = FEEDBACK_RATE_HZ) -> tuple['WaypointRun', float]:
         """Start ``controller`` on ``goal`` from ``pose``; returns the run and the path length [m].
         The run times out after ``goal_time_limit_s`` of the path (three times it at the goal's
-        speed, the turns, 20 s, after the last earliest arrival)."""
+        speed, the turns, 20 s, after the last earliest arrival); its feedback is due
+        ``feedback_rate_hz`` times a second (:meth:`feedback_due`)."""
         controller.start(waypoints, pose, goal.max_speed_mps, goal.position_tolerance_m,
                          goal.heading_tolerance_rad, list(goal.earliest_arrival_s) or None)
         path = [pose] + waypoints
         limit = goal_time_limit_s(path, goal.max_speed_mps, goal.earliest_arrival_s)
         now = time.monotonic()
-        return (cls(goal_handle, controller, Future(), now, limit, now, final=waypoints[-1]),
+        return (cls(goal_handle, controller, Future(), now, limit, now, final=waypoints[-1],
+                    feedback_rate=RateDivider(feedback_rate_hz)),
                 path_length_m(path))
+
+    def feedback_due(self, now: float) -> bool:
+        """Whether the tick at monotonic time ``now`` [s] sends feedback: the first tick does, then
+        about ``feedback_rate_hz`` a second."""
+        return self.feedback_rate.due(now)
 
     def timed_out(self, now: float, pose: Pose2D) -> str:
         """'' while within the time limit; else the timeout's message (how far ``pose`` is)."""

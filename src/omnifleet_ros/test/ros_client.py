@@ -20,6 +20,7 @@ class RobotClient(RosSession):
         self.client = self.action_client(NavigateWaypoints, f'/{robot}/navigate_waypoints')
         self.truth = []          # (monotonic time, Pose2D)
         self.feedback = []
+        self.feedback_times: list[float] = []     # time.monotonic() of each feedback's arrival
         self.node.create_subscription(Odometry, f'/{robot}/ground_truth',
                                       lambda m: self.truth.append((time.monotonic(),
                                                                    odometry_to_pose(m))), 50)
@@ -50,9 +51,12 @@ class RobotClient(RosSession):
         return g
 
     def send(self, goal, timeout_s: float = 10.0):
-        future = self.client.send_goal_async(goal, feedback_callback=lambda f: self.feedback.append(
-            f.feedback))
+        future = self.client.send_goal_async(goal, feedback_callback=self._on_feedback)
         return self.goal_response(future, timeout_s)
+
+    def _on_feedback(self, message) -> None:
+        self.feedback.append(message.feedback)
+        self.feedback_times.append(time.monotonic())
 
     def result(self, handle, timeout_s: float):
         return self.goal_result(handle, timeout_s)

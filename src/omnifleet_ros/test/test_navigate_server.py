@@ -5,6 +5,7 @@ import math
 import os
 import re
 import signal
+import statistics
 import subprocess
 import time
 
@@ -68,14 +69,18 @@ def test_goal_succeeds_with_figures(robot):
     assert math.hypot(truth.x - 0.75, truth.y - 0.75) < 0.015
 
 
-def test_feedback_rate_at_least_10_hz(robot):
+def test_feedback_at_10_hz(robot):
+    """Feedback at feedback_rate_hz (10 Hz), not at the control rate (20 Hz): the median interval
+    between arrivals (robust to a delivery delayed by a busy machine)."""
     client, _, _ = robot
     client.feedback.clear()
-    start = time.monotonic()
+    client.feedback_times.clear()
     response = client.result(client.send(client.goal([(1.25, 0.75, 0.0)])), 60)
-    elapsed = time.monotonic() - start
     assert response.status == GoalStatus.STATUS_SUCCEEDED
-    assert len(client.feedback) / elapsed >= 10.0
+    times = client.feedback_times
+    assert len(times) >= 20, f'{len(times)} feedback messages'
+    interval = statistics.median(b - a for a, b in zip(times, times[1:]))
+    assert 0.09 <= interval <= 0.11, f'median feedback interval {interval:.3f} s'
 
 
 def test_cancel_stops_the_robot(robot):
