@@ -60,7 +60,6 @@ from omnifleet_core.fleet import default_scenario  # noqa: E402
 from omnifleet_core.geometry import Pose2D  # noqa: E402
 from omnifleet_core.robot import DEFAULT_ROBOT  # noqa: E402
 from omnifleet_core.sim.contacts import map_contacts  # noqa: E402
-from omnifleet_ros.events_executor import PolledTasksEventsExecutor  # noqa: E402
 from omnifleet_ros.qos import EVENT_DEPTH  # noqa: E402
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
 
@@ -126,12 +125,13 @@ class Probe:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('fleet_scaling_probe', context=self.context)
-        # The probe shares the machine with the fleet it measures: the SingleThreadedExecutor
-        # rebuilds its wait set of every entity (a hundred robots' clients and subscriptions) at each
-        # spin and took 30 % of a core during a 100-robot window.
-        self.executor = (PolledTasksEventsExecutor(context=self.context) if PolledTasksEventsExecutor
-                         else SingleThreadedExecutor(context=self.context))
+        # The load's per-robot entities on a node of their own, dropped once the load runs: the
+        # probe shares the machine with the fleet it measures, and its executor rebuilds the wait
+        # set of every entity at each spin (with them, 30 % of a core during a 100-robot window).
+        self.load_node = rclpy.create_node('fleet_scaling_load', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.executor.add_node(self.load_node)
         self.cmd_times: dict[str, list[float]] = {n: [] for n in sampled}
         for n in sampled:
             self.node.create_subscription(Twist, f'/{n}/cmd_vel',
@@ -143,13 +143,14 @@ class Probe:
         self.rejections: list = []
         self.node.create_subscription(GoalRejection, '/fleet/move/rejections',
                                       self.rejections.append, 10)
-        self.nav = {n: ActionClient(self.node, NavigateWaypoints, f'/{n}/navigate_waypoints')
+        self.nav = {n: ActionClient(self.load_node, NavigateWaypoints, f'/{n}/navigate_waypoints')
                     for n in names}
         # Each navigate server publishes the reason of a goal it rejects (a goal response has none).
         self.nav_rejections: dict[str, list[str]] = {n: [] for n in names}
-        self._nav_rejection_subs = [self.node.create_subscription(
-            GoalRejection, f'/{n}/navigate_waypoints/rejections',
-            lambda m, n=n: self.nav_rejections[n].append(m.reason), EVENT_DEPTH) for n in names]
+        for n in names:
+            self.load_node.create_subscription(
+                GoalRejection, f'/{n}/navigate_waypoints/rejections',
+                lambda m, n=n: self.nav_rejections[n].append(m.reason), EVENT_DEPTH)
 
     def _on_wheels(self, msg: JointState) -> None:
         if msg.velocity and max(abs(v) for v in msg.velocity) > 0.05:
@@ -214,13 +215,13 @@ class Probe:
     def drop_load_clients(self) -> None:
         """Stop taking every robot's navigate feedback and rejections once the load's goals run
         (the fleet planner, which sends the navigate goals in operation, still takes the feedback)."""
-        for client in self.nav.values():
-            client.destroy()
-        for sub in self._nav_rejection_subs:
-            self.node.destroy_subscription(sub)
-        self._nav_rejection_subs = []
+        if self.load_node is not None:
+            self.executor.remove_node(self.load_node)
+            self.load_node.destroy_node()
+            self.load_node = None
 
     def close(self) -> None:
+        self.drop_load_clients()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
 

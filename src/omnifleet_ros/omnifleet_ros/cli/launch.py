@@ -100,8 +100,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--bridge-rate', type=float, default=50.0,
                         help='simulator step rate of the mock bridges [Hz] (default 50)')
     parser.add_argument('--odom-rate', type=float, default=0.0,
-                        help='odometry, wheel and gyro rate of the simulated robots [Hz], at most '
-                             '--bridge-rate (default: --bridge-rate)')
+                        help='odometry, wheel and gyro rate of the robots [Hz]: the mock bridges\' '
+                             'odom_rate_hz (at most --bridge-rate) and, with --sim-serial, the serial '
+                             'bridges\' (default: --bridge-rate; the serial bridges\' own 50 Hz)')
     parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
     parser.add_argument('--seed', type=int, default=0, help='simulator seed (default 0)')
     parser.add_argument('--group-size', type=int, default=0,
