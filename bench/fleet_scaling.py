@@ -60,6 +60,7 @@ from omnifleet_core.fleet import default_scenario  # noqa: E402
 from omnifleet_core.geometry import Pose2D  # noqa: E402
 from omnifleet_core.robot import DEFAULT_ROBOT  # noqa: E402
 from omnifleet_core.sim.contacts import map_contacts  # noqa: E402
+from omnifleet_ros.pose_inbox import PolledSubscription  # noqa: E402
 from omnifleet_ros.qos import EVENT_DEPTH  # noqa: E402
 from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id  # noqa: E402
 
@@ -133,9 +134,11 @@ class Probe:
         self.executor.add_node(self.node)
         self.executor.add_node(self.load_node)
         self.cmd_times: dict[str, list[float]] = {n: [] for n in sampled}
-        for n in sampled:
-            self.node.create_subscription(Twist, f'/{n}/cmd_vel',
-                                          lambda _m, n=n: self.cmd_times[n].append(time.monotonic()), 50)
+        # cmd_vel timed by the middleware's arrival stamps, taken when the probe gets to them: a
+        # probe that falls behind would otherwise stamp a queued burst late, as gaps and bursts.
+        self._cmd_subs = {n: PolledSubscription(self.node, Twist, f'/{n}/cmd_vel', 200)
+                          for n in sampled}
+        self._cmd_taken = -math.inf
         self.wheel_moving: list[float] = []
         self.failures: list[str] = []
         self.node.create_subscription(JointState, '/robot1/wheel_states', self._on_wheels, 50)
@@ -160,6 +163,16 @@ class Probe:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
+            self.take_cmd_vel()
+
+    def take_cmd_vel(self, force: bool = False) -> None:
+        """The sampled cmd_vel arrivals since the last take (at most every 0.1 s unless forced)."""
+        now = time.monotonic()
+        if now - self._cmd_taken < 0.1 and not force:
+            return
+        self._cmd_taken = now
+        for n, sub in self._cmd_subs.items():
+            self.cmd_times[n] += [arrived for _data, arrived in sub.take()]
 
     def wait(self, future, timeout_s: float):
         end = time.monotonic() + timeout_s
@@ -276,15 +289,14 @@ def kind_of(child: str) -> str:
 
 
 def run_one(executor: str, n: int, window_s: float, localization: str,
-            bridge_hz: float = 50.0, odom_hz: float = 0.0) -> dict:
+            bridge_hz: float = 50.0) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain, OMNIFLEET_EXECUTOR=executor)
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(n), '--noise', 'realistic',
                                          '--localization', localization, '--ready-timeout', '240',
-                                         '--bridge-rate', f'{bridge_hz:g}', '--odom-rate', f'{odom_hz:g}'),
+                                         '--bridge-rate', f'{bridge_hz:g}'),
                        env, 'launch')
-    row = {'executor': executor, 'robots': n, 'localization': localization, 'bridge_hz': bridge_hz,
-           'odom_hz': odom_hz}
+    row = {'executor': executor, 'robots': n, 'localization': localization, 'bridge_hz': bridge_hz}
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 300)
         children = {m.group(1): int(m.group(2))
@@ -334,6 +346,7 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
             probe_cpu = time.process_time()
             probe.spin_for(window_s)
             w1 = time.monotonic()
+            probe.take_cmd_vel(force=True)
             row['probe_cpu_pct'] = 100.0 * (time.process_time() - probe_cpu) / (w1 - w0)
             row['load_end'] = load_average()
             row['cpu_pct'] = 100.0 * (cpu_seconds(pids) - start_cpu) / (w1 - w0)
@@ -372,7 +385,7 @@ def _reference(row: dict) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    head = ('| executor | localization | bridge step / odometry rate [Hz] | robots | processes | '
+    head = ('| executor | localization | bridge rate [Hz] | robots | processes | '
             'load avg start / end | '
             'control rate mean / min of sampled [Hz] | '
             'cmd_vel period p50 / p99 / max [ms] | idle loop p99 / max [ms] | CPU [% of one core] | '
@@ -383,7 +396,7 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         if 'error' in r:
             lines.append(f'| {r["executor"]} | {r.get("localization", "")} | '
-                         f'{_rates(r)} | {r["robots"]} | - | '
+                         f'{r.get("bridge_hz", 50):g} | {r["robots"]} | - | '
                          f'failed: {r["error"]} | | | | | | {_reference(r)} | | no |')
             continue
         lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
@@ -396,7 +409,7 @@ def table(rows: list[dict]) -> str:
             verdict += (f' ({len(r["load_goals_ended"])} load goal(s) ended early, first '
                         f'{r["load_goals_ended"][0][:80]})')
         lines.append(
-            f'| {r["executor"]} | {r["localization"]} | {_rates(r)} | {r["robots"]} | '
+            f'| {r["executor"]} | {r["localization"]} | {r["bridge_hz"]:g} | {r["robots"]} | '
             f'{r["processes"]} | '
             f'{r["load_start"]:.1f} / {r["load_end"]:.1f} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
@@ -406,23 +419,15 @@ def table(rows: list[dict]) -> str:
     return head + '\n'.join(lines) + '\n'
 
 
-def _rates(row: dict) -> str:
-    """The bridge column: '50' (step and odometry), '50 / 25' (odometry at 25 Hz)."""
-    hz, odom = row.get('bridge_hz', 50.0), row.get('odom_hz', 0.0)
-    return f'{hz:g}' if not odom or odom == hz else f'{hz:g} / {odom:g}'
-
-
 def summary(rows: list[dict], runs4: list[tuple]) -> str:
-    """'Largest fleet in real time' per configuration (executor, localization, bridge rates)."""
-    configs = list(dict.fromkeys((e, loc, hz, odom) for e, _, loc, hz, odom in runs4))
+    """'Largest fleet in real time' per configuration (executor, localization, bridge rate)."""
+    configs = list(dict.fromkeys((e, loc, hz) for e, _, loc, hz in runs4))
     parts = []
-    for e, loc, hz, odom in configs:
-        mine = [r for r in rows if (r['executor'], r['localization'], r['bridge_hz'],
-                                    r.get('odom_hz', 0.0)) == (e, loc, hz, odom)]
+    for e, loc, hz in configs:
+        mine = [r for r in rows if (r['executor'], r['localization'], r['bridge_hz']) == (e, loc, hz)]
         best = max([r['robots'] for r in mine if r.get('real_time')], default=0)
         tried = sorted({r['robots'] for r in mine})
-        rates = _rates({'bridge_hz': hz, 'odom_hz': odom})
-        parts.append(f'{e} executor, {loc} localization, bridges at {rates} Hz: '
+        parts.append(f'{e} executor, {loc} localization, bridges at {hz:g} Hz: '
                      f'{best or "none"} of {tried}')
     return '; '.join(parts)
 
@@ -477,10 +482,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--executors', default='default,events', help='default,events')
     parser.add_argument('--window', type=float, default=15.0, help='load measurement window [s]')
     parser.add_argument('--runs', default='',
-                        help='explicit EXECUTOR:N[:LOCALIZATION[:BRIDGE_HZ[/ODOM_HZ]]] list instead of '
-                             'the cross product, e.g. default:50,events:50,events:25:fused,'
-                             'events:50:odom:25,events:100:odom:50/25 (the simulator steps at '
-                             'BRIDGE_HZ, the robots\' odometry, wheels and gyro at ODOM_HZ)')
+                        help='explicit EXECUTOR:N[:LOCALIZATION[:BRIDGE_HZ]] list instead of the '
+                             'cross product, e.g. default:50,events:50,events:25:fused,events:50:odom:25')
     parser.add_argument('--localization', default='fused', choices=('fused', 'odom'),
                         help='the launcher\'s --localization (default fused)')
     parser.add_argument('--quick', action='store_true', help='do not write bench/RESULTS.md')
@@ -491,24 +494,22 @@ def main(argv: list[str] | None = None) -> int:
 
     def parse_run(spec: str):
         parts = spec.split(':')
-        rates = (parts[3] if len(parts) > 3 else '50').split('/')
         return (parts[0], int(parts[1]), parts[2] if len(parts) > 2 else args.localization,
-                float(rates[0]), float(rates[1]) if len(rates) > 1 else 0.0)
+                float(parts[3]) if len(parts) > 3 else 50.0)
     runs4 = ([parse_run(r) for r in args.runs.split(',')] if args.runs
-             else [(e, n, args.localization, 50.0, 0.0) for e in args.executors.split(',')
-                   for n in sizes])
+             else [(e, n, args.localization, 50.0) for e in args.executors.split(',') for n in sizes])
     load_before = load_average()
     started = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
     rows = []
-    for executor, n, localization, bridge_hz, odom_hz in runs4:
+    for executor, n, localization, bridge_hz in runs4:
         t0 = time.monotonic()
         reference_ms = reference_cpu_ms()      # the machine's speed, before the launch loads it
         try:
-            row = run_one(executor, n, args.window, localization, bridge_hz, odom_hz)
+            row = run_one(executor, n, args.window, localization, bridge_hz)
         except (RuntimeError, TimeoutError) as exc:
             print(f'{executor}:{n}:{localization}: {exc}', flush=True)     # every reason, in full
             row = {'executor': executor, 'robots': n, 'localization': localization,
-                   'bridge_hz': bridge_hz, 'odom_hz': odom_hz, 'error': str(exc).splitlines()[0][:120]}
+                   'bridge_hz': bridge_hz, 'error': str(exc).splitlines()[0][:120]}
         row['reference_ms'] = reference_ms
         rows.append(row)
         print(json.dumps(row), f'({time.monotonic() - t0:.0f} s)', flush=True)
