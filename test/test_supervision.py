@@ -95,6 +95,7 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
     client.steps.killed_at(time.time())     # the stamps' clock (ROS time)
     new_pid = wait_restarted(client, launcher, node, since)
     restarted_s = time.monotonic() - killed
+    heard_s = None              # when the fleet's readers heard the restarted pose stream
     assert new_pid != pid
     assert f'{node} (pid {pid}) killed by SIGKILL; restarting it' in launcher.output
     if pose_topic:
@@ -118,6 +119,12 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
         # still without a pose refuses the next FleetMove's goal.
         wait_fleet_hears(client, names)
         heard_s = time.monotonic() - killed
+    elif node.startswith('mock_bridge'):
+        # The restarted bridge's odometry is the pose stream here: the same wait (a navigate server
+        # that has not yet discovered it refused the next FleetMove's navigate goal, 2.7 s after
+        # the restarted bridge published, while the planner already heard it).
+        wait_fleet_hears(client, names)
+        heard_s = time.monotonic() - killed
     if mission_ends:
         # The mission in progress ends (arrived, or failed / unresponsive with the reason).
         response = client.result(handle, 90)
@@ -137,6 +144,6 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
     # The simulated world outlived a simulator restart: no robot jumped between two true poses.
     assert client.steps.jumps == [], client.steps.jumps
     print(f'{node}: restarted (pid {new_pid}) and ready {restarted_s:.1f} s after the kill'
-          f'{f" (its stream heard by the fleet {heard_s:.1f} s after)" if pose_topic else ""}; the '
+          f'{f" (its stream heard by the fleet {heard_s:.1f} s after)" if heard_s else ""}; the '
           f'mission in progress: {outcome}; closest approach {client.min_gap_m:.3f} m; longest '
           f'ground-truth step {client.steps.max_step_m:.3f} m')
