@@ -779,6 +779,11 @@ def main(argv: list[str] | None = None) -> int:
         while not signals:
             time.sleep(0.1)
     finally:
+        # Stopping already: more stop signals are moot. Ignored, not left to Python's handlers,
+        # which the interpreter resets to the default at exit (a SIGINT then killed the process:
+        # exit -2 in a fresh-clone suite).
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         mcu.stop()
     return 0
 
