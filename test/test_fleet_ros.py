@@ -95,57 +95,6 @@ def assert_arrived(client: FleetClient, response, goal, truth_tolerance_m: float
         assert math.hypot(truth.x - g.x, truth.y - g.y) < truth_tolerance_m, (o.name, truth)
 
 
-def test_corridor_crossings_and_a_junction_from_a_scenario_file(tmp_path):
-    (tmp_path / 'maps').mkdir()
-    (tmp_path / 'maps' / 'crossing.map').write_text(CROSSING_MAP)
-    starts = {'east': (0, 3), 'west': (6, 3), 'south': (3, 0), 'north': (3, 6)}
-    goals = {'east': (6, 3), 'west': (0, 3), 'south': (3, 6), 'north': (3, 0)}
-    lines = ['map: maps/crossing.map', 'cell_size_m: 0.5', 'robots:']
-    for name, (c, r) in starts.items():
-        x, y, _ = cell(c, r)
-        lines.append(f'  - {{name: {name}, start: {{x: {x}, y: {y}, theta: 0.0}}}}')
-    scenario = tmp_path / 'crossing.yaml'
-    scenario.write_text('\n'.join(lines) + '\n')
-    domain = unique_domain_id()
-    launcher, _ = launch_fleet(domain, '--scenario', str(scenario), '--noise', 'ideal',
-                               '--localization', 'odom', *MOVE_ONLY)
-    client = FleetClient(domain, list(starts))
-    try:
-        client.wait_ready()
-        for name, (c, r) in starts.items():      # robots start at the scenario's poses
-            x, y, _ = cell(c, r)
-            assert math.hypot(client.truth[name].x - x, client.truth[name].y - y) < 1e-6
-        goal = client.goal(list(goals), [cell(*goals[n]) for n in goals])
-        response = run_goal(client, goal, 300)
-        assert_arrived(client, response, goal)
-        assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
-        waited = {p.name for _, fb in client.feedback for p in fb.robots if p.state == 'waiting'}
-        assert waited, 'nobody ever waited: the crossing was not exercised'
-    finally:
-        client.close()
-        launcher.stop(timeout_s=10)
-        print('launcher output:\n' + launcher.output_tail(80))
-
-
-def test_a_fleet_goal_sent_the_moment_the_launcher_is_ready_is_accepted():
-    # The demo's first step: a FleetMove as soon as the launcher prints ready (fused localization,
-    # whose pose starts later than odometry). Every robot must then have a pose at the planner.
-    domain = unique_domain_id()
-    launcher, _ = launch_fleet(domain, '--robots', '2', '--noise', 'ideal', *MOVE_ONLY)
-    client = FleetClient(domain, ['robot1', 'robot2'])
-    try:
-        client.spin_while_not(client.client.server_is_ready, 30, '/fleet/move not visible')
-        goal = client.goal(['robot1'], [cell(0, 2)])
-        handle = client.send(goal)
-        assert handle.accepted, client.rejection_reason(goal)
-        response = client.result(handle, 120)
-        assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
-    finally:
-        client.close()
-        launcher.stop(timeout_s=10)
-        print('launcher output:\n' + launcher.output_tail(60))
-
-
 @pytest.mark.parametrize('robots, points, fields, reason', [
     (['robot1', 'robot9'], [cell(0, 2), cell(1, 2)], {}, "robots[1]: unknown robot 'robot9'"),
     (['robot1', 'robot2'], [cell(0, 2)], {}, 'goals: 1 goal(s) for 2 robot(s)'),
@@ -255,3 +204,54 @@ def test_killing_a_robot_mid_mission_is_reported_by_name_promptly(warehouse):
             assert o.error_code in (Result.NONE, Result.ROBOT_FAILED), o
     assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
     print(f'{victim} reported unresponsive {reported:.2f} s after the kill: {r.error_msg}')
+
+
+def test_corridor_crossings_and_a_junction_from_a_scenario_file(tmp_path):
+    (tmp_path / 'maps').mkdir()
+    (tmp_path / 'maps' / 'crossing.map').write_text(CROSSING_MAP)
+    starts = {'east': (0, 3), 'west': (6, 3), 'south': (3, 0), 'north': (3, 6)}
+    goals = {'east': (6, 3), 'west': (0, 3), 'south': (3, 6), 'north': (3, 0)}
+    lines = ['map: maps/crossing.map', 'cell_size_m: 0.5', 'robots:']
+    for name, (c, r) in starts.items():
+        x, y, _ = cell(c, r)
+        lines.append(f'  - {{name: {name}, start: {{x: {x}, y: {y}, theta: 0.0}}}}')
+    scenario = tmp_path / 'crossing.yaml'
+    scenario.write_text('\n'.join(lines) + '\n')
+    domain = unique_domain_id()
+    launcher, _ = launch_fleet(domain, '--scenario', str(scenario), '--noise', 'ideal',
+                               '--localization', 'odom', *MOVE_ONLY)
+    client = FleetClient(domain, list(starts))
+    try:
+        client.wait_ready()
+        for name, (c, r) in starts.items():      # robots start at the scenario's poses
+            x, y, _ = cell(c, r)
+            assert math.hypot(client.truth[name].x - x, client.truth[name].y - y) < 1e-6
+        goal = client.goal(list(goals), [cell(*goals[n]) for n in goals])
+        response = run_goal(client, goal, 300)
+        assert_arrived(client, response, goal)
+        assert client.min_gap_m > COLLISION_M, (client.min_gap_m, client.min_gap_pair)
+        waited = {p.name for _, fb in client.feedback for p in fb.robots if p.state == 'waiting'}
+        assert waited, 'nobody ever waited: the crossing was not exercised'
+    finally:
+        client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(80))
+
+
+def test_a_fleet_goal_sent_the_moment_the_launcher_is_ready_is_accepted():
+    # The demo's first step: a FleetMove as soon as the launcher prints ready (fused localization,
+    # whose pose starts later than odometry). Every robot must then have a pose at the planner.
+    domain = unique_domain_id()
+    launcher, _ = launch_fleet(domain, '--robots', '2', '--noise', 'ideal')
+    client = FleetClient(domain, ['robot1', 'robot2'])
+    try:
+        client.spin_while_not(client.client.server_is_ready, 30, '/fleet/move not visible')
+        goal = client.goal(['robot1'], [cell(0, 2)])
+        handle = client.send(goal)
+        assert handle.accepted, client.rejection_reason(goal)
+        response = client.result(handle, 120)
+        assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.error_msg
+    finally:
+        client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(60))

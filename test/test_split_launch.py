@@ -97,6 +97,24 @@ def move_every_robot(split) -> dict:
     return answer
 
 
+@needs_island
+def test_every_role_is_ready_and_a_fleet_move_succeeds_across_the_island(split):
+    fleet = split['launchers']['fleet'].output
+    assert 'started contact_watch pid' in fleet and 'started fleet_planner pid' in fleet
+    assert 'started mock_bridge' not in fleet and 'started dock_coordinator' not in fleet
+    for robot in ROBOTS:
+        out = split['launchers'][robot].output
+        assert f'started navigate_server[{robot}] pid' in out and 'started fleet_planner' not in out
+    before = split['island'].stats()
+    move_every_robot(split)
+    after = split['island'].stats()
+    for robot in ROBOTS:              # the robots' traffic crossed the switch, both ways
+        assert after[robot]['frames_up'] - before[robot]['frames_up'] > 1000, after[robot]
+        assert after[robot]['frames_down'] - before[robot]['frames_down'] > 100, after[robot]
+
+
+# The launcher's role arguments ------------------------------------------------------------------
+
 @pytest.mark.parametrize('args, message', [
     (['--role', 'robot'], '--robot: --role robot needs'),
     (['--role', 'robot', '--robot', 'robot9'], "--robot: unknown robot 'robot9'"),
@@ -113,6 +131,14 @@ def test_a_bad_role_combination_exits_2_naming_the_flag(args, message, capsys):
         code = exc.code
     assert code == 2
     assert message in capsys.readouterr().err
+
+
+def _specs(role: str, names: list[str], **options) -> dict[str, list[str]]:
+    args = argparse.Namespace(**{**dict(sim=True, sim_serial=False, noise='ideal', seed=0,
+                                        group_size=0, controller='', localization='fused',
+                                        bridge_rate=50.0, no_fleet=False), **options})
+    poses = {n: (0.25 + i * 0.5, 0.25, 0.0) for i, n in enumerate(names)}
+    return {s.name: s.argv for s in launch.build_children(names, poses, args, 'm.map', 0.5, role=role)}
 
 
 def test_each_role_starts_its_share_and_the_default_every_node():
@@ -157,30 +183,3 @@ def test_each_role_waits_for_what_it_needs_and_a_recording_launch_for_the_record
     assert (robot.fleet, robot.dock, robot.probe) == (False, False, 'omnifleet_launch_probe_robot2')
     fleet = launch.readiness(argparse.Namespace(**base, record=''), ['robot1', 'robot2'], 'fleet')
     assert (fleet.fleet, fleet.dock, fleet.probe) == (True, False, 'omnifleet_launch_probe_fleet')
-
-
-@needs_island
-def test_every_role_is_ready_and_a_fleet_move_succeeds_across_the_island(split):
-    fleet = split['launchers']['fleet'].output
-    assert 'started contact_watch pid' in fleet and 'started fleet_planner pid' in fleet
-    assert 'started mock_bridge' not in fleet and 'started dock_coordinator' not in fleet
-    for robot in ROBOTS:
-        out = split['launchers'][robot].output
-        assert f'started navigate_server[{robot}] pid' in out and 'started fleet_planner' not in out
-    before = split['island'].stats()
-    move_every_robot(split)
-    after = split['island'].stats()
-    for robot in ROBOTS:              # the robots' traffic crossed the switch, both ways
-        assert after[robot]['frames_up'] - before[robot]['frames_up'] > 1000, after[robot]
-        assert after[robot]['frames_down'] - before[robot]['frames_down'] > 100, after[robot]
-
-
-# The launcher's role arguments ------------------------------------------------------------------
-
-
-def _specs(role: str, names: list[str], **options) -> dict[str, list[str]]:
-    args = argparse.Namespace(**{**dict(sim=True, sim_serial=False, noise='ideal', seed=0,
-                                        group_size=0, controller='', localization='fused',
-                                        bridge_rate=50.0, no_fleet=False), **options})
-    poses = {n: (0.25 + i * 0.5, 0.25, 0.0) for i, n in enumerate(names)}
-    return {s.name: s.argv for s in launch.build_children(names, poses, args, 'm.map', 0.5, role=role)}

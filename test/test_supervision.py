@@ -42,31 +42,6 @@ def _targets(client: FleetClient, home=HOME, away=AWAY):
     return away if near_home else home
 
 
-def test_a_localization_killed_mid_mission_resumes_where_the_robot_is():
-    """Fused localization (one robot, ideal plant): killed mid-move, the robot stops (its pose
-    stream ends), the restarted node's estimate starts from its state file plus the motion since,
-    not from the launch's initial pose, and the next FleetMove succeeds on ground truth."""
-    domain = unique_domain_id()
-    # FleetMove alone (no task dispatcher, no dock coordinator: two processes fewer).
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', 'ideal',
-                                         '--no-tasks', '--no-docking'), ros_env(domain), 'launch')
-    client = None
-    try:
-        launcher.wait_for_line(r'\[launch\] ready: ', 150)
-        client = FleetClient(domain, ['robot1'])
-        client.wait_ready()
-        client.steps = TruthSteps(client)
-        _kill_mid_mission(client, launcher, 'localization[robot1]', True, home=[cell(0, 0)],
-                          away=[cell(0, 2)], pose_topic='localization/pose')
-        resumed = launcher.wait_for_line(r'resumed from .*robot1 at \((\S+), (\S+),', 5)
-        print(f'the restarted localization resumed at ({resumed.group(1)}, {resumed.group(2)})')
-    finally:
-        if client is not None:
-            client.close()
-        launcher.stop(timeout_s=10)
-        print('launcher output:\n' + launcher.output_tail(150))
-
-
 @pytest.mark.parametrize('node, mission_ends', [
     ('dock_coordinator', True),
     (f'navigate_server[{GROUP}]', True),
@@ -147,3 +122,28 @@ def _kill_mid_mission(client, launcher, node, mission_ends, home=HOME, away=AWAY
           f'{f" (its stream heard by the fleet {heard_s:.1f} s after)" if heard_s else ""}; the '
           f'mission in progress: {outcome}; closest approach {client.min_gap_m:.3f} m; longest '
           f'ground-truth step {client.steps.max_step_m:.3f} m')
+
+
+def test_a_localization_killed_mid_mission_resumes_where_the_robot_is():
+    """Fused localization (one robot, ideal plant): killed mid-move, the robot stops (its pose
+    stream ends), the restarted node's estimate starts from its state file plus the motion since,
+    not from the launch's initial pose, and the next FleetMove succeeds on ground truth."""
+    domain = unique_domain_id()
+    # FleetMove alone (no task dispatcher, no dock coordinator: two processes fewer).
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '1', '--noise', 'ideal',
+                                         '--no-tasks', '--no-docking'), ros_env(domain), 'launch')
+    client = None
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: ', 150)
+        client = FleetClient(domain, ['robot1'])
+        client.wait_ready()
+        client.steps = TruthSteps(client)
+        _kill_mid_mission(client, launcher, 'localization[robot1]', True, home=[cell(0, 0)],
+                          away=[cell(0, 2)], pose_topic='localization/pose')
+        resumed = launcher.wait_for_line(r'resumed from .*robot1 at \((\S+), (\S+),', 5)
+        print(f'the restarted localization resumed at ({resumed.group(1)}, {resumed.group(2)})')
+    finally:
+        if client is not None:
+            client.close()
+        launcher.stop(timeout_s=10)
+        print('launcher output:\n' + launcher.output_tail(150))

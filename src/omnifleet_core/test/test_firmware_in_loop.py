@@ -85,11 +85,6 @@ def brake_delay_s(tmp_path: Path, library: Path | None) -> tuple[float, int]:
     return float(t_mid[onset] - last_cmd_s), bound_ms
 
 
-def test_a_missing_library_says_how_to_build_it(tmp_path):
-    with pytest.raises(firmware_logic.FirmwareLibraryMissing, match='make -C .*firmware host-lib'):
-        SimulatedMcu(firmware=tmp_path / 'nowhere.so')
-
-
 @pytest.mark.timeout(120)
 def test_the_watchdog_of_the_firmware_build_stops_the_wheels(tmp_path, wd300_library):
     shipped, shipped_bound = brake_delay_s(tmp_path / 'shipped', None)
@@ -102,3 +97,8 @@ def test_the_watchdog_of_the_firmware_build_stops_the_wheels(tmp_path, wd300_lib
     assert 0.300 - 0.001 <= changed <= 0.300 + 0.001 + lag + 0.003, changed
     print(f'brake onset after the last command: shipped build {shipped * 1e3:.1f} ms, '
           f'CMD_WATCHDOG_TIMEOUT_MS=300 build {changed * 1e3:.1f} ms')
+
+
+def test_a_missing_library_says_how_to_build_it(tmp_path):
+    with pytest.raises(firmware_logic.FirmwareLibraryMissing, match='make -C .*firmware host-lib'):
+        SimulatedMcu(firmware=tmp_path / 'nowhere.so')

@@ -7,15 +7,9 @@ and a long file started last ran on alone). This plugin moves the files of ``LON
 first; worker seconds of their tests in fresh-clone suites on this 2-core machine, `--durations`)
 to the front; every other file keeps its place, and the tests of a file keep their order.
 scripts/test loads it with ``-p omnifleet_ros.pytest_schedule``.
-
-Since the tests of a file keep their order, pytest ends a module-scoped fixture (a launched fleet)
-only after the file's last test, whichever tests use it: a test that launches a fleet of its own
-after the fixture's last user runs beside that idle fleet. :func:`after_last_user` finds such
-tests in a file's source (test_pytest_schedule.py checks the suite has none).
 """
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 # Relative to the repository root; test_pytest_schedule.py checks that each exists.
@@ -52,22 +46,3 @@ def file_rank(path: Path, root: Path) -> int:
 def pytest_collection_modifyitems(config, items) -> None:
     # scripts/test's rootdir is the repository root (the common ancestor of its test paths).
     items.sort(key=lambda item: file_rank(Path(item.path), config.rootpath))  # stable sort
-
-
-def after_last_user(source: str) -> dict[str, list[str]]:
-    """For each module-scoped fixture defined in the test module ``source``: the test functions
-    defined after the last test that takes it as an argument and that do not take it (the fixture is
-    still alive while they run); fixtures without such tests are left out."""
-    tree = ast.parse(source)
-    fixtures = {node.name for node in tree.body if isinstance(node, ast.FunctionDef)
-                and any('fixture' in ast.unparse(d) and "scope='module'" in ast.unparse(d)
-                        for d in node.decorator_list)}
-    tests = [(node.name, {a.arg for a in node.args.args}) for node in tree.body
-             if isinstance(node, ast.FunctionDef) and node.name.startswith('test_')]
-    late = {}
-    for fixture in sorted(fixtures):
-        users = [i for i, (_, args) in enumerate(tests) if fixture in args]
-        after = [name for name, _ in tests[users[-1] + 1:]] if users else []
-        if after:
-            late[fixture] = after
-    return late

@@ -50,51 +50,6 @@ def robot():
         print('navigate_server output:\n' + server.output_tail(80))
 
 
-def test_stale_pose_stops_the_robot_and_aborts():
-    domain = unique_domain_id()
-    bridge, server = start_robot(domain)
-    client = RobotClient(domain)
-    try:
-        client.wait_ready()
-        handle = client.send(client.goal([(3.0, 0.25, 0.0)]))
-        client.spin_for(1.0)
-        os.kill(bridge.pid, signal.SIGSTOP)          # odometry stops arriving
-        try:
-            response = client.result(handle, 5)
-        finally:
-            os.kill(bridge.pid, signal.SIGCONT)
-        assert response.status == GoalStatus.STATUS_ABORTED
-        assert response.result.error_code == Result.POSE_STALE
-        assert 'no pose for' in response.result.error_msg
-        client.spin_for(1.0)                         # the bridge resumes: zero command / timeout
-        t0 = time.monotonic()
-        client.spin_for(1.0)
-        assert client.speed_since(t0) < 0.005
-    finally:
-        client.close()
-        server.stop()
-        bridge.stop()
-
-
-def test_launcher_prints_ready_and_ends_its_children():
-    domain = unique_domain_id()
-    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2'), ros_env(domain),
-                       'launch')
-    try:
-        launcher.wait_for_line(r'\[launch\] ready: 2 simulated robot', 90)
-        pids = [int(m) for m in __import__('re').findall(r'started \S+ pid (\d+)', launcher.output)]
-        # mock_bridge, localization, navigate_server (both robots); fleet_planner, task_dispatcher,
-        # dock_coordinator
-        assert len(pids) == 6, launcher.output_tail(20)
-        os.kill(launcher.pid, signal.SIGTERM)
-        assert launcher.wait(20) == 0
-        for pid in pids:
-            with pytest.raises(ProcessLookupError):
-                os.kill(pid, 0)
-    finally:
-        launcher.stop()
-
-
 def test_goal_succeeds_with_figures(robot):
     client, _, _ = robot
     handle = client.send(client.goal([(0.75, 0.25, 0.0), (0.75, 0.75, 0.5)]))
@@ -224,3 +179,48 @@ def test_send_goal_cli_prints_the_reason_and_the_result(robot):
     assert good.returncode == 0, good.stdout + good.stderr
     assert 'Goal finished with status: SUCCEEDED' in good.stdout
     assert 'error_code: 0' in good.stdout and 'max_deviation_m:' in good.stdout
+
+
+def test_stale_pose_stops_the_robot_and_aborts():
+    domain = unique_domain_id()
+    bridge, server = start_robot(domain)
+    client = RobotClient(domain)
+    try:
+        client.wait_ready()
+        handle = client.send(client.goal([(3.0, 0.25, 0.0)]))
+        client.spin_for(1.0)
+        os.kill(bridge.pid, signal.SIGSTOP)          # odometry stops arriving
+        try:
+            response = client.result(handle, 5)
+        finally:
+            os.kill(bridge.pid, signal.SIGCONT)
+        assert response.status == GoalStatus.STATUS_ABORTED
+        assert response.result.error_code == Result.POSE_STALE
+        assert 'no pose for' in response.result.error_msg
+        client.spin_for(1.0)                         # the bridge resumes: zero command / timeout
+        t0 = time.monotonic()
+        client.spin_for(1.0)
+        assert client.speed_since(t0) < 0.005
+    finally:
+        client.close()
+        server.stop()
+        bridge.stop()
+
+
+def test_launcher_prints_ready_and_ends_its_children():
+    domain = unique_domain_id()
+    launcher = Process(omnifleet_command('launch', '--sim', '--robots', '2'), ros_env(domain),
+                       'launch')
+    try:
+        launcher.wait_for_line(r'\[launch\] ready: 2 simulated robot', 90)
+        pids = [int(m) for m in __import__('re').findall(r'started \S+ pid (\d+)', launcher.output)]
+        # mock_bridge, localization, navigate_server (both robots); fleet_planner, task_dispatcher,
+        # dock_coordinator
+        assert len(pids) == 6, launcher.output_tail(20)
+        os.kill(launcher.pid, signal.SIGTERM)
+        assert launcher.wait(20) == 0
+        for pid in pids:
+            with pytest.raises(ProcessLookupError):
+                os.kill(pid, 0)
+    finally:
+        launcher.stop()

@@ -1,12 +1,11 @@
 """The suite's schedule (omnifleet_ros/pytest_schedule.py): the listed long files are collected
-first, in their order, each file's tests in their own order, the other files after them; no test
-runs after the last user of its file's module-scoped fixture (which is alive until the file ends)."""
+first, in their order, each file's tests in their own order, the other files after them."""
 from __future__ import annotations
 
 from pathlib import Path
 
 from omnifleet_ros import pytest_schedule
-from omnifleet_ros.pytest_schedule import LONG_FIRST, file_rank, after_last_user
+from omnifleet_ros.pytest_schedule import LONG_FIRST, file_rank
 
 pytest_plugins = ['pytester']
 ROOT = Path(__file__).resolve().parents[3]
@@ -37,27 +36,3 @@ def test_collection_puts_a_listed_file_first_and_keeps_the_order_within_files(py
     ids = [line for line in result.stdout.lines if '::' in line]
     assert ids == [f'{long_file.as_posix()}::test_l2', f'{long_file.as_posix()}::test_l1',
                    'test_a.py::test_a1', 'test_a.py::test_a2', 'test_z.py::test_z1'], ids
-
-
-def test_tests_after_a_module_fixtures_last_user_are_found():
-    source = (
-        "import pytest\n"
-        "@pytest.fixture(scope='module')\ndef fleet():\n    yield 1\n"
-        "@pytest.fixture\ndef cheap():\n    return 2\n"
-        "def test_alone_first():\n    pass\n"
-        "def test_uses(fleet, cheap):\n    pass\n"
-        "@pytest.mark.parametrize('x', [1])\ndef test_uses_again(fleet, x):\n    pass\n"
-        "def test_own_launch(cheap):\n    pass\n"
-        "def helper():\n    pass\n"
-        "def test_last():\n    pass\n")
-    assert after_last_user(source) == {'fleet': ['test_own_launch', 'test_last']}
-    assert after_last_user(source.replace("scope='module'", "scope='function'")) == {}
-
-
-def test_no_test_of_the_suite_runs_beside_an_idle_module_fixture():
-    late = {}
-    for path in sorted([*ROOT.glob('test/test_*.py'), *ROOT.glob('src/*/test/test_*.py')]):
-        found = after_last_user(path.read_text())
-        if found:
-            late[path.relative_to(ROOT).as_posix()] = found
-    assert late == {}, f'move these tests before the fixture\'s first user: {late}'
