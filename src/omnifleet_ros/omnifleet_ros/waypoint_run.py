@@ -24,6 +24,7 @@ from omnifleet_ros.conversions import pose_to_waypoint
 # action client: at the control rate (20 Hz) a 100-robot fleet sent the fleet planner 2000 a second.
 FEEDBACK_RATE_HZ = 10.0
 
+
 @dataclass
 class WaypointRun:
     goal_handle: object
