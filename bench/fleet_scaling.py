@@ -165,6 +165,14 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
             self.take_cmd_vel()
 
+    def sample_for(self, seconds: float) -> None:
+        """Only take the sampled cmd_vel arrivals, every 0.1 s, for ``seconds``: no executor spin
+        (at 100 spins a second the probe took 16-18 % of a core beside the fleet it measures)."""
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            time.sleep(min(0.1, left))
+            self.take_cmd_vel(force=True)
+
     def take_cmd_vel(self, force: bool = False) -> None:
         """The sampled cmd_vel arrivals since the last take (at most every 0.1 s unless forced)."""
         now = time.monotonic()
@@ -344,7 +352,7 @@ def run_one(executor: str, n: int, window_s: float, localization: str,
             start_cpu = cpu_seconds(pids)
             start_kind = {c: cpu_seconds([pid]) for c, pid in children.items()}
             probe_cpu = time.process_time()
-            probe.spin_for(window_s)
+            probe.sample_for(window_s)
             w1 = time.monotonic()
             probe.take_cmd_vel(force=True)
             row['probe_cpu_pct'] = 100.0 * (time.process_time() - probe_cpu) / (w1 - w0)
