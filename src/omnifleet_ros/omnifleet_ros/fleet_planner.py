@@ -482,10 +482,12 @@ class FleetPlanner(Node):
 
     @staticmethod
     def _verdict(robot: _Robot, now: float) -> str:
-        """The robot's liveness verdict now ('' = responsive); an unresponsive one's server
-        visibility is looked at now, not taken from an earlier look."""
+        """The robot's liveness verdict now ('' = responsive); the server visibility of an
+        unresponsive one whose pose is fresh again (it may recover) is looked at now, not taken from
+        an earlier look. Not while its pose is missing: each look asks the DDS graph (py-spy, 100
+        robots of which many had missed a pose: 58 % of this node's samples in server_is_ready)."""
         live = robot.liveness
-        if not live.responsive:
+        if not live.responsive and now - live.last_pose_s <= live.timeout_s:
             live.server_ready = robot.client.server_is_ready()
         return live.check(now)
 
