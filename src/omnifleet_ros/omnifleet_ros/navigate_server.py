@@ -239,13 +239,14 @@ class NavigateServer(Node):
                                          f'{prefix}navigate_waypoints/rejections',
                                          'navigate_rejections')
         # Polled: a 50 Hz pose stream is taken when read (each control tick), as bytes with the
-        # middleware's arrival times, and the newest pose decoded once per tick.
+        # middleware's arrival times, and the newest pose decoded once per tick; its reader keeps
+        # the newest only (one take per tick, not the 2-3 messages since the last).
         robot.polled.append(robot.inbox.follow(qos.polled_subscription(
             self, Odometry, f'{prefix}{pose_topic}', qos.pose_key(pose_topic), 'follower')))
         if pose_topic != 'odom':
             robot.odom = OdometryHistory(ODOM_HISTORY)
             robot.polled.append(robot.odom.follow(qos.polled_subscription(
-                self, Odometry, f'{prefix}odom', 'odom', 'follower')))
+                self, Odometry, f'{prefix}odom', 'odom', 'history')))
         if not pair:
             robot.subscriptions.append(qos.subscription(
                 self, Bool, f'{prefix}latch_engaged', 'latch_engaged', 'follower',

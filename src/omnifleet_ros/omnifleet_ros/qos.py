@@ -128,13 +128,16 @@ TOPICS: dict[str, Topic] = {
             'drives. The watch (commander_watch) counts every twist: a deeper queue.'),
     'odom': Topic(
         '/{robot}/odom', _STREAM,
-        {'localization': Qos(RELIABLE, VOLATILE, 50), 'follower': Qos(RELIABLE, VOLATILE, 10),
-         'dock': _NEWEST, 'ready': _NEWEST, 'view': Qos(RELIABLE, VOLATILE, 5)},
+        {'localization': Qos(RELIABLE, VOLATILE, 50), 'follower': _NEWEST,
+         'history': Qos(RELIABLE, VOLATILE, 10), 'dock': _NEWEST, 'ready': _NEWEST,
+         'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The bridge\'s wheel odometry at 50 Hz (also the followed pose with --localization '
             'odom). Reliable as published so that every reader matches (a bag, a tool); readers '
-            'keep shallow queues (Nav2\'s guidance, ros-navigation/navigation2#4888), the dock '
-            'coordinator and readiness only the newest. Deadline 0.5 s offered, the followers\' '
+            'keep shallow queues (Nav2\'s guidance, ros-navigation/navigation2#4888), the '
+            'navigate server (which steers by the newest at each 20 Hz tick), the dock coordinator '
+            'and readiness only the newest; under a fused pose the navigate server keeps the '
+            'odometry since it (history). Deadline 0.5 s offered, the followers\' '
             'staleness limit; readers request none (the staleness is judged from receive times). '
             'The fleet planner and the task dispatcher follow its fleet copy (odom_fleet).'),
     'odom_fleet': Topic(
@@ -146,7 +149,7 @@ TOPICS: dict[str, Topic] = {
             'The fleet names a robot unresponsive 1.2 s after its last one.'),
     'pose': Topic(
         '/{robot}/localization/pose', _STREAM,
-        {'follower': Qos(RELIABLE, VOLATILE, 10), 'dock': _NEWEST, 'ready': _NEWEST,
+        {'follower': _NEWEST, 'dock': _NEWEST, 'ready': _NEWEST,
          'view': Qos(RELIABLE, VOLATILE, 5)},
         overridable=True,
         why='The followed pose (the localization\'s fused estimate), 25 Hz (pose_rate_hz): like '
