@@ -297,14 +297,15 @@ def kind_of(child: str) -> str:
 
 
 def run_one(executor: str, n: int, window_s: float, localization: str,
-            bridge_hz: float = 50.0) -> dict:
+            bridge_hz: float = 50.0, odom_hz: float = 0.0) -> dict:
     domain = unique_domain_id()
     env = ros_env(domain, OMNIFLEET_EXECUTOR=executor)
     launcher = Process(omnifleet_command('launch', '--sim', '--robots', str(n), '--noise', 'realistic',
                                          '--localization', localization, '--ready-timeout', '240',
-                                         '--bridge-rate', f'{bridge_hz:g}'),
+                                         '--bridge-rate', f'{bridge_hz:g}', '--odom-rate', f'{odom_hz:g}'),
                        env, 'launch')
-    row = {'executor': executor, 'robots': n, 'localization': localization, 'bridge_hz': bridge_hz}
+    row = {'executor': executor, 'robots': n, 'localization': localization, 'bridge_hz': bridge_hz,
+           'odom_hz': odom_hz}
     try:
         launcher.wait_for_line(r'\[launch\] ready: ', 300)
         children = {m.group(1): int(m.group(2))
@@ -393,7 +394,7 @@ def _reference(row: dict) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    head = ('| executor | localization | bridge rate [Hz] | robots | processes | '
+    head = ('| executor | localization | bridge step / odometry rate [Hz] | robots | processes | '
             'load avg start / end | '
             'control rate mean / min of sampled [Hz] | '
             'cmd_vel period p50 / p99 / max [ms] | idle loop p99 / max [ms] | CPU [% of one core] | '
@@ -404,7 +405,7 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         if 'error' in r:
             lines.append(f'| {r["executor"]} | {r.get("localization", "")} | '
-                         f'{r.get("bridge_hz", 50):g} | {r["robots"]} | - | '
+                         f'{_rates(r)} | {r["robots"]} | - | '
                          f'failed: {r["error"]} | | | | | | {_reference(r)} | | no |')
             continue
         lat = ' / '.join(f'{1000 * v:.0f}' for v in r['latency_s'])
@@ -417,7 +418,7 @@ def table(rows: list[dict]) -> str:
             verdict += (f' ({len(r["load_goals_ended"])} load goal(s) ended early, first '
                         f'{r["load_goals_ended"][0][:80]})')
         lines.append(
-            f'| {r["executor"]} | {r["localization"]} | {r["bridge_hz"]:g} | {r["robots"]} | '
+            f'| {r["executor"]} | {r["localization"]} | {_rates(r)} | {r["robots"]} | '
             f'{r["processes"]} | '
             f'{r["load_start"]:.1f} / {r["load_end"]:.1f} | {r["rate_hz"]:.2f} / '
             f'{r["rate_min_hz"]:.2f} | {r["p50_ms"]:.1f} / {r["p99_ms"]:.1f} / {r["max_ms"]:.1f} | '
@@ -427,15 +428,23 @@ def table(rows: list[dict]) -> str:
     return head + '\n'.join(lines) + '\n'
 
 
+def _rates(row: dict) -> str:
+    """The bridge column: '50' (step and odometry), '50 / 25' (odometry at 25 Hz)."""
+    hz, odom = row.get('bridge_hz', 50.0), row.get('odom_hz', 0.0)
+    return f'{hz:g}' if not odom or odom == hz else f'{hz:g} / {odom:g}'
+
+
 def summary(rows: list[dict], runs4: list[tuple]) -> str:
-    """'Largest fleet in real time' per configuration (executor, localization, bridge rate)."""
-    configs = list(dict.fromkeys((e, loc, hz) for e, _, loc, hz in runs4))
+    """'Largest fleet in real time' per configuration (executor, localization, bridge rates)."""
+    configs = list(dict.fromkeys((e, loc, hz, odom) for e, _, loc, hz, odom in runs4))
     parts = []
-    for e, loc, hz in configs:
-        mine = [r for r in rows if (r['executor'], r['localization'], r['bridge_hz']) == (e, loc, hz)]
+    for e, loc, hz, odom in configs:
+        mine = [r for r in rows if (r['executor'], r['localization'], r['bridge_hz'],
+                                    r.get('odom_hz', 0.0)) == (e, loc, hz, odom)]
         best = max([r['robots'] for r in mine if r.get('real_time')], default=0)
         tried = sorted({r['robots'] for r in mine})
-        parts.append(f'{e} executor, {loc} localization, bridges at {hz:g} Hz: '
+        rates = _rates({'bridge_hz': hz, 'odom_hz': odom})
+        parts.append(f'{e} executor, {loc} localization, bridges at {rates} Hz: '
                      f'{best or "none"} of {tried}')
     return '; '.join(parts)
 
@@ -490,8 +499,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--executors', default='default,events', help='default,events')
     parser.add_argument('--window', type=float, default=15.0, help='load measurement window [s]')
     parser.add_argument('--runs', default='',
-                        help='explicit EXECUTOR:N[:LOCALIZATION[:BRIDGE_HZ]] list instead of the '
-                             'cross product, e.g. default:50,events:50,events:25:fused,events:50:odom:25')
+                        help='explicit EXECUTOR:N[:LOCALIZATION[:BRIDGE_HZ[/ODOM_HZ]]] list instead of '
+                             'the cross product, e.g. default:50,events:50,events:25:fused,'
+                             'events:50:odom:25,events:100:odom:50/25 (the simulator steps at '
+                             'BRIDGE_HZ, the robots\' odometry, wheels and gyro at ODOM_HZ)')
     parser.add_argument('--localization', default='fused', choices=('fused', 'odom'),
                         help='the launcher\'s --localization (default fused)')
     parser.add_argument('--quick', action='store_true', help='do not write bench/RESULTS.md')
@@ -502,22 +513,24 @@ def main(argv: list[str] | None = None) -> int:
 
     def parse_run(spec: str):
         parts = spec.split(':')
+        rates = (parts[3] if len(parts) > 3 else '50').split('/')
         return (parts[0], int(parts[1]), parts[2] if len(parts) > 2 else args.localization,
-                float(parts[3]) if len(parts) > 3 else 50.0)
+                float(rates[0]), float(rates[1]) if len(rates) > 1 else 0.0)
     runs4 = ([parse_run(r) for r in args.runs.split(',')] if args.runs
-             else [(e, n, args.localization, 50.0) for e in args.executors.split(',') for n in sizes])
+             else [(e, n, args.localization, 50.0, 0.0) for e in args.executors.split(',')
+                   for n in sizes])
     load_before = load_average()
     started = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
     rows = []
-    for executor, n, localization, bridge_hz in runs4:
+    for executor, n, localization, bridge_hz, odom_hz in runs4:
         t0 = time.monotonic()
         reference_ms = reference_cpu_ms()      # the machine's speed, before the launch loads it
         try:
-            row = run_one(executor, n, args.window, localization, bridge_hz)
+            row = run_one(executor, n, args.window, localization, bridge_hz, odom_hz)
         except (RuntimeError, TimeoutError) as exc:
             print(f'{executor}:{n}:{localization}: {exc}', flush=True)     # every reason, in full
             row = {'executor': executor, 'robots': n, 'localization': localization,
-                   'bridge_hz': bridge_hz, 'error': str(exc).splitlines()[0][:120]}
+                   'bridge_hz': bridge_hz, 'odom_hz': odom_hz, 'error': str(exc).splitlines()[0][:120]}
         row['reference_ms'] = reference_ms
         rows.append(row)
         print(json.dumps(row), f'({time.monotonic() - t0:.0f} s)', flush=True)

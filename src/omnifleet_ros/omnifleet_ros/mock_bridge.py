@@ -62,7 +62,10 @@ DOCKING, answered by the latch's rebound.
 Parameters: robots (string[]), serial_links (string[]: per robot the path of the pty symlink its
 simulated MCU creates, '' = driven in-process; empty = all in-process), serial_faults (the links'
 fault spec, omnifleet_core.sim.mcu.LinkFaults, e.g. "corrupt=0.01,drop=0.01"), initial_poses (double[], x, y, theta per robot, map frame), map
-(file; '' = none), cell_size_m (of a .map file, 0.5), noise_profile, seed, publish_rate_hz, cmd_timeout_s, speed_scales (double[], live),
+(file; '' = none), cell_size_m (of a .map file, 0.5), noise_profile, seed, publish_rate_hz (the plant's step:
+commands taken, contacts checked, ground truth published; 50 Hz), odom_rate_hz (odom, wheel_states,
+imu and the odometry's TF of the in-process robots, each reading covering the steps since the last,
+as a serial bridge's odom_rate_hz folds its MCU's frames; default and at most publish_rate_hz), cmd_timeout_s, speed_scales (double[], live),
 initial_odom_errors (double[], x, y, theta per robot: where each robot's odometry starts relative to
 its true initial pose, map frame; a robot that starts mislocalized, e.g. to produce first-stage docking
 errors). Without it the odom frame of each robot starts at its initial pose, so odom and map agree.
@@ -95,6 +98,7 @@ from omnifleet_core.estimation.measurements import FiducialSighting
 from omnifleet_core.docking import LatchEvent
 from omnifleet_core.geometry import Pose2D
 from omnifleet_core.robot import DEFAULT_ROBOT
+from omnifleet_core.sampling import RateDivider
 from omnifleet_core.sim.driver import RealTimeStepper, SimDriver
 from omnifleet_core.sim.mcu import BoardLoop, LinkFaults, SimulatedMcu
 from omnifleet_core.sim.world import SimWorld
@@ -165,7 +169,10 @@ class MockBridge(Node):
                                          _descriptor('plant noise profile (ideal, realistic)')).value
         seed = self.declare_parameter('seed', 0, _descriptor('simulator random seed')).value
         rate = self.declare_parameter('publish_rate_hz', 50.0,
-                                      _descriptor('odometry publish and plant step rate [Hz]')).value
+                                      _descriptor('plant step rate [Hz]')).value
+        odom_rate = self.declare_parameter(
+            'odom_rate_hz', 0.0, _descriptor('odom/wheel_states/imu rate of the in-process robots '
+                                             '[Hz], at most publish_rate_hz; 0 = publish_rate_hz')).value
         cmd_timeout_s = self.declare_parameter(
             'cmd_timeout_s', 0.5, _descriptor('stop the wheels when cmd_vel is older [s]')).value
         scales = self.declare_parameter(
@@ -191,8 +198,14 @@ class MockBridge(Node):
         self._state_saved: dict | None = None     # what the state file holds (None: not written)
         self._state_time = -math.inf              # when it was written [s, monotonic]
         self.seed = seed
-        if not (rate > 0):
-            raise ValueError(f'publish_rate_hz: must be > 0, got {rate}')
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f'publish_rate_hz: must be a finite number > 0, got {rate}')
+        if not (math.isfinite(odom_rate) and 0 <= odom_rate <= rate):
+            raise ValueError(f'odom_rate_hz: must be 0 (= publish_rate_hz) or in (0, {rate:g}] Hz '
+                             f'(publish_rate_hz), got {odom_rate}')
+        # The in-process robots' readings, on the plant's time: every step, or every few.
+        self._odom_rate = RateDivider(odom_rate) if 0 < odom_rate < rate else None
+        self._since_sample_s = 0.0
         if odom_errors and len(odom_errors) != 3 * len(robots):
             raise ValueError(f'initial_odom_errors: need 3 numbers (x, y, theta) per robot, '
                              f'{3 * len(robots)} for {len(robots)} robots; got {len(odom_errors)}')
@@ -341,6 +354,8 @@ class MockBridge(Node):
             for robot in self.robots:
                 robot.check_listeners()
         self.steps += 1
+        self._since_sample_s += dt
+        sample = self._odom_rate is None or self._odom_rate.due(self.world.time_s)
         poses, angles = [], []
         for i, robot in enumerate(self.robots):
             if robot.listened(robot.truth_pub):
@@ -349,14 +364,16 @@ class MockBridge(Node):
                     stamp.sec, stamp.nanosec, float(truth.x), float(truth.y), float(truth.theta),
                     0.0, 0.0, 0.0, 0.0, 0.0))
             self._publish_fiducials(i, robot)
-            if robot.driver is None:
+            if robot.driver is None or not sample:
                 continue
-            update = robot.driver.sample(dt)
+            update = robot.driver.sample(self._since_sample_s)
             robot.bridge.publish(update, stamp)
             poses.append(update.pose)
             angles.append(update.wheel_angles_rad)
-        if self.frames is not None:
-            self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
+        if sample:
+            self._since_sample_s = 0.0
+            if self.frames is not None:
+                self.frames.publish(stamp.sec, stamp.nanosec, poses, angles)
         if self.state_file and now - self._state_time >= STATE_PERIOD_S:
             self._state_time = now
             self._save_state()

@@ -53,6 +53,7 @@ def serial_robot_children(names: list[str], poses: dict, args, map_path: str = '
         specs.append(ChildSpec(
             f'bridge[{name}]',
             [sys.executable, '-m', 'omnifleet_ros.bridge', '--ros-args', '-r', f'__ns:=/{name}',
-             '-p', 'driver:=serial', '-p', f'port:={link}', '-p', f'initial_pose:={pose}'],
+             '-p', 'driver:=serial', '-p', f'port:={link}', '-p', f'initial_pose:={pose}']
+            + (['-p', f'odom_rate_hz:={float(args.odom_rate)}'] if getattr(args, 'odom_rate', 0.0) else []),
             f'serial bridge of {name}'))
     return specs

@@ -98,7 +98,11 @@ def add_arguments(parser) -> None:
     parser.add_argument('--no-docking', action='store_true',
                         help='do not start the dock coordinator (/fleet/dock, /fleet/undock)')
     parser.add_argument('--bridge-rate', type=float, default=50.0,
-                        help='simulator step and odometry rate of the mock bridges [Hz] (default 50)')
+                        help='simulator step rate of the mock bridges [Hz] (default 50)')
+    parser.add_argument('--odom-rate', type=float, default=0.0,
+                        help='odometry, wheel and gyro rate of the robots [Hz]: the mock bridges\' '
+                             'odom_rate_hz (at most --bridge-rate) and, with --sim-serial, the serial '
+                             'bridges\' (default: --bridge-rate; the serial bridges\' own 50 Hz)')
     parser.add_argument('--noise', default='realistic', help='plant noise profile (default realistic)')
     parser.add_argument('--seed', type=int, default=0, help='simulator seed (default 0)')
     parser.add_argument('--group-size', type=int, default=0,
@@ -182,7 +186,8 @@ def build_children(names, poses, args, map_path: str = '', cell_size_m: float = 
                  '-p', f'initial_poses:={_ros_list(float(c) for c in flat)}',
                  '-p', f'noise_profile:={args.noise}',
                  '-p', f'seed:={args.seed + (g if isinstance(g, int) else 0)}',
-                 '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}']
+                 '-p', f'publish_rate_hz:={float(getattr(args, "bridge_rate", 50.0))}',
+                 '-p', f'odom_rate_hz:={float(getattr(args, "odom_rate", 0.0))}']
                 + (['-p', f'state_file:={state_dir}/mock_bridge_{g}.json'] if state_dir else [])
                 + (['-p', f'map:={map_path}', '-p', f'cell_size_m:={float(cell_size_m)}']
                    if map_path else []),
@@ -401,6 +406,11 @@ def run(args) -> int:
     from omnifleet_ros.supervisor import RestartPolicy, StopRequested, Supervisor
     if not math.isfinite(args.bridge_rate) or args.bridge_rate <= 0:
         print('--bridge-rate: must be > 0 Hz', file=sys.stderr)
+        return 2
+    odom_rate = getattr(args, 'odom_rate', 0.0)
+    if not math.isfinite(odom_rate) or not 0 <= odom_rate <= args.bridge_rate:
+        print(f'--odom-rate: must be in (0, {args.bridge_rate:g}] Hz (--bridge-rate), or 0 for '
+              f'--bridge-rate', file=sys.stderr)
         return 2
     if not math.isfinite(args.stop_grace) or args.stop_grace < 0:
         print('--stop-grace: must be a finite number >= 0 s', file=sys.stderr)
