@@ -17,9 +17,17 @@ Odometry subscriptions, 1000 msgs/s): 142 us of CPU per message with the EventsE
 with the SingleThreadedExecutor, 39 against 177 us for raw (undeserialized) subscriptions.
 ``OMNIFLEET_EXECUTOR=default`` or ``=events`` overrides the choice for every node of a process (the
 A/B switch of bench/fleet_scaling.py).
+
+The garbage collector: once the node is built, everything that exists (the imported modules, rclpy's
+entities, the node's own state) is moved out of the collector's reach (``gc.freeze``), so that its
+full collections, which stop the process while they walk every tracked object, walk only what came
+after. Measured with a 100-robot fleet on this 2-core machine: without it one full collection
+stopped a navigate server (25 robots' control loops) for 2.5 s, a mock bridge for 0.38 s and the
+fleet planner for 0.29 s; with it no collection beyond the youngest generation ran during the run.
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -93,6 +101,8 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None,
         executor, spin = make_executor(keep_going, lambda text: node.get_logger().error(text),
                                        events, stopped=lambda: bool(signals))
         executor.add_node(node)
+        gc.collect()
+        gc.freeze()
         # One write: print() writes the text and its newline apart, and with PYTHONUNBUFFERED (the
         # launcher's children) a log line of another thread came between them once at load 28
         # ('bridge: ready[INFO] ...'): the launcher never saw the ready line.
