@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import sys
 import time
 
 import pytest
@@ -83,3 +84,47 @@ def test_a_launcher_stopped_in_its_start_up_kills_stalled_nodes_within_the_bound
     assert re.search(r'stopped, not clean: .*mock_bridge\[robot1\] killed after 3\.\d s.*recorder '
                      r'killed after .*has no metadata\.yaml', out), out
     assert 'restart' not in out
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` exists and is not a zombie."""
+    try:
+        with open(f'/proc/{pid}/stat') as stat:
+            return stat.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+STARTER = ('import subprocess, sys, time\n'
+           'child = subprocess.Popen(sys.argv[1:], start_new_session=True)\n'
+           'print(f"launcher pid {child.pid}", flush=True)\n'
+           'time.sleep(600)\n')
+
+
+def test_a_launcher_whose_starter_is_killed_stops_its_nodes():
+    # A test's or a benchmark's process (here a starter in between, so that it can be SIGKILLed
+    # without the launcher's own process group) dies without stopping its launcher.
+    starter = Process([sys.executable, '-c', STARTER,
+                       *omnifleet_command('launch', '--sim', '--robots', '1', '--localization',
+                                          'odom', '--no-fleet', '--no-docking', '--noise', 'ideal')],
+                      ros_env(unique_domain_id()), 'starter')
+    pids = []
+    try:
+        launcher = int(starter.wait_for_line(r'launcher pid (\d+)', 30).group(1))
+        pids = [launcher]
+        starter.wait_for_line(r'\[launch\] ready: 1 simulated robot', 120)
+        pids += [int(pid) for pid in re.findall(r'started \S+ pid (\d+)', starter.output)]
+        assert len(pids) >= 3, starter.output_tail(40)
+        os.kill(starter.pid, signal.SIGKILL)
+        deadline = time.monotonic() + 30
+        while any(_running(pid) for pid in pids) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_running(pid) for pid in pids), (
+            [pid for pid in pids if _running(pid)], starter.output_tail(40))
+        starter.wait_for_line(r'\[launch\] the process that started this launcher .* is gone', 5)
+        starter.wait_for_line(r'\[launch\] stopped: every node ended on SIGINT with code 0', 5)
+    finally:
+        for pid in pids:
+            if _running(pid):
+                os.killpg(pid, signal.SIGKILL)
+        starter.stop(timeout_s=5)

@@ -450,9 +450,22 @@ def run(args) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    # Started by a test or a benchmark (omnifleet_ros.testing.Process): stop as on SIGTERM once the
+    # process that started it is gone, which killed by SIGKILL or crashed cannot stop it (a fleet
+    # of 100 robots ran on for 40 minutes after its benchmark died). A launcher started otherwise
+    # (a shell, nohup, systemd) runs on.
+    from omnifleet_ros.testing import MARKER
+    parent = os.getppid() if MARKER in os.environ else None
+
+    def stopped() -> bool:
+        if parent is not None and not signals and os.getppid() != parent:
+            sup.say(f'[launch] the process that started this launcher (pid {parent}) is gone: '
+                    f'stopping')
+            signals.append(signal.SIGTERM)
+        return bool(signals)
+
     try:
-        code = _supervise(args, sup, scenario, names, poses, here, role, state_dir,
-                          lambda: bool(signals))
+        code = _supervise(args, sup, scenario, names, poses, here, role, state_dir, stopped)
         if code is None:
             sup.say(f'[launch] stopping: {sup.collisions} collision(s) in simulation')
             code = 0
