@@ -51,7 +51,7 @@ def robot():
 
 
 def test_goal_succeeds_with_figures(robot):
-    client, _, _ = robot
+    client, _, server = robot
     handle = client.send(client.goal([(0.75, 0.25, 0.0), (0.75, 0.75, 0.5)]))
     assert handle.accepted
     response = client.result(handle, 60)
@@ -67,6 +67,10 @@ def test_goal_succeeds_with_figures(robot):
     # The simulator's ground truth agrees (ideal profile).
     truth = client.fresh_truth()
     assert math.hypot(truth.x - 0.75, truth.y - 0.75) < 0.015
+    # Every type support lookup of the server's topics and action succeeded: one that fails (say the
+    # introspection type support rmw_fastrtps_cpp describes a type with) leaves its error set, and
+    # the next error of the process prints rcutils' "error state is being overwritten" block.
+    assert 'rcutils_set_error_state' not in server.output, server.output_tail(40)
 
 
 def test_feedback_at_10_hz(robot):
