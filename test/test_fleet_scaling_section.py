@@ -30,7 +30,8 @@ def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
     other = '<!-- BEGIN tracking -->\n## tracking\n\nkeep me\n<!-- END tracking -->'
     results.write_text(f'# Benchmark results\n\n{other}\n\n<!-- BEGIN fleet_scaling -->\nold, by hand\n'
                        '<!-- END fleet_scaling -->\n')
-    runs4 = [('events', 6, 'odom', 50.0), ('events', 12, 'odom', 50.0), ('events', 6, 'fused', 50.0)]
+    runs4 = [('events', 6, 'odom', 50.0, 0.0), ('events', 12, 'odom', 50.0, 0.0),
+             ('events', 6, 'fused', 50.0, 0.0)]
     rows = [_row('events', 6, 'odom', True), _row('events', 12, 'odom', False, rate=17.5),
             {'executor': 'events', 'robots': 6, 'localization': 'fused', 'bridge_hz': 50.0,
              'error': 'FleetMove goal rejected', 'reference_ms': 61.6}]
@@ -62,6 +63,11 @@ def test_section_is_written_from_the_run_and_other_sections_are_kept(tmp_path):
     # Written twice, the section is replaced, not appended.
     write_section('fleet_scaling', body, results)
     assert results.read_text() == text
+    # A row with the odometry below the simulator's step (`--runs events:6:odom:50/25`).
+    slow_odom = dict(rows[0], odom_hz=25.0)
+    assert '| events | odom | 50 / 25 | 6 |' in fleet_scaling.table([slow_odom])
+    assert 'bridges at 50 / 25 Hz: 6 of [6]' in fleet_scaling.summary(
+        [slow_odom], [('events', 6, 'odom', 50.0, 25.0)])
 
 
 def test_a_row_whose_load_goals_ended_early_says_so_and_is_not_real_time():
