@@ -21,7 +21,8 @@ import time
 
 import pytest
 
-from omnifleet_ros.testing import Process, omnifleet_command, ros_env, unique_domain_id
+from omnifleet_ros.testing import (Process, is_running, omnifleet_command, ros_env,
+                                   unique_domain_id)
 
 pytestmark = pytest.mark.timeout(240)
 BAD = re.compile(r'Traceback|FATAL|context is invalid|Error occurred at')
@@ -86,15 +87,6 @@ def test_a_launcher_stopped_in_its_start_up_kills_stalled_nodes_within_the_bound
     assert 'restart' not in out
 
 
-def _running(pid: int) -> bool:
-    """Whether ``pid`` exists and is not a zombie."""
-    try:
-        with open(f'/proc/{pid}/stat') as stat:
-            return stat.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except OSError:
-        return False
-
-
 STARTER = ('import subprocess, sys, time\n'
            'child = subprocess.Popen(sys.argv[1:], start_new_session=True)\n'
            'print(f"launcher pid {child.pid}", flush=True)\n'
@@ -117,14 +109,14 @@ def test_a_launcher_whose_starter_is_killed_stops_its_nodes():
         assert len(pids) >= 3, starter.output_tail(40)
         os.kill(starter.pid, signal.SIGKILL)
         deadline = time.monotonic() + 30
-        while any(_running(pid) for pid in pids) and time.monotonic() < deadline:
+        while any(is_running(pid) for pid in pids) and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert not any(_running(pid) for pid in pids), (
-            [pid for pid in pids if _running(pid)], starter.output_tail(40))
+        assert not any(is_running(pid) for pid in pids), (
+            [pid for pid in pids if is_running(pid)], starter.output_tail(40))
         starter.wait_for_line(r'\[launch\] the process that started this launcher .* is gone', 5)
         starter.wait_for_line(r'\[launch\] stopped: every node ended on SIGINT with code 0', 5)
     finally:
         for pid in pids:
-            if _running(pid):
+            if is_running(pid):
                 os.killpg(pid, signal.SIGKILL)
         starter.stop(timeout_s=5)

@@ -169,6 +169,7 @@ class Process:
         ends when nothing is left: to the child's process group while the child runs (a launcher
         then ends its nodes itself), and to every process started from it that outlives it
         (:meth:`descendants`), until none is left. Returns the child's exit code."""
+        signalled: set[int] = set()
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             if self.proc.poll() is None:
                 targets = [] if sig != signal.SIGKILL else self.descendants()
@@ -178,8 +179,9 @@ class Process:
                     pass
             else:
                 targets = self.descendants()
-                if not targets:
+                if not targets and not any(map(is_running, signalled)):
                     break
+            signalled.update(targets)
             for pid in targets:
                 try:
                     os.kill(pid, sig)
@@ -190,7 +192,9 @@ class Process:
                 self.proc.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
                 continue
-            while self.descendants() and time.monotonic() < deadline:
+            # A process that is exiting has no environment left to find it by, but is not gone yet.
+            while ((self.descendants() or any(map(is_running, signalled)))
+                   and time.monotonic() < deadline):
                 time.sleep(0.05)
         self._reader.join(timeout=2.0)
         return self.proc.returncode
@@ -200,6 +204,16 @@ class Process:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def is_running(pid: int) -> bool:
+    """Whether ``pid`` exists and is not a zombie (a process that is exiting, its memory and
+    environment already released, still is)."""
+    try:
+        with open(f'/proc/{pid}/stat') as stat:
+            return stat.read().rsplit(')', 1)[1].split()[0] not in ('Z', 'X')
+    except OSError:
+        return False
 
 
 def marked_processes(mark: str) -> list[int]:

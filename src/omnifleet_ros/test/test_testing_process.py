@@ -5,9 +5,8 @@ from __future__ import annotations
 import sys
 import textwrap
 import time
-from pathlib import Path
 
-from omnifleet_ros.testing import Process
+from omnifleet_ros.testing import Process, is_running
 
 # A launcher in miniature: starts a node in a session of its own, as omnifleet_ros.supervisor does,
 # says its pid, then waits or exits as told.
@@ -24,18 +23,9 @@ STUBBORN = ('import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); 
             'time.sleep(600)')
 
 
-def _running(pid: int) -> bool:
-    """Whether ``pid`` is a live process (not a zombie waiting for its parent)."""
-    try:
-        stat = Path(f'/proc/{pid}/stat').read_text()
-    except OSError:
-        return False
-    return stat.rsplit(')', 1)[1].split()[0] != 'Z'
-
-
 def _node(launcher: Process) -> int:
     node = int(launcher.wait_for_line(r'node pid (\d+)', 30).group(1))
-    assert _running(node)
+    assert is_running(node)
     return node
 
 
@@ -44,10 +34,10 @@ def test_stop_ends_the_node_of_a_launcher_that_exited():
     try:
         node = _node(launcher)
         assert launcher.wait(30) == 0                 # the launcher is gone, its node is not
-        assert _running(node) and launcher.descendants() == [node]
+        assert is_running(node) and launcher.descendants() == [node]
     finally:
         launcher.stop(timeout_s=5)
-    assert not _running(node)
+    assert not is_running(node)
     assert launcher.descendants() == []
 
 
@@ -60,6 +50,6 @@ def test_stop_ends_a_node_that_ignores_sigint_and_sigterm_with_sigkill():
     finally:
         started = time.monotonic()
         launcher.stop(timeout_s=0.5)
-    assert not _running(node) and not _running(launcher.pid)
+    assert not is_running(node) and not is_running(launcher.pid)
     # The launcher ends on SIGINT; the node outlives SIGINT's and SIGTERM's grace (0.5 s each).
     assert time.monotonic() - started < 5.0
